@@ -1,0 +1,25 @@
+"""barswarm: a PettingZoo environment of bar-shaped robots that aggregate (Carpio et al.).
+
+``from barswarm_env import barswarm_v0`` is the entry point; the config, the
+observation slices and the geometry are re-exported here.
+"""
+
+from . import barswarm_v0  # noqa: E402  (after the classes it wraps)
+from .config import BarSwarmConfig, make_config
+from .env import BarSwarmParallelEnv
+from .observations import NEIGHBOR, ObservationLayout
+from .registration import ENV_ID, register_envs
+
+__version__ = "0.1.0"
+__all__ = [
+    "BarSwarmConfig",
+    "BarSwarmParallelEnv",
+    "ENV_ID",
+    "NEIGHBOR",
+    "ObservationLayout",
+    "barswarm_v0",
+    "make_config",
+    "register_envs",
+]
+
+register_envs()

@@ -1,0 +1,66 @@
+"""Action validation and conversion from the normalised body-frame action to world velocity.
+
+An action is ``(forward, sideways, turn)`` in [-1, 1]^3: speed along the bar
+(towards end B), speed across it, and turn rate, scaled by ``max_speed`` and
+``max_turn_rate``. Finite values outside [-1, 1] are clipped; NaN, inf, a
+wrong shape, a non-numeric value, or a missing or unknown agent raise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import BarSwarmConfig
+
+ACTION_SIZE = 3
+
+
+def stack_actions(actions, agents: list[str]) -> np.ndarray:
+    """Validate an actions dict for the live ``agents``; return (N, 3) float64 clipped."""
+    if not agents:
+        raise ValueError("step() called after the episode ended (no live agents): call reset() first")
+    if not isinstance(actions, dict):
+        raise TypeError(f"actions must be a dict mapping agent name to action, got {type(actions).__name__}")
+    unknown = [a for a in actions if a not in agents]
+    if unknown:
+        raise ValueError(f"actions given for unknown or finished agent(s) {unknown}; live agents are {agents}")
+    missing = [a for a in agents if a not in actions]
+    if missing:
+        raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
+    out = np.empty((len(agents), ACTION_SIZE))
+    for k, agent in enumerate(agents):
+        out[k] = _one_action(agent, actions[agent])
+    return np.clip(out, -1.0, 1.0)
+
+
+def _one_action(agent: str, action) -> np.ndarray:
+    try:
+        arr = np.asarray(action, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"action for {agent} must be numeric, shape ({ACTION_SIZE},), got {action!r}") from None
+    if arr.shape != (ACTION_SIZE,):
+        raise ValueError(f"action for {agent} has shape {arr.shape}: must be ({ACTION_SIZE},)")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action for {agent} is not finite: {arr.tolist()} (NaN and inf are rejected)")
+    return arr
+
+
+def body_to_world(actions: np.ndarray, body_angle: np.ndarray, config: BarSwarmConfig) -> np.ndarray:
+    """World-frame (vx, vy, omega), shape (N, 3), of normalised body-frame actions."""
+    cos, sin = np.cos(body_angle), np.sin(body_angle)
+    fwd, side = actions[:, 0] * config.max_speed, actions[:, 1] * config.max_speed
+    return np.column_stack((cos * fwd - sin * side, sin * fwd + cos * side, actions[:, 2] * config.max_turn_rate))
+
+
+def body_velocity_to_action(velocity: np.ndarray, config: BarSwarmConfig) -> np.ndarray:
+    """Normalised actions (unclipped) of body-frame (v_forward, v_side, omega)."""
+    scale = np.array((config.max_speed, config.max_speed, config.max_turn_rate))
+    return np.asarray(velocity, dtype=float) / scale
+
+
+def world_to_body(velocity: np.ndarray, body_angle: np.ndarray, config: BarSwarmConfig) -> np.ndarray:
+    """Normalised body-frame actions (unclipped) of world-frame (vx, vy, omega)."""
+    cos, sin = np.cos(body_angle), np.sin(body_angle)
+    vx, vy = velocity[..., 0], velocity[..., 1]
+    body = np.stack((cos * vx + sin * vy, cos * vy - sin * vx, velocity[..., 2]), axis=-1)
+    return body_velocity_to_action(body, config)

@@ -1,0 +1,325 @@
+"""BarSwarmParallelEnv: glue between config, physics, geometry, graph, observations and metrics."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import EzPickle, seeding
+from pettingzoo import ParallelEnv
+
+from . import graph
+from .actions import ACTION_SIZE, body_to_world, stack_actions
+from .config import BarSwarmConfig, make_config
+from .geometry import segment_closest, unit, wrap_angle
+from .metrics import (
+    agent_shares,
+    cohesion_bound,
+    edge_potential,
+    nematic_order,
+    polar_order,
+    time_to_aggregate,
+)
+from .observations import ObservationLayout, build_observations, build_state, state_space
+from .physics import ANGLE, OMEGA, VX, BarWorld
+from .scenarios import sample_poses, validate_poses
+
+VERSION = 0
+
+
+class BarSwarmParallelEnv(ParallelEnv, EzPickle):
+    """Swarm of bar-shaped agents that should aggregate without colliding (barswarm_v0).
+
+    Each agent ``bar_k`` is a rigid bar (a segment of half length h_k and
+    half thickness ``bar_radius``) simulated with pymunk in a top-down world,
+    after Carpio et al., "A Distributed Swarm Aggregation Algorithm for Bar
+    Shaped Multi-Agent Systems" (see PAPER-NOTES for the corrections used).
+
+    **Agents**: ``bar_0`` ... ``bar_{N-1}``, all alive until truncation.
+
+    **Action space** (per agent): ``Box(-1, 1, (3,), float32)`` =
+    (forward, sideways, turn) in the bar's own frame (x along the bar towards
+    end B), scaled by ``max_speed`` (m/s) and ``max_turn_rate`` (rad/s). The
+    command is turned into a world velocity at the start of the control period
+    and tracked by bounded-force actuators for ``substeps`` physics steps of
+    ``dt / substeps`` s. Finite out-of-range values are clipped; NaN/inf,
+    wrong shapes, and missing or unknown agents raise ``ValueError``.
+
+    **Observation space** (per agent): ``Box(float32)`` of size
+    ``4 + 7 * n_slots``, ``n_slots = min(observed_neighbors, N - 1)``,
+    in the agent's own frame:
+
+    ==================  =====  ===============================================
+    slice               size   content
+    ==================  =====  ===============================================
+    own_velocity        3      (v_forward, v_side) m/s, omega rad/s
+    own_half_length     1      h_i (m)
+    neighbors           7 * K  K slots, nearest graph neighbour first, each:
+      rel_position      2      p_j - p_i in i's frame (m)
+      rel_orientation   2      (sin, cos)(theta_j - theta_i), wrapped thetas
+      distance          1      exact segment distance d_ij (m)
+      half_length       1      h_j (m)
+      present           1      1 for a neighbour, 0 for an empty slot (zeros)
+    ==================  =====  ===============================================
+
+    Use ``env.unwrapped.obs_layout`` and ``barswarm_env.NEIGHBOR`` to slice.
+    ``state()`` is the global state, 8 floats per bar in the world frame:
+    (x, y, sin theta, cos theta, vx, vy, omega, h).
+
+    **Reward** (``reward="potential"``): agent i is paid the decrease since the
+    last step of its share J_i of the Lyapunov potential (half of every edge
+    term it is in; shares sum to J), times ``reward_scale``, minus
+    ``collision_penalty`` per new contact it took part in. An episode's return
+    therefore telescopes to the drop of its share of J. ``reward="global"``
+    pays every agent the mean of those rewards.
+
+    J = sum over graph edges [a d^2/2 + b/d + k_c phi(theta_i - theta_j)],
+    phi = 1 - cos (consensus "paper"), (1 - cos 2x)/4 ("nematic"), 0 ("none").
+
+    **Episode end**: no termination; every agent is truncated after
+    ``max_cycles`` steps.
+
+    **Arguments**: ``render_mode`` (None, "human", "rgb_array"), an optional
+    ``config`` (``BarSwarmConfig``), and any ``BarSwarmConfig`` field as a
+    keyword (overriding ``config``). ``reset(seed, options={"poses": (N, 3)})``
+    starts from given poses.
+
+    **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``adjacency``,
+    ``edges``, ``swarm_metrics()``, ``config``.
+
+    **Version history**: v0, first release.
+    """
+
+    metadata = {
+        "name": f"barswarm_v{VERSION}",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 20,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, render_mode: str | None = None, config: BarSwarmConfig | None = None, **kwargs):
+        EzPickle.__init__(self, render_mode=render_mode, config=config, **kwargs)
+        if config is not None and not isinstance(config, BarSwarmConfig):
+            raise TypeError(f"config must be a BarSwarmConfig, got {type(config).__name__}")
+        self.config = dataclasses.replace(config, **kwargs) if config is not None else make_config(**kwargs)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode={render_mode!r} is invalid: must be None or one of {self.metadata['render_modes']}"
+            )
+        self.render_mode = render_mode
+        cfg = self.config
+        self.possible_agents = [f"bar_{k}" for k in range(cfg.n_bars)]
+        self.agents: list[str] = []
+        self.obs_layout = ObservationLayout(cfg.n_slots)
+        self._observation_space = self.obs_layout.space()
+        self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float32)
+        self.state_space = state_space(cfg.n_bars)
+        self._h = cfg.half_lengths
+        self._pairs = graph.complete_edges(cfg.n_bars)
+        self._world = BarWorld(cfg)
+        self._renderer = None
+        self.np_random, self.np_random_seed = seeding.np_random(None)
+        self._static_edges = None
+
+    # ------------------------------------------------------------------ spaces
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        self._check_agent(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        self._check_agent(agent)
+        return self._action_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise ValueError(f"unknown agent {agent!r}: agents are bar_0 ... bar_{self.config.n_bars - 1}")
+
+    # ------------------------------------------------------------------- API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        options = {} if options is None else dict(options)
+        unknown = set(options) - {"poses"}
+        if unknown:
+            raise ValueError(f"reset options {sorted(unknown)} are not supported: the only option is 'poses'")
+        if "poses" in options:
+            poses = validate_poses(options["poses"], self.config)
+        else:
+            poses = sample_poses(self.config, self.np_random)
+        self._static_edges = graph.static_edges(self.config, self.np_random)
+        self._world.set_poses(poses)
+        self.agents = list(self.possible_agents)
+        self._cycle = 0
+        self._collisions = 0
+        self._steps_in_contact = 0
+        self._diameters: list[float] = []
+        self._prev_j = None
+        self._refresh()
+        self._prev_shares = self._shares
+        obs = self._observations()
+        infos = {a: {} for a in self.agents}
+        return obs, infos
+
+    def step(self, actions):
+        cfg = self.config
+        act = stack_actions(actions, self.agents)
+        velocity = body_to_world(act, self._state[:, ANGLE], cfg)
+        self._world.step(velocity, self._state[:, VX : OMEGA + 1])
+        events = self._world.step_events
+        new_contacts = np.zeros(cfg.n_bars)
+        if events:
+            pairs = np.array(events)
+            new_contacts = np.bincount(pairs.ravel(), minlength=cfg.n_bars).astype(float)
+        self._collisions += len(events)
+        in_contact = bool(events) or bool(self._world.touching)
+        self._steps_in_contact += in_contact
+        self._prev_j = self._lyapunov
+        self._refresh()
+        reward = cfg.reward_scale * (self._prev_shares - self._shares) - cfg.collision_penalty * new_contacts
+        if cfg.reward == "global":
+            reward = np.full(cfg.n_bars, reward.mean())
+        self._prev_shares = self._shares
+        self._cycle += 1
+        truncated = self._cycle >= cfg.max_cycles
+        obs = self._observations()
+        agents = self.agents
+        rewards = dict(zip(agents, reward.tolist()))
+        terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, truncated)
+        infos = {a: {"new_contacts": int(c)} for a, c in zip(agents, new_contacts)}
+        if truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def _refresh(self) -> None:
+        """Read the world and recompute poses, graph, pair geometry and J shares."""
+        cfg = self.config
+        self._state = st = self._world.state()
+        self._theta = wrap_angle(st[:, ANGLE])
+        p = st[:, :2]
+        u = unit(self._theta)
+        i, j = self._pairs.T
+        d, _, _, _ = segment_closest(p[i], u[i], self._h[i], p[j], u[j], self._h[j])
+        self._pair_d = d
+        if self._static_edges is None:
+            mask = d <= cfg.interaction_radius
+            self._edges = self._pairs[mask]
+            edge_d = d[mask]
+        else:
+            self._edges = self._static_edges
+            edge_d = d[self._edge_rows(self._edges)]
+        self._edge_d = edge_d
+        ei, ej = self._edges.T
+        values = edge_potential(edge_d, self._theta[ei] - self._theta[ej], cfg)
+        self._shares = agent_shares(cfg.n_bars, self._edges, values)
+        self._lyapunov = float(values.sum())
+        self._diameters.append(float(d.max()))
+
+    def _edge_rows(self, edges: np.ndarray) -> np.ndarray:
+        """Row of each edge (i < j) in the all-pairs list ``self._pairs``."""
+        n = self.config.n_bars
+        i, j = edges.T
+        return i * n - i * (i + 1) // 2 + (j - i - 1)
+
+    def _observations(self) -> dict[str, np.ndarray]:
+        n = self.config.n_bars
+        dmat = np.full((n, n), np.inf)
+        ei, ej = self._edges.T
+        dmat[ei, ej] = self._edge_d
+        dmat[ej, ei] = self._edge_d
+        st = self._state
+        obs = build_observations(
+            self.obs_layout, st[:, :2], st[:, ANGLE], self._theta, st[:, VX : OMEGA + 1], self._h, dmat
+        )
+        return dict(zip(self.possible_agents, obs))
+
+    def state(self) -> np.ndarray:
+        st = self._state
+        return build_state(st[:, :2], self._theta, st[:, VX : OMEGA + 1], self._h)
+
+    # ---------------------------------------------------------------- extras
+    @property
+    def poses(self) -> np.ndarray:
+        """(N, 3) of (x, y, theta), theta wrapped to (-pi/2, pi/2] as in the paper."""
+        return np.column_stack((self._state[:, :2], self._theta))
+
+    @property
+    def body_angles(self) -> np.ndarray:
+        """(N,) physical (unwrapped) angle of every bar: the frame of its actions and observations."""
+        return self._state[:, ANGLE].copy()
+
+    @property
+    def distance_matrix(self) -> np.ndarray:
+        """(N, N) segment distance of every pair of bars (0 on the diagonal)."""
+        n = self.config.n_bars
+        out = np.zeros((n, n))
+        i, j = self._pairs.T
+        out[i, j] = out[j, i] = self._pair_d
+        return out
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(N, 3) world-frame (vx, vy, omega) of every bar."""
+        return self._state[:, VX : OMEGA + 1].copy()
+
+    @property
+    def edges(self) -> np.ndarray:
+        """Current interaction-graph edges, (E, 2) pairs i < j."""
+        return self._edges.copy()
+
+    @property
+    def adjacency(self) -> np.ndarray:
+        """Current (N, N) symmetric 0/1 adjacency matrix of the interaction graph."""
+        return graph.adjacency(self.config.n_bars, self._edges)
+
+    @property
+    def touching(self) -> np.ndarray:
+        """(N,) bool: bar is in contact with another bar now."""
+        flags = np.zeros(self.config.n_bars, dtype=bool)
+        for i, j in self._world.touching:
+            flags[i] = flags[j] = True
+        return flags
+
+    def swarm_metrics(self) -> dict[str, float]:
+        """Metrics of the current state (see ``barswarm_env.metrics``)."""
+        cfg = self.config
+        diameter = float(self._pair_d.max())
+        bound = cohesion_bound(cfg.n_bars, cfg)
+        rate = np.nan if self._prev_j is None else (self._lyapunov - self._prev_j) / cfg.dt
+        return {
+            "time": self._cycle * cfg.dt,
+            "lyapunov": self._lyapunov,
+            "lyapunov_rate": float(rate),
+            "diameter": diameter,
+            "min_distance": float(self._pair_d.min()),
+            "mean_neighbor_distance": float(self._edge_d.mean()) if len(self._edge_d) else np.nan,
+            "collisions": int(self._collisions),
+            "steps_in_contact": int(self._steps_in_contact),
+            "in_contact": bool(self._world.touching),
+            "polar_order": polar_order(self._theta),
+            "nematic_order": nematic_order(self._theta),
+            "cohesion_bound": bound,
+            "cohesion_holds": diameter <= bound,
+            "time_to_aggregate": time_to_aggregate(self._diameters, cfg.dt, cfg.aggregation_diameter),
+        }
+
+    # --------------------------------------------------------------- render
+    def render(self):
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from .render import SwarmRenderer
+
+            self._renderer = SwarmRenderer(
+                self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
+            )
+        return self._renderer.render(self.poses, self._h, self.config.bar_radius, self._edges, self.touching)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,137 @@
+"""Exact bar-to-bar (segment-to-segment) distance, closest points and gradient.
+
+A bar i has midpoint p_i, orientation theta_i and half length h_i; its ends are
+A_i = p_i - h_i u_i and B_i = p_i + h_i u_i with u_i = (cos, sin)(theta_i)
+(paper eq. 7). A point of the bar is A_i + t (B_i - A_i), t in [0, 1].
+
+The paper's Lemma 1 (clamp both line parameters independently, eq. 4) is wrong
+(PAPER-NOTES erratum 1) and is not used. In 2-D the exact rule is: if the
+segments cross, d = 0; otherwise d is the least of the four endpoint-to-segment
+distances. Parallel, colinear and identical bars need no special case.
+
+The gradient (paper eqs. 9-12) is evaluated at the exact closest points, with
+alpha = h_i (2t - 1) and beta = h_j (1 - 2u) (erratum 2). Where d = 0 the
+distance is not differentiable and the gradient returned is zero.
+
+Everything broadcasts over leading dimensions and is plain vectorised numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+HALF_PI = 0.5 * np.pi
+# Relative size of cross(d_i, d_j)^2 below which two bars count as parallel.
+PARALLEL_EPS = 1e-12
+
+
+def wrap_angle(theta):
+    """Wrap an orientation to the paper's range (-pi/2, pi/2] (a bar has no front)."""
+    theta = np.asarray(theta, dtype=float)
+    wrapped = np.mod(theta + HALF_PI, np.pi) - HALF_PI
+    return np.where(wrapped == -HALF_PI, HALF_PI, wrapped)
+
+
+def unit(theta):
+    """(cos, sin)(theta) stacked on a new last axis."""
+    theta = np.asarray(theta, dtype=float)
+    return np.stack((np.cos(theta), np.sin(theta)), axis=-1)
+
+
+def perp(v):
+    """Rotate 2-vectors on the last axis by +90 degrees."""
+    return np.stack((-v[..., 1], v[..., 0]), axis=-1)
+
+
+def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
+    """Closest points of bars (p_i, u_i, h_i) and (p_j, u_j, h_j).
+
+    ``p`` and ``u`` are ``[..., 2]``, ``h`` broadcasts against ``[...]``.
+    Returns ``(d, t, u, w)``: the distance, the closest-point parameters on bar i
+    and bar j (0 at end A, 1 at end B) and ``w = c_i - c_j`` (``[..., 2]``).
+    """
+    h_i = np.asarray(h_i, dtype=float)[..., None]
+    h_j = np.asarray(h_j, dtype=float)[..., None]
+    d_i = 2.0 * h_i * u_i
+    d_j = 2.0 * h_j * u_j
+    r = (p_i - h_i * u_i) - (p_j - h_j * u_j)  # A_i - A_j
+    l_ii = np.einsum("...k,...k->...", d_i, d_i)
+    l_jj = np.einsum("...k,...k->...", d_j, d_j)
+    l_ij = np.einsum("...k,...k->...", d_i, d_j)
+    r_i = np.einsum("...k,...k->...", r, d_i)
+    r_j = np.einsum("...k,...k->...", r, d_j)
+    r_r = np.einsum("...k,...k->...", r, r)
+
+    # Four endpoint-to-segment candidates: an end of i (t = 0, 1) projected
+    # onto j, and an end of j (u = 0, 1) projected onto i.
+    shape = r_r.shape
+    l_ii, l_jj, l_ij = (np.broadcast_to(x, shape) for x in (l_ii, l_jj, l_ij))
+    zero, one = np.zeros(shape), np.ones(shape)
+    t_c = np.stack((zero, one, np.clip(-r_i / l_ii, 0, 1), np.clip((l_ij - r_i) / l_ii, 0, 1)))
+    u_c = np.stack((np.clip(r_j / l_jj, 0, 1), np.clip((r_j + l_ij) / l_jj, 0, 1), zero, one))
+    sq = r_r + t_c * t_c * l_ii + u_c * u_c * l_jj + 2 * t_c * r_i - 2 * u_c * r_j - 2 * t_c * u_c * l_ij
+    best = np.argmin(sq, axis=0)[None]
+    t = np.take_along_axis(t_c, best, axis=0)[0]
+    u = np.take_along_axis(u_c, best, axis=0)[0]
+
+    # Crossing bars: the lines meet inside both segments, d = 0 there.
+    det = l_ii * l_jj - l_ij * l_ij
+    ok = det > PARALLEL_EPS * l_ii * l_jj
+    safe = np.where(ok, det, 1.0)
+    t_x = (r_j * l_ij - r_i * l_jj) / safe
+    u_x = (r_j * l_ii - r_i * l_ij) / safe
+    crossing = ok & (t_x >= 0) & (t_x <= 1) & (u_x >= 0) & (u_x <= 1)
+    t = np.where(crossing, t_x, t)
+    u = np.where(crossing, u_x, u)
+
+    w = r + t[..., None] * d_i - u[..., None] * d_j
+    d = np.where(crossing, 0.0, np.sqrt(np.einsum("...k,...k->...", w, w)))
+    w = np.where(crossing[..., None], 0.0, w)
+    return d, t, u, w
+
+
+def _split(pose):
+    pose = np.asarray(pose, dtype=float)
+    if pose.shape[-1:] != (3,):
+        raise ValueError(f"pose has shape {pose.shape}: the last axis must be (x, y, theta) of length 3")
+    return pose[..., :2], unit(pose[..., 2])
+
+
+def bar_distance(pose_i, pose_j, half_length_i, half_length_j):
+    """Exact minimum distance (paper eq. 1) between bars with poses ``[..., 3]``."""
+    p_i, u_i = _split(pose_i)
+    p_j, u_j = _split(pose_j)
+    return segment_closest(p_i, u_i, half_length_i, p_j, u_j, half_length_j)[0]
+
+
+def closest_points(pose_i, pose_j, half_length_i, half_length_j):
+    """Closest points ``(c_i, c_j)``, each ``[..., 2]``, of two bars."""
+    p_i, u_i = _split(pose_i)
+    p_j, u_j = _split(pose_j)
+    _, t, u, _ = segment_closest(p_i, u_i, half_length_i, p_j, u_j, half_length_j)
+    h_i = np.asarray(half_length_i, dtype=float)[..., None]
+    h_j = np.asarray(half_length_j, dtype=float)[..., None]
+    c_i = p_i + h_i * (2 * t[..., None] - 1) * u_i
+    c_j = p_j + h_j * (2 * u[..., None] - 1) * u_j
+    return c_i, c_j
+
+
+def distance_gradient(w, d, t, u, u_i, u_j, h_i, h_j):
+    """Gradients of d w.r.t. (x_i, y_i, theta_i) and (x_j, y_j, theta_j) (eqs. 11-12)."""
+    n = w / np.where(d > 0, d, 1.0)[..., None]
+    alpha = np.asarray(h_i, dtype=float) * (2 * t - 1)
+    beta = np.asarray(h_j, dtype=float) * (1 - 2 * u)
+    g_theta_i = alpha * np.einsum("...k,...k->...", n, perp(u_i))
+    g_theta_j = beta * np.einsum("...k,...k->...", n, perp(u_j))
+    grad_i = np.concatenate((n, g_theta_i[..., None]), axis=-1)
+    grad_j = np.concatenate((-n, g_theta_j[..., None]), axis=-1)
+    return grad_i, grad_j
+
+
+def bar_distance_grad(pose_i, pose_j, half_length_i, half_length_j):
+    """Distance and its gradients: ``(d, grad_i, grad_j)``, gradients ``[..., 3]``."""
+    p_i, u_i = _split(pose_i)
+    p_j, u_j = _split(pose_j)
+    d, t, u, w = segment_closest(p_i, u_i, half_length_i, p_j, u_j, half_length_j)
+    grad_i, grad_j = distance_gradient(w, d, t, u, u_i, u_j, half_length_i, half_length_j)
+    return d, grad_i, grad_j

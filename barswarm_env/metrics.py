@@ -1,0 +1,92 @@
+"""Swarm metrics computed from poses: Lyapunov J, cohesion, order, contacts.
+
+J is the paper's eq. 14 with the consensus sign of PAPER-NOTES erratum 3:
+
+    J = sum over edges [ a d_ij^2 / 2 + b / d_ij + k_c phi(theta_i - theta_j) ]
+
+with phi(x) = 1 - cos(x) for consensus "paper", (1 - cos 2x) / 4 for
+"nematic" (erratum 6) and 0 for "none". Orientations are the wrapped ones
+(-pi/2, pi/2] that ``env.poses`` reports, as in the paper.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import BarSwarmConfig
+
+
+def pair_potential(d, attraction: float, repulsion: float):
+    """J1 of one pair: a d^2 / 2 + b / d (infinite at contact of thin bars)."""
+    d = np.asarray(d, dtype=float)
+    with np.errstate(divide="ignore"):
+        return 0.5 * attraction * d * d + repulsion / d
+
+
+def pair_force(d, attraction: float, repulsion: float):
+    """dJ1/dd = a d - b / d^2: positive pulls the pair together."""
+    d = np.asarray(d, dtype=float)
+    return attraction * d - repulsion / (d * d)
+
+
+def consensus_potential(dtheta, gain: float, mode: str):
+    """k_c phi(theta_i - theta_j) for the chosen consensus mode."""
+    dtheta = np.asarray(dtheta, dtype=float)
+    if mode == "paper":
+        return gain * (1.0 - np.cos(dtheta))
+    if mode == "nematic":
+        return gain * 0.25 * (1.0 - np.cos(2.0 * dtheta))
+    if mode == "none":
+        return np.zeros_like(dtheta)
+    raise ValueError(f"consensus={mode!r} is invalid: must be one of ('paper', 'nematic', 'none')")
+
+
+def consensus_torque(dtheta_ji, gain: float, mode: str):
+    """-dphi/dtheta_i as a function of theta_j - theta_i: the consensus term of the law."""
+    dtheta_ji = np.asarray(dtheta_ji, dtype=float)
+    if mode == "paper":
+        return gain * np.sin(dtheta_ji)
+    if mode == "nematic":
+        return gain * 0.5 * np.sin(2.0 * dtheta_ji)
+    if mode == "none":
+        return np.zeros_like(dtheta_ji)
+    raise ValueError(f"consensus={mode!r} is invalid: must be one of ('paper', 'nematic', 'none')")
+
+
+def edge_potential(d, dtheta, config: BarSwarmConfig):
+    """Potential of each edge (J1 + J2 terms)."""
+    return pair_potential(d, config.attraction, config.repulsion) + consensus_potential(
+        dtheta, config.consensus_gain, config.consensus
+    )
+
+
+def agent_shares(n: int, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarray:
+    """Split each edge's value half to each end: shares sum to the total."""
+    half = 0.5 * edge_values
+    return np.bincount(edges[:, 0], half, minlength=n) + np.bincount(edges[:, 1], half, minlength=n)
+
+
+def cohesion_bound(n: int, config: BarSwarmConfig) -> float:
+    """Theorem 2's bound N ((b/a)^(1/3) + 2h), with the longest bar's 2h."""
+    return n * ((config.repulsion / config.attraction) ** (1.0 / 3.0) + 2.0 * float(np.max(config.half_lengths)))
+
+
+def polar_order(theta) -> float:
+    """|mean e^{j theta}|: 1 when all (wrapped) orientations agree."""
+    return float(np.abs(np.mean(np.exp(1j * np.asarray(theta)))))
+
+
+def nematic_order(theta) -> float:
+    """|mean e^{2j theta}|: 1 when all bars are parallel, whatever their sign."""
+    return float(np.abs(np.mean(np.exp(2j * np.asarray(theta)))))
+
+
+def time_to_aggregate(diameters, dt: float, threshold: float) -> float:
+    """First time from which the diameter stays at or below ``threshold``; inf if never."""
+    above = np.nonzero(np.asarray(diameters) > threshold)[0]
+    if len(diameters) == 0:
+        return float("inf")
+    if len(above) == 0:
+        return 0.0
+    first = above[-1] + 1
+    return float("inf") if first >= len(diameters) else float(first * dt)

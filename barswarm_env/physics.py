@@ -1,0 +1,126 @@
+"""The pymunk world: rigid bars, velocity actuators and contact bookkeeping.
+
+Each bar is a dynamic body carrying a ``pymunk.Segment`` of radius
+``bar_radius`` in a top-down world (no gravity). It is driven like the tank of
+pymunk's ``examples/tank.py``: a kinematic control body whose velocity is the
+command, coupled to the bar by a PivotJoint (bounded force) and a GearJoint
+(bounded torque), both with ``max_bias = 0`` so that they act on velocity only.
+Bars that touch push each other with bounded force and never teleport.
+
+Contacts between distinct bars are counted with pymunk 7's
+``space.on_collision``: a ``begin`` is one collision event.
+
+All bars are added first and all control bodies after them, so pymunk's batch
+API returns bar k at row k and its control body at row n_bars + k.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymunk
+import pymunk.batch as batch
+
+from .config import BarSwarmConfig
+
+BAR_COLLISION_TYPE = 1
+BAR_FRICTION = 0.5
+BAR_ELASTICITY = 0.0
+_FIELDS = batch.BodyFields
+_READ = _FIELDS.POSITION | _FIELDS.ANGLE | _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
+_WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
+#: Columns of ``BarWorld.state()``.
+X, Y, ANGLE, VX, VY, OMEGA = range(6)
+
+
+class BarWorld:
+    """A pymunk space holding ``n_bars`` actuated bars."""
+
+    def __init__(self, config: BarSwarmConfig):
+        self.config = config
+        self.n = n = config.n_bars
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.bars: list[pymunk.Body] = []
+        self.controls: list[pymunk.Body] = []
+        self._shape_index: dict[pymunk.Shape, int] = {}
+        for k, h in enumerate(config.half_lengths):
+            self._add_bar(k, float(h))
+        for bar in self.bars:
+            self._add_actuator(bar)
+        self.space.on_collision(BAR_COLLISION_TYPE, BAR_COLLISION_TYPE, begin=self._begin, separate=self._separate)
+        self._read_buffer = batch.Buffer()
+        self._write_buffer = batch.Buffer()
+        self._write = np.zeros((2 * n, 3))
+        self._write_buffer.set_float_buf(self._write)
+        self.touching: set[tuple[int, int]] = set()
+        self.step_events: list[tuple[int, int]] = []
+
+    def _add_bar(self, k: int, h: float) -> None:
+        cfg = self.config
+        a, b = (-h, 0.0), (h, 0.0)
+        body = pymunk.Body(cfg.bar_mass, pymunk.moment_for_segment(cfg.bar_mass, a, b, cfg.bar_radius))
+        shape = pymunk.Segment(body, a, b, cfg.bar_radius)
+        shape.collision_type = BAR_COLLISION_TYPE
+        shape.friction = BAR_FRICTION
+        shape.elasticity = BAR_ELASTICITY
+        self.space.add(body, shape)
+        self.bars.append(body)
+        self._shape_index[shape] = k
+
+    def _add_actuator(self, bar: pymunk.Body) -> None:
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        self.space.add(control)
+        pivot = pymunk.PivotJoint(control, bar, (0, 0), (0, 0))
+        pivot.max_bias = 0.0
+        pivot.max_force = self.config.max_force
+        gear = pymunk.GearJoint(control, bar, 0.0, 1.0)
+        gear.max_bias = 0.0
+        gear.max_force = self.config.max_torque
+        self.space.add(pivot, gear)
+        self.controls.append(control)
+
+    # ----------------------------------------------------------------- contacts
+    def _pair(self, arbiter: pymunk.Arbiter) -> tuple[int, int]:
+        i, j = (self._shape_index[s] for s in arbiter.shapes)
+        return (i, j) if i < j else (j, i)
+
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        pair = self._pair(arbiter)
+        self.touching.add(pair)
+        self.step_events.append(pair)
+
+    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        self.touching.discard(self._pair(arbiter))
+
+    # -------------------------------------------------------------- state I/O
+    def set_poses(self, poses: np.ndarray) -> None:
+        """Place every bar at ``poses`` (N, 3), at rest, with contact records cleared."""
+        for body, control, (x, y, theta) in zip(self.bars, self.controls, poses):
+            for b in (body, control):
+                b.position = (float(x), float(y))
+                b.angle = float(theta)
+                b.velocity = (0.0, 0.0)
+                b.angular_velocity = 0.0
+            self.space.reindex_shapes_for_body(body)
+        self.touching.clear()
+        self.step_events.clear()
+
+    def state(self) -> np.ndarray:
+        """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped."""
+        self._read_buffer.clear()
+        batch.get_space_bodies(self.space, _READ, self._read_buffer)
+        return np.frombuffer(self._read_buffer.float_buf()).reshape(2 * self.n, 6)[: self.n].copy()
+
+    def step(self, velocity: np.ndarray, bar_velocity: np.ndarray) -> None:
+        """Track world-frame ``velocity`` (N, 3) = (vx, vy, omega) for one control period.
+
+        ``bar_velocity`` is the bars' current (vx, vy, omega), written back unchanged
+        (the batch API writes every body of the space).
+        """
+        self._write[: self.n] = bar_velocity
+        self._write[self.n :] = velocity
+        batch.set_space_bodies(self.space, _WRITE, self._write_buffer)
+        self.step_events.clear()
+        h = self.config.physics_dt
+        for _ in range(self.config.substeps):
+            self.space.step(h)

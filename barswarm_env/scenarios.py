@@ -1,0 +1,72 @@
+"""Initial conditions: the seeded spawn sampler and validation of user-given poses.
+
+Default spawn (every scenario): midpoints uniform in a ``spawn_size`` square
+centred on the origin, orientations uniform in (-pi/2, pi/2], accepted one bar
+at a time when its segment distance to every bar already placed is at least
+``spawn_gap``. The scenario presets themselves (paper_simulation,
+paper_experiment) are config overrides in ``config.SCENARIO_PRESETS``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import BarSwarmConfig
+from .geometry import HALF_PI, bar_distance, wrap_angle
+from .graph import complete_edges
+
+#: Candidate poses drawn per bar before the sampler gives up.
+SPAWN_ATTEMPTS = 2000
+_BATCH = 64
+
+
+def sample_poses(config: BarSwarmConfig, rng: np.random.Generator) -> np.ndarray:
+    """Draw non-touching start poses (N, 3) with ``rng``."""
+    n, half = config.n_bars, 0.5 * config.spawn_size
+    h = config.half_lengths
+    poses = np.zeros((n, 3))
+    for k in range(n):
+        for _ in range(SPAWN_ATTEMPTS // _BATCH):
+            cand = np.column_stack((rng.uniform(-half, half, (_BATCH, 2)), rng.uniform(-HALF_PI, HALF_PI, _BATCH)))
+            if k == 0:
+                poses[0] = cand[0]
+                break
+            d = bar_distance(cand[:, None, :], poses[None, :k], h[k], h[None, :k])
+            ok = np.nonzero(np.all(d >= config.spawn_gap, axis=1))[0]
+            if len(ok):
+                poses[k] = cand[ok[0]]
+                break
+        else:
+            raise ValueError(
+                f"could not place bar {k} of n_bars={n} with spawn_gap={config.spawn_gap} "
+                f"inside spawn_size={config.spawn_size} after {SPAWN_ATTEMPTS} tries: "
+                "enlarge spawn_size or lower spawn_gap / n_bars"
+            )
+    poses[:, 2] = wrap_angle(poses[:, 2])
+    return poses
+
+
+def validate_poses(poses, config: BarSwarmConfig) -> np.ndarray:
+    """Check user poses for ``reset(options={"poses": ...})`` and return a float copy."""
+    try:
+        arr = np.array(poses, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"options['poses'] must be a numeric array of shape ({config.n_bars}, 3): {exc}") from None
+    if arr.shape != (config.n_bars, 3):
+        raise ValueError(
+            f"options['poses'] has shape {arr.shape}: must be (n_bars, 3) = ({config.n_bars}, 3) of (x, y, theta)"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(f"options['poses'][{bad[0]}, {bad[1]}] = {arr[tuple(bad)]} is not finite")
+    pairs = complete_edges(config.n_bars)
+    h = config.half_lengths
+    d = bar_distance(arr[pairs[:, 0]], arr[pairs[:, 1]], h[pairs[:, 0]], h[pairs[:, 1]])
+    too_close = np.nonzero(d < 2 * config.bar_radius)[0]
+    if len(too_close):
+        i, j = pairs[too_close[0]]
+        raise ValueError(
+            f"options['poses']: bars {i} and {j} overlap (segment distance {d[too_close[0]]:.4g} < "
+            f"2 * bar_radius = {2 * config.bar_radius}); start poses must not touch"
+        )
+    return arr

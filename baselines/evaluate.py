@@ -1,0 +1,167 @@
+"""Scripted evaluation: the project's main job (``python -m baselines.evaluate``, ``barswarm-eval``).
+
+Runs the expert and the other baselines on the paper's 10-bar setting over
+several seeds, prints a table (policy x metric, mean and spread over episodes)
+and, with ``--out DIR``, writes ``summary.json``, ``summary.csv``, Fig. 1-style
+plots per policy, a comparison plot and, with ``--gif``, an animation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from barswarm_env import barswarm_v0
+from barswarm_env.metrics import cohesion_bound
+
+from .cli import parse_env_overrides
+from .policies import DEFAULT_POLICIES, POLICIES, make_policy
+from .rollout import SUMMARY, run_episode
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="barswarm-eval", description=__doc__.splitlines()[0])
+    p.add_argument(
+        "--policies",
+        default=",".join(DEFAULT_POLICIES),
+        help=f"comma-separated, from: {', '.join(POLICIES)} (default: %(default)s)",
+    )
+    p.add_argument("--episodes", type=int, default=5, help="episodes (seeds) per policy (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=1000, help="first seed; episode k uses seed + k (default: %(default)s)")
+    p.add_argument("--scenario", default="paper_simulation", help="scenario preset (default: %(default)s)")
+    p.add_argument("--n-bars", type=int, default=None, help="override the scenario's number of bars")
+    p.add_argument("--topology", default=None, help="complete | ring | random | proximity")
+    p.add_argument("--consensus", default=None, help="paper | nematic | none")
+    p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="any config field, repeatable")
+    p.add_argument("--out", type=Path, default=None, help="write summary.json, summary.csv and plots here")
+    p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
+
+
+def env_kwargs(args) -> dict:
+    kwargs = {"scenario": args.scenario, **parse_env_overrides(args.env)}
+    for key in ("n_bars", "topology", "consensus"):
+        if getattr(args, key) is not None:
+            kwargs[key] = getattr(args, key)
+    return kwargs
+
+
+def evaluate(policies, episodes: int, seed: int, kwargs: dict, progress: bool = True, gif_policy=None):
+    """Run every policy on the same seeds; return {policy: [EpisodeRecord, ...]}."""
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=len(policies) * episodes, desc="episodes", disable=not progress, file=sys.stderr)
+    results = {}
+    for name in policies:
+        env = barswarm_v0.parallel_env(render_mode="rgb_array" if name == gif_policy else None, **kwargs)
+        records = []
+        for k in range(episodes):
+            bar.set_postfix(policy=name)
+            policy = make_policy(name, env, seed + k)
+            render_every = 5 if (name == gif_policy and k == 0) else 0
+            records.append(run_episode(env, policy, seed + k, render_every=render_every))
+            bar.update()
+        env.close()
+        results[name] = records
+    bar.close()
+    return results
+
+
+def aggregate(records) -> dict:
+    out = {}
+    for key in SUMMARY:
+        values = np.array([r.summary[key] for r in records], dtype=float)
+        finite = values[np.isfinite(values)]
+        out[key] = {
+            "mean": float(values.mean()) if len(finite) == len(values) else float("inf"),
+            "std": float(finite.std()) if len(finite) else float("nan"),
+            "min": float(values.min()),
+            "max": float(values.max()),
+        }
+    return out
+
+
+def format_table(results) -> str:
+    header = ["policy"] + list(SUMMARY)
+    rows = [header]
+    for name, records in results.items():
+        agg = aggregate(records)
+        rows.append([name] + [f"{agg[k]['mean']:.3g} ± {agg[k]['std']:.2g}" for k in SUMMARY])
+    widths = [max(len(r[c]) for r in rows) for c in range(len(header))]
+    lines = [" | ".join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows]
+    lines.insert(1, "-+-".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def write_outputs(results, out: Path, kwargs: dict, config) -> list[Path]:
+    from .plots import plot_comparison, plot_episode
+
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {
+        "env": config.to_dict(),
+        "policies": {
+            name: {"episodes": [{"seed": r.seed, **r.summary} for r in recs], "aggregate": aggregate(recs)}
+            for name, recs in results.items()
+        },
+    }
+    written = [out / "summary.json", out / "summary.csv"]
+    written[0].write_text(json.dumps(summary, indent=2))
+    with written[1].open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["policy", "seed", *SUMMARY])
+        for name, recs in results.items():
+            for r in recs:
+                w.writerow([name, r.seed, *(r.summary[k] for k in SUMMARY)])
+    bound = cohesion_bound(config.n_bars, config)
+    for name, recs in results.items():
+        title = f"{name}, {config.n_bars} bars, seed {recs[0].seed}"
+        written.append(plot_episode(recs[0], bound, title, out / f"fig1_{name}.png"))
+    written.append(plot_comparison(results, out / "comparison.png"))
+    return written
+
+
+def write_gif(frames, path: Path, fps: int) -> Path:
+    import imageio.v2 as imageio
+
+    imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
+    return path
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        policies = [p.strip() for p in args.policies.split(",") if p.strip()]
+        for name in policies:
+            if name not in POLICIES:
+                raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+        if args.episodes < 1:
+            raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
+        kwargs = env_kwargs(args)
+        config = barswarm_v0.parallel_env(**kwargs).config
+    except (ValueError, TypeError) as exc:
+        print(f"barswarm-eval: error: {exc}", file=sys.stderr)
+        return 2
+    gif_policy = policies[0] if (args.gif and args.out) else None
+    results = evaluate(policies, args.episodes, args.seed, kwargs, not args.no_progress, gif_policy)
+    print(
+        f"{config.n_bars} bars, scenario {config.scenario}, topology {config.topology}, "
+        f"consensus {config.consensus}, {args.episodes} episodes x {config.max_cycles} steps, seeds from {args.seed}"
+    )
+    print(format_table(results))
+    if args.out:
+        written = write_outputs(results, args.out, kwargs, config)
+        if gif_policy:
+            frames = results[gif_policy][0].frames
+            written.append(write_gif(frames, args.out / f"episode_{gif_policy}.gif", 20))
+        print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,36 @@
+"""Policies by name, for the evaluation and comparison command lines.
+
+``make_policy(name, env, seed)`` builds one; ``POLICIES`` lists the names.
+"""
+
+from __future__ import annotations
+
+from .simple import IdlePolicy, PointMassPolicy, RandomPolicy
+from .swarm_law import ExpertSettings, SwarmLawPolicy
+
+POLICIES = {
+    "expert": "the paper's law (sign-corrected), saturated, with step-size control and clearance guard",
+    "expert_bare": "the paper's law (sign-corrected), saturated only",
+    "printed_law": "the law as printed in the paper (consensus sign wrong), saturated, guarded",
+    "point_mass": "midpoint-distance aggregation law of the paper's ref. [26]",
+    "random": "uniform random actions",
+    "idle": "zero actions",
+}
+
+DEFAULT_POLICIES = ("expert", "point_mass", "random", "idle")
+
+
+def make_policy(name: str, env, seed: int = 0):
+    if name == "expert":
+        return SwarmLawPolicy(env)
+    if name == "expert_bare":
+        return SwarmLawPolicy(env, ExpertSettings(clearance_guard=False, step_candidates=()))
+    if name == "printed_law":
+        return SwarmLawPolicy(env, ExpertSettings(printed_sign=True))
+    if name == "point_mass":
+        return PointMassPolicy(env)
+    if name == "random":
+        return RandomPolicy(env, seed)
+    if name == "idle":
+        return IdlePolicy(env)
+    raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")

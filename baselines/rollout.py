@@ -1,0 +1,89 @@
+"""Run one episode of a policy and record the swarm metrics at every step.
+
+``run_episode`` returns an ``EpisodeRecord``: time series (one row per step,
+including the start) and the episode summary that the evaluation tables use.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from barswarm_env.metrics import time_to_aggregate
+
+#: Per-step series recorded from ``env.unwrapped.swarm_metrics()``.
+SERIES = ("time", "lyapunov", "lyapunov_rate", "diameter", "min_distance", "polar_order", "nematic_order", "collisions")
+
+#: Summary metrics of one episode, in table order.
+SUMMARY = (
+    "j_reduction",
+    "j_max_increase",
+    "final_diameter",
+    "min_distance",
+    "collisions",
+    "steps_in_contact",
+    "final_polar_order",
+    "final_nematic_order",
+    "time_to_aggregate",
+    "cohesion_holds",
+)
+
+
+@dataclass
+class EpisodeRecord:
+    seed: int
+    series: dict[str, np.ndarray]
+    distance_to_first: np.ndarray  # (T, N): segment distance of every bar to bar_0
+    summary: dict[str, float] = field(default_factory=dict)
+    frames: list = field(default_factory=list)
+
+
+def wrap_crossings(theta_series: np.ndarray) -> np.ndarray:
+    """(T-1,) bool: some wrapped orientation jumped across +-pi/2 between two steps.
+
+    With the paper's consensus, J2 uses the wrapped theta and jumps there (PAPER-NOTES
+    erratum 6); those steps are excluded when checking that J is non-increasing.
+    """
+    return np.any(np.abs(np.diff(theta_series, axis=0)) > 0.5 * np.pi, axis=1)
+
+
+def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
+    """Roll ``policy`` out on ``env`` (a barswarm parallel env) from ``reset(seed=seed)``."""
+    base = env.unwrapped
+    obs, _ = env.reset(seed=seed)
+    rows, dist, thetas = [], [], []
+
+    def record():
+        m = base.swarm_metrics()
+        rows.append([m[k] for k in SERIES])
+        dist.append(base.distance_matrix[0])
+        thetas.append(base.poses[:, 2])
+        return m
+
+    record()
+    frames = []
+    step = 0
+    while env.agents:
+        if render_every and step % render_every == 0:
+            frames.append(env.render())
+        obs, *_ = env.step(policy(obs))
+        metrics = record()
+        step += 1
+    series = {k: np.array(col, dtype=float) for k, col in zip(SERIES, zip(*rows))}
+    j = series["lyapunov"]
+    steps = np.diff(j) / np.maximum(np.abs(j[1:]), 1e-12)
+    steps = steps[~wrap_crossings(np.array(thetas))] if base.config.consensus == "paper" else steps
+    summary = {
+        "j_reduction": float(1.0 - j[-1] / j[0]),
+        "j_max_increase": float(max(steps.max(initial=0.0), 0.0)),
+        "final_diameter": metrics["diameter"],
+        "min_distance": float(series["min_distance"].min()),
+        "collisions": metrics["collisions"],
+        "steps_in_contact": metrics["steps_in_contact"],
+        "final_polar_order": metrics["polar_order"],
+        "final_nematic_order": metrics["nematic_order"],
+        "time_to_aggregate": time_to_aggregate(series["diameter"], base.config.dt, base.config.aggregation_diameter),
+        "cohesion_holds": float(metrics["cohesion_holds"]),
+    }
+    return EpisodeRecord(seed, series, np.array(dist), summary, frames)

@@ -1,0 +1,200 @@
+"""The paper's aggregation law (eq. 13, consensus sign corrected) as the expert policy.
+
+State form, ``swarm_law``: gradient descent on the Lyapunov potential J of
+PAPER-NOTES erratum 3,
+
+    p_dot_i     = - sum_j grad_{p_i} d_ij (a d_ij - b / d_ij^2)
+    theta_dot_i = - sum_j grad_{theta_i} d_ij (a d_ij - b / d_ij^2) + k_c sum_j sin(theta_j - theta_i)
+
+over the graph neighbours j (nematic: sin(2 (theta_j - theta_i)) / 2; none: 0).
+
+Observation form, ``SwarmLawPolicy``: the same law computed by each agent from
+its own observation only (decentralised), in its own frame, then
+
+1. saturation: a command above ``max_speed`` or ``max_turn_rate`` is scaled
+   down as a whole (a positive multiple of a descent direction keeps J_dot <= 0);
+2. a sampled-data clearance guard (PAPER-NOTES, "things left open"): the law is
+   continuous-time but the env holds each command for ``dt``; so the command is
+   also scaled so that in one control period no neighbour's clearance
+   d_ij - 2 r shrinks by more than ``guard_fraction`` of half of it (each of
+   the two bars owns half of the gap). Scaling again keeps J_dot <= 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from barswarm_env.actions import body_velocity_to_action
+from barswarm_env.geometry import distance_gradient, segment_closest, unit
+from barswarm_env.graph import edges_from_adjacency
+from barswarm_env.metrics import consensus_potential, consensus_torque, pair_force, pair_potential
+from barswarm_env.observations import NEIGHBOR
+
+
+def swarm_law(poses, half_length, adjacency, attraction, repulsion, consensus_gain, consensus="paper"):
+    """Unsaturated law: (N, 3) world-frame (x_dot, y_dot, theta_dot) for poses (N, 3)."""
+    poses = np.asarray(poses, dtype=float)
+    n = len(poses)
+    h = np.broadcast_to(np.asarray(half_length, dtype=float), (n,))
+    edges = edges_from_adjacency(adjacency)
+    i, j = edges.T
+    u = unit(poses[:, 2])
+    p = poses[:, :2]
+    d, t, s, w = segment_closest(p[i], u[i], h[i], p[j], u[j], h[j])
+    grad_i, grad_j = distance_gradient(w, d, t, s, u[i], u[j], h[i], h[j])
+    force = pair_force(d, attraction, repulsion)[:, None]
+    torque = consensus_torque(poses[j, 2] - poses[i, 2], consensus_gain, consensus)
+    out = np.zeros((n, 3))
+    for k in range(3):
+        out[:, k] = -np.bincount(i, force[:, 0] * grad_i[:, k], n) - np.bincount(j, force[:, 0] * grad_j[:, k], n)
+    out[:, 2] += np.bincount(i, torque, n) - np.bincount(j, torque, n)
+    return out
+
+
+@dataclass(frozen=True)
+class ExpertSettings:
+    """Tunables of the expert beyond the env config (the law's gains come from the env)."""
+
+    #: Share of a bar's half of the clearance it may close in one control period.
+    guard_fraction: float = 0.5
+    #: Turn the clearance guard off to run the bare (saturated) law.
+    clearance_guard: bool = True
+    #: Flip the consensus sign back to the paper's printed (wrong) eq. 13.
+    printed_sign: bool = False
+    #: Step-size control: try these fractions of the command, largest first, and keep
+    #: the first whose held step lowers the agent's local potential (empty: off).
+    step_candidates: tuple = (1.0, 0.5, 0.25, 0.125, 0.0625)
+
+
+def saturation_scale(velocity, max_speed: float, max_turn_rate: float):
+    """Factor in (0, 1] per bar that brings (N, 3) velocity within both limits."""
+    velocity = np.asarray(velocity, dtype=float)
+    excess = np.maximum(
+        np.linalg.norm(velocity[..., :2], axis=-1) / max_speed, np.abs(velocity[..., 2]) / max_turn_rate
+    )
+    return 1.0 / np.maximum(1.0, excess)
+
+
+@dataclass(frozen=True)
+class Neighbourhood:
+    """One agent's view of its neighbour slots in its own frame (arrays ``[..., K]``)."""
+
+    rel: np.ndarray  # [..., K, 2] neighbour midpoints
+    u_j: np.ndarray  # [..., K, 2] neighbour directions
+    h_i: np.ndarray  # [..., 1] own half length
+    h_j: np.ndarray  # [..., K]
+    dtheta: np.ndarray  # [..., K] theta_j - theta_i (wrapped orientations)
+    present: np.ndarray  # [..., K] bool
+
+
+def neighbourhood(obs, layout) -> Neighbourhood:
+    """Decode observations ``[..., layout.size]``; empty slots get a harmless stand-in bar."""
+    obs = np.asarray(obs, dtype=float)
+    nb = layout.neighbor_block(obs)
+    present = nb[..., NEIGHBOR.present][..., 0] > 0.5
+    h_i = obs[..., layout.own_half_length]
+    sin, cos = nb[..., NEIGHBOR.rel_orientation][..., 0], nb[..., NEIGHBOR.rel_orientation][..., 1]
+    far = np.broadcast_to(2.0 * (1.0 + h_i), present.shape)
+    rel = np.where(present[..., None], nb[..., NEIGHBOR.rel_position], np.stack((0 * far, far), axis=-1))
+    norm = np.where(present, np.hypot(cos, sin), 1.0)
+    u_j = np.where(present[..., None], np.stack((cos, sin), axis=-1) / norm[..., None], (1.0, 0.0))
+    h_j = np.where(present, nb[..., NEIGHBOR.half_length][..., 0], 1.0)
+    return Neighbourhood(rel, u_j, h_i, h_j, np.arctan2(sin, cos), present)
+
+
+def _own_bar(nbh: Neighbourhood):
+    """The agent's own bar in its frame: midpoint 0 and direction (1, 0), ``[..., K, 2]``."""
+    u = np.zeros_like(nbh.rel)
+    u[..., 0] = 1.0
+    return np.zeros_like(nbh.rel), u
+
+
+def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSettings()):
+    """Law in the agent's frame: ``(velocity [..., 3], d [..., K], rate [..., K, 3])``.
+
+    ``rate . velocity`` is d_dot_ij caused by the agent's own motion (the gradient
+    of d_ij w.r.t. its own pose); ``d`` is inf in empty slots.
+    """
+    p_i, u_i = _own_bar(nbh)
+    d, t, s, w = segment_closest(p_i, u_i, nbh.h_i, nbh.rel, nbh.u_j, nbh.h_j)
+    grad_i, _ = distance_gradient(w, d, t, s, u_i, nbh.u_j, nbh.h_i, nbh.h_j)
+    force = np.where(nbh.present, pair_force(np.where(nbh.present, d, 1.0), config.attraction, config.repulsion), 0.0)
+    velocity = -np.einsum("...k,...kc->...c", force, grad_i)
+    sign = -1.0 if settings.printed_sign else 1.0
+    torque = np.where(nbh.present, consensus_torque(nbh.dtheta, config.consensus_gain, config.consensus), 0.0)
+    velocity[..., 2] += sign * torque.sum(axis=-1)
+    return velocity, np.where(nbh.present, d, np.inf), grad_i
+
+
+def local_potential(nbh: Neighbourhood, config, displacement):
+    """The agent's view of its part of J after moving by ``displacement`` ``[..., T, 3]`` (neighbours fixed)."""
+    p_i = displacement[..., :, None, :2]
+    u_i = unit(displacement[..., :, None, 2])
+    d = segment_closest(
+        p_i, u_i, nbh.h_i[..., None, :], nbh.rel[..., None, :, :], nbh.u_j[..., None, :, :], nbh.h_j[..., None, :]
+    )[0]
+    with np.errstate(divide="ignore"):
+        value = pair_potential(d, config.attraction, config.repulsion)
+    dtheta = nbh.dtheta[..., None, :] - displacement[..., :, None, 2]
+    value = value + consensus_potential(dtheta, config.consensus_gain, config.consensus)
+    return np.where(nbh.present[..., None, :], value, 0.0).sum(axis=-1)
+
+
+def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates) -> np.ndarray:
+    """Largest candidate factor whose held step lowers the agent's local potential (Armijo)."""
+    taus = np.asarray(candidates, dtype=float)
+    disp = taus[:, None] * dt * velocity[..., None, :]  # [..., T, 3]
+    values = local_potential(nbh, config, disp)  # [..., T]
+    now = local_potential(nbh, config, np.zeros_like(disp[..., :1, :]))[..., 0]
+    decrease = ARMIJO * taus * dt * np.einsum("...c,...c->...", velocity, velocity)[..., None]
+    ok = values <= now[..., None] - decrease
+    first = np.argmax(ok, axis=-1)
+    return np.where(ok.any(axis=-1), taus[first], 0.0)
+
+
+def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float):
+    """Factor in (0, 1] per bar keeping each neighbour's clearance shrink per step within its share."""
+    closing = -np.einsum("...kc,...c->...k", rate, velocity)  # -d_dot_ij, > 0 when approaching
+    allowed = fraction * 0.5 * np.maximum(d - 2.0 * bar_radius, 0.0) / dt
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(closing > allowed, allowed / closing, 1.0)
+    return np.min(ratio, axis=-1, initial=1.0)
+
+
+ARMIJO = 0.1  # sufficient-decrease constant of the step-size control
+
+
+class SwarmLawPolicy:
+    """Decentralised expert: ``policy(observations) -> actions`` for a barswarm env."""
+
+    def __init__(self, env, settings: ExpertSettings = ExpertSettings()):
+        base = getattr(env, "unwrapped", env)
+        self.config = base.config
+        self.layout = base.obs_layout
+        self.settings = settings
+
+    def body_velocity(self, obs: np.ndarray) -> np.ndarray:
+        """Saturated, guarded body-frame velocity (N, 3) for stacked observations (N, size)."""
+        cfg = self.config
+        nbh = neighbourhood(obs, self.layout)
+        velocity, d, rate = local_law(nbh, cfg, self.settings)
+        velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
+        if self.settings.step_candidates:
+            velocity = velocity * step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates)[..., None]
+        if self.settings.clearance_guard:
+            velocity = (
+                velocity
+                * guard_scale(velocity, d, rate, cfg.bar_radius, cfg.dt, self.settings.guard_fraction)[..., None]
+            )
+        return velocity
+
+    def __call__(self, observations: dict) -> dict:
+        agents = list(observations)
+        if not agents:
+            return {}
+        obs = np.stack([observations[a] for a in agents])
+        v = self.body_velocity(obs)
+        act = body_velocity_to_action(v, self.config)
+        return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}
