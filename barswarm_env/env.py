@@ -140,9 +140,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
         options = {} if options is None else dict(options)
-        unknown = set(options) - {"poses"}
-        if unknown:
-            raise ValueError(f"reset options {sorted(unknown)} are not supported: the only option is 'poses'")
+        unknown = sorted(set(options) - {"poses"})
+        if unknown:  # PettingZoo's api_test probes reset with an arbitrary option
+            gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
         if "poses" in options:
             poses = validate_poses(options["poses"], self.config)
         else:

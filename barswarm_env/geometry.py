@@ -21,8 +21,6 @@ from __future__ import annotations
 import numpy as np
 
 HALF_PI = 0.5 * np.pi
-# Relative size of cross(d_i, d_j)^2 below which two bars count as parallel.
-PARALLEL_EPS = 1e-12
 
 
 def wrap_angle(theta):
@@ -74,20 +72,26 @@ def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
     t = np.take_along_axis(t_c, best, axis=0)[0]
     u = np.take_along_axis(u_c, best, axis=0)[0]
 
-    # Crossing bars: the lines meet inside both segments, d = 0 there.
-    det = l_ii * l_jj - l_ij * l_ij
-    ok = det > PARALLEL_EPS * l_ii * l_jj
-    safe = np.where(ok, det, 1.0)
-    t_x = (r_j * l_ij - r_i * l_jj) / safe
-    u_x = (r_j * l_ii - r_i * l_ij) / safe
-    crossing = ok & (t_x >= 0) & (t_x <= 1) & (u_x >= 0) & (u_x <= 1)
-    t = np.where(crossing, t_x, t)
-    u = np.where(crossing, u_x, u)
+    # Crossing bars (orientation test: each segment's ends lie strictly on both
+    # sides of the other's line): d = 0 at the crossing point. Touching without
+    # crossing is already d = 0 through the candidates above.
+    o_1 = _cross(d_i, -r)  # A_j relative to A_i
+    o_2 = _cross(d_i, d_j - r)  # B_j relative to A_i
+    o_3 = _cross(d_j, r)  # A_i relative to A_j
+    o_4 = _cross(d_j, r + d_i)  # B_i relative to A_j
+    crossing = (o_1 * o_2 < 0) & (o_3 * o_4 < 0)
+    t = np.where(crossing, o_3 / np.where(crossing, o_3 - o_4, 1.0), t)
+    u = np.where(crossing, o_1 / np.where(crossing, o_1 - o_2, 1.0), u)
 
     w = r + t[..., None] * d_i - u[..., None] * d_j
-    d = np.where(crossing, 0.0, np.sqrt(np.einsum("...k,...k->...", w, w)))
+    d = np.where(crossing, 0.0, np.hypot(w[..., 0], w[..., 1]))
     w = np.where(crossing[..., None], 0.0, w)
     return d, t, u, w
+
+
+def _cross(a, b):
+    """z component of the 2-D cross product a x b (last axis)."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
 def _split(pose):

@@ -1,7 +1,7 @@
 """The pymunk world: rigid bars, velocity actuators and contact bookkeeping.
 
-Each bar is a dynamic body carrying a ``pymunk.Segment`` of radius
-``bar_radius`` in a top-down world (no gravity). It is driven like the tank of
+Each bar is a dynamic body carrying a capsule of radius ``bar_radius``
+(a rounded ``pymunk.Poly`` box of zero width) in a top-down world (no gravity). It is driven like the tank of
 pymunk's ``examples/tank.py``: a kinematic control body whose velocity is the
 command, coupled to the bar by a PivotJoint (bounded force) and a GearJoint
 (bounded torque), both with ``max_bias = 0`` so that they act on velocity only.
@@ -25,6 +25,8 @@ from .config import BarSwarmConfig
 BAR_COLLISION_TYPE = 1
 BAR_FRICTION = 0.5
 BAR_ELASTICITY = 0.0
+#: Thickness of the box inside each bar's rounded shape (its radius is bar_radius).
+CORE_THICKNESS = 1e-6
 _FIELDS = batch.BodyFields
 _READ = _FIELDS.POSITION | _FIELDS.ANGLE | _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 _WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
@@ -59,7 +61,9 @@ class BarWorld:
         cfg = self.config
         a, b = (-h, 0.0), (h, 0.0)
         body = pymunk.Body(cfg.bar_mass, pymunk.moment_for_segment(cfg.bar_mass, a, b, cfg.bar_radius))
-        shape = pymunk.Segment(body, a, b, cfg.bar_radius)
+        # A rounded box, not pymunk.Segment: segment-segment collision in pymunk 7
+        # misses colinear contacts (end-to-end bars on one line pass through).
+        shape = pymunk.Poly.create_box(body, (2.0 * h, CORE_THICKNESS), radius=cfg.bar_radius)
         shape.collision_type = BAR_COLLISION_TYPE
         shape.friction = BAR_FRICTION
         shape.elasticity = BAR_ELASTICITY

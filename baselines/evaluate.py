@@ -87,15 +87,20 @@ def aggregate(records) -> dict:
     return out
 
 
-def format_table(results) -> str:
-    header = ["policy"] + list(SUMMARY)
-    rows = [header]
-    for name, records in results.items():
-        agg = aggregate(records)
-        rows.append([name] + [f"{agg[k]['mean']:.3g} ± {agg[k]['std']:.2g}" for k in SUMMARY])
-    widths = [max(len(r[c]) for r in rows) for c in range(len(header))]
-    lines = [" | ".join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows]
-    lines.insert(1, "-+-".join("-" * w for w in widths))
+def format_table(results, markdown: bool = False) -> str:
+    """Metric x policy table of mean ± std over episodes (markdown when asked)."""
+    aggs = {name: aggregate(records) for name, records in results.items()}
+    rows = [["metric", *results]]
+    for key in SUMMARY:
+        rows.append([key, *(f"{aggs[n][key]['mean']:.3g} ± {aggs[n][key]['std']:.2g}" for n in results)])
+    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
+    sep = " | "
+    lines = [sep.join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows]
+    rule = "-|-".join("-" * w for w in widths)
+    if markdown:
+        lines = [f"| {line} |" for line in lines]
+        rule = f"|-{rule}-|"
+    lines.insert(1, rule)
     return "\n".join(lines)
 
 
@@ -110,7 +115,7 @@ def write_outputs(results, out: Path, kwargs: dict, config) -> list[Path]:
             for name, recs in results.items()
         },
     }
-    written = [out / "summary.json", out / "summary.csv"]
+    written = [out / "summary.json", out / "summary.csv", out / "summary.md"]
     written[0].write_text(json.dumps(summary, indent=2))
     with written[1].open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -118,6 +123,7 @@ def write_outputs(results, out: Path, kwargs: dict, config) -> list[Path]:
         for name, recs in results.items():
             for r in recs:
                 w.writerow([name, r.seed, *(r.summary[k] for k in SUMMARY)])
+    written[2].write_text(format_table(results, markdown=True) + "\n")
     bound = cohesion_bound(config.n_bars, config)
     for name, recs in results.items():
         title = f"{name}, {config.n_bars} bars, seed {recs[0].seed}"

@@ -11,7 +11,7 @@ from .swarm_law import ExpertSettings, SwarmLawPolicy
 POLICIES = {
     "expert": "the paper's law (sign-corrected), saturated, with step-size control and clearance guard",
     "expert_bare": "the paper's law (sign-corrected), saturated only",
-    "printed_law": "the law as printed in the paper (consensus sign wrong), saturated, guarded",
+    "printed_law": "the law as printed in the paper (consensus sign wrong), saturated, clearance-guarded",
     "point_mass": "midpoint-distance aggregation law of the paper's ref. [26]",
     "random": "uniform random actions",
     "idle": "zero actions",
@@ -26,7 +26,7 @@ def make_policy(name: str, env, seed: int = 0):
     if name == "expert_bare":
         return SwarmLawPolicy(env, ExpertSettings(clearance_guard=False, step_candidates=()))
     if name == "printed_law":
-        return SwarmLawPolicy(env, ExpertSettings(printed_sign=True))
+        return SwarmLawPolicy(env, ExpertSettings(printed_sign=True, step_candidates=()))
     if name == "point_mass":
         return PointMassPolicy(env)
     if name == "random":

@@ -129,9 +129,7 @@ def test_human_mode_returns_none(monkeypatch):
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     renderer = SwarmRenderer("human", SIZE, VIEW, 1000)
     try:
-        out = renderer.render(
-            np.array([[0.0, 0.0, 0.0]]), np.array([0.5]), RADIUS, NO_EDGES, np.array([False])
-        )
+        out = renderer.render(np.array([[0.0, 0.0, 0.0]]), np.array([0.5]), RADIUS, NO_EDGES, np.array([False]))
         assert out is None
     finally:
         renderer.close()

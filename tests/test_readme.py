@@ -1,0 +1,31 @@
+"""The README stays true: its set-up commands, CI's command and the config table."""
+
+import dataclasses
+import pathlib
+import re
+
+from barswarm_env import BarSwarmConfig
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
+
+
+def _setup_commands():
+    section = README.split("## Set-up", 1)[1].split("\n## ", 1)[0]
+    return re.findall(r"```bash\n(.+?)\n```", section)
+
+
+def test_two_setup_commands_and_ci_runs_the_second():
+    commands = _setup_commands()
+    assert len(commands) == 2
+    ci_lines = [line for line in (ROOT / ".ci" / "run").read_text().splitlines() if line and not line.startswith("#")]
+    assert commands[1] in ci_lines
+    assert "pytest" in commands[1] and "barswarm-eval" in commands[0]
+
+
+def test_config_table_matches_dataclass_defaults():
+    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", README, flags=re.MULTILINE))
+    for f in dataclasses.fields(BarSwarmConfig):
+        assert f.name in rows, f"config field {f.name} missing from the README table"
+        documented = rows[f.name].strip().strip("`").strip('"')
+        assert documented == str(f.default), f"{f.name}: README says {documented}, code says {f.default}"
