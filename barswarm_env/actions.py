@@ -16,21 +16,40 @@ ACTION_SIZE = 3
 
 
 def stack_actions(actions, agents: list[str]) -> np.ndarray:
-    """Validate an actions dict for the live ``agents``; return (N, 3) float64 clipped."""
+    """Validate an actions dict for the live ``agents``; return (N, 3) float64, unclipped.
+
+    Keys, types and shapes are checked here; finiteness and clipping are left to the
+    backend's ``commands`` (which calls ``raise_not_finite`` on failure).
+    """
     if not agents:
         raise ValueError("step() called after the episode ended (no live agents): call reset() first")
     if not isinstance(actions, dict):
         raise TypeError(f"actions must be a dict mapping agent name to action, got {type(actions).__name__}")
+    if len(actions) != len(agents) or any(a not in actions for a in agents):
+        _check_keys(actions, agents)
+    try:  # fast path: one conversion for all agents
+        out = np.array([actions[a] for a in agents], dtype=float)
+    except (TypeError, ValueError):
+        out = None
+    if out is None or out.shape != (len(agents), ACTION_SIZE):
+        for agent in agents:  # slow path, only to name the offending agent
+            _one_action(agent, actions[agent])
+    return out
+
+
+def raise_not_finite(act: np.ndarray, agents: list[str]) -> None:
+    """Raise the ValueError that names the first agent whose action is NaN or inf."""
+    for agent, row in zip(agents, act):
+        _one_action(agent, row)
+    raise AssertionError("raise_not_finite called with finite actions")  # pragma: no cover
+
+
+def _check_keys(actions: dict, agents: list[str]) -> None:
     unknown = [a for a in actions if a not in agents]
     if unknown:
         raise ValueError(f"actions given for unknown or finished agent(s) {unknown}; live agents are {agents}")
     missing = [a for a in agents if a not in actions]
-    if missing:
-        raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
-    out = np.empty((len(agents), ACTION_SIZE))
-    for k, agent in enumerate(agents):
-        out[k] = _one_action(agent, actions[agent])
-    return np.clip(out, -1.0, 1.0)
+    raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
 
 
 def _one_action(agent: str, action) -> np.ndarray:

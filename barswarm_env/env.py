@@ -10,20 +10,13 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import graph
-from .actions import ACTION_SIZE, body_to_world, stack_actions
+from .actions import ACTION_SIZE, raise_not_finite, stack_actions
 from .config import BarSwarmConfig, make_config
-from .geometry import segment_closest, unit, wrap_angle
-from .metrics import (
-    agent_shares,
-    cohesion_bound,
-    edge_potential,
-    nematic_order,
-    polar_order,
-    time_to_aggregate,
-)
-from .observations import ObservationLayout, build_observations, build_state, state_space
+from .metrics import cohesion_bound, nematic_order, polar_order, time_to_aggregate
+from .observations import ObservationLayout, build_state, state_space
 from .physics import ANGLE, OMEGA, VX, BarWorld
 from .scenarios import sample_poses, validate_poses
+from .snapshot import all_pair_distances, make_backend
 
 VERSION = 0
 
@@ -116,8 +109,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
-        self._pairs = graph.complete_edges(cfg.n_bars)
         self._world = BarWorld(cfg)
+        self._backend = make_backend(cfg, self.obs_layout)
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._static_edges = None
@@ -153,10 +146,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._cycle = 0
         self._collisions = 0
         self._steps_in_contact = 0
-        self._diameters: list[float] = []
+        self._diameter_log: dict[int, float] = {}
         self._prev_j = None
         self._refresh()
-        self._prev_shares = self._shares
         obs = self._observations()
         infos = {a: {} for a in self.agents}
         return obs, infos
@@ -164,22 +156,26 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def step(self, actions):
         cfg = self.config
         act = stack_actions(actions, self.agents)
-        velocity = body_to_world(act, self._state[:, ANGLE], cfg)
-        self._world.step(velocity, self._state[:, VX : OMEGA + 1])
+        if not self._backend.commands(act, self._state, self._world.command_buffer):
+            raise_not_finite(act, self.agents)
+        self._world.advance()
         events = self._world.step_events
-        new_contacts = np.zeros(cfg.n_bars)
-        if events:
-            pairs = np.array(events)
-            new_contacts = np.bincount(pairs.ravel(), minlength=cfg.n_bars).astype(float)
         self._collisions += len(events)
-        in_contact = bool(events) or bool(self._world.touching)
-        self._steps_in_contact += in_contact
-        self._prev_j = self._lyapunov
+        self._steps_in_contact += bool(events) or bool(self._world.touching)
+        before = self._snap
         self._refresh()
-        reward = cfg.reward_scale * (self._prev_shares - self._shares) - cfg.collision_penalty * new_contacts
+        self._prev_j = before.lyapunov
+        reward = before.shares - self._snap.shares
+        if cfg.reward_scale != 1.0:
+            reward *= cfg.reward_scale
+        if events:
+            new_contacts = np.bincount(np.array(events).ravel(), minlength=cfg.n_bars)
+            reward -= cfg.collision_penalty * new_contacts
+            infos = {a: {"new_contacts": int(c)} for a, c in zip(self.agents, new_contacts)}
+        else:
+            infos = {a: {"new_contacts": 0} for a in self.agents}
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
-        self._prev_shares = self._shares
         self._cycle += 1
         truncated = self._cycle >= cfg.max_cycles
         obs = self._observations()
@@ -187,7 +183,6 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         rewards = dict(zip(agents, reward.tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        infos = {a: {"new_contacts": int(c)} for a, c in zip(agents, new_contacts)}
         if truncated:
             self.agents = []
         if self.render_mode == "human":
@@ -195,56 +190,32 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return obs, rewards, terminations, truncations, infos
 
     def _refresh(self) -> None:
-        """Read the world and recompute poses, graph, pair geometry and J shares."""
-        cfg = self.config
-        self._state = st = self._world.state()
-        self._theta = wrap_angle(st[:, ANGLE])
-        p = st[:, :2]
-        u = unit(self._theta)
-        i, j = self._pairs.T
-        d, _, _, _ = segment_closest(p[i], u[i], self._h[i], p[j], u[j], self._h[j])
-        self._pair_d = d
-        if self._static_edges is None:
-            mask = d <= cfg.interaction_radius
-            self._edges = self._pairs[mask]
-            edge_d = d[mask]
-        else:
-            self._edges = self._static_edges
-            edge_d = d[self._edge_rows(self._edges)]
-        self._edge_d = edge_d
-        ei, ej = self._edges.T
-        values = edge_potential(edge_d, self._theta[ei] - self._theta[ej], cfg)
-        self._shares = agent_shares(cfg.n_bars, self._edges, values)
-        self._lyapunov = float(values.sum())
-        self._diameters.append(float(d.max()))
-
-    def _edge_rows(self, edges: np.ndarray) -> np.ndarray:
-        """Row of each edge (i < j) in the all-pairs list ``self._pairs``."""
-        n = self.config.n_bars
-        i, j = edges.T
-        return i * n - i * (i + 1) // 2 + (j - i - 1)
+        """Read the world; recompute graph, edge distances, J shares and observations."""
+        self._state = self._world.state()
+        self._snap = self._backend.snapshot(self._state, self._static_edges)
+        self._all_pairs = None
 
     def _observations(self) -> dict[str, np.ndarray]:
-        n = self.config.n_bars
-        dmat = np.full((n, n), np.inf)
-        ei, ej = self._edges.T
-        dmat[ei, ej] = self._edge_d
-        dmat[ej, ei] = self._edge_d
-        st = self._state
-        obs = build_observations(
-            self.obs_layout, st[:, :2], st[:, ANGLE], self._theta, st[:, VX : OMEGA + 1], self._h, dmat
-        )
-        return dict(zip(self.possible_agents, obs))
+        return dict(zip(self.possible_agents, self._snap.obs))
+
+    def _pair_distances(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every pair's segment distance, computed on demand once per step."""
+        if self._all_pairs is None:
+            if self.config.topology == "complete":
+                self._all_pairs = (self._snap.edges, self._snap.edge_d)
+            else:
+                self._all_pairs = all_pair_distances(self._state, self._snap.theta, self.config)
+        return self._all_pairs
 
     def state(self) -> np.ndarray:
         st = self._state
-        return build_state(st[:, :2], self._theta, st[:, VX : OMEGA + 1], self._h)
+        return build_state(st[:, :2], self._snap.theta, st[:, VX : OMEGA + 1], self._h)
 
     # ---------------------------------------------------------------- extras
     @property
     def poses(self) -> np.ndarray:
         """(N, 3) of (x, y, theta), theta wrapped to (-pi/2, pi/2] as in the paper."""
-        return np.column_stack((self._state[:, :2], self._theta))
+        return np.column_stack((self._state[:, :2], self._snap.theta))
 
     @property
     def body_angles(self) -> np.ndarray:
@@ -256,8 +227,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         """(N, N) segment distance of every pair of bars (0 on the diagonal)."""
         n = self.config.n_bars
         out = np.zeros((n, n))
-        i, j = self._pairs.T
-        out[i, j] = out[j, i] = self._pair_d
+        pairs, d = self._pair_distances()
+        out[pairs[:, 0], pairs[:, 1]] = out[pairs[:, 1], pairs[:, 0]] = d
         return out
 
     @property
@@ -268,12 +239,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     @property
     def edges(self) -> np.ndarray:
         """Current interaction-graph edges, (E, 2) pairs i < j."""
-        return self._edges.copy()
+        return self._snap.edges.copy()
 
     @property
     def adjacency(self) -> np.ndarray:
         """Current (N, N) symmetric 0/1 adjacency matrix of the interaction graph."""
-        return graph.adjacency(self.config.n_bars, self._edges)
+        return graph.adjacency(self.config.n_bars, self._snap.edges)
 
     @property
     def touching(self) -> np.ndarray:
@@ -284,26 +255,37 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return flags
 
     def swarm_metrics(self) -> dict[str, float]:
-        """Metrics of the current state (see ``barswarm_env.metrics``)."""
-        cfg = self.config
-        diameter = float(self._pair_d.max())
+        """Metrics of the current state (see ``barswarm_env.metrics`` and the README).
+
+        ``time_to_aggregate`` is computed from the diameters seen by the calls of
+        this method in the episode: call it every step (as ``baselines.rollout``
+        does) for the exact first time from which the diameter stays below
+        ``aggregation_diameter``.
+        """
+        cfg, snap = self.config, self._snap
+        _, d = self._pair_distances()
+        diameter = float(d.max())
+        self._diameter_log[self._cycle] = diameter
+        cycles = sorted(self._diameter_log)
         bound = cohesion_bound(cfg.n_bars, cfg)
-        rate = np.nan if self._prev_j is None else (self._lyapunov - self._prev_j) / cfg.dt
+        rate = np.nan if self._prev_j is None else (snap.lyapunov - self._prev_j) / cfg.dt
         return {
             "time": self._cycle * cfg.dt,
-            "lyapunov": self._lyapunov,
+            "lyapunov": snap.lyapunov,
             "lyapunov_rate": float(rate),
             "diameter": diameter,
-            "min_distance": float(self._pair_d.min()),
-            "mean_neighbor_distance": float(self._edge_d.mean()) if len(self._edge_d) else np.nan,
+            "min_distance": float(d.min()),
+            "mean_neighbor_distance": float(snap.edge_d.mean()) if len(snap.edge_d) else np.nan,
             "collisions": int(self._collisions),
             "steps_in_contact": int(self._steps_in_contact),
             "in_contact": bool(self._world.touching),
-            "polar_order": polar_order(self._theta),
-            "nematic_order": nematic_order(self._theta),
+            "polar_order": polar_order(snap.theta),
+            "nematic_order": nematic_order(snap.theta),
             "cohesion_bound": bound,
             "cohesion_holds": diameter <= bound,
-            "time_to_aggregate": time_to_aggregate(self._diameters, cfg.dt, cfg.aggregation_diameter),
+            "time_to_aggregate": time_to_aggregate(
+                np.array(cycles) * cfg.dt, [self._diameter_log[c] for c in cycles], cfg.aggregation_diameter
+            ),
         }
 
     # --------------------------------------------------------------- render
@@ -317,7 +299,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._renderer = SwarmRenderer(
                 self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
             )
-        return self._renderer.render(self.poses, self._h, self.config.bar_radius, self._edges, self.touching)
+        return self._renderer.render(self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -81,12 +81,13 @@ def nematic_order(theta) -> float:
     return float(np.abs(np.mean(np.exp(2j * np.asarray(theta)))))
 
 
-def time_to_aggregate(diameters, dt: float, threshold: float) -> float:
-    """First time from which the diameter stays at or below ``threshold``; inf if never."""
-    above = np.nonzero(np.asarray(diameters) > threshold)[0]
+def time_to_aggregate(times, diameters, threshold: float) -> float:
+    """First of ``times`` from which the diameter stays at or below ``threshold``; inf if never."""
+    times, diameters = np.asarray(times, dtype=float), np.asarray(diameters, dtype=float)
     if len(diameters) == 0:
         return float("inf")
+    above = np.nonzero(diameters > threshold)[0]
     if len(above) == 0:
-        return 0.0
+        return float(times[0])
     first = above[-1] + 1
-    return float("inf") if first >= len(diameters) else float(first * dt)
+    return float("inf") if first >= len(diameters) else float(times[first])

@@ -123,6 +123,15 @@ class BarWorld:
         """
         self._write[: self.n] = bar_velocity
         self._write[self.n :] = velocity
+        self.advance()
+
+    @property
+    def command_buffer(self) -> np.ndarray:
+        """(2N, 3) velocities written to every body by ``advance``: bars' rows first, then control bodies'."""
+        return self._write
+
+    def advance(self) -> None:
+        """Write ``command_buffer`` to the bodies and run the control period's physics steps."""
         batch.set_space_bodies(self.space, _WRITE, self._write_buffer)
         self.step_events.clear()
         h = self.config.physics_dt

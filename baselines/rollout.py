@@ -83,7 +83,7 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
         "steps_in_contact": metrics["steps_in_contact"],
         "final_polar_order": metrics["polar_order"],
         "final_nematic_order": metrics["nematic_order"],
-        "time_to_aggregate": time_to_aggregate(series["diameter"], base.config.dt, base.config.aggregation_diameter),
+        "time_to_aggregate": time_to_aggregate(series["time"], series["diameter"], base.config.aggregation_diameter),
         "cohesion_holds": float(metrics["cohesion_holds"]),
     }
     return EpisodeRecord(seed, series, np.array(dist), summary, frames)

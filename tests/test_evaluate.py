@@ -77,9 +77,10 @@ def test_cli_errors_are_one_line(args, message, capsys):
 
 
 def test_time_to_aggregate():
-    assert time_to_aggregate([5, 3, 0.5, 2, 0.8, 0.7], 0.1, 1.0) == pytest.approx(0.4)
-    assert time_to_aggregate([0.5, 0.4], 0.1, 1.0) == 0.0
-    assert time_to_aggregate([5, 3, 2], 0.1, 1.0) == float("inf")
+    t = 0.1 * np.arange(6)
+    assert time_to_aggregate(t, [5, 3, 0.5, 2, 0.8, 0.7], 1.0) == pytest.approx(0.4)
+    assert time_to_aggregate(t[:2], [0.5, 0.4], 1.0) == 0.0
+    assert time_to_aggregate(t[:3], [5, 3, 2], 1.0) == float("inf")
 
 
 def test_wrap_crossings():

@@ -1,0 +1,264 @@
+"""Compiled (numba) kernels for the env's step: pair geometry, neighbour search, observations, J shares.
+
+These compute exactly what ``geometry.segment_closest``, ``graph``,
+``observations.build_observations`` and ``metrics.edge_potential`` /
+``agent_shares`` compute with numpy (the reference; ``tests/test_kernels.py``
+checks that the two agree), but fused into a few loops with no temporaries, so
+that an env step costs little more than its physics. Compiled on first use
+and cached on disk (``cache=True``), so later imports are fast.
+
+``AVAILABLE`` is False when numba is not installed (``pip install "barswarm[fast]"``);
+the env then uses the numpy path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+try:
+    from numba import njit
+
+    AVAILABLE = True
+except ImportError:  # pragma: no cover - exercised only without the extra
+    AVAILABLE = False
+
+    def njit(*args, **kwargs):
+        def wrap(fn):
+            return fn
+
+        return wrap if not args or not callable(args[0]) else args[0]
+
+
+CONSENSUS_CODES = {"paper": 0, "nematic": 1, "none": 2}
+# Neighbour slot fields, in observations.NEIGHBOR order.
+_REL_X, _REL_Y, _SIN, _COS, _DIST, _HALF, _PRESENT = range(7)
+_SLOT = 7
+_OWN = 4
+
+
+@njit(cache=True, error_model="numpy")
+def closest(px_i, py_i, ux_i, uy_i, h_i, px_j, py_j, ux_j, uy_j, h_j):
+    """Scalar segment_closest: (d, t, u, wx, wy), same candidates and ties as the numpy version."""
+    dix, diy = 2.0 * h_i * ux_i, 2.0 * h_i * uy_i
+    djx, djy = 2.0 * h_j * ux_j, 2.0 * h_j * uy_j
+    rx = (px_i - h_i * ux_i) - (px_j - h_j * ux_j)
+    ry = (py_i - h_i * uy_i) - (py_j - h_j * uy_j)
+    l_ii = dix * dix + diy * diy
+    l_jj = djx * djx + djy * djy
+    l_ij = dix * djx + diy * djy
+    r_i = rx * dix + ry * diy
+    r_j = rx * djx + ry * djy
+    r_r = rx * rx + ry * ry
+    best_sq = np.inf
+    t = 0.0
+    u = 0.0
+    for c in range(4):
+        if c == 0:
+            tc, uc = 0.0, min(max(r_j / l_jj, 0.0), 1.0)
+        elif c == 1:
+            tc, uc = 1.0, min(max((r_j + l_ij) / l_jj, 0.0), 1.0)
+        elif c == 2:
+            tc, uc = min(max(-r_i / l_ii, 0.0), 1.0), 0.0
+        else:
+            tc, uc = min(max((l_ij - r_i) / l_ii, 0.0), 1.0), 1.0
+        sq = r_r + tc * tc * l_ii + uc * uc * l_jj + 2 * tc * r_i - 2 * uc * r_j - 2 * tc * uc * l_ij
+        if sq < best_sq:
+            best_sq, t, u = sq, tc, uc
+    o_1 = -(dix * ry - diy * rx)
+    o_2 = dix * (djy - ry) - diy * (djx - rx)
+    o_3 = djx * ry - djy * rx
+    o_4 = djx * (ry + diy) - djy * (rx + dix)
+    if o_1 * o_2 < 0 and o_3 * o_4 < 0:
+        return 0.0, o_3 / (o_3 - o_4), o_1 / (o_1 - o_2), 0.0, 0.0
+    wx = rx + t * dix - u * djx
+    wy = ry + t * diy - u * djy
+    return math.hypot(wx, wy), t, u, wx, wy
+
+
+@njit(cache=True, error_model="numpy")
+def edge_distances(pos, ux, uy, h, ei, ej, out):
+    """Segment distance of every listed pair into ``out``."""
+    for k in range(len(ei)):
+        i, j = ei[k], ej[k]
+        out[k] = closest(pos[i, 0], pos[i, 1], ux[i], uy[i], h[i], pos[j, 0], pos[j, 1], ux[j], uy[j], h[j])[0]
+
+
+@njit(cache=True, error_model="numpy")
+def grid_candidates(pos, h, radius):
+    """Pairs i < j whose midpoints are within ``radius + h_i + h_j``, by a uniform grid (O(N) at fixed density)."""
+    n = len(pos)
+    reach = radius + 2.0 * h.max()
+    cell = max(reach, 1e-9)
+    x0, y0 = pos[:, 0].min(), pos[:, 1].min()
+    cx = np.empty(n, np.int64)
+    cy = np.empty(n, np.int64)
+    for k in range(n):
+        cx[k] = int((pos[k, 0] - x0) / cell)
+        cy[k] = int((pos[k, 1] - y0) / cell)
+    width = cx.max() + 1
+    height = cy.max() + 1
+    key = cy * width + cx
+    order = np.argsort(key)
+    sorted_keys = key[order]
+    cap = 16 * n + 16
+    out_i = np.empty(cap, np.int64)
+    out_j = np.empty(cap, np.int64)
+    m = 0
+    for i in range(n):
+        for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, height)):
+            for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
+                c = gy * width + gx
+                for s in range(np.searchsorted(sorted_keys, c), np.searchsorted(sorted_keys, c + 1)):
+                    j = order[s]
+                    if j <= i:
+                        continue
+                    dxm = pos[i, 0] - pos[j, 0]
+                    dym = pos[i, 1] - pos[j, 1]
+                    lim = radius + h[i] + h[j]
+                    if dxm * dxm + dym * dym <= lim * lim:
+                        if m == cap:
+                            cap *= 2
+                            out_i = _grow(out_i, cap)
+                            out_j = _grow(out_j, cap)
+                        out_i[m] = i
+                        out_j[m] = j
+                        m += 1
+    # sort pairs (i, j) lexicographically for a stable, index-ordered edge list
+    idx = np.argsort(out_i[:m] * n + out_j[:m])
+    return out_i[:m][idx], out_j[:m][idx]
+
+
+@njit(cache=True, error_model="numpy")
+def _grow(arr, cap):
+    new = np.empty(cap, arr.dtype)
+    new[: len(arr)] = arr
+    return new
+
+
+@njit(cache=True, error_model="numpy")
+def _phi(x, gain, mode):
+    if mode == 0:
+        return gain * (1.0 - math.cos(x))
+    if mode == 1:
+        return gain * 0.25 * (1.0 - math.cos(2.0 * x))
+    return 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def shares_and_observations(
+    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, attraction, repulsion, gain, mode, shares, obs
+):
+    """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J."""
+    n = len(pos)
+    shares[:] = 0.0
+    total = 0.0
+    degree = np.zeros(n + 1, np.int64)
+    for k in range(len(ei)):
+        value = 0.5 * attraction * d[k] * d[k] + repulsion / d[k] + _phi(theta[ei[k]] - theta[ej[k]], gain, mode)
+        shares[ei[k]] += 0.5 * value
+        shares[ej[k]] += 0.5 * value
+        total += value
+        degree[ei[k] + 1] += 1
+        degree[ej[k] + 1] += 1
+    start = np.cumsum(degree)
+    fill = start[:-1].copy()
+    nbr = np.empty(2 * len(ei), np.int64)
+    nd = np.empty(2 * len(ei))
+    for k in range(len(ei)):
+        i, j = ei[k], ej[k]
+        nbr[fill[i]] = j
+        nd[fill[i]] = d[k]
+        fill[i] += 1
+        nbr[fill[j]] = i
+        nd[fill[j]] = d[k]
+        fill[j] += 1
+    obs[:] = 0.0
+    best = np.empty(n_slots, np.int64)
+    best_d = np.empty(n_slots)
+    for i in range(n):
+        c, s = math.cos(phi_body[i]), math.sin(phi_body[i])
+        obs[i, 0] = c * vel[i, 0] + s * vel[i, 1]
+        obs[i, 1] = c * vel[i, 1] - s * vel[i, 0]
+        obs[i, 2] = vel[i, 2]
+        obs[i, 3] = h[i]
+        m = 0  # insertion sort of the n_slots nearest, ties by index
+        for q in range(start[i], start[i + 1]):
+            j, dj = nbr[q], nd[q]
+            if m == n_slots and (dj > best_d[m - 1] or (dj == best_d[m - 1] and j > best[m - 1])):
+                continue
+            pos_ins = m if m < n_slots else n_slots - 1
+            while pos_ins > 0 and (best_d[pos_ins - 1] > dj or (best_d[pos_ins - 1] == dj and best[pos_ins - 1] > j)):
+                if pos_ins < n_slots:
+                    best[pos_ins] = best[pos_ins - 1]
+                    best_d[pos_ins] = best_d[pos_ins - 1]
+                pos_ins -= 1
+            best[pos_ins] = j
+            best_d[pos_ins] = dj
+            if m < n_slots:
+                m += 1
+        for k in range(m):
+            j = best[k]
+            base = _OWN + k * _SLOT
+            rx, ry = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]
+            obs[i, base + _REL_X] = c * rx + s * ry
+            obs[i, base + _REL_Y] = c * ry - s * rx
+            dth = theta[j] - theta[i]
+            obs[i, base + _SIN] = math.sin(dth)
+            obs[i, base + _COS] = math.cos(dth)
+            obs[i, base + _DIST] = best_d[k]
+            obs[i, base + _HALF] = h[j]
+            obs[i, base + _PRESENT] = 1.0
+    return total
+
+
+@njit(cache=True, error_model="numpy")
+def world_commands(act, state, max_speed, max_turn_rate, write):
+    """Clip body-frame actions (N, 3) into the world velocities of ``write`` (2N, 3); False if any is not finite.
+
+    Rows 0..N-1 of ``write`` get the bars' current velocities (state columns 3-5,
+    written back unchanged), rows N..2N-1 the control bodies' commanded ones.
+    """
+    n = len(act)
+    for i in range(n):
+        for c in range(3):
+            if not math.isfinite(act[i, c]):
+                return False
+    for i in range(n):
+        f = min(max(act[i, 0], -1.0), 1.0) * max_speed
+        s = min(max(act[i, 1], -1.0), 1.0) * max_speed
+        w = min(max(act[i, 2], -1.0), 1.0) * max_turn_rate
+        c, si = math.cos(state[i, 2]), math.sin(state[i, 2])
+        write[i, 0], write[i, 1], write[i, 2] = state[i, 3], state[i, 4], state[i, 5]
+        write[n + i, 0] = c * f - si * s
+        write[n + i, 1] = si * f + c * s
+        write[n + i, 2] = w
+    return True
+
+
+@njit(cache=True, error_model="numpy")
+def wrap(angle):
+    """Scalar geometry.wrap_angle: into (-pi/2, pi/2]."""
+    w = (angle + 0.5 * math.pi) % math.pi - 0.5 * math.pi
+    return 0.5 * math.pi if w == -0.5 * math.pi else w
+
+
+@njit(cache=True, error_model="numpy")
+def refresh(state, h, ei, ej, n_slots, attraction, repulsion, gain, mode, theta, d, shares, obs):
+    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J."""
+    n = len(state)
+    ux = np.empty(n)
+    uy = np.empty(n)
+    pos = np.empty((n, 2))
+    vel = np.empty((n, 3))
+    phi = np.empty(n)
+    for i in range(n):
+        theta[i] = wrap(state[i, 2])
+        ux[i], uy[i] = math.cos(theta[i]), math.sin(theta[i])
+        pos[i, 0], pos[i, 1], phi[i] = state[i, 0], state[i, 1], state[i, 2]
+        vel[i, 0], vel[i, 1], vel[i, 2] = state[i, 3], state[i, 4], state[i, 5]
+    edge_distances(pos, ux, uy, h, ei, ej, d)
+    return shares_and_observations(
+        pos, phi, theta, vel, h, ei, ej, d, n_slots, attraction, repulsion, gain, mode, shares, obs
+    )

@@ -1,0 +1,135 @@
+"""One step's derived quantities (graph, pair distances, J shares, observations) from the world state.
+
+Two interchangeable backends turn actions into the world's commands and compute
+the same ``Snapshot``: ``NumpyBackend`` (the readable reference, built from
+geometry / graph / observations / metrics) and ``NumbaBackend`` (the fused
+kernels of ``kernels``, used when numba is installed). ``tests/test_kernels.py`` checks that they agree.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels
+from .actions import body_to_world
+from .config import BarSwarmConfig
+from .geometry import segment_closest, unit, wrap_angle
+from .graph import complete_edges, proximity_candidates
+from .metrics import agent_shares, edge_potential
+from .observations import ObservationLayout, build_observations
+from .physics import ANGLE, OMEGA, VX
+
+#: Set BARSWARM_BACKEND=numpy to force the numpy reference path.
+BACKEND_ENV_VAR = "BARSWARM_BACKEND"
+
+
+@dataclass
+class Snapshot:
+    theta: np.ndarray  # (N,) wrapped orientations
+    edges: np.ndarray  # (E, 2) graph edges i < j
+    edge_d: np.ndarray  # (E,) segment distance of each edge
+    shares: np.ndarray  # (N,) each agent's share of J
+    lyapunov: float
+    obs: np.ndarray  # (N, layout.size) float32
+
+
+class NumpyBackend:
+    """Reference backend: the readable numpy modules, step by step."""
+
+    def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
+        self.cfg, self.layout = cfg, layout
+
+    def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
+        """Fill the world's command buffer from actions (N, 3); False if an action is not finite."""
+        if not np.isfinite(act).all():
+            return False
+        n = len(act)
+        write[:n] = state[:, VX : OMEGA + 1]
+        write[n:] = body_to_world(np.clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
+        return True
+
+    def snapshot(self, state, static_edges) -> Snapshot:
+        cfg, h = self.cfg, self.cfg.half_lengths
+        theta = wrap_angle(state[:, ANGLE])
+        pos = state[:, :2]
+        u = unit(theta)
+        if static_edges is None:  # proximity: candidates by midpoint distance, then exact distance
+            edges = proximity_candidates(pos, h, cfg.interaction_radius)
+        else:
+            edges = static_edges
+        i, j = edges.T
+        d = segment_closest(pos[i], u[i], h[i], pos[j], u[j], h[j])[0]
+        if static_edges is None:
+            keep = d <= cfg.interaction_radius
+            edges, d = edges[keep], d[keep]
+            i, j = edges.T
+        values = edge_potential(d, theta[i] - theta[j], cfg)
+        n = cfg.n_bars
+        dmat = np.full((n, n), np.inf)
+        dmat[i, j] = dmat[j, i] = d
+        obs = build_observations(self.layout, pos, state[:, ANGLE], theta, state[:, VX : OMEGA + 1], h, dmat)
+        return Snapshot(theta, edges, d, agent_shares(n, edges, values), float(values.sum()), obs)
+
+
+class NumbaBackend:
+    """Fused-kernel backend (``kernels``): the same results in two compiled calls per step."""
+
+    def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
+        self.cfg, self.layout = cfg, layout
+        self.h = np.ascontiguousarray(cfg.half_lengths)
+        self.mode = kernels.CONSENSUS_CODES[cfg.consensus]
+        self._static = None
+
+    def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
+        return kernels.world_commands(act, state, self.cfg.max_speed, self.cfg.max_turn_rate, write)
+
+    def snapshot(self, state, static_edges) -> Snapshot:
+        cfg, h = self.cfg, self.h
+        if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
+            theta = wrap_angle(state[:, ANGLE])
+            pos = np.ascontiguousarray(state[:, :2])
+            ci, cj = kernels.grid_candidates(pos, h, cfg.interaction_radius)
+            dc = np.empty(len(ci))
+            kernels.edge_distances(pos, np.cos(theta), np.sin(theta), h, ci, cj, dc)
+            keep = dc <= cfg.interaction_radius
+            ei, ej = ci[keep], cj[keep]
+            edges = np.stack((ei, ej), axis=1)
+        else:
+            if self._static is not static_edges:
+                self._static = static_edges
+                self._ei = np.ascontiguousarray(static_edges[:, 0])
+                self._ej = np.ascontiguousarray(static_edges[:, 1])
+            ei, ej, edges = self._ei, self._ej, static_edges
+        theta = np.empty(cfg.n_bars)
+        d = np.empty(len(ei))
+        shares = np.empty(cfg.n_bars)
+        obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
+        total = kernels.refresh(
+            state, h, ei, ej, self.layout.n_slots, cfg.attraction, cfg.repulsion, cfg.consensus_gain, self.mode,
+            theta, d, shares, obs,
+        )  # fmt: skip
+        return Snapshot(theta, edges, d, shares, float(total), obs)
+
+
+def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout):
+    """The numba backend when available (unless BARSWARM_BACKEND=numpy), else numpy."""
+    choice = os.environ.get(BACKEND_ENV_VAR, "auto")
+    if choice not in ("auto", "numpy", "numba"):
+        raise ValueError(f"{BACKEND_ENV_VAR}={choice!r} is invalid: must be auto, numpy or numba")
+    if choice == "numba" and not kernels.AVAILABLE:
+        raise ValueError(f'{BACKEND_ENV_VAR}=numba but numba is not installed: pip install "barswarm[fast]"')
+    if kernels.AVAILABLE and choice != "numpy":
+        return NumbaBackend(cfg, layout)
+    return NumpyBackend(cfg, layout)
+
+
+def all_pair_distances(state, theta, cfg: BarSwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(pairs (P, 2), d (P,)) for every pair of bars, for the on-demand metrics."""
+    pairs = complete_edges(cfg.n_bars)
+    h = cfg.half_lengths
+    u = unit(theta)
+    i, j = pairs.T
+    return pairs, segment_closest(state[i, :2], u[i], h[i], state[j, :2], u[j], h[j])[0]
