@@ -25,7 +25,7 @@ def stack_actions(actions, agents: list[str]) -> np.ndarray:
         raise ValueError("step() called after the episode ended (no live agents): call reset() first")
     if not isinstance(actions, dict):
         raise TypeError(f"actions must be a dict mapping agent name to action, got {type(actions).__name__}")
-    if len(actions) != len(agents) or any(a not in actions for a in agents):
+    if actions.keys() != set(agents):
         _check_keys(actions, agents)
     try:  # fast path: one conversion for all agents
         out = np.array([actions[a] for a in agents], dtype=float)

@@ -171,7 +171,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if events:
             new_contacts = np.bincount(np.array(events).ravel(), minlength=cfg.n_bars)
             reward -= cfg.collision_penalty * new_contacts
-            infos = {a: {"new_contacts": int(c)} for a, c in zip(self.agents, new_contacts)}
+            infos = {a: {"new_contacts": c} for a, c in zip(self.agents, new_contacts.tolist())}
         else:
             infos = {a: {"new_contacts": 0} for a in self.agents}
         if cfg.reward == "global":

@@ -100,8 +100,16 @@ def grid_candidates(pos, h, radius):
     width = cx.max() + 1
     height = cy.max() + 1
     key = cy * width + cx
-    order = np.argsort(key)
+    order = np.argsort(key, kind="mergesort")
     sorted_keys = key[order]
+    n_cells = width * height
+    dense = n_cells <= 4 * n + 1024  # a start table per cell, else binary search in the sorted keys
+    start = np.zeros(n_cells + 1 if dense else 1, np.int64)
+    if dense:
+        for k in range(n):
+            start[key[k] + 1] += 1
+        for c in range(n_cells):
+            start[c + 1] += start[c]
     cap = 16 * n + 16
     out_i = np.empty(cap, np.int64)
     out_j = np.empty(cap, np.int64)
@@ -110,7 +118,11 @@ def grid_candidates(pos, h, radius):
         for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, height)):
             for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, width)):
                 c = gy * width + gx
-                for s in range(np.searchsorted(sorted_keys, c), np.searchsorted(sorted_keys, c + 1)):
+                if dense:
+                    lo, hi = start[c], start[c + 1]
+                else:
+                    lo, hi = _lower_bound(sorted_keys, c), _lower_bound(sorted_keys, c + 1)
+                for s in range(lo, hi):
                     j = order[s]
                     if j <= i:
                         continue
@@ -126,8 +138,21 @@ def grid_candidates(pos, h, radius):
                         out_j[m] = j
                         m += 1
     # sort pairs (i, j) lexicographically for a stable, index-ordered edge list
-    idx = np.argsort(out_i[:m] * n + out_j[:m])
+    idx = np.argsort(out_i[:m] * n + out_j[:m], kind="mergesort")
     return out_i[:m][idx], out_j[:m][idx]
+
+
+@njit(cache=True, error_model="numpy")
+def _lower_bound(arr, value):
+    """First index of sorted ``arr`` whose entry is >= value (scalar binary search, no allocation)."""
+    lo, hi = 0, len(arr)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if arr[mid] < value:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @njit(cache=True, error_model="numpy")

@@ -1,0 +1,197 @@
+"""Throughput of barswarm_v0 against its own physics floor and against mpe2's simple_spread.
+
+For every N, topology, embodiment and action source it rolls the policy out to
+record its actions (policy time reported separately), replays them timing
+``env.step`` alone, then replays the very same world commands on a bare
+``BarWorld`` from the same start (same bodies, joints, substeps; nothing else):
+the physics floor.
+At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
+
+    python -m benchmarks.bench_step                 # full table, JSON to stdout's end
+    python -m benchmarks.bench_step --quick --out bench.json
+
+Prints a readable table, then the JSON (also written to --out). Never asserts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import sys
+import time
+
+import numpy as np
+
+from barswarm_env import barswarm_v0
+from barswarm_env.physics import BarWorld
+from baselines.policies import make_policy
+
+FULL_SIZES = (3, 10, 30, 100, 300, 1000)
+QUICK_SIZES = (3, 10)
+PAPER_SPAWN, PAPER_N = 6.0, 10
+
+
+def spawn_size(n: int) -> float:
+    return PAPER_SPAWN * math.sqrt(n / PAPER_N)
+
+
+def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5):
+    """Time env.step for one configuration; actions are generated first, then replayed in the timed loop.
+
+    Generating them in the timed loop would charge the env with the policy's cache
+    pollution: interleaving the numpy-heavy expert slows env.step about 2x at N = 10.
+    """
+    kwargs = dict(n_bars=n, topology=topology, spawn_size=spawn_size(n), max_cycles=10**9)
+    if embodiment != "bar":
+        kwargs["embodiment"] = embodiment
+    env = barswarm_v0.parallel_env(**kwargs)
+    base = env.unwrapped
+    policy = make_policy("expert" if actions == "expert" else "random", env, seed=0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(warmup):  # compile kernels
+        obs, *_ = env.step(policy(obs))
+    obs, _ = env.reset(seed=0)
+    plan, policy_time = [], 0.0
+    while policy_time < budget and len(plan) < 100 * min_steps or len(plan) < min_steps:
+        t0 = time.perf_counter()
+        act = policy(obs)
+        policy_time += time.perf_counter() - t0
+        plan.append(act)
+        obs, *_ = env.step(act)
+    env.reset(seed=0)
+    start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
+    commands, env_time = [], 0.0
+    for act in plan:
+        t0 = time.perf_counter()
+        env.step(act)
+        env_time += time.perf_counter() - t0
+        commands.append(base._world.command_buffer.copy())
+    steps = len(commands)
+    floor = floor_time(base.config, start_poses, commands)
+    env.close()
+    return {
+        "n_bars": n,
+        "topology": topology,
+        "embodiment": embodiment,
+        "actions": actions,
+        "steps": steps,
+        "step_us": 1e6 * env_time / steps,
+        "policy_us": 1e6 * policy_time / steps,
+        "floor_us": 1e6 * floor / steps,
+        "env_steps_per_s": steps / env_time,
+        "agent_steps_per_s": n * steps / env_time,
+        "step_over_floor": env_time / floor,
+    }
+
+
+def floor_time(config, poses, commands) -> float:
+    """Seconds to replay ``commands`` on a bare world from the same start: the physics floor."""
+    world = BarWorld(config)
+    world.set_poses(poses)
+    buffer = world.command_buffer
+    t0 = time.perf_counter()
+    for cmd in commands:
+        buffer[:] = cmd
+        world.advance()
+    return time.perf_counter() - t0
+
+
+def bench_mpe2(n=10, steps=300):
+    try:
+        from mpe2 import simple_spread_v3
+    except ImportError:
+        return None
+    env = simple_spread_v3.parallel_env(N=n, continuous_actions=True, max_cycles=10**9)
+    env.reset(seed=0)
+    actions = [{a: env.action_space(a).sample() for a in env.agents} for _ in range(steps)]
+    t0 = time.perf_counter()
+    for act in actions:
+        env.step(act)
+    dt = time.perf_counter() - t0
+    return {"n_agents": n, "step_us": 1e6 * dt / steps, "agent_steps_per_s": n * steps / dt}
+
+
+def ratios(rows, mpe):
+    def find(n, topology="complete", actions="random"):
+        for r in rows:
+            if (r["n_bars"], r["topology"], r["embodiment"], r["actions"]) == (n, topology, "bar", actions):
+                return r
+        return None
+
+    out = {}
+    r10 = find(10)
+    if r10:
+        out["n10_complete_step_over_floor"] = r10["step_over_floor"]
+        if mpe:
+            out["n10_agent_steps_over_mpe2"] = r10["agent_steps_per_s"] / mpe["agent_steps_per_s"]
+    p100, p1000 = find(100, "proximity"), find(1000, "proximity")
+    if p100 and p1000:
+        out["proximity_n1000_over_n100_step_time"] = p1000["step_us"] / p100["step_us"]
+    c1000 = find(1000)
+    if c1000:
+        out["complete_n1000_step_ms"] = c1000["step_us"] / 1000
+    return out
+
+
+def format_table(rows) -> str:
+    head = f"{'N':>5} {'topology':>9} {'embod.':>8} {'actions':>7} {'step us':>9} {'floor us':>9} "
+    head += f"{'x floor':>8} {'agent-steps/s':>14} {'policy us':>10}"
+    lines = [head]
+    for r in rows:
+        lines.append(
+            f"{r['n_bars']:>5} {r['topology']:>9} {r['embodiment']:>8} {r['actions']:>7} {r['step_us']:>9.1f} "
+            f"{r['floor_us']:>9.1f} {r['step_over_floor']:>8.2f} {r['agent_steps_per_s']:>14,.0f} "
+            f"{r['policy_us']:>10.1f}"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help="tiny sizes and budgets (for tests)")
+    p.add_argument("--sizes", default=None, help="comma-separated N (default: 3,10,30,100,300,1000)")
+    p.add_argument("--budget", type=float, default=1.0, help="seconds of env.step timing per row")
+    p.add_argument("--embodiments", default="bar", help="comma-separated embodiments")
+    p.add_argument("--out", default=None, help="also write the JSON here")
+    args = p.parse_args(argv)
+    sizes = QUICK_SIZES if args.quick else FULL_SIZES
+    if args.sizes:
+        sizes = tuple(int(s) for s in args.sizes.split(","))
+    budget, min_steps = (0.05, 5) if args.quick else (args.budget, 20)
+    rows = []
+    for embodiment in args.embodiments.split(","):
+        for topology in ("complete", "proximity"):
+            for actions in ("random", "expert"):
+                for n in sizes:
+                    rows.append(bench_env(n, topology, embodiment, actions, budget, min_steps))
+                    print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+    mpe = bench_mpe2(steps=20 if args.quick else 300)
+    result = {
+        "machine": {"python": platform.python_version(), "processor": platform.processor(), "cpus": _cpus()},
+        "rows": rows,
+        "mpe2_simple_spread": mpe,
+        "ratios": ratios(rows, mpe),
+    }
+    print(format_table(rows))
+    if mpe:
+        print(f"mpe2 simple_spread_v3 N=10 continuous: {mpe['agent_steps_per_s']:,.0f} agent-steps/s")
+    for key, value in result["ratios"].items():
+        print(f"{key}: {value:.2f}")
+    text = json.dumps(result, indent=2)
+    print(text)
+    if args.out:
+        with open(args.out, "w") as fh:
+            fh.write(text)
+    return 0
+
+
+def _cpus():
+    import os
+
+    return os.cpu_count()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
