@@ -1,0 +1,27 @@
+"""Stable-Baselines3 training on barswarm: parameter-sharing VecEnv, PPO/SAC, behaviour cloning, comparison.
+
+``import training`` stays light (no torch, no SB3); ``training.load_policy(path)``
+imports them when called. Modules: ``vec_env`` (the adapter), ``train`` (CLI),
+``imitation`` (expert demonstrations, behaviour cloning), ``compare`` (CLI),
+``policy`` (a saved model as a ``policy(observations) -> actions`` callable).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+#: The small model shipped with the package (``make_policy("pretrained", env)``).
+PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+
+__all__ = ["PRETRAINED_DIR", "load_policy"]
+
+
+def load_policy(path, env=None, device: str = "cpu"):
+    """A trained model (run directory or model.zip) as ``policy(observations) -> actions``.
+
+    Deterministic, applies the run's saved observation normalisation; with ``env``,
+    refuses an env whose observation layout does not fit. See ``training.policy``.
+    """
+    from .policy import load_policy as _load
+
+    return _load(path, env=env, device=device)

@@ -1,0 +1,157 @@
+"""A trained SB3 model as a barswarm policy: ``policy(observations) -> actions``, like ``SwarmLawPolicy``.
+
+``load_policy(path, env=None)`` takes a run directory (holding ``model.zip`` and
+``config.json``, as ``training.train`` writes them) or the ``model.zip`` path itself
+(or a checkpoint ``.zip``, whose run directory is the parent of ``checkpoints/``).
+It applies the saved ``VecNormalize`` observation statistics, if the run used
+them, and acts deterministically (the Gaussian mean for PPO, clipped to the action
+box; the squashed mean for SAC). With ``env`` it refuses, in one line, an env whose
+observation layout does not fit the model.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import re
+from pathlib import Path
+
+import numpy as np
+
+CONFIG_NAME = "config.json"
+MODEL_NAME = "model.zip"
+NORMALIZE_NAME = "vecnormalize.pkl"
+CHECKPOINT_DIR = "checkpoints"
+CHECKPOINT_RE = re.compile(r"^model_(\d+)_steps\.zip$")
+
+
+class LayoutMismatchError(ValueError):
+    """The env's observation layout does not fit the one the model was trained on."""
+
+
+def resolve_model(path) -> tuple[Path, Path]:
+    """``(run_dir, model_zip)`` for a run directory, its ``model.zip`` or a checkpoint zip."""
+    path = Path(path)
+    if path.is_dir():
+        run_dir, model = path, path / MODEL_NAME
+    else:
+        model = path if path.suffix == ".zip" else path.with_suffix(".zip")
+        run_dir = model.parent.parent if model.parent.name == CHECKPOINT_DIR else model.parent
+    if not model.is_file():
+        raise FileNotFoundError(f"no trained model at {model} (expected a run directory with {MODEL_NAME})")
+    if not (run_dir / CONFIG_NAME).is_file():
+        raise FileNotFoundError(f"no {CONFIG_NAME} beside {model} (looked in {run_dir}): cannot rebuild its env")
+    return run_dir, model
+
+
+def read_run_config(path) -> dict:
+    """The ``config.json`` of a run (directory, model.zip, or the json itself)."""
+    path = Path(path)
+    if path.name != CONFIG_NAME:
+        path = resolve_model(path)[0] / CONFIG_NAME
+    return json.loads(path.read_text())
+
+
+def normalization_path(model: Path, run_dir: Path) -> Path:
+    """The VecNormalize pickle that belongs to ``model`` (final model or checkpoint)."""
+    match = CHECKPOINT_RE.match(model.name)
+    if match:
+        return model.parent / f"model_vecnormalize_{match.group(1)}_steps.pkl"
+    return run_dir / NORMALIZE_NAME
+
+
+class LearnedPolicy:
+    """Deterministic actions of an SB3 model for a dict of barswarm observations."""
+
+    def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned"):
+        self.model = model
+        self.run_config = run_config
+        self.obs_normalizer = obs_normalizer
+        self.name = name
+        self.obs_size = int(model.observation_space.shape[0])
+        self.n_slots = int(run_config["observation"]["n_slots"])
+        self.own_size = run_config["observation"].get("own_size")
+
+    def check_env(self, env) -> None:
+        """Raise ``LayoutMismatchError`` (one line) unless ``env``'s observations fit the model."""
+        base = getattr(env, "unwrapped", env)
+        layout = base.obs_layout
+        own_fits = self.own_size is None or layout.own_size == self.own_size
+        if layout.size != self.obs_size or layout.n_slots != self.n_slots or not own_fits:
+            trained = self.run_config.get("env", {})
+            cfg = base.config
+            raise LayoutMismatchError(
+                f"model {self.name!r} expects observations of size {self.obs_size} ({self.n_slots} neighbour "
+                f"slots; trained with n_bars={trained.get('n_bars')}, observed_neighbors="
+                f"{trained.get('observed_neighbors')}, embodiment={trained.get('embodiment')}) but the env gives "
+                f"size {layout.size} ({layout.n_slots} slots; n_bars={cfg.n_bars}, observed_neighbors="
+                f"{cfg.observed_neighbors}, embodiment={cfg.embodiment}): evaluate it on the env of its config.json"
+            )
+
+    def config_differences(self, env) -> dict:
+        """Config fields where ``env`` differs from the training env: ``{field: (trained, env)}``."""
+        trained = self.run_config.get("env", {})
+        now = getattr(env, "unwrapped", env).config.to_dict()
+        return {k: (trained.get(k), v) for k, v in now.items() if trained.get(k) != v}
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(n, 3)`` float32 in [-1, 1] for stacked raw observations ``(n, obs_size)``."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if self.obs_normalizer is not None:
+            obs = self.obs_normalizer.normalize_obs(obs).astype(np.float32)
+        actions, _ = self.model.predict(obs, deterministic=True)
+        return np.asarray(actions, dtype=np.float32)
+
+    def __call__(self, observations: dict) -> dict:
+        agents = list(observations)
+        if not agents:
+            return {}
+        act = self.act(np.stack([observations[a] for a in agents]))
+        return {a: act[k] for k, a in enumerate(agents)}
+
+
+def _algo_class(name: str):
+    from stable_baselines3 import PPO, SAC
+
+    classes = {"ppo": PPO, "sac": SAC}
+    if name not in classes:
+        raise ValueError(f"config.json names algo {name!r}: expected one of {', '.join(classes)}")
+    return classes[name]
+
+
+def _zero(_progress_remaining: float) -> float:
+    return 0.0
+
+
+def load_normalizer(path: Path):
+    """The unpickled ``VecNormalize`` (without its venv), only used for ``normalize_obs``."""
+    with path.open("rb") as fh:
+        normalizer = pickle.load(fh)
+    normalizer.training = False
+    return normalizer
+
+
+def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
+    """Load a trained model as a policy; with ``env``, refuse it if the observation layout does not fit."""
+    run_dir, model_path = resolve_model(path)
+    run_config = read_run_config(run_dir / CONFIG_NAME)
+    # schedules are only needed to continue training; not unpickling them keeps loading robust
+    inference_only = {"learning_rate": 0.0, "lr_schedule": _zero, "clip_range": _zero}
+    model = _algo_class(run_config["algo"]).load(model_path, device=device, custom_objects=inference_only)
+    normalizer = None
+    if run_config.get("normalize_obs"):
+        norm_path = normalization_path(model_path, run_dir)
+        if not norm_path.is_file():
+            raise FileNotFoundError(
+                f"{model_path} was trained with observation normalisation but {norm_path} is missing"
+            )
+        normalizer = load_normalizer(norm_path)
+    expected = run_config["observation"]["size"]
+    if model.observation_space.shape != (expected,):
+        raise LayoutMismatchError(
+            f"{model_path} has observation shape {model.observation_space.shape} but its config.json says ({expected},)"
+        )
+    policy = LearnedPolicy(model, run_config, normalizer, name=str(path))
+    if env is not None:
+        policy.check_env(env)
+    return policy
