@@ -1,0 +1,106 @@
+"""Evaluation during training: swarm metrics of deterministic episodes on held-out seeds.
+
+``SwarmEvalCallback`` runs, every ``eval_freq`` timesteps (and at the start and the
+end of training), ``n_episodes`` deterministic episodes of the current model with
+``baselines.rollout.run_episode`` from seeds ``eval_seed ... eval_seed + n - 1``
+(held out: never used for training), logs the mean of every summary metric to
+TensorBoard (``eval/j_reduction``, ``eval/collisions``, ...) and appends one row
+per evaluation to ``eval_history.csv``: ``timesteps, wall_time_s, <SUMMARY...>, aggregated_fraction``
+(``wall_time_s`` counts from the start of this ``learn`` call).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from barswarm_env import barswarm_v0
+from baselines.rollout import SUMMARY, run_episode
+
+HISTORY_NAME = "eval_history.csv"
+HISTORY_FIELDS = ("timesteps", "wall_time_s", *SUMMARY, "aggregated_fraction")
+
+
+class ModelPolicy:
+    """The model being trained as a deterministic barswarm policy (with the live VecNormalize stats)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def __call__(self, observations: dict) -> dict:
+        agents = list(observations)
+        obs = np.stack([observations[a] for a in agents]).astype(np.float32)
+        normalizer = self.model.get_vec_normalize_env()
+        if normalizer is not None:
+            obs = normalizer.normalize_obs(obs)
+        actions, _ = self.model.predict(obs, deterministic=True)
+        return {a: actions[k].astype(np.float32) for k, a in enumerate(agents)}
+
+
+def evaluate_model(model, config, seeds) -> dict[str, float]:
+    """Mean summary metrics of deterministic episodes of ``model`` on ``config`` from ``seeds``.
+
+    ``time_to_aggregate`` is inf if an episode never aggregated; ``aggregated_fraction`` counts those that did.
+    """
+    env = barswarm_v0.parallel_env(config=config)
+    policy = ModelPolicy(model)
+    records = [run_episode(env, policy, int(s)).summary for s in seeds]
+    env.close()
+    out = {k: float(np.mean([r[k] for r in records])) for k in SUMMARY}
+    out["aggregated_fraction"] = float(np.mean([np.isfinite(r["time_to_aggregate"]) for r in records]))
+    return out
+
+
+class SwarmEvalCallback(BaseCallback):
+    """Every ``eval_freq`` timesteps: swarm metrics on held-out seeds to TensorBoard and ``eval_history.csv``."""
+
+    def __init__(self, config, out_dir: Path, eval_freq: int, n_episodes: int, eval_seed: int, verbose: int = 0):
+        super().__init__(verbose)
+        self.config = config
+        self.history = Path(out_dir) / HISTORY_NAME
+        self.eval_freq = int(eval_freq)
+        self.seeds = list(range(eval_seed, eval_seed + n_episodes))
+        self._next = 0
+        self._start = time.perf_counter()
+        self._last_eval = -1
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+        self._next = self.num_timesteps
+        if not self.history.exists():
+            with self.history.open("w", newline="") as fh:
+                csv.writer(fh).writerow(HISTORY_FIELDS)
+        self._evaluate()
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.num_timesteps >= self._next:
+            self._evaluate()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._last_eval != self.num_timesteps:
+            self._evaluate()
+
+    def _evaluate(self) -> None:
+        metrics = evaluate_model(self.model, self.config, self.seeds)
+        for key, value in metrics.items():
+            if math.isfinite(value):
+                self.logger.record(f"eval/{key}", value)
+        self.logger.dump(self.num_timesteps)
+        wall = time.perf_counter() - self._start
+        with self.history.open("a", newline="") as fh:
+            csv.writer(fh).writerow([self.num_timesteps, round(wall, 2), *(metrics[k] for k in HISTORY_FIELDS[2:])])
+        if self.verbose:
+            print(
+                f"eval @ {self.num_timesteps}: J reduction {metrics['j_reduction']:.3f}, collisions "
+                f"{metrics['collisions']:.2f}, final diameter {metrics['final_diameter']:.2f} m"
+            )
+        self._last_eval = self.num_timesteps
+        if self.eval_freq > 0:
+            while self._next <= self.num_timesteps:
+                self._next += self.eval_freq

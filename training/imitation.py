@@ -1,0 +1,254 @@
+"""Expert demonstrations and behaviour cloning of SB3's policy network (warm start for PPO).
+
+``collect_demonstrations`` rolls the paper's law (``SwarmLawPolicy``) out on
+training seeds and records, for every agent and step, its observation, the
+expert's action and the reward. With ``noise > 0`` the *executed* action is the
+expert's plus Gaussian noise while the label stays the clean expert action
+(DART-style), which shows the network states slightly off the expert's path.
+
+``behaviour_clone`` fits the deterministic action of the policy (the Gaussian
+mean for PPO, the squashed mean for SAC) to the expert's action by mean squared
+error, on observations normalised as during RL, and reports the validation MSE
+on held-out episodes before and after. ``pretrain_value`` fits PPO's critic to
+the demonstrations' discounted returns so that the first PPO updates do not
+start from a random value function. ``warm_start`` does all of it on a model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from barswarm_env import barswarm_v0
+from baselines.swarm_law import SwarmLawPolicy
+
+
+@dataclass
+class Demonstrations:
+    """Stacked expert data, one row per (episode, step, agent)."""
+
+    obs: np.ndarray  # (S, obs_size) float32, raw (unnormalised)
+    actions: np.ndarray  # (S, 3) float32, the expert's clean action (the label)
+    rewards: np.ndarray  # (S,) float32, reward after the executed action
+    episode: np.ndarray  # (S,) int, index of the episode (0 ... episodes - 1)
+    seeds: list[int]  # reset seed of every episode
+
+    def __len__(self) -> int:
+        return len(self.obs)
+
+    def split(self, val_fraction: float) -> tuple[Demonstrations, Demonstrations]:
+        """(train, validation) by whole episodes: the last ``val_fraction`` of them (at least one) validate."""
+        n = len(self.seeds)
+        n_val = max(1, int(round(val_fraction * n))) if n > 1 else 0
+        cut = n - n_val
+        return self._subset(self.episode < cut, self.seeds[:cut]), self._subset(self.episode >= cut, self.seeds[cut:])
+
+    def _subset(self, mask: np.ndarray, seeds: list[int]) -> Demonstrations:
+        return Demonstrations(self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds)
+
+
+def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0) -> Demonstrations:
+    """Expert rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``."""
+    env = barswarm_v0.parallel_env(config=config)
+    expert = SwarmLawPolicy(env)
+    agents = list(env.possible_agents)
+    rng = np.random.default_rng(seed)
+    obs_rows, act_rows, rew_rows, ep_rows = [], [], [], []
+    for e in range(episodes):
+        obs, _ = env.reset(seed=seed + e)
+        while env.agents:
+            stacked = np.stack([obs[a] for a in agents])
+            expert_actions = expert(obs)
+            label = np.stack([expert_actions[a] for a in agents])
+            executed = label if noise <= 0 else np.clip(label + noise * rng.standard_normal(label.shape), -1, 1)
+            obs, rewards, *_ = env.step(dict(zip(agents, executed.astype(np.float32))))
+            obs_rows.append(stacked)
+            act_rows.append(label)
+            rew_rows.append([rewards[a] for a in agents])
+            ep_rows.append(np.full(len(agents), e))
+    env.close()
+    return Demonstrations(
+        np.concatenate(obs_rows).astype(np.float32),
+        np.concatenate(act_rows).astype(np.float32),
+        np.concatenate(rew_rows).astype(np.float32).ravel(),
+        np.concatenate(ep_rows),
+        [seed + e for e in range(episodes)],
+    )
+
+
+@dataclass
+class BCReport:
+    """Behaviour-cloning result (losses are the MSE of the deterministic action, per component)."""
+
+    train_samples: int
+    val_samples: int
+    epochs: int
+    val_loss_before: float
+    val_loss_after: float
+    train_loss_after: float
+    value_loss_before: float | None = None
+    value_loss_after: float | None = None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _torch():
+    import torch
+
+    return torch
+
+
+def _deterministic_action(policy, obs):
+    """The differentiable deterministic action of an SB3 policy (PPO: Gaussian mean; SAC: tanh of it)."""
+    return policy._predict(obs, deterministic=True)
+
+
+def action_mse(policy, obs: np.ndarray, actions: np.ndarray, batch_size: int = 8192) -> float:
+    """MSE between the policy's deterministic action and ``actions`` on (normalised) ``obs``."""
+    torch = _torch()
+    total, n = 0.0, len(obs)
+    with torch.no_grad():
+        for k in range(0, n, batch_size):
+            o = torch.as_tensor(obs[k : k + batch_size], device=policy.device)
+            a = torch.as_tensor(actions[k : k + batch_size], device=policy.device)
+            total += float(((_deterministic_action(policy, o) - a) ** 2).mean(dim=1).sum())
+    return total / max(n, 1)
+
+
+def behaviour_clone(
+    policy,
+    train_obs: np.ndarray,
+    train_actions: np.ndarray,
+    val_obs: np.ndarray,
+    val_actions: np.ndarray,
+    epochs: int = 20,
+    batch_size: int = 512,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> BCReport:
+    """Fit the policy's deterministic action to the expert's by MSE (Adam); report validation MSE."""
+    torch = _torch()
+    gen = torch.Generator().manual_seed(seed)
+    params = list(policy.actor.parameters()) if hasattr(policy, "actor") else list(policy.parameters())
+    optimizer = torch.optim.Adam(params, lr=learning_rate)
+    obs_t = torch.as_tensor(train_obs, device=policy.device)
+    act_t = torch.as_tensor(train_actions, device=policy.device)
+    before = action_mse(policy, val_obs, val_actions)
+    policy.set_training_mode(True)
+    for _ in range(epochs):
+        order = torch.randperm(len(obs_t), generator=gen)
+        for k in range(0, len(order), batch_size):
+            idx = order[k : k + batch_size]
+            loss = ((_deterministic_action(policy, obs_t[idx]) - act_t[idx]) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    policy.set_training_mode(False)
+    return BCReport(
+        train_samples=len(train_obs),
+        val_samples=len(val_obs),
+        epochs=epochs,
+        val_loss_before=before,
+        val_loss_after=action_mse(policy, val_obs, val_actions),
+        train_loss_after=action_mse(policy, train_obs, train_actions),
+    )
+
+
+def discounted_returns(rewards: np.ndarray, n_agents: int, steps: int, gamma: float) -> np.ndarray:
+    """Per-row discounted return to the episode's end, rows ordered (episode, step, agent)."""
+    r = rewards.reshape(-1, steps, n_agents)
+    out = np.zeros_like(r, dtype=np.float64)
+    acc = np.zeros((r.shape[0], n_agents))
+    for t in range(steps - 1, -1, -1):
+        acc = r[:, t] + gamma * acc
+        out[:, t] = acc
+    return out.reshape(-1)
+
+
+def running_returns(rewards: np.ndarray, n_agents: int, steps: int, gamma: float) -> np.ndarray:
+    """The running discounted sums VecNormalize tracks for reward scaling (ret = gamma * ret + r)."""
+    r = rewards.reshape(-1, steps, n_agents)
+    out = np.zeros_like(r, dtype=np.float64)
+    acc = np.zeros((r.shape[0], n_agents))
+    for t in range(steps):
+        acc = gamma * acc + r[:, t]
+        out[:, t] = acc
+    return out.reshape(-1)
+
+
+def pretrain_value(policy, obs: np.ndarray, returns: np.ndarray, epochs: int, batch_size: int, learning_rate: float):
+    """Fit an ActorCriticPolicy's value head (and its own trunk) to ``returns``; (loss before, after)."""
+    torch = _torch()
+    obs_t = torch.as_tensor(obs, device=policy.device)
+    ret_t = torch.as_tensor(returns, dtype=torch.float32, device=policy.device)
+    params = list(policy.mlp_extractor.value_net.parameters()) + list(policy.value_net.parameters())
+    optimizer = torch.optim.Adam(params, lr=learning_rate)
+
+    def loss_all():
+        with torch.no_grad():
+            return float(((policy.predict_values(obs_t).flatten() - ret_t) ** 2).mean())
+
+    before = loss_all()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(epochs):
+        order = torch.randperm(len(obs_t), generator=gen)
+        for k in range(0, len(order), batch_size):
+            idx = order[k : k + batch_size]
+            loss = ((policy.predict_values(obs_t[idx]).flatten() - ret_t[idx]) ** 2).mean()
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+    return before, loss_all()
+
+
+def warm_start(
+    model,
+    demos: Demonstrations,
+    n_agents: int,
+    max_cycles: int,
+    epochs: int = 20,
+    batch_size: int = 512,
+    learning_rate: float = 1e-3,
+    val_fraction: float = 0.2,
+    value_epochs: int = 5,
+    seed: int = 0,
+) -> BCReport:
+    """Behaviour-clone ``model``'s policy on ``demos`` (and a PPO critic on their returns).
+
+    If the model's env is a ``VecNormalize``, its observation (and reward) statistics are
+    first set from the demonstrations so that BC and RL see identically normalised inputs.
+    ``n_agents`` and ``max_cycles`` give the (episode, step, agent) order of the rows.
+    """
+    normalizer = model.get_vec_normalize_env()
+    train, val = demos.split(val_fraction)
+    if normalizer is not None and normalizer.norm_obs:
+        normalizer.obs_rms.update(train.obs.astype(np.float64))
+
+    def norm(obs):
+        return (normalizer.normalize_obs(obs) if normalizer is not None else obs).astype(np.float32)
+
+    report = behaviour_clone(
+        model.policy,
+        norm(train.obs),
+        train.actions,
+        norm(val.obs),
+        val.actions,
+        epochs=epochs,
+        batch_size=batch_size,
+        learning_rate=learning_rate,
+        seed=seed,
+    )
+    if value_epochs > 0 and hasattr(model.policy, "value_net"):
+        rewards = demos.rewards
+        if normalizer is not None and normalizer.norm_reward:
+            normalizer.ret_rms.update(running_returns(rewards, n_agents, max_cycles, model.gamma))
+            rewards = normalizer.normalize_reward(rewards)
+        returns = discounted_returns(rewards, n_agents, max_cycles, model.gamma)
+        model.policy.set_training_mode(True)
+        report.value_loss_before, report.value_loss_after = pretrain_value(
+            model.policy, norm(demos.obs), returns, value_epochs, batch_size, learning_rate
+        )
+        model.policy.set_training_mode(False)
+    return report

@@ -1,0 +1,534 @@
+"""Train one parameter-shared policy for every bar with Stable-Baselines3 (``python -m training.train``).
+
+Every option is a field of ``TrainArgs`` below (one docstring per field; the
+command line is generated from them, ``--help`` lists them). A run directory
+``--out DIR`` receives:
+
+* ``model.zip`` (SB3), ``vecnormalize.pkl`` (observation/reward statistics, when
+  ``--normalize``), ``config.json`` (env config, algorithm and hyperparameters,
+  package versions, seeds, observation layout; what ``training.load_policy`` and
+  ``training.compare`` rebuild the env from);
+* ``tb/`` TensorBoard logs (``tensorboard --logdir DIR``): SB3's losses and
+  ``rollout/ep_rew_mean`` plus ``eval/*`` swarm metrics;
+* ``checkpoints/model_<T>_steps.zip`` (+ VecNormalize) every ``--checkpoint-freq``
+  timesteps; ``--resume`` continues from the latest one;
+* ``eval_history.csv``: swarm metrics of deterministic held-out episodes against timesteps;
+* ``bc.json`` with ``--bc-warmstart``: the behaviour-cloning losses.
+
+Timesteps are agent transitions: one env step of ``n_envs`` copies of ``N`` bars
+is ``n_envs * N`` timesteps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import json
+import math
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+TRAIN_SEED_BLOCK = 1_000_000
+"""Training episodes of ``--seed s`` start from env seed ``(s + 1) * TRAIN_SEED_BLOCK``; demonstrations
+from ``(s + 0.5) * TRAIN_SEED_BLOCK``. Held-out evaluation seeds stay below ``TRAIN_SEED_BLOCK / 2``."""
+
+ALGOS = ("ppo", "sac")
+
+
+@dataclass
+class TrainArgs:
+    """Arguments of ``training.train`` (defaults: the documented recipe)."""
+
+    algo: str = "ppo"
+    """RL algorithm: ppo or sac"""
+    total_timesteps: int = 10_000_000
+    """agent transitions to train for in total (with --resume: including the checkpoint's)"""
+    scenario: str = "paper_simulation"
+    """env scenario preset (paper_simulation: the paper's 10 bars in a 6 m square)"""
+    n_bars: int | None = None
+    """override the scenario's number of bars"""
+    env: list[str] = field(default_factory=list)
+    """any env config field as KEY=VALUE (repeatable), e.g. --env max_cycles=300"""
+    n_envs: int = 8
+    """env copies batched in one VecEnv (each gives n_bars parameter-shared slots)"""
+    seed: int = 0
+    """seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6)"""
+    out: str = "runs/train"
+    """run directory: model.zip, config.json, tb/, checkpoints/, eval_history.csv"""
+    resume: bool = False
+    """continue the run in --out from its latest checkpoint, up to --total-timesteps"""
+    vec_env: str = "native"
+    """native (training.vec_env.BarSwarmVecEnv) or supersuit (PettingZoo tutorial route)"""
+    normalize: bool = True
+    """VecNormalize observations (statistics saved beside the model and applied at load time)"""
+    norm_reward: bool = True
+    """VecNormalize also scales rewards by the running std of the discounted return"""
+    bc_warmstart: int = 0
+    """expert episodes for a behaviour-cloning warm start before RL (0: learn from scratch)"""
+    bc_epochs: int = 30
+    """behaviour-cloning epochs over the demonstrations"""
+    bc_noise: float = 0.2
+    """std of the Gaussian noise on the executed expert action while collecting (labels stay clean)"""
+    bc_value_epochs: int = 5
+    """PPO only: epochs fitting the critic to the demonstrations' discounted returns"""
+    learning_rate: float = 3e-4
+    """Adam learning rate (RL)"""
+    lr_schedule: str = "linear"
+    """constant, or linear: decay the learning rate to 0 at --total-timesteps (steadier final policy)"""
+    n_steps: int = 256
+    """PPO: steps per slot per rollout (rollout size n_steps * n_envs * n_bars)"""
+    batch_size: int = 4096
+    """minibatch size"""
+    n_epochs: int = 5
+    """PPO: epochs over each rollout"""
+    gamma: float = 0.99
+    """discount factor (0.99: a horizon of about 100 steps = 5 s, the expert's aggregation time)"""
+    gae_lambda: float = 0.95
+    """PPO: GAE lambda"""
+    clip_range: float = 0.2
+    """PPO: clipping of the probability ratio"""
+    ent_coef: float = 0.0
+    """PPO: entropy bonus"""
+    vf_coef: float = 0.5
+    """PPO: value loss weight"""
+    max_grad_norm: float = 0.5
+    """PPO: gradient clipping"""
+    target_kl: float | None = None
+    """PPO: stop an update early when the KL to the old policy exceeds this"""
+    log_std_init: float = -1.0
+    """initial log std of the Gaussian policy (PPO) / of SAC's actor"""
+    net_arch: list[int] = field(default_factory=lambda: [64, 64])
+    """hidden layers of the policy and value networks, e.g. --net-arch 64 64"""
+    buffer_size: int = 1_000_000
+    """SAC: replay buffer size"""
+    learning_starts: int = 10_000
+    """SAC: transitions before learning starts"""
+    train_freq: int = 1
+    """SAC: env steps between updates"""
+    gradient_steps: int = 4
+    """SAC: gradient steps per update"""
+    tau: float = 0.005
+    """SAC: target network update rate"""
+    eval_freq: int = 500_000
+    """timesteps between evaluations (0: only at start and end)"""
+    eval_episodes: int = 5
+    """deterministic episodes per evaluation"""
+    eval_seed: int = 100
+    """first held-out seed of the evaluation callback"""
+    checkpoint_freq: int = 1_000_000
+    """timesteps between checkpoints"""
+    progress_bar: bool = True
+    """SB3's progress bar (tqdm + rich)"""
+    torch_threads: int = 1
+    """torch intra-op threads (1 leaves the other core to the env and to others)"""
+    verbose: int = 0
+    """SB3 verbosity (0, 1, 2)"""
+
+
+#: Options that --resume takes from the command line; the rest come from the run's config.json.
+RESUME_OVERRIDES = ("total_timesteps", "out", "resume", "progress_bar", "verbose", "torch_threads")
+
+
+class TrainError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+# ------------------------------------------------------------------ command line
+def _field_docs(cls) -> dict[str, str]:
+    """Attribute docstrings (the string literal after each field) of a dataclass."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body
+    docs = {}
+    for node, nxt in zip(body, body[1:]):
+        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+            docs[node.target.id] = str(nxt.value.value)
+    return docs
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="barswarm-train",
+        description=__doc__.splitlines()[0],
+        argument_default=argparse.SUPPRESS,  # only options given on the command line reach the namespace
+    )
+    docs = _field_docs(TrainArgs)
+    defaults = TrainArgs()
+    for f in dataclasses.fields(TrainArgs):
+        flag = "--" + f.name.replace("_", "-")
+        default = getattr(defaults, f.name)
+        help_ = f"{docs.get(f.name, '')} (default: {default})"
+        if f.type in ("bool", bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, help=help_)
+        elif f.name == "env":
+            p.add_argument(flag, action="append", metavar="KEY=VALUE", help=help_)
+        elif f.name == "net_arch":
+            p.add_argument(flag, type=int, nargs="+", metavar="UNITS", help=help_)
+        elif f.name == "algo":
+            p.add_argument(flag, help=f"{docs[f.name]}: {', '.join(ALGOS)} (default: {default})")
+        else:
+            kind = {"int": int, "float": float, "str": str, "int | None": int, "float | None": float}[f.type]
+            p.add_argument(flag, type=kind, help=help_)
+    return p
+
+
+def parse_args(argv=None) -> tuple[TrainArgs, set[str]]:
+    """(arguments, names given on the command line)."""
+    given = vars(build_parser().parse_args(argv))
+    return TrainArgs(**given), set(given)
+
+
+def env_kwargs(args: TrainArgs) -> dict:
+    from baselines.cli import parse_env_overrides
+
+    kwargs = {"scenario": args.scenario}
+    if args.n_bars is not None:
+        kwargs["n_bars"] = args.n_bars
+    kwargs.update(parse_env_overrides(args.env))
+    return kwargs
+
+
+def validate(args: TrainArgs):
+    """Check the arguments; return the env config. Raises ``TrainError``."""
+    from barswarm_env import make_config
+
+    if args.algo not in ALGOS:
+        raise TrainError(f"--algo {args.algo!r} is invalid: choose from {', '.join(ALGOS)}")
+    if args.lr_schedule not in ("constant", "linear"):
+        raise TrainError(f"--lr-schedule {args.lr_schedule!r} is invalid: choose constant or linear")
+    if args.vec_env not in ("native", "supersuit"):
+        raise TrainError(f"--vec-env {args.vec_env!r} is invalid: choose native or supersuit")
+    for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "eval_episodes"):
+        if getattr(args, name) < 1:
+            raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 1")
+    for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed"):
+        if getattr(args, name) < 0:
+            raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 0")
+    if args.checkpoint_freq < 1:
+        raise TrainError(f"--checkpoint-freq={args.checkpoint_freq} is invalid: must be >= 1")
+    if not 0 < args.gamma <= 1:
+        raise TrainError(f"--gamma={args.gamma} is invalid: must be in (0, 1]")
+    if args.bc_warmstart == 1:
+        raise TrainError("--bc-warmstart=1 is invalid: need >= 2 episodes (one is held out for validation)")
+    if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
+        raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
+    try:
+        return make_config(**env_kwargs(args))
+    except (ValueError, TypeError) as exc:
+        raise TrainError(str(exc)) from None
+
+
+# -------------------------------------------------------------------- run files
+def package_versions() -> dict[str, str]:
+    import gymnasium
+    import numpy
+    import pettingzoo
+    import pymunk
+    import stable_baselines3
+    import torch
+
+    import barswarm_env
+
+    return {
+        "barswarm": barswarm_env.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "torch": torch.__version__,
+        "pettingzoo": pettingzoo.__version__,
+        "gymnasium": gymnasium.__version__,
+        "pymunk": pymunk.version,
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+    }
+
+
+def observation_record(space, config) -> dict:
+    """What ``load_policy`` checks an env against: observation size, neighbour slots, own-block size."""
+    from barswarm_env import barswarm_v0
+
+    layout = barswarm_v0.parallel_env(config=config).unwrapped.obs_layout
+    return {"size": int(space.shape[0]), "n_slots": int(layout.n_slots), "own_size": int(layout.own_size)}
+
+
+def train_seed_base(seed: int) -> int:
+    return (seed + 1) * TRAIN_SEED_BLOCK
+
+
+def demo_seed_base(seed: int) -> int:
+    return seed * TRAIN_SEED_BLOCK + TRAIN_SEED_BLOCK // 2
+
+
+class LinearSchedule:
+    """SB3 learning-rate schedule ``initial * progress_remaining`` (picklable, unlike a lambda)."""
+
+    def __init__(self, initial: float):
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.initial * progress_remaining
+
+    def __repr__(self) -> str:
+        return f"linear({self.initial})"
+
+
+def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
+    """The keyword arguments handed to the SB3 algorithm (``for_json``: as recorded in config.json)."""
+    policy_kwargs = {"net_arch": list(args.net_arch), "log_std_init": args.log_std_init}
+    lr = args.learning_rate
+    if args.lr_schedule == "linear":
+        lr = repr(LinearSchedule(lr)) if for_json else LinearSchedule(lr)
+    if args.algo == "ppo":
+        return {
+            "learning_rate": lr,
+            "n_steps": args.n_steps,
+            "batch_size": args.batch_size,
+            "n_epochs": args.n_epochs,
+            "gamma": args.gamma,
+            "gae_lambda": args.gae_lambda,
+            "clip_range": args.clip_range,
+            "ent_coef": args.ent_coef,
+            "vf_coef": args.vf_coef,
+            "max_grad_norm": args.max_grad_norm,
+            "target_kl": args.target_kl,
+            "policy_kwargs": policy_kwargs,
+        }
+    return {
+        "learning_rate": lr,
+        "buffer_size": args.buffer_size,
+        "learning_starts": args.learning_starts,
+        "batch_size": args.batch_size,
+        "tau": args.tau,
+        "gamma": args.gamma,
+        "train_freq": args.train_freq,
+        "gradient_steps": args.gradient_steps,
+        "policy_kwargs": policy_kwargs,
+    }
+
+
+def write_json(path: Path, data: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
+    tmp.replace(path)
+
+
+def latest_checkpoint(out: Path) -> tuple[Path, int]:
+    from .policy import CHECKPOINT_DIR, CHECKPOINT_RE
+
+    found = []
+    for p in (out / CHECKPOINT_DIR).glob("model_*_steps.zip"):
+        match = CHECKPOINT_RE.match(p.name)
+        if match:
+            found.append((int(match.group(1)), p))
+    if not found:
+        raise TrainError(f"--resume: no checkpoint in {out / CHECKPOINT_DIR} (model_<T>_steps.zip)")
+    steps, path = max(found)
+    return path, steps
+
+
+# ---------------------------------------------------------------------- training
+def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
+    from .vec_env import BarSwarmVecEnv, make_supersuit_vec_env
+
+    if args.vec_env == "supersuit":
+        return make_supersuit_vec_env(args.n_envs, seed=seed, config=config)
+    venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, config=config)
+    venv.seed(seed, first_episode=first_episode)
+    return venv
+
+
+def _rollout_seed_range(venv) -> list[int] | None:
+    used = getattr(venv.unwrapped, "seeds_used", None)
+    return list(used) if used else None
+
+
+@dataclass
+class Plan:
+    """A checked training job: arguments, env config and, for --resume, the run's files."""
+
+    args: TrainArgs
+    config: object
+    saved: dict | None = None
+    checkpoint: Path | None = None
+    checkpoint_steps: int = 0
+
+
+def prepare(args: TrainArgs, given: set[str]) -> Plan:
+    """Check the arguments (and, for --resume, the run directory); raises ``TrainError``."""
+    out = Path(args.out)
+    saved = None
+    if args.resume:
+        config_path = out / "config.json"
+        if not config_path.is_file():
+            raise TrainError(f"--resume: no config.json in {out}: nothing to resume")
+        saved = json.loads(config_path.read_text())
+        changed = sorted(k for k in given - set(RESUME_OVERRIDES) if saved["args"].get(k) != getattr(args, k))
+        if changed:
+            raise TrainError(
+                f"--resume takes the run's settings from {config_path}; cannot change "
+                + ", ".join("--" + k.replace("_", "-") for k in changed)
+            )
+        stored = {k: v for k, v in saved["args"].items() if k not in RESUME_OVERRIDES}
+        args = dataclasses.replace(args, **stored)
+        checkpoint, steps = latest_checkpoint(out)
+        if steps >= args.total_timesteps:
+            raise TrainError(
+                f"--resume: the latest checkpoint ({steps} timesteps) already reaches --total-timesteps "
+                f"{args.total_timesteps}; raise --total-timesteps to continue"
+            )
+        return Plan(args, validate(args), saved, checkpoint, steps)
+    return Plan(args, validate(args))
+
+
+def run(plan: Plan) -> Path:
+    """Train (or resume) and write the run directory; returns it."""
+    args, config, saved = plan.args, plan.config, plan.saved
+    checkpoint, steps = plan.checkpoint, plan.checkpoint_steps
+    out = Path(args.out)
+
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .callbacks import SwarmEvalCallback
+    from .policy import CONFIG_NAME, MODEL_NAME, NORMALIZE_NAME, normalization_path
+
+    torch.set_num_threads(args.torch_threads)
+    algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
+    out.mkdir(parents=True, exist_ok=True)
+    n_slots_per_copy = config.n_bars
+    kwargs = algo_kwargs(args)
+
+    if saved is None:
+        venv = make_vec_env(args, config, train_seed_base(args.seed))
+        if args.normalize:
+            venv = VecNormalize(venv, norm_obs=True, norm_reward=args.norm_reward, gamma=args.gamma)
+        # Seed torch/numpy here, not through the model's ``seed``: SB3 would also call venv.seed(seed),
+        # which would move the training episodes onto small (held-out) env seeds.
+        set_random_seed(args.seed)
+        model = algo_cls("MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **kwargs)
+        model.action_space.seed(args.seed)
+        run_config = {
+            "format": 1,
+            "algo": args.algo,
+            "env": config.to_dict(),
+            "observation": observation_record(venv.observation_space, config),
+            "action": {"size": int(venv.action_space.shape[0])},
+            "normalize_obs": bool(args.normalize),
+            "seed": args.seed,
+            "args": dataclasses.asdict(args),
+            "hyperparameters": algo_kwargs(args, for_json=True),
+            "versions": package_versions(),
+            "command": " ".join(["python -m training.train", *sys.argv[1:]]) if sys.argv[0] else None,
+            "training_seeds": {"rollouts": [], "demonstrations": None},
+            "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1],
+            "segments": [],
+        }
+        if args.bc_warmstart:
+            from .imitation import collect_demonstrations, warm_start
+
+            t0 = time.perf_counter()
+            demos = collect_demonstrations(config, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise)
+            run_config["training_seeds"]["demonstrations"] = [demos.seeds[0], demos.seeds[-1]]
+            report = warm_start(
+                model,
+                demos,
+                n_agents=config.n_bars,
+                max_cycles=config.max_cycles,
+                epochs=args.bc_epochs,
+                value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
+                seed=args.seed,
+            )
+            bc = {**report.as_dict(), "episodes": args.bc_warmstart, "seconds": round(time.perf_counter() - t0, 1)}
+            run_config["bc"] = bc
+            write_json(out / "bc.json", bc)
+            print(
+                f"behaviour cloning on {args.bc_warmstart} expert episodes: validation MSE "
+                f"{report.val_loss_before:.4f} -> {report.val_loss_after:.4f}"
+            )
+        reset_num_timesteps = True
+        remaining = args.total_timesteps
+    else:
+        run_config = saved
+        first_episode = steps // (args.n_envs * n_slots_per_copy * config.max_cycles) + 1
+        venv = make_vec_env(args, config, train_seed_base(args.seed), first_episode=first_episode)
+        norm_path = normalization_path(checkpoint, out)
+        if args.normalize:
+            if not norm_path.is_file():
+                raise TrainError(f"--resume: {norm_path} is missing (the run normalises observations)")
+            venv = VecNormalize.load(str(norm_path), venv)
+        set_random_seed(args.seed + steps)
+        model = algo_cls.load(checkpoint, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        model.action_space.seed(args.seed + steps)
+        reset_num_timesteps = False
+        remaining = args.total_timesteps - model.num_timesteps
+        print(f"resuming {out} from {checkpoint.name} ({model.num_timesteps} timesteps)")
+
+    run_config["args"]["total_timesteps"] = args.total_timesteps
+    rollout_range = None
+    if hasattr(venv.unwrapped, "seeds_used"):
+        # reserve the range this segment can use (replaced by the one actually used at the end)
+        per_copy = math.ceil(remaining / (args.n_envs * n_slots_per_copy * config.max_cycles)) + 1
+        base = venv.unwrapped.base_seed + venv.unwrapped.first_episode * args.n_envs
+        rollout_range = [base, base + per_copy * args.n_envs - 1]
+        run_config["training_seeds"]["rollouts"].append(rollout_range)
+    write_json(out / CONFIG_NAME, {**run_config, "status": "training"})
+
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(1, args.checkpoint_freq // venv.num_envs),
+                save_path=str(out / "checkpoints"),
+                name_prefix="model",
+                save_vecnormalize=True,
+            ),
+            SwarmEvalCallback(config, out, args.eval_freq, args.eval_episodes, args.eval_seed, verbose=1),
+        ]
+    )
+    t0, start_steps = time.perf_counter(), model.num_timesteps
+    model.learn(
+        total_timesteps=remaining,
+        callback=callbacks,
+        progress_bar=args.progress_bar,
+        tb_log_name=args.algo,
+        reset_num_timesteps=reset_num_timesteps,
+    )
+    seconds = time.perf_counter() - t0
+    model.save(out / MODEL_NAME)
+    if args.normalize:
+        model.get_vec_normalize_env().save(str(out / NORMALIZE_NAME))
+    used = _rollout_seed_range(venv)
+    if rollout_range is not None and used is not None:
+        run_config["training_seeds"]["rollouts"][-1] = used
+    run_config["segments"].append(
+        {"timesteps": int(model.num_timesteps), "seconds": round(seconds, 1), "resumed": saved is not None}
+    )
+    run_config["timesteps"] = int(model.num_timesteps)
+    run_config["wall_time_s"] = round(sum(s["seconds"] for s in run_config["segments"]), 1)
+    run_config["status"] = "done"
+    write_json(out / CONFIG_NAME, run_config)
+    venv.close()
+    rate = (model.num_timesteps - start_steps) / max(seconds, 1e-9)
+    print(
+        f"trained {model.num_timesteps} timesteps in {seconds:.0f} s ({rate:.0f} timesteps/s); "
+        f"wrote {out / MODEL_NAME}, {out / CONFIG_NAME}"
+    )
+    return out
+
+
+def main(argv=None) -> int:
+    try:
+        plan = prepare(*parse_args(argv))
+    except TrainError as exc:
+        print(f"barswarm-train: error: {exc}", file=sys.stderr)
+        return 2
+    run(plan)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
