@@ -1,8 +1,10 @@
 """Action validation and conversion from the normalised body-frame action to world velocity.
 
-An action is ``(forward, sideways, turn)`` in [-1, 1]^3: speed along the bar
-(towards end B), speed across it, and turn rate, scaled by ``max_speed`` and
-``max_turn_rate``. Finite values outside [-1, 1] are clipped; NaN, inf, a
+Bar embodiment: an action is ``(forward, sideways, turn)`` in [-1, 1]^3: speed
+along the bar (towards end B), speed across it, and turn rate, scaled by
+``max_speed`` and ``max_turn_rate``. Unicycle embodiment: ``(q_A, w_A, q_B, w_B)``
+in [-1, 1]^4, each robot's linear and angular speed scaled by ``robot_max_speed``
+and ``robot_max_turn_rate``. Finite values outside [-1, 1] are clipped; NaN, inf, a
 wrong shape, a non-numeric value, or a missing or unknown agent raise.
 """
 
@@ -13,9 +15,15 @@ import numpy as np
 from .config import BarSwarmConfig
 
 ACTION_SIZE = 3
+#: Unicycle embodiment: (linear, angular) of robot A, then of robot B.
+UNICYCLE_ACTION_SIZE = 4
 
 
-def stack_actions(actions, agents: list[str]) -> np.ndarray:
+def action_size(embodiment: str) -> int:
+    return UNICYCLE_ACTION_SIZE if embodiment == "unicycle" else ACTION_SIZE
+
+
+def stack_actions(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndarray:
     """Validate an actions dict for the live ``agents``; return (N, 3) float64, unclipped.
 
     Keys, types and shapes are checked here; finiteness and clipping are left to the
@@ -31,16 +39,16 @@ def stack_actions(actions, agents: list[str]) -> np.ndarray:
         out = np.array([actions[a] for a in agents], dtype=float)
     except (TypeError, ValueError):
         out = None
-    if out is None or out.shape != (len(agents), ACTION_SIZE):
+    if out is None or out.shape != (len(agents), size):
         for agent in agents:  # slow path, only to name the offending agent
-            _one_action(agent, actions[agent])
+            _one_action(agent, actions[agent], size)
     return out
 
 
 def raise_not_finite(act: np.ndarray, agents: list[str]) -> None:
     """Raise the ValueError that names the first agent whose action is NaN or inf."""
     for agent, row in zip(agents, act):
-        _one_action(agent, row)
+        _one_action(agent, row, len(row))
     raise AssertionError("raise_not_finite called with finite actions")  # pragma: no cover
 
 
@@ -52,13 +60,13 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
     raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
 
 
-def _one_action(agent: str, action) -> np.ndarray:
+def _one_action(agent: str, action, size: int) -> np.ndarray:
     try:
         arr = np.asarray(action, dtype=float)
     except (TypeError, ValueError):
-        raise TypeError(f"action for {agent} must be numeric, shape ({ACTION_SIZE},), got {action!r}") from None
-    if arr.shape != (ACTION_SIZE,):
-        raise ValueError(f"action for {agent} has shape {arr.shape}: must be ({ACTION_SIZE},)")
+        raise TypeError(f"action for {agent} must be numeric, shape ({size},), got {action!r}") from None
+    if arr.shape != (size,):
+        raise ValueError(f"action for {agent} has shape {arr.shape}: must be ({size},)")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"action for {agent} is not finite: {arr.tolist()} (NaN and inf are rejected)")
     return arr
@@ -83,3 +91,12 @@ def world_to_body(velocity: np.ndarray, body_angle: np.ndarray, config: BarSwarm
     vx, vy = velocity[..., 0], velocity[..., 1]
     body = np.stack((cos * vx + sin * vy, cos * vy - sin * vx, velocity[..., 2]), axis=-1)
     return body_velocity_to_action(body, config)
+
+
+def drive_commands(act: np.ndarray, config: BarSwarmConfig, drive: np.ndarray) -> bool:
+    """Unicycle: clipped (N, 4) actions into the robots' (2N, 2) (q m/s, w rad/s); False if not finite."""
+    if not np.isfinite(act).all():
+        return False
+    scale = np.array((config.robot_max_speed, config.robot_max_turn_rate))
+    drive[:] = np.clip(act, -1.0, 1.0).reshape(-1, 2) * scale
+    return True

@@ -20,7 +20,7 @@ import numpy as np
 
 CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
-EMBODIMENTS = ("bar",)
+EMBODIMENTS = ("bar", "unicycle")
 REWARD_MODES = ("potential", "global")
 
 #: Scenario presets: overrides applied before the caller's keywords. The paper's
@@ -29,6 +29,12 @@ SCENARIO_PRESETS: dict[str, dict[str, Any]] = {
     "random": {},
     "paper_simulation": {"n_bars": 10, "spawn_size": 6.0},
     "paper_experiment": {"n_bars": 3, "spawn_size": 3.0},
+}
+#: Further overrides of a preset for one embodiment. Ten aggregated bars rest 0.07-0.08 m
+#: apart at b = 0.02, closer than the robots under their ends can pass (hundreds of
+#: robot-robot contacts per episode, measured); b = 0.1 keeps them clear.
+EMBODIMENT_PRESETS: dict[tuple[str, str], dict[str, Any]] = {
+    ("paper_simulation", "unicycle"): {"repulsion": 0.1},
 }
 
 
@@ -57,6 +63,14 @@ class BarSwarmConfig:
     max_turn_rate: float = field(default=1.5, metadata=_positive())
     max_force: float = field(default=20.0, metadata=_positive())
     max_torque: float = field(default=5.0, metadata=_positive())
+    robot_mass: float = field(default=0.5, metadata=_positive())
+    robot_radius: float = field(default=0.02, metadata=_positive())
+    control_offset: float = field(default=0.051, metadata=_positive())
+    coupling_backlash: float = field(default=0.002, metadata={"low": 0.0})
+    robot_max_speed: float = field(default=0.8, metadata=_positive())
+    robot_max_turn_rate: float = field(default=10.0, metadata=_positive())
+    robot_max_force: float = field(default=20.0, metadata=_positive())
+    robot_max_torque: float = field(default=2.0, metadata=_positive())
     dt: float = field(default=0.05, metadata=_positive())
     substeps: int = field(default=5, metadata={"int": True, "low": 1})
     max_cycles: int = field(default=500, metadata={"int": True, "low": 1})
@@ -121,6 +135,14 @@ class BarSwarmConfig:
                 f"bar_radius={self.bar_radius!r}; need (max_speed + max_turn_rate * "
                 "max(half_length)) * dt / substeps <= bar_radius (raise substeps)"
             )
+        if self.embodiment == "unicycle":
+            robot_travel = (self.robot_max_speed + self.robot_max_turn_rate * self.control_offset) * self.physics_dt
+            if robot_travel > self.robot_radius:
+                raise ValueError(
+                    f"robot_max_speed={self.robot_max_speed!r}, robot_max_turn_rate={self.robot_max_turn_rate!r}, "
+                    f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a robot may travel "
+                    f"{robot_travel:.4g} m per physics step, more than robot_radius={self.robot_radius!r}"
+                )
         if self.spawn_gap < 2 * self.bar_radius:
             raise ValueError(
                 f"spawn_gap={self.spawn_gap!r} is invalid: must be at least 2 * bar_radius "
@@ -202,4 +224,6 @@ def make_config(**kwargs: Any) -> BarSwarmConfig:
     scenario = kwargs.get("scenario", BarSwarmConfig.scenario)
     if scenario not in SCENARIO_PRESETS:
         raise ValueError(f"scenario={scenario!r} is invalid: must be one of {tuple(SCENARIO_PRESETS)}")
-    return BarSwarmConfig(**{**SCENARIO_PRESETS[scenario], **kwargs})
+    embodiment = kwargs.get("embodiment", BarSwarmConfig.embodiment)
+    preset = {**SCENARIO_PRESETS[scenario], **EMBODIMENT_PRESETS.get((scenario, embodiment), {})}
+    return BarSwarmConfig(**{**preset, **kwargs})

@@ -10,13 +10,15 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import graph
-from .actions import ACTION_SIZE, raise_not_finite, stack_actions
+from .actions import action_size, drive_commands, raise_not_finite, stack_actions
 from .config import BarSwarmConfig, make_config
 from .metrics import cohesion_bound, nematic_order, polar_order, time_to_aggregate
 from .observations import ObservationLayout, build_state, state_space
 from .physics import ANGLE, OMEGA, VX, BarWorld
+from .robots import control_points, robot_observation, spacing_error
 from .scenarios import sample_poses, validate_poses
 from .snapshot import all_pair_distances, make_backend
+from .unicycle_world import UnicycleWorld
 
 VERSION = 0
 
@@ -104,12 +106,14 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg = self.config
         self.possible_agents = [f"bar_{k}" for k in range(cfg.n_bars)]
         self.agents: list[str] = []
-        self.obs_layout = ObservationLayout(cfg.n_slots)
+        self._unicycle = cfg.embodiment == "unicycle"
+        self.obs_layout = ObservationLayout(cfg.n_slots, robots=self._unicycle)
         self._observation_space = self.obs_layout.space()
-        self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_SIZE,), dtype=np.float32)
+        self._action_size = action_size(cfg.embodiment)
+        self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (self._action_size,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
-        self._world = BarWorld(cfg)
+        self._world = UnicycleWorld(cfg) if self._unicycle else BarWorld(cfg)
         self._backend = make_backend(cfg, self.obs_layout)
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
@@ -155,8 +159,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     def step(self, actions):
         cfg = self.config
-        act = stack_actions(actions, self.agents)
-        if not self._backend.commands(act, self._state, self._world.command_buffer):
+        act = stack_actions(actions, self.agents, self._action_size)
+        if self._unicycle:
+            ok = drive_commands(act, cfg, self._world.command_buffer)
+        else:
+            ok = self._backend.commands(act, self._state, self._world.command_buffer)
+        if not ok:
             raise_not_finite(act, self.agents)
         self._world.advance()
         events = self._world.step_events
@@ -194,6 +202,11 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._state = self._world.state()
         self._snap = self._backend.snapshot(self._state, self._static_edges)
         self._all_pairs = None
+        if self._unicycle:
+            self._robots = self._world.robot_state()
+            heading, offset = robot_observation(self._state, self._robots, self._h, self.config.control_offset)
+            self._snap.obs[:, self.obs_layout.robot_heading] = heading
+            self._snap.obs[:, self.obs_layout.robot_offset] = offset
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, self._snap.obs))
@@ -247,6 +260,24 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return graph.adjacency(self.config.n_bars, self._snap.edges)
 
     @property
+    def robot_positions(self) -> np.ndarray:
+        """(N, 2, 2) control points (where they hold the bar) of robots A and B of every bar (unicycle only)."""
+        self._require_robots("robot_positions")
+        return control_points(self._robots, self.config.control_offset)
+
+    @property
+    def robot_poses(self) -> np.ndarray:
+        """(N, 2, 3) axle (x, y, heading) of robots A and B of every bar (unicycle only)."""
+        self._require_robots("robot_poses")
+        return self._robots[:, :3].reshape(-1, 2, 3).copy()
+
+    def _require_robots(self, name: str) -> None:
+        if not self._unicycle:
+            raise AttributeError(
+                f"{name} exists only with embodiment='unicycle' (this env: {self.config.embodiment!r})"
+            )
+
+    @property
     def touching(self) -> np.ndarray:
         """(N,) bool: bar is in contact with another bar now."""
         flags = np.zeros(self.config.n_bars, dtype=bool)
@@ -269,7 +300,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cycles = sorted(self._diameter_log)
         bound = cohesion_bound(cfg.n_bars, cfg)
         rate = np.nan if self._prev_j is None else (snap.lyapunov - self._prev_j) / cfg.dt
-        return {
+        metrics = {
             "time": self._cycle * cfg.dt,
             "lyapunov": snap.lyapunov,
             "lyapunov_rate": float(rate),
@@ -287,6 +318,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
                 np.array(cycles) * cfg.dt, [self._diameter_log[c] for c in cycles], cfg.aggregation_diameter
             ),
         }
+        if self._unicycle:
+            errors = spacing_error(self._robots, self._h, cfg.control_offset)
+            metrics["pair_spacing_error"] = float(np.abs(errors).max())
+        return metrics
 
     # --------------------------------------------------------------- render
     def render(self):
@@ -299,7 +334,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._renderer = SwarmRenderer(
                 self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
             )
-        return self._renderer.render(self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching)
+        robots = self.robot_poses if self._unicycle else None
+        return self._renderer.render(
+            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots
+        )
 
     def close(self) -> None:
         if self._renderer is not None:

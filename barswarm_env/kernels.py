@@ -35,7 +35,6 @@ CONSENSUS_CODES = {"paper": 0, "nematic": 1, "none": 2}
 # Neighbour slot fields, in observations.NEIGHBOR order.
 _REL_X, _REL_Y, _SIN, _COS, _DIST, _HALF, _PRESENT = range(7)
 _SLOT = 7
-_OWN = 4
 
 
 @njit(cache=True, error_model="numpy")
@@ -173,7 +172,7 @@ def _phi(x, gain, mode):
 
 @njit(cache=True, error_model="numpy")
 def shares_and_observations(
-    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, attraction, repulsion, gain, mode, shares, obs
+    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, gain, mode, shares, obs
 ):
     """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J."""
     n = len(pos)
@@ -225,7 +224,7 @@ def shares_and_observations(
                 m += 1
         for k in range(m):
             j = best[k]
-            base = _OWN + k * _SLOT
+            base = own + k * _SLOT
             rx, ry = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]
             obs[i, base + _REL_X] = c * rx + s * ry
             obs[i, base + _REL_Y] = c * ry - s * rx
@@ -270,7 +269,7 @@ def wrap(angle):
 
 
 @njit(cache=True, error_model="numpy")
-def refresh(state, h, ei, ej, n_slots, attraction, repulsion, gain, mode, theta, d, shares, obs):
+def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, gain, mode, theta, d, shares, obs):
     """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J."""
     n = len(state)
     ux = np.empty(n)
@@ -285,5 +284,5 @@ def refresh(state, h, ei, ej, n_slots, attraction, repulsion, gain, mode, theta,
         vel[i, 0], vel[i, 1], vel[i, 2] = state[i, 3], state[i, 4], state[i, 5]
     edge_distances(pos, ux, uy, h, ei, ej, d)
     return shares_and_observations(
-        pos, phi, theta, vel, h, ei, ej, d, n_slots, attraction, repulsion, gain, mode, shares, obs
+        pos, phi, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, gain, mode, shares, obs
     )

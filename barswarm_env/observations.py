@@ -7,6 +7,8 @@ slice              entries                   meaning
 =================  ========================  ==========================================
 own_velocity       3                         (v_forward, v_side) m/s, omega rad/s
 own_half_length    1                         h_i, m
+robot_heading      4 (unicycle only)         (sin, cos) of robot A's, B's heading - bar angle
+robot_offset       4 (unicycle only)         robot A's, B's control point - bar end, m
 neighbors          n_slots x NEIGHBOR.size   the n_slots nearest graph neighbours by
                                              segment distance, nearest first
 =================  ========================  ==========================================
@@ -54,19 +56,24 @@ class ObservationLayout:
 
     own_velocity = slice(0, 3)
     own_half_length = slice(3, 4)
-    own_size = 4
+    #: unicycle embodiment only: (sin, cos) of robot A's then B's heading relative to the bar
+    robot_heading = slice(4, 8)
+    #: unicycle embodiment only: robot A's then B's control point minus its bar end, bar frame (m)
+    robot_offset = slice(8, 12)
 
-    def __init__(self, n_slots: int):
+    def __init__(self, n_slots: int, robots: bool = False):
         self.n_slots = int(n_slots)
+        self.robots = bool(robots)
+        self.own_size = 12 if self.robots else 4
 
     def __repr__(self) -> str:
-        return f"ObservationLayout(n_slots={self.n_slots})"
+        return f"ObservationLayout(n_slots={self.n_slots}, robots={self.robots})"
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, ObservationLayout) and other.n_slots == self.n_slots
+        return isinstance(other, ObservationLayout) and (other.n_slots, other.robots) == (self.n_slots, self.robots)
 
     def __hash__(self) -> int:
-        return hash(self.n_slots)
+        return hash((self.n_slots, self.robots))
 
     @property
     def neighbors(self) -> slice:
@@ -82,8 +89,8 @@ class ObservationLayout:
         return obs[..., self.neighbors].reshape(obs.shape[:-1] + (self.n_slots, NEIGHBOR.size))
 
     def space(self) -> spaces.Box:
-        own_low = (-INF, -INF, -INF, 0.0)
-        own_high = (INF, INF, INF, INF)
+        own_low = (-INF, -INF, -INF, 0.0) + ((-1.0,) * 4 + (-INF,) * 4 if self.robots else ())
+        own_high = (INF, INF, INF, INF) + ((1.0,) * 4 + (INF,) * 4 if self.robots else ())
         low = np.array(own_low + NEIGHBOR.low * self.n_slots, dtype=np.float32)
         high = np.array(own_high + NEIGHBOR.high * self.n_slots, dtype=np.float32)
         return spaces.Box(low, high, dtype=np.float32)

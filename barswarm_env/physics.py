@@ -7,11 +7,12 @@ command, coupled to the bar by a PivotJoint (bounded force) and a GearJoint
 (bounded torque), both with ``max_bias = 0`` so that they act on velocity only.
 Bars that touch push each other with bounded force and never teleport.
 
-Contacts between distinct bars are counted with pymunk 7's
-``space.on_collision``: a ``begin`` is one collision event.
+Contacts between distinct agents are counted with pymunk 7's
+``space.on_collision``: the ``begin`` that brings a pair of agents from no
+contact to contact is one collision event.
 
-All bars are added first and all control bodies after them, so pymunk's batch
-API returns bar k at row k and its control body at row n_bars + k.
+Bodies are added in a fixed order (all bars first), so pymunk's batch API
+returns bar k at row k; ``BarWorld`` adds control body k at row n_bars + k.
 """
 
 from __future__ import annotations
@@ -22,9 +23,10 @@ import pymunk.batch as batch
 
 from .config import BarSwarmConfig
 
-BAR_COLLISION_TYPE = 1
 BAR_FRICTION = 0.5
 BAR_ELASTICITY = 0.0
+#: Collision categories: bars touch bars; robots (unicycle embodiment) touch robots.
+BAR_CATEGORY, ROBOT_CATEGORY = 0b01, 0b10
 #: Thickness of the box inside each bar's rounded shape (its radius is bar_radius).
 CORE_THICKNESS = 1e-6
 _FIELDS = batch.BodyFields
@@ -34,42 +36,105 @@ _WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 X, Y, ANGLE, VX, VY, OMEGA = range(6)
 
 
-class BarWorld:
-    """A pymunk space holding ``n_bars`` actuated bars."""
+def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.Shape:
+    """The collision shape of a bar: a capsule of half length h and radius ``radius``.
+
+    A rounded box of zero width, not pymunk.Segment: segment-segment collision in
+    pymunk 7 misses colinear contacts (end-to-end bars on one line pass through).
+    """
+    shape = pymunk.Poly.create_box(body, (2.0 * h, CORE_THICKNESS), radius=radius)
+    shape.friction = BAR_FRICTION
+    shape.elasticity = BAR_ELASTICITY
+    # an agent's own shapes never collide; bars collide with bars only (robots run under them)
+    shape.filter = pymunk.ShapeFilter(group=agent + 1, categories=BAR_CATEGORY, mask=BAR_CATEGORY)
+    return shape
+
+
+class World:
+    """A pymunk space with contact bookkeeping per pair of agents and batch state I/O.
+
+    Subclasses add their bodies with ``_register`` (bars first) and set ``n_read``
+    (dynamic bodies read by ``read``) and the command buffer.
+    """
 
     def __init__(self, config: BarSwarmConfig):
         self.config = config
-        self.n = n = config.n_bars
+        self.n = config.n_bars
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
+        self._shape_agent: dict[pymunk.Shape, int] = {}
+        self._contacts: dict[tuple[int, int], int] = {}
+        self.space.on_collision(begin=self._begin, separate=self._separate)
+        self._read_buffer = batch.Buffer()
+        self.step_events: list[tuple[int, int]] = []
+
+    def _register(self, body: pymunk.Body, shape: pymunk.Shape, agent: int) -> None:
+        self.space.add(body, shape)
+        self._shape_agent[shape] = agent
+
+    # ----------------------------------------------------------------- contacts
+    def _pair(self, arbiter: pymunk.Arbiter):
+        i, j = (self._shape_agent.get(s) for s in arbiter.shapes)
+        if i is None or j is None or i == j:
+            return None
+        return (i, j) if i < j else (j, i)
+
+    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        pair = self._pair(arbiter)
+        if pair is not None:
+            count = self._contacts.get(pair, 0)
+            self._contacts[pair] = count + 1
+            if count == 0:  # a new contact between these two agents: one collision event
+                self.step_events.append(pair)
+
+    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
+        pair = self._pair(arbiter)
+        if pair is not None and pair in self._contacts:
+            self._contacts[pair] -= 1
+            if self._contacts[pair] <= 0:
+                del self._contacts[pair]
+
+    @property
+    def touching(self):
+        """Pairs of agents (i < j) in contact now."""
+        return self._contacts.keys()
+
+    def clear_contacts(self) -> None:
+        self._contacts.clear()
+        self.step_events.clear()
+
+    # -------------------------------------------------------------- state I/O
+    def read(self) -> np.ndarray:
+        """(x, y, angle, vx, vy, omega) of every body, in the order they were added."""
+        self._read_buffer.clear()
+        batch.get_space_bodies(self.space, _READ, self._read_buffer)
+        return np.frombuffer(self._read_buffer.float_buf()).reshape(-1, 6)
+
+    def state(self) -> np.ndarray:
+        """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped."""
+        return self.read()[: self.n].copy()
+
+
+class BarWorld(World):
+    """Rigid bars, each driven by its own velocity actuator (``embodiment="bar"``)."""
+
+    def __init__(self, config: BarSwarmConfig):
+        super().__init__(config)
         self.bars: list[pymunk.Body] = []
         self.controls: list[pymunk.Body] = []
-        self._shape_index: dict[pymunk.Shape, int] = {}
         for k, h in enumerate(config.half_lengths):
             self._add_bar(k, float(h))
         for bar in self.bars:
             self._add_actuator(bar)
-        self.space.on_collision(BAR_COLLISION_TYPE, BAR_COLLISION_TYPE, begin=self._begin, separate=self._separate)
-        self._read_buffer = batch.Buffer()
         self._write_buffer = batch.Buffer()
-        self._write = np.zeros((2 * n, 3))
+        self._write = np.zeros((2 * self.n, 3))
         self._write_buffer.set_float_buf(self._write)
-        self.touching: set[tuple[int, int]] = set()
-        self.step_events: list[tuple[int, int]] = []
 
     def _add_bar(self, k: int, h: float) -> None:
         cfg = self.config
-        a, b = (-h, 0.0), (h, 0.0)
-        body = pymunk.Body(cfg.bar_mass, pymunk.moment_for_segment(cfg.bar_mass, a, b, cfg.bar_radius))
-        # A rounded box, not pymunk.Segment: segment-segment collision in pymunk 7
-        # misses colinear contacts (end-to-end bars on one line pass through).
-        shape = pymunk.Poly.create_box(body, (2.0 * h, CORE_THICKNESS), radius=cfg.bar_radius)
-        shape.collision_type = BAR_COLLISION_TYPE
-        shape.friction = BAR_FRICTION
-        shape.elasticity = BAR_ELASTICITY
-        self.space.add(body, shape)
+        body = pymunk.Body(cfg.bar_mass, pymunk.moment_for_segment(cfg.bar_mass, (-h, 0), (h, 0), cfg.bar_radius))
+        self._register(body, bar_shape(body, h, cfg.bar_radius, k), k)
         self.bars.append(body)
-        self._shape_index[shape] = k
 
     def _add_actuator(self, bar: pymunk.Body) -> None:
         control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
@@ -83,20 +148,6 @@ class BarWorld:
         self.space.add(pivot, gear)
         self.controls.append(control)
 
-    # ----------------------------------------------------------------- contacts
-    def _pair(self, arbiter: pymunk.Arbiter) -> tuple[int, int]:
-        i, j = (self._shape_index[s] for s in arbiter.shapes)
-        return (i, j) if i < j else (j, i)
-
-    def _begin(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
-        pair = self._pair(arbiter)
-        self.touching.add(pair)
-        self.step_events.append(pair)
-
-    def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
-        self.touching.discard(self._pair(arbiter))
-
-    # -------------------------------------------------------------- state I/O
     def set_poses(self, poses: np.ndarray) -> None:
         """Place every bar at ``poses`` (N, 3), at rest, with contact records cleared."""
         for body, control, (x, y, theta) in zip(self.bars, self.controls, poses):
@@ -106,14 +157,7 @@ class BarWorld:
                 b.velocity = (0.0, 0.0)
                 b.angular_velocity = 0.0
             self.space.reindex_shapes_for_body(body)
-        self.touching.clear()
-        self.step_events.clear()
-
-    def state(self) -> np.ndarray:
-        """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped."""
-        self._read_buffer.clear()
-        batch.get_space_bodies(self.space, _READ, self._read_buffer)
-        return np.frombuffer(self._read_buffer.float_buf()).reshape(2 * self.n, 6)[: self.n].copy()
+        self.clear_contacts()
 
     def step(self, velocity: np.ndarray, bar_velocity: np.ndarray) -> None:
         """Track world-frame ``velocity`` (N, 3) = (vx, vy, omega) for one control period.

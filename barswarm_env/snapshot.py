@@ -108,7 +108,8 @@ class NumbaBackend:
         shares = np.empty(cfg.n_bars)
         obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
         total = kernels.refresh(
-            state, h, ei, ej, self.layout.n_slots, cfg.attraction, cfg.repulsion, cfg.consensus_gain, self.mode,
+            state, h, ei, ej, self.layout.n_slots, self.layout.own_size, cfg.attraction, cfg.repulsion,
+            cfg.consensus_gain, self.mode,
             theta, d, shares, obs,
         )  # fmt: skip
         return Snapshot(theta, edges, d, shares, float(total), obs)

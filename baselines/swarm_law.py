@@ -32,6 +32,8 @@ from barswarm_env.graph import edges_from_adjacency
 from barswarm_env.metrics import consensus_potential, consensus_torque, pair_force, pair_potential
 from barswarm_env.observations import NEIGHBOR
 
+from .unicycle import unicycle_actions
+
 
 def swarm_law(poses, half_length, adjacency, attraction, repulsion, consensus_gain, consensus="paper"):
     """Unsaturated law: (N, 3) world-frame (x_dot, y_dot, theta_dot) for poses (N, 3)."""
@@ -63,6 +65,14 @@ class ExpertSettings:
     clearance_guard: bool = True
     #: Flip the consensus sign back to the paper's printed (wrong) eq. 13.
     printed_sign: bool = False
+    #: Unicycle embodiment: the bar law is slowed by this factor (any positive gain is still
+    #: gradient descent on J). Backlash and tracking lag make a carried bar's pose jitter by
+    #: millimetres, and near rest the law's stiffness (2b/d^3, ~80 /s) would turn that jitter
+    #: into commands chattering at saturation.
+    unicycle_law_gain: float = 0.1
+    #: Unicycle embodiment, eq. 29: feed-forward gain k1 and endpoint-error gain k2 (1/s).
+    endpoint_feedforward: float = 1.0
+    endpoint_gain: float = 2.0
     #: Step-size control: try these fractions of the command, largest first, and keep
     #: the first whose held step lowers the agent's local potential (empty: off).
     step_candidates: tuple = (1.0, 0.5, 0.25, 0.125, 0.0625)
@@ -167,7 +177,11 @@ ARMIJO = 0.1  # sufficient-decrease constant of the step-size control
 
 
 class SwarmLawPolicy:
-    """Decentralised expert: ``policy(observations) -> actions`` for a barswarm env."""
+    """Decentralised expert: ``policy(observations) -> actions`` for a barswarm env.
+
+    With ``embodiment="unicycle"`` the bar-level command is carried out by the two
+    robots through ``baselines.unicycle`` (eq. 29 and the corrected eqs. 30-31).
+    """
 
     def __init__(self, env, settings: ExpertSettings = ExpertSettings()):
         base = getattr(env, "unwrapped", env)
@@ -180,6 +194,8 @@ class SwarmLawPolicy:
         cfg = self.config
         nbh = neighbourhood(obs, self.layout)
         velocity, d, rate = local_law(nbh, cfg, self.settings)
+        if cfg.embodiment == "unicycle":
+            velocity = self.settings.unicycle_law_gain * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
             velocity = velocity * step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates)[..., None]
@@ -196,5 +212,9 @@ class SwarmLawPolicy:
             return {}
         obs = np.stack([observations[a] for a in agents])
         v = self.body_velocity(obs)
-        act = body_velocity_to_action(v, self.config)
+        if self.config.embodiment == "unicycle":  # paper V-A: robots carry the bar's ends
+            s = self.settings
+            act = unicycle_actions(v, obs, self.layout, self.config, s.endpoint_feedforward, s.endpoint_gain)
+        else:
+            act = body_velocity_to_action(v, self.config)
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}

@@ -1,0 +1,78 @@
+"""Expert for the two-unicycle embodiment (paper section V-A): endpoint tracking + I/O linearisation.
+
+From the bar-level law (``swarm_law``; body-frame bar velocity v, omega):
+
+1. desired endpoint velocities (eq. 29): p_dot_des^X = k1 p_dot^X + k2 (p_des^X - p^X),
+   where p_dot^X = v -+ h omega u_perp is eq. 7 differentiated (A: -, B: +) and
+   p_des^X - p^X is minus the robot's tracking offset, which the observation carries;
+2. each robot's (q, w) by input/output linearisation of its control point, g ahead
+   of the axle on heading phi (PAPER-NOTES erratum 4 corrects eq. 31):
+       q = cos(phi) x_dot + sin(phi) y_dot,   w = (-sin(phi) x_dot + cos(phi) y_dot) / g
+   which is defined for every heading (the printed matrix divides by sin and cos),
+   evaluated at the heading midway through the held control period (``held_io_linearisation``);
+3. a bar whose robots' commands exceed robot_max_speed or robot_max_turn_rate has
+   both robots scaled down by the same factor, which keeps the bar's motion direction.
+
+All vectors are in the bar's frame: q and w are invariant under that common rotation.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def io_linearisation(p_dot_des, heading, offset: float):
+    """(q, w) making a unicycle's control point (``offset`` ahead of its axle) move at ``p_dot_des``."""
+    p_dot_des = np.asarray(p_dot_des, dtype=float)
+    cos, sin = np.cos(heading), np.sin(heading)
+    q = cos * p_dot_des[..., 0] + sin * p_dot_des[..., 1]
+    w = (-sin * p_dot_des[..., 0] + cos * p_dot_des[..., 1]) / offset
+    return q, w
+
+
+def held_io_linearisation(p_dot_des, heading, offset: float, dt: float, iterations: int = 3):
+    """(q, w) which, held for ``dt``, move the control point by ``p_dot_des * dt`` on average.
+
+    The env holds each command for a control period, during which the heading turns
+    by w dt and the plain law's control-point velocity turns with it. Held (q, w)
+    move the control point on average along heading + w dt / 2 with speed scaled by
+    sinc(w dt / 2), so the law is evaluated at that midpoint heading and divided by
+    the sinc (a fixed point in w, found in a few iterations).
+    """
+    q, w = io_linearisation(p_dot_des, heading, offset)
+    for _ in range(iterations):
+        half = 0.5 * w * dt
+        q, w = io_linearisation(p_dot_des, heading + half, offset)
+        shrink = np.sinc(half / np.pi)  # numpy's sinc is sin(pi x) / (pi x)
+        q, w = q / shrink, w / shrink
+    return q, w
+
+
+def control_point_velocity(q, w, heading, offset: float):
+    """Forward kinematics: velocity of the control point of a unicycle driven with (q, w)."""
+    cos, sin = np.cos(heading), np.sin(heading)
+    return np.stack((q * cos - offset * w * sin, q * sin + offset * w * cos), axis=-1)
+
+
+def endpoint_velocities(bar_velocity, half_length):
+    """(..., 2, 2) velocities of ends A and B in the bar frame for body-frame bar velocity (..., 3)."""
+    v = bar_velocity[..., None, :2]
+    spin = np.asarray(half_length)[..., None] * bar_velocity[..., 2:3]  # h omega, along u_perp = (0, 1)
+    signs = np.array([-1.0, 1.0])
+    out = np.broadcast_to(v, v.shape[:-2] + (2, 2)).copy()
+    out[..., 1] += signs * spin
+    return out
+
+
+def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float) -> np.ndarray:
+    """Normalised (N, 4) robot actions (q_A, w_A, q_B, w_B) that carry out body-frame ``bar_velocity``."""
+    h = obs[:, layout.own_half_length][:, 0].astype(float)
+    offset = obs[:, layout.robot_offset].astype(float).reshape(-1, 2, 2)
+    heading_sc = obs[:, layout.robot_heading].astype(float).reshape(-1, 2, 2)
+    heading = np.arctan2(heading_sc[..., 0], heading_sc[..., 1])
+    p_dot_des = k1 * endpoint_velocities(bar_velocity, h) - k2 * offset
+    q, w = held_io_linearisation(p_dot_des, heading, config.control_offset, config.dt)
+    q, w = q / config.robot_max_speed, w / config.robot_max_turn_rate
+    excess = np.maximum(np.abs(q).max(axis=1), np.abs(w).max(axis=1))
+    scale = 1.0 / np.maximum(1.0, excess)[:, None]
+    return np.stack((q * scale, w * scale), axis=-1).reshape(-1, 4)
