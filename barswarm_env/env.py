@@ -14,11 +14,10 @@ from .actions import action_size, drive_commands, raise_not_finite, stack_action
 from .config import BarSwarmConfig, make_config
 from .metrics import cohesion_bound, nematic_order, polar_order, time_to_aggregate
 from .observations import ObservationLayout, build_state, state_space
-from .physics import ANGLE, OMEGA, VX, BarWorld
+from .physics import ANGLE, OMEGA, VX, make_world
 from .robots import control_points, robot_observation, spacing_error
 from .scenarios import sample_poses, validate_poses
 from .snapshot import all_pair_distances, make_backend
-from .unicycle_world import UnicycleWorld
 
 VERSION = 0
 
@@ -113,7 +112,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (self._action_size,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
-        self._world = UnicycleWorld(cfg) if self._unicycle else BarWorld(cfg)
+        self._world = make_world(cfg)
         self._backend = make_backend(cfg, self.obs_layout)
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)

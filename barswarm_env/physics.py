@@ -181,3 +181,12 @@ class BarWorld(World):
         h = self.config.physics_dt
         for _ in range(self.config.substeps):
             self.space.step(h)
+
+
+def make_world(config: BarSwarmConfig) -> World:
+    """The world of the configured embodiment."""
+    if config.embodiment == "unicycle":
+        from .unicycle_world import UnicycleWorld  # imports this module
+
+        return UnicycleWorld(config)
+    return BarWorld(config)

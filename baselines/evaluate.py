@@ -21,7 +21,7 @@ from barswarm_env.metrics import cohesion_bound
 
 from .cli import parse_env_overrides
 from .policies import DEFAULT_POLICIES, POLICIES, make_policy
-from .rollout import SUMMARY, run_episode
+from .rollout import run_episode, summary_keys
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,7 +75,7 @@ def evaluate(policies, episodes: int, seed: int, kwargs: dict, progress: bool = 
 
 def aggregate(records) -> dict:
     out = {}
-    for key in SUMMARY:
+    for key in summary_keys(records):
         values = np.array([r.summary[key] for r in records], dtype=float)
         finite = values[np.isfinite(values)]
         out[key] = {
@@ -91,7 +91,7 @@ def format_table(results, markdown: bool = False) -> str:
     """Metric x policy table of mean ± std over episodes (markdown when asked)."""
     aggs = {name: aggregate(records) for name, records in results.items()}
     rows = [["metric", *results]]
-    for key in SUMMARY:
+    for key in summary_keys([r for records in results.values() for r in records]):
         rows.append([key, *(f"{aggs[n][key]['mean']:.3g} ± {aggs[n][key]['std']:.2g}" for n in results)])
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
     sep = " | "
@@ -119,15 +119,17 @@ def write_outputs(results, out: Path, kwargs: dict, config) -> list[Path]:
     written[0].write_text(json.dumps(summary, indent=2))
     with written[1].open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(["policy", "seed", *SUMMARY])
+        keys = summary_keys([r for recs in results.values() for r in recs])
+        w.writerow(["policy", "seed", *keys])
         for name, recs in results.items():
             for r in recs:
-                w.writerow([name, r.seed, *(r.summary[k] for k in SUMMARY)])
+                w.writerow([name, r.seed, *(r.summary[k] for k in keys)])
     written[2].write_text(format_table(results, markdown=True) + "\n")
     bound = cohesion_bound(config.n_bars, config)
     for name, recs in results.items():
-        title = f"{name}, {config.n_bars} bars, seed {recs[0].seed}"
-        written.append(plot_episode(recs[0], bound, title, out / f"fig1_{name}.png"))
+        title = f"{name}, {config.n_bars} bars ({config.embodiment}), seed {recs[0].seed}"
+        two_h = 2.0 * config.half_lengths
+        written.append(plot_episode(recs[0], bound, title, out / f"fig1_{name}.png", two_h))
     written.append(plot_comparison(results, out / "comparison.png"))
     return written
 

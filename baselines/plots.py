@@ -20,11 +20,17 @@ def _pyplot():
     return plt
 
 
-def plot_episode(record, bound: float, title: str, path: Path) -> Path:
+#: Band drawn around 2h in Fig. 1c: the paper's +-0.01 m of 0.665 m.
+SPACING_BAND = 0.015
+
+
+def plot_episode(record, bound: float, title: str, path: Path, two_h=None) -> Path:
+    """Fig. 1 of the paper for one episode; with robots (unicycle), panel (c) is their spacing."""
     plt = _pyplot()
     s = record.series
     t = s["time"]
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
+    robots = record.robot_spacing is not None
+    fig, axes = plt.subplots(1, 4 if robots else 3, figsize=(20 if robots else 15, 4.2))
     ax = axes[0]
     ax.plot(t, s["lyapunov"], label="J(s)")
     ax.set_yscale("log")
@@ -42,12 +48,23 @@ def plot_episode(record, bound: float, title: str, path: Path) -> Path:
     ax.set_ylabel("segment distance to bar_0 (m)")
     ax.set_title("(b) distances to bar_0")
     ax.legend(loc="upper right")
-    ax = axes[2]
+    if robots:
+        ax = axes[2]
+        for k in range(record.robot_spacing.shape[1]):
+            ax.plot(t, record.robot_spacing[:, k], lw=1)
+        ref = float(np.mean(two_h))
+        ax.axhline(ref, color="k", ls="--", label=f"2h = {ref:.3f} m")
+        ax.axhspan(ref * (1 - SPACING_BAND), ref * (1 + SPACING_BAND), color="0.85", label="+-1.5 %")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("robot-to-robot distance (m)")
+        ax.set_title("(c) robot-to-robot distance of every bar")
+        ax.legend(loc="upper right")
+    ax = axes[-1]
     ax.plot(t, s["polar_order"], label="polar |<e^{j theta}>|")
     ax.plot(t, s["nematic_order"], label="nematic |<e^{2j theta}>|")
     ax.set_ylim(0, 1.05)
     ax.set_xlabel("time (s)")
-    ax.set_title("(c) orientation order")
+    ax.set_title(f"({'d' if robots else 'c'}) orientation order")
     ax.legend(loc="lower right")
     fig.suptitle(title)
     fig.tight_layout()

@@ -30,6 +30,18 @@ SUMMARY = (
 )
 
 
+#: Extra summary metric of the unicycle embodiment: largest relative robot-spacing error
+#: once the first SPACING_TRANSIENT seconds are over (the paper's +-1.5 % criterion).
+SPACING_SUMMARY = "max_spacing_error"
+SPACING_TRANSIENT = 2.0
+
+
+def summary_keys(records) -> tuple[str, ...]:
+    """SUMMARY plus the extra keys these records carry (unicycle spacing)."""
+    extra = tuple(k for k in (SPACING_SUMMARY,) if all(k in r.summary for r in records))
+    return SUMMARY + extra
+
+
 @dataclass
 class EpisodeRecord:
     seed: int
@@ -37,6 +49,7 @@ class EpisodeRecord:
     distance_to_first: np.ndarray  # (T, N): segment distance of every bar to bar_0
     summary: dict[str, float] = field(default_factory=dict)
     frames: list = field(default_factory=list)
+    robot_spacing: np.ndarray | None = None  # (T, N) robot-to-robot distance of every bar (unicycle)
 
 
 def wrap_crossings(theta_series: np.ndarray) -> np.ndarray:
@@ -52,13 +65,17 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
     """Roll ``policy`` out on ``env`` (a barswarm parallel env) from ``reset(seed=seed)``."""
     base = env.unwrapped
     obs, _ = env.reset(seed=seed)
-    rows, dist, thetas = [], [], []
+    rows, dist, thetas, spacing = [], [], [], []
+    unicycle = base.config.embodiment == "unicycle"
 
     def record():
         m = base.swarm_metrics()
         rows.append([m[k] for k in SERIES])
         dist.append(base.distance_matrix[0])
         thetas.append(base.poses[:, 2])
+        if unicycle:
+            c = base.robot_positions
+            spacing.append(np.linalg.norm(c[:, 1] - c[:, 0], axis=-1))
         return m
 
     record()
@@ -86,4 +103,10 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
         "time_to_aggregate": time_to_aggregate(series["time"], series["diameter"], base.config.aggregation_diameter),
         "cohesion_holds": float(metrics["cohesion_holds"]),
     }
-    return EpisodeRecord(seed, series, np.array(dist), summary, frames)
+    robot_spacing = None
+    if unicycle:
+        robot_spacing = np.array(spacing)
+        two_h = 2.0 * base.config.half_lengths
+        after = series["time"] >= SPACING_TRANSIENT
+        summary[SPACING_SUMMARY] = float(np.abs(robot_spacing[after] / two_h - 1.0).max(initial=0.0))
+    return EpisodeRecord(seed, series, np.array(dist), summary, frames, robot_spacing)

@@ -3,7 +3,7 @@
 For every N, topology, embodiment and action source it rolls the policy out to
 record its actions (policy time reported separately), replays them timing
 ``env.step`` alone, then replays the very same world commands on a bare
-``BarWorld`` from the same start (same bodies, joints, substeps; nothing else):
+world of the same embodiment from the same start (same bodies, joints, substeps; nothing else):
 the physics floor.
 At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
 
@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from barswarm_env import barswarm_v0
-from barswarm_env.physics import BarWorld
+from barswarm_env.physics import make_world
 from baselines.policies import make_policy
 
 FULL_SIZES = (3, 10, 30, 100, 300, 1000)
@@ -88,7 +88,7 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5):
 
 def floor_time(config, poses, commands) -> float:
     """Seconds to replay ``commands`` on a bare world from the same start: the physics floor."""
-    world = BarWorld(config)
+    world = make_world(config)
     world.set_poses(poses)
     buffer = world.command_buffer
     t0 = time.perf_counter()
@@ -153,7 +153,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="tiny sizes and budgets (for tests)")
     p.add_argument("--sizes", default=None, help="comma-separated N (default: 3,10,30,100,300,1000)")
     p.add_argument("--budget", type=float, default=1.0, help="seconds of env.step timing per row")
-    p.add_argument("--embodiments", default="bar", help="comma-separated embodiments")
+    p.add_argument("--embodiments", default="bar,unicycle", help="comma-separated embodiments")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     sizes = QUICK_SIZES if args.quick else FULL_SIZES
