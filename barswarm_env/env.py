@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import gymnasium
@@ -135,7 +136,16 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None:
             self.np_random, self.np_random_seed = seeding.np_random(seed)
+        if options is not None and not isinstance(options, dict):
+            raise TypeError(f"reset options must be a dict such as {{'poses': array (N, 3)}}, got {options!r}")
         options = {} if options is None else dict(options)
+        # What replays this episode bit for bit on unpickling (see __getstate__).
+        self._episode = {
+            "rng": copy.deepcopy(self.np_random.bit_generator.state),
+            "seed": self.np_random_seed,
+            "options": copy.deepcopy(options),
+            "actions": [],
+        }
         unknown = sorted(set(options) - {"poses"})
         if unknown:  # PettingZoo's api_test probes reset with an arbitrary option
             gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
@@ -159,6 +169,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def step(self, actions):
         cfg = self.config
         act = stack_actions(actions, self.agents, self._action_size)
+        self._episode["actions"].append(act)
         if self._unicycle:
             ok = drive_commands(act, cfg, self._world.command_buffer)
         else:
@@ -337,6 +348,40 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return self._renderer.render(
             self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots
         )
+
+    # --------------------------------------------------------------- pickle
+    def __getstate__(self) -> dict:
+        """Constructor arguments (EzPickle) plus the current episode as seed, options and actions.
+
+        pymunk's own copy loses its solver's warm-start state, so a copied space does
+        not continue bit for bit; replaying the episode from its reset does, because
+        the env is deterministic. Unpickling costs one replay (about 25 ms per 500 steps
+        at N = 10).
+        """
+        state = EzPickle.__getstate__(self)
+        episode = getattr(self, "_episode", None)
+        if episode is not None:
+            state["_episode"] = copy.deepcopy(episode)
+            state["_diameter_log"] = dict(self._diameter_log)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        episode = state.pop("_episode", None)
+        diameter_log = state.pop("_diameter_log", None)
+        EzPickle.__setstate__(self, state)
+        if episode is None:
+            return
+        self.np_random, self.np_random_seed = seeding.np_random(None)
+        self.np_random.bit_generator.state = episode["rng"]
+        self.reset(options=episode["options"])
+        self.np_random_seed = episode["seed"]
+        self._episode["seed"] = episode["seed"]
+        render_mode, self.render_mode = self.render_mode, None  # no drawing while replaying
+        for act in episode["actions"]:
+            self.step(dict(zip(self.agents, act)))
+        self.render_mode = render_mode
+        self._diameter_log = diameter_log
 
     def close(self) -> None:
         if self._renderer is not None:
