@@ -85,10 +85,8 @@ print(h.hexdigest())
 
 @pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
 def test_bit_identical_across_processes(embodiment):
-    runs = [
-        subprocess.run([sys.executable, "-c", TRAJECTORY_SCRIPT, embodiment], capture_output=True, text=True, timeout=300)
-        for _ in range(2)
-    ]
+    cmd = [sys.executable, "-c", TRAJECTORY_SCRIPT, embodiment]
+    runs = [subprocess.run(cmd, capture_output=True, text=True, timeout=300) for _ in range(2)]
     digests = [r.stdout.strip() for r in runs]
     assert all(r.returncode == 0 for r in runs), runs[0].stderr
     assert digests[0] == digests[1] and len(digests[0]) == 64
