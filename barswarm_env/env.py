@@ -40,6 +40,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     and tracked by bounded-force actuators for ``substeps`` physics steps of
     ``dt / substeps`` s. Finite out-of-range values are clipped; NaN/inf,
     wrong shapes, and missing or unknown agents raise ``ValueError``.
+    With ``embodiment="unicycle"`` it is ``Box(-1, 1, (4,), float32)`` =
+    (q_A, w_A, q_B, w_B): linear and angular speed of the robot at end A, then
+    of the robot at end B, scaled by ``robot_max_speed`` and
+    ``robot_max_turn_rate``.
 
     **Observation space** (per agent): ``Box(float32)`` of size
     ``4 + 7 * n_slots``, ``n_slots = min(observed_neighbors, N - 1)``,
@@ -56,6 +60,16 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
       distance          1      exact segment distance d_ij (m)
       half_length       1      h_j (m)
       present           1      1 for a neighbour, 0 for an empty slot (zeros)
+    ==================  =====  ===============================================
+
+    With ``embodiment="unicycle"`` the own block grows to 12 and the neighbour
+    slots follow it (size ``12 + 7 * n_slots``):
+
+    ==================  =====  ===============================================
+    robot slice         size   content
+    ==================  =====  ===============================================
+    robot_heading       4      (sin, cos)(phi_A - angle), then robot B's
+    robot_offset        4      control point - bar end, A then B, bar frame (m)
     ==================  =====  ===============================================
 
     Use ``env.unwrapped.obs_layout`` and ``barswarm_env.NEIGHBOR`` to slice.
@@ -80,10 +94,13 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     keyword (overriding ``config``). ``reset(seed, options={"poses": (N, 3)})``
     starts from given poses.
 
-    **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``adjacency``,
-    ``edges``, ``swarm_metrics()``, ``config``.
+    **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
+    ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
+    ``swarm_metrics()``, ``config``; unicycle: ``robot_positions`` (N, 2, 2),
+    ``robot_poses`` (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
+    bit for bit (the episode is replayed from its reset).
 
-    **Version history**: v0, first release.
+    **Version history**: v0, first release (bar and unicycle embodiments).
     """
 
     metadata = {

@@ -1,5 +1,6 @@
 """Two-unicycle embodiment: I/O linearisation, env API, physics, and the paper's section V results."""
 
+import re
 import warnings
 
 import numpy as np
@@ -97,6 +98,18 @@ def test_spaces_layout_and_start():
         * np.stack((np.cos(base.body_angles), np.sin(base.body_angles)), -1)[:, None, :]
     )
     np.testing.assert_allclose(base.robot_positions, ends, atol=1e-9)
+
+
+def test_docstring_robot_table_matches_layout():
+    doc = barswarm_v0.ParallelEnv.__doc__
+    block = doc.split("robot slice", 1)[1].split("Use ``env.unwrapped", 1)[0]
+    rows = re.findall(r"^\s*(robot_\w+)\s+(\d+)\s", block, flags=re.MULTILINE)
+    layout = barswarm_v0.parallel_env(**UNI).unwrapped.obs_layout
+    assert [name for name, _ in rows] == ["robot_heading", "robot_offset"]
+    for name, size in rows:
+        sl = getattr(layout, name)
+        assert sl.stop - sl.start == int(size)
+    assert layout.own_size == 12 and "(4,), float32" in doc
 
 
 def test_bad_actions_and_attributes():
