@@ -1,11 +1,12 @@
 """Two-unicycle embodiment: I/O linearisation, env API, physics, and the paper's section V results."""
 
 import re
+import types
 import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import api_test, parallel_api_test, render_test, seed_test
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test, seed_test
 
 from barswarm_env import barswarm_v0
 from barswarm_env.robots import spacing_error
@@ -76,6 +77,12 @@ def test_pettingzoo_suites():
         parallel_api_test(barswarm_v0.parallel_env(**UNI), num_cycles=40)
         api_test(barswarm_v0.env(**UNI), num_cycles=40)
     seed_test(lambda: barswarm_v0.env(**UNI), num_cycles=40)
+    max_cycles_test(
+        types.SimpleNamespace(
+            parallel_env=lambda **kw: barswarm_v0.parallel_env(**{**UNI, **kw}),
+            env=lambda **kw: barswarm_v0.env(**{**UNI, **kw}),
+        )
+    )
     render_test(lambda render_mode=None: barswarm_v0.env(render_mode=render_mode, **UNI))
 
 
