@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.metrics import consensus_torque, pair_force
 from barswarm_env.observations import NEIGHBOR
 
-from .swarm_law import saturation_scale
+from .swarm_law import ExpertSettings, carry_out, saturation_scale
 
 
 class RandomPolicy:
@@ -44,17 +43,19 @@ class IdlePolicy:
 class PointMassPolicy:
     """Aggregation law on midpoint distance (paper ref. [26]), saturated like the expert."""
 
-    def __init__(self, env):
+    def __init__(self, env, settings: ExpertSettings = ExpertSettings()):
         base = getattr(env, "unwrapped", env)
         self.config = base.config
         self.layout = base.obs_layout
+        self.settings = settings
 
     def __call__(self, observations: dict) -> dict:
         agents = list(observations)
         if not agents:
             return {}
         cfg = self.config
-        nb = self.layout.neighbor_block(np.stack([observations[a] for a in agents]).astype(float))
+        obs = np.stack([observations[a] for a in agents]).astype(float)
+        nb = self.layout.neighbor_block(obs)
         present = nb[..., NEIGHBOR.present][..., 0] > 0.5
         rel = nb[..., NEIGHBOR.rel_position]  # p_j - p_i in own frame
         r = np.where(present, np.linalg.norm(rel, axis=-1), 1.0)
@@ -64,6 +65,8 @@ class PointMassPolicy:
         sin, cos = nb[..., NEIGHBOR.rel_orientation][..., 0], nb[..., NEIGHBOR.rel_orientation][..., 1]
         torque = consensus_torque(np.arctan2(sin, cos), cfg.consensus_gain, cfg.consensus)
         velocity[:, 2] = np.where(present, torque, 0.0).sum(axis=-1)
+        if cfg.embodiment == "unicycle":  # slowed like the expert, then carried out by the robots
+            velocity *= self.settings.unicycle_law_gain
         velocity *= saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[:, None]
-        act = body_velocity_to_action(velocity, cfg)
+        act = carry_out(velocity, obs, self.layout, cfg, self.settings)
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}

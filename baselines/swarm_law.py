@@ -211,10 +211,12 @@ class SwarmLawPolicy:
         if not agents:
             return {}
         obs = np.stack([observations[a] for a in agents])
-        v = self.body_velocity(obs)
-        if self.config.embodiment == "unicycle":  # paper V-A: robots carry the bar's ends
-            s = self.settings
-            act = unicycle_actions(v, obs, self.layout, self.config, s.endpoint_feedforward, s.endpoint_gain)
-        else:
-            act = body_velocity_to_action(v, self.config)
+        act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}
+
+
+def carry_out(velocity, obs, layout, config, settings: ExpertSettings = ExpertSettings()) -> np.ndarray:
+    """Actions that execute body-frame bar velocities (N, 3): directly for bars, by the robots for unicycles."""
+    if config.embodiment == "unicycle":  # paper V-A: robots carry the bar's ends
+        return unicycle_actions(velocity, obs, layout, config, settings.endpoint_feedforward, settings.endpoint_gain)
+    return body_velocity_to_action(velocity, config)

@@ -170,3 +170,18 @@ def test_guard_limits_closing_speed_toward_a_near_neighbour():
     g = guard_scale(v, d, rate, cfg.bar_radius, cfg.dt, 0.5)
     closing = g[0] * cfg.max_speed * cfg.dt
     assert closing == pytest.approx(0.5 * 0.5 * (0.1 - 2 * cfg.bar_radius))
+
+
+@pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
+@pytest.mark.parametrize("name", ["expert", "expert_bare", "printed_law", "point_mass", "random", "idle"])
+def test_every_baseline_acts_inside_the_action_space(name, embodiment):
+    from baselines.policies import make_policy
+
+    env = barswarm_v0.parallel_env(n_bars=5, embodiment=embodiment, max_cycles=20)
+    policy = make_policy(name, env, seed=0)
+    obs, _ = env.reset(seed=2)
+    while env.agents:
+        actions = policy(obs)
+        assert set(actions) == set(env.agents)
+        assert all(env.action_space(a).contains(act) for a, act in actions.items())
+        obs, *_ = env.step(actions)
