@@ -20,8 +20,15 @@ def load_policy(path, env=None, device: str = "cpu"):
     """A trained model (run directory or model.zip) as ``policy(observations) -> actions``.
 
     Deterministic, applies the run's saved observation normalisation; with ``env``,
-    refuses an env whose observation layout does not fit. See ``training.policy``.
+    refuses an env whose observation layout does not fit. See ``training.policy``;
+    an RLlib run or checkpoint goes to ``training.rllib_policy``.
     """
+    from .rllib_policy import is_rllib_checkpoint
+
+    if is_rllib_checkpoint(path):
+        from .rllib_policy import load_rllib_policy
+
+        return load_rllib_policy(path, env=env)
     from .policy import load_policy as _load
 
     return _load(path, env=env, device=device)

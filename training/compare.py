@@ -107,11 +107,14 @@ def baseline_entry(name: str) -> Entry:
 
 
 def model_entry(path, name: str | None = None) -> Entry:
-    """A trained model; loaded once per env (deterministic, so the seed does not matter)."""
-    from .policy import load_policy, read_run_config, resolve_model
+    """A trained model (SB3 or RLlib); loaded once per env (deterministic, so the seed does not matter)."""
+    from . import policy as loader
+    from .rllib_policy import is_rllib_checkpoint
 
+    if is_rllib_checkpoint(path):
+        from . import rllib_policy as loader  # same functions; Ray loads only for an RLlib checkpoint
     try:
-        run_dir, model = resolve_model(path)
+        run_dir, model = loader.resolve_model(path)
     except FileNotFoundError as exc:
         raise CompareError(str(exc)) from None
     cache = {}
@@ -119,10 +122,10 @@ def model_entry(path, name: str | None = None) -> Entry:
     def build(env, seed=0):
         if id(env) not in cache:
             cache.clear()
-            cache[id(env)] = load_policy(model, env=env)
+            cache[id(env)] = loader.load_policy(model, env=env)
         return cache[id(env)]
 
-    return Entry(name or run_dir.name, build, run_dir, read_run_config(run_dir))
+    return Entry(name or run_dir.name, build, run_dir, loader.read_run_config(run_dir))
 
 
 def model_entries(paths, names) -> list[Entry]:
@@ -304,7 +307,7 @@ def write_outputs(results: dict, entries, config, seeds, out: Path) -> list[Path
 # ---------------------------------------------------------------------- CLI
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.splitlines()[0])
-    p.add_argument("--models", nargs="*", default=[], metavar="PATH", help="run directories or model.zip files")
+    p.add_argument("--models", nargs="*", default=[], metavar="PATH", help="SB3 runs or model.zip files, RLlib runs")
     p.add_argument("--names", nargs="*", default=[], help="labels of the models (default: run directory names)")
     p.add_argument(
         "--baselines",
