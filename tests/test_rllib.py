@@ -1,0 +1,210 @@
+"""Ray RLlib scale-out: training.rllib_train (PPO, one shared policy), training.rllib_policy, compare.
+
+Skipped only when the ``rllib`` extra (Ray) is not installed. One module fixture starts
+a local Ray with 2 CPUs, trains 2 iterations with 1 env runner on 3 bars, checkpoints
+after each, and shuts Ray down; the other tests read what it wrote.
+"""
+
+import csv
+import json
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+
+import training  # noqa: E402
+from barswarm_env import barswarm_v0  # noqa: E402
+from baselines.rollout import run_episode  # noqa: E402
+from training import compare, rllib_train  # noqa: E402
+from training.rllib_policy import (  # noqa: E402
+    RLlibPolicy,
+    is_rllib_checkpoint,
+    load_rllib_policy,
+    read_run_config,
+)
+
+SMALL = [
+    "--n-bars", "3",
+    "--env", "max_cycles=50",
+    "--train-batch-size", "100",
+    "--minibatch-size", "100",
+    "--num-epochs", "2",
+    "--num-env-runners", "1",
+    "--metrics-window", "5",
+]  # fmt: skip
+
+
+def _stack(actions: dict, agents) -> np.ndarray:
+    return np.stack([actions[a] for a in agents])
+
+
+def _module_mean(module, obs: np.ndarray) -> np.ndarray:
+    """Oracle: the Gaussian mean is the first half of the module's action-distribution inputs, clipped."""
+    import torch
+
+    with torch.no_grad():
+        out = module.forward_inference({"obs": torch.as_tensor(obs, dtype=torch.float32)})
+    inputs = out["action_dist_inputs"].numpy()
+    return np.clip(inputs[:, : inputs.shape[1] // 2], -1.0, 1.0)
+
+
+@pytest.fixture(scope="module")
+def rllib_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("rllib") / "run"
+    args = rllib_train.parse_args([*SMALL, "--iterations", "2", "--checkpoint-freq", "1", "--out", str(out)])
+    config = rllib_train.validate(args)
+    env = barswarm_v0.parallel_env(config=config)
+    obs, _ = env.reset(seed=1000)
+    probe = _stack(obs, env.agents)
+    ray.init(num_cpus=2, include_dashboard=False)
+    try:
+        algo = rllib_train.build_algorithm(args, config)
+        try:
+            result = rllib_train.train(args, config, algo)
+            live = _module_mean(algo.get_module(rllib_train.POLICY_ID), probe)
+        finally:
+            algo.stop()
+    finally:
+        ray.shutdown()
+    return SimpleNamespace(out=out, result=result, config=config, probe=probe, live=live)
+
+
+# ---------------------------------------------------------------- training run
+def test_run_writes_config_checkpoints_and_metrics(rllib_run):
+    out = rllib_run.out
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["library"] == "rllib" and cfg["algo"] == "ppo" and cfg["status"] == "done"
+    assert cfg["env"]["n_bars"] == 3 and cfg["env"]["max_cycles"] == 50
+    assert cfg["observation"] == {"size": 4 + 7 * 2, "n_slots": 2, "own_size": 4}
+    assert {"ray", "torch", "gymnasium", "pettingzoo", "barswarm"} <= set(cfg["versions"])
+    assert cfg["hyperparameters"]["train_batch_size_per_learner"] == 100
+    assert cfg["checkpoints"] == ["checkpoints/iter_000001", "checkpoints/iter_000002"]
+    assert rllib_run.result.checkpoint == (out / "checkpoints" / "iter_000002").resolve()
+    for rel in cfg["checkpoints"]:
+        assert (out / rel / "rllib_checkpoint.json").is_file()
+        assert json.loads((out / rel / "config.json").read_text())["env"] == cfg["env"]
+
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert [int(r["iteration"]) for r in rows] == [1, 2]
+    assert [int(r["env_steps_total"]) for r in rows] == [100, 200]
+    for r in rows:
+        assert int(r["env_steps"]) == 100 and int(r["agent_steps"]) == 300 and int(r["episodes"]) >= 1
+        assert float(r["env_steps_per_s"]) > 0
+        assert float(r["agent_return_mean"]) == pytest.approx(float(r["episode_return_mean"]) / 3)
+        m = {k: float(r[k]) for k in rllib_train.SWARM_METRICS}
+        assert all(np.isfinite(v) for v in m.values()), m
+        assert m["j_reduction"] < 1 and m["final_diameter"] > 0 and m["collisions"] >= 0
+        assert 0 <= m["final_polar_order"] <= 1
+
+
+def test_swarm_metrics_are_read_from_the_final_state(rllib_run):
+    # The potential reward of all bars telescopes to J_0 - J_end minus 2 * penalty per contact, so the
+    # callback's J_0 - J_end and collisions must reproduce RLlib's own episode return (same episodes,
+    # same window). A callback that read the env after its auto-reset would not.
+    penalty = rllib_run.config.collision_penalty
+    for r in csv.DictReader((rllib_run.out / "metrics.csv").open()):
+        expected = float(r["lyapunov_drop"]) - 2 * penalty * float(r["collisions"])
+        assert float(r["episode_return_mean"]) == pytest.approx(expected, rel=1e-4, abs=1e-6)
+
+
+# ---------------------------------------------------------------------- loading
+def test_checkpoint_loads_as_the_trained_deterministic_policy(rllib_run):
+    env = barswarm_v0.parallel_env(config=rllib_run.config)
+    policy = load_rllib_policy(rllib_run.result.checkpoint, env=env)
+    assert isinstance(policy, RLlibPolicy)
+    # the weights that were training, read back from disk
+    np.testing.assert_allclose(policy.act(rllib_run.probe), rllib_run.live, atol=1e-6)
+    obs, _ = env.reset(seed=1000)
+    for _ in range(20):
+        actions = policy(obs)
+        assert set(actions) == set(env.agents)
+        stacked = _stack(actions, env.agents)
+        assert stacked.dtype == np.float32 and stacked.shape == (3, 3)
+        assert np.isfinite(stacked).all() and np.abs(stacked).max() <= 1.0
+        np.testing.assert_array_equal(stacked, _stack(policy(obs), env.agents))
+        obs, *_ = env.step(actions)
+
+
+def test_run_directory_and_training_load_policy_use_the_latest_checkpoint(rllib_run):
+    out, probe = rllib_run.out, rllib_run.probe
+    latest = load_rllib_policy(out).act(probe)
+    np.testing.assert_array_equal(training.load_policy(out).act(probe), latest)
+    np.testing.assert_array_equal(training.load_policy(rllib_run.result.checkpoint).act(probe), latest)
+    first = load_rllib_policy(out / "checkpoints" / "iter_000001").act(probe)
+    assert not np.array_equal(first, latest)  # a PPO update happened in between
+    assert read_run_config(out)["env"] == read_run_config(out / "checkpoints" / "iter_000001")["env"]
+
+
+def test_layout_mismatch_is_refused_in_one_line(rllib_run):
+    with pytest.raises(ValueError) as err:
+        load_rllib_policy(rllib_run.out, env=barswarm_v0.parallel_env(n_bars=5))
+    message = str(err.value)
+    assert "\n" not in message and "size 18" in message and "size 32" in message
+
+
+def test_rllib_checkpoint_detection(rllib_run, tmp_path):
+    assert is_rllib_checkpoint(rllib_run.out) and is_rllib_checkpoint(rllib_run.result.checkpoint)
+    (tmp_path / "config.json").write_text(json.dumps({"algo": "ppo"}))  # an SB3 run's config
+    assert not is_rllib_checkpoint(tmp_path) and not is_rllib_checkpoint(tmp_path / "config.json")
+
+
+# ---------------------------------------------------------------- comparison
+def test_compare_evaluates_rllib_next_to_the_expert(rllib_run, tmp_path, capsys):
+    out = tmp_path / "cmp"
+    argv = ["--models", str(rllib_run.out), "--baselines", "expert", "--episodes", "2", "--out", str(out)]
+    assert compare.main([*argv, "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    assert "| run " in table and "expert" in table
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["policies"]) == {"run", "expert"}
+    assert summary["env"]["n_bars"] == 3 and summary["env"]["max_cycles"] == 50  # the run's env, from config.json
+    # oracle: the evaluation rollout of the loaded policy on the same seed
+    env = barswarm_v0.parallel_env(config=rllib_run.config)
+    record = run_episode(env, load_rllib_policy(rllib_run.out, env=env), 1000)
+    first = summary["policies"]["run"]["episodes"][0]
+    assert first["seed"] == 1000 and first["j_reduction"] == pytest.approx(record.summary["j_reduction"])
+
+
+def test_compare_refuses_the_rllib_training_seeds(rllib_run, tmp_path, capsys):
+    argv = ["--models", str(rllib_run.out), "--baselines", "none", "--seed", "1000000", "--episodes", "2"]
+    assert compare.main([*argv, "--out", str(tmp_path / "cmp"), "--no-progress"]) == 2
+    assert "overlap the training seeds" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------- command line
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--env", "n_barz=3"], "unknown config field 'n_barz'; did you mean 'n_bars'?"),
+        (["--env", "max_cycles"], "expected KEY=VALUE"),
+        (["--minibatch-size", "5000"], "--minibatch-size=5000 is invalid"),
+    ],
+)
+def test_cli_misuse_is_one_line_without_starting_ray(args, message, tmp_path):
+    out = tmp_path / "never"
+    proc = subprocess.run(
+        [sys.executable, "-m", "training.rllib_train", *args, "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("barswarm-rllib: error: ") and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr and not out.exists()
+
+
+def test_benchmark_prints_env_steps_per_second_for_each_runner_count(capsys):
+    argv = [*SMALL, "--benchmark-runners", "1,2", "--benchmark-iterations", "1", "--num-cpus", "2"]
+    assert rllib_train.main(argv) == 0
+    assert not ray.is_initialized()  # the local Ray it started is shut down
+    report = json.loads(capsys.readouterr().out)
+    assert [r["num_env_runners"] for r in report["results"]] == [1, 2]
+    for r in report["results"]:
+        assert r["env_steps"] == 100 and r["train_env_steps_per_s"] > 0 and r["sample_env_steps_per_s"] > 0
+        assert r["sample_env_steps"] >= 100
+    assert report["results"][0]["train_speedup"] == 1.0
