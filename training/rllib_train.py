@@ -23,7 +23,9 @@ A run directory ``--out DIR`` receives:
   mean episode return, and the swarm metrics of the training episodes (J reduction,
   final diameter, collisions, steps in contact, final polar order, J_0 - J_end), reported by
   ``SwarmMetricsCallback`` from ``swarm_metrics()`` at the end of each episode and
-  averaged, like RLlib's episode return, over the last ``--metrics-window`` episodes.
+  averaged like RLlib's ``episode_return_mean``: over the episodes that ended in the
+  iteration (Ray 2.60 restarts the mean at every iteration; NaN when none ended), at
+  most ``--metrics-window`` of them.
 
 An env step is one step of the whole swarm (N agent transitions). ``--benchmark-runners
 1,2`` trains nothing: it measures env steps/s for each number of env runners in turn,
@@ -126,7 +128,7 @@ class RLlibArgs:
     checkpoint_freq: int = 10
     """iterations between checkpoints (the last iteration is always checkpointed)"""
     metrics_window: int = 20
-    """episodes that the episode return and swarm metrics are averaged over"""
+    """at most this many episodes are averaged into the episode return and swarm metrics (RLlib's smoothing)"""
     torch_threads: int = 1
     """torch threads of the learner in the driver (1 leaves the other cores to the env runners)"""
     benchmark_runners: str | None = None
@@ -273,8 +275,8 @@ class _SwarmMetrics:
 
     ``on_episode_start`` remembers J after the reset; ``on_episode_end`` (called before the
     vector env's next-step auto-reset, so the env still holds the final state) reads
-    ``swarm_metrics()`` of the underlying parallel env. Averaged over the same window of
-    episodes as RLlib's ``episode_return_mean``.
+    ``swarm_metrics()`` of the underlying parallel env. Averaged over the same episodes
+    as RLlib's ``episode_return_mean``.
     """
 
     def on_episode_start(self, *, episode, env=None, env_index=0, **kwargs) -> None:
@@ -583,6 +585,22 @@ def benchmark(args: RLlibArgs, config, counts: list[int]) -> dict:
 
 
 # ---------------------------------------------------------------------- Ray
+def probe_address(address: str, timeout: float = 5.0) -> None:
+    """For ``HOST:PORT``, fail in one line unless something listens there (``ray.init`` would wait for minutes)."""
+    import socket
+
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or "://" in address:
+        return  # "auto", "local" or a ray:// client address: Ray resolves and reports those itself
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as exc:
+        raise RLlibTrainError(
+            f"no Ray cluster at {address} ({exc.strerror or exc}): start one with 'ray start --head' "
+            "or pass --address auto on a node of the cluster"
+        ) from None
+
+
 class RaySession:
     """``ray.init`` (local or ``address``) unless Ray is already initialised; shuts down only what it started."""
 
@@ -594,6 +612,8 @@ class RaySession:
 
         if ray.is_initialized():
             return self
+        if self.address:
+            probe_address(self.address)
         try:
             if self.address:
                 ray.init(address=self.address, log_to_driver=True)
