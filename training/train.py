@@ -46,14 +46,20 @@ class TrainArgs:
 
     algo: str = "ppo"
     """RL algorithm: ppo or sac"""
-    total_timesteps: int = 10_000_000
+    total_timesteps: int = 15_000_000
     """agent transitions to train for in total (with --resume: including the checkpoint's)"""
     scenario: str = "paper_simulation"
     """env scenario preset (paper_simulation: the paper's 10 bars in a 6 m square)"""
     n_bars: int | None = None
     """override the scenario's number of bars"""
+    collision_penalty: float = 10.0
+    """training reward: the env's collision_penalty per new contact (env default 1.0; 10 trades a little J for
+    fewer contacts, see the README); metrics do not depend on it"""
+    action_cost: float = 0.01
+    """training reward: minus this times ||action||^2 per agent and step (training.vec_env.ActionCost); makes
+    resting still pay, which the potential reward alone does not"""
     env: list[str] = field(default_factory=list)
-    """any env config field as KEY=VALUE (repeatable), e.g. --env max_cycles=300"""
+    """any env config field as KEY=VALUE (repeatable, applied last), e.g. --env max_cycles=300"""
     n_envs: int = 8
     """env copies batched in one VecEnv (each gives n_bars parameter-shared slots)"""
     seed: int = 0
@@ -146,7 +152,7 @@ def _field_docs(cls) -> dict[str, str]:
     docs = {}
     for node, nxt in zip(body, body[1:]):
         if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = str(nxt.value.value)
+            docs[node.target.id] = " ".join(str(nxt.value.value).split())
     return docs
 
 
@@ -185,7 +191,7 @@ def parse_args(argv=None) -> tuple[TrainArgs, set[str]]:
 def env_kwargs(args: TrainArgs) -> dict:
     from baselines.cli import parse_env_overrides
 
-    kwargs = {"scenario": args.scenario}
+    kwargs = {"scenario": args.scenario, "collision_penalty": args.collision_penalty}
     if args.n_bars is not None:
         kwargs["n_bars"] = args.n_bars
     kwargs.update(parse_env_overrides(args.env))
@@ -202,10 +208,14 @@ def validate(args: TrainArgs):
         raise TrainError(f"--lr-schedule {args.lr_schedule!r} is invalid: choose constant or linear")
     if args.vec_env not in ("native", "supersuit"):
         raise TrainError(f"--vec-env {args.vec_env!r} is invalid: choose native or supersuit")
-    for name in ("total_timesteps", "n_envs", "n_steps", "batch_size", "n_epochs", "eval_episodes"):
+    if args.total_timesteps < 0 or (args.total_timesteps == 0 and not args.bc_warmstart):
+        raise TrainError(
+            f"--total-timesteps={args.total_timesteps} is invalid: must be >= 1 (0 only with --bc-warmstart: BC alone)"
+        )
+    for name in ("n_envs", "n_steps", "batch_size", "n_epochs", "eval_episodes"):
         if getattr(args, name) < 1:
             raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 1")
-    for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed"):
+    for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed", "action_cost"):
         if getattr(args, name) < 0:
             raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 0")
     if args.checkpoint_freq < 1:
@@ -330,13 +340,14 @@ def latest_checkpoint(out: Path) -> tuple[Path, int]:
 
 # ---------------------------------------------------------------------- training
 def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
-    from .vec_env import BarSwarmVecEnv, make_supersuit_vec_env
+    from .vec_env import ActionCost, BarSwarmVecEnv, make_supersuit_vec_env
 
     if args.vec_env == "supersuit":
-        return make_supersuit_vec_env(args.n_envs, seed=seed, config=config)
-    venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, config=config)
-    venv.seed(seed, first_episode=first_episode)
-    return venv
+        venv = make_supersuit_vec_env(args.n_envs, seed=seed, config=config)
+    else:
+        venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, config=config)
+        venv.seed(seed, first_episode=first_episode)
+    return ActionCost(venv, args.action_cost) if args.action_cost > 0 else venv
 
 
 def _rollout_seed_range(venv) -> list[int] | None:
@@ -490,20 +501,24 @@ def run(plan: Plan) -> Path:
         ]
     )
     t0, start_steps = time.perf_counter(), model.num_timesteps
-    model.learn(
-        total_timesteps=remaining,
-        callback=callbacks,
-        progress_bar=args.progress_bar,
-        tb_log_name=args.algo,
-        reset_num_timesteps=reset_num_timesteps,
-    )
+    if remaining > 0:
+        model.learn(
+            total_timesteps=remaining,
+            callback=callbacks,
+            progress_bar=args.progress_bar,
+            tb_log_name=args.algo,
+            reset_num_timesteps=reset_num_timesteps,
+        )
     seconds = time.perf_counter() - t0
     model.save(out / MODEL_NAME)
     if args.normalize:
         model.get_vec_normalize_env().save(str(out / NORMALIZE_NAME))
     used = _rollout_seed_range(venv)
-    if rollout_range is not None and used is not None:
-        run_config["training_seeds"]["rollouts"][-1] = used
+    if rollout_range is not None:
+        if used is not None:
+            run_config["training_seeds"]["rollouts"][-1] = used
+        else:  # no episode ran (BC alone)
+            run_config["training_seeds"]["rollouts"].pop()
     run_config["segments"].append(
         {"timesteps": int(model.num_timesteps), "seconds": round(seconds, 1), "resumed": saved is not None}
     )

@@ -24,7 +24,8 @@ The hot path stacks the env's observation dict into one preallocated array and
 slices the action array per copy; the only per-agent Python work is reading and
 building the dicts the ParallelEnv API requires.
 
-``make_supersuit_vec_env`` builds the same slots through SuperSuit
+``ActionCost`` optionally subtracts a small ``cost * ||action||^2`` per slot (a
+training-side reward term). ``make_supersuit_vec_env`` builds the same slots through SuperSuit
 (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``), PettingZoo's
 tutorial route, as an alternative.
 """
@@ -193,6 +194,32 @@ class BarSwarmVecEnv(VecEnv):
     def get_images(self) -> list[np.ndarray]:
         """One frame per copy (not per slot), with ``render_mode="rgb_array"``."""
         return [env.render() for env in self.envs]
+
+
+class ActionCost(VecEnvWrapper):
+    """Training-side reward term: subtract ``cost * ||action||^2`` (action clipped to [-1, 1]) from every slot.
+
+    barswarm's potential reward is blind to global rotation and to small motions at rest, so a
+    learned policy may drift or jitter there; a small action cost makes resting still pay. The
+    ``episode`` infos (``ep_rew_mean``) keep reporting the env's own reward.
+    """
+
+    def __init__(self, venv: VecEnv, cost: float):
+        super().__init__(venv)
+        self.cost = float(cost)
+        self._penalty = np.zeros(venv.num_envs, dtype=np.float32)
+
+    def reset(self):
+        return self.venv.reset()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        clipped = np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+        self._penalty = self.cost * np.square(clipped).sum(axis=1)
+        self.venv.step_async(actions)
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        return obs, (rewards - self._penalty).astype(np.float32), dones, infos
 
 
 class _SuperSuitFixes(VecEnvWrapper):
