@@ -7,6 +7,7 @@ after each, and shuts Ray down; the other tests read what it wrote.
 
 import csv
 import json
+import os
 import subprocess
 import sys
 from types import SimpleNamespace
@@ -36,6 +37,11 @@ SMALL = [
     "--num-env-runners", "1",
     "--metrics-window", "5",
 ]  # fmt: skip
+
+
+def _rows(out) -> list[dict]:
+    with (out / "metrics.csv").open() as fh:
+        return list(csv.DictReader(fh))
 
 
 def _stack(actions: dict, agents) -> np.ndarray:
@@ -88,7 +94,7 @@ def test_run_writes_config_checkpoints_and_metrics(rllib_run):
         assert (out / rel / "rllib_checkpoint.json").is_file()
         assert json.loads((out / rel / "config.json").read_text())["env"] == cfg["env"]
 
-    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    rows = _rows(out)
     assert [int(r["iteration"]) for r in rows] == [1, 2]
     assert [int(r["env_steps_total"]) for r in rows] == [100, 200]
     for r in rows:
@@ -106,7 +112,7 @@ def test_swarm_metrics_are_read_from_the_final_state(rllib_run):
     # callback's J_0 - J_end and collisions must reproduce RLlib's own episode return (same episodes,
     # same window). A callback that read the env after its auto-reset would not.
     penalty = rllib_run.config.collision_penalty
-    for r in csv.DictReader((rllib_run.out / "metrics.csv").open()):
+    for r in _rows(rllib_run.out):
         expected = float(r["lyapunov_drop"]) - 2 * penalty * float(r["collisions"])
         assert float(r["episode_return_mean"]) == pytest.approx(expected, rel=1e-4, abs=1e-6)
 
@@ -208,3 +214,18 @@ def test_benchmark_prints_env_steps_per_second_for_each_runner_count(capsys):
         assert r["env_steps"] == 100 and r["train_env_steps_per_s"] > 0 and r["sample_env_steps_per_s"] > 0
         assert r["sample_env_steps"] >= 100
     assert report["results"][0]["train_speedup"] == 1.0
+
+
+def test_same_seed_and_hash_seed_repeat_bit_for_bit(tmp_path):
+    # RLlib orders agents through Python sets: with PYTHONHASHSEED fixed, two runs (sampling and a PPO update)
+    # give identical metrics; without it they differed from the first iteration (measured).
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    rows = []
+    for k in range(2):
+        out = tmp_path / f"run{k}"
+        argv = [sys.executable, "-m", "training.rllib_train", *SMALL, "--iterations", "2", "--out", str(out)]
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        assert json.loads((out / "config.json").read_text())["pythonhashseed"] == "0"
+        rows.append([{k: v for k, v in r.items() if k not in ("seconds", "env_steps_per_s")} for r in _rows(out)])
+    assert rows[0] == rows[1]

@@ -106,7 +106,8 @@ class RLlibArgs:
     env: list[str] = field(default_factory=list)
     """any env config field as KEY=VALUE (repeatable), e.g. --env max_cycles=300"""
     seed: int = 0
-    """seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6, as in training.train)"""
+    """seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6, as in training.train);
+    runs repeat bit for bit only with PYTHONHASHSEED set (RLlib orders agents through Python sets)"""
     train_batch_size: int = 1000
     """env steps sampled per iteration (times N bars agent transitions)"""
     minibatch_size: int = 1000
@@ -232,7 +233,13 @@ def make_env(env_config):
 
     from barswarm_env import barswarm_v0
 
-    return ParallelPettingZooEnv(barswarm_v0.parallel_env(**dict(env_config)))
+    par_env = barswarm_v0.parallel_env(**dict(env_config))
+    env = ParallelPettingZooEnv(par_env)
+    # The wrapper takes its agent list from a set (an order that changes between processes),
+    # and Ray 2.40 leaves it empty: use the env's own order.
+    env.agents = list(par_env.possible_agents)
+    env.possible_agents = list(par_env.possible_agents)
+    return env
 
 
 def register() -> None:
@@ -279,11 +286,30 @@ class _SwarmMetrics:
     as RLlib's ``episode_return_mean``.
     """
 
+    def on_environment_created(self, *, env_runner=None, **kwargs) -> None:
+        # Seed the runner's random, numpy and torch again once its env exists: with Ray 2.40 the
+        # exploration noise of two runs of the same seed differed without this (tested).
+        seed = getattr(getattr(env_runner, "config", None), "seed", None)
+        if seed is not None:
+            import random
+
+            import numpy as np
+            import torch
+
+            seed = int(seed + (getattr(env_runner, "worker_index", 0) or 0))
+            random.seed(seed)
+            np.random.seed(seed)
+            torch.manual_seed(seed)
+
     def on_episode_start(self, *, episode, env=None, env_index=0, **kwargs) -> None:
-        episode.custom_data["j0"] = float(barswarm_base(env, env_index).swarm_metrics()["lyapunov"])
+        # one callback object per env runner, one ongoing episode per sub-env
+        # (kept here rather than in episode.custom_data, which Ray 2.40 lacks)
+        if not hasattr(self, "_j0"):
+            self._j0 = {}
+        self._j0[env_index] = float(barswarm_base(env, env_index).swarm_metrics()["lyapunov"])
 
     def on_episode_end(self, *, episode, env=None, env_index=0, metrics_logger=None, env_runner=None, **kwargs):
-        j0 = episode.custom_data.get("j0")
+        j0 = getattr(self, "_j0", {}).pop(env_index, None)
         if j0 is None or metrics_logger is None:
             return
         cfg = getattr(env_runner, "config", None)
@@ -305,7 +331,10 @@ def swarm_callback_class():
     """
     global _CALLBACK_CLASS
     if _CALLBACK_CLASS is None:
-        from ray.rllib.callbacks.callbacks import RLlibCallback
+        try:
+            from ray.rllib.callbacks.callbacks import RLlibCallback
+        except ImportError:  # Ray 2.40
+            from ray.rllib.algorithms.callbacks import DefaultCallbacks as RLlibCallback
 
         cls = type("SwarmMetricsCallback", (_SwarmMetrics, RLlibCallback), {"__doc__": _SwarmMetrics.__doc__})
         cls.__module__ = __name__
@@ -417,6 +446,7 @@ def run_config(args: RLlibArgs, config) -> dict:
         "action": {"size": action_size},
         "normalize_obs": False,
         "seed": args.seed,
+        "pythonhashseed": os.environ.get("PYTHONHASHSEED"),  # None: this run does not repeat bit for bit
         "args": dataclasses.asdict(args),
         "hyperparameters": hyperparameters(args),
         "versions": package_versions(),
@@ -549,7 +579,9 @@ def benchmark(args: RLlibArgs, config, counts: list[int]) -> dict:
                 return sum(len(e) for e in runner.sample(num_timesteps=n_steps))
 
             t0 = time.perf_counter()
-            sampled = algo.env_runner_group.foreach_env_runner(sample, local_env_runner=n == 0)
+            group = algo.env_runner_group
+            foreach = getattr(group, "foreach_env_runner", None) or group.foreach_worker  # Ray 2.40
+            sampled = foreach(sample, local_env_runner=n == 0)
             sample_s = time.perf_counter() - t0
         finally:
             algo.stop()
@@ -614,11 +646,14 @@ class RaySession:
             return self
         if self.address:
             probe_address(self.address)
+        # workers of a cluster do not inherit the driver's environment: hand them its hash seed
+        hashseed = os.environ.get("PYTHONHASHSEED")
+        runtime_env = {"env_vars": {"PYTHONHASHSEED": hashseed}} if hashseed is not None else None
         try:
             if self.address:
-                ray.init(address=self.address, log_to_driver=True)
+                ray.init(address=self.address, runtime_env=runtime_env)
             else:
-                ray.init(num_cpus=self.num_cpus or os.cpu_count(), include_dashboard=False)
+                ray.init(num_cpus=self.num_cpus or os.cpu_count(), include_dashboard=False, runtime_env=runtime_env)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             where = f"the Ray cluster at {self.address!r}" if self.address else "a local Ray"
             raise RLlibTrainError(f"could not start or join {where}: {str(exc).splitlines()[0]}") from None
