@@ -68,6 +68,8 @@ class TrainArgs:
     """run directory: model.zip, config.json, tb/, checkpoints/, eval_history.csv"""
     resume: bool = False
     """continue the run in --out from its latest checkpoint, up to --total-timesteps"""
+    overwrite: bool = False
+    """start afresh in an --out that already holds a run, deleting its model, checkpoints, logs and history"""
     vec_env: str = "native"
     """native (training.vec_env.BarSwarmVecEnv) or supersuit (PettingZoo tutorial route)"""
     normalize: bool = True
@@ -137,7 +139,10 @@ class TrainArgs:
 
 
 #: Options that --resume takes from the command line; the rest come from the run's config.json.
-RESUME_OVERRIDES = ("total_timesteps", "out", "resume", "progress_bar", "verbose", "torch_threads")
+RESUME_OVERRIDES = ("total_timesteps", "out", "resume", "overwrite", "progress_bar", "verbose", "torch_threads")
+
+#: What a run writes into --out (removed by --overwrite).
+RUN_FILES = ("model.zip", "config.json", "vecnormalize.pkl", "eval_history.csv", "bc.json", "checkpoints", "tb")
 
 
 class TrainError(Exception):
@@ -390,7 +395,21 @@ def prepare(args: TrainArgs, given: set[str]) -> Plan:
                 f"{args.total_timesteps}; raise --total-timesteps to continue"
             )
         return Plan(args, validate(args), saved, checkpoint, steps)
+    if (out / "config.json").exists() and not args.overwrite:
+        raise TrainError(f"{out} already holds a run: continue it with --resume, or start afresh with --overwrite")
     return Plan(args, validate(args))
+
+
+def clear_run(out: Path) -> None:
+    """Delete what a previous run wrote into ``out`` (only the files a run writes)."""
+    import shutil
+
+    for name in RUN_FILES:
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
 
 
 def run(plan: Plan) -> Path:
@@ -415,6 +434,7 @@ def run(plan: Plan) -> Path:
     kwargs = algo_kwargs(args)
 
     if saved is None:
+        clear_run(out)
         venv = make_vec_env(args, config, train_seed_base(args.seed))
         if args.normalize:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=args.norm_reward, gamma=args.gamma)
