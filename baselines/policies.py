@@ -15,6 +15,7 @@ POLICIES = {
     "point_mass": "midpoint-distance aggregation law of the paper's ref. [26]",
     "random": "uniform random actions",
     "idle": "zero actions",
+    "pretrained": "the small PPO policy shipped in training/pretrained (needs the train extra: torch, SB3)",
 }
 
 DEFAULT_POLICIES = ("expert", "point_mass", "random", "idle")
@@ -33,4 +34,8 @@ def make_policy(name: str, env, seed: int = 0):
         return RandomPolicy(env, seed)
     if name == "idle":
         return IdlePolicy(env)
+    if name == "pretrained":
+        import training  # lazy: torch and SB3 load only when this policy is asked for
+
+        return training.load_policy(training.PRETRAINED_DIR, env=env)
     raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
