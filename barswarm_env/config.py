@@ -106,8 +106,12 @@ class BarSwarmConfig:
 
     @property
     def max_point_speed(self) -> float:
-        """Fastest any point of a bar can move under a saturated command."""
-        return self.max_speed + self.max_turn_rate * float(np.max(self.half_lengths))
+        """Fastest any point of a bar can move under a saturated command.
+
+        Forward and sideways actions are clipped one by one, so a diagonal command
+        moves the midpoint at sqrt(2) * max_speed.
+        """
+        return math.sqrt(2.0) * self.max_speed + self.max_turn_rate * float(np.max(self.half_lengths))
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (round-trips through ``make_config(**d)``)."""
@@ -132,7 +136,7 @@ class BarSwarmConfig:
                 f"max_speed={self.max_speed!r}, max_turn_rate={self.max_turn_rate!r}, "
                 f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a bar "
                 f"point may travel {travel:.4g} m per physics step, more than "
-                f"bar_radius={self.bar_radius!r}; need (max_speed + max_turn_rate * "
+                f"bar_radius={self.bar_radius!r}; need (sqrt(2) * max_speed + max_turn_rate * "
                 "max(half_length)) * dt / substeps <= bar_radius (raise substeps)"
             )
         if self.embodiment == "unicycle":

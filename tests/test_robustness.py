@@ -154,23 +154,30 @@ def test_expert_never_touches_200_seeds(n_bars):
     assert _expert_contacts(n_bars, range(200)) == 0
 
 
-@pytest.mark.parametrize("layout", ["end_to_end", "side_by_side", "crossing_t"])
+@pytest.mark.parametrize("layout", ["end_to_end", "side_by_side", "crossing_t", "diagonal"])
 def test_no_tunnelling_at_the_fastest_legal_setting(layout):
     """Two bars driven at each other at full speed with the fewest substeps the rule allows."""
     max_speed, r = 6.0, 0.02
-    substeps = math.ceil((max_speed + 1.5 * 0.3325) * 0.05 / r)
+    substeps = math.ceil((math.sqrt(2) * max_speed + 1.5 * 0.3325) * 0.05 / r)
     env = barswarm_v0.parallel_env(n_bars=2, max_speed=max_speed, substeps=substeps, max_cycles=40)
     poses, drive = {
         "end_to_end": ([[-0.5, 0, 0], [0.5, 0, 0]], ([1, 0, 0], [-1, 0, 0])),
         "side_by_side": ([[0, -0.4, 0], [0, 0.4, 0]], ([0, 1, 0], [0, -1, 0])),
         "crossing_t": ([[0, -0.6, 0], [0, 0.2, np.pi / 2]], ([0, 1, 0], [-1, 0, 0])),
+        # diagonal commands (forward and sideways both saturated) are the fastest: sqrt(2) * max_speed
+        "diagonal": ([[0, -0.4, np.pi / 4], [0, 0.4, np.pi / 4]], ([1, 1, 0], [-1, -1, 0])),
     }[layout]
     env.reset(options={"poses": poses})
-    axis = np.array([1.0, 0.0]) if layout == "end_to_end" else np.array([0.0, 1.0])
+    # the order of the midpoints along the contact normal must never flip
+    axis = {"end_to_end": (1.0, 0.0), "diagonal": (-np.sqrt(0.5), np.sqrt(0.5))}.get(layout, (0.0, 1.0))
+    axis = np.array(axis)
     order = np.sign((np.array(poses[1])[:2] - np.array(poses[0])[:2]) @ axis)
     for _ in range(30):
         env.step({"bar_0": np.array(drive[0], np.float32), "bar_1": np.array(drive[1], np.float32)})
         p = env.unwrapped.poses
+        tangent = np.array([axis[1], -axis[0]])
+        if layout == "diagonal" and abs((p[1, :2] - p[0, :2]) @ tangent) >= 2 * 0.3325:
+            continue  # parallel bars that slid past each other's ends went round, not through
         assert np.sign((p[1, :2] - p[0, :2]) @ axis) == order, "the bars passed through each other"
         assert env.unwrapped.swarm_metrics()["min_distance"] > 0.5 * r
     assert env.unwrapped.swarm_metrics()["collisions"] >= 1
