@@ -151,7 +151,10 @@ def main(argv=None) -> int:
         if args.episodes < 1:
             raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
         kwargs = env_kwargs(args)
-        config = barswarm_v0.parallel_env(**kwargs).config
+        probe = barswarm_v0.parallel_env(**kwargs)
+        config = probe.config
+        for name in policies:  # build each once, so a policy that does not fit fails here, in one line
+            make_policy(name, probe, args.seed)
     except (ValueError, TypeError) as exc:
         print(f"barswarm-eval: error: {exc}", file=sys.stderr)
         return 2
