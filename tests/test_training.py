@@ -464,3 +464,29 @@ def test_evaluate_includes_pretrained():
     assert proc.returncode == 0, proc.stderr
     header = proc.stdout.splitlines()[1]
     assert "expert" in header and "pretrained" in header
+
+
+def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path):
+    """Issue 7: an interrupted run (SIGINT) saves a checkpoint; --resume picks it up."""
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "training.train", *SMOKE, "--total-timesteps", "10000000", "--no-progress-bar"]
+    proc = subprocess.Popen([*cmd, "--out", str(run)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and not list((run / "tb").rglob("events.out.tfevents.*")):
+        time.sleep(0.5)  # wait until learning has started
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted at" in err and "--resume" in err and "Traceback" not in err
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["status"] == "interrupted"
+    steps = max(int(p.name.split("_")[1]) for p in (run / "checkpoints").glob("model_*_steps.zip"))
+    assert steps > 0
+    resumed = _train("--resume", "--out", str(run), "--total-timesteps", str(steps + 500), "--no-progress-bar")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"model_{steps}_steps.zip" in resumed.stdout
+    assert json.loads((run / "config.json").read_text())["timesteps"] >= steps + 500

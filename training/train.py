@@ -329,6 +329,23 @@ def write_json(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+class TrainInterrupted(Exception):
+    """Training stopped by SIGINT after writing a checkpoint."""
+
+
+def save_interrupt_checkpoint(model, out: Path, normalize: bool) -> Path:
+    """A checkpoint named like CheckpointCallback's, so that --resume finds it."""
+    from .policy import CHECKPOINT_DIR
+
+    directory = out / CHECKPOINT_DIR
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"model_{model.num_timesteps}_steps.zip"
+    model.save(path)
+    if normalize and model.get_vec_normalize_env() is not None:
+        model.get_vec_normalize_env().save(str(directory / f"model_vecnormalize_{model.num_timesteps}_steps.pkl"))
+    return path
+
+
 def latest_checkpoint(out: Path) -> tuple[Path, int]:
     from .policy import CHECKPOINT_DIR, CHECKPOINT_RE
 
@@ -522,13 +539,19 @@ def run(plan: Plan) -> Path:
     )
     t0, start_steps = time.perf_counter(), model.num_timesteps
     if remaining > 0:
-        model.learn(
-            total_timesteps=remaining,
-            callback=callbacks,
-            progress_bar=args.progress_bar,
-            tb_log_name=args.algo,
-            reset_num_timesteps=reset_num_timesteps,
-        )
+        try:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callbacks,
+                progress_bar=args.progress_bar,
+                tb_log_name=args.algo,
+                reset_num_timesteps=reset_num_timesteps,
+            )
+        except KeyboardInterrupt:  # SIGINT / Ctrl-C: leave a checkpoint that --resume continues
+            path = save_interrupt_checkpoint(model, out, args.normalize)
+            write_json(out / CONFIG_NAME, {**run_config, "status": "interrupted"})
+            venv.close()
+            raise TrainInterrupted(f"interrupted at {model.num_timesteps} timesteps; checkpoint {path}") from None
     seconds = time.perf_counter() - t0
     model.save(out / MODEL_NAME)
     if args.normalize:
@@ -561,7 +584,11 @@ def main(argv=None) -> int:
     except TrainError as exc:
         print(f"barswarm-train: error: {exc}", file=sys.stderr)
         return 2
-    run(plan)
+    try:
+        run(plan)
+    except TrainInterrupted as exc:
+        print(f"barswarm-train: {exc}; continue with --resume", file=sys.stderr)
+        return 130  # the shell's code for SIGINT
     return 0
 
 
