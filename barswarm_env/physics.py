@@ -36,6 +36,35 @@ _WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 X, Y, ANGLE, VX, VY, OMEGA = range(6)
 
 
+def _probe_read_columns() -> np.ndarray:
+    """Where the batch API puts x, y, angle, vx, vy, omega: pymunk 7.4 moved the angle first."""
+    space = pymunk.Space()
+    body = pymunk.Body(1.0, 1.0)
+    body.position, body.angle, body.velocity, body.angular_velocity = (1.0, 2.0), 3.0, (4.0, 5.0), 6.0
+    space.add(body)
+    buffer = batch.Buffer()
+    batch.get_space_bodies(space, _READ, buffer)
+    row = list(np.frombuffer(buffer.float_buf()))
+    return np.array([row.index(v) for v in (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)])
+
+
+def _check_write_order() -> None:
+    """The command buffer is written as (vx, vy, omega); fail loudly if a pymunk version changes that."""
+    space = pymunk.Space()
+    body = pymunk.Body(1.0, 1.0)
+    space.add(body)
+    values = np.array([7.0, 8.0, 9.0])
+    buffer = batch.Buffer()
+    buffer.set_float_buf(values)
+    batch.set_space_bodies(space, _WRITE, buffer)
+    if (tuple(body.velocity), body.angular_velocity) != ((7.0, 8.0), 9.0):
+        raise RuntimeError(f"pymunk {pymunk.version}: unexpected batch write order; barswarm needs an update")
+
+
+_READ_COLUMNS = _probe_read_columns()
+_check_write_order()
+
+
 def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.Shape:
     """The collision shape of a bar: a capsule of half length h and radius ``radius``.
 
@@ -108,7 +137,7 @@ class World:
         """(x, y, angle, vx, vy, omega) of every body, in the order they were added."""
         self._read_buffer.clear()
         batch.get_space_bodies(self.space, _READ, self._read_buffer)
-        return np.frombuffer(self._read_buffer.float_buf()).reshape(-1, 6)
+        return np.frombuffer(self._read_buffer.float_buf()).reshape(-1, 6)[:, _READ_COLUMNS]
 
     def state(self) -> np.ndarray:
         """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped."""
