@@ -60,20 +60,17 @@ def normalization_path(model: Path, run_dir: Path) -> Path:
     return run_dir / NORMALIZE_NAME
 
 
-class LearnedPolicy:
-    """Deterministic actions of an SB3 model for a dict of barswarm observations."""
+class LayoutChecked:
+    """Shared by learned policies: refuse an env whose observations do not fit, list config differences.
 
-    def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned"):
-        self.model = model
-        self.run_config = run_config
-        self.obs_normalizer = obs_normalizer
-        self.name = name
-        self.obs_size = int(model.observation_space.shape[0])
-        self.n_slots = int(run_config["observation"]["n_slots"])
-        self.own_size = run_config["observation"].get("own_size")
+    Subclasses set ``KIND`` (how the message names them), ``name``, ``obs_size``,
+    ``n_slots``, ``own_size`` and ``run_config`` (the training run's config.json).
+    """
+
+    KIND = "model"
 
     def check_env(self, env) -> None:
-        """Raise ``LayoutMismatchError`` (one line) unless ``env``'s observations fit the model."""
+        """Raise ``LayoutMismatchError`` (a ``ValueError``, one line) unless ``env``'s observations fit."""
         base = getattr(env, "unwrapped", env)
         layout = base.obs_layout
         own_fits = self.own_size is None or layout.own_size == self.own_size
@@ -81,7 +78,7 @@ class LearnedPolicy:
             trained = self.run_config.get("env", {})
             cfg = base.config
             raise LayoutMismatchError(
-                f"model {self.name!r} expects observations of size {self.obs_size} ({self.n_slots} neighbour "
+                f"{self.KIND} {self.name!r} expects observations of size {self.obs_size} ({self.n_slots} neighbour "
                 f"slots; trained with n_bars={trained.get('n_bars')}, observed_neighbors="
                 f"{trained.get('observed_neighbors')}, embodiment={trained.get('embodiment')}) but the env gives "
                 f"size {layout.size} ({layout.n_slots} slots; n_bars={cfg.n_bars}, observed_neighbors="
@@ -93,6 +90,19 @@ class LearnedPolicy:
         trained = self.run_config.get("env", {})
         now = getattr(env, "unwrapped", env).config.to_dict()
         return {k: (trained.get(k), v) for k, v in now.items() if trained.get(k) != v}
+
+
+class LearnedPolicy(LayoutChecked):
+    """Deterministic actions of an SB3 model for a dict of barswarm observations."""
+
+    def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned"):
+        self.model = model
+        self.run_config = run_config
+        self.obs_normalizer = obs_normalizer
+        self.name = name
+        self.obs_size = int(model.observation_space.shape[0])
+        self.n_slots = int(run_config["observation"]["n_slots"])
+        self.own_size = run_config["observation"].get("own_size")
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(n, 3)`` float32 in [-1, 1] for stacked raw observations ``(n, obs_size)``."""

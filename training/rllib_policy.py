@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .policy import LayoutMismatchError
+from .policy import LayoutChecked, LayoutMismatchError
 
 CONFIG_NAME = "config.json"
 CHECKPOINT_DIR = "checkpoints"
@@ -89,8 +89,10 @@ def read_run_config(path) -> dict:
     return json.loads((own if own.is_file() else run_dir / CONFIG_NAME).read_text())
 
 
-class RLlibPolicy:
+class RLlibPolicy(LayoutChecked):
     """Deterministic actions of an RLlib RLModule for a dict of barswarm observations."""
+
+    KIND = "RLlib checkpoint"
 
     def __init__(self, module, run_config: dict, name: str = "rllib"):
         self.module = module
@@ -103,28 +105,6 @@ class RLlibPolicy:
         self._low = np.asarray(space.low, dtype=np.float32)
         self._high = np.asarray(space.high, dtype=np.float32)
         self._dist_cls = module.get_inference_action_dist_cls()
-
-    def check_env(self, env) -> None:
-        """Raise ``LayoutMismatchError`` (a ``ValueError``, one line) unless ``env``'s observations fit."""
-        base = getattr(env, "unwrapped", env)
-        layout = base.obs_layout
-        own_fits = self.own_size is None or layout.own_size == self.own_size
-        if layout.size != self.obs_size or layout.n_slots != self.n_slots or not own_fits:
-            trained = self.run_config.get("env", {})
-            cfg = base.config
-            raise LayoutMismatchError(
-                f"RLlib checkpoint {self.name!r} expects observations of size {self.obs_size} ({self.n_slots} "
-                f"neighbour slots; trained with n_bars={trained.get('n_bars')}, observed_neighbors="
-                f"{trained.get('observed_neighbors')}, embodiment={trained.get('embodiment')}) but the env gives "
-                f"size {layout.size} ({layout.n_slots} slots; n_bars={cfg.n_bars}, observed_neighbors="
-                f"{cfg.observed_neighbors}, embodiment={cfg.embodiment}): evaluate it on the env of its config.json"
-            )
-
-    def config_differences(self, env) -> dict:
-        """Config fields where ``env`` differs from the training env: ``{field: (trained, env)}``."""
-        trained = self.run_config.get("env", {})
-        now = getattr(env, "unwrapped", env).config.to_dict()
-        return {k: (trained.get(k), v) for k, v in now.items() if trained.get(k) != v}
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(n, action_size)`` float32 within the action box for stacked observations ``(n, obs_size)``."""
