@@ -10,9 +10,10 @@ the same number of rollout steps through each, timed by ``collect_rollouts`` alo
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
+
+from .report import emit_json
 
 
 def collect_speed(make_env, n_steps: int, repeats: int) -> dict:
@@ -62,11 +63,7 @@ def main(argv=None) -> int:
     for name in ("native", "supersuit"):
         print(f"{name:>10} {result[name]['slots']:>6} {result[name]['agent_steps_per_s']:>14,.0f}")
     print(f"native_over_supersuit: {result['native_over_supersuit']:.2f}")
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
+    emit_json(result, args.out)
     return 0
 
 

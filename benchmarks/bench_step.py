@@ -16,7 +16,6 @@ Prints a readable table, then the JSON (also written to --out). Never asserts.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import platform
 import sys
@@ -27,6 +26,8 @@ import numpy as np
 from barswarm_env import barswarm_v0
 from barswarm_env.physics import make_world
 from baselines.policies import make_policy
+
+from .report import emit_json
 
 FULL_SIZES = (3, 10, 30, 100, 300, 1000)
 QUICK_SIZES = (3, 10)
@@ -179,11 +180,7 @@ def main(argv=None) -> int:
         print(f"mpe2 simple_spread_v3 N=10 continuous: {mpe['agent_steps_per_s']:,.0f} agent-steps/s")
     for key, value in result["ratios"].items():
         print(f"{key}: {value:.2f}")
-    text = json.dumps(result, indent=2)
-    print(text)
-    if args.out:
-        with open(args.out, "w") as fh:
-            fh.write(text)
+    emit_json(result, args.out)
     return 0
 
 

@@ -43,13 +43,13 @@ import inspect
 import json
 import math
 import os
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .train import train_seed_base
+from .versions import package_versions
 
 #: Name of the env in Ray's registry, and the id of the RLModule every bar maps to.
 ENV_NAME = "barswarm_v0"
@@ -399,28 +399,6 @@ def build_algorithm(args: RLlibArgs, config, num_env_runners: int | None = None)
     return ppo.build_algo() if hasattr(ppo, "build_algo") else ppo.build()  # build_algo: Ray >= 2.42
 
 
-def package_versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import pettingzoo
-    import pymunk
-    import ray
-    import torch
-
-    import barswarm_env
-
-    return {
-        "barswarm": barswarm_env.__version__,
-        "ray": ray.__version__,
-        "torch": torch.__version__,
-        "pettingzoo": pettingzoo.__version__,
-        "gymnasium": gymnasium.__version__,
-        "pymunk": pymunk.version,
-        "numpy": numpy.__version__,
-        "python": platform.python_version(),
-    }
-
-
 def observation_record(config) -> dict:
     """What ``training.rllib_policy`` checks an env against: observation size, neighbour slots, own block."""
     from barswarm_env import barswarm_v0
@@ -449,7 +427,7 @@ def run_config(args: RLlibArgs, config) -> dict:
         "pythonhashseed": os.environ.get("PYTHONHASHSEED"),  # None: this run does not repeat bit for bit
         "args": dataclasses.asdict(args),
         "hyperparameters": hyperparameters(args),
-        "versions": package_versions(),
+        "versions": package_versions("ray"),
         "command": " ".join(["barswarm-rllib", *sys.argv[1:]]) if sys.argv and sys.argv[0] else None,
         # RLlib seeds env runner k's sub-env i once, with base + k + i; later episodes continue that stream.
         "training_seeds": {
@@ -611,7 +589,7 @@ def benchmark(args: RLlibArgs, config, counts: list[int]) -> dict:
         "machine_cpus": os.cpu_count(),
         "load_average_before": [round(x, 2) for x in load_before],  # other work on the machine meanwhile
         "load_average_after": [round(x, 2) for x in os.getloadavg()],
-        "versions": package_versions(),
+        "versions": package_versions("ray"),
         "results": results,
     }
 

@@ -27,11 +27,12 @@ import dataclasses
 import inspect
 import json
 import math
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+
+from .versions import package_versions
 
 TRAIN_SEED_BLOCK = 1_000_000
 """Training episodes of ``--seed s`` start from env seed ``(s + 1) * TRAIN_SEED_BLOCK``; demonstrations
@@ -238,28 +239,6 @@ def validate(args: TrainArgs):
 
 
 # -------------------------------------------------------------------- run files
-def package_versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import pettingzoo
-    import pymunk
-    import stable_baselines3
-    import torch
-
-    import barswarm_env
-
-    return {
-        "barswarm": barswarm_env.__version__,
-        "stable_baselines3": stable_baselines3.__version__,
-        "torch": torch.__version__,
-        "pettingzoo": pettingzoo.__version__,
-        "gymnasium": gymnasium.__version__,
-        "pymunk": pymunk.version,
-        "numpy": numpy.__version__,
-        "python": platform.python_version(),
-    }
-
-
 def observation_record(space, config) -> dict:
     """What ``load_policy`` checks an env against: observation size, neighbour slots, own-block size."""
     from barswarm_env import barswarm_v0
@@ -470,7 +449,7 @@ def run(plan: Plan) -> Path:
             "seed": args.seed,
             "args": dataclasses.asdict(args),
             "hyperparameters": algo_kwargs(args, for_json=True),
-            "versions": package_versions(),
+            "versions": package_versions("stable_baselines3"),
             "command": " ".join(["python -m training.train", *sys.argv[1:]]) if sys.argv[0] else None,
             "training_seeds": {"rollouts": [], "demonstrations": None},
             "eval_seeds": [args.eval_seed, args.eval_seed + args.eval_episodes - 1],
