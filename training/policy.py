@@ -69,6 +69,14 @@ class LayoutChecked:
 
     KIND = "model"
 
+    def _set_layout(self, run_config: dict, obs_size: int, name: str) -> None:
+        """Record what ``check_env`` compares against: the run's config and its observation layout."""
+        self.run_config = run_config
+        self.name = name
+        self.obs_size = int(obs_size)
+        self.n_slots = int(run_config["observation"]["n_slots"])
+        self.own_size = run_config["observation"].get("own_size")
+
     def check_env(self, env) -> None:
         """Raise ``LayoutMismatchError`` (a ``ValueError``, one line) unless ``env``'s observations fit."""
         base = getattr(env, "unwrapped", env)
@@ -97,12 +105,8 @@ class LearnedPolicy(LayoutChecked):
 
     def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned"):
         self.model = model
-        self.run_config = run_config
         self.obs_normalizer = obs_normalizer
-        self.name = name
-        self.obs_size = int(model.observation_space.shape[0])
-        self.n_slots = int(run_config["observation"]["n_slots"])
-        self.own_size = run_config["observation"].get("own_size")
+        self._set_layout(run_config, model.observation_space.shape[0], name)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(n, 3)`` float32 in [-1, 1] for stacked raw observations ``(n, obs_size)``."""

@@ -96,11 +96,7 @@ class RLlibPolicy(LayoutChecked):
 
     def __init__(self, module, run_config: dict, name: str = "rllib"):
         self.module = module
-        self.run_config = run_config
-        self.name = name
-        self.obs_size = int(module.observation_space.shape[0])
-        self.n_slots = int(run_config["observation"]["n_slots"])
-        self.own_size = run_config["observation"].get("own_size")
+        self._set_layout(run_config, module.observation_space.shape[0], name)
         space = module.action_space
         self._low = np.asarray(space.low, dtype=np.float32)
         self._high = np.asarray(space.high, dtype=np.float32)
