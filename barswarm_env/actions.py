@@ -45,6 +45,28 @@ def stack_actions(actions, agents: list[str], size: int = ACTION_SIZE) -> np.nda
     return out
 
 
+def action_array(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndarray:
+    """Validate an (N, size) action array whose row k is live agent k's; return a float64 copy, unclipped.
+
+    The array form of ``stack_actions`` (for ``step_array``); finiteness is left to the backend too.
+    """
+    if not agents:
+        raise ValueError("step_array() called after the episode ended (no live agents): call reset() first")
+    if isinstance(actions, dict):
+        raise TypeError("step_array() takes an (N, action size) array; pass a dict to step() instead")
+    try:
+        out = np.array(actions, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(
+            f"actions must be a numeric array of shape ({len(agents)}, {size}), got {type(actions).__name__}"
+        ) from None
+    if out.shape != (len(agents), size):
+        raise ValueError(
+            f"actions have shape {out.shape}: must be ({len(agents)}, {size}) = (live agents, action size)"
+        )
+    return out
+
+
 def raise_not_finite(act: np.ndarray, agents: list[str]) -> None:
     """Raise the ValueError that names the first agent whose action is NaN or inf."""
     for agent, row in zip(agents, act):

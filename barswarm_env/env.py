@@ -11,7 +11,7 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import graph
-from .actions import action_size, drive_commands, raise_not_finite, stack_actions
+from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions
 from .config import BarSwarmConfig, make_config
 from .metrics import cohesion_bound, nematic_order, polar_order, time_to_aggregate
 from .observations import ObservationLayout, build_state, state_space
@@ -96,7 +96,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
     ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
-    ``swarm_metrics()``, ``config``; unicycle: ``robot_positions`` (N, 2, 2),
+    ``swarm_metrics()``, ``config``, ``step_array(actions)`` (``step`` on an
+    (N, action size) array, returning arrays: for batched adapters); unicycle: ``robot_positions`` (N, 2, 2),
     ``robot_poses`` (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
     bit for bit (the episode is replayed from its reset).
 
@@ -184,8 +185,29 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return obs, infos
 
     def step(self, actions):
+        agents = self.agents
+        obs, reward, new_contacts, truncated = self._advance(stack_actions(actions, agents, self._action_size))
+        rewards = dict(zip(agents, reward.tolist()))
+        terminations = dict.fromkeys(agents, False)
+        truncations = dict.fromkeys(agents, truncated)
+        infos = {a: {"new_contacts": c} for a, c in zip(agents, new_contacts.tolist())}
+        return dict(zip(agents, obs)), rewards, terminations, truncations, infos
+
+    def step_array(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """``step`` without the per-agent dicts, for batched training adapters.
+
+        ``actions`` is an (N, action size) array, row k for ``bar_k``. Returns
+        ``(observations (N, obs size) float32, rewards (N,) float64, new_contacts (N,) int64,
+        truncated)``: the values ``step`` puts in its dicts (no agent ever terminates).
+        Same validation, dynamics and episode record (pickle replays it), so the two forms
+        can be mixed within an episode. The observation array is the env's own: copy it
+        to keep it past the next step.
+        """
+        return self._advance(action_array(actions, self.agents, self._action_size))
+
+    def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """One control step from validated (N, action size) actions; what ``step_array`` returns."""
         cfg = self.config
-        act = stack_actions(actions, self.agents, self._action_size)
         self._episode["actions"].append(act)
         if self._unicycle:
             ok = drive_commands(act, cfg, self._world.command_buffer)
@@ -206,23 +228,17 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if events:
             new_contacts = np.bincount(np.array(events).ravel(), minlength=cfg.n_bars)
             reward -= cfg.collision_penalty * new_contacts
-            infos = {a: {"new_contacts": c} for a, c in zip(self.agents, new_contacts.tolist())}
         else:
-            infos = {a: {"new_contacts": 0} for a in self.agents}
+            new_contacts = np.zeros(cfg.n_bars, dtype=np.int64)
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
         self._cycle += 1
         truncated = self._cycle >= cfg.max_cycles
-        obs = self._observations()
-        agents = self.agents
-        rewards = dict(zip(agents, reward.tolist()))
-        terminations = dict.fromkeys(agents, False)
-        truncations = dict.fromkeys(agents, truncated)
         if truncated:
             self.agents = []
         if self.render_mode == "human":
             self.render()
-        return obs, rewards, terminations, truncations, infos
+        return self._snap.obs, reward, new_contacts, truncated
 
     def _refresh(self) -> None:
         """Read the world; recompute graph, edge distances, J shares and observations."""
@@ -396,7 +412,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._episode["seed"] = episode["seed"]
         render_mode, self.render_mode = self.render_mode, None  # no drawing while replaying
         for act in episode["actions"]:
-            self.step(dict(zip(self.agents, act)))
+            self._advance(act)
         self.render_mode = render_mode
         self._diameter_log = diameter_log
 

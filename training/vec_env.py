@@ -20,9 +20,10 @@ SB3 conventions:
   contiguous range ``seed ... seed + M * episodes - 1`` (``seeds_used``).
   ``seed(s)`` restarts that stream at the next ``reset()``.
 
-The hot path stacks the env's observation dict into one preallocated array and
-slices the action array per copy; the only per-agent Python work is reading and
-building the dicts the ParallelEnv API requires.
+The hot path calls each copy's ``step_array`` (the env's ``step`` without
+per-agent dicts) on a slice of the action array and copies its observation
+array into one preallocated buffer; the only per-slot Python work is the info
+dicts SB3's VecEnv contract requires.
 
 ``ActionCost`` optionally subtracts a small ``cost * ||action||^2`` per slot (a
 training-side reward term). ``make_supersuit_vec_env`` builds the same slots through SuperSuit
@@ -128,23 +129,17 @@ class BarSwarmVecEnv(VecEnv):
         infos: list[dict[str, Any]] = []
         for m, env in enumerate(self.envs):
             rows = slice(m * n, (m + 1) * n)
-            obs, rew, term, trunc, info = env.step(dict(zip(self.agents, self._actions[rows])))
-            rewards[rows] = [rew[a] for a in self.agents]
-            self._obs_copy[m] = np.stack([obs[a] for a in self.agents])
-            slot_infos = [dict(info.get(a, {})) for a in self.agents]
+            obs, reward, new_contacts, truncated = env.step_array(self._actions[rows])
+            rewards[rows] = reward
+            self._obs_copy[m] = obs
+            slot_infos = [{"new_contacts": c} for c in new_contacts.tolist()]
             self._returns[rows] += rewards[rows]
             self._lengths[m] += 1
-            ended = [term[a] or trunc[a] for a in self.agents]
-            if any(ended):
-                if not all(ended):
-                    raise RuntimeError(
-                        "barswarm agents of one copy ended at different steps; the parameter-sharing "
-                        "adapter needs all agents of a copy to end together"
-                    )
+            if truncated:  # every agent of a copy ends together (barswarm never terminates)
                 elapsed = round(time.perf_counter() - self._started[m], 6)
-                for k, (a, inf) in enumerate(zip(self.agents, slot_infos)):
+                for k, inf in enumerate(slot_infos):
                     inf["terminal_observation"] = self._obs_copy[m, k].copy()
-                    inf["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
+                    inf["TimeLimit.truncated"] = True
                     inf["episode"] = {"r": float(self._returns[m * n + k]), "l": int(self._lengths[m]), "t": elapsed}
                 dones[rows] = True
                 for inf, reset_info in zip(slot_infos, self._reset_copy(m)):
