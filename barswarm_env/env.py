@@ -208,13 +208,13 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""
         cfg = self.config
-        self._episode["actions"].append(act)
         if self._unicycle:
             ok = drive_commands(act, cfg, self._world.command_buffer)
         else:
             ok = self._backend.commands(act, self._state, self._world.command_buffer)
         if not ok:
             raise_not_finite(act, self.agents)
+        self._episode["actions"].append(act)  # only actions that were applied: pickle replays them
         self._world.advance()
         events = self._world.step_events
         self._collisions += len(events)

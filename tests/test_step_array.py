@@ -101,6 +101,8 @@ def test_step_array_rejects_bad_input_and_loses_nothing():
     with pytest.raises(ValueError, match=r"bar_1.*not finite"):
         env.step_array(bad)
     np.testing.assert_array_equal(env.state(), before)  # nothing above advanced the episode
+    clone = pickle.loads(pickle.dumps(env))  # nor entered its replay record
+    np.testing.assert_array_equal(clone.state(), before)
     env.step_array(np.zeros((3, 3)))
     assert env.step_array(np.zeros((3, 3)))[3] is True
     with pytest.raises(ValueError, match=r"reset"):
