@@ -1,8 +1,13 @@
 """PPO rollout collection speed: the native parameter-sharing VecEnv against the SuperSuit route.
 
-Both present M copies x N bars as one SB3 VecEnv; the same PPO (same network) collects
-the same number of rollout steps through each, timed by ``collect_rollouts`` alone
-(no gradient steps). Prints a table, then JSON (also written to --out). Never asserts.
+Every route presents M copies x N bars as one SB3 VecEnv; the same PPO (same
+network, torch on one thread) collects the same number of rollout steps through
+each, timed on ``collect_rollouts`` alone (no gradient steps). Routes: the native
+``BarSwarmVecEnv`` with each ``--n-workers`` (0: all copies in this process) and
+SuperSuit's ``concat_vec_envs_v1`` with each ``--supersuit-cpus`` (0: in process).
+Repeats are interleaved across routes and the best of each is kept, so a slow
+spell of a shared machine hits every route alike. Prints a table, then JSON
+(also written to --out). Never asserts.
 
     python -m benchmarks.bench_adapter
 """
@@ -13,56 +18,98 @@ import argparse
 import sys
 import time
 
-from .report import emit_json
+from .report import emit_json, machine
 
 
-def collect_speed(make_env, n_steps: int, repeats: int) -> dict:
-    from stable_baselines3 import PPO
+class Route:
+    """One VecEnv and a PPO on it, ready to time ``collect_rollouts``."""
 
-    venv = make_env()
-    model = PPO("MlpPolicy", venv, n_steps=n_steps, batch_size=n_steps, n_epochs=1, seed=0, device="cpu")
-    _, callback = model._setup_learn(total_timesteps=10**9, callback=None)
-    callback.on_training_start(locals(), globals())
-    model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=n_steps)  # warm-up
-    best = float("inf")
-    for _ in range(repeats):
+    def __init__(self, name: str, processes: int, make_env, n_steps: int):
+        from stable_baselines3 import PPO
+
+        self.name, self.processes = name, processes
+        self.venv = make_env()
+        self.model = PPO("MlpPolicy", self.venv, n_steps=n_steps, batch_size=n_steps, n_epochs=1, seed=0, device="cpu")
+        _, self.callback = self.model._setup_learn(total_timesteps=10**9, callback=None)
+        self.callback.on_training_start(locals(), globals())
+        self.n_steps = n_steps
+        self.best = float("inf")
+        self.collect()  # warm-up
+
+    def collect(self) -> float:
+        model = self.model
         t0 = time.perf_counter()
-        model.collect_rollouts(model.env, callback, model.rollout_buffer, n_rollout_steps=n_steps)
-        best = min(best, time.perf_counter() - t0)
-    venv.close()
-    slots = model.env.num_envs
-    return {"slots": slots, "seconds": best, "agent_steps_per_s": n_steps * slots / best}
+        model.collect_rollouts(model.env, self.callback, model.rollout_buffer, n_rollout_steps=self.n_steps)
+        seconds = time.perf_counter() - t0
+        self.best = min(self.best, seconds)
+        return seconds
+
+    def result(self) -> dict:
+        slots = self.model.env.num_envs
+        return {
+            "route": self.name,
+            "processes": self.processes,
+            "slots": slots,
+            "seconds": self.best,
+            "agent_steps_per_s": self.n_steps * slots / self.best,
+        }
+
+
+def _ints(text: str) -> list[int]:
+    return [int(v) for v in text.split(",") if v != ""]
 
 
 def main(argv=None) -> int:
+    from training.train import TrainArgs
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--n-envs", type=int, default=4, help="copies M of the env")
+    p.add_argument("--n-envs", type=int, default=TrainArgs.n_envs, help="copies M of the env (the training recipe's)")
     p.add_argument("--n-bars", type=int, default=10)
     p.add_argument("--n-steps", type=int, default=256, help="rollout steps per slot")
-    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--n-workers", type=_ints, default=[0, 1], help="native routes: worker processes, comma-separated")
+    p.add_argument("--supersuit-cpus", type=_ints, default=[0], help="SuperSuit routes: num_cpus, comma-separated")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     import torch
+    from tqdm import tqdm
 
     from training.vec_env import BarSwarmVecEnv, make_supersuit_vec_env
 
-    torch.set_num_threads(1)  # one core per process: 2-core machine, no oversubscription
-
+    torch.set_num_threads(1)  # torch on one core; the env routes decide how many processes they use
     kwargs = {"n_bars": args.n_bars, "max_cycles": 500}
-    native = collect_speed(lambda: BarSwarmVecEnv(n_envs=args.n_envs, seed=0, **kwargs), args.n_steps, args.repeats)
-    supersuit = collect_speed(
-        lambda: make_supersuit_vec_env(n_envs=args.n_envs, seed=0, **kwargs), args.n_steps, args.repeats
-    )
+    routes = []
+    for w in args.n_workers:
+        make = lambda w=w: BarSwarmVecEnv(n_envs=args.n_envs, seed=0, n_workers=w, **kwargs)  # noqa: E731
+        routes.append(Route(f"native, {w} workers", 1 + w, make, args.n_steps))
+    for cpus in args.supersuit_cpus:
+        make = lambda c=cpus: make_supersuit_vec_env(n_envs=args.n_envs, seed=0, num_cpus=c, **kwargs)  # noqa: E731
+        routes.append(Route(f"supersuit, num_cpus={cpus}", 1 + cpus, make, args.n_steps))
+    for _ in tqdm(range(args.repeats), desc="repeats", file=sys.stderr):
+        for route in routes:
+            route.collect()
+    for route in routes:
+        route.venv.close()
+    rows = [route.result() for route in routes]
+    supersuit = max((r for r in rows if r["route"].startswith("supersuit")), key=lambda r: r["agent_steps_per_s"])
+    for r in rows:
+        r["over_best_supersuit"] = r["agent_steps_per_s"] / supersuit["agent_steps_per_s"]
+    native = {r["processes"] - 1: r for r in rows if r["route"].startswith("native")}
+    best_native = max(native.values(), key=lambda r: r["agent_steps_per_s"])
     result = {
+        "machine": machine(),
         "config": vars(args),
-        "native": native,
-        "supersuit": supersuit,
-        "native_over_supersuit": native["agent_steps_per_s"] / supersuit["agent_steps_per_s"],
+        "rows": rows,
+        "native_over_supersuit": best_native["over_best_supersuit"],
+        "in_process_native_over_supersuit": native[0]["over_best_supersuit"] if 0 in native else None,
     }
-    print(f"{'route':>10} {'slots':>6} {'agent-steps/s':>14}")
-    for name in ("native", "supersuit"):
-        print(f"{name:>10} {result[name]['slots']:>6} {result[name]['agent_steps_per_s']:>14,.0f}")
-    print(f"native_over_supersuit: {result['native_over_supersuit']:.2f}")
+    print(f"{'route':>26} {'processes':>9} {'slots':>6} {'agent-steps/s':>14} {'/ best SuperSuit':>17}")
+    for r in rows:
+        print(
+            f"{r['route']:>26} {r['processes']:>9} {r['slots']:>6} {r['agent_steps_per_s']:>14,.0f} "
+            f"{r['over_best_supersuit']:>17.2f}"
+        )
+    print(f"native_over_supersuit (best of each): {result['native_over_supersuit']:.2f}")
     emit_json(result, args.out)
     return 0
 

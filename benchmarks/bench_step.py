@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import platform
 import sys
 import time
 
@@ -27,7 +26,7 @@ from barswarm_env import barswarm_v0
 from barswarm_env.physics import make_world
 from baselines.policies import make_policy
 
-from .report import emit_json
+from .report import emit_json, machine
 
 FULL_SIZES = (3, 10, 30, 100, 300, 1000)
 QUICK_SIZES = (3, 10)
@@ -170,7 +169,7 @@ def main(argv=None) -> int:
                     print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
     mpe = bench_mpe2(steps=20 if args.quick else 300)
     result = {
-        "machine": {"python": platform.python_version(), "processor": platform.processor(), "cpus": _cpus()},
+        "machine": machine(),
         "rows": rows,
         "mpe2_simple_spread": mpe,
         "ratios": ratios(rows, mpe),
@@ -182,12 +181,6 @@ def main(argv=None) -> int:
         print(f"{key}: {value:.2f}")
     emit_json(result, args.out)
     return 0
-
-
-def _cpus():
-    import os
-
-    return os.cpu_count()
 
 
 if __name__ == "__main__":

@@ -3,6 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
+import platform
+
+
+def machine() -> dict:
+    """What the numbers were measured on."""
+    return {"python": platform.python_version(), "processor": platform.processor(), "cpus": os.cpu_count()}
 
 
 def emit_json(result: dict, out: str | None) -> None:

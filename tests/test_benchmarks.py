@@ -28,12 +28,18 @@ def test_bench_adapter_writes_json(tmp_path):
     pytest.importorskip("stable_baselines3")
     pytest.importorskip("supersuit")
     out = tmp_path / "adapter.json"
-    cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "1", "--n-bars", "3"]
-    cmd += ["--n-steps", "16", "--repeats", "1", "--out", str(out)]
+    cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "2", "--n-bars", "3"]
+    cmd += ["--n-steps", "16", "--repeats", "1", "--n-workers", "0,1", "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
-    assert result["native"]["slots"] == result["supersuit"]["slots"] == 3
-    assert result["native_over_supersuit"] == pytest.approx(
-        result["native"]["agent_steps_per_s"] / result["supersuit"]["agent_steps_per_s"]
-    )
+    rows = {r["route"]: r for r in result["rows"]}
+    assert set(rows) == {"native, 0 workers", "native, 1 workers", "supersuit, num_cpus=0"}
+    assert {r["slots"] for r in rows.values()} == {6}
+    assert rows["native, 1 workers"]["processes"] == 2
+    supersuit = rows["supersuit, num_cpus=0"]["agent_steps_per_s"]
+    for r in rows.values():
+        assert r["over_best_supersuit"] == pytest.approx(r["agent_steps_per_s"] / supersuit)
+    native = [r["over_best_supersuit"] for name, r in rows.items() if name.startswith("native")]
+    assert result["native_over_supersuit"] == max(native)
+    assert result["in_process_native_over_supersuit"] == rows["native, 0 workers"]["over_best_supersuit"]

@@ -41,10 +41,11 @@ def test_adapter_spaces_shapes_dtypes():
         venv.step(np.zeros((4, 3)))
 
 
-def test_adapter_matches_the_parallel_env_and_auto_resets():
-    """Slot m*N+k is bar_k of copy m; copy m's episode e starts from seed + m + e*M."""
+@pytest.mark.parametrize("n_workers", [0, 1])
+def test_adapter_matches_the_parallel_env_and_auto_resets(n_workers):
+    """Slot m*N+k is bar_k of copy m; copy m's episode e starts from seed + m + e*M (copy 1 in a worker)."""
     m_copies, seed, n = 2, 7, SMALL["n_bars"]
-    venv = BarSwarmVecEnv(n_envs=m_copies, seed=seed, **SMALL)
+    venv = BarSwarmVecEnv(n_envs=m_copies, seed=seed, n_workers=n_workers, **SMALL)
     refs = [barswarm_v0.parallel_env(**SMALL) for _ in range(m_copies)]
     agents = refs[0].possible_agents
     obs = venv.reset()
@@ -77,6 +78,7 @@ def test_adapter_matches_the_parallel_env_and_auto_resets():
             fresh, _ = ref.reset(seed=seed + m + m_copies)
             np.testing.assert_array_equal(obs[rows], _stack(fresh, agents))
     assert venv.seeds_used == (seed, seed + 2 * m_copies - 1)
+    venv.close()
 
 
 def test_adapter_is_deterministic_and_reseedable():

@@ -21,9 +21,10 @@ SB3 conventions:
   ``seed(s)`` restarts that stream at the next ``reset()``.
 
 The hot path calls each copy's ``step_array`` (the env's ``step`` without
-per-agent dicts) on a slice of the action array and copies its observation
-array into one preallocated buffer; the only per-slot Python work is the info
-dicts SB3's VecEnv contract requires.
+per-agent dicts) on its rows of one action array and writes its rows of one
+observation array; the only per-slot Python work is the info dicts SB3's VecEnv
+contract requires. ``n_workers > 0`` spreads the copies over worker processes
+that step on shared memory (``copy_group``).
 
 ``ActionCost`` optionally subtracts a small ``cost * ||action||^2`` per slot (a
 training-side reward term). ``make_supersuit_vec_env`` builds the same slots through SuperSuit
@@ -33,7 +34,6 @@ tutorial route, as an alternative.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -41,31 +41,59 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from barswarm_env import barswarm_v0
 
+from .copy_group import CopyGroup, RemoteCopyGroup, SlotArrays, split_copies, worker_context
+
 
 class BarSwarmVecEnv(VecEnv):
-    """M barswarm copies x N bars as one SB3 ``VecEnv`` of ``M * N`` parameter-shared slots."""
+    """M barswarm copies x N bars as one SB3 ``VecEnv`` of ``M * N`` parameter-shared slots.
 
-    def __init__(self, n_envs: int = 1, seed: int | None = 0, render_mode: str | None = None, **env_kwargs):
+    ``n_workers`` > 0 steps the copies in that many worker processes as well as in this
+    one, on shared memory (``copy_group``); results are identical to ``n_workers=0``.
+    ``start_method`` is the multiprocessing start method for them (default: forkserver
+    where available, else spawn, as SB3's ``SubprocVecEnv``).
+    """
+
+    def __init__(
+        self,
+        n_envs: int = 1,
+        seed: int | None = 0,
+        render_mode: str | None = None,
+        n_workers: int = 0,
+        start_method: str | None = None,
+        **env_kwargs,
+    ):
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
             raise ValueError(f"n_envs={n_envs!r} is invalid: must be an int >= 1")
-        self.envs = [barswarm_v0.parallel_env(render_mode=render_mode, **env_kwargs) for _ in range(n_envs)]
-        base = self.envs[0].unwrapped
+        if isinstance(n_workers, bool) or not isinstance(n_workers, int) or not 0 <= n_workers < n_envs:
+            raise ValueError(
+                f"n_workers={n_workers!r} is invalid: must be an int from 0 to n_envs - 1 = {n_envs - 1} "
+                "(every process steps at least one copy)"
+            )
+        base = barswarm_v0.parallel_env(**env_kwargs).unwrapped  # validates env_kwargs here, not in a worker
         self.config = base.config
         self.obs_layout = base.obs_layout
         self.agents = list(base.possible_agents)
         self.n_copies = n_envs
         self.n_agents = n = len(self.agents)
-        super().__init__(n_envs * n, base.observation_space(self.agents[0]), base.action_space(self.agents[0]))
-        size = self.observation_space.shape[0]
-        self._obs = np.zeros((self.num_envs, size), dtype=np.float32)
-        self._obs_copy = self._obs.reshape(n_envs, n, size)  # view: copy m's rows
-        self._actions: np.ndarray | None = None
-        self._returns = np.zeros(self.num_envs, dtype=np.float64)
-        self._lengths = np.zeros(n_envs, dtype=np.int64)
-        self._started = np.zeros(n_envs)
-        self._episode = np.zeros(n_envs, dtype=np.int64)  # episodes started by each copy (next one's index)
+        self.n_workers = n_workers
+        obs_space, act_space = base.observation_space(self.agents[0]), base.action_space(self.agents[0])
+        ctx = worker_context(start_method) if n_workers else None
+        self._arrays = SlotArrays.allocate(n_envs, n, obs_space.shape[0], act_space.shape[0], ctx)
+        self._actions_set = False
+        kwargs = {"render_mode": render_mode, **env_kwargs}
+        parts = split_copies(n_envs, n_workers)
+        self._local = CopyGroup(parts[0], n_envs, self._arrays, **kwargs)
+        self._remotes = [RemoteCopyGroup(part, n_envs, self._arrays, ctx, **kwargs) for part in parts[1:]]
+        self._group_of = {m: g for g in (self._local, *self._remotes) for m in g.copies}
+        self._closed = False
         self._needs_reset = True
+        super().__init__(n_envs * n, obs_space, act_space)  # reads render_mode through get_attr
         self.seed(seed)
+
+    @property
+    def envs(self) -> list:
+        """The copies in this process (all of them when ``n_workers=0``)."""
+        return [self._local.envs[m] for m in self._local.copies]
 
     # ----------------------------------------------------------------- seeding
     def seed(self, seed: int | None = None, first_episode: int = 0) -> list[int]:
@@ -74,40 +102,32 @@ class BarSwarmVecEnv(VecEnv):
             seed = int(np.random.randint(0, 2**31 - 1))
         self.base_seed = int(seed)
         self.first_episode = int(first_episode)
-        self._episode[:] = first_episode
+        self._arrays.base_seed[0] = self.base_seed
+        self._arrays.episode[:] = first_episode
         self._needs_reset = True
         return [self.base_seed + m + first_episode * self.n_copies for m in range(self.n_copies)]
-
-    def _episode_seed(self, m: int) -> int:
-        return self.base_seed + m + int(self._episode[m]) * self.n_copies
 
     @property
     def seeds_used(self) -> tuple[int, int] | None:
         """(first, last) seed of the episodes started since ``seed()``; None before the first reset."""
-        started = int(self._episode.max()) - self.first_episode
-        if started <= 0:
+        last_episode = int(self._arrays.episode.max())
+        if last_episode - self.first_episode <= 0:
             return None
         first = self.base_seed + self.first_episode * self.n_copies
-        return first, self.base_seed + int(self._episode.max()) * self.n_copies - 1
+        return first, self.base_seed + last_episode * self.n_copies - 1
 
     # -------------------------------------------------------------------- API
-    def _reset_copy(self, m: int) -> list[dict]:
-        obs, infos = self.envs[m].reset(seed=self._episode_seed(m), options=self._options[m] or None)
-        self._episode[m] += 1
-        self._obs_copy[m] = np.stack([obs[a] for a in self.agents])
-        self._returns[m * self.n_agents : (m + 1) * self.n_agents] = 0.0
-        self._lengths[m] = 0
-        self._started[m] = time.perf_counter()
-        return [dict(infos.get(a, {})) for a in self.agents]
-
     def reset(self) -> np.ndarray:
-        infos = []
-        for m in range(self.n_copies):
-            infos.extend(self._reset_copy(m))
-        self.reset_infos = infos
+        options = {m: self._options[m * self.n_agents] for m in range(self.n_copies)}  # a copy's first slot
+        for remote in self._remotes:
+            remote.send("reset", {m: options[m] for m in remote.copies})
+        per_copy = self._local.reset(options)
+        for remote in self._remotes:
+            per_copy += remote.receive()
+        self.reset_infos = [info for infos in per_copy for info in infos]
         self._needs_reset = False
         self._reset_options()
-        return self._obs.copy()
+        return self._arrays.obs.copy()
 
     def step_async(self, actions: np.ndarray) -> None:
         actions = np.asarray(actions)
@@ -116,41 +136,48 @@ class BarSwarmVecEnv(VecEnv):
                 f"actions have shape {actions.shape}: expected ({self.num_envs}, {self.action_space.shape[0]}) "
                 f"= (n_envs * n_bars, action size)"
             )
-        self._actions = actions
+        finite = np.isfinite(actions).all(axis=1)
+        if not finite.all():  # checked for every slot before any copy moves
+            slot = int(np.flatnonzero(~finite)[0])
+            m, k = divmod(slot, self.n_agents)
+            raise ValueError(
+                f"action of slot {slot} (copy {m}, {self.agents[k]}) is not finite: {actions[slot].tolist()} "
+                "(NaN and inf are rejected)"
+            )
+        self._arrays.actions[:] = actions
+        self._actions_set = True
 
     def step_wait(self):
         if self._needs_reset:
             raise RuntimeError("step() called before reset(): call reset() first")
-        if self._actions is None:
+        if not self._actions_set:
             raise RuntimeError("step_wait() called without step_async()")
-        n = self.n_agents
-        rewards = np.empty(self.num_envs, dtype=np.float32)
+        self._actions_set = False
+        for remote in self._remotes:
+            remote.post_step()
+        ended = self._local.step()
+        for remote in self._remotes:
+            ended += remote.finish_step()
+        arrays, n = self._arrays, self.n_agents
+        infos = [{"new_contacts": c} for c in arrays.new_contacts.tolist()]
         dones = np.zeros(self.num_envs, dtype=bool)
-        infos: list[dict[str, Any]] = []
-        for m, env in enumerate(self.envs):
-            rows = slice(m * n, (m + 1) * n)
-            obs, reward, new_contacts, truncated = env.step_array(self._actions[rows])
-            rewards[rows] = reward
-            self._obs_copy[m] = obs
-            slot_infos = [{"new_contacts": c} for c in new_contacts.tolist()]
-            self._returns[rows] += rewards[rows]
-            self._lengths[m] += 1
-            if truncated:  # every agent of a copy ends together (barswarm never terminates)
-                elapsed = round(time.perf_counter() - self._started[m], 6)
-                for k, inf in enumerate(slot_infos):
-                    inf["terminal_observation"] = self._obs_copy[m, k].copy()
-                    inf["TimeLimit.truncated"] = True
-                    inf["episode"] = {"r": float(self._returns[m * n + k]), "l": int(self._lengths[m]), "t": elapsed}
-                dones[rows] = True
-                for inf, reset_info in zip(slot_infos, self._reset_copy(m)):
-                    inf.update(reset_info)
-            infos.extend(slot_infos)
-        self._actions = None
-        return self._obs.copy(), rewards, dones, infos
+        for end in ended:
+            rows = slice(end.copy * n, (end.copy + 1) * n)
+            dones[rows] = True
+            for k, info in enumerate(infos[rows]):
+                info["terminal_observation"] = end.terminal_obs[k]
+                info["TimeLimit.truncated"] = True
+                info["episode"] = {"r": float(end.returns[k]), "l": end.length, "t": end.seconds}
+                info.update(end.reset_infos[k])
+        return arrays.obs.copy(), arrays.rewards.copy(), dones, infos
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        if self._closed:
+            return
+        self._closed = True
+        self._local.close()
+        for remote in self._remotes:
+            remote.close()
 
     # ------------------------------------------------- attributes and methods
     def _copies(self, indices) -> list[int]:
@@ -160,27 +187,23 @@ class BarSwarmVecEnv(VecEnv):
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         """Attribute of the copy that owns each slot (one value per slot)."""
         values = {}
-        out = []
         for m in self._copies(indices):
             if m not in values:
-                values[m] = getattr(self.envs[m], attr_name)
-            out.append(values[m])
-        return out
+                values[m] = self._group_of[m].get_attr(m, attr_name)
+        return [values[m] for m in self._copies(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         """Set the attribute once on every copy that owns one of the slots."""
         for m in sorted(set(self._copies(indices))):
-            setattr(self.envs[m], attr_name, value)
+            self._group_of[m].set_attr(m, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list[Any]:
         """Call the method once per copy owning one of the slots; its result is repeated for each slot."""
         results = {}
-        out = []
         for m in self._copies(indices):
             if m not in results:
-                results[m] = getattr(self.envs[m], method_name)(*method_args, **method_kwargs)
-            out.append(results[m])
-        return out
+                results[m] = self._group_of[m].env_method(m, method_name, method_args, method_kwargs)
+        return [results[m] for m in self._copies(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         """The copies are raw PettingZoo ParallelEnvs: never wrapped in a gymnasium wrapper."""
@@ -188,7 +211,10 @@ class BarSwarmVecEnv(VecEnv):
 
     def get_images(self) -> list[np.ndarray]:
         """One frame per copy (not per slot), with ``render_mode="rgb_array"``."""
-        return [env.render() for env in self.envs]
+        frames = self._local.render()
+        for remote in self._remotes:
+            frames += remote.render()
+        return frames
 
 
 class ActionCost(VecEnvWrapper):
@@ -255,17 +281,19 @@ class _SuperSuitFixes(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
-def make_supersuit_vec_env(n_envs: int = 1, seed: int | None = 0, **env_kwargs) -> VecEnv:
+def make_supersuit_vec_env(n_envs: int = 1, seed: int | None = 0, num_cpus: int = 0, **env_kwargs) -> VecEnv:
     """The same M x N slots through SuperSuit (PettingZoo's SB3 tutorial route), with ``VecMonitor``.
 
-    Seeds: copy m's first episode uses ``seed + m`` (SuperSuit's ConcatVecEnv rule); later episodes
-    continue each copy's own RNG stream. See ``_SuperSuitFixes`` for what is patched.
+    ``num_cpus`` is SuperSuit's: 0 steps every copy in this process, k > 0 spreads them over k
+    worker processes. Seeds: copy m's first episode uses ``seed + m`` (SuperSuit's ConcatVecEnv
+    rule); later episodes continue each copy's own RNG stream. See ``_SuperSuitFixes`` for what
+    is patched.
     """
     import supersuit as ss
 
     env = barswarm_v0.parallel_env(**env_kwargs)
     venv = ss.pettingzoo_env_to_vec_env_v1(env)
-    venv = ss.concat_vec_envs_v1(venv, n_envs, num_cpus=0, base_class="stable_baselines3")
+    venv = ss.concat_vec_envs_v1(venv, n_envs, num_cpus=num_cpus, base_class="stable_baselines3")
     venv = _SuperSuitFixes(venv)
     venv.seed(seed)
     return VecMonitor(venv)

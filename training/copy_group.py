@@ -1,0 +1,341 @@
+"""A group of barswarm copies stepped on shared arrays, in this process or in a worker process.
+
+``BarSwarmVecEnv`` splits its M copies into groups: one ``CopyGroup`` in the
+training process and, with ``n_workers > 0``, one per worker process behind a
+``RemoteCopyGroup`` (same methods, over a pipe). Every group reads its slots'
+actions from, and writes its slots' observations, rewards and contact counts
+to, arrays that cover all M x N slots (``SlotArrays``: shared memory when
+there are workers), so a step moves no observation through a pipe: the
+training process sends one short message per worker and gets back only the
+copies whose episode ended.
+
+Seeds: copy m's episode e starts from ``reset(seed=base + m + e * M)``; the
+base seed and each copy's episode counter live in the shared arrays too, so
+the training process and the workers agree on them without messages.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import multiprocessing
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from barswarm_env import barswarm_v0
+
+
+@dataclass
+class SlotArrays:
+    """Per-slot arrays of M copies x N bars (slot ``m * N + k`` is bar_k of copy m), plus the seed stream."""
+
+    actions: np.ndarray  # (M N, action size) float32, written by the training process
+    obs: np.ndarray  # (M N, obs size) float32
+    rewards: np.ndarray  # (M N,) float32
+    new_contacts: np.ndarray  # (M N,) int64
+    episode: np.ndarray  # (M,) int64: index of each copy's next episode
+    base_seed: np.ndarray  # (1,) int64
+
+    @classmethod
+    def allocate(cls, n_copies: int, n_agents: int, obs_size: int, action_size: int, ctx=None) -> SlotArrays:
+        """Plain arrays (``ctx=None``) or arrays in shared memory from a multiprocessing context."""
+        slots = n_copies * n_agents
+        shapes = {
+            "actions": ((slots, action_size), np.float32, ctypes.c_float),
+            "obs": ((slots, obs_size), np.float32, ctypes.c_float),
+            "rewards": ((slots,), np.float32, ctypes.c_float),
+            "new_contacts": ((slots,), np.int64, ctypes.c_int64),
+            "episode": ((n_copies,), np.int64, ctypes.c_int64),
+            "base_seed": ((1,), np.int64, ctypes.c_int64),
+        }
+        arrays = {}
+        for name, (shape, dtype, ctype) in shapes.items():
+            if ctx is None:
+                arrays[name] = np.zeros(shape, dtype=dtype)
+            else:
+                arrays[name] = ctx.RawArray(ctype, int(np.prod(shape)))
+        return cls(**arrays) if ctx is None else cls._views(arrays, shapes)
+
+    @classmethod
+    def _views(cls, raw: dict, shapes: dict) -> SlotArrays:
+        out = cls(**{name: np.frombuffer(raw[name], dtype=shapes[name][1]).reshape(shapes[name][0]) for name in raw})
+        out.raw = (raw, shapes)  # what a worker process needs to map the same memory
+        return out
+
+
+@dataclass
+class EndedEpisode:
+    """A copy whose episode was truncated in this step and that was reset at once."""
+
+    copy: int
+    terminal_obs: np.ndarray  # (N, obs size): the last observation of the ended episode
+    returns: np.ndarray  # (N,) each slot's episode return
+    length: int
+    seconds: float
+    reset_infos: list[dict]  # per slot, from the new episode's reset
+
+
+class CopyGroup:
+    """Copies ``copies`` of the env (in this process), stepped on the shared ``SlotArrays``."""
+
+    def __init__(self, copies: list[int], n_copies: int, arrays: SlotArrays, render_mode=None, **env_kwargs):
+        self.copies = list(copies)
+        self.n_copies = n_copies
+        self.arrays = arrays
+        self.envs = {m: barswarm_v0.parallel_env(render_mode=render_mode, **env_kwargs) for m in self.copies}
+        self.n_agents = len(self.envs[self.copies[0]].possible_agents)
+        self._returns = {m: np.zeros(self.n_agents) for m in self.copies}
+        self._lengths = dict.fromkeys(self.copies, 0)
+        self._started = dict.fromkeys(self.copies, 0.0)
+
+    def _rows(self, m: int) -> slice:
+        return slice(m * self.n_agents, (m + 1) * self.n_agents)
+
+    def _reset_copy(self, m: int, options: dict | None) -> list[dict]:
+        arrays = self.arrays
+        seed = int(arrays.base_seed[0]) + m + int(arrays.episode[m]) * self.n_copies
+        env = self.envs[m]
+        obs, infos = env.reset(seed=seed, options=options or None)
+        arrays.episode[m] += 1
+        arrays.obs[self._rows(m)] = np.stack([obs[a] for a in env.possible_agents])
+        self._returns[m][:] = 0.0
+        self._lengths[m] = 0
+        self._started[m] = time.perf_counter()
+        return [dict(infos.get(a, {})) for a in env.possible_agents]
+
+    def reset(self, options: dict[int, dict]) -> list[list[dict]]:
+        """Reset every copy (``options[m]`` for copy m); per copy, its slots' reset infos."""
+        return [self._reset_copy(m, options.get(m)) for m in self.copies]
+
+    def step(self) -> list[EndedEpisode]:
+        """Step every copy from the shared actions; reset (and report) the copies whose episode ended."""
+        arrays = self.arrays
+        ended = []
+        for m in self.copies:
+            rows = self._rows(m)
+            obs, reward, new_contacts, truncated = self.envs[m].step_array(arrays.actions[rows])
+            arrays.obs[rows] = obs
+            arrays.rewards[rows] = reward
+            arrays.new_contacts[rows] = new_contacts
+            self._returns[m] += arrays.rewards[rows]
+            self._lengths[m] += 1
+            if truncated:  # every agent of a copy ends together: barswarm only truncates
+                terminal = arrays.obs[rows].copy()
+                returns, length = self._returns[m].copy(), self._lengths[m]
+                seconds = round(time.perf_counter() - self._started[m], 6)
+                ended.append(EndedEpisode(m, terminal, returns, length, seconds, self._reset_copy(m, None)))
+        return ended
+
+    # ---------------------------------------------- attributes of one copy
+    def get_attr(self, m: int, name: str) -> Any:
+        return getattr(self.envs[m], name)
+
+    def set_attr(self, m: int, name: str, value: Any) -> None:
+        setattr(self.envs[m], name, value)
+
+    def env_method(self, m: int, name: str, args: tuple, kwargs: dict) -> Any:
+        return getattr(self.envs[m], name)(*args, **kwargs)
+
+    def render(self) -> list[np.ndarray]:
+        return [self.envs[m].render() for m in self.copies]
+
+    def close(self) -> None:
+        for env in self.envs.values():
+            env.close()
+
+
+#: After a step, a worker spins this long waiting for the next one before it sleeps on its pipe.
+SPIN_SECONDS = 0.005
+#: Slots of a worker's step signal (under its lock).
+GO, DONE, ASLEEP, MESSAGE = range(4)
+
+
+class StepSignal:
+    """Step handshake between the training process and one worker, in shared memory.
+
+    A pipe's round trip costs about 75 us on this 2-core VM, more than stepping a
+    10-bar copy, so steps are signalled through shared counters instead: the
+    training process raises ``GO``, the worker steps and sets ``DONE``. Both read
+    and write the counters under one lock, which orders the memory accesses (the
+    shared arrays are written before ``DONE`` on any CPU) and makes the sleep
+    handshake race-free: a worker that has spun ``SPIN_SECONDS`` without a step
+    sets ``ASLEEP`` and blocks on its pipe; the training process, seeing
+    ``ASLEEP`` when it raises ``GO``, sends a wake-up.
+    """
+
+    def __init__(self, ctx):
+        self.lock = ctx.Lock()
+        self.values = ctx.RawArray(ctypes.c_int64, 4)
+
+    # ------------------------------------------------- training process side
+    def post(self, step: int, conn) -> None:
+        with self.lock:
+            self.values[GO] = step
+            asleep = self.values[ASLEEP]
+        if asleep:
+            conn.send("wake")
+
+    def wait_done(self, step: int, process) -> bool:
+        """Spin until the worker has finished ``step``; True if it also sent a message."""
+        deadline = time.perf_counter() + 0.05
+        while True:
+            with self.lock:
+                if self.values[DONE] == step:
+                    return bool(self.values[MESSAGE])
+            if time.perf_counter() > deadline:
+                if not process.is_alive():
+                    raise RuntimeError(f"the worker process {process.name} died (exit code {process.exitcode})")
+                deadline = time.perf_counter() + 0.05
+
+    # ----------------------------------------------------------- worker side
+    def wait_go(self, last: int, conn) -> bool:
+        """Spin (then sleep) until a step after ``last`` is posted (True) or a message arrives (False)."""
+        deadline = time.perf_counter() + SPIN_SECONDS
+        spins = 0
+        while True:
+            with self.lock:
+                if self.values[GO] > last:
+                    return True
+            spins += 1
+            if spins % 32:
+                continue
+            if conn.poll():
+                return False
+            if time.perf_counter() > deadline:
+                with self.lock:
+                    if self.values[GO] > last:
+                        return True
+                    self.values[ASLEEP] = 1
+                conn.poll(None)  # a wake-up or a method call
+                with self.lock:
+                    self.values[ASLEEP] = 0
+                deadline = time.perf_counter() + SPIN_SECONDS
+
+    def finish(self, step: int, message: bool) -> None:
+        with self.lock:
+            self.values[MESSAGE] = int(message)
+            self.values[DONE] = step
+
+    @property
+    def go(self) -> int:
+        with self.lock:
+            return self.values[GO]
+
+
+def _serve(conn, signal: StepSignal, copies, n_copies, raw, render_mode, env_kwargs) -> None:
+    """Worker process: build a CopyGroup on the shared memory ``raw``; step it on signal, serve calls."""
+    group = CopyGroup(copies, n_copies, SlotArrays._views(*raw), render_mode, **env_kwargs)
+    last = 0
+    while True:
+        if signal.wait_go(last, conn):
+            last = signal.go
+            try:
+                ended = group.step()
+                message = ("ok", ended) if ended else None
+            except Exception as exc:  # reported to, and raised in, the training process
+                message = ("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+            if message is not None:
+                conn.send(message)
+            signal.finish(last, message is not None)
+            continue
+        try:
+            request = conn.recv()
+        except EOFError:  # the training process went away
+            break
+        if request == "wake":
+            continue
+        method, args = request
+        try:
+            reply = ("ok", getattr(group, method)(*args))
+        except Exception as exc:
+            reply = ("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
+        conn.send(reply)
+        if method == "close":
+            break
+    conn.close()
+
+
+class RemoteCopyGroup:
+    """A ``CopyGroup`` in a worker process: the same methods, called over a pipe.
+
+    ``step`` is split in ``post_step`` and ``finish_step`` (through the ``StepSignal``) so the
+    training process can step its own copies while the workers step theirs.
+    """
+
+    def __init__(self, copies, n_copies, arrays: SlotArrays, ctx, render_mode=None, **env_kwargs):
+        self.copies = list(copies)
+        self._conn, child = ctx.Pipe()
+        self._signal = StepSignal(ctx)
+        self._step = 0
+        args = (child, self._signal, self.copies, n_copies, arrays.raw, render_mode, env_kwargs)
+        self.process = ctx.Process(target=_serve, args=args, daemon=True, name=f"barswarm-copies-{self.copies[0]}")
+        self.process.start()
+        child.close()
+        self._closed = False
+
+    def post_step(self) -> None:
+        self._step += 1
+        self._signal.post(self._step, self._conn)
+
+    def finish_step(self) -> list[EndedEpisode]:
+        if self._signal.wait_done(self._step, self.process):
+            return self.receive()
+        return []
+
+    def send(self, method: str, *args) -> None:
+        self._conn.send((method, args))
+
+    def receive(self):
+        try:
+            status, value = self._conn.recv()
+        except EOFError:
+            raise RuntimeError(f"the worker process of copies {self.copies} died") from None
+        if status == "error":
+            raise RuntimeError(f"in the worker process of copies {self.copies}: {value}")
+        return value
+
+    def call(self, method: str, *args):
+        self.send(method, *args)
+        return self.receive()
+
+    def __getattr__(self, method: str):
+        if method.startswith("_") or method in ("copies", "process"):
+            raise AttributeError(method)
+        return lambda *args: self.call(method, *args)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.process.is_alive():
+                self.call("close")
+        except (RuntimeError, OSError):
+            pass
+        self._conn.close()
+        self.process.join(timeout=5)
+        if self.process.is_alive():
+            self.process.terminate()
+
+
+#: The training process's share of copies relative to a worker's: it also runs the policy and the
+#: rollout buffer, which at N = 10 take about as long as its env steps (bench_adapter, 8 copies).
+LOCAL_SHARE = 0.5
+
+
+def split_copies(n_copies: int, n_workers: int) -> list[list[int]]:
+    """Copies of the training process, then of each worker: contiguous, every process at least one."""
+    local = round(n_copies * LOCAL_SHARE / (n_workers + LOCAL_SHARE)) if n_workers else n_copies
+    local = max(1, min(n_copies - n_workers, local))
+    rest = np.array_split(np.arange(local, n_copies), n_workers) if n_workers else []
+    return [list(range(local))] + [[int(m) for m in part] for part in rest]
+
+
+def worker_context(start_method: str | None = None):
+    """SB3's choice: forkserver where available (safe with torch threads), else spawn."""
+    if start_method is None:
+        start_method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+    return multiprocessing.get_context(start_method)
