@@ -170,7 +170,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if "poses" in options:
             poses = validate_poses(options["poses"], self.config)
         else:
-            poses = sample_poses(self.config, self.np_random)
+            poses = sample_poses(self.config, self.np_random, self._backend.first_clear)
         self._static_edges = graph.static_edges(self.config, self.np_random)
         self._world.set_poses(poses)
         self.agents = list(self.possible_agents)

@@ -286,3 +286,20 @@ def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, gain, mode, t
     return shares_and_observations(
         pos, phi, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, gain, mode, shares, obs
     )
+
+
+@njit(cache=True, error_model="numpy")
+def first_clear(cand, placed, h_new, h_placed, gap):
+    """Compiled ``scenarios.first_clear_numpy``: first candidate pose clear of every placed bar, or -1."""
+    for c in range(len(cand)):
+        ux, uy = math.cos(cand[c, 2]), math.sin(cand[c, 2])
+        clear = True
+        for j in range(len(placed)):
+            vx, vy = math.cos(placed[j, 2]), math.sin(placed[j, 2])
+            d = closest(cand[c, 0], cand[c, 1], ux, uy, h_new, placed[j, 0], placed[j, 1], vx, vy, h_placed[j])[0]
+            if not d >= gap:
+                clear = False
+                break
+        if clear:
+            return c
+    return -1

@@ -20,8 +20,20 @@ SPAWN_ATTEMPTS = 2000
 _BATCH = 64
 
 
-def sample_poses(config: BarSwarmConfig, rng: np.random.Generator) -> np.ndarray:
-    """Draw non-touching start poses (N, 3) with ``rng``."""
+def first_clear_numpy(cand: np.ndarray, placed: np.ndarray, h_new: float, h_placed: np.ndarray, gap: float) -> int:
+    """Index of the first candidate pose (B, 3) at segment distance >= ``gap`` from every placed bar, or -1."""
+    d = bar_distance(cand[:, None, :], placed[None, :], h_new, h_placed[None, :])
+    ok = np.nonzero(np.all(d >= gap, axis=1))[0]
+    return int(ok[0]) if len(ok) else -1
+
+
+def sample_poses(config: BarSwarmConfig, rng: np.random.Generator, first_clear=first_clear_numpy) -> np.ndarray:
+    """Draw non-touching start poses (N, 3) with ``rng``.
+
+    ``first_clear`` is the distance test (``first_clear_numpy`` or the backend's compiled
+    one, ``kernels.first_clear``); both accept the same candidates, so the poses do not
+    depend on it.
+    """
     n, half = config.n_bars, 0.5 * config.spawn_size
     h = config.half_lengths
     poses = np.zeros((n, 3))
@@ -31,10 +43,9 @@ def sample_poses(config: BarSwarmConfig, rng: np.random.Generator) -> np.ndarray
             if k == 0:
                 poses[0] = cand[0]
                 break
-            d = bar_distance(cand[:, None, :], poses[None, :k], h[k], h[None, :k])
-            ok = np.nonzero(np.all(d >= config.spawn_gap, axis=1))[0]
-            if len(ok):
-                poses[k] = cand[ok[0]]
+            index = first_clear(cand, poses[:k], float(h[k]), h[:k], float(config.spawn_gap))
+            if index >= 0:
+                poses[k] = cand[index]
                 break
         else:
             raise ValueError(

@@ -21,6 +21,7 @@ from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, edge_potential
 from .observations import ObservationLayout, build_observations
 from .physics import ANGLE, OMEGA, VX
+from .scenarios import first_clear_numpy
 
 #: Set BARSWARM_BACKEND=numpy to force the numpy reference path.
 BACKEND_ENV_VAR = "BARSWARM_BACKEND"
@@ -38,6 +39,9 @@ class Snapshot:
 
 class NumpyBackend:
     """Reference backend: the readable numpy modules, step by step."""
+
+    #: the spawn sampler's distance test
+    first_clear = staticmethod(first_clear_numpy)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
         self.cfg, self.layout = cfg, layout
@@ -76,6 +80,8 @@ class NumpyBackend:
 
 class NumbaBackend:
     """Fused-kernel backend (``kernels``): the same results in two compiled calls per step."""
+
+    first_clear = staticmethod(kernels.first_clear)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
         self.cfg, self.layout = cfg, layout

@@ -83,3 +83,49 @@ def test_proximity_edges_are_exact():
     d = bar_distance(poses[i], poses[j], h[i], h[j])
     expected = graph.complete_edges(40)[d <= 0.6]
     np.testing.assert_array_equal(env.unwrapped.edges, expected)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"n_bars": 10},
+        {"scenario": "paper_simulation"},
+        {"n_bars": 30, "spawn_size": 5.0, "spawn_gap": 0.2},  # crowded: many rejected candidates
+        {"n_bars": 8, "half_length": [0.1, 0.5, 0.2, 0.6, 0.3, 0.4, 0.2, 0.5]},
+    ],
+)
+def test_spawn_sampler_gives_the_same_poses_with_either_distance_test(kwargs):
+    from barswarm_env.scenarios import first_clear_numpy, sample_poses
+
+    cfg = make_config(**kwargs)
+    for seed in range(20):
+        fast = sample_poses(cfg, np.random.default_rng(seed), kernels.first_clear)
+        ref = sample_poses(cfg, np.random.default_rng(seed), first_clear_numpy)
+        np.testing.assert_array_equal(fast, ref)
+
+
+def test_first_clear_against_shapely():
+    rng = np.random.default_rng(3)
+    placed = np.column_stack((rng.uniform(-2, 2, (6, 2)), rng.uniform(-1.5, 1.5, 6)))
+    h_placed = rng.uniform(0.2, 0.5, 6)
+    lines = [
+        shapely.LineString([p[:2] - h * np.array([np.cos(p[2]), np.sin(p[2])]),
+                            p[:2] + h * np.array([np.cos(p[2]), np.sin(p[2])])])
+        for p, h in zip(placed, h_placed)
+    ]  # fmt: skip
+    outcomes = set()
+    for trial in range(30):
+        cand = np.column_stack((rng.uniform(-2.5, 2.5, (16, 2)), rng.uniform(-1.5, 1.5, 16)))
+        h_new, gap = 0.3, (0.25, 0.8, 3.0)[trial % 3]
+        expected = -1
+        for c, p in enumerate(cand):
+            u = h_new * np.array([np.cos(p[2]), np.sin(p[2])])
+            seg = shapely.LineString([p[:2] - u, p[:2] + u])
+            distances = [seg.distance(line) for line in lines]
+            assert min(abs(d - gap) for d in distances) > 1e-9, "test data must not sit on the gap boundary"
+            if min(distances) >= gap:
+                expected = c
+                break
+        assert kernels.first_clear(cand, placed, h_new, h_placed, gap) == expected
+        outcomes.add(min(expected, 1))
+    assert outcomes == {-1, 0, 1}  # no candidate clear, the first one, a later one
