@@ -65,6 +65,30 @@ _READ_COLUMNS = _probe_read_columns()
 _check_write_order()
 
 
+def physics_stepper(space: pymunk.Space):
+    """``space.step`` for a space whose bodies, shapes and joints are all added and whose callbacks add none.
+
+    ``Space.step`` wraps chipmunk's ``cpSpaceStep`` in bookkeeping for bodies added since the
+    last step and for additions, removals and post-step callbacks made inside collision
+    callbacks; barswarm's worlds do none of these after the first step, and the bookkeeping
+    cost 20 % of a 10-bar physics step. Steps through ``cpSpaceStep`` directly when this
+    pymunk exposes it (and the space is not threaded), through ``Space.step`` otherwise.
+    """
+    raw_step = getattr(getattr(pymunk, "_chipmunk", None), "lib", None)
+    raw_step = getattr(raw_step, "cpSpaceStep", None)
+    handle = getattr(space, "_space", None)
+    if raw_step is None or handle is None or space.threaded:
+        return space.step
+
+    def step(dt: float) -> None:
+        if space._bodies_to_check or space._add_later or space._remove_later or space._post_step_callbacks:
+            space.step(dt)  # pymunk's own checks and deferred work, then the fast path again
+        else:
+            raw_step(handle, dt)
+
+    return step
+
+
 def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.Shape:
     """The collision shape of a bar: a capsule of half length h and radius ``radius``.
 
@@ -91,6 +115,7 @@ class World:
         self.n = config.n_bars
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
+        self.physics_step = physics_stepper(self.space)
         self._shape_agent: dict[pymunk.Shape, int] = {}
         self._contacts: dict[tuple[int, int], int] = {}
         self.space.on_collision(begin=self._begin, separate=self._separate)
@@ -141,7 +166,7 @@ class World:
 
     def state(self) -> np.ndarray:
         """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped."""
-        return self.read()[: self.n].copy()
+        return self.read()[: self.n]  # rows of the fresh array ``read`` returns
 
 
 class BarWorld(World):
@@ -209,7 +234,7 @@ class BarWorld(World):
         self.step_events.clear()
         h = self.config.physics_dt
         for _ in range(self.config.substeps):
-            self.space.step(h)
+            self.physics_step(h)
 
 
 def make_world(config: BarSwarmConfig) -> World:

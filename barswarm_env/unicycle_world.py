@@ -116,4 +116,4 @@ class UnicycleWorld(World):
             self._write[3 * n :, 1] = q * np.sin(heading)
             self._write[3 * n :, 2] = w
             batch.set_space_bodies(self.space, _WRITE, self._write_buffer)
-            self.space.step(h)
+            self.physics_step(h)

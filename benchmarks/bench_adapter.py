@@ -5,9 +5,12 @@ network, torch on one thread) collects the same number of rollout steps through
 each, timed on ``collect_rollouts`` alone (no gradient steps). Routes: the native
 ``BarSwarmVecEnv`` with each ``--n-workers`` (0: all copies in this process) and
 SuperSuit's ``concat_vec_envs_v1`` with each ``--supersuit-cpus`` (0: in process).
-Repeats are interleaved across routes and the best of each is kept, so a slow
-spell of a shared machine hits every route alike. Prints a table, then JSON
-(also written to --out). Never asserts.
+A third, reference route ("physics only", ``PhysicsOnlyVecEnv``) steps the same
+bare pymunk worlds with the actions and returns zeros: no observations, rewards
+or dicts. It is the most any adapter over this physics could collect in one
+process. Repeats are interleaved across routes and the best of each is kept, so
+a slow spell of a shared machine hits every route alike. Prints a table, then
+JSON (also written to --out). Never asserts.
 
     python -m benchmarks.bench_adapter
 """
@@ -18,7 +21,65 @@ import argparse
 import sys
 import time
 
+import numpy as np
+
 from .report import emit_json, machine
+
+
+def physics_only_vec_env(n_envs: int, **env_kwargs):
+    """A VecEnv of ``n_envs`` bare worlds: actions drive the control bodies; obs, rewards, dones are zeros."""
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from barswarm_env import barswarm_v0
+    from barswarm_env.physics import make_world
+    from barswarm_env.scenarios import sample_poses
+
+    class PhysicsOnlyVecEnv(VecEnv):
+        def __init__(self):
+            env = barswarm_v0.parallel_env(**env_kwargs).unwrapped
+            self.config, self.n = env.config, env.config.n_bars
+            self.worlds = [make_world(self.config) for _ in range(n_envs)]
+            rng = np.random.default_rng(0)
+            for world in self.worlds:
+                world.set_poses(sample_poses(self.config, rng))
+            super().__init__(n_envs * self.n, env.observation_space("bar_0"), env.action_space("bar_0"))
+            self._zeros = np.zeros((self.num_envs, self.observation_space.shape[0]), np.float32)
+            cfg = self.config
+            self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
+            self._states = [world.state() for world in self.worlds]
+
+        def reset(self):
+            return self._zeros.copy()
+
+        def step_async(self, actions):
+            self._actions = actions
+
+        def step_wait(self):
+            n = self.n
+            for m, world in enumerate(self.worlds):  # bars keep their velocity; controls get the (unrotated) action
+                world.command_buffer[:n] = self._states[m][:, 3:6]
+                world.command_buffer[n:] = np.clip(self._actions[m * n : (m + 1) * n], -1, 1) * self._scale
+                world.advance()
+                self._states[m] = world.state()
+            zeros = np.zeros(self.num_envs, np.float32)
+            return self._zeros.copy(), zeros, zeros.astype(bool), [{} for _ in range(self.num_envs)]
+
+        def close(self):
+            pass
+
+        def get_attr(self, attr_name, indices=None):
+            return [None for _ in self._get_indices(indices)]
+
+        def set_attr(self, attr_name, value, indices=None):
+            pass
+
+        def env_method(self, method_name, *args, indices=None, **kwargs):
+            return [None for _ in self._get_indices(indices)]
+
+        def env_is_wrapped(self, wrapper_class, indices=None):
+            return [False for _ in self._get_indices(indices)]
+
+    return PhysicsOnlyVecEnv()
 
 
 class Route:
@@ -82,6 +143,8 @@ def main(argv=None) -> int:
     for w in args.n_workers:
         make = lambda w=w: BarSwarmVecEnv(n_envs=args.n_envs, seed=0, n_workers=w, **kwargs)  # noqa: E731
         routes.append(Route(f"native, {w} workers", 1 + w, make, args.n_steps))
+    make = lambda: physics_only_vec_env(args.n_envs, **kwargs)  # noqa: E731
+    routes.append(Route("physics only (reference)", 1, make, args.n_steps))
     for cpus in args.supersuit_cpus:
         make = lambda c=cpus: make_supersuit_vec_env(n_envs=args.n_envs, seed=0, num_cpus=c, **kwargs)  # noqa: E731
         routes.append(Route(f"supersuit, num_cpus={cpus}", 1 + cpus, make, args.n_steps))
@@ -95,6 +158,7 @@ def main(argv=None) -> int:
     for r in rows:
         r["over_best_supersuit"] = r["agent_steps_per_s"] / supersuit["agent_steps_per_s"]
     native = {r["processes"] - 1: r for r in rows if r["route"].startswith("native")}
+    physics_only = next(r for r in rows if r["route"].startswith("physics only"))
     best_native = max(native.values(), key=lambda r: r["agent_steps_per_s"])
     result = {
         "machine": machine(),
@@ -102,6 +166,7 @@ def main(argv=None) -> int:
         "rows": rows,
         "native_over_supersuit": best_native["over_best_supersuit"],
         "in_process_native_over_supersuit": native[0]["over_best_supersuit"] if 0 in native else None,
+        "physics_only_over_supersuit": physics_only["over_best_supersuit"],
     }
     print(f"{'route':>26} {'processes':>9} {'slots':>6} {'agent-steps/s':>14} {'/ best SuperSuit':>17}")
     for r in rows:
@@ -110,6 +175,7 @@ def main(argv=None) -> int:
             f"{r['over_best_supersuit']:>17.2f}"
         )
     print(f"native_over_supersuit (best of each): {result['native_over_supersuit']:.2f}")
+    print(f"physics_only_over_supersuit (the one-process ceiling): {result['physics_only_over_supersuit']:.2f}")
     emit_json(result, args.out)
     return 0
 

@@ -34,12 +34,13 @@ def test_bench_adapter_writes_json(tmp_path):
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     rows = {r["route"]: r for r in result["rows"]}
-    assert set(rows) == {"native, 0 workers", "native, 1 workers", "supersuit, num_cpus=0"}
+    assert set(rows) == {"native, 0 workers", "native, 1 workers", "physics only (reference)", "supersuit, num_cpus=0"}
     assert {r["slots"] for r in rows.values()} == {6}
     assert rows["native, 1 workers"]["processes"] == 2
     supersuit = rows["supersuit, num_cpus=0"]["agent_steps_per_s"]
     for r in rows.values():
         assert r["over_best_supersuit"] == pytest.approx(r["agent_steps_per_s"] / supersuit)
+    assert result["physics_only_over_supersuit"] == rows["physics only (reference)"]["over_best_supersuit"]
     native = [r["over_best_supersuit"] for name, r in rows.items() if name.startswith("native")]
     assert result["native_over_supersuit"] == max(native)
     assert result["in_process_native_over_supersuit"] == rows["native, 0 workers"]["over_best_supersuit"]

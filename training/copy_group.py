@@ -86,13 +86,20 @@ class CopyGroup:
         self.n_copies = n_copies
         self.arrays = arrays
         self.envs = {m: barswarm_v0.parallel_env(render_mode=render_mode, **env_kwargs) for m in self.copies}
-        self.n_agents = len(self.envs[self.copies[0]].possible_agents)
-        self._returns = {m: np.zeros(self.n_agents) for m in self.copies}
-        self._lengths = dict.fromkeys(self.copies, 0)
+        self.n_agents = n = len(self.envs[self.copies[0]].possible_agents)
+        first, last = self.copies[0], self.copies[-1]
+        if self.copies != list(range(first, last + 1)):
+            raise ValueError(f"copies={copies!r} is invalid: a group's copies must be consecutive")
+        self._rows = slice(first * n, (last + 1) * n)  # the group's slots in the shared arrays
+        self._slices = {m: slice(m * n, (m + 1) * n) for m in self.copies}
+        self._returns = np.zeros(len(self.copies) * n)  # episode return of each of the group's slots
+        self._lengths = np.zeros(len(self.copies), dtype=np.int64)
         self._started = dict.fromkeys(self.copies, 0.0)
 
-    def _rows(self, m: int) -> slice:
-        return slice(m * self.n_agents, (m + 1) * self.n_agents)
+    def _local_rows(self, m: int) -> slice:
+        """Copy m's rows in the group's own arrays."""
+        k = m - self.copies[0]
+        return slice(k * self.n_agents, (k + 1) * self.n_agents)
 
     def _reset_copy(self, m: int, options: dict | None) -> list[dict]:
         arrays = self.arrays
@@ -100,9 +107,9 @@ class CopyGroup:
         env = self.envs[m]
         obs, infos = env.reset(seed=seed, options=options or None)
         arrays.episode[m] += 1
-        arrays.obs[self._rows(m)] = np.stack([obs[a] for a in env.possible_agents])
-        self._returns[m][:] = 0.0
-        self._lengths[m] = 0
+        arrays.obs[self._slices[m]] = np.stack([obs[a] for a in env.possible_agents])
+        self._returns[self._local_rows(m)] = 0.0
+        self._lengths[m - self.copies[0]] = 0
         self._started[m] = time.perf_counter()
         return [dict(infos.get(a, {})) for a in env.possible_agents]
 
@@ -115,19 +122,24 @@ class CopyGroup:
         arrays = self.arrays
         ended = []
         for m in self.copies:
-            rows = self._rows(m)
+            rows = self._slices[m]
             obs, reward, new_contacts, truncated = self.envs[m].step_array(arrays.actions[rows])
             arrays.obs[rows] = obs
             arrays.rewards[rows] = reward
             arrays.new_contacts[rows] = new_contacts
-            self._returns[m] += arrays.rewards[rows]
-            self._lengths[m] += 1
-            if truncated:  # every agent of a copy ends together: barswarm only truncates
-                terminal = arrays.obs[rows].copy()
-                returns, length = self._returns[m].copy(), self._lengths[m]
-                seconds = round(time.perf_counter() - self._started[m], 6)
-                ended.append(EndedEpisode(m, terminal, returns, length, seconds, self._reset_copy(m, None)))
-        return ended
+            if truncated:
+                ended.append(m)
+        self._returns += arrays.rewards[self._rows]  # the group's rows, in one operation
+        self._lengths += 1
+        return [self._end_episode(m) for m in ended]
+
+    def _end_episode(self, m: int) -> EndedEpisode:
+        """Every agent of a copy ends together (barswarm only truncates): report and reset it."""
+        rows, local = self._slices[m], self._local_rows(m)
+        terminal = self.arrays.obs[rows].copy()
+        returns, length = self._returns[local].copy(), int(self._lengths[m - self.copies[0]])
+        seconds = round(time.perf_counter() - self._started[m], 6)
+        return EndedEpisode(m, terminal, returns, length, seconds, self._reset_copy(m, None))
 
     # ---------------------------------------------- attributes of one copy
     def get_attr(self, m: int, name: str) -> Any:
@@ -163,7 +175,10 @@ class StepSignal:
     shared arrays are written before ``DONE`` on any CPU) and makes the sleep
     handshake race-free: a worker that has spun ``SPIN_SECONDS`` without a step
     sets ``ASLEEP`` and blocks on its pipe; the training process, seeing
-    ``ASLEEP`` when it raises ``GO``, sends a wake-up.
+    ``ASLEEP`` when it raises ``GO``, sends a wake-up. Spinning reads the
+    counter without the lock (an aligned 8-byte read is atomic) and takes the
+    lock only to confirm a change, so a spinning process writes no shared
+    memory and stays light on the other core.
     """
 
     def __init__(self, ctx):
@@ -180,11 +195,12 @@ class StepSignal:
 
     def wait_done(self, step: int, process) -> bool:
         """Spin until the worker has finished ``step``; True if it also sent a message."""
+        values = self.values
         deadline = time.perf_counter() + 0.05
         while True:
-            with self.lock:
-                if self.values[DONE] == step:
-                    return bool(self.values[MESSAGE])
+            if values[DONE] == step:
+                with self.lock:  # orders the reads of the shared arrays after the worker's writes
+                    return bool(values[MESSAGE])
             if time.perf_counter() > deadline:
                 if not process.is_alive():
                     raise RuntimeError(f"the worker process {process.name} died (exit code {process.exitcode})")
@@ -193,11 +209,12 @@ class StepSignal:
     # ----------------------------------------------------------- worker side
     def wait_go(self, last: int, conn) -> bool:
         """Spin (then sleep) until a step after ``last`` is posted (True) or a message arrives (False)."""
+        values = self.values
         deadline = time.perf_counter() + SPIN_SECONDS
         spins = 0
         while True:
-            with self.lock:
-                if self.values[GO] > last:
+            if values[GO] > last:
+                with self.lock:  # orders the reads of the actions after the training process's writes
                     return True
             spins += 1
             if spins % 32:

@@ -1,0 +1,53 @@
+"""physics_stepper: chipmunk's step without pymunk's per-call bookkeeping, and the same physics.
+
+Oracle: pymunk's own ``Space.step``. Runs with contacts must match it bit for bit,
+and the fast path must hand over to ``Space.step`` whenever pymunk has pending work.
+"""
+
+import numpy as np
+import pymunk
+import pytest
+
+from barswarm_env import barswarm_v0
+from barswarm_env.physics import physics_stepper
+
+PUSH = np.array([[0.0, 1.0, 0.0], [0.0, -1.0, 0.2], [0.5, 0.0, 0.0]])
+POSES = np.array([[0.0, 0.0, 0.0], [0.0, 0.3, 0.0], [1.5, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
+def test_same_trajectory_as_space_step(embodiment):
+    fast, reference = (barswarm_v0.parallel_env(n_bars=3, embodiment=embodiment).unwrapped for _ in range(2))
+    reference._world.physics_step = reference._world.space.step
+    assert fast._world.physics_step != fast._world.space.step  # this pymunk has the fast path
+    size = fast.action_space("bar_0").shape[0]
+    for env in (fast, reference):
+        env.reset(seed=0, options={"poses": POSES})
+    rng = np.random.default_rng(0)
+    for t in range(60):
+        act = PUSH[:, :size] if size == 3 and t < 30 else rng.uniform(-1, 1, (3, size))
+        a, b = fast.step_array(act), reference.step_array(act)
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(fast.state(), reference.state())
+    if embodiment == "bar":
+        assert fast.swarm_metrics()["collisions"] > 0  # the contact path ran
+
+
+def test_pending_pymunk_work_goes_through_space_step():
+    space = pymunk.Space()
+    step = physics_stepper(space)
+    body = pymunk.Body(1.0, 1.0)
+    body.velocity = (1.0, 0.0)
+    space.add(body, pymunk.Circle(body, 0.1))
+    step(0.1)  # pymunk's wrapper runs its check of newly added bodies
+    assert not space._bodies_to_check
+    calls = []
+    space.add_post_step_callback(lambda sp, key: calls.append(key), "key")
+    step(0.1)
+    assert calls == ["key"]
+    step(0.1)
+    assert body.position.x == pytest.approx(0.3)
+    bad = pymunk.Body(0.0, 1.0)  # a dynamic body without mass: pymunk's own check must see it
+    space.add(bad, pymunk.Circle(bad, 0.1))
+    with pytest.raises(AssertionError, match=r"mass"):
+        step(0.1)
