@@ -275,6 +275,8 @@ def test_resume_continues_from_the_latest_checkpoint(smoke_run, tmp_path):
         (["--env", "n_bar=4"], "did you mean 'n_bars'"),
         (["--env", "n_bars"], "expected KEY=VALUE"),
         (["--n-envs", "0"], "--n-envs=0"),
+        (["--n-workers", "8"], "--n-workers=8 is invalid: must be from 0 to --n-envs - 1 = 7"),
+        (["--n-workers", "1", "--vec-env", "supersuit"], "needs --vec-env native"),
         (["--total-timesteps", "0"], "0 only with --bc-warmstart"),
         (["--resume"], "no config.json"),
     ],
@@ -285,6 +287,15 @@ def test_cli_misuse_is_one_line(args, message, tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path / "empty"), "--no-progress-bar"]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
+
+
+def test_training_with_a_worker_process(tmp_path):
+    out = tmp_path / "run"
+    proc = _train(*SMOKE, "--n-workers", "1", "--total-timesteps", "600", "--out", str(out), "--no-progress-bar")
+    assert proc.returncode == 0, proc.stderr
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["status"] == "done" and cfg["timesteps"] >= 600
+    assert cfg["args"]["n_workers"] == 1
 
 
 def test_resume_without_checkpoint_is_one_line(smoke_run, tmp_path, capsys):

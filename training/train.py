@@ -63,6 +63,8 @@ class TrainArgs:
     """any env config field as KEY=VALUE (repeatable, applied last), e.g. --env max_cycles=300"""
     n_envs: int = 8
     """env copies batched in one VecEnv (each gives n_bars parameter-shared slots)"""
+    n_workers: int = 0
+    """native VecEnv: worker processes stepping copies beside the training process (0: none; 1 on 2 cores)"""
     seed: int = 0
     """seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6)"""
     out: str = "runs/train"
@@ -140,7 +142,10 @@ class TrainArgs:
 
 
 #: Options that --resume takes from the command line; the rest come from the run's config.json.
-RESUME_OVERRIDES = ("total_timesteps", "out", "resume", "overwrite", "progress_bar", "verbose", "torch_threads")
+RESUME_OVERRIDES = (
+    *("total_timesteps", "out", "resume", "overwrite", "progress_bar", "verbose", "torch_threads"),
+    "n_workers",  # results do not depend on it
+)
 
 #: What a run writes into --out (removed by --overwrite).
 RUN_FILES = ("model.zip", "config.json", "vecnormalize.pkl", "eval_history.csv", "bc.json", "checkpoints", "tb")
@@ -221,6 +226,10 @@ def validate(args: TrainArgs):
     for name in ("n_envs", "n_steps", "batch_size", "n_epochs", "eval_episodes"):
         if getattr(args, name) < 1:
             raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 1")
+    if not 0 <= args.n_workers < args.n_envs:
+        raise TrainError(f"--n-workers={args.n_workers} is invalid: must be from 0 to --n-envs - 1 = {args.n_envs - 1}")
+    if args.n_workers and args.vec_env != "native":
+        raise TrainError(f"--n-workers={args.n_workers} needs --vec-env native (SuperSuit has its own num_cpus)")
     for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed", "action_cost"):
         if getattr(args, name) < 0:
             raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 0")
@@ -346,7 +355,7 @@ def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
     if args.vec_env == "supersuit":
         venv = make_supersuit_vec_env(args.n_envs, seed=seed, config=config)
     else:
-        venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, config=config)
+        venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, n_workers=args.n_workers, config=config)
         venv.seed(seed, first_episode=first_episode)
     return ActionCost(venv, args.action_cost) if args.action_cost > 0 else venv
 
