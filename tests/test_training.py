@@ -479,19 +479,28 @@ def test_evaluate_includes_pretrained():
     assert "expert" in header and "pretrained" in header
 
 
-def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path):
-    """Issue 7: an interrupted run (SIGINT) saves a checkpoint; --resume picks it up."""
+@pytest.mark.parametrize("n_workers", [0, 1])
+def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers):
+    """Issue 7: an interrupted run (SIGINT) saves a checkpoint; --resume picks it up.
+
+    With a worker, Ctrl-C is sent to the whole process group, as a terminal does.
+    """
+    import os
     import signal
     import time
 
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "training.train", *SMOKE, "--total-timesteps", "10000000", "--no-progress-bar"]
-    proc = subprocess.Popen([*cmd, "--out", str(run)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cmd += ["--n-workers", str(n_workers), "--out", str(run)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and not list((run / "tb").rglob("events.out.tfevents.*")):
         time.sleep(0.5)  # wait until learning has started
     time.sleep(2.0)
-    proc.send_signal(signal.SIGINT)
+    if n_workers:
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted at" in err and "--resume" in err and "Traceback" not in err

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import ctypes
 import multiprocessing
+import signal
 import time
 import traceback
 from dataclasses import dataclass
@@ -242,13 +243,18 @@ class StepSignal:
             return self.values[GO]
 
 
-def _serve(conn, signal: StepSignal, copies, n_copies, raw, render_mode, env_kwargs) -> None:
-    """Worker process: build a CopyGroup on the shared memory ``raw``; step it on signal, serve calls."""
+def _serve(conn, step_signal: StepSignal, copies, n_copies, raw, render_mode, env_kwargs) -> None:
+    """Worker process: build a CopyGroup on the shared memory ``raw``; step it on signal, serve calls.
+
+    Ctrl-C reaches every process of the terminal's process group: the worker ignores it and
+    lets the training process stop (and close it) in order.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     group = CopyGroup(copies, n_copies, SlotArrays._views(*raw), render_mode, **env_kwargs)
     last = 0
     while True:
-        if signal.wait_go(last, conn):
-            last = signal.go
+        if step_signal.wait_go(last, conn):
+            last = step_signal.go
             try:
                 ended = group.step()
                 message = ("ok", ended) if ended else None
@@ -256,7 +262,7 @@ def _serve(conn, signal: StepSignal, copies, n_copies, raw, render_mode, env_kwa
                 message = ("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
             if message is not None:
                 conn.send(message)
-            signal.finish(last, message is not None)
+            step_signal.finish(last, message is not None)
             continue
         try:
             request = conn.recv()
