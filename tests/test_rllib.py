@@ -229,3 +229,89 @@ def test_same_seed_and_hash_seed_repeat_bit_for_bit(tmp_path):
         assert json.loads((out / "config.json").read_text())["pythonhashseed"] == "0"
         rows.append([{k: v for k, v in r.items() if k not in ("seconds", "env_steps_per_s")} for r in _rows(out)])
     assert rows[0] == rows[1]
+
+
+# ------------------------------------------------------------- resume, SIGINT
+def _copy_run(rllib_run, tmp_path):
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(rllib_run.out, run)
+    return run
+
+
+def test_resume_continues_metrics_checkpoints_and_seeds(rllib_run, tmp_path):
+    run = _copy_run(rllib_run, tmp_path)
+    before = json.loads((run / "config.json").read_text())
+    with (run / "metrics.csv").open("a") as fh:  # an iteration after the last checkpoint: redone on resume
+        fh.write("3" + ",0" * (len(rllib_train.METRICS_FIELDS) - 1) + "\n")
+    argv = [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(run), "--iterations", "3"]
+    proc = subprocess.run([*argv, "--num-cpus", "2"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = _rows(run)
+    assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
+    assert [int(r["env_steps_total"]) for r in rows] == [100, 200, 300]  # RLlib's counters were restored
+    assert float(rows[2]["env_steps_per_s"]) > 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["status"] == "done" and cfg["iterations"] == 3
+    assert cfg["checkpoints"] == [*before["checkpoints"], "checkpoints/iter_000003"]
+    assert [s["resumed"] for s in cfg["segments"]] == [False, True]
+    (first_lo, first_hi), (lo, hi) = cfg["training_seeds"]["rollouts"]
+    assert lo > first_hi and hi - lo == first_hi - first_lo  # the resumed segment starts fresh episodes
+    resumed = load_rllib_policy(run).act(rllib_run.probe)
+    assert not np.array_equal(resumed, load_rllib_policy(run / "checkpoints" / "iter_000002").act(rllib_run.probe))
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        ([], "already holds a run: continue it with --resume, or start afresh with --overwrite"),
+        (["--resume", "--iterations", "2"], "already reaches --iterations 2; raise --iterations"),
+        (["--resume", "--iterations", "5", "--lr", "0.1"], "cannot change --lr"),
+    ],
+)
+def test_run_directory_misuse_is_one_line_without_starting_ray(rllib_run, tmp_path, extra, message):
+    run = _copy_run(rllib_run, tmp_path)
+    proc = subprocess.run(
+        [sys.executable, "-m", "training.rllib_train", *SMALL, "--out", str(run), *extra],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    proc = subprocess.run(
+        [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(tmp_path / "empty")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "nothing to resume" in proc.stderr
+
+
+def test_sigint_stops_at_an_iteration_with_a_checkpoint_that_resume_continues(tmp_path, interruptible):
+    """Ctrl-C (sent to the process group, as a terminal does) ends the running iteration, checkpoints, exits 130."""
+    import signal
+    import time
+
+    run = tmp_path / "run"
+    argv = [sys.executable, "-m", "training.rllib_train", *SMALL, "--iterations", "1000", "--checkpoint-freq", "500"]
+    argv += ["--num-cpus", "2", "--out", str(run)]
+    proc = interruptible(argv)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and not ((run / "metrics.csv").exists() and len(_rows(run)) >= 1):
+        time.sleep(0.5)
+    assert proc.poll() is None, proc.communicate()[1][-2000:]
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 130, err[-2000:]
+    assert "stopping after this iteration" in err and "--resume" in err and "Traceback" not in err
+    cfg = json.loads((run / "config.json").read_text())
+    done = cfg["iterations"]
+    assert cfg["status"] == "interrupted" and cfg["latest_checkpoint"] == f"checkpoints/iter_{done:06d}"
+    assert [int(r["iteration"]) for r in _rows(run)] == list(range(1, done + 1))
+    argv = [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(run), "--num-cpus", "2"]
+    proc = subprocess.run([*argv, "--iterations", str(done + 1)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert json.loads((run / "config.json").read_text())["status"] == "done"
+    assert [int(r["iteration"]) for r in _rows(run)] == list(range(1, done + 2))

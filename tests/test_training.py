@@ -480,7 +480,7 @@ def test_evaluate_includes_pretrained():
 
 
 @pytest.mark.parametrize("n_workers", [0, 1])
-def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers):
+def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, interruptible):
     """Issue 7: an interrupted run (SIGINT) saves a checkpoint; --resume picks it up.
 
     With a worker, Ctrl-C is sent to the whole process group, as a terminal does.
@@ -492,7 +492,7 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers):
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "training.train", *SMOKE, "--total-timesteps", "10000000", "--no-progress-bar"]
     cmd += ["--n-workers", str(n_workers), "--out", str(run)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    proc = interruptible(cmd)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and not list((run / "tb").rglob("events.out.tfevents.*")):
         time.sleep(0.5)  # wait until learning has started

@@ -128,6 +128,11 @@ class RLlibArgs:
     """hidden layers of the policy and of the (separate) value network, e.g. --hiddens 64 64"""
     checkpoint_freq: int = 10
     """iterations between checkpoints (the last iteration is always checkpointed)"""
+    resume: bool = False
+    """continue the run in --out from its latest checkpoint, up to --iterations (its other settings come from its
+    config.json)"""
+    overwrite: bool = False
+    """start afresh in an --out that already holds a run, deleting its config.json, metrics.csv and checkpoints"""
     metrics_window: int = 20
     """at most this many episodes are averaged into the episode return and swarm metrics (RLlib's smoothing)"""
     torch_threads: int = 1
@@ -138,8 +143,20 @@ class RLlibArgs:
     """timed iterations per runner count of --benchmark-runners (after one warm-up iteration)"""
 
 
+#: Options that --resume takes from the command line; the rest come from the run's config.json.
+RESUME_OVERRIDES = (
+    *("iterations", "out", "resume", "overwrite", "address", "num_cpus", "torch_threads", "checkpoint_freq"),
+)
+#: What a run writes into --out (removed by --overwrite).
+RUN_FILES = (CONFIG_NAME, METRICS_NAME, CHECKPOINT_DIR)
+
+
 class RLlibTrainError(Exception):
     """A user error: printed as one line, exit status 2."""
+
+
+class RLlibInterrupted(Exception):
+    """Training stopped by SIGINT at an iteration boundary, after writing a checkpoint."""
 
 
 # ------------------------------------------------------------------ command line
@@ -154,25 +171,37 @@ def _field_docs(cls) -> dict[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="barswarm-rllib", description=__doc__.splitlines()[0].split(" (")[0])
+    p = argparse.ArgumentParser(
+        prog="barswarm-rllib",
+        description=__doc__.splitlines()[0].split(" (")[0],
+        argument_default=argparse.SUPPRESS,  # only options given on the command line reach the namespace
+    )
     docs = _field_docs(RLlibArgs)
     defaults = RLlibArgs()
     kinds = {"int": int, "float": float, "str": str, "int | None": int, "str | None": str}
     for f in dataclasses.fields(RLlibArgs):
         flag = "--" + f.name.replace("_", "-")
         default = getattr(defaults, f.name)
-        help_ = f"{docs.get(f.name, '')} (default: {default})"
-        if f.name == "env":
-            p.add_argument(flag, action="append", default=[], metavar="KEY=VALUE", help=help_)
+        help_ = f"{' '.join(docs.get(f.name, '').split())} (default: {default})"
+        if f.type in ("bool", bool):
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, help=help_)
+        elif f.name == "env":
+            p.add_argument(flag, action="append", metavar="KEY=VALUE", help=help_)
         elif f.name == "hiddens":
-            p.add_argument(flag, type=int, nargs="+", default=default, metavar="UNITS", help=help_)
+            p.add_argument(flag, type=int, nargs="+", metavar="UNITS", help=help_)
         else:
-            p.add_argument(flag, type=kinds[f.type], default=default, help=help_)
+            p.add_argument(flag, type=kinds[f.type], help=help_)
     return p
 
 
+def parse_command(argv=None) -> tuple[RLlibArgs, set[str]]:
+    """(arguments, names given on the command line)."""
+    given = vars(build_parser().parse_args(argv))
+    return RLlibArgs(**given), set(given)
+
+
 def parse_args(argv=None) -> RLlibArgs:
-    return RLlibArgs(**vars(build_parser().parse_args(argv)))
+    return parse_command(argv)[0]
 
 
 def env_kwargs(args: RLlibArgs) -> dict:
@@ -364,7 +393,14 @@ def hyperparameters(args: RLlibArgs) -> dict:
     }
 
 
-def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None):
+def segment_seed(args: RLlibArgs, first_iteration: int = 1) -> int:
+    """RLlib's seed for a run segment starting at ``first_iteration``: env runner k's sub-env i starts from
+    ``seed + k + i``, so a resumed segment moves past the seeds of the iterations before it."""
+    width = args.num_env_runners + args.num_envs_per_env_runner + 1
+    return train_seed_base(args.seed) + (first_iteration - 1) * width
+
+
+def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, first_iteration: int = 1):
     """The ``PPOConfig``: barswarm env, one shared RLModule, swarm-metric callback, seeds."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
@@ -381,17 +417,17 @@ def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None):
         .training(**hp)
         .callbacks(swarm_callback_class())
         .reporting(metrics_num_episodes_for_smoothing=args.metrics_window)
-        .debugging(seed=train_seed_base(args.seed), log_level="ERROR")
+        .debugging(seed=segment_seed(args, first_iteration), log_level="ERROR")
     )
 
 
-def build_algorithm(args: RLlibArgs, config, num_env_runners: int | None = None):
+def build_algorithm(args: RLlibArgs, config, num_env_runners: int | None = None, first_iteration: int = 1):
     """Register the env and build the PPO algorithm (Ray must be initialised)."""
     import torch
 
     torch.set_num_threads(args.torch_threads)
     register()
-    ppo = ppo_config(args, config, num_env_runners)
+    ppo = ppo_config(args, config, num_env_runners, first_iteration)
     try:
         ppo.validate()
     except ValueError as exc:  # RLlib's own checks of the settings: one line
@@ -412,7 +448,7 @@ def run_config(args: RLlibArgs, config) -> dict:
     """The ``config.json`` of a new run (status ``training``)."""
     from barswarm_env import barswarm_v0
 
-    base = train_seed_base(args.seed)
+    base = segment_seed(args)
     action_size = int(barswarm_v0.parallel_env(config=config).action_space("bar_0").shape[0])
     return {
         "format": 1,
@@ -435,6 +471,7 @@ def run_config(args: RLlibArgs, config) -> dict:
             "demonstrations": None,
         },
         "checkpoints": [],
+        "segments": [],
         "status": "training",
     }
 
@@ -492,6 +529,74 @@ class RunResult:
     rows: list[dict]
 
 
+@dataclass
+class Plan:
+    """A checked job: arguments, env config and, for --resume, the run's record and latest checkpoint."""
+
+    args: RLlibArgs
+    config: object
+    saved: dict | None = None
+    checkpoint: Path | None = None
+    done_iterations: int = 0
+
+    @property
+    def first_iteration(self) -> int:
+        return self.done_iterations + 1
+
+
+def checkpoint_iteration(path: Path) -> int:
+    """The iteration of a checkpoint directory ``iter_<K>``."""
+    return int(path.name.split("_")[-1])
+
+
+def prepare(args: RLlibArgs, given: set[str]) -> Plan:
+    """Check the arguments and, for --resume, the run directory, without starting Ray; raises RLlibTrainError."""
+    out = Path(args.out)
+    config_path = out / CONFIG_NAME
+    if not args.resume:
+        if config_path.exists() and not args.overwrite:
+            raise RLlibTrainError(
+                f"{out} already holds a run: continue it with --resume, or start afresh with --overwrite"
+            )
+        return Plan(args, validate(args))
+    if not config_path.is_file():
+        raise RLlibTrainError(f"--resume: no {CONFIG_NAME} in {out}: nothing to resume")
+    saved = json.loads(config_path.read_text())
+    if saved.get("library") != LIBRARY:
+        raise RLlibTrainError(f"--resume: {config_path} is not an RLlib run (library {saved.get('library')!r})")
+    changed = sorted(k for k in given - set(RESUME_OVERRIDES) if saved["args"].get(k) != getattr(args, k))
+    if changed:
+        raise RLlibTrainError(
+            f"--resume takes the run's settings from {config_path}; cannot change "
+            + ", ".join("--" + k.replace("_", "-") for k in changed)
+        )
+    known = {f.name for f in dataclasses.fields(RLlibArgs)}
+    stored = {k: v for k, v in saved["args"].items() if k not in RESUME_OVERRIDES and k in known}
+    args = dataclasses.replace(args, **stored)
+    latest = saved.get("latest_checkpoint")
+    if not latest or not (out / latest).is_dir():
+        raise RLlibTrainError(f"--resume: no checkpoint in {out / CHECKPOINT_DIR}")
+    done = checkpoint_iteration(out / latest)
+    if done >= args.iterations:
+        raise RLlibTrainError(
+            f"--resume: the latest checkpoint (iteration {done}) already reaches --iterations {args.iterations}; "
+            "raise --iterations to continue"
+        )
+    return Plan(args, validate(args), saved, (out / latest).resolve(), done)
+
+
+def clear_run(out: Path) -> None:
+    """Delete what a previous run wrote into ``out`` (only the files a run writes)."""
+    import shutil
+
+    for name in RUN_FILES:
+        path = out / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
 def save_checkpoint(algo, out: Path, iteration: int, record: dict) -> Path:
     path = (out / CHECKPOINT_DIR / f"iter_{iteration:06d}").resolve()
     algo.save_to_path(str(path))
@@ -501,17 +606,81 @@ def save_checkpoint(algo, out: Path, iteration: int, record: dict) -> Path:
     return path
 
 
-def train(args: RLlibArgs, config, algo) -> RunResult:
-    """Run ``--iterations`` of ``algo``: print and log each, checkpoint, write the run directory."""
+class StopRequest:
+    """SIGINT handling during training: the first Ctrl-C stops after the running iteration, a second aborts.
+
+    Stopping at an iteration boundary leaves a consistent checkpoint (the learner and the env
+    runners are between updates); an iteration takes seconds.
+    """
+
+    def __init__(self):
+        self.requested = False
+        self._previous = None
+
+    def _handle(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("barswarm-rllib: stopping after this iteration (Ctrl-C again to abort)", file=sys.stderr, flush=True)
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import signal
+
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def _metrics_file(out: Path, plan: Plan | None):
+    """metrics.csv opened for this segment: new, or (resume) cut back to the restored checkpoint and appended to."""
+    path = out / METRICS_NAME
+    if plan is None or plan.saved is None:
+        fh = path.open("w", newline="")
+        csv.DictWriter(fh, fieldnames=METRICS_FIELDS).writeheader()
+        return fh
+    rows = []
+    if path.exists():
+        with path.open(newline="") as old:
+            rows = [r for r in csv.DictReader(old) if int(r["iteration"]) <= plan.done_iterations]
+    fh = path.open("w", newline="")
+    writer = csv.DictWriter(fh, fieldnames=METRICS_FIELDS)
+    writer.writeheader()
+    writer.writerows(rows)
+    return fh
+
+
+def train(args: RLlibArgs, config, algo, plan: Plan | None = None) -> RunResult:
+    """Run ``algo`` up to ``--iterations``: print and log each, checkpoint, write the run directory.
+
+    With a resume ``plan``, ``algo`` is first restored from the run's latest checkpoint; the
+    record, metrics and checkpoints continue. SIGINT stops after the running iteration with a
+    checkpoint (``RLlibInterrupted``).
+    """
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    record = run_config(args, config)
+    resumed = plan is not None and plan.saved is not None
+    if resumed:
+        algo.restore_from_path(str(plan.checkpoint))
+        record = plan.saved
+        seed = segment_seed(args, plan.first_iteration)
+        record["training_seeds"]["rollouts"].append([seed, seed + args.num_env_runners + args.num_envs_per_env_runner])
+        record["status"] = "training"
+    else:
+        record = run_config(args, config)
+    record.setdefault("segments", [])
     write_json(out / CONFIG_NAME, record)
+    first = plan.first_iteration if resumed else 1
     rows, checkpoint, t_start = [], None, time.perf_counter()
-    with (out / METRICS_NAME).open("w", newline="") as fh:
+    with _metrics_file(out, plan) as fh, StopRequest() as stop:
         writer = csv.DictWriter(fh, fieldnames=METRICS_FIELDS)
-        writer.writeheader()
-        for k in range(1, args.iterations + 1):
+        for k in range(first, args.iterations + 1):
             t0 = time.perf_counter()
             result = algo.train()
             row = iteration_row(result, time.perf_counter() - t0, config.n_bars)
@@ -519,16 +688,22 @@ def train(args: RLlibArgs, config, algo) -> RunResult:
             writer.writerow(row)
             fh.flush()
             print(format_row(row), flush=True)
-            if k % args.checkpoint_freq == 0 or k == args.iterations:
+            if k % args.checkpoint_freq == 0 or k == args.iterations or stop.requested:
                 checkpoint = save_checkpoint(algo, out, row["iteration"], record)
+            if stop.requested and k < args.iterations:
+                break
+    seconds = round(time.perf_counter() - t_start, 1)
+    record["segments"].append({"iterations": [first, rows[-1]["iteration"]], "seconds": seconds, "resumed": resumed})
     record.update(
-        status="done",
+        status="interrupted" if stop.requested and rows[-1]["iteration"] < args.iterations else "done",
         iterations=rows[-1]["iteration"],
         env_steps=rows[-1]["env_steps_total"],
-        wall_time_s=round(time.perf_counter() - t_start, 1),
+        wall_time_s=round(sum(s["seconds"] for s in record["segments"]), 1),
     )
     write_json(out / CONFIG_NAME, record)
     write_json(checkpoint / CONFIG_NAME, record)
+    if record["status"] == "interrupted":
+        raise RLlibInterrupted(f"interrupted after iteration {rows[-1]['iteration']}; checkpoint {checkpoint}")
     return RunResult(out, checkpoint, rows)
 
 
@@ -646,24 +821,33 @@ class RaySession:
 
 
 def main(argv=None) -> int:
-    args = parse_args(argv)
+    args, given = parse_command(argv)
     try:
-        config = validate(args)
         counts = parse_runner_counts(args.benchmark_runners) if args.benchmark_runners else None
+        plan = Plan(args, validate(args)) if counts is not None else prepare(args, given)
+        args, config = plan.args, plan.config
         if importlib.util.find_spec("ray") is None:
             raise RLlibTrainError('Ray RLlib is not installed: pip install -e ".[rllib]"')
         with RaySession(args.address, args.num_cpus):
             if counts is not None:
                 print(json.dumps(benchmark(args, config, counts), indent=2))
                 return 0
-            algo = build_algorithm(args, config)
+            if args.overwrite and not args.resume:
+                clear_run(Path(args.out))
+            algo = build_algorithm(args, config, first_iteration=plan.first_iteration)
             try:
-                result = train(args, config, algo)
+                result = train(args, config, algo, plan)
             finally:
                 algo.stop()
     except RLlibTrainError as exc:
         print(f"barswarm-rllib: error: {exc}", file=sys.stderr)
         return 2
+    except RLlibInterrupted as exc:
+        print(f"barswarm-rllib: {exc}; continue with --resume", file=sys.stderr)
+        return 130  # the shell's code for SIGINT
+    except KeyboardInterrupt:  # the second Ctrl-C: no checkpoint of the running iteration
+        print("barswarm-rllib: aborted; --resume continues from the latest checkpoint", file=sys.stderr)
+        return 130
     last = result.rows[-1]
     print(
         f"trained {last['iteration']} iterations, {last['env_steps_total']} env steps "
