@@ -351,16 +351,20 @@ def test_sac_trains_and_loads(tmp_path):
     assert np.isfinite(actions).all() and np.abs(actions).max() <= 1.0
 
 
-def test_every_train_argument_is_documented():
+@pytest.mark.parametrize("module", ["train", "rllib_train"])
+def test_every_argument_is_documented(module):
     import dataclasses
+    import importlib
 
-    from training.train import TrainArgs, _field_docs, build_parser
+    from training.args_cli import field_docs
 
-    docs = _field_docs(TrainArgs)
-    assert set(docs) == {f.name for f in dataclasses.fields(TrainArgs)}
-    help_text = build_parser().format_help()
-    for name in docs:
-        assert "--" + name.replace("_", "-") in help_text
+    mod = importlib.import_module(f"training.{module}")
+    cls = mod.TrainArgs if module == "train" else mod.RLlibArgs
+    docs = field_docs(cls)
+    assert set(docs) == {f.name for f in dataclasses.fields(cls)} and all(docs.values())
+    help_text = " ".join(mod.build_parser().format_help().split())
+    for name, doc in docs.items():
+        assert "--" + name.replace("_", "-") in help_text and doc[:30] in help_text
 
 
 # ---------------------------------------------------------------- compare

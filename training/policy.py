@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-CONFIG_NAME = "config.json"
+from .run_dir import CONFIG_NAME
+
 MODEL_NAME = "model.zip"
 NORMALIZE_NAME = "vecnormalize.pkl"
 CHECKPOINT_DIR = "checkpoints"
@@ -64,7 +65,9 @@ class LayoutChecked:
     """Shared by learned policies: refuse an env whose observations do not fit, list config differences.
 
     Subclasses set ``KIND`` (how the message names them), ``name``, ``obs_size``,
-    ``n_slots``, ``own_size`` and ``run_config`` (the training run's config.json).
+    ``n_slots``, ``own_size`` and ``run_config`` (the training run's config.json), and
+    define ``act(obs (N, size)) -> actions (N, action size)``; calling the policy on an
+    observation dict acts for every agent in it.
     """
 
     KIND = "model"
@@ -93,6 +96,13 @@ class LayoutChecked:
                 f"{cfg.observed_neighbors}, embodiment={cfg.embodiment}): evaluate it on the env of its config.json"
             )
 
+    def __call__(self, observations: dict) -> dict:
+        agents = list(observations)
+        if not agents:
+            return {}
+        act = self.act(np.stack([observations[a] for a in agents]))
+        return {a: act[k] for k, a in enumerate(agents)}
+
     def config_differences(self, env) -> dict:
         """Config fields where ``env`` differs from the training env: ``{field: (trained, env)}``."""
         trained = self.run_config.get("env", {})
@@ -115,13 +125,6 @@ class LearnedPolicy(LayoutChecked):
             obs = self.obs_normalizer.normalize_obs(obs).astype(np.float32)
         actions, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(actions, dtype=np.float32)
-
-    def __call__(self, observations: dict) -> dict:
-        agents = list(observations)
-        if not agents:
-            return {}
-        act = self.act(np.stack([observations[a] for a in agents]))
-        return {a: act[k] for k, a in enumerate(agents)}
 
 
 def _algo_class(name: str):

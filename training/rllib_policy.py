@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from .policy import LayoutChecked, LayoutMismatchError
+from .run_dir import CONFIG_NAME
 
-CONFIG_NAME = "config.json"
 CHECKPOINT_DIR = "checkpoints"
 #: File that ``Algorithm.save_to_path`` writes at the top of every checkpoint.
 RLLIB_MARKER = "rllib_checkpoint.json"
@@ -115,13 +115,6 @@ class RLlibPolicy(LayoutChecked):
         # RLlib's default normalize_actions: the module acts in [-1, 1], mapped to the box, then clipped
         actions = self._low + (mean + 1.0) * (self._high - self._low) / 2.0
         return np.clip(actions, self._low, self._high).astype(np.float32)
-
-    def __call__(self, observations: dict) -> dict:
-        agents = list(observations)
-        if not agents:
-            return {}
-        act = self.act(np.stack([observations[a] for a in agents]))
-        return {a: act[k] for k, a in enumerate(agents)}
 
 
 def load_rllib_policy(checkpoint_dir, env=None) -> RLlibPolicy:

@@ -34,12 +34,9 @@ in the same process and Ray session, and prints JSON.
 
 from __future__ import annotations
 
-import argparse
-import ast
 import csv
 import dataclasses
 import importlib.util
-import inspect
 import json
 import math
 import os
@@ -48,13 +45,14 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .args_cli import dataclass_parser, parse_given
+from .run_dir import CONFIG_NAME, check_fresh, clear_run, read_saved, resumed_args, write_json
 from .train import train_seed_base
 from .versions import package_versions
 
 #: Name of the env in Ray's registry, and the id of the RLModule every bar maps to.
 ENV_NAME = "barswarm_v0"
 POLICY_ID = "shared"
-CONFIG_NAME = "config.json"
 METRICS_NAME = "metrics.csv"
 CHECKPOINT_DIR = "checkpoints"
 #: ``config.json["library"]`` of an RLlib run (``training.rllib_policy`` dispatches on it).
@@ -160,44 +158,13 @@ class RLlibInterrupted(Exception):
 
 
 # ------------------------------------------------------------------ command line
-def _field_docs(cls) -> dict[str, str]:
-    """Attribute docstrings (the string literal after each field) of a dataclass."""
-    body = ast.parse(inspect.getsource(cls)).body[0].body
-    docs = {}
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = str(nxt.value.value)
-    return docs
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="barswarm-rllib",
-        description=__doc__.splitlines()[0].split(" (")[0],
-        argument_default=argparse.SUPPRESS,  # only options given on the command line reach the namespace
-    )
-    docs = _field_docs(RLlibArgs)
-    defaults = RLlibArgs()
-    kinds = {"int": int, "float": float, "str": str, "int | None": int, "str | None": str}
-    for f in dataclasses.fields(RLlibArgs):
-        flag = "--" + f.name.replace("_", "-")
-        default = getattr(defaults, f.name)
-        help_ = f"{' '.join(docs.get(f.name, '').split())} (default: {default})"
-        if f.type in ("bool", bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, help=help_)
-        elif f.name == "env":
-            p.add_argument(flag, action="append", metavar="KEY=VALUE", help=help_)
-        elif f.name == "hiddens":
-            p.add_argument(flag, type=int, nargs="+", metavar="UNITS", help=help_)
-        else:
-            p.add_argument(flag, type=kinds[f.type], help=help_)
-    return p
+def build_parser():
+    return dataclass_parser(RLlibArgs, "barswarm-rllib", __doc__.splitlines()[0].split(" (")[0])
 
 
 def parse_command(argv=None) -> tuple[RLlibArgs, set[str]]:
     """(arguments, names given on the command line)."""
-    given = vars(build_parser().parse_args(argv))
-    return RLlibArgs(**given), set(given)
+    return parse_given(RLlibArgs, build_parser(), argv)
 
 
 def parse_args(argv=None) -> RLlibArgs:
@@ -476,12 +443,6 @@ def run_config(args: RLlibArgs, config) -> dict:
     }
 
 
-def write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    tmp.replace(path)
-
-
 def _get(result: dict, *keys, default=math.nan):
     for k in keys:
         if not isinstance(result, dict) or k not in result:
@@ -552,27 +513,16 @@ def checkpoint_iteration(path: Path) -> int:
 def prepare(args: RLlibArgs, given: set[str]) -> Plan:
     """Check the arguments and, for --resume, the run directory, without starting Ray; raises RLlibTrainError."""
     out = Path(args.out)
-    config_path = out / CONFIG_NAME
-    if not args.resume:
-        if config_path.exists() and not args.overwrite:
-            raise RLlibTrainError(
-                f"{out} already holds a run: continue it with --resume, or start afresh with --overwrite"
-            )
-        return Plan(args, validate(args))
-    if not config_path.is_file():
-        raise RLlibTrainError(f"--resume: no {CONFIG_NAME} in {out}: nothing to resume")
-    saved = json.loads(config_path.read_text())
-    if saved.get("library") != LIBRARY:
-        raise RLlibTrainError(f"--resume: {config_path} is not an RLlib run (library {saved.get('library')!r})")
-    changed = sorted(k for k in given - set(RESUME_OVERRIDES) if saved["args"].get(k) != getattr(args, k))
-    if changed:
-        raise RLlibTrainError(
-            f"--resume takes the run's settings from {config_path}; cannot change "
-            + ", ".join("--" + k.replace("_", "-") for k in changed)
-        )
-    known = {f.name for f in dataclasses.fields(RLlibArgs)}
-    stored = {k: v for k, v in saved["args"].items() if k not in RESUME_OVERRIDES and k in known}
-    args = dataclasses.replace(args, **stored)
+    try:
+        if not args.resume:
+            check_fresh(out, args.overwrite)
+            return Plan(args, validate(args))
+        saved = read_saved(out)
+        if saved.get("library") != LIBRARY:
+            raise ValueError(f"--resume: {out / CONFIG_NAME} is not an RLlib run (library {saved.get('library')!r})")
+        args = resumed_args(args, given, saved, RESUME_OVERRIDES, out)
+    except ValueError as exc:
+        raise RLlibTrainError(str(exc)) from None
     latest = saved.get("latest_checkpoint")
     if not latest or not (out / latest).is_dir():
         raise RLlibTrainError(f"--resume: no checkpoint in {out / CHECKPOINT_DIR}")
@@ -583,18 +533,6 @@ def prepare(args: RLlibArgs, given: set[str]) -> Plan:
             "raise --iterations to continue"
         )
     return Plan(args, validate(args), saved, (out / latest).resolve(), done)
-
-
-def clear_run(out: Path) -> None:
-    """Delete what a previous run wrote into ``out`` (only the files a run writes)."""
-    import shutil
-
-    for name in RUN_FILES:
-        path = out / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
 
 
 def save_checkpoint(algo, out: Path, iteration: int, record: dict) -> Path:
@@ -833,7 +771,7 @@ def main(argv=None) -> int:
                 print(json.dumps(benchmark(args, config, counts), indent=2))
                 return 0
             if args.overwrite and not args.resume:
-                clear_run(Path(args.out))
+                clear_run(Path(args.out), RUN_FILES)
             algo = build_algorithm(args, config, first_iteration=plan.first_iteration)
             try:
                 result = train(args, config, algo, plan)

@@ -21,17 +21,15 @@ is ``n_envs * N`` timesteps.
 
 from __future__ import annotations
 
-import argparse
-import ast
 import dataclasses
-import inspect
-import json
 import math
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .args_cli import dataclass_parser, parse_given
+from .run_dir import CONFIG_NAME, check_fresh, clear_run, read_saved, resumed_args, write_json
 from .versions import package_versions
 
 TRAIN_SEED_BLOCK = 1_000_000
@@ -156,47 +154,13 @@ class TrainError(Exception):
 
 
 # ------------------------------------------------------------------ command line
-def _field_docs(cls) -> dict[str, str]:
-    """Attribute docstrings (the string literal after each field) of a dataclass."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body
-    docs = {}
-    for node, nxt in zip(body, body[1:]):
-        if isinstance(node, ast.AnnAssign) and isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
-            docs[node.target.id] = " ".join(str(nxt.value.value).split())
-    return docs
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="barswarm-train",
-        description=__doc__.splitlines()[0],
-        argument_default=argparse.SUPPRESS,  # only options given on the command line reach the namespace
-    )
-    docs = _field_docs(TrainArgs)
-    defaults = TrainArgs()
-    for f in dataclasses.fields(TrainArgs):
-        flag = "--" + f.name.replace("_", "-")
-        default = getattr(defaults, f.name)
-        help_ = f"{docs.get(f.name, '')} (default: {default})"
-        if f.type in ("bool", bool):
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, help=help_)
-        elif f.name == "env":
-            p.add_argument(flag, action="append", metavar="KEY=VALUE", help=help_)
-        elif f.name == "net_arch":
-            p.add_argument(flag, type=int, nargs="+", metavar="UNITS", help=help_)
-        elif f.name == "algo":
-            p.add_argument(flag, help=f"{docs[f.name]}: {', '.join(ALGOS)} (default: {default})")
-        else:
-            kind = {"int": int, "float": float, "str": str, "int | None": int, "float | None": float}[f.type]
-            p.add_argument(flag, type=kind, help=help_)
-    return p
+def build_parser():
+    return dataclass_parser(TrainArgs, "barswarm-train", __doc__.splitlines()[0], choices={"algo": list(ALGOS)})
 
 
 def parse_args(argv=None) -> tuple[TrainArgs, set[str]]:
     """(arguments, names given on the command line)."""
-    given = vars(build_parser().parse_args(argv))
-    return TrainArgs(**given), set(given)
+    return parse_given(TrainArgs, build_parser(), argv)
 
 
 def env_kwargs(args: TrainArgs) -> dict:
@@ -311,12 +275,6 @@ def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
     }
 
 
-def write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=str) + "\n")
-    tmp.replace(path)
-
-
 class TrainInterrupted(Exception):
     """Training stopped by SIGINT after writing a checkpoint."""
 
@@ -381,18 +339,11 @@ def prepare(args: TrainArgs, given: set[str]) -> Plan:
     out = Path(args.out)
     saved = None
     if args.resume:
-        config_path = out / "config.json"
-        if not config_path.is_file():
-            raise TrainError(f"--resume: no config.json in {out}: nothing to resume")
-        saved = json.loads(config_path.read_text())
-        changed = sorted(k for k in given - set(RESUME_OVERRIDES) if saved["args"].get(k) != getattr(args, k))
-        if changed:
-            raise TrainError(
-                f"--resume takes the run's settings from {config_path}; cannot change "
-                + ", ".join("--" + k.replace("_", "-") for k in changed)
-            )
-        stored = {k: v for k, v in saved["args"].items() if k not in RESUME_OVERRIDES}
-        args = dataclasses.replace(args, **stored)
+        try:
+            saved = read_saved(out)
+            args = resumed_args(args, given, saved, RESUME_OVERRIDES, out)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
         checkpoint, steps = latest_checkpoint(out)
         if steps >= args.total_timesteps:
             raise TrainError(
@@ -400,21 +351,11 @@ def prepare(args: TrainArgs, given: set[str]) -> Plan:
                 f"{args.total_timesteps}; raise --total-timesteps to continue"
             )
         return Plan(args, validate(args), saved, checkpoint, steps)
-    if (out / "config.json").exists() and not args.overwrite:
-        raise TrainError(f"{out} already holds a run: continue it with --resume, or start afresh with --overwrite")
+    try:
+        check_fresh(out, args.overwrite)
+    except ValueError as exc:
+        raise TrainError(str(exc)) from None
     return Plan(args, validate(args))
-
-
-def clear_run(out: Path) -> None:
-    """Delete what a previous run wrote into ``out`` (only the files a run writes)."""
-    import shutil
-
-    for name in RUN_FILES:
-        path = out / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
 
 
 def run(plan: Plan) -> Path:
@@ -430,7 +371,7 @@ def run(plan: Plan) -> Path:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from .callbacks import SwarmEvalCallback
-    from .policy import CONFIG_NAME, MODEL_NAME, NORMALIZE_NAME, normalization_path
+    from .policy import MODEL_NAME, NORMALIZE_NAME, normalization_path
 
     torch.set_num_threads(args.torch_threads)
     algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
@@ -439,7 +380,7 @@ def run(plan: Plan) -> Path:
     kwargs = algo_kwargs(args)
 
     if saved is None:
-        clear_run(out)
+        clear_run(out, RUN_FILES)
         venv = make_vec_env(args, config, train_seed_base(args.seed))
         if args.normalize:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=args.norm_reward, gamma=args.gamma)
