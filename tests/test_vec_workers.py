@@ -38,11 +38,14 @@ def assert_same(a, b):
                 np.testing.assert_array_equal(ia["terminal_observation"], ib["terminal_observation"])
 
 
-@pytest.mark.parametrize("n_workers", [1, 2])
-def test_workers_give_the_in_process_results(n_workers):
+@pytest.mark.parametrize(
+    "n_workers, start_method",
+    [(1, None), (2, None), (1, "spawn")],  # spawn: the only start method on Windows, macOS's default
+)
+def test_workers_give_the_in_process_results(n_workers, start_method):
     steps = 2 * SMALL["max_cycles"] + 2  # two auto-resets per copy
     reference = BarSwarmVecEnv(n_envs=4, seed=11, **SMALL)
-    venv = BarSwarmVecEnv(n_envs=4, seed=11, n_workers=n_workers, **SMALL)
+    venv = BarSwarmVecEnv(n_envs=4, seed=11, n_workers=n_workers, start_method=start_method, **SMALL)
     try:
         assert_same(rollout(venv, steps), rollout(reference, steps))
         assert venv.seeds_used == reference.seeds_used
