@@ -6,8 +6,8 @@ training process and, with ``n_workers > 0``, one per worker process behind a
 actions from, and writes its slots' observations, rewards and contact counts
 to, arrays that cover all M x N slots (``SlotArrays``: shared memory when
 there are workers), so a step moves no observation through a pipe: the
-training process sends one short message per worker and gets back only the
-copies whose episode ended.
+training process raises each worker's step counter (``StepSignal``) and gets a
+message back only for the copies whose episode ended.
 
 Seeds: copy m's episode e starts from ``reset(seed=base + m + e * M)``; the
 base seed and each copy's episode counter live in the shared arrays too, so
