@@ -116,7 +116,7 @@ class Route:
         }
 
 
-def _ints(text: str) -> list[int]:
+def comma_separated_ints(text: str) -> list[int]:
     return [int(v) for v in text.split(",") if v != ""]
 
 
@@ -128,10 +128,15 @@ def main(argv=None) -> int:
     p.add_argument("--n-bars", type=int, default=10)
     p.add_argument("--n-steps", type=int, default=256, help="rollout steps per slot")
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--n-workers", type=_ints, default=[0, 1], help="native routes: worker processes, comma-separated")
-    p.add_argument("--supersuit-cpus", type=_ints, default=[0], help="SuperSuit routes: num_cpus, comma-separated")
+    ints = comma_separated_ints
+    p.add_argument("--n-workers", type=ints, default=[0, 1], help="native routes: worker processes, comma-separated")
+    p.add_argument("--supersuit-cpus", type=ints, default=[0], help="SuperSuit routes: num_cpus, comma-separated")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
+    if not args.n_workers or not all(0 <= w < args.n_envs for w in args.n_workers):
+        p.error(f"--n-workers {args.n_workers} is invalid: each must be from 0 to --n-envs - 1 = {args.n_envs - 1}")
+    if not args.supersuit_cpus or min(args.supersuit_cpus) < 0:
+        p.error(f"--supersuit-cpus {args.supersuit_cpus} is invalid: give counts >= 0, such as 0 or 0,2")
     import torch
     from tqdm import tqdm
 
