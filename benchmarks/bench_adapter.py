@@ -5,10 +5,10 @@ network, torch on one thread) collects the same number of rollout steps through
 each, timed on ``collect_rollouts`` alone (no gradient steps). Routes: the native
 ``BarSwarmVecEnv`` with each ``--n-workers`` (0: all copies in this process) and
 SuperSuit's ``concat_vec_envs_v1`` with each ``--supersuit-cpus`` (0: in process).
-A third, reference route ("physics only", ``PhysicsOnlyVecEnv``) steps the same
-bare pymunk worlds with the actions and returns zeros: no observations, rewards
-or dicts. It is the most any adapter over this physics could collect in one
-process. Repeats are interleaved across routes and the best of each is kept, so
+Two reference routes: "physics only" steps the same bare pymunk worlds with the
+actions and returns zeros (no observations, rewards or dicts), the most any
+adapter over this physics could collect in one process; "no env" returns zeros
+at once, what PPO's own loop costs. Repeats are interleaved across routes and the best of each is kept, so
 a slow spell of a shared machine hits every route alike. Prints a table, then
 JSON (also written to --out). Never asserts.
 
@@ -26,8 +26,11 @@ import numpy as np
 from .report import emit_json, machine
 
 
-def physics_only_vec_env(n_envs: int, **env_kwargs):
-    """A VecEnv of ``n_envs`` bare worlds: actions drive the control bodies; obs, rewards, dones are zeros."""
+def physics_only_vec_env(n_envs: int, physics: bool = True, **env_kwargs):
+    """A VecEnv of ``n_envs`` bare worlds: actions drive the control bodies; obs, rewards, dones are zeros.
+
+    ``physics=False`` skips the worlds too: what PPO's own rollout loop costs with an env that costs nothing.
+    """
     from stable_baselines3.common.vec_env import VecEnv
 
     from barswarm_env import barswarm_v0
@@ -56,7 +59,8 @@ def physics_only_vec_env(n_envs: int, **env_kwargs):
 
         def step_wait(self):
             n = self.n
-            for m, world in enumerate(self.worlds):  # bars keep their velocity; controls get the (unrotated) action
+            # bars keep their velocity; controls get the (unrotated) action
+            for m, world in enumerate(self.worlds if physics else ()):
                 world.command_buffer[:n] = self._states[m][:, 3:6]
                 world.command_buffer[n:] = np.clip(self._actions[m * n : (m + 1) * n], -1, 1) * self._scale
                 world.advance()
@@ -150,6 +154,8 @@ def main(argv=None) -> int:
         routes.append(Route(f"native, {w} workers", 1 + w, make, args.n_steps))
     make = lambda: physics_only_vec_env(args.n_envs, **kwargs)  # noqa: E731
     routes.append(Route("physics only (reference)", 1, make, args.n_steps))
+    make = lambda: physics_only_vec_env(args.n_envs, physics=False, **kwargs)  # noqa: E731
+    routes.append(Route("no env (reference)", 1, make, args.n_steps))
     for cpus in args.supersuit_cpus:
         make = lambda c=cpus: make_supersuit_vec_env(n_envs=args.n_envs, seed=0, num_cpus=c, **kwargs)  # noqa: E731
         routes.append(Route(f"supersuit, num_cpus={cpus}", 1 + cpus, make, args.n_steps))
@@ -164,6 +170,8 @@ def main(argv=None) -> int:
         r["over_best_supersuit"] = r["agent_steps_per_s"] / supersuit["agent_steps_per_s"]
     native = {r["processes"] - 1: r for r in rows if r["route"].startswith("native")}
     physics_only = next(r for r in rows if r["route"].startswith("physics only"))
+    for r in rows:
+        r["us_per_step"] = 1e6 * r["seconds"] / args.n_steps
     best_native = max(native.values(), key=lambda r: r["agent_steps_per_s"])
     result = {
         "machine": machine(),
@@ -173,11 +181,11 @@ def main(argv=None) -> int:
         "in_process_native_over_supersuit": native[0]["over_best_supersuit"] if 0 in native else None,
         "physics_only_over_supersuit": physics_only["over_best_supersuit"],
     }
-    print(f"{'route':>26} {'processes':>9} {'slots':>6} {'agent-steps/s':>14} {'/ best SuperSuit':>17}")
+    print(f"{'route':>26} {'processes':>9} {'slots':>6} {'agent-steps/s':>14} {'/ best SuperSuit':>17} {'us/step':>8}")
     for r in rows:
         print(
             f"{r['route']:>26} {r['processes']:>9} {r['slots']:>6} {r['agent_steps_per_s']:>14,.0f} "
-            f"{r['over_best_supersuit']:>17.2f}"
+            f"{r['over_best_supersuit']:>17.2f} {r['us_per_step']:>8.0f}"
         )
     print(f"native_over_supersuit (best of each): {result['native_over_supersuit']:.2f}")
     print(f"physics_only_over_supersuit (the one-process ceiling): {result['physics_only_over_supersuit']:.2f}")

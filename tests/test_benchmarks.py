@@ -34,7 +34,10 @@ def test_bench_adapter_writes_json(tmp_path):
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     rows = {r["route"]: r for r in result["rows"]}
-    assert set(rows) == {"native, 0 workers", "native, 1 workers", "physics only (reference)", "supersuit, num_cpus=0"}
+    assert set(rows) == {
+        *("native, 0 workers", "native, 1 workers", "supersuit, num_cpus=0"),
+        *("physics only (reference)", "no env (reference)"),
+    }
     assert {r["slots"] for r in rows.values()} == {6}
     assert rows["native, 1 workers"]["processes"] == 2
     supersuit = rows["supersuit, num_cpus=0"]["agent_steps_per_s"]
@@ -44,3 +47,18 @@ def test_bench_adapter_writes_json(tmp_path):
     native = [r["over_best_supersuit"] for name, r in rows.items() if name.startswith("native")]
     assert result["native_over_supersuit"] == max(native)
     assert result["in_process_native_over_supersuit"] == rows["native, 0 workers"]["over_best_supersuit"]
+
+
+def test_bench_parts_writes_json(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    out = tmp_path / "parts.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_parts", "--quick", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(out.read_text())
+    parts = result["parts"]
+    assert all(value > 0 for value in parts.values())
+    assert result["ratios"]["space_step_over_stepper"] == pytest.approx(
+        parts["space_step_us"] / parts["physics_stepper_us"]
+    )
+    assert set(parts) >= {"pipe_round_trip_us", "step_signal_round_trip_us", "vec_env_start_1_workers_s"}
