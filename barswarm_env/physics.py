@@ -117,12 +117,20 @@ class World:
         self.space.gravity = (0.0, 0.0)
         self.physics_step = physics_stepper(self.space)
         self._shape_agent: dict[pymunk.Shape, int] = {}
+        # parked bars (angle 0) a bar length plus a thickness apart do not overlap
+        self._parking_spacing = 2.0 * (float(np.max(config.half_lengths)) + 2.0 * config.bar_radius)
         self._contacts: dict[tuple[int, int], int] = {}
         self.space.on_collision(begin=self._begin, separate=self._separate)
         self._read_buffer = batch.Buffer()
         self.step_events: list[tuple[int, int]] = []
 
     def _register(self, body: pymunk.Body, shape: pymunk.Shape, agent: int) -> None:
+        """Add an agent's body and shape, parked at the agent's own spot on a line until ``set_poses``.
+
+        Shapes added on top of each other would make pymunk's spatial index record every
+        overlapping pair: memory and time that grow as N^2 with the number of bars.
+        """
+        body.position = (agent * self._parking_spacing, 0.0)
         self.space.add(body, shape)
         self._shape_agent[shape] = agent
 
