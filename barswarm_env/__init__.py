@@ -7,6 +7,7 @@ observation slices and the geometry are re-exported here.
 from . import barswarm_v0  # noqa: E402  (after the classes it wraps)
 from .config import BarSwarmConfig, make_config
 from .env import BarSwarmParallelEnv
+from .errors import ResetNeeded
 from .observations import NEIGHBOR, ObservationLayout
 from .registration import ENV_ID, register_envs
 
@@ -17,6 +18,7 @@ __all__ = [
     "ENV_ID",
     "NEIGHBOR",
     "ObservationLayout",
+    "ResetNeeded",
     "barswarm_v0",
     "make_config",
     "register_envs",

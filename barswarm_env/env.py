@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-import dataclasses
+import numbers
 
 import gymnasium
 import numpy as np
@@ -13,7 +13,8 @@ from pettingzoo import ParallelEnv
 from . import graph
 from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions
 from .config import BarSwarmConfig, make_config
-from .metrics import cohesion_bound, nematic_order, polar_order, time_to_aggregate
+from .errors import ResetNeeded
+from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_order
 from .observations import ObservationLayout, build_state, state_space
 from .physics import ANGLE, OMEGA, VX, make_world
 from .robots import control_points, robot_observation, spacing_error
@@ -29,7 +30,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     Each agent ``bar_k`` is a rigid bar (a segment of half length h_k and
     half thickness ``bar_radius``) simulated with pymunk in a top-down world,
     after Carpio et al., "A Distributed Swarm Aggregation Algorithm for Bar
-    Shaped Multi-Agent Systems" (see PAPER-NOTES for the corrections used).
+    Shaped Multi-Agent Systems" (docs/paper-departures.md lists the corrections used).
 
     **Agents**: ``bar_0`` ... ``bar_{N-1}``, all alive until truncation.
 
@@ -115,7 +116,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         EzPickle.__init__(self, render_mode=render_mode, config=config, **kwargs)
         if config is not None and not isinstance(config, BarSwarmConfig):
             raise TypeError(f"config must be a BarSwarmConfig, got {type(config).__name__}")
-        self.config = dataclasses.replace(config, **kwargs) if config is not None else make_config(**kwargs)
+        self.config = config.replace(**kwargs) if config is not None else make_config(**kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid: must be None or one of {self.metadata['render_modes']}"
@@ -131,7 +132,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (self._action_size,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
-        self._world = make_world(cfg)
+        self._world = None  # built by every reset, so no pymunk state outlives its episode
+        self._episode = None
         self._backend = make_backend(cfg, self.obs_layout)
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
@@ -152,39 +154,53 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     # ------------------------------------------------------------------- API
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        """Start an episode in a newly built world: the same seed gives the same episode whatever ran before.
+
+        Everything is prepared on copies first, so a rejected reset (bad seed, bad poses,
+        a spawn that does not fit) leaves the running episode, its generator and its
+        record exactly as they were.
+        """
         if options is not None and not isinstance(options, dict):
             raise TypeError(f"reset options must be a dict such as {{'poses': array (N, 3)}}, got {options!r}")
         options = {} if options is None else dict(options)
+        if seed is not None:
+            rng, rng_seed = seeding.np_random(_checked_seed(seed))
+        else:
+            rng, rng_seed = copy.deepcopy(self.np_random), self.np_random_seed
         # What replays this episode bit for bit on unpickling (see __getstate__).
-        self._episode = {
-            "rng": copy.deepcopy(self.np_random.bit_generator.state),
-            "seed": self.np_random_seed,
+        episode = {
+            "rng": copy.deepcopy(rng.bit_generator.state),
+            "seed": rng_seed,
             "options": copy.deepcopy(options),
             "actions": [],
         }
         unknown = sorted(set(options) - {"poses"})
-        if unknown:  # PettingZoo's api_test probes reset with an arbitrary option
-            gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
         if "poses" in options:
             poses = validate_poses(options["poses"], self.config)
         else:
-            poses = sample_poses(self.config, self.np_random, self._backend.first_clear)
-        self._static_edges = graph.static_edges(self.config, self.np_random)
-        self._world.set_poses(poses)
+            poses = sample_poses(self.config, rng, self._backend.first_clear)
+        static_edges = graph.static_edges(self.config, rng)
+        world = make_world(self.config)
+        world.set_poses(poses)
+        if unknown:  # PettingZoo's api_test probes reset with an arbitrary option
+            gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
+        # accepted: from here on nothing raises
+        self.np_random, self.np_random_seed = rng, rng_seed
+        self._episode, self._world, self._static_edges = episode, world, static_edges
         self.agents = list(self.possible_agents)
         self._cycle = 0
         self._collisions = 0
         self._steps_in_contact = 0
-        self._diameter_log: dict[int, float] = {}
+        self._last_spread_cycle = None
         self._prev_j = None
         self._refresh()
+        self._record_spread()
         obs = self._observations()
-        infos = {a: {} for a in self.agents}
+        infos = {a: {"new_contacts": 0} for a in self.agents}
         return obs, infos
 
     def step(self, actions):
+        self._require_reset("step()")
         agents = self.agents
         obs, reward, new_contacts, truncated = self._advance(stack_actions(actions, agents, self._action_size))
         rewards = dict(zip(agents, reward.tolist()))
@@ -203,7 +219,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         can be mixed within an episode. The observation array is the env's own: copy it
         to keep it past the next step.
         """
+        self._require_reset("step_array()")
         return self._advance(action_array(actions, self.agents, self._action_size))
+
+    def _require_reset(self, what: str) -> None:
+        if self._episode is None:
+            raise ResetNeeded(f"{what} needs an episode: call reset() first")
 
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""
@@ -233,6 +254,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
         self._cycle += 1
+        self._record_spread()
         truncated = self._cycle >= cfg.max_cycles
         if truncated:
             self.agents = []
@@ -264,6 +286,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return self._all_pairs
 
     def state(self) -> np.ndarray:
+        self._require_reset("state()")
         st = self._state
         return build_state(st[:, :2], self._snap.theta, st[:, VX : OMEGA + 1], self._h)
 
@@ -271,16 +294,19 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     @property
     def poses(self) -> np.ndarray:
         """(N, 3) of (x, y, theta), theta wrapped to (-pi/2, pi/2] as in the paper."""
+        self._require_reset("poses")
         return np.column_stack((self._state[:, :2], self._snap.theta))
 
     @property
     def body_angles(self) -> np.ndarray:
         """(N,) physical (unwrapped) angle of every bar: the frame of its actions and observations."""
+        self._require_reset("body_angles")
         return self._state[:, ANGLE].copy()
 
     @property
     def distance_matrix(self) -> np.ndarray:
         """(N, N) segment distance of every pair of bars (0 on the diagonal)."""
+        self._require_reset("distance_matrix")
         n = self.config.n_bars
         out = np.zeros((n, n))
         pairs, d = self._pair_distances()
@@ -290,16 +316,19 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     @property
     def velocities(self) -> np.ndarray:
         """(N, 3) world-frame (vx, vy, omega) of every bar."""
+        self._require_reset("velocities")
         return self._state[:, VX : OMEGA + 1].copy()
 
     @property
     def edges(self) -> np.ndarray:
         """Current interaction-graph edges, (E, 2) pairs i < j."""
+        self._require_reset("edges")
         return self._snap.edges.copy()
 
     @property
     def adjacency(self) -> np.ndarray:
         """Current (N, N) symmetric 0/1 adjacency matrix of the interaction graph."""
+        self._require_reset("adjacency")
         return graph.adjacency(self.config.n_bars, self._snap.edges)
 
     @property
@@ -319,28 +348,29 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             raise AttributeError(
                 f"{name} exists only with embodiment='unicycle' (this env: {self.config.embodiment!r})"
             )
+        self._require_reset(name)
 
     @property
     def touching(self) -> np.ndarray:
         """(N,) bool: bar is in contact with another bar now."""
+        self._require_reset("touching")
         flags = np.zeros(self.config.n_bars, dtype=bool)
         for i, j in self._world.touching:
             flags[i] = flags[j] = True
         return flags
 
     def swarm_metrics(self) -> dict[str, float]:
-        """Metrics of the current state (see ``barswarm_env.metrics`` and the README).
+        """Metrics of the current state (see ``barswarm_env.metrics``); a pure read.
 
-        ``time_to_aggregate`` is computed from the diameters seen by the calls of
-        this method in the episode: call it every step (as ``baselines.rollout``
-        does) for the exact first time from which the diameter stays below
-        ``aggregation_diameter``.
+        ``time_to_aggregate`` is the first time from which the diameter has stayed at
+        or below ``aggregation_diameter`` (inf while it is above): every step records
+        whether the swarm was spread wider, so the value does not depend on how often
+        this method is called.
         """
+        self._require_reset("swarm_metrics()")
         cfg, snap = self.config, self._snap
         _, d = self._pair_distances()
         diameter = float(d.max())
-        self._diameter_log[self._cycle] = diameter
-        cycles = sorted(self._diameter_log)
         bound = cohesion_bound(cfg.n_bars, cfg)
         rate = np.nan if self._prev_j is None else (snap.lyapunov - self._prev_j) / cfg.dt
         metrics = {
@@ -357,17 +387,30 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             "nematic_order": nematic_order(snap.theta),
             "cohesion_bound": bound,
             "cohesion_holds": diameter <= bound,
-            "time_to_aggregate": time_to_aggregate(
-                np.array(cycles) * cfg.dt, [self._diameter_log[c] for c in cycles], cfg.aggregation_diameter
-            ),
+            "time_to_aggregate": self._time_to_aggregate(),
         }
         if self._unicycle:
             errors = spacing_error(self._robots, self._h, cfg.control_offset)
             metrics["pair_spacing_error"] = float(np.abs(errors).max())
         return metrics
 
+    def _record_spread(self) -> None:
+        """Note the cycle if the swarm's diameter now exceeds ``aggregation_diameter`` (for time_to_aggregate)."""
+        cfg, snap = self.config, self._snap
+        edge_d = snap.edge_d if cfg.topology == "complete" else None
+        pos = self._state[:, :2]
+        if diameter_exceeds(pos, snap.theta, self._h, cfg.aggregation_diameter, edge_d, self._pair_distances):
+            self._last_spread_cycle = self._cycle
+
+    def _time_to_aggregate(self) -> float:
+        if self._last_spread_cycle is None:
+            return 0.0
+        first = self._last_spread_cycle + 1
+        return float("inf") if first > self._cycle else first * self.config.dt
+
     # --------------------------------------------------------------- render
     def render(self):
+        self._require_reset("render()")
         if self.render_mode is None:
             gymnasium.logger.warn("render() called without render_mode; pass render_mode='rgb_array' or 'human'")
             return None
@@ -392,16 +435,13 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         at N = 10).
         """
         state = EzPickle.__getstate__(self)
-        episode = getattr(self, "_episode", None)
-        if episode is not None:
-            state["_episode"] = copy.deepcopy(episode)
-            state["_diameter_log"] = dict(self._diameter_log)
+        if self._episode is not None:
+            state["_episode"] = copy.deepcopy(self._episode)
         return state
 
     def __setstate__(self, state: dict) -> None:
         state = dict(state)
         episode = state.pop("_episode", None)
-        diameter_log = state.pop("_diameter_log", None)
         EzPickle.__setstate__(self, state)
         if episode is None:
             return
@@ -414,9 +454,17 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         for act in episode["actions"]:
             self._advance(act)
         self.render_mode = render_mode
-        self._diameter_log = diameter_log
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def _checked_seed(seed) -> int:
+    """``reset``'s seed as gymnasium takes it, with barswarm's error style."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"seed={seed!r} is invalid: must be None or an int >= 0")
+    if seed < 0:
+        raise ValueError(f"seed={seed!r} is invalid: must be None or an int >= 0")
+    return int(seed)

@@ -1,6 +1,6 @@
 """Swarm metrics computed from poses: Lyapunov J, cohesion, order, contacts.
 
-J is the paper's eq. 14 with the consensus sign of PAPER-NOTES erratum 3:
+J is the paper's eq. 14 with the consensus sign corrected (docs/paper-departures.md, point 3):
 
     J = sum over edges [ a d_ij^2 / 2 + b / d_ij + k_c phi(theta_i - theta_j) ]
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import BarSwarmConfig
+from .geometry import segment_closest, unit
 
 
 def pair_potential(d, attraction: float, repulsion: float):
@@ -91,3 +92,24 @@ def time_to_aggregate(times, diameters, threshold: float) -> float:
         return float(times[0])
     first = above[-1] + 1
     return float("inf") if first >= len(diameters) else float(times[first])
+
+
+def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, all_pairs) -> bool:
+    """Whether the largest segment distance between two bars is above ``threshold``, exactly but cheaply.
+
+    ``edge_d`` is the distance of every pair when the graph is complete (else None);
+    ``all_pairs()`` returns ``(pairs, d)`` for every pair and is called only when the
+    bounds cannot decide: every d_ij <= |p_i - p_j| <= 2 max_k |p_k - centroid|, and the
+    bar farthest from the centroid gives a lower bound in O(N).
+    """
+    if edge_d is not None:
+        return bool(len(edge_d) and edge_d.max() > threshold)
+    radius = np.linalg.norm(position - position.mean(axis=0), axis=1)
+    if 2.0 * radius.max() <= threshold:
+        return False
+    k = int(np.argmax(radius))
+    u = unit(theta)
+    d = segment_closest(position[k], u[k], half_lengths[k], position, u, half_lengths)[0]
+    if d.max() > threshold:
+        return True
+    return bool(all_pairs()[1].max() > threshold)

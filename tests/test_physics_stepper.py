@@ -18,11 +18,11 @@ POSES = np.array([[0.0, 0.0, 0.0], [0.0, 0.3, 0.0], [1.5, 0.0, 1.0]])
 @pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
 def test_same_trajectory_as_space_step(embodiment):
     fast, reference = (barswarm_v0.parallel_env(n_bars=3, embodiment=embodiment).unwrapped for _ in range(2))
-    reference._world.physics_step = reference._world.space.step
-    assert fast._world.physics_step != fast._world.space.step  # this pymunk has the fast path
     size = fast.action_space("bar_0").shape[0]
     for env in (fast, reference):
-        env.reset(seed=0, options={"poses": POSES})
+        env.reset(seed=0, options={"poses": POSES})  # every reset builds its world
+    reference._world.physics_step = reference._world.space.step
+    assert fast._world.physics_step != fast._world.space.step  # this pymunk has the fast path
     rng = np.random.default_rng(0)
     for t in range(60):
         act = PUSH[:, :size] if size == 3 and t < 30 else rng.uniform(-1, 1, (3, size))

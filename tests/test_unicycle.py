@@ -45,7 +45,7 @@ def test_io_linearisation_moves_control_point_as_asked_for_every_heading():
 
 
 def test_printed_matrix_is_wrong_and_singular():
-    """PAPER-NOTES erratum 4: eq. 31 as printed divides by zero and does not track."""
+    """docs/paper-departures.md, point 4: eq. 31 as printed divides by zero and does not track."""
     phi = 0.3
     p_dot = np.array([0.2, -0.1])
     printed = np.array([[np.cos(phi), np.sin(phi)], [-1 / (G * np.sin(phi)), 1 / (G * np.cos(phi))]])
