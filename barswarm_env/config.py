@@ -2,9 +2,16 @@
 
 The dataclass is frozen and validated at construction: a bad value raises
 ``ValueError`` (or ``TypeError`` for a wrong type) naming the field, the value
-and what is allowed. ``make_config(**kwargs)`` is the keyword front door used by
-``barswarm_v0.parallel_env``: it applies a scenario preset, then the caller's
-keywords, and rejects unknown keywords with the closest field name.
+and what is allowed.
+
+There is one construction path, whatever the entry point (``BarSwarmConfig(...)``,
+``make_config(...)``, ``parallel_env(**kwargs)``, ``parallel_env(config=cfg, **kwargs)``,
+``cfg.replace(...)``): the fields the caller gives win, the others come from the
+scenario preset (``SCENARIO_PRESETS`` and ``EMBODIMENT_PRESETS``), then from the
+field defaults; unknown names are refused with the closest field name. A config
+remembers which fields were given, so ``cfg.replace(scenario=...)`` re-applies the
+new preset to every field the caller never set. (``dataclasses.replace`` copies
+every value verbatim, as it does for any dataclass: use ``cfg.replace``.)
 """
 
 from __future__ import annotations
@@ -38,8 +45,18 @@ EMBODIMENT_PRESETS: dict[tuple[str, str], dict[str, Any]] = {
 }
 
 
-def _positive(low_open: float = 0.0):
-    return {"low": low_open, "low_open": True}
+#: Upper bound of the potential's gains (and of the reward's scale and penalty): far above any
+#: useful value, low enough that J, its gradient and the rewards stay finite.
+MAX_GAIN = 1e6
+#: Upper bound of the spawn square's side (m); positions this large still move by the
+#: smallest physics step (float64 spacing at 1e6 m is about 1e-10 m).
+MAX_SPAWN_SIZE = 1e6
+#: Physics steps per control step at most (a loop of more would never end in practice).
+MAX_SUBSTEPS = 1000
+
+
+def _positive(low_open: float = 0.0, high: float | None = None):
+    return {"low": low_open, "low_open": True, "high": high}
 
 
 @dataclass(frozen=True)
@@ -51,9 +68,9 @@ class BarSwarmConfig:
     half_length: float | tuple[float, ...] = field(default=0.3325, metadata={"per_bar": True})
     bar_radius: float = field(default=0.02, metadata=_positive())
     bar_mass: float = field(default=1.0, metadata=_positive())
-    attraction: float = field(default=1.0, metadata=_positive())
-    repulsion: float = field(default=0.02, metadata={"low": 0.0})
-    consensus_gain: float = field(default=1.0, metadata={"low": 0.0})
+    attraction: float = field(default=1.0, metadata=_positive(high=MAX_GAIN))
+    repulsion: float = field(default=0.02, metadata={"low": 0.0, "high": MAX_GAIN})
+    consensus_gain: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
     consensus: str = field(default="paper", metadata={"choices": CONSENSUS_MODES})
     topology: str = field(default="complete", metadata={"choices": TOPOLOGIES})
     interaction_radius: float = field(default=1.0, metadata=_positive())
@@ -72,14 +89,14 @@ class BarSwarmConfig:
     robot_max_force: float = field(default=20.0, metadata=_positive())
     robot_max_torque: float = field(default=2.0, metadata=_positive())
     dt: float = field(default=0.05, metadata=_positive())
-    substeps: int = field(default=5, metadata={"int": True, "low": 1})
+    substeps: int = field(default=5, metadata={"int": True, "low": 1, "high": MAX_SUBSTEPS})
     max_cycles: int = field(default=500, metadata={"int": True, "low": 1})
-    spawn_size: float = field(default=6.0, metadata=_positive())
+    spawn_size: float = field(default=6.0, metadata=_positive(high=MAX_SPAWN_SIZE))
     spawn_gap: float = field(default=0.2, metadata=_positive())
     observed_neighbors: int = field(default=9, metadata={"int": True, "low": 1})
     reward: str = field(default="potential", metadata={"choices": REWARD_MODES})
-    collision_penalty: float = field(default=1.0, metadata={"low": 0.0})
-    reward_scale: float = field(default=1.0, metadata=_positive())
+    collision_penalty: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
+    reward_scale: float = field(default=1.0, metadata=_positive(high=MAX_GAIN))
     aggregation_diameter: float = field(default=1.0, metadata=_positive())
     render_size: int = field(default=600, metadata={"int": True, "low": 64})
 
@@ -113,6 +130,16 @@ class BarSwarmConfig:
         """
         return math.sqrt(2.0) * self.max_speed + self.max_turn_rate * float(np.max(self.half_lengths))
 
+    def replace(self, **changes: Any) -> BarSwarmConfig:
+        """A new config with ``changes`` applied to the fields this one was given; presets fill the rest."""
+        given = {name: getattr(self, name) for name in getattr(self, "_given", FIELD_NAMES)}
+        return BarSwarmConfig(**{**given, **changes})
+
+    @property
+    def given_fields(self) -> frozenset[str]:
+        """Names of the fields the caller set (the others come from the scenario preset or the defaults)."""
+        return getattr(self, "_given", frozenset(FIELD_NAMES))
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (round-trips through ``make_config(**d)``)."""
         d = dataclasses.asdict(self)
@@ -138,6 +165,11 @@ class BarSwarmConfig:
                 f"point may travel {travel:.4g} m per physics step, more than "
                 f"bar_radius={self.bar_radius!r}; need (sqrt(2) * max_speed + max_turn_rate * "
                 "max(half_length)) * dt / substeps <= bar_radius (raise substeps)"
+            )
+        if self.robot_radius >= h_min:
+            raise ValueError(
+                f"robot_radius={self.robot_radius!r} is invalid: must be smaller than the shortest "
+                f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
         if self.embodiment == "unicycle":
             robot_travel = (self.robot_max_speed + self.robot_max_turn_rate * self.control_offset) * self.physics_dt
@@ -178,10 +210,18 @@ def _check_field(f: dataclasses.Field, value: Any, cfg: BarSwarmConfig) -> Any:
 def _as_float(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"{name}={value!r} is invalid: must be a real number")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:
+        raise ValueError(f"{name}={_short(value)} is invalid: must be finite (it does not fit a float)") from None
     if not math.isfinite(value):
         raise ValueError(f"{name}={value!r} is invalid: must be finite")
     return value
+
+
+def _short(value: Any, width: int = 40) -> str:
+    text = repr(value)
+    return text if len(text) <= width else f"{text[: width - 12]}...({len(text)} chars)"
 
 
 def _check_range(name: str, value: float, meta: dict) -> None:
@@ -215,19 +255,43 @@ def _check_half_length(value: Any, n_bars: int) -> float | tuple[float, ...]:
 
 
 FIELD_NAMES = tuple(f.name for f in dataclasses.fields(BarSwarmConfig))
+_FIELDS = {f.name: f for f in dataclasses.fields(BarSwarmConfig)}
+_dataclass_init = BarSwarmConfig.__init__
+
+
+def _init(self: BarSwarmConfig, *args: Any, **kwargs: Any) -> None:
+    """Every construction: the caller's fields, then the scenario preset, then the defaults."""
+    if len(args) > len(FIELD_NAMES):
+        raise TypeError(f"BarSwarmConfig takes at most {len(FIELD_NAMES)} positional fields, got {len(args)}")
+    positional = dict(zip(FIELD_NAMES, args))
+    twice = sorted(set(positional) & set(kwargs))
+    if twice:
+        raise TypeError(f"config field {twice[0]!r} given twice (positionally and by keyword)")
+    given = {**positional, **kwargs}
+    _check_names(given)
+    preset = {}
+    for name in ("scenario", "embodiment"):  # the two fields that select presets are checked first
+        if name in given:
+            _check_field(_FIELDS[name], given[name], None)
+    scenario = given.get("scenario", _FIELDS["scenario"].default)
+    embodiment = given.get("embodiment", _FIELDS["embodiment"].default)
+    preset = {**SCENARIO_PRESETS[scenario], **EMBODIMENT_PRESETS.get((scenario, embodiment), {})}
+    _dataclass_init(self, **{**preset, **given})
+    object.__setattr__(self, "_given", frozenset(given))
+
+
+BarSwarmConfig.__init__ = _init
+
+
+def _check_names(given: dict[str, Any]) -> None:
+    unknown = [k for k in given if k not in FIELD_NAMES]
+    if unknown:
+        key = unknown[0]
+        close = difflib.get_close_matches(str(key), FIELD_NAMES, n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise TypeError(f"unknown config field {key!r}{hint} Known fields: {', '.join(FIELD_NAMES)}")
 
 
 def make_config(**kwargs: Any) -> BarSwarmConfig:
-    """Build a config from keywords: scenario preset first, then the keywords."""
-    unknown = [k for k in kwargs if k not in FIELD_NAMES]
-    if unknown:
-        key = unknown[0]
-        close = difflib.get_close_matches(key, FIELD_NAMES, n=1)
-        hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise TypeError(f"unknown config field {key!r}{hint} Known fields: {', '.join(FIELD_NAMES)}")
-    scenario = kwargs.get("scenario", BarSwarmConfig.scenario)
-    if scenario not in SCENARIO_PRESETS:
-        raise ValueError(f"scenario={scenario!r} is invalid: must be one of {tuple(SCENARIO_PRESETS)}")
-    embodiment = kwargs.get("embodiment", BarSwarmConfig.embodiment)
-    preset = {**SCENARIO_PRESETS[scenario], **EMBODIMENT_PRESETS.get((scenario, embodiment), {})}
-    return BarSwarmConfig(**{**preset, **kwargs})
+    """Build a config from keywords (the same as ``BarSwarmConfig(**kwargs)``)."""
+    return BarSwarmConfig(**kwargs)
