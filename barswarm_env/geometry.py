@@ -5,7 +5,7 @@ A_i = p_i - h_i u_i and B_i = p_i + h_i u_i with u_i = (cos, sin)(theta_i)
 (paper eq. 7). A point of the bar is A_i + t (B_i - A_i), t in [0, 1].
 
 The paper's Lemma 1 (clamp both line parameters independently, eq. 4) is wrong
-(PAPER-NOTES erratum 1) and is not used. In 2-D the exact rule is: if the
+(docs/paper-departures.md, point 1) and is not used. In 2-D the exact rule is: if the
 segments cross, d = 0; otherwise d is the least of the four endpoint-to-segment
 distances. Parallel, colinear and identical bars need no special case.
 

@@ -55,8 +55,8 @@ class EpisodeRecord:
 def wrap_crossings(theta_series: np.ndarray) -> np.ndarray:
     """(T-1,) bool: some wrapped orientation jumped across +-pi/2 between two steps.
 
-    With the paper's consensus, J2 uses the wrapped theta and jumps there (PAPER-NOTES
-    erratum 6); those steps are excluded when checking that J is non-increasing.
+    With the paper's consensus, J2 uses the wrapped theta and jumps there (docs/paper-departures.md,
+    point 5); those steps are excluded when checking that J is non-increasing.
     """
     return np.any(np.abs(np.diff(theta_series, axis=0)) > 0.5 * np.pi, axis=1)
 

@@ -1,7 +1,7 @@
 """The paper's aggregation law (eq. 13, consensus sign corrected) as the expert policy.
 
 State form, ``swarm_law``: gradient descent on the Lyapunov potential J of
-PAPER-NOTES erratum 3,
+docs/paper-departures.md, point 3,
 
     p_dot_i     = - sum_j grad_{p_i} d_ij (a d_ij - b / d_ij^2)
     theta_dot_i = - sum_j grad_{theta_i} d_ij (a d_ij - b / d_ij^2) + k_c sum_j sin(theta_j - theta_i)
@@ -13,7 +13,7 @@ its own observation only (decentralised), in its own frame, then
 
 1. saturation: a command above ``max_speed`` or ``max_turn_rate`` is scaled
    down as a whole (a positive multiple of a descent direction keeps J_dot <= 0);
-2. a sampled-data clearance guard (PAPER-NOTES, "things left open"): the law is
+2. a sampled-data clearance guard (docs/paper-departures.md, point 6): the law is
    continuous-time but the env holds each command for ``dt``; so the command is
    also scaled so that in one control period no neighbour's clearance
    d_ij - 2 r shrinks by more than ``guard_fraction`` of half of it (each of

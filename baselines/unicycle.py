@@ -6,7 +6,7 @@ From the bar-level law (``swarm_law``; body-frame bar velocity v, omega):
    where p_dot^X = v -+ h omega u_perp is eq. 7 differentiated (A: -, B: +) and
    p_des^X - p^X is minus the robot's tracking offset, which the observation carries;
 2. each robot's (q, w) by input/output linearisation of its control point, g ahead
-   of the axle on heading phi (PAPER-NOTES erratum 4 corrects eq. 31):
+   of the axle on heading phi (docs/paper-departures.md, point 4, corrects eq. 31):
        q = cos(phi) x_dot + sin(phi) y_dot,   w = (-sin(phi) x_dot + cos(phi) y_dot) / g
    which is defined for every heading (the printed matrix divides by sin and cos),
    evaluated at the heading midway through the held control period (``held_io_linearisation``);

@@ -1,7 +1,7 @@
 """Tests for barswarm_env.geometry against outside oracles.
 
 Oracles: shapely's exact segment distance, central finite differences, and the
-geometric properties stated in the paper (Properties 1-3) and PAPER-NOTES.
+geometric properties stated in the paper (Properties 1-3) and docs/paper-departures.md.
 """
 
 from __future__ import annotations
@@ -444,7 +444,7 @@ def test_gradient_at_parallel_overlap_is_a_generalised_gradient():
         assert np.all(g >= lo - 1e-5) and np.all(g <= hi + 1e-5), (g, fwd, bwd)
 
 
-# ------------------------------------------- PAPER-NOTES erratum 1 (Lemma 1)
+# ----------------------------- docs/paper-departures.md, point 1 (Lemma 1)
 def lemma1_distance(a_i, b_i, a_j, b_j):
     """The paper's Lemma 1: eq. 2 line parameters, clamped independently (eq. 4), then eq. 5."""
     dot = lambda x, y: np.einsum("...k,...k->...", x, y)  # noqa: E731

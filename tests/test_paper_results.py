@@ -5,7 +5,7 @@ command for dt = 0.05 s and bars track it through bounded-force actuators, so J
 is only non-increasing up to time stepping. The expert's step-size control keeps
 every step's relative increase below JITTER (measured: below 3e-4). Steps in which
 a wrapped orientation crosses +-pi/2 are excluded with the paper's consensus:
-there J2 itself jumps (PAPER-NOTES erratum 6), whatever the policy does.
+there J2 itself jumps (docs/paper-departures.md, point 5), whatever the policy does.
 """
 
 import numpy as np
@@ -70,7 +70,7 @@ def test_bars_align_with_paper_consensus(expert_runs):
 
 
 def test_printed_sign_does_not_align():
-    """PAPER-NOTES erratum 3: the consensus sign as printed drives bars apart in angle."""
+    """docs/paper-departures.md, point 3: the consensus sign as printed drives bars apart in angle."""
     _, records = _rollouts("paper_simulation", "printed_law", seeds=range(5))
     polar = np.array([r.summary["final_polar_order"] for r in records])
     assert polar.mean() < 0.6

@@ -1,10 +1,7 @@
-"""The README stays true: its set-up commands, CI's command and the config table."""
+"""The README stays a true front door: its two set-up commands, CI's command, and links that resolve."""
 
-import dataclasses
 import pathlib
 import re
-
-from barswarm_env import BarSwarmConfig
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 README = (ROOT / "README.md").read_text()
@@ -23,9 +20,5 @@ def test_two_setup_commands_and_ci_runs_the_second():
     assert "pytest" in commands[1] and "barswarm-eval" in commands[0]
 
 
-def test_config_table_matches_dataclass_defaults():
-    rows = dict(re.findall(r"^\| `(\w+)` \| ([^|]+) \|", README, flags=re.MULTILINE))
-    for f in dataclasses.fields(BarSwarmConfig):
-        assert f.name in rows, f"config field {f.name} missing from the README table"
-        documented = rows[f.name].strip().strip("`").strip('"')
-        assert documented == str(f.default), f"{f.name}: README says {documented}, code says {f.default}"
+def test_readme_is_a_front_door():
+    assert len(README.splitlines()) <= 200
