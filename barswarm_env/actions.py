@@ -4,11 +4,19 @@ Bar embodiment: an action is ``(forward, sideways, turn)`` in [-1, 1]^3: speed
 along the bar (towards end B), speed across it, and turn rate, scaled by
 ``max_speed`` and ``max_turn_rate``. Unicycle embodiment: ``(q_A, w_A, q_B, w_B)``
 in [-1, 1]^4, each robot's linear and angular speed scaled by ``robot_max_speed``
-and ``robot_max_turn_rate``. Finite values outside [-1, 1] are clipped; NaN, inf, a
-wrong shape, a non-numeric value, or a missing or unknown agent raise.
+and ``robot_max_turn_rate``.
+
+Accepted: arrays (or nested lists) of real numbers, that is numpy dtype kinds
+integer, unsigned integer and floating (``REAL_KINDS``). Refused with ``TypeError``:
+bool, complex, string, bytes, datetime64, timedelta64, object and masked arrays.
+Finite values outside [-1, 1] are clipped, with one ``ActionOutOfBoundsWarning``
+per episode (``warn_out_of_bounds``); NaN, inf, a wrong shape, or a missing or
+unknown agent raise ``ValueError``.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -17,6 +25,16 @@ from .config import BarSwarmConfig
 ACTION_SIZE = 3
 #: Unicycle embodiment: (linear, angular) of robot A, then of robot B.
 UNICYCLE_ACTION_SIZE = 4
+#: numpy dtype kinds accepted as actions: signed int, unsigned int, floating (not bool "b" or complex "c").
+REAL_KINDS = "iuf"
+_ALLOWED = "an array of real numbers (integer or floating dtype)"
+_REFUSED = "bool, complex, string, datetime, object and masked arrays are refused"
+#: Bounds of every action component (the action space is Box(-1, 1)).
+ACTION_LOW, ACTION_HIGH = -1.0, 1.0
+
+
+class ActionOutOfBoundsWarning(UserWarning):
+    """An action outside [-1, 1] was clipped (issued at most once per episode)."""
 
 
 def action_size(embodiment: str) -> int:
@@ -35,14 +53,20 @@ def stack_actions(actions, agents: list[str], size: int = ACTION_SIZE) -> np.nda
         raise TypeError(f"actions must be a dict mapping agent name to action, got {type(actions).__name__}")
     if actions.keys() != set(agents):
         _check_keys(actions, agents)
-    try:  # fast path: one conversion for all agents
-        out = np.array([actions[a] for a in agents], dtype=float)
+    values = [actions[a] for a in agents]
+    try:  # fast path: one conversion for all agents, dtype as given so that it can be checked
+        raw = np.asarray(values)
     except (TypeError, ValueError):
-        out = None
-    if out is None or out.shape != (len(agents), size):
-        for agent in agents:  # slow path, only to name the offending agent
-            _one_action(agent, actions[agent], size)
-    return out
+        raw = None
+    if (
+        raw is None
+        or raw.dtype.kind not in REAL_KINDS
+        or raw.shape != (len(agents), size)
+        or not all(map(_is_real, values))  # stacking promotes bool to float and drops masks: check each
+    ):
+        # slow path: name the offending agent (raises); rows that all pass are stacked
+        return np.array([check_action(agent, v, size, finite=False) for agent, v in zip(agents, values)])
+    return raw.astype(float)
 
 
 def action_array(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndarray:
@@ -55,22 +79,52 @@ def action_array(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndar
     if isinstance(actions, dict):
         raise TypeError("step_array() takes an (N, action size) array; pass a dict to step() instead")
     try:
-        out = np.array(actions, dtype=float)
+        raw = np.asarray(actions)
     except (TypeError, ValueError):
+        raw = None
+    if isinstance(actions, np.ma.MaskedArray):
+        raise TypeError(f"actions are a masked array: must be {_ALLOWED}; pass actions.filled(value) instead")
+    rows_differ = isinstance(actions, (list, tuple)) and not all(map(_is_real, actions))  # bool rows promote
+    if raw is None or raw.dtype.kind not in REAL_KINDS or rows_differ:
+        if isinstance(actions, (list, tuple, np.ndarray)) and len(actions) == len(agents):
+            for agent, row in zip(agents, actions):  # name the first offending agent (row k is bar_k's)
+                check_action(agent, row, size, finite=False)
+        dtype = getattr(raw, "dtype", None)
         raise TypeError(
-            f"actions must be a numeric array of shape ({len(agents)}, {size}), got {type(actions).__name__}"
-        ) from None
-    if out.shape != (len(agents), size):
-        raise ValueError(
-            f"actions have shape {out.shape}: must be ({len(agents)}, {size}) = (live agents, action size)"
+            f"actions ({type(actions).__name__}, dtype {dtype}) must be {_ALLOWED} of shape "
+            f"({len(agents)}, {size}); {_REFUSED}"
         )
-    return out
+    if raw.shape != (len(agents), size):
+        raise ValueError(
+            f"actions have shape {raw.shape}: must be ({len(agents)}, {size}) = (live agents, action size)"
+        )
+    return raw.astype(float)  # a copy: the episode record must not alias the caller's buffer
+
+
+def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
+    """Issue one ``ActionOutOfBoundsWarning`` if a finite action is outside [-1, 1]; return whether it did.
+
+    Actions that are not all finite are left to the step's ``ValueError`` (no warning).
+    The caller keeps the flag, so the warning is given at most once per episode.
+    """
+    outside = (act < ACTION_LOW) | (act > ACTION_HIGH)  # NaN compares False
+    if not outside.any() or not np.isfinite(act).all():
+        return False
+    k = int(np.argmax(outside.any(axis=1)))
+    warnings.warn(
+        f"action for {agents[k]} {act[k].tolist()} is outside the action space [{ACTION_LOW}, {ACTION_HIGH}]: "
+        f"clipped to {np.clip(act[k], ACTION_LOW, ACTION_HIGH).tolist()}. Out-of-range actions are always clipped; "
+        "this warning is given once per episode (filter barswarm_env.ActionOutOfBoundsWarning to silence it)",
+        ActionOutOfBoundsWarning,
+        stacklevel=3,
+    )
+    return True
 
 
 def raise_not_finite(act: np.ndarray, agents: list[str]) -> None:
     """Raise the ValueError that names the first agent whose action is NaN or inf."""
     for agent, row in zip(agents, act):
-        _one_action(agent, row, len(row))
+        check_action(agent, row, len(row))
     raise AssertionError("raise_not_finite called with finite actions")  # pragma: no cover
 
 
@@ -82,14 +136,34 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
     raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
 
 
-def _one_action(agent: str, action, size: int) -> np.ndarray:
+def _is_real(value) -> bool:
+    """True if ``value`` is not masked and has (or numpy infers for it) a real-number dtype."""
+    dtype = getattr(value, "dtype", None)
+    if not isinstance(dtype, np.dtype):  # lists, scalars, tensors of other libraries
+        try:
+            dtype = np.asarray(value).dtype
+        except (TypeError, ValueError):
+            return False
+    return dtype.kind in REAL_KINDS and not isinstance(value, np.ma.MaskedArray)
+
+
+def check_action(agent: str, action, size: int, finite: bool = True) -> np.ndarray:
+    """Validate one agent's action (dtype, shape and, if ``finite``, finiteness); return it as float64."""
+    if isinstance(action, np.ma.MaskedArray):
+        raise TypeError(f"action for {agent} is a masked array: must be {_ALLOWED}; pass action.filled(value) instead")
     try:
-        arr = np.asarray(action, dtype=float)
+        raw = np.asarray(action)
     except (TypeError, ValueError):
-        raise TypeError(f"action for {agent} must be numeric, shape ({size},), got {action!r}") from None
-    if arr.shape != (size,):
-        raise ValueError(f"action for {agent} has shape {arr.shape}: must be ({size},)")
-    if not np.all(np.isfinite(arr)):
+        raise TypeError(f"action for {agent} must be {_ALLOWED} of shape ({size},), got {action!r}") from None
+    if raw.dtype.kind not in REAL_KINDS:
+        raise TypeError(
+            f"action for {agent} has dtype {raw.dtype}: must be {_ALLOWED} of shape ({size},); {_REFUSED}; "
+            f"got {action!r}"
+        )
+    if raw.shape != (size,):
+        raise ValueError(f"action for {agent} has shape {raw.shape}: must be ({size},)")
+    arr = raw.astype(float)
+    if finite and not np.all(np.isfinite(arr)):
         raise ValueError(f"action for {agent} is not finite: {arr.tolist()} (NaN and inf are rejected)")
     return arr
 

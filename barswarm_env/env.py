@@ -11,7 +11,7 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import graph
-from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions
+from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions, warn_out_of_bounds
 from .config import BarSwarmConfig, make_config
 from .metrics import cohesion_bound, nematic_order, polar_order, time_to_aggregate
 from .observations import ObservationLayout, build_state, state_space
@@ -38,8 +38,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     end B), scaled by ``max_speed`` (m/s) and ``max_turn_rate`` (rad/s). The
     command is turned into a world velocity at the start of the control period
     and tracked by bounded-force actuators for ``substeps`` physics steps of
-    ``dt / substeps`` s. Finite out-of-range values are clipped; NaN/inf,
-    wrong shapes, and missing or unknown agents raise ``ValueError``.
+    ``dt / substeps`` s. An action must be an array of real numbers (integer
+    or floating dtype); bool, complex, string, datetime, object and masked
+    arrays raise ``TypeError``. Finite out-of-range values are clipped to
+    [-1, 1] by ``step``, ``step_array`` and the AEC ``barswarm_v0.env()`` alike,
+    with one ``ActionOutOfBoundsWarning`` per episode (the first clipped action);
+    NaN/inf, wrong shapes, and missing or unknown agents raise ``ValueError``.
     With ``embodiment="unicycle"`` it is ``Box(-1, 1, (4,), float32)`` =
     (q_A, w_A, q_B, w_B): linear and angular speed of the robot at end A, then
     of the robot at end B, scaled by ``robot_max_speed`` and
@@ -179,6 +183,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._steps_in_contact = 0
         self._diameter_log: dict[int, float] = {}
         self._prev_j = None
+        self._clip_warned = False  # ActionOutOfBoundsWarning: once per episode
         self._refresh()
         obs = self._observations()
         infos = {a: {} for a in self.agents}
@@ -186,7 +191,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     def step(self, actions):
         agents = self.agents
-        obs, reward, new_contacts, truncated = self._advance(stack_actions(actions, agents, self._action_size))
+        act = stack_actions(actions, agents, self._action_size)
+        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, agents)
+        obs, reward, new_contacts, truncated = self._advance(act)
         rewards = dict(zip(agents, reward.tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
@@ -203,7 +210,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         can be mixed within an episode. The observation array is the env's own: copy it
         to keep it past the next step.
         """
-        return self._advance(action_array(actions, self.agents, self._action_size))
+        act = action_array(actions, self.agents, self._action_size)
+        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, self.agents)
+        return self._advance(act)
 
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""

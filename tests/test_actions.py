@@ -1,0 +1,202 @@
+"""Action inputs: what ``step``, ``step_array`` and the AEC env accept, refuse, clip and warn about.
+
+Oracles: numpy's own dtype kinds (what a "real number" array is), ``np.clip`` (an
+out-of-range action must act exactly like its clipped value), and counts of the
+warnings and log records that the three entry points emit.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+
+import numpy as np
+import pytest
+
+from barswarm_env import barswarm_v0
+from barswarm_env.actions import ActionOutOfBoundsWarning
+
+N = 3
+BAD = {
+    "str_array": np.array(["1", "0", "0"]),
+    "str_list": ["0.5", "0", "0"],
+    "bytes": np.array([b"1", b"0", b"0"]),
+    "datetime64": np.array(["2020-01-01"] * 3, dtype="datetime64[D]"),
+    "timedelta64": np.array([1, 0, 0], dtype="timedelta64[s]"),
+    "complex": np.array([0.5 + 0.5j, 0, 0]),
+    "complex_no_imag": np.array([0.5, 0, 0], dtype=complex),
+    "bool": np.array([True, False, True]),
+    "bool_list": [True, False, True],
+    "object": np.array([0.1, 0.0, 0.0], dtype=object),
+    "none": None,
+    "masked": np.ma.masked_array([0.5, 0.0, 0.0], mask=[True, False, False]),
+    "masked_nothing_masked": np.ma.masked_array([0.5, 0.0, 0.0]),
+}
+#: what the message must name besides the agent
+BAD_PATTERN = {"masked": "masked", "masked_nothing_masked": "masked", "str_list": "<U3", "bool_list": "bool",
+               "none": "object", "str_array": "<U1", "bytes": "S1", "datetime64": "datetime64",
+               "timedelta64": "timedelta64", "complex": "complex", "complex_no_imag": "complex", "bool": "bool",
+               "object": "object"}  # fmt: skip
+GOOD = {
+    "float64": np.array([0.5, -0.25, 0.75]),
+    "float32": np.array([0.5, -0.25, 0.75], dtype=np.float32),
+    "float16": np.array([0.5, -0.25, 0.75], dtype=np.float16),
+    "int64": np.array([1, 0, -1]),
+    "uint8": np.array([1, 0, 1], dtype=np.uint8),
+    "int_list": [1, 0, -1],
+    "float_list": [0.5, -0.25, 0.75],
+}
+
+
+def idle_dict(agents):
+    return {a: np.zeros(3) for a in agents}
+
+
+def aec_steps(env, actions_by_agent, cycles):
+    """Run ``cycles`` AEC cycles giving each agent its action from the dict."""
+    for _ in range(cycles * len(env.possible_agents)):
+        agent = env.agent_selection
+        *_, term, trunc, _ = env.last()
+        env.step(None if term or trunc else actions_by_agent[agent])
+
+
+# ------------------------------------------------------------------ item 8: refused dtypes
+@pytest.mark.parametrize("name", list(BAD))
+def test_step_dict_refuses_non_real_actions(name):
+    env = barswarm_v0.parallel_env(n_bars=N)
+    env.reset(seed=0)
+    before = env.poses.copy()
+    acts = dict(idle_dict(env.agents), bar_1=BAD[name])
+    with pytest.raises(TypeError, match=rf"bar_1.*{BAD_PATTERN[name]}"):
+        env.step(acts)
+    assert np.array_equal(env.poses, before)  # nothing advanced
+    ref = barswarm_v0.parallel_env(n_bars=N)
+    ref.reset(seed=0)
+    assert np.array_equal(env.step(idle_dict(env.agents))[0]["bar_1"], ref.step(idle_dict(ref.agents))[0]["bar_1"])
+
+
+@pytest.mark.parametrize("name", list(BAD))
+def test_step_array_refuses_non_real_actions(name):
+    env = barswarm_v0.parallel_env(n_bars=N)
+    env.reset(seed=0)
+    before = env.poses.copy()
+    rows = [np.zeros(3), BAD[name], np.zeros(3)]  # a list of rows: row 1 is bar_1's
+    with pytest.raises(TypeError, match=rf"bar_1.*{BAD_PATTERN[name]}"):
+        env.step_array(rows)
+    if name not in ("str_list", "bool_list", "none"):  # a whole (N, 3) array of that dtype
+        whole = np.ma.masked_array(np.zeros((N, 3)), mask=np.eye(N)) if "masked" in name else np.stack([BAD[name]] * N)
+        with pytest.raises(TypeError, match=BAD_PATTERN[name]):
+            env.step_array(whole)
+    assert np.array_equal(env.poses, before)
+
+
+@pytest.mark.parametrize("name", list(BAD))
+def test_aec_refuses_non_real_actions_at_the_agents_own_turn(name):
+    env = barswarm_v0.env(n_bars=N)
+    env.reset(seed=0)
+    env.step(np.zeros(3))  # bar_0
+    assert env.agent_selection == "bar_1"
+    with pytest.raises(TypeError, match=rf"bar_1.*{BAD_PATTERN[name]}"):
+        env.step(BAD[name])
+    assert env.agent_selection == "bar_1"  # the refused turn can be given again
+
+
+@pytest.mark.parametrize("name", list(GOOD))
+def test_real_number_actions_of_any_int_or_float_dtype_act_as_float64(name):
+    value = GOOD[name]
+    expected = np.asarray(value).astype(float)
+    results = []
+    for act in (value, expected):
+        env = barswarm_v0.parallel_env(n_bars=N)
+        env.reset(seed=3)
+        env.step(dict(idle_dict(env.agents), bar_2=act))
+        env.step_array([np.zeros(3), act, np.zeros(3)])
+        results.append(env.poses)
+    assert np.array_equal(*results)
+
+
+def test_aec_keeps_each_turns_action_when_the_caller_reuses_one_buffer():
+    buffer = np.zeros(3)
+    env = barswarm_v0.env(n_bars=N)
+    env.reset(seed=2)
+    for k in range(N):
+        buffer[:] = (0.1 * (k + 1), 0.0, 0.0)
+        env.step(buffer)
+    ref = barswarm_v0.parallel_env(n_bars=N)
+    ref.reset(seed=2)
+    ref.step({f"bar_{k}": np.array([0.1 * (k + 1), 0.0, 0.0]) for k in range(N)})
+    assert np.array_equal(env.unwrapped.poses, ref.poses)
+
+
+# ------------------------------------------------------------------ item 11: clip, warn once per episode
+BIG = np.array([[5.0, -7.0, 3.0], [-2.0, 0.5, -9.0], [0.2, 1e6, -0.3]])
+CYCLES = 6
+
+
+def _count_clip_warnings(run):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run()
+    return sum(issubclass(w.category, ActionOutOfBoundsWarning) for w in caught), caught
+
+
+@pytest.mark.parametrize("form", ["step", "step_array", "aec"])
+def test_out_of_range_actions_clip_like_np_clip_and_warn_once_per_episode(form, caplog):
+    caplog.set_level(logging.DEBUG)
+
+    def episodes(env, actions):
+        poses = []
+        for seed in (4, 5):
+            env.reset(seed=seed)
+            if form == "aec":
+                aec_steps(env, dict(zip(env.possible_agents, actions)), CYCLES)
+                poses.append(env.unwrapped.poses)
+            else:
+                for _ in range(CYCLES):
+                    env.step(dict(zip(env.agents, actions))) if form == "step" else env.step_array(actions)
+                poses.append(env.poses)
+        return poses
+
+    make = barswarm_v0.env if form == "aec" else barswarm_v0.parallel_env
+    out_of_range = []
+    count, caught = _count_clip_warnings(lambda: out_of_range.extend(episodes(make(n_bars=N), BIG)))
+    assert count == 2  # two episodes, one warning each
+    first = next(w for w in caught if issubclass(w.category, ActionOutOfBoundsWarning))
+    assert "bar_0" in str(first.message) and "clipped" in str(first.message)
+    assert not caplog.records  # no log lines (PettingZoo's clip wrapper logged one per action)
+    clipped = []
+    count, _ = _count_clip_warnings(lambda: clipped.extend(episodes(make(n_bars=N), np.clip(BIG, -1, 1))))
+    assert count == 0
+    assert not caplog.records
+    for a, b in zip(out_of_range, clipped):
+        assert np.array_equal(a, b)
+
+
+def test_in_range_float64_and_float32_actions_give_no_warning_and_no_log_in_aec(caplog):
+    caplog.set_level(logging.DEBUG)
+    env = barswarm_v0.env(n_bars=N, max_cycles=CYCLES)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for dtype in (np.float64, np.float32):
+            env.reset(seed=1)
+            aec_steps(env, {a: np.array([0.5, -1.0, 1.0], dtype=dtype) for a in env.possible_agents}, CYCLES)
+    assert not caplog.records
+
+
+def test_warning_points_at_the_callers_line():
+    env = barswarm_v0.parallel_env(n_bars=N)
+    env.reset(seed=0)
+    with pytest.warns(ActionOutOfBoundsWarning) as caught:
+        env.step(dict(idle_dict(env.agents), bar_2=np.array([0.0, 2.0, 0.0])))
+    assert caught[0].filename == __file__
+    assert "bar_2" in str(caught[0].message)
+
+
+def test_refused_step_does_not_use_up_the_episodes_warning():
+    env = barswarm_v0.parallel_env(n_bars=N)
+    env.reset(seed=0)
+    bad = dict(idle_dict(env.agents), bar_0=np.array([2.0, 0.0, 0.0]), bar_1=np.array([np.nan, 0.0, 0.0]))
+    count, _ = _count_clip_warnings(lambda: pytest.raises(ValueError, env.step, bad))
+    assert count == 0  # the step is refused (NaN): nothing was clipped
+    count, _ = _count_clip_warnings(lambda: env.step(dict(idle_dict(env.agents), bar_0=np.array([2.0, 0, 0]))))
+    assert count == 1
