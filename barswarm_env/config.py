@@ -81,7 +81,10 @@ class BarSwarmConfig:
     collision_penalty: float = field(default=1.0, metadata={"low": 0.0})
     reward_scale: float = field(default=1.0, metadata=_positive())
     aggregation_diameter: float = field(default=1.0, metadata=_positive())
-    render_size: int = field(default=600, metadata={"int": True, "low": 64})
+    # Upper bound: render_size=30000 crashed the process inside pygame (segfault, pygame-ce 2.5.8, measured);
+    # 16384 took 18 s per rgb_array frame and needs 1.9 GB (32-bit canvas plus the returned uint8 array);
+    # 8192 took 3.4 s and 0.5 GB: a poster-sized frame, far inside what pygame handles.
+    render_size: int = field(default=600, metadata={"int": True, "low": 64, "high": 8192})
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
