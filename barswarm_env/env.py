@@ -185,6 +185,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._prev_j = None
         self._clip_warned = False  # ActionOutOfBoundsWarning: once per episode
         self._refresh()
+        if self.render_mode == "human":  # open the window now, not after the first step's physics
+            self.render()
         obs = self._observations()
         infos = {a: {} for a in self.agents}
         return obs, infos

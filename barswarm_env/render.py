@@ -4,6 +4,12 @@ Draws bar-shaped robots (thick rounded segments), the interaction-graph edges
 between them and, optionally, the two end robots of every bar, either into a
 window (``"human"``) or into an off-screen RGB array (``"rgb_array"``).
 pygame is imported lazily, so the rest of the package works without it.
+
+Several human renderers can be open at once: each has its own ``pygame.Window``
+(pygame-ce >= 2.4), and ``pygame.display``, which is process-wide, is
+reference-counted (``_DISPLAY``): it is initialised with the first window and
+quit only when the last one closes, and only if this module initialised it.
+A window whose display was quit by other code is reopened at the next frame.
 """
 
 from __future__ import annotations
@@ -45,6 +51,30 @@ SCALE_BAR_TICK_PX = 4
 FONT_SIZE_PX = 18
 
 PYGAME_MISSING = 'pygame-ce is not installed; run pip install "barswarm[render]"'
+WINDOW_TITLE = "barswarm"
+
+
+class _DisplayUsers:
+    """Open human windows in this process, and whether this module initialised pygame.display."""
+
+    count = 0
+    initialised_here = False
+
+    def acquire(self, pg) -> None:
+        if not pg.display.get_init():
+            pg.display.init()
+            self.initialised_here = True
+        self.count += 1
+
+    def release(self, pg) -> None:
+        self.count = max(self.count - 1, 0)
+        if self.count == 0 and self.initialised_here:
+            if pg.display.get_init():
+                pg.display.quit()
+            self.initialised_here = False
+
+
+_DISPLAY = _DisplayUsers()
 
 
 class SwarmRenderer:
@@ -120,11 +150,13 @@ class SwarmRenderer:
         return None
 
     def close(self) -> None:
-        """Close the window if one was opened; safe to call repeatedly."""
+        """Close this renderer's window if one was opened (other renderers' stay open); safe to call repeatedly."""
         if self._window is not None:
-            self._pg.display.quit()
+            if self._pg.display.get_init():
+                self._window.destroy()
             self._window = None
             self._clock = None
+            _DISPLAY.release(self._pg)
 
     # -- helpers -----------------------------------------------------------
 
@@ -172,6 +204,8 @@ class SwarmRenderer:
 
     def _get_font(self):
         """Return a font for labels, or None if fonts are unavailable."""
+        if self._font is not None and not self._pg.font.get_init():  # other code quit pygame.font
+            self._font = None
         if self._font is None and not self._font_failed:
             try:
                 self._pg.font.init()
@@ -182,12 +216,25 @@ class SwarmRenderer:
 
     def _show(self, canvas):
         pg = self._pg
+        if self._window is not None and not pg.display.get_init():  # quit by other code: reopen
+            self._window = None
+            _DISPLAY.release(pg)
         if self._window is None:
-            pg.display.init()
-            self._window = pg.display.set_mode((self.window_size, self.window_size))
-            pg.display.set_caption("barswarm")
-            self._clock = pg.time.Clock()
+            self._open_window()
         pg.event.pump()
-        self._window.blit(canvas, (0, 0))
-        pg.display.flip()
+        self._window.get_surface().blit(canvas, (0, 0))
+        self._window.flip()
         self._clock.tick(self.fps)
+
+    def _open_window(self) -> None:
+        """Open this renderer's window now (human mode; the first frame would otherwise open it)."""
+        if self.render_mode != "human" or self._window is not None:
+            return
+        pg = self._pg
+        _DISPLAY.acquire(pg)
+        try:
+            self._window = pg.Window(WINDOW_TITLE, (self.window_size, self.window_size))
+        except BaseException:
+            _DISPLAY.release(pg)
+            raise
+        self._clock = pg.time.Clock()
