@@ -76,6 +76,8 @@ class BarSwarmConfig:
     max_cycles: int = field(default=500, metadata={"int": True, "low": 1})
     spawn_size: float = field(default=6.0, metadata=_positive())
     spawn_gap: float = field(default=0.2, metadata=_positive())
+    # topology="proximity" only: grow the spawn so that the interaction graph at reset is connected
+    spawn_connected: bool = field(default=False, metadata={"bool": True})
     observed_neighbors: int = field(default=9, metadata={"int": True, "low": 1})
     reward: str = field(default="potential", metadata={"choices": REWARD_MODES})
     collision_penalty: float = field(default=1.0, metadata={"low": 0.0})
@@ -155,6 +157,12 @@ class BarSwarmConfig:
                 f"spawn_gap={self.spawn_gap!r} is invalid: must be at least 2 * bar_radius "
                 f"= {2 * self.bar_radius!r} so that spawned bars do not touch"
             )
+        if self.spawn_connected and self.topology == "proximity" and self.spawn_gap >= self.interaction_radius:
+            raise ValueError(
+                f"spawn_connected=True needs spawn_gap={self.spawn_gap!r} < interaction_radius="
+                f"{self.interaction_radius!r}: a linked bar must be at least spawn_gap and at most "
+                "interaction_radius away"
+            )
 
 
 def _check_field(f: dataclasses.Field, value: Any, cfg: BarSwarmConfig) -> Any:
@@ -166,6 +174,10 @@ def _check_field(f: dataclasses.Field, value: Any, cfg: BarSwarmConfig) -> Any:
         if value not in meta["choices"]:
             raise ValueError(f"{name}={value!r} is invalid: must be one of {meta['choices']}")
         return value
+    if meta.get("bool"):
+        if not isinstance(value, (bool, np.bool_)):
+            raise TypeError(f"{name}={value!r} is invalid: must be True or False")
+        return bool(value)
     if meta.get("per_bar"):
         return _check_half_length(value, cfg.n_bars)
     if meta.get("int"):

@@ -5,6 +5,13 @@ centred on the origin, orientations uniform in (-pi/2, pi/2], accepted one bar
 at a time when its segment distance to every bar already placed is at least
 ``spawn_gap``. The scenario presets themselves (paper_simulation,
 paper_experiment) are config overrides in ``config.SCENARIO_PRESETS``.
+
+Connected spawn (``spawn_connected=True`` with ``topology="proximity"``): the
+first bar as above; every next bar is drawn near a bar already placed, chosen
+at random, and accepted when it is at least ``spawn_gap`` from every placed bar,
+within ``interaction_radius`` of at least one, and its midpoint inside the
+``spawn_size`` square. The proximity graph at reset is then connected (a tree
+grown bar by bar, plus whatever other pairs happen to be close).
 """
 
 from __future__ import annotations
@@ -18,6 +25,9 @@ from .graph import complete_edges
 #: Candidate poses drawn per bar before the sampler gives up.
 SPAWN_ATTEMPTS = 2000
 _BATCH = 64
+#: Connected spawn: a link must be shorter than this fraction of interaction_radius, so that
+#: rounding in the step's own distance computation (numpy or compiled) cannot drop the edge.
+LINK_MARGIN = 1.0 - 1e-9
 
 
 def first_clear_numpy(cand: np.ndarray, placed: np.ndarray, h_new: float, h_placed: np.ndarray, gap: float) -> int:
@@ -34,6 +44,8 @@ def sample_poses(config: BarSwarmConfig, rng: np.random.Generator, first_clear=f
     one, ``kernels.first_clear``); both accept the same candidates, so the poses do not
     depend on it.
     """
+    if config.spawn_connected and config.topology == "proximity":
+        return sample_connected_poses(config, rng)
     n, half = config.n_bars, 0.5 * config.spawn_size
     h = config.half_lengths
     poses = np.zeros((n, 3))
@@ -52,6 +64,38 @@ def sample_poses(config: BarSwarmConfig, rng: np.random.Generator, first_clear=f
                 f"could not place bar {k} of n_bars={n} with spawn_gap={config.spawn_gap} "
                 f"inside spawn_size={config.spawn_size} after {SPAWN_ATTEMPTS} tries: "
                 "enlarge spawn_size or lower spawn_gap / n_bars"
+            )
+    poses[:, 2] = wrap_angle(poses[:, 2])
+    return poses
+
+
+def sample_connected_poses(config: BarSwarmConfig, rng: np.random.Generator) -> np.ndarray:
+    """Draw non-touching start poses (N, 3) whose proximity graph is connected (see the module docstring)."""
+    n, half = config.n_bars, 0.5 * config.spawn_size
+    h, radius, gap = config.half_lengths, config.interaction_radius, config.spawn_gap
+    poses = np.zeros((n, 3))
+    poses[0] = (*rng.uniform(-half, half, 2), rng.uniform(-HALF_PI, HALF_PI))
+    for k in range(1, n):
+        for _ in range(SPAWN_ATTEMPTS // _BATCH):
+            anchor = rng.integers(0, k, _BATCH)
+            reach = radius + h[anchor] + h[k]  # a midpoint farther than this from the anchor's cannot link
+            xy = poses[anchor, :2] + rng.uniform(-1.0, 1.0, (_BATCH, 2)) * reach[:, None]
+            cand = np.column_stack((xy, rng.uniform(-HALF_PI, HALF_PI, _BATCH)))
+            d = bar_distance(cand[:, None, :], poses[None, :k], float(h[k]), h[None, :k])
+            ok = (
+                np.all(np.abs(xy) <= half, axis=1)
+                & np.all(d >= gap, axis=1)
+                & np.any(d <= radius * LINK_MARGIN, axis=1)
+            )
+            hits = np.flatnonzero(ok)
+            if len(hits):
+                poses[k] = cand[hits[0]]
+                break
+        else:
+            raise ValueError(
+                f"spawn_connected: could not place bar {k} of n_bars={n} within interaction_radius={radius} "
+                f"of a placed bar, spawn_gap={gap} from all, inside spawn_size={config.spawn_size}, "
+                f"after {SPAWN_ATTEMPTS} tries: enlarge spawn_size or interaction_radius, or lower spawn_gap"
             )
     poses[:, 2] = wrap_angle(poses[:, 2])
     return poses
