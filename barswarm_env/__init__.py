@@ -5,6 +5,7 @@ observation slices and the geometry are re-exported here.
 """
 
 from . import barswarm_v0  # noqa: E402  (after the classes it wraps)
+from .actions import ActionOutOfBoundsWarning
 from .config import BarSwarmConfig, make_config
 from .env import BarSwarmParallelEnv
 from .observations import NEIGHBOR, ObservationLayout
@@ -12,6 +13,7 @@ from .registration import ENV_ID, register_envs
 
 __version__ = "0.1.0"
 __all__ = [
+    "ActionOutOfBoundsWarning",
     "BarSwarmConfig",
     "BarSwarmParallelEnv",
     "ENV_ID",

@@ -82,17 +82,20 @@ def action_array(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndar
         raw = np.asarray(actions)
     except (TypeError, ValueError):
         raw = None
+    expected = f"actions must be a numeric array of shape ({len(agents)}, {size})"
     if isinstance(actions, np.ma.MaskedArray):
-        raise TypeError(f"actions are a masked array: must be {_ALLOWED}; pass actions.filled(value) instead")
+        raise TypeError(f"{expected}, not a masked array: pass actions.filled(value) instead")
     rows_differ = isinstance(actions, (list, tuple)) and not all(map(_is_real, actions))  # bool rows promote
     if raw is None or raw.dtype.kind not in REAL_KINDS or rows_differ:
         if isinstance(actions, (list, tuple, np.ndarray)) and len(actions) == len(agents):
             for agent, row in zip(agents, actions):  # name the first offending agent (row k is bar_k's)
-                check_action(agent, row, size, finite=False)
-        dtype = getattr(raw, "dtype", None)
+                try:
+                    check_action(agent, row, size, finite=False)
+                except TypeError as exc:
+                    raise TypeError(f"{expected}: {exc}") from None
         raise TypeError(
-            f"actions ({type(actions).__name__}, dtype {dtype}) must be {_ALLOWED} of shape "
-            f"({len(agents)}, {size}); {_REFUSED}"
+            f"{expected} of real numbers (integer or floating dtype), got {type(actions).__name__} "
+            f"of dtype {getattr(raw, 'dtype', None)}; {_REFUSED}"
         )
     if raw.shape != (len(agents), size):
         raise ValueError(

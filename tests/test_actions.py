@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from barswarm_env import barswarm_v0
-from barswarm_env.actions import ActionOutOfBoundsWarning
+from barswarm_env import ActionOutOfBoundsWarning
 
 N = 3
 BAD = {
