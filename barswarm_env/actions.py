@@ -108,16 +108,18 @@ def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
     """Issue one ``ActionOutOfBoundsWarning`` if a finite action is outside [-1, 1]; return whether it did.
 
     Actions that are not all finite are left to the step's ``ValueError`` (no warning).
-    The caller keeps the flag, so the warning is given at most once per episode.
+    The caller keeps the flag, so the warning is given at most once per episode; its text
+    names the agent only, so Python's default filter shows it once per call site and agent.
     """
     outside = (act < ACTION_LOW) | (act > ACTION_HIGH)  # NaN compares False
     if not outside.any() or not np.isfinite(act).all():
         return False
     k = int(np.argmax(outside.any(axis=1)))
+    # No values in the text: Python's default filter then shows it once per call site and agent, not per episode.
     warnings.warn(
-        f"action for {agents[k]} {act[k].tolist()} is outside the action space [{ACTION_LOW}, {ACTION_HIGH}]: "
-        f"clipped to {np.clip(act[k], ACTION_LOW, ACTION_HIGH).tolist()}. Out-of-range actions are always clipped; "
-        "this warning is given once per episode (filter barswarm_env.ActionOutOfBoundsWarning to silence it)",
+        f"an action of {agents[k]} was outside the action space [{ACTION_LOW}, {ACTION_HIGH}] and was clipped: "
+        "barswarm clips out-of-range actions and warns at most once per episode "
+        "(filter barswarm_env.ActionOutOfBoundsWarning to silence it)",
         ActionOutOfBoundsWarning,
         stacklevel=3,
     )

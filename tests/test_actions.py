@@ -200,3 +200,14 @@ def test_refused_step_does_not_use_up_the_episodes_warning():
     assert count == 0  # the step is refused (NaN): nothing was clipped
     count, _ = _count_clip_warnings(lambda: env.step(dict(idle_dict(env.agents), bar_0=np.array([2.0, 0, 0]))))
     assert count == 1
+
+
+def test_with_pythons_default_filter_the_warning_shows_once_for_many_episodes():
+    env = barswarm_v0.parallel_env(n_bars=N, max_cycles=2)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        for seed in range(4):
+            env.reset(seed=seed)
+            while env.agents:
+                env.step(dict(zip(env.agents, BIG)))
+    assert sum(issubclass(w.category, ActionOutOfBoundsWarning) for w in caught) == 1
