@@ -6,8 +6,8 @@ window (``"human"``) or into an off-screen RGB array (``"rgb_array"``).
 pygame is imported lazily, so the rest of the package works without it.
 
 Several human renderers can be open at once: each has its own ``pygame.Window``
-(pygame-ce >= 2.4), and ``pygame.display``, which is process-wide, is
-reference-counted (``_DISPLAY``): it is initialised with the first window and
+(pygame-ce >= 2.4; tested with 2.5.8), and ``pygame.display``, which is process-wide, is
+reference-counted (``_DISPLAY``, the renderers with an open window): it is initialised with the first window and
 quit only when the last one closes, and only if this module initialised it.
 A window whose display was quit by other code is reopened at the next frame.
 """
@@ -15,6 +15,7 @@ A window whose display was quit by other code is reopened at the next frame.
 from __future__ import annotations
 
 import os
+import weakref
 
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
@@ -55,20 +56,24 @@ WINDOW_TITLE = "barswarm"
 
 
 class _DisplayUsers:
-    """Open human windows in this process, and whether this module initialised pygame.display."""
+    """Renderers with an open human window, and whether this module initialised pygame.display.
 
-    count = 0
-    initialised_here = False
+    A weak set, so that a renderer dropped without ``close()`` does not keep the display up for ever.
+    """
 
-    def acquire(self, pg) -> None:
+    def __init__(self) -> None:
+        self.renderers: weakref.WeakSet = weakref.WeakSet()
+        self.initialised_here = False
+
+    def acquire(self, pg, renderer) -> None:
         if not pg.display.get_init():
             pg.display.init()
             self.initialised_here = True
-        self.count += 1
+        self.renderers.add(renderer)
 
-    def release(self, pg) -> None:
-        self.count = max(self.count - 1, 0)
-        if self.count == 0 and self.initialised_here:
+    def release(self, pg, renderer) -> None:
+        self.renderers.discard(renderer)
+        if not self.renderers and self.initialised_here:
             if pg.display.get_init():
                 pg.display.quit()
             self.initialised_here = False
@@ -156,7 +161,7 @@ class SwarmRenderer:
                 self._window.destroy()
             self._window = None
             self._clock = None
-            _DISPLAY.release(self._pg)
+            _DISPLAY.release(self._pg, self)
 
     # -- helpers -----------------------------------------------------------
 
@@ -218,7 +223,7 @@ class SwarmRenderer:
         pg = self._pg
         if self._window is not None and not pg.display.get_init():  # quit by other code: reopen
             self._window = None
-            _DISPLAY.release(pg)
+            _DISPLAY.release(pg, self)
         if self._window is None:
             self._open_window()
         pg.event.pump()
@@ -231,10 +236,10 @@ class SwarmRenderer:
         if self.render_mode != "human" or self._window is not None:
             return
         pg = self._pg
-        _DISPLAY.acquire(pg)
+        _DISPLAY.acquire(pg, self)
         try:
             self._window = pg.Window(WINDOW_TITLE, (self.window_size, self.window_size))
         except BaseException:
-            _DISPLAY.release(pg)
+            _DISPLAY.release(pg, self)
             raise
         self._clock = pg.time.Clock()

@@ -9,6 +9,8 @@ physics).
 
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 import pytest
 
@@ -127,3 +129,14 @@ def test_render_size_above_the_bound_is_refused(size):
 
 def test_render_size_at_the_bound_is_accepted():
     assert barswarm_v0.parallel_env(render_size=8192).config.render_size == 8192
+
+
+def test_a_human_env_dropped_without_close_does_not_keep_the_display_up():
+    dropped = barswarm_v0.parallel_env(render_mode="human", **SMALL)
+    dropped.reset(seed=0)
+    del dropped
+    gc.collect()
+    env = barswarm_v0.parallel_env(render_mode="human", **SMALL)
+    env.reset(seed=0)
+    env.close()
+    assert not pygame.display.get_init()
