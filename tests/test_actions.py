@@ -211,3 +211,14 @@ def test_with_pythons_default_filter_the_warning_shows_once_for_many_episodes():
             while env.agents:
                 env.step(dict(zip(env.agents, BIG)))
     assert sum(issubclass(w.category, ActionOutOfBoundsWarning) for w in caught) == 1
+
+
+def test_warning_turned_into_an_error_refuses_the_step_before_any_physics():
+    env = barswarm_v0.parallel_env(n_bars=N)
+    env.reset(seed=0)
+    before = env.poses.copy()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ActionOutOfBoundsWarning)
+        with pytest.raises(ActionOutOfBoundsWarning, match="bar_0"):
+            env.step_array(BIG)
+    assert np.array_equal(env.poses, before)
