@@ -154,17 +154,15 @@ def _is_real(value) -> bool:
 
 def check_action(agent: str, action, size: int, finite: bool = True) -> np.ndarray:
     """Validate one agent's action (dtype, shape and, if ``finite``, finiteness); return it as float64."""
+    expected = f"action for {agent} must be numeric, {_ALLOWED} of shape ({size},)"
     if isinstance(action, np.ma.MaskedArray):
-        raise TypeError(f"action for {agent} is a masked array: must be {_ALLOWED}; pass action.filled(value) instead")
+        raise TypeError(f"{expected}, not a masked array: pass action.filled(value) instead")
     try:
         raw = np.asarray(action)
     except (TypeError, ValueError):
-        raise TypeError(f"action for {agent} must be {_ALLOWED} of shape ({size},), got {action!r}") from None
+        raise TypeError(f"{expected}, got {action!r}") from None
     if raw.dtype.kind not in REAL_KINDS:
-        raise TypeError(
-            f"action for {agent} has dtype {raw.dtype}: must be {_ALLOWED} of shape ({size},); {_REFUSED}; "
-            f"got {action!r}"
-        )
+        raise TypeError(f"{expected}, not dtype {raw.dtype} ({_REFUSED}); got {action!r}")
     if raw.shape != (size,):
         raise ValueError(f"action for {agent} has shape {raw.shape}: must be ({size},)")
     arr = raw.astype(float)
