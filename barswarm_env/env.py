@@ -11,7 +11,7 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import graph
-from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions
+from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions, warn_out_of_bounds
 from .config import BarSwarmConfig, make_config
 from .errors import ResetNeeded
 from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_order
@@ -39,8 +39,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     end B), scaled by ``max_speed`` (m/s) and ``max_turn_rate`` (rad/s). The
     command is turned into a world velocity at the start of the control period
     and tracked by bounded-force actuators for ``substeps`` physics steps of
-    ``dt / substeps`` s. Finite out-of-range values are clipped; NaN/inf,
-    wrong shapes, and missing or unknown agents raise ``ValueError``.
+    ``dt / substeps`` s. An action must be an array of real numbers (integer
+    or floating dtype); bool, complex, string, datetime, object and masked
+    arrays raise ``TypeError``. Finite out-of-range values are clipped to
+    [-1, 1] by ``step``, ``step_array`` and the AEC ``barswarm_v0.env()`` alike,
+    with one ``ActionOutOfBoundsWarning`` per episode (the first clipped action);
+    NaN/inf, wrong shapes, and missing or unknown agents raise ``ValueError``.
     With ``embodiment="unicycle"`` it is ``Box(-1, 1, (4,), float32)`` =
     (q_A, w_A, q_B, w_B): linear and angular speed of the robot at end A, then
     of the robot at end B, scaled by ``robot_max_speed`` and
@@ -193,8 +197,11 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._steps_in_contact = 0
         self._last_spread_cycle = None
         self._prev_j = None
+        self._clip_warned = False  # ActionOutOfBoundsWarning: once per episode
         self._refresh()
         self._record_spread()
+        if self.render_mode == "human":  # open the window now, not after the first step's physics
+            self.render()
         obs = self._observations()
         infos = {a: {"new_contacts": 0} for a in self.agents}
         return obs, infos
@@ -202,7 +209,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def step(self, actions):
         self._require_reset("step()")
         agents = self.agents
-        obs, reward, new_contacts, truncated = self._advance(stack_actions(actions, agents, self._action_size))
+        act = stack_actions(actions, agents, self._action_size)
+        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, agents)
+        obs, reward, new_contacts, truncated = self._advance(act)
         rewards = dict(zip(agents, reward.tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
@@ -220,7 +229,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         to keep it past the next step.
         """
         self._require_reset("step_array()")
-        return self._advance(action_array(actions, self.agents, self._action_size))
+        act = action_array(actions, self.agents, self._action_size)
+        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, self.agents)
+        return self._advance(act)
 
     def _require_reset(self, what: str) -> None:
         if self._episode is None:
@@ -447,12 +458,13 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             return
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self.np_random.bit_generator.state = episode["rng"]
+        render_mode, self.render_mode = self.render_mode, None  # no drawing while replaying
         self.reset(options=episode["options"])
         self.np_random_seed = episode["seed"]
         self._episode["seed"] = episode["seed"]
-        render_mode, self.render_mode = self.render_mode, None  # no drawing while replaying
         for act in episode["actions"]:
             self._advance(act)
+        self._clip_warned = any(np.any(np.abs(act) > 1.0) for act in episode["actions"])
         self.render_mode = render_mode
 
     def close(self) -> None:

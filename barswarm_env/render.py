@@ -4,11 +4,18 @@ Draws bar-shaped robots (thick rounded segments), the interaction-graph edges
 between them and, optionally, the two end robots of every bar, either into a
 window (``"human"``) or into an off-screen RGB array (``"rgb_array"``).
 pygame is imported lazily, so the rest of the package works without it.
+
+Several human renderers can be open at once: each has its own ``pygame.Window``
+(pygame-ce >= 2.4; tested with 2.5.8), and ``pygame.display``, which is process-wide, is
+reference-counted (``_DISPLAY``, the renderers with an open window): it is initialised with the first window and
+quit only when the last one closes, and only if this module initialised it.
+A window whose display was quit by other code is reopened at the next frame.
 """
 
 from __future__ import annotations
 
 import os
+import weakref
 
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
@@ -45,6 +52,34 @@ SCALE_BAR_TICK_PX = 4
 FONT_SIZE_PX = 18
 
 PYGAME_MISSING = 'pygame-ce is not installed; run pip install "barswarm[render]"'
+WINDOW_TITLE = "barswarm"
+
+
+class _DisplayUsers:
+    """Renderers with an open human window, and whether this module initialised pygame.display.
+
+    A weak set, so that a renderer dropped without ``close()`` does not keep the display up for ever.
+    """
+
+    def __init__(self) -> None:
+        self.renderers: weakref.WeakSet = weakref.WeakSet()
+        self.initialised_here = False
+
+    def acquire(self, pg, renderer) -> None:
+        if not pg.display.get_init():
+            pg.display.init()
+            self.initialised_here = True
+        self.renderers.add(renderer)
+
+    def release(self, pg, renderer) -> None:
+        self.renderers.discard(renderer)
+        if not self.renderers and self.initialised_here:
+            if pg.display.get_init():
+                pg.display.quit()
+            self.initialised_here = False
+
+
+_DISPLAY = _DisplayUsers()
 
 
 class SwarmRenderer:
@@ -120,11 +155,13 @@ class SwarmRenderer:
         return None
 
     def close(self) -> None:
-        """Close the window if one was opened; safe to call repeatedly."""
+        """Close this renderer's window if one was opened (other renderers' stay open); safe to call repeatedly."""
         if self._window is not None:
-            self._pg.display.quit()
+            if self._pg.display.get_init():
+                self._window.destroy()
             self._window = None
             self._clock = None
+            _DISPLAY.release(self._pg, self)
 
     # -- helpers -----------------------------------------------------------
 
@@ -172,6 +209,8 @@ class SwarmRenderer:
 
     def _get_font(self):
         """Return a font for labels, or None if fonts are unavailable."""
+        if self._font is not None and not self._pg.font.get_init():  # other code quit pygame.font
+            self._font = None
         if self._font is None and not self._font_failed:
             try:
                 self._pg.font.init()
@@ -182,12 +221,25 @@ class SwarmRenderer:
 
     def _show(self, canvas):
         pg = self._pg
+        if self._window is not None and not pg.display.get_init():  # quit by other code: reopen
+            self._window = None
+            _DISPLAY.release(pg, self)
         if self._window is None:
-            pg.display.init()
-            self._window = pg.display.set_mode((self.window_size, self.window_size))
-            pg.display.set_caption("barswarm")
-            self._clock = pg.time.Clock()
+            self._open_window()
         pg.event.pump()
-        self._window.blit(canvas, (0, 0))
-        pg.display.flip()
+        self._window.get_surface().blit(canvas, (0, 0))
+        self._window.flip()
         self._clock.tick(self.fps)
+
+    def _open_window(self) -> None:
+        """Open this renderer's window now (human mode; the first frame would otherwise open it)."""
+        if self.render_mode != "human" or self._window is not None:
+            return
+        pg = self._pg
+        _DISPLAY.acquire(pg, self)
+        try:
+            self._window = pg.Window(WINDOW_TITLE, (self.window_size, self.window_size))
+        except BaseException:
+            _DISPLAY.release(pg, self)
+            raise
+        self._clock = pg.time.Clock()
