@@ -13,8 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
-from barswarm_env import barswarm_v0
-from barswarm_env import ActionOutOfBoundsWarning
+from barswarm_env import ActionOutOfBoundsWarning, barswarm_v0
 
 N = 3
 BAD = {
