@@ -42,6 +42,18 @@ def _positive(low_open: float = 0.0):
     return {"low": low_open, "low_open": True}
 
 
+#: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
+#: underflow (bar_mass 1e200 or 1e-310 gave NaN state).
+MASS_RANGE = {"low": 1e-6, "high": 1e6, "why": " (outside, pymunk's moments and impulses overflow)"}
+#: Start coordinates are bounded where float64 spacing is 1/ROUNDING_ULPS of the finer of
+#: start_margin and one physics step's travel: rounding in the contact test and in a step
+#: (a few spacings) stays far below both.
+ROUNDING_ULPS = 64
+#: Thickness (m) of the box at the core of each bar's rounded collision shape; the shape's
+#: rounding radius is bar_radius - CORE_THICKNESS / 2, so its flat sides lie at bar_radius.
+CORE_THICKNESS = 1e-6
+
+
 @dataclass(frozen=True)
 class BarSwarmConfig:
     """Resolved configuration of one barswarm environment (units: m, s, rad, kg, N)."""
@@ -50,7 +62,7 @@ class BarSwarmConfig:
     n_bars: int = field(default=10, metadata={"int": True, "low": 2})
     half_length: float | tuple[float, ...] = field(default=0.3325, metadata={"per_bar": True})
     bar_radius: float = field(default=0.02, metadata=_positive())
-    bar_mass: float = field(default=1.0, metadata=_positive())
+    bar_mass: float = field(default=1.0, metadata=MASS_RANGE)
     attraction: float = field(default=1.0, metadata=_positive())
     repulsion: float = field(default=0.02, metadata={"low": 0.0})
     consensus_gain: float = field(default=1.0, metadata={"low": 0.0})
@@ -63,7 +75,7 @@ class BarSwarmConfig:
     max_turn_rate: float = field(default=1.5, metadata=_positive())
     max_force: float = field(default=20.0, metadata=_positive())
     max_torque: float = field(default=5.0, metadata=_positive())
-    robot_mass: float = field(default=0.5, metadata=_positive())
+    robot_mass: float = field(default=0.5, metadata=MASS_RANGE)
     robot_radius: float = field(default=0.02, metadata=_positive())
     control_offset: float = field(default=0.051, metadata=_positive())
     coupling_backlash: float = field(default=0.002, metadata={"low": 0.0})
@@ -82,6 +94,26 @@ class BarSwarmConfig:
     reward_scale: float = field(default=1.0, metadata=_positive())
     aggregation_diameter: float = field(default=1.0, metadata=_positive())
     render_size: int = field(default=600, metadata={"int": True, "low": 64})
+    #: Overlap the contact solver leaves uncorrected, as a fraction of the thinnest body's
+    #: radius (bar_radius, and robot_radius with embodiment="unicycle"): pymunk's collision_slop.
+    contact_slop: float = field(default=0.1, metadata={"low": 0.0, "high": 1.0})
+    #: Fraction of the overlap beyond the slop that the contact solver removes in each physics
+    #: step (sets pymunk's collision_bias = (1 - contact_correction) ** (1 / physics_dt)).
+    contact_correction: float = field(default=0.8, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: Largest depth (as a fraction of the thinnest body's radius, as for contact_slop) by which
+    #: an actuator's saturated force could push its body in one physics step:
+    #: max_force * physics_dt**2 / (bar_mass * bar_radius), and likewise for the torque and the
+    #: robots' actuators (see ``actuator_pushes``). Stronger actuators overpower the contact solver (its
+    #: iterations leak a part of that push into the contact every step) and bars pass through.
+    actuator_push: float = field(default=0.2, metadata=_positive())
+    #: Anti-tunnelling: largest distance any point of a bar (or robot) may travel in one physics
+    #: step, as a fraction of bar_radius (robot_radius). Two bars closing head-on overlap by at
+    #: most twice that before the contact acts, so they stay well short of crossing.
+    max_step_travel: float = field(default=0.75, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: Segment distance beyond 2 * bar_radius that start poses must keep (m): the physics counts a
+    #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
+    #: float rounding of that test. It also bounds start coordinates (see ``max_position``).
+    start_margin: float = field(default=1e-9, metadata=_positive())
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -113,6 +145,52 @@ class BarSwarmConfig:
         """
         return math.sqrt(2.0) * self.max_speed + self.max_turn_rate * float(np.max(self.half_lengths))
 
+    @property
+    def collision_slop(self) -> float:
+        """pymunk's collision_slop (m): contact_slop times the thinnest body's radius."""
+        return self.contact_slop * self.contact_radius
+
+    @property
+    def collision_bias(self) -> float:
+        """pymunk's collision_bias: overlap beyond the slop left after one second of correction."""
+        return (1.0 - self.contact_correction) ** (1.0 / self.physics_dt)
+
+    @property
+    def contact_radius(self) -> float:
+        """Radius of the thinnest colliding body: bar_radius, or also robot_radius with robots."""
+        return min(self.bar_radius, self.robot_radius) if self.embodiment == "unicycle" else self.bar_radius
+
+    def actuator_pushes(self) -> dict[str, float]:
+        """Per actuator bound: how far its saturated force could push its body in one physics step.
+
+        In units of contact_radius, keyed by the bounding field: the bars' actuators
+        (max_force, max_torque), or with embodiment="unicycle" the robots' that drive the
+        bars instead (robot_max_force, robot_max_torque). A force F on mass m pushes F * physics_dt**2 / m. A torque
+        pushes through the force it gives at its lever, torque / h at the tip of the shortest
+        bar (half length h) and robot_max_torque / control_offset at a robot's control point,
+        but no more than the force that holds the lever's pivot (max_force, robot_max_force):
+        a stronger torque only turns the body about its contact. A robot's force and torque
+        move the robot and half of its bar.
+        """
+        h2 = self.physics_dt**2 / self.contact_radius
+        if self.embodiment == "unicycle":
+            carried = self.robot_mass + 0.5 * self.bar_mass
+            lever = min(self.robot_max_torque / self.control_offset, self.robot_max_force)
+            return {"robot_max_force": self.robot_max_force * h2 / carried, "robot_max_torque": lever * h2 / carried}
+        tip = min(self.max_torque / float(np.min(self.half_lengths)), self.max_force)
+        return {"max_force": self.max_force * h2 / self.bar_mass, "max_torque": tip * h2 / self.bar_mass}
+
+    @property
+    def max_position(self) -> float:
+        """Largest |x| and |y| (m) of a start pose, and largest |theta| * max(half_length).
+
+        There the float64 spacing is 1/ROUNDING_ULPS of the finer of start_margin and one
+        physics step's travel at max_speed, so a pose that passes validation does not touch,
+        and a bar commanded at top speed still moves by many spacings per physics step.
+        """
+        finest = min(self.start_margin, self.max_speed * self.physics_dt)
+        return finest / (ROUNDING_ULPS * np.finfo(float).eps)
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (round-trips through ``make_config(**d)``)."""
         d = dataclasses.asdict(self)
@@ -127,30 +205,50 @@ class BarSwarmConfig:
             raise ValueError(
                 f"bar_radius={self.bar_radius!r} is invalid: must be smaller than the shortest half_length ({h_min!r})"
             )
-        # Anti-tunnelling: in one physics step no point of a bar may travel more
-        # than its half thickness, so two bars closing head-on at full speed
-        # overlap before they can pass through each other.
+        # Anti-tunnelling: in one physics step no point of a bar may travel more than
+        # max_step_travel of its half thickness, so two bars closing head-on at full speed
+        # overlap by less than their thickness before the contact pushes them apart.
         travel = self.max_point_speed * self.physics_dt
-        if travel > self.bar_radius:
+        if travel > self.max_step_travel * self.bar_radius:
             raise ValueError(
                 f"max_speed={self.max_speed!r}, max_turn_rate={self.max_turn_rate!r}, "
                 f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a bar "
-                f"point may travel {travel:.4g} m per physics step, more than "
-                f"bar_radius={self.bar_radius!r}; need (sqrt(2) * max_speed + max_turn_rate * "
-                "max(half_length)) * dt / substeps <= bar_radius (raise substeps)"
+                f"point may travel {travel:.4g} m per physics step, more than max_step_travel * "
+                f"bar_radius = {self.max_step_travel!r} * {self.bar_radius!r}; need (sqrt(2) * max_speed + "
+                "max_turn_rate * max(half_length)) * dt / substeps <= max_step_travel * bar_radius (raise substeps)"
             )
         if self.embodiment == "unicycle":
             robot_travel = (self.robot_max_speed + self.robot_max_turn_rate * self.control_offset) * self.physics_dt
-            if robot_travel > self.robot_radius:
+            if robot_travel > self.max_step_travel * self.robot_radius:
                 raise ValueError(
                     f"robot_max_speed={self.robot_max_speed!r}, robot_max_turn_rate={self.robot_max_turn_rate!r}, "
                     f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a robot may travel "
-                    f"{robot_travel:.4g} m per physics step, more than robot_radius={self.robot_radius!r}"
+                    f"{robot_travel:.4g} m per physics step, more than max_step_travel * robot_radius = "
+                    f"{self.max_step_travel!r} * {self.robot_radius!r}; need (robot_max_speed + robot_max_turn_rate "
+                    "* control_offset) * dt / substeps <= max_step_travel * robot_radius (raise substeps)"
                 )
-        if self.spawn_gap < 2 * self.bar_radius:
+        # Contact solver: the solver's iterations leak part of a saturated actuator's push into
+        # the contact each physics step; bounded, the leak stays well inside a body's thickness.
+        for name, push in self.actuator_pushes().items():
+            if push > self.actuator_push:
+                mass = "robot_mass, bar_mass" if name.startswith("robot") else "bar_mass"
+                raise ValueError(
+                    f"{name}={getattr(self, name)!r} is invalid with {mass}, dt={self.dt!r}, "
+                    f"substeps={self.substeps!r}: saturated, it could push its body {push:.4g} times "
+                    f"the contact radius {self.contact_radius!r} m per physics step, more than "
+                    f"actuator_push={self.actuator_push!r}, and would push bars through each other; "
+                    f"need force * (dt / substeps)**2 / moved mass <= actuator_push * contact radius "
+                    "(lower it, or raise substeps or the mass; see BarSwarmConfig.actuator_pushes)"
+                )
+        if self.bar_radius <= CORE_THICKNESS:
             raise ValueError(
-                f"spawn_gap={self.spawn_gap!r} is invalid: must be at least 2 * bar_radius "
-                f"= {2 * self.bar_radius!r} so that spawned bars do not touch"
+                f"bar_radius={self.bar_radius!r} is invalid: must be larger than the collision core's "
+                f"thickness {CORE_THICKNESS!r} m"
+            )
+        if self.spawn_gap < 2 * self.bar_radius + self.start_margin:
+            raise ValueError(
+                f"spawn_gap={self.spawn_gap!r} is invalid: must be at least 2 * bar_radius + start_margin "
+                f"= {2 * self.bar_radius + self.start_margin!r} so that spawned bars do not touch"
             )
 
 
@@ -186,11 +284,11 @@ def _as_float(name: str, value: Any) -> float:
 
 def _check_range(name: str, value: float, meta: dict) -> None:
     low, high = meta.get("low"), meta.get("high")
-    if low is not None and (value < low or (meta.get("low_open") and value == low)):
-        bound = f"> {low}" if meta.get("low_open") else f">= {low}"
-        raise ValueError(f"{name}={value!r} is invalid: must be {bound}")
-    if high is not None and value > high:
-        raise ValueError(f"{name}={value!r} is invalid: must be <= {high}")
+    allowed = f"> {low!r}" if meta.get("low_open") else f">= {low!r}"
+    if high is not None:
+        allowed = f"<= {high!r}" if low is None else f"{allowed} and <= {high!r}"
+    if low is not None and (value < low or (meta.get("low_open") and value == low)) or high is not None and value > high:
+        raise ValueError(f"{name}={value!r} is invalid: must be {allowed}{meta.get('why', '')}")
 
 
 def _check_half_length(value: Any, n_bars: int) -> float | tuple[float, ...]:

@@ -1,11 +1,18 @@
 """The pymunk world: rigid bars, velocity actuators and contact bookkeeping.
 
 Each bar is a dynamic body carrying a capsule of radius ``bar_radius``
-(a rounded ``pymunk.Poly`` box of zero width) in a top-down world (no gravity). It is driven like the tank of
+(a rounded ``pymunk.Poly`` box of almost zero width) in a top-down world (no gravity). It is driven like the tank of
 pymunk's ``examples/tank.py``: a kinematic control body whose velocity is the
 command, coupled to the bar by a PivotJoint (bounded force) and a GearJoint
 (bounded torque), both with ``max_bias = 0`` so that they act on velocity only.
 Bars that touch push each other with bounded force and never teleport.
+
+The contact solver is set from the bodies' thickness, not left at pymunk's defaults
+(0.1 m of overlap left uncorrected, more than a bar's 0.04 m): ``collision_slop`` is
+``contact_slop`` of the thinnest radius and ``collision_bias`` removes
+``contact_correction`` of the remaining overlap every physics step. With the config's
+anti-tunnelling and actuator rules (``max_step_travel``, ``actuator_push``) bars never
+cross (docs/physics-guarantees.md).
 
 Contacts between distinct agents are counted with pymunk 7's
 ``space.on_collision``: the ``begin`` that brings a pair of agents from no
@@ -21,14 +28,12 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
-from .config import BarSwarmConfig
+from .config import CORE_THICKNESS, BarSwarmConfig
 
 BAR_FRICTION = 0.5
 BAR_ELASTICITY = 0.0
 #: Collision categories: bars touch bars; robots (unicycle embodiment) touch robots.
 BAR_CATEGORY, ROBOT_CATEGORY = 0b01, 0b10
-#: Thickness of the box inside each bar's rounded shape (its radius is bar_radius).
-CORE_THICKNESS = 1e-6
 _FIELDS = batch.BodyFields
 _READ = _FIELDS.POSITION | _FIELDS.ANGLE | _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 _WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
@@ -92,10 +97,12 @@ def physics_stepper(space: pymunk.Space):
 def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.Shape:
     """The collision shape of a bar: a capsule of half length h and radius ``radius``.
 
-    A rounded box of zero width, not pymunk.Segment: segment-segment collision in
-    pymunk 7 misses colinear contacts (end-to-end bars on one line pass through).
+    A box CORE_THICKNESS wide rounded by radius - CORE_THICKNESS / 2 (its flat sides at
+    ``radius`` from the bar's axis, so contact starts at segment distance 2 * radius), not
+    pymunk.Segment: segment-segment collision in pymunk 7 misses colinear contacts
+    (end-to-end bars on one line pass through).
     """
-    shape = pymunk.Poly.create_box(body, (2.0 * h, CORE_THICKNESS), radius=radius)
+    shape = pymunk.Poly.create_box(body, (2.0 * h, CORE_THICKNESS), radius=radius - 0.5 * CORE_THICKNESS)
     shape.friction = BAR_FRICTION
     shape.elasticity = BAR_ELASTICITY
     # an agent's own shapes never collide; bars collide with bars only (robots run under them)
@@ -115,6 +122,9 @@ class World:
         self.n = config.n_bars
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
+        # pymunk's defaults (0.1 m of uncorrected overlap) exceed a bar's thickness
+        self.space.collision_slop = config.collision_slop
+        self.space.collision_bias = config.collision_bias
         self.physics_step = physics_stepper(self.space)
         self._shape_agent: dict[pymunk.Shape, int] = {}
         self._contacts: dict[tuple[int, int], int] = {}

@@ -70,14 +70,39 @@ def validate_poses(poses, config: BarSwarmConfig) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"options['poses'][{bad[0]}, {bad[1]}] = {arr[tuple(bad)]} is not finite")
+    _check_bounds(arr, config)
     pairs = complete_edges(config.n_bars)
     h = config.half_lengths
     d = bar_distance(arr[pairs[:, 0]], arr[pairs[:, 1]], h[pairs[:, 0]], h[pairs[:, 1]])
-    too_close = np.nonzero(d < 2 * config.bar_radius)[0]
+    clearance = 2 * config.bar_radius + config.start_margin
+    too_close = np.nonzero(d < clearance)[0]
     if len(too_close):
         i, j = pairs[too_close[0]]
         raise ValueError(
-            f"options['poses']: bars {i} and {j} overlap (segment distance {d[too_close[0]]:.4g} < "
-            f"2 * bar_radius = {2 * config.bar_radius}); start poses must not touch"
+            f"options['poses']: bars {i} and {j} overlap or touch (segment distance {float(d[too_close[0]])!r} < "
+            f"2 * bar_radius + start_margin = {clearance!r}); start poses must not touch: the physics "
+            "counts a contact from segment distance 2 * bar_radius, and start_margin covers float rounding"
         )
     return arr
+
+
+def _check_bounds(arr: np.ndarray, config: BarSwarmConfig) -> None:
+    """Refuse coordinates where float64 cannot resolve a physics step or the contact test."""
+    bound = config.max_position
+    big = np.abs(arr[:, :2]) > bound
+    if big.any():
+        k, c = np.argwhere(big)[0]
+        raise ValueError(
+            f"options['poses'][{k}, {c}] = {float(arr[k, c])!r} is invalid: |x| and |y| must be at most "
+            f"BarSwarmConfig.max_position = {bound:.6g} m (beyond it float64 cannot resolve a physics "
+            "step or the contact test)"
+        )
+    angle_bound = bound / float(np.max(config.half_lengths))
+    spun = np.abs(arr[:, 2]) > angle_bound
+    if spun.any():
+        k = int(np.argmax(spun))
+        raise ValueError(
+            f"options['poses'][{k}, 2] = {float(arr[k, 2])!r} is invalid: |theta| must be at most "
+            f"max_position / max(half_length) = {angle_bound:.6g} rad (beyond it float64 cannot "
+            "resolve the bar's ends)"
+        )

@@ -694,9 +694,9 @@ def test_config_rejects_bad_values(kwargs, exc, pattern):
 
 
 def test_anti_tunnelling_rule_boundary():
-    """Documented rule: (sqrt(2) * max_speed + max_turn_rate * max(h)) * dt / substeps <= bar_radius."""
-    max_speed, turn, h, dt, r = 5.0, 1.5, 0.3325, 0.05, 0.02
-    needed = math.ceil((math.sqrt(2) * max_speed + turn * h) * dt / r)  # smallest legal substeps
+    """Documented rule: (sqrt(2) * max_speed + max_turn_rate * max(h)) * dt / substeps <= max_step_travel * bar_radius."""
+    max_speed, turn, h, dt, r, fraction = 5.0, 1.5, 0.3325, 0.05, 0.02, 0.75
+    needed = math.ceil((math.sqrt(2) * max_speed + turn * h) * dt / (fraction * r))  # smallest legal substeps
     make(max_speed=max_speed, substeps=needed)
     with pytest.raises(ValueError, match=r"substeps"):
         make(max_speed=max_speed, substeps=needed - 1)
