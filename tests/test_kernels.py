@@ -91,7 +91,8 @@ def test_proximity_edges_are_exact():
         {"n_bars": 10},
         {"scenario": "paper_simulation"},
         {"n_bars": 30, "spawn_size": 5.0, "spawn_gap": 0.2},  # crowded: many rejected candidates
-        {"n_bars": 8, "half_length": [0.1, 0.5, 0.2, 0.6, 0.3, 0.4, 0.2, 0.5]},
+        # bars up to 0.6 m half length need 6 substeps under the anti-tunnelling rule
+        {"n_bars": 8, "half_length": [0.1, 0.5, 0.2, 0.6, 0.3, 0.4, 0.2, 0.5], "substeps": 6},
     ],
 )
 def test_spawn_sampler_gives_the_same_poses_with_either_distance_test(kwargs):
