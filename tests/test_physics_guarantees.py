@@ -54,6 +54,8 @@ def check(run, what: str) -> None:
 STRONGEST = largest_accepted()
 STRONGEST_FAST = largest_accepted(**fastest())
 STRONGEST_UNICYCLE = {k: v for k, v in largest_accepted(embodiment="unicycle").items() if k != "embodiment"}
+STRONGEST_UNICYCLE_FAST = {k: v for k, v in largest_accepted(**fastest("unicycle")).items() if k != "embodiment"}
+UNICYCLE_SETTINGS = {"default": {}, "strongest": STRONGEST_UNICYCLE, "strongest_fastest": STRONGEST_UNICYCLE_FAST}
 
 
 @pytest.mark.parametrize("setting", ["default", "strongest", "strongest_fastest"])
@@ -70,17 +72,17 @@ def test_ten_bars_crushed_together_never_cross(setting, seed):
     check(crush(seed, **kwargs), f"crush seed {seed} at {setting}")
 
 
-@pytest.mark.parametrize("setting", ["default", "strongest"])
+@pytest.mark.parametrize("setting", sorted(UNICYCLE_SETTINGS))
 @pytest.mark.parametrize("case", sorted(UNICYCLE_PAIR_CASES))
 def test_two_unicycle_bars_never_cross(case, setting):
-    kwargs = STRONGEST_UNICYCLE if setting == "strongest" else {}
+    kwargs = UNICYCLE_SETTINGS[setting]
     check(pair(case, unicycle=True, **kwargs), f"unicycle {case} at {setting}")
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-@pytest.mark.parametrize("setting", ["default", "strongest"])
+@pytest.mark.parametrize("setting", sorted(UNICYCLE_SETTINGS))
 def test_ten_unicycle_bars_crushed_together_never_cross(setting, seed):
-    kwargs = STRONGEST_UNICYCLE if setting == "strongest" else {}
+    kwargs = UNICYCLE_SETTINGS[setting]
     check(crush(seed, unicycle=True, **kwargs), f"unicycle crush seed {seed} at {setting}")
 
 
