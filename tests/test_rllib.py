@@ -117,6 +117,53 @@ def test_swarm_metrics_are_read_from_the_final_state(rllib_run):
         assert float(r["episode_return_mean"]) == pytest.approx(expected, rel=1e-4, abs=1e-6)
 
 
+def test_run_records_the_seed_range_of_its_episodes(rllib_run):
+    # one env runner, one sub-env: its episodes start from 1e6, 1e6 + 1, ... (training.seeds)
+    cfg = json.loads((rllib_run.out / "config.json").read_text())
+    ((lo, hi),) = cfg["training_seeds"]["rollouts"]
+    finished = sum(int(r["episodes"]) for r in _rows(rllib_run.out))
+    assert lo == 1_000_000 and hi - lo + 1 in (finished, finished + 1)  # + the one running at the end
+    in_checkpoint = json.loads((rllib_run.result.checkpoint / "config.json").read_text())
+    assert in_checkpoint["training_seeds"] == cfg["training_seeds"]
+
+
+@pytest.mark.filterwarnings("ignore:.*Overriding environment rllib-multi-agent-env-v0")
+def test_every_episode_of_every_runner_and_sub_env_starts_from_its_own_seed():
+    """Through RLlib's own env creation (EnvContext, make_vec, the vector env's seeded first reset,
+    on_environment_created): env runners 1 and 2 of a 2-runner config, 2 sub-envs each, built in this
+    process. RLlib's own seeds (seed + worker_index + i) made sub-env 1 of runner 1 and sub-env 0 of
+    runner 2 replay the same episodes."""
+    from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+
+    from training.seeds import episode_seed
+
+    argv = ["--n-bars", "3", "--env", "max_cycles=5", "--num-env-runners", "2", "--num-envs-per-env-runner", "2"]
+    args = rllib_train.parse_args([*argv, "--train-batch-size", "20", "--minibatch-size", "20", "--seed", "4"])
+    config = rllib_train.validate(args)
+    rllib_train.register()
+    ppo = rllib_train.ppo_config(args, config)
+    ppo.validate()
+    agents = barswarm_v0.parallel_env(config=config).possible_agents
+    starts = []
+    for worker in (1, 2):
+        runner = MultiAgentEnvRunner(config=ppo, worker_index=worker)
+        try:
+            # 12 steps per sub-env: episodes of 5, 5 and a started third one
+            episodes = runner.sample(num_timesteps=24, random_actions=True)
+        finally:
+            runner.stop()
+        firsts = [e.get_observations(0) for e in episodes if e.env_t_started == 0]
+        starts += [np.stack([obs[a] for a in agents]).astype(np.float32).tobytes() for obs in firsts]
+    assert len(starts) == 2 * 2 * 3 and len(set(starts)) == len(starts)
+    # oracle: a fresh env reset with the documented seed of each (copy, episode) gives those very starts
+    env = barswarm_v0.parallel_env(config=config)
+    expected = set()
+    for slot, episode in [(slot, e) for slot in range(4) for e in range(3)]:
+        obs, _ = env.reset(seed=episode_seed(5_000_000, slot, episode, 4))
+        expected.add(np.stack([obs[a] for a in agents]).astype(np.float32).tobytes())
+    assert set(starts) == expected
+
+
 # ---------------------------------------------------------------------- loading
 def test_checkpoint_loads_as_the_trained_deterministic_policy(rllib_run):
     env = barswarm_v0.parallel_env(config=rllib_run.config)
@@ -257,7 +304,9 @@ def test_resume_continues_metrics_checkpoints_and_seeds(rllib_run, tmp_path):
     assert cfg["checkpoints"] == [*before["checkpoints"], "checkpoints/iter_000003"]
     assert [s["resumed"] for s in cfg["segments"]] == [False, True]
     (first_lo, first_hi), (lo, hi) = cfg["training_seeds"]["rollouts"]
-    assert lo > first_hi and hi - lo == first_hi - first_lo  # the resumed segment starts fresh episodes
+    assert [first_lo, first_hi] == before["training_seeds"]["rollouts"][0]
+    finished = int(rows[2]["episodes"])
+    assert lo == first_hi + 1 and hi - lo + 1 in (finished, finished + 1)  # the resumed segment: fresh episodes
     resumed = load_rllib_policy(run).act(rllib_run.probe)
     assert not np.array_equal(resumed, load_rllib_policy(run / "checkpoints" / "iter_000002").act(rllib_run.probe))
 

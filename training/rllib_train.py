@@ -27,6 +27,13 @@ A run directory ``--out DIR`` receives:
   iteration (Ray 2.60 restarts the mean at every iteration; NaN when none ended), at
   most ``--metrics-window`` of them.
 
+Seeds: every training episode starts from its own env seed. With K env runners of M
+sub-envs each (K = 0: the driver samples), sub-env copy ``c = (runner - 1) * M + i``
+starts its episode ``e`` from ``base + c + e * max(K, 1) * M`` (``training.seeds``,
+``training.rllib_env``); ``base`` is ``(--seed + 1) * 1e6`` and, for a resumed segment,
+the seed after the last one of the segments before. ``config.json["training_seeds"]
+["rollouts"]`` holds each segment's [first, last] seed.
+
 An env step is one step of the whole swarm (N agent transitions). ``--benchmark-runners
 1,2`` trains nothing: it measures env steps/s for each number of env runners in turn,
 in the same process and Ray session, and prints JSON.
@@ -47,7 +54,7 @@ from pathlib import Path
 
 from .args_cli import dataclass_parser, parse_given
 from .run_dir import CONFIG_NAME, check_fresh, clear_run, read_saved, resumed_args, write_json
-from .train import train_seed_base
+from .seeds import rllib_n_slots, train_seed_base
 from .versions import package_versions
 
 #: Name of the env in Ray's registry, and the id of the RLModule every bar maps to.
@@ -223,24 +230,11 @@ def validate(args: RLlibArgs):
 
 
 # ----------------------------------------------------------------- env, callbacks
-def make_env(env_config):
-    """Ray's env creator: the barswarm ParallelEnv behind RLlib's PettingZoo wrapper."""
-    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
-
-    from barswarm_env import barswarm_v0
-
-    par_env = barswarm_v0.parallel_env(**dict(env_config))
-    env = ParallelPettingZooEnv(par_env)
-    # The wrapper takes its agent list from a set (an order that changes between processes),
-    # and Ray 2.40 leaves it empty: use the env's own order.
-    env.agents = list(par_env.possible_agents)
-    env.possible_agents = list(par_env.possible_agents)
-    return env
-
-
 def register() -> None:
     """Register ``barswarm_v0`` with Ray (idempotent; env runners resolve it by name)."""
     from ray.tune.registry import register_env
+
+    from .rllib_env import make_env
 
     register_env(ENV_NAME, make_env)
 
@@ -282,7 +276,11 @@ class _SwarmMetrics:
     as RLlib's ``episode_return_mean``.
     """
 
-    def on_environment_created(self, *, env_runner=None, **kwargs) -> None:
+    def on_environment_created(self, *, env_runner=None, env=None, **kwargs) -> None:
+        from .rllib_env import assign_seeds
+
+        if env_runner is not None and env is not None:
+            assign_seeds(env_runner, env)  # every episode of every sub-env on its own seed (training.seeds)
         # Seed the runner's random, numpy and torch again once its env exists: with Ray 2.40 the
         # exploration noise of two runs of the same seed differed without this (tested).
         seed = getattr(getattr(env_runner, "config", None), "seed", None)
@@ -360,15 +358,25 @@ def hyperparameters(args: RLlibArgs) -> dict:
     }
 
 
-def segment_seed(args: RLlibArgs, first_iteration: int = 1) -> int:
-    """RLlib's seed for a run segment starting at ``first_iteration``: env runner k's sub-env i starts from
-    ``seed + k + i``, so a resumed segment moves past the seeds of the iterations before it."""
-    width = args.num_env_runners + args.num_envs_per_env_runner + 1
-    return train_seed_base(args.seed) + (first_iteration - 1) * width
+def segment_seed(args: RLlibArgs, saved: dict | None = None) -> int:
+    """First env seed of a run segment (RLlib's ``config.seed``): ``train_seed_base(--seed)`` for a new run;
+    for a resume (``saved``: the run's config.json), the seed after every training seed of the earlier segments.
+
+    Episode e of sampling sub-env ``slot`` starts from ``segment_seed + slot + e * n_slots``
+    (``training.seeds``, ``training.rllib_env``)."""
+    if saved is None:
+        return train_seed_base(args.seed)
+    ranges = [r for r in saved.get("training_seeds", {}).get("rollouts", []) if r]
+    return max([train_seed_base(args.seed) - 1, *(int(hi) for _, hi in ranges)]) + 1
 
 
-def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, first_iteration: int = 1):
-    """The ``PPOConfig``: barswarm env, one shared RLModule, swarm-metric callback, seeds."""
+def first_seeds(args: RLlibArgs, base: int) -> list[int]:
+    """Seed range [first, last] of the first episode of every sampling sub-env (a segment's range when it starts)."""
+    return [base, base + rllib_n_slots(args.num_env_runners, args.num_envs_per_env_runner) - 1]
+
+
+def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, seed: int | None = None):
+    """The ``PPOConfig``: barswarm env, one shared RLModule, swarm-metric callback, seeds (``segment_seed``)."""
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
@@ -384,17 +392,17 @@ def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, firs
         .training(**hp)
         .callbacks(swarm_callback_class())
         .reporting(metrics_num_episodes_for_smoothing=args.metrics_window)
-        .debugging(seed=segment_seed(args, first_iteration), log_level="ERROR")
+        .debugging(seed=segment_seed(args) if seed is None else seed, log_level="ERROR")
     )
 
 
-def build_algorithm(args: RLlibArgs, config, num_env_runners: int | None = None, first_iteration: int = 1):
-    """Register the env and build the PPO algorithm (Ray must be initialised)."""
+def build_algorithm(args: RLlibArgs, config, num_env_runners: int | None = None, seed: int | None = None):
+    """Register the env and build the PPO algorithm (Ray must be initialised); ``seed``: ``segment_seed``."""
     import torch
 
     torch.set_num_threads(args.torch_threads)
     register()
-    ppo = ppo_config(args, config, num_env_runners, first_iteration)
+    ppo = ppo_config(args, config, num_env_runners, seed)
     try:
         ppo.validate()
     except ValueError as exc:  # RLlib's own checks of the settings: one line
@@ -432,11 +440,8 @@ def run_config(args: RLlibArgs, config) -> dict:
         "hyperparameters": hyperparameters(args),
         "versions": package_versions("ray"),
         "command": " ".join(["barswarm-rllib", *sys.argv[1:]]) if sys.argv and sys.argv[0] else None,
-        # RLlib seeds env runner k's sub-env i once, with base + k + i; later episodes continue that stream.
-        "training_seeds": {
-            "rollouts": [[base, base + args.num_env_runners + args.num_envs_per_env_runner]],
-            "demonstrations": None,
-        },
+        # one [first, last] range of env seeds per segment (training.seeds), updated at every checkpoint
+        "training_seeds": {"rollouts": [first_seeds(args, base)], "demonstrations": None},
         "checkpoints": [],
         "segments": [],
         "status": "training",
@@ -504,6 +509,11 @@ class Plan:
     def first_iteration(self) -> int:
         return self.done_iterations + 1
 
+    @property
+    def seed(self) -> int:
+        """First env seed of this segment (``segment_seed``)."""
+        return segment_seed(self.args, self.saved)
+
 
 def checkpoint_iteration(path: Path) -> int:
     """The iteration of a checkpoint directory ``iter_<K>``."""
@@ -535,7 +545,18 @@ def prepare(args: RLlibArgs, given: set[str]) -> Plan:
     return Plan(args, validate(args), saved, (out / latest).resolve(), done)
 
 
+def record_seeds_used(algo, record: dict) -> None:
+    """Extend the segment's seed range in ``record`` to the last env seed its episodes have started from."""
+    from .rllib_env import last_seed_used
+
+    last = last_seed_used(algo)
+    current = record["training_seeds"]["rollouts"][-1]
+    if last is not None and last > current[1]:
+        current[1] = int(last)
+
+
 def save_checkpoint(algo, out: Path, iteration: int, record: dict) -> Path:
+    record_seeds_used(algo, record)
     path = (out / CHECKPOINT_DIR / f"iter_{iteration:06d}").resolve()
     algo.save_to_path(str(path))
     record["checkpoints"].append(str(path.relative_to(out.resolve())))
@@ -607,8 +628,7 @@ def train(args: RLlibArgs, config, algo, plan: Plan | None = None) -> RunResult:
     if resumed:
         algo.restore_from_path(str(plan.checkpoint))
         record = plan.saved
-        seed = segment_seed(args, plan.first_iteration)
-        record["training_seeds"]["rollouts"].append([seed, seed + args.num_env_runners + args.num_envs_per_env_runner])
+        record["training_seeds"]["rollouts"].append(first_seeds(args, int(algo.config.seed)))
         record["status"] = "training"
     else:
         record = run_config(args, config)
@@ -631,6 +651,7 @@ def train(args: RLlibArgs, config, algo, plan: Plan | None = None) -> RunResult:
             if stop.requested and k < args.iterations:
                 break
     seconds = round(time.perf_counter() - t_start, 1)
+    record_seeds_used(algo, record)
     record["segments"].append({"iterations": [first, rows[-1]["iteration"]], "seconds": seconds, "resumed": resumed})
     record.update(
         status="interrupted" if stop.requested and rows[-1]["iteration"] < args.iterations else "done",
@@ -772,7 +793,7 @@ def main(argv=None) -> int:
                 return 0
             if args.overwrite and not args.resume:
                 clear_run(Path(args.out), RUN_FILES)
-            algo = build_algorithm(args, config, first_iteration=plan.first_iteration)
+            algo = build_algorithm(args, config, seed=plan.seed)
             try:
                 result = train(args, config, algo, plan)
             finally:

@@ -30,11 +30,8 @@ from pathlib import Path
 
 from .args_cli import dataclass_parser, parse_given
 from .run_dir import CONFIG_NAME, check_fresh, clear_run, read_saved, resumed_args, write_json
+from .seeds import TRAIN_SEED_BLOCK, demo_seed_base, train_seed_base
 from .versions import package_versions
-
-TRAIN_SEED_BLOCK = 1_000_000
-"""Training episodes of ``--seed s`` start from env seed ``(s + 1) * TRAIN_SEED_BLOCK``; demonstrations
-from ``(s + 0.5) * TRAIN_SEED_BLOCK``. Held-out evaluation seeds stay below ``TRAIN_SEED_BLOCK / 2``."""
 
 ALGOS = ("ppo", "sac")
 
@@ -218,14 +215,6 @@ def observation_record(space, config) -> dict:
 
     layout = barswarm_v0.parallel_env(config=config).unwrapped.obs_layout
     return {"size": int(space.shape[0]), "n_slots": int(layout.n_slots), "own_size": int(layout.own_size)}
-
-
-def train_seed_base(seed: int) -> int:
-    return (seed + 1) * TRAIN_SEED_BLOCK
-
-
-def demo_seed_base(seed: int) -> int:
-    return seed * TRAIN_SEED_BLOCK + TRAIN_SEED_BLOCK // 2
 
 
 class LinearSchedule:
