@@ -68,12 +68,22 @@ def _echo(conn) -> None:
 
 
 def _signalled(step_signal, conn, rounds: int) -> None:
-    """Worker of the counter handshake: finish every posted step at once."""
-    last = 0
-    for _ in range(rounds):
-        step_signal.wait_go(last, conn)
+    """Worker of the counter handshake: finish each of ``rounds`` posted steps at once.
+
+    As ``training.copy_group._serve`` does, a ``False`` from ``wait_go`` is a message (here
+    only ever a wake-up: one that woke the worker from its sleep on the pipe stays unread
+    while the worker takes the step it announced): read it and wait again, without counting
+    a round. Counting it (under load, when workers fall asleep) made the worker exit before
+    the last step, and the training side report it dead with exit code 0.
+    """
+    last = done = 0
+    while done < rounds:
+        if not step_signal.wait_go(last, conn):
+            conn.recv()
+            continue
         last = step_signal.go
         step_signal.finish(last, False)
+        done += 1
 
 
 def handshake_costs(rounds: int) -> dict:
