@@ -10,12 +10,16 @@ At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
     python -m benchmarks.bench_step                 # full table, JSON to stdout's end
     python -m benchmarks.bench_step --quick --out bench.json
 
-Prints a readable table, then the JSON (also written to --out). Never asserts.
+Prints a readable table, then the JSON (also written to --out). Never asserts. The mpe2
+reference is the newest ``simple_spread`` the installed mpe2 has (``simple_spread_v4``
+since mpe2 1.2, ``simple_spread_v3`` before); without one, ``"mpe2_simple_spread"`` is
+``{"error": ...}`` and the table says so.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import math
 import sys
 import time
@@ -28,6 +32,8 @@ from baselines.policies import make_policy
 
 from .report import emit_json, machine
 
+#: mpe2's names of the simple_spread reference, newest first (mpe2 1.2 renamed simple_spread_v3 to v4).
+SIMPLE_SPREAD_VERSIONS = ("simple_spread_v4", "simple_spread_v3")
 FULL_SIZES = (3, 10, 30, 100, 300, 1000)
 QUICK_SIZES = (3, 10)
 PAPER_SPAWN, PAPER_N = 6.0, 10
@@ -98,19 +104,53 @@ def floor_time(config, poses, commands) -> float:
     return time.perf_counter() - t0
 
 
-def bench_mpe2(n=10, steps=300):
+def load_simple_spread():
+    """(name, module) of the newest simple_spread of the installed mpe2; ImportError naming every name tried."""
+    failures = []
+    for name in SIMPLE_SPREAD_VERSIONS:
+        try:
+            return name, importlib.import_module(f"mpe2.{name}")
+        except ImportError as exc:
+            failures.append(f"mpe2.{name}: {exc}")
+    raise ImportError("; ".join(failures))
+
+
+def bench_mpe2(n=10, steps=300) -> dict:
+    """agent-steps/s of mpe2's simple_spread (N agents, continuous actions), or ``{"error": ...}`` without it."""
     try:
-        from mpe2 import simple_spread_v3
-    except ImportError:
-        return None
-    env = simple_spread_v3.parallel_env(N=n, continuous_actions=True, max_cycles=10**9)
+        name, module = load_simple_spread()
+    except ImportError as exc:
+        return {"error": f'no mpe2 simple_spread reference ({exc}); install it with pip install -e ".[bench]"'}
+    env = module.parallel_env(N=n, continuous_actions=True, max_cycles=10**9)
     env.reset(seed=0)
     actions = [{a: env.action_space(a).sample() for a in env.agents} for _ in range(steps)]
     t0 = time.perf_counter()
     for act in actions:
         env.step(act)
     dt = time.perf_counter() - t0
-    return {"n_agents": n, "step_us": 1e6 * dt / steps, "agent_steps_per_s": n * steps / dt}
+    return {
+        "env": name,
+        "mpe2_version": package_version("mpe2"),
+        "n_agents": n,
+        "step_us": 1e6 * dt / steps,
+        "agent_steps_per_s": n * steps / dt,
+    }
+
+
+def package_version(name: str) -> str | None:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return None
+
+
+def mpe2_line(mpe: dict) -> str:
+    """The table's line about the mpe2 reference: its speed, or why there is none."""
+    if "error" in mpe:
+        return f"mpe2 reference: error: {mpe['error']}"
+    return f"mpe2 {mpe['env']} N={mpe['n_agents']} continuous: {mpe['agent_steps_per_s']:,.0f} agent-steps/s"
 
 
 def ratios(rows, mpe):
@@ -124,7 +164,7 @@ def ratios(rows, mpe):
     r10 = find(10)
     if r10:
         out["n10_complete_step_over_floor"] = r10["step_over_floor"]
-        if mpe:
+        if "agent_steps_per_s" in mpe:
             out["n10_agent_steps_over_mpe2"] = r10["agent_steps_per_s"] / mpe["agent_steps_per_s"]
     p100, p1000 = find(100, "proximity"), find(1000, "proximity")
     if p100 and p1000:
@@ -175,8 +215,7 @@ def main(argv=None) -> int:
         "ratios": ratios(rows, mpe),
     }
     print(format_table(rows))
-    if mpe:
-        print(f"mpe2 simple_spread_v3 N=10 continuous: {mpe['agent_steps_per_s']:,.0f} agent-steps/s")
+    print(mpe2_line(mpe))
     for key, value in result["ratios"].items():
         print(f"{key}: {value:.2f}")
     emit_json(result, args.out)

@@ -1,8 +1,11 @@
 """The benchmark script runs at a tiny size and writes valid JSON (it never asserts on time)."""
 
+import importlib.util
 import json
 import subprocess
 import sys
+import threading
+import time
 
 import pytest
 
@@ -22,6 +25,10 @@ def test_bench_step_writes_json(tmp_path):
         assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
     assert "machine" in result and "ratios" in result
+    if importlib.util.find_spec("mpe2") is not None:  # the reference that pip install -e ".[bench]" brings
+        mpe = result["mpe2_simple_spread"]
+        assert "error" not in mpe and mpe["agent_steps_per_s"] > 0, mpe
+        assert f"mpe2 {mpe['env']} N=10 continuous:" in proc.stdout
 
 
 def test_bench_adapter_writes_json(tmp_path):
@@ -62,3 +69,67 @@ def test_bench_parts_writes_json(tmp_path):
         parts["space_step_us"] / parts["physics_stepper_us"]
     )
     assert set(parts) >= {"pipe_round_trip_us", "step_signal_round_trip_us", "vec_env_start_1_workers_s"}
+
+
+def test_signalled_worker_reads_a_pending_wake_up_without_counting_a_round():
+    # A worker woken from its sleep on the pipe takes the step at once and leaves the wake-up unread; its
+    # next wait_go returns False for it. Counting that as a round made bench_parts' worker exit one step early
+    # ("the worker process ForkServerProcess-3 died (exit code 0)" under load). Run in a thread, in order:
+    from benchmarks.bench_parts import _signalled
+    from training.copy_group import ASLEEP, DONE, StepSignal, worker_context
+
+    ctx = worker_context()
+    step_signal = StepSignal(ctx)
+    here, there = ctx.Pipe()
+    here.send("wake")  # the unread wake-up of an earlier step
+    worker = threading.Thread(target=_signalled, args=(step_signal, there, 1), daemon=True)
+    worker.start()
+    hang = time.monotonic() + 120  # only against a hang: the loop waits for a state, not for a time
+    while worker.is_alive() and not step_signal.values[ASLEEP] and time.monotonic() < hang:
+        time.sleep(0.001)
+    # the worker read the wake-up, found no step and fell asleep waiting for one (it falls asleep only
+    # once the pipe is empty: wait_go polls the pipe before it sleeps)
+    assert worker.is_alive() and step_signal.values[ASLEEP] == 1 and step_signal.values[DONE] == 0
+    assert not there.poll()
+    step_signal.post(1, here)  # sees ASLEEP and sends a wake-up
+    worker.join(timeout=120)
+    assert not worker.is_alive() and step_signal.values[DONE] == 1
+
+
+# ------------------------------------------------------------------ mpe2 reference
+def test_mpe2_reference_is_the_newest_simple_spread_installed():
+    pytest.importorskip("mpe2")
+    from benchmarks.bench_step import SIMPLE_SPREAD_VERSIONS, bench_mpe2
+
+    newest = next(name for name in SIMPLE_SPREAD_VERSIONS if importlib.util.find_spec(f"mpe2.{name}"))
+    result = bench_mpe2(n=3, steps=5)
+    assert "error" not in result, result
+    assert result["env"] == newest and result["n_agents"] == 3 and result["agent_steps_per_s"] > 0
+
+
+def test_mpe2_before_1_2_is_read_under_its_old_name(monkeypatch):
+    mpe2 = pytest.importorskip("mpe2")
+    from benchmarks.bench_step import bench_mpe2
+
+    current = importlib.import_module("mpe2.simple_spread_v4")
+    monkeypatch.setitem(sys.modules, "mpe2.simple_spread_v4", None)  # as if absent: import raises ImportError
+    monkeypatch.setitem(sys.modules, "mpe2.simple_spread_v3", current)  # the name of mpe2 < 1.2
+    monkeypatch.setattr(mpe2, "simple_spread_v3", current, raising=False)
+    result = bench_mpe2(n=3, steps=5)
+    assert result["env"] == "simple_spread_v3" and result["agent_steps_per_s"] > 0
+
+
+def test_missing_mpe2_reference_is_an_error_in_the_json_and_on_screen(monkeypatch, capsys, tmp_path):
+    from benchmarks import bench_step
+
+    for name in bench_step.SIMPLE_SPREAD_VERSIONS:
+        monkeypatch.setitem(sys.modules, f"mpe2.{name}", None)
+    out = tmp_path / "bench.json"
+    argv = ["--quick", "--sizes", "10", "--embodiments", "bar", "--out", str(out)]
+    assert bench_step.main(argv) == 0  # barswarm's own rows are still measured
+    result = json.loads(out.read_text())
+    error = result["mpe2_simple_spread"]["error"]
+    assert "mpe2.simple_spread_v4" in error and "mpe2.simple_spread_v3" in error and "[bench]" in error
+    assert set(result["mpe2_simple_spread"]) == {"error"}
+    assert "n10_agent_steps_over_mpe2" not in result["ratios"] and "n10_complete_step_over_floor" in result["ratios"]
+    assert f"mpe2 reference: error: {error}" in capsys.readouterr().out.splitlines()
