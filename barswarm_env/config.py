@@ -22,6 +22,9 @@ CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
 EMBODIMENTS = ("bar", "unicycle")
 REWARD_MODES = ("potential", "global")
+#: What the potential's barrier b / (.) acts on: the centreline segment distance d
+#: (the paper's printed J, for infinitely thin bars) or the clearance d - contact_distance.
+BARRIERS = ("centreline", "clearance")
 
 #: Scenario presets: overrides applied before the caller's keywords. The paper's
 #: runs (section V) both use 2h = 0.665 m, which is the default half length.
@@ -55,6 +58,10 @@ class BarSwarmConfig:
     repulsion: float = field(default=0.02, metadata={"low": 0.0})
     consensus_gain: float = field(default=1.0, metadata={"low": 0.0})
     consensus: str = field(default="paper", metadata={"choices": CONSENSUS_MODES})
+    barrier: str = field(default="centreline", metadata={"choices": BARRIERS})
+    #: barrier="clearance": below this clearance (m) the barrier continues along its tangent,
+    #: so J and the reward stay finite (and C^1) when bars do touch, e.g. under a random policy.
+    clearance_floor: float = field(default=0.001, metadata=_positive())
     topology: str = field(default="complete", metadata={"choices": TOPOLOGIES})
     interaction_radius: float = field(default=1.0, metadata=_positive())
     edge_probability: float = field(default=0.3, metadata={"low": 0.0, "high": 1.0})
@@ -113,6 +120,22 @@ class BarSwarmConfig:
         """
         return math.sqrt(2.0) * self.max_speed + self.max_turn_rate * float(np.max(self.half_lengths))
 
+    @property
+    def contact_radius(self) -> float:
+        """Distance from a bar's centreline within which its body (bar or carrying robots) may reach.
+
+        Bars: ``bar_radius``. Unicycles: a robot disc lies within ``control_offset +
+        robot_radius`` of its control point, which stays within ``coupling_backlash`` of its bar end.
+        """
+        if self.embodiment == "unicycle":
+            return max(self.bar_radius, self.control_offset + self.robot_radius + self.coupling_backlash)
+        return self.bar_radius
+
+    @property
+    def barrier_offset(self) -> float:
+        """What the barrier subtracts from d: 0 (centreline) or 2 * contact_radius (clearance)."""
+        return 2.0 * self.contact_radius if self.barrier == "clearance" else 0.0
+
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (round-trips through ``make_config(**d)``)."""
         d = dataclasses.asdict(self)
@@ -147,6 +170,11 @@ class BarSwarmConfig:
                     f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a robot may travel "
                     f"{robot_travel:.4g} m per physics step, more than robot_radius={self.robot_radius!r}"
                 )
+        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
+            raise ValueError(
+                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
+                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
+            )
         if self.spawn_gap < 2 * self.bar_radius:
             raise ValueError(
                 f"spawn_gap={self.spawn_gap!r} is invalid: must be at least 2 * bar_radius "

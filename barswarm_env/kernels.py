@@ -171,8 +171,17 @@ def _phi(x, gain, mode):
 
 
 @njit(cache=True, error_model="numpy")
+def _barrier(d, repulsion, offset, floor):
+    """Scalar metrics.barrier_terms value: b / (d - offset), tangent-continued below ``floor``."""
+    gap = d - offset
+    if gap < floor:
+        return repulsion / floor - repulsion / (floor * floor) * (gap - floor)
+    return repulsion / gap
+
+
+@njit(cache=True, error_model="numpy")
 def shares_and_observations(
-    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, gain, mode, shares, obs
+    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, offset, floor, gain, mode, shares, obs
 ):
     """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J."""
     n = len(pos)
@@ -180,7 +189,8 @@ def shares_and_observations(
     total = 0.0
     degree = np.zeros(n + 1, np.int64)
     for k in range(len(ei)):
-        value = 0.5 * attraction * d[k] * d[k] + repulsion / d[k] + _phi(theta[ei[k]] - theta[ej[k]], gain, mode)
+        barrier = _barrier(d[k], repulsion, offset, floor)
+        value = 0.5 * attraction * d[k] * d[k] + barrier + _phi(theta[ei[k]] - theta[ej[k]], gain, mode)
         shares[ei[k]] += 0.5 * value
         shares[ej[k]] += 0.5 * value
         total += value
@@ -269,7 +279,7 @@ def wrap(angle):
 
 
 @njit(cache=True, error_model="numpy")
-def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, gain, mode, theta, d, shares, obs):
+def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, offset, floor, gain, mode, theta, d, shares, obs):
     """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J."""
     n = len(state)
     ux = np.empty(n)
@@ -284,7 +294,7 @@ def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, gain, mode, t
         vel[i, 0], vel[i, 1], vel[i, 2] = state[i, 3], state[i, 4], state[i, 5]
     edge_distances(pos, ux, uy, h, ei, ej, d)
     return shares_and_observations(
-        pos, phi, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, gain, mode, shares, obs
+        pos, phi, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, offset, floor, gain, mode, shares, obs
     )
 
 

@@ -4,6 +4,13 @@ J is the paper's eq. 14 with the consensus sign of PAPER-NOTES erratum 3:
 
     J = sum over edges [ a d_ij^2 / 2 + b / d_ij + k_c phi(theta_i - theta_j) ]
 
+(``barrier="centreline"``, the default), or with ``barrier="clearance"`` the
+barrier on the clearance g_ij = d_ij - 2 r (r: ``config.contact_radius``),
+
+    J = sum over edges [ a d_ij^2 / 2 + B(g_ij) + k_c phi(theta_i - theta_j) ],
+    B(g) = b / g for g >= g_0, continued along its tangent below g_0 = ``clearance_floor``,
+
+which is infinite at contact of thick bars as b / d is for thin ones.
 with phi(x) = 1 - cos(x) for consensus "paper", (1 - cos 2x) / 4 for
 "nematic" (erratum 6) and 0 for "none". Orientations are the wrapped ones
 (-pi/2, pi/2] that ``env.poses`` reports, as in the paper.
@@ -16,17 +23,47 @@ import numpy as np
 from .config import BarSwarmConfig
 
 
-def pair_potential(d, attraction: float, repulsion: float):
-    """J1 of one pair: a d^2 / 2 + b / d (infinite at contact of thin bars)."""
-    d = np.asarray(d, dtype=float)
-    with np.errstate(divide="ignore"):
-        return 0.5 * attraction * d * d + repulsion / d
+def barrier_terms(d, repulsion: float, offset: float = 0.0, floor: float = 0.0):
+    """(B, dB/dd) of the barrier on the gap g = d - offset: b / g, tangent-continued below ``floor``.
+
+    ``offset = floor = 0`` is the paper's b / d exactly.
+    """
+    gap = np.asarray(d, dtype=float) - offset
+    below = gap < floor
+    g = np.where(below, floor, gap)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = -repulsion / (g * g)
+        value = repulsion / g + np.where(below, slope * (gap - floor), 0.0)
+    return value, slope
 
 
-def pair_force(d, attraction: float, repulsion: float):
-    """dJ1/dd = a d - b / d^2: positive pulls the pair together."""
+def barrier_of(config: BarSwarmConfig) -> tuple[float, float]:
+    """(offset, floor) of the config's barrier: (0, 0) for the paper's centreline barrier."""
+    if config.barrier == "clearance":
+        return config.barrier_offset, config.clearance_floor
+    return 0.0, 0.0
+
+
+def pair_potential(d, attraction: float, repulsion: float, offset: float = 0.0, floor: float = 0.0):
+    """J1 of one pair: a d^2 / 2 + b / (d - offset) (infinite at contact of thin bars when offset = 0)."""
     d = np.asarray(d, dtype=float)
-    return attraction * d - repulsion / (d * d)
+    return 0.5 * attraction * d * d + barrier_terms(d, repulsion, offset, floor)[0]
+
+
+def pair_force(d, attraction: float, repulsion: float, offset: float = 0.0, floor: float = 0.0):
+    """dJ1/dd = a d - b / (d - offset)^2: positive pulls the pair together."""
+    d = np.asarray(d, dtype=float)
+    return attraction * d + barrier_terms(d, repulsion, offset, floor)[1]
+
+
+def rest_distance(config: BarSwarmConfig) -> float:
+    """Distance at which a lone pair's force vanishes: (b/a)^(1/3), or the root d > offset of a d (d - offset)^2 = b."""
+    a, b = config.attraction, config.repulsion
+    offset, _ = barrier_of(config)
+    if offset == 0.0:
+        return (b / a) ** (1.0 / 3.0)
+    roots = np.roots([a, -2.0 * a * offset, a * offset * offset, -b])  # a d (d - c)^2 - b, increasing for d > c
+    return float(max(r.real for r in roots if abs(r.imag) < 1e-9 and r.real >= offset))
 
 
 def consensus_potential(dtheta, gain: float, mode: str):
@@ -55,7 +92,7 @@ def consensus_torque(dtheta_ji, gain: float, mode: str):
 
 def edge_potential(d, dtheta, config: BarSwarmConfig):
     """Potential of each edge (J1 + J2 terms)."""
-    return pair_potential(d, config.attraction, config.repulsion) + consensus_potential(
+    return pair_potential(d, config.attraction, config.repulsion, *barrier_of(config)) + consensus_potential(
         dtheta, config.consensus_gain, config.consensus
     )
 
@@ -67,8 +104,8 @@ def agent_shares(n: int, edges: np.ndarray, edge_values: np.ndarray) -> np.ndarr
 
 
 def cohesion_bound(n: int, config: BarSwarmConfig) -> float:
-    """Theorem 2's bound N ((b/a)^(1/3) + 2h), with the longest bar's 2h."""
-    return n * ((config.repulsion / config.attraction) ** (1.0 / 3.0) + 2.0 * float(np.max(config.half_lengths)))
+    """Theorem 2's bound N (d* + 2h), with the longest bar's 2h and the rest distance d* (``rest_distance``)."""
+    return n * (rest_distance(config) + 2.0 * float(np.max(config.half_lengths)))
 
 
 def polar_order(theta) -> float:

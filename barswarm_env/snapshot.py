@@ -18,7 +18,7 @@ from .actions import body_to_world
 from .config import BarSwarmConfig
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
-from .metrics import agent_shares, edge_potential
+from .metrics import agent_shares, barrier_of, edge_potential
 from .observations import ObservationLayout, build_observations
 from .physics import ANGLE, OMEGA, VX
 from .scenarios import first_clear_numpy
@@ -87,6 +87,7 @@ class NumbaBackend:
         self.cfg, self.layout = cfg, layout
         self.h = np.ascontiguousarray(cfg.half_lengths)
         self.mode = kernels.CONSENSUS_CODES[cfg.consensus]
+        self.barrier = barrier_of(cfg)
         self._static = None
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
@@ -115,7 +116,7 @@ class NumbaBackend:
         obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
         total = kernels.refresh(
             state, h, ei, ej, self.layout.n_slots, self.layout.own_size, cfg.attraction, cfg.repulsion,
-            cfg.consensus_gain, self.mode,
+            *self.barrier, cfg.consensus_gain, self.mode,
             theta, d, shares, obs,
         )  # fmt: skip
         return Snapshot(theta, edges, d, shares, float(total), obs)
