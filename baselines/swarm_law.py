@@ -22,6 +22,8 @@ its own observation only (decentralised), in its own frame, then
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,14 +31,20 @@ import numpy as np
 from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
-from barswarm_env.metrics import consensus_potential, consensus_torque, pair_force, pair_potential
+from barswarm_env.metrics import barrier_of, consensus_potential, consensus_torque, pair_force, pair_potential
 from barswarm_env.observations import NEIGHBOR
 
+from .expert_kernels import closest_to_slots
 from .unicycle import unicycle_actions
 
 
-def swarm_law(poses, half_length, adjacency, attraction, repulsion, consensus_gain, consensus="paper"):
-    """Unsaturated law: (N, 3) world-frame (x_dot, y_dot, theta_dot) for poses (N, 3)."""
+def swarm_law(
+    poses, half_length, adjacency, attraction, repulsion, consensus_gain, consensus="paper", offset=0.0, floor=0.0
+):
+    """Unsaturated law: (N, 3) world-frame (x_dot, y_dot, theta_dot) for poses (N, 3).
+
+    ``offset``, ``floor``: the barrier's (``metrics.barrier_of``); 0, 0 is the paper's b / d.
+    """
     poses = np.asarray(poses, dtype=float)
     n = len(poses)
     h = np.broadcast_to(np.asarray(half_length, dtype=float), (n,))
@@ -46,7 +54,7 @@ def swarm_law(poses, half_length, adjacency, attraction, repulsion, consensus_ga
     p = poses[:, :2]
     d, t, s, w = segment_closest(p[i], u[i], h[i], p[j], u[j], h[j])
     grad_i, grad_j = distance_gradient(w, d, t, s, u[i], u[j], h[i], h[j])
-    force = pair_force(d, attraction, repulsion)[:, None]
+    force = pair_force(d, attraction, repulsion, offset, floor)[:, None]
     torque = consensus_torque(poses[j, 2] - poses[i, 2], consensus_gain, consensus)
     out = np.zeros((n, 3))
     for k in range(3):
@@ -127,10 +135,13 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     ``rate . velocity`` is d_dot_ij caused by the agent's own motion (the gradient
     of d_ij w.r.t. its own pose); ``d`` is inf in empty slots.
     """
-    p_i, u_i = _own_bar(nbh)
-    d, t, s, w = segment_closest(p_i, u_i, nbh.h_i, nbh.rel, nbh.u_j, nbh.h_j)
+    _, u_i = _own_bar(nbh)
+    still = np.zeros(nbh.rel.shape[:-2] + (1, 3))
+    d, t, s, w = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
+    d, t, s, w = d[..., 0, :], t[..., 0, :], s[..., 0, :], w[..., 0, :, :]
     grad_i, _ = distance_gradient(w, d, t, s, u_i, nbh.u_j, nbh.h_i, nbh.h_j)
-    force = np.where(nbh.present, pair_force(np.where(nbh.present, d, 1.0), config.attraction, config.repulsion), 0.0)
+    d_safe = np.where(nbh.present, d, 1.0)
+    force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier_of(config)), 0.0)
     velocity = -np.einsum("...k,...kc->...c", force, grad_i)
     sign = -1.0 if settings.printed_sign else 1.0
     torque = np.where(nbh.present, consensus_torque(nbh.dtheta, config.consensus_gain, config.consensus), 0.0)
@@ -140,28 +151,53 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
 
 def local_potential(nbh: Neighbourhood, config, displacement):
     """The agent's view of its part of J after moving by ``displacement`` ``[..., T, 3]`` (neighbours fixed)."""
-    p_i = displacement[..., :, None, :2]
-    u_i = unit(displacement[..., :, None, 2])
-    d = segment_closest(
-        p_i, u_i, nbh.h_i[..., None, :], nbh.rel[..., None, :, :], nbh.u_j[..., None, :, :], nbh.h_j[..., None, :]
-    )[0]
+    d = closest_to_slots(displacement, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)[0]
+    return _potential_at(nbh, config, d, displacement[..., :, None, 2])
+
+
+def _potential_at(nbh: Neighbourhood, config, d, rotation):
+    """Local potential from distances ``d`` ``[..., T, K]`` after the own bar turned by ``rotation``."""
     with np.errstate(divide="ignore"):
-        value = pair_potential(d, config.attraction, config.repulsion)
-    dtheta = nbh.dtheta[..., None, :] - displacement[..., :, None, 2]
-    value = value + consensus_potential(dtheta, config.consensus_gain, config.consensus)
+        value = pair_potential(d, config.attraction, config.repulsion, *barrier_of(config))
+    value = value + consensus_potential(nbh.dtheta[..., None, :] - rotation, config.consensus_gain, config.consensus)
     return np.where(nbh.present[..., None, :], value, 0.0).sum(axis=-1)
 
 
-def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates) -> np.ndarray:
-    """Largest candidate factor whose held step lowers the agent's local potential (Armijo)."""
-    taus = np.asarray(candidates, dtype=float)
-    disp = taus[:, None] * dt * velocity[..., None, :]  # [..., T, 3]
-    values = local_potential(nbh, config, disp)  # [..., T]
-    now = local_potential(nbh, config, np.zeros_like(disp[..., :1, :]))[..., 0]
-    decrease = ARMIJO * taus * dt * np.einsum("...c,...c->...", velocity, velocity)[..., None]
-    ok = values <= now[..., None] - decrease
-    first = np.argmax(ok, axis=-1)
-    return np.where(ok.any(axis=-1), taus[first], 0.0)
+def _rows(nbh: Neighbourhood, rows) -> Neighbourhood:
+    """The agents ``rows`` of a flattened (M, K) neighbourhood."""
+    return Neighbourhood(*(getattr(nbh, f.name)[rows] for f in dataclasses.fields(Neighbourhood)))
+
+
+def _flat(nbh: Neighbourhood) -> Neighbourhood:
+    k = nbh.present.shape[-1]
+    return Neighbourhood(
+        nbh.rel.reshape(-1, k, 2), nbh.u_j.reshape(-1, k, 2), nbh.h_i.reshape(-1, 1),
+        nbh.h_j.reshape(-1, k), nbh.dtheta.reshape(-1, k), nbh.present.reshape(-1, k),
+    )  # fmt: skip
+
+
+def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None) -> np.ndarray:
+    """Largest candidate factor whose held step lowers the agent's local potential (Armijo), else 0.
+
+    Candidates are tried largest first, each only for the agents no earlier one satisfied.
+    ``d_now`` (``[..., K]``, the law's distances) saves recomputing the present potential.
+    """
+    lead = np.shape(velocity)[:-1]
+    flat, v = _flat(nbh), np.asarray(velocity, dtype=float).reshape(-1, 3)
+    if d_now is None:
+        now = local_potential(flat, config, np.zeros((len(v), 1, 3)))[:, 0]
+    else:
+        now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0)[:, 0]
+    speed_sq = np.einsum("nc,nc->n", v, v)
+    scale, todo = np.zeros(len(v)), np.arange(len(v))
+    for tau in np.asarray(candidates, dtype=float):
+        if not len(todo):
+            break
+        value = local_potential(_rows(flat, todo), config, tau * dt * v[todo, None, :])[:, 0]
+        ok = value <= now[todo] - ARMIJO * tau * dt * speed_sq[todo]
+        scale[todo[ok]] = tau
+        todo = todo[~ok]
+    return scale.reshape(lead)
 
 
 def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float):
@@ -188,6 +224,28 @@ class SwarmLawPolicy:
         self.config = base.config
         self.layout = base.obs_layout
         self.settings = settings
+        self._env = base
+        # Every possible neighbour has a slot: the law on the graph is always fully observed.
+        self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
+
+    def check_slots(self) -> bool:
+        """Warn (once per policy) if a bar has more graph neighbours than observation slots; True if it did."""
+        if self._slots_checked or getattr(self._env, "edges", None) is None:
+            return False
+        cfg = self.config
+        degree = int(np.bincount(self._env.edges.ravel(), minlength=cfg.n_bars).max(initial=0))
+        if degree <= cfg.n_slots:
+            return False
+        self._slots_checked = True
+        warnings.warn(
+            f"SwarmLawPolicy: a bar has {degree} neighbours on the {cfg.topology} graph but its observation "
+            f"carries {cfg.n_slots} (observed_neighbors={cfg.observed_neighbors}): the expert runs the law on "
+            f"each bar's {cfg.n_slots} nearest only, not on the graph; set observed_neighbors={cfg.n_bars - 1} "
+            "(barswarm_env.sizing.sized_kwargs does) to run the whole law",
+            UserWarning,
+            stacklevel=3,
+        )
+        return True
 
     def body_velocity(self, obs: np.ndarray) -> np.ndarray:
         """Saturated, guarded body-frame velocity (N, 3) for stacked observations (N, size)."""
@@ -198,11 +256,12 @@ class SwarmLawPolicy:
             velocity = self.settings.unicycle_law_gain * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
-            velocity = velocity * step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates)[..., None]
+            scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, np.where(nbh.present, d, 1.0))
+            velocity = velocity * scale[..., None]
         if self.settings.clearance_guard:
             velocity = (
                 velocity
-                * guard_scale(velocity, d, rate, cfg.bar_radius, cfg.dt, self.settings.guard_fraction)[..., None]
+                * guard_scale(velocity, d, rate, cfg.contact_radius, cfg.dt, self.settings.guard_fraction)[..., None]
             )
         return velocity
 
@@ -210,6 +269,7 @@ class SwarmLawPolicy:
         agents = list(observations)
         if not agents:
             return {}
+        self.check_slots()
         obs = np.stack([observations[a] for a in agents])
         act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}
