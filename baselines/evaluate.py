@@ -41,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="write summary.json, summary.csv and plots here")
     p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--sizes", default=None, help="size sweep, e.g. 3,10,30,100 (see baselines.size_sweep)")
     return p
 
 
@@ -143,6 +144,10 @@ def write_gif(frames, path: Path, fps: int) -> Path:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.sizes is not None:
+        from .size_sweep import run_from_args
+
+        return run_from_args(args)
     try:
         policies = [p.strip() for p in args.policies.split(",") if p.strip()]
         for name in policies:

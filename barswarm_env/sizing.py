@@ -1,0 +1,54 @@
+"""Config keywords for a swarm of any size at the paper's density: the documented scaling rule.
+
+The paper's presets fix 10 bars in a 6 m square (``paper_simulation``) and
+3 bars in a 3 m one (``paper_experiment``). ``sized_kwargs(n)`` keeps the
+paper's simulation density and scales what must grow with N:
+
+* ``spawn_size = 6 sqrt(N / 10)`` m: the same number of bars per square metre;
+* ``max_cycles = ceil(500 sqrt(N / 10))``, at least 500: the swarm's radius grows
+  as sqrt(N) and bars move at a bounded speed, so the time to gather grows with it;
+* ``aggregation_diameter = max(1, sqrt(N / 10))`` m: N bars at their rest spacing
+  cover an area proportional to N, so an aggregate's diameter grows as sqrt(N);
+* ``observed_neighbors = N - 1``: on the complete graph the law sums over all
+  N - 1 neighbours, and an agent can act only on the neighbours its observation
+  carries (with fewer slots it runs the law of a nearest-neighbours subgraph);
+* ``barrier = "clearance"``: with N - 1 neighbours pulling, the paper's barrier
+  b / d (on the centreline distance) lets the aggregate squeeze bars of
+  thickness 2 r into contact from about 30 bars on; the barrier on the clearance
+  d - 2 r keeps them apart at any N (``barswarm_env.metrics``).
+
+Pass the result to ``barswarm_v0.parallel_env(**sized_kwargs(n), ...)``; keywords given
+after it override it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+#: The paper's simulation: bars, spawn square (m) and episode length it is scaled from.
+REFERENCE_BARS = 10
+REFERENCE_SPAWN = 6.0
+REFERENCE_CYCLES = 500
+REFERENCE_DIAMETER = 1.0
+
+
+def size_factor(n_bars: int) -> float:
+    """sqrt(N / 10): how the swarm's linear size grows at fixed density."""
+    if isinstance(n_bars, bool) or not isinstance(n_bars, int) or n_bars < 2:
+        raise ValueError(f"n_bars={n_bars!r} is invalid: must be an int >= 2")
+    return math.sqrt(n_bars / REFERENCE_BARS)
+
+
+def sized_kwargs(n_bars: int, barrier: str = "clearance") -> dict[str, Any]:
+    """Config keywords for ``n_bars`` bars at the paper's density (see the module docstring)."""
+    f = size_factor(n_bars)
+    return {
+        "scenario": "paper_simulation",
+        "n_bars": n_bars,
+        "spawn_size": REFERENCE_SPAWN * f,
+        "max_cycles": max(REFERENCE_CYCLES, math.ceil(REFERENCE_CYCLES * f)),
+        "aggregation_diameter": max(REFERENCE_DIAMETER, REFERENCE_DIAMETER * f),
+        "observed_neighbors": n_bars - 1,
+        "barrier": barrier,
+    }
