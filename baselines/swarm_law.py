@@ -78,6 +78,9 @@ class ExpertSettings:
     #: millimetres, and near rest the law's stiffness (2b/d^3, ~80 /s) would turn that jitter
     #: into commands chattering at saturation.
     unicycle_law_gain: float = 0.1
+    #: Unicycle embodiment: the carried bar follows a command with a lag (the robots turn, then
+    #: drive), so the clearance guard plans over dt plus this many seconds.
+    unicycle_guard_lag: float = 0.5
     #: Unicycle embodiment, eq. 29: feed-forward gain k1 and endpoint-error gain k2 (1/s).
     endpoint_feedforward: float = 1.0
     endpoint_gain: float = 2.0
@@ -225,6 +228,9 @@ class SwarmLawPolicy:
         self.layout = base.obs_layout
         self.settings = settings
         self._env = base
+        #: Time over which the guard lets a bar close its share of a clearance: the control period,
+        #: plus the robots' tracking lag when robots carry the bar.
+        self.guard_horizon = self.config.dt + (settings.unicycle_guard_lag if self.config.embodiment == "unicycle" else 0.0)
         # Every possible neighbour has a slot: the law on the graph is always fully observed.
         self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
 
@@ -261,7 +267,9 @@ class SwarmLawPolicy:
         if self.settings.clearance_guard:
             velocity = (
                 velocity
-                * guard_scale(velocity, d, rate, cfg.contact_radius, cfg.dt, self.settings.guard_fraction)[..., None]
+                * guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, self.settings.guard_fraction)[
+                    ..., None
+                ]
             )
         return velocity
 
