@@ -1,0 +1,100 @@
+"""Cost of the expert's own computation against the env's step, at every neighbour observed.
+
+For each N it builds ``barswarm_env.sizing.sized_kwargs(N)`` (complete graph, N - 1
+slots, clearance barrier), rolls the expert out recording its observations and
+actions, timing the policy call alone; then replays the very same actions from
+the same reset, timing ``env.step`` alone (interleaving the two would charge
+each with the other's cache pollution). The ratio policy / step is the number
+to watch: issue target at N = 100 with 99 slots, at most 5.
+
+    python -m benchmarks.bench_expert                 # N = 10, 30, 100
+    python -m benchmarks.bench_expert --quick --out expert.json
+
+Prints one line per size, then the JSON (also written to --out). Never asserts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from barswarm_env import barswarm_v0, kernels
+from barswarm_env.sizing import sized_kwargs
+from baselines.policies import make_policy
+
+from .report import emit_json, machine
+
+FULL_SIZES = (10, 30, 100)
+QUICK_SIZES = (3, 10)
+
+
+def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert") -> dict:
+    env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
+    policy = make_policy(policy_name, env, seed=0)
+    obs, _ = env.reset(seed=0)
+    for _ in range(warmup):  # compile kernels, warm caches
+        obs, *_ = env.step(policy(obs))
+    obs, _ = env.reset(seed=0)
+    plan, policy_time = [], 0.0
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        act = policy(obs)
+        policy_time += time.perf_counter() - t0
+        plan.append(act)
+        obs, *_ = env.step(act)
+    env.reset(seed=0)
+    env_time = 0.0
+    for act in plan:
+        t0 = time.perf_counter()
+        env.step(act)
+        env_time += time.perf_counter() - t0
+    env.close()
+    return {
+        "n_bars": n,
+        "slots": env.unwrapped.config.n_slots,
+        "policy": policy_name,
+        "steps": steps,
+        "policy_us": 1e6 * policy_time / steps,
+        "step_us": 1e6 * env_time / steps,
+        "policy_over_step": policy_time / env_time,
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="bench_expert", description=__doc__.splitlines()[0])
+    p.add_argument("--quick", action="store_true", help=f"sizes {QUICK_SIZES}, few steps (a smoke test)")
+    p.add_argument("--sizes", default=None, help="comma-separated N (default: %s)" % ",".join(map(str, FULL_SIZES)))
+    p.add_argument("--steps", type=int, default=None, help="timed steps per size (default 200, quick 10)")
+    p.add_argument("--out", default=None, help="also write the JSON here")
+    args = p.parse_args(argv)
+    try:
+        text = args.sizes or ",".join(map(str, QUICK_SIZES if args.quick else FULL_SIZES))
+        steps = args.steps if args.steps is not None else (10 if args.quick else 200)
+        sizes = [int(s) for s in text.split(",")] if all(s.strip().isdigit() for s in text.split(",")) else [0]
+        if steps < 1 or any(n < 2 for n in sizes):
+            raise ValueError(f"--sizes {text!r} / --steps {steps} are invalid: need N >= 2 and steps >= 1")
+    except ValueError as exc:
+        print(f"bench_expert: error: {exc}", file=sys.stderr)
+        return 2
+    rows = []
+    for n in sizes:
+        row = bench_size(n, steps)
+        rows.append(row)
+        print(
+            f"N={n:4d} slots={row['slots']:3d}  policy {row['policy_us'] / 1e3:8.2f} ms  "
+            f"step {row['step_us'] / 1e3:7.2f} ms  policy/step {row['policy_over_step']:5.2f}",
+            file=sys.stderr,
+        )
+    result = {
+        "machine": machine(),
+        "compiled": kernels.AVAILABLE,
+        "rows": rows,
+        "ratios": {str(r["n_bars"]): r["policy_over_step"] for r in rows},
+    }
+    emit_json(result, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,29 @@
+"""benchmarks.bench_expert runs at a tiny size and writes valid JSON (it never asserts on time)."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+def test_bench_expert_writes_json(tmp_path):
+    out = tmp_path / "expert.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_expert", "--quick", "--sizes", "3,5", "--steps", "3"]
+    proc = subprocess.run(cmd + ["--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(out.read_text())
+    assert json.loads(proc.stdout[proc.stdout.index("{") :]) == result
+    assert [(r["n_bars"], r["slots"], r["steps"]) for r in result["rows"]] == [(3, 2, 3), (5, 4, 3)]
+    for r in result["rows"]:
+        assert r["policy_us"] > 0 and r["step_us"] > 0
+        assert r["policy_over_step"] == pytest.approx(r["policy_us"] / r["step_us"])
+    assert result["ratios"] == {str(r["n_bars"]): r["policy_over_step"] for r in result["rows"]}
+
+
+def test_bench_expert_bad_sizes_is_one_line():
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.bench_expert", "--sizes", "1"], capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 2
+    assert proc.stderr.strip().startswith("bench_expert: error:") and "\n" not in proc.stderr.strip()
