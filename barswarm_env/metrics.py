@@ -29,11 +29,12 @@ def barrier_terms(d, repulsion: float, offset: float = 0.0, floor: float = 0.0):
     ``offset = floor = 0`` is the paper's b / d exactly.
     """
     gap = np.asarray(d, dtype=float) - offset
-    below = gap < floor
-    g = np.where(below, floor, gap)
+    g = np.maximum(gap, floor) if floor > 0 else gap
     with np.errstate(divide="ignore", invalid="ignore"):
         slope = -repulsion / (g * g)
-        value = repulsion / g + np.where(below, slope * (gap - floor), 0.0)
+        value = repulsion / g
+        if floor > 0:  # tangent continuation below the floor
+            value = value + slope * np.minimum(gap - floor, 0.0)
     return value, slope
 
 

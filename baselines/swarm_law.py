@@ -125,11 +125,17 @@ def neighbourhood(obs, layout) -> Neighbourhood:
     return Neighbourhood(rel, u_j, h_i, h_j, np.arctan2(sin, cos), present)
 
 
-def _own_bar(nbh: Neighbourhood):
-    """The agent's own bar in its frame: midpoint 0 and direction (1, 0), ``[..., K, 2]``."""
-    u = np.zeros_like(nbh.rel)
-    u[..., 0] = 1.0
-    return np.zeros_like(nbh.rel), u
+def own_gradient(w, d, t, h_i):
+    """Gradient of d_ij w.r.t. the agent's own (x, y, theta) in its own frame, ``[..., K, 3]``.
+
+    ``distance_gradient`` for the own bar at the origin along (1, 0): the unit normal
+    n = w / d, and d theta: h_i (2 t - 1) n . (0, 1).
+    """
+    n = w / np.where(d > 0, d, 1.0)[..., None]
+    grad = np.empty(n.shape[:-1] + (3,))
+    grad[..., :2] = n
+    grad[..., 2] = h_i * (2.0 * t - 1.0) * n[..., 1]
+    return grad
 
 
 def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSettings()):
@@ -138,11 +144,10 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     ``rate . velocity`` is d_dot_ij caused by the agent's own motion (the gradient
     of d_ij w.r.t. its own pose); ``d`` is inf in empty slots.
     """
-    _, u_i = _own_bar(nbh)
     still = np.zeros(nbh.rel.shape[:-2] + (1, 3))
-    d, t, s, w = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
-    d, t, s, w = d[..., 0, :], t[..., 0, :], s[..., 0, :], w[..., 0, :, :]
-    grad_i, _ = distance_gradient(w, d, t, s, u_i, nbh.u_j, nbh.h_i, nbh.h_j)
+    d, t, _, w = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
+    d, t, w = d[..., 0, :], t[..., 0, :], w[..., 0, :, :]
+    grad_i = own_gradient(w, d, t, nbh.h_i)
     d_safe = np.where(nbh.present, d, 1.0)
     force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier_of(config)), 0.0)
     velocity = -np.einsum("...k,...kc->...c", force, grad_i)

@@ -5,7 +5,9 @@ slots, clearance barrier), rolls the expert out recording its observations and
 actions, timing the policy call alone; then replays the very same actions from
 the same reset, timing ``env.step`` alone (interleaving the two would charge
 each with the other's cache pollution). The ratio policy / step is the number
-to watch: issue target at N = 100 with 99 slots, at most 5.
+to watch: issue target at N = 100 with 99 slots, at most 5. Times are CPU time of
+this process (``time.process_time``), so that other programs on a busy machine do
+not enter the ratio (both parts are single-threaded).
 
     python -m benchmarks.bench_expert                 # N = 10, 30, 100
     python -m benchmarks.bench_expert --quick --out expert.json
@@ -38,17 +40,17 @@ def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert")
     obs, _ = env.reset(seed=0)
     plan, policy_time = [], 0.0
     for _ in range(steps):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         act = policy(obs)
-        policy_time += time.perf_counter() - t0
+        policy_time += time.process_time() - t0
         plan.append(act)
         obs, *_ = env.step(act)
     env.reset(seed=0)
     env_time = 0.0
     for act in plan:
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         env.step(act)
-        env_time += time.perf_counter() - t0
+        env_time += time.process_time() - t0
     env.close()
     return {
         "n_bars": n,
