@@ -45,7 +45,9 @@ def closest_to_slots(displacement, rel, u_j, h_i, h_j, compiled: bool = kernels.
     if not compiled:
         p_i = displacement[..., :, None, :2]
         u_i = unit(displacement[..., :, None, 2])
-        return segment_closest(p_i, u_i, h_i[..., None, :], rel[..., None, :, :], u_j[..., None, :, :], h_j[..., None, :])
+        return segment_closest(
+            p_i, u_i, h_i[..., None, :], rel[..., None, :, :], u_j[..., None, :, :], h_j[..., None, :]
+        )
     m = int(np.prod(lead, dtype=int))
     out = np.empty((m, n_t, n_k, 5))
     _closest_to_slots(

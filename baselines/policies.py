@@ -9,7 +9,7 @@ from .simple import IdlePolicy, PointMassPolicy, RandomPolicy
 from .swarm_law import ExpertSettings, SwarmLawPolicy
 
 POLICIES = {
-    "expert": "the paper's law (sign-corrected), saturated, with step-size control and clearance guard",
+    "expert": "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard",
     "expert_bare": "the paper's law (sign-corrected), saturated only",
     "printed_law": "the law as printed in the paper (consensus sign wrong), saturated, clearance-guarded",
     "point_mass": "midpoint-distance aggregation law of the paper's ref. [26]",

@@ -75,7 +75,9 @@ def sweep(sizes, policies, seeds, overrides: dict, progress: bool = True) -> lis
             for seed in seeds:
                 bar.set_postfix(n_bars=n, policy=name)
                 record = run_episode(env, make_policy(name, env, seed), seed)
-                rows.append({"n_bars": n, "policy": name, "seed": seed, **record.summary, CLUSTERS: final_clusters(env)})
+                rows.append(
+                    {"n_bars": n, "policy": name, "seed": seed, **record.summary, CLUSTERS: final_clusters(env)}
+                )
                 bar.update()
         env.close()
     bar.close()
@@ -85,7 +87,9 @@ def sweep(sizes, policies, seeds, overrides: dict, progress: bool = True) -> lis
 def metric_keys(rows) -> tuple[str, ...]:
     """Summary metrics present in every row, in table order, then ``clusters``."""
     keys = [k for k in summary_keys([]) if all(k in r for r in rows)]
-    keys += [k for k in rows[0] if k not in keys and k not in ("n_bars", "policy", "seed") and all(k in r for r in rows)]
+    keys += [
+        k for k in rows[0] if k not in keys and k not in ("n_bars", "policy", "seed") and all(k in r for r in rows)
+    ]
     return tuple(keys)
 
 
@@ -131,7 +135,9 @@ def plot_metric(rows, metric: str, path: Path) -> Path:
         low = mean - np.array([stats[(n, name)][metric]["min"] for n in sizes])
         high = np.array([stats[(n, name)][metric]["max"] for n in sizes]) - mean
         finite = np.isfinite(mean) & np.isfinite(low) & np.isfinite(high)
-        ax.errorbar(np.array(sizes)[finite], mean[finite], yerr=(low[finite], high[finite]), marker="o", capsize=3, label=name)
+        ax.errorbar(
+            np.array(sizes)[finite], mean[finite], yerr=(low[finite], high[finite]), marker="o", capsize=3, label=name
+        )
     ax.set_xscale("log")
     ax.set_xlabel("number of bars N")
     ax.set_ylabel(f"{metric} (mean, range over seeds)")
@@ -171,7 +177,7 @@ def parse_sizes(text: str) -> list[int]:
 
 
 def run_from_args(args) -> int:
-    """``barswarm-eval --sizes ...`` (arguments of ``baselines.evaluate``): validate, sweep, print, write; exit status."""
+    """``barswarm-eval --sizes ...`` (``baselines.evaluate`` arguments): validate, sweep, print, write; exit status."""
     from .evaluate import env_kwargs
 
     try:

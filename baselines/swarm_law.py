@@ -1,23 +1,30 @@
 """The paper's aggregation law (eq. 13, consensus sign corrected) as the expert policy.
 
-State form, ``swarm_law``: gradient descent on the Lyapunov potential J of
-PAPER-NOTES erratum 3,
+State form, ``swarm_law``: gradient descent on the env's Lyapunov potential J
+(``barswarm_env.metrics``),
 
-    p_dot_i     = - sum_j grad_{p_i} d_ij (a d_ij - b / d_ij^2)
-    theta_dot_i = - sum_j grad_{theta_i} d_ij (a d_ij - b / d_ij^2) + k_c sum_j sin(theta_j - theta_i)
+    p_dot_i     = - sum_j grad_{p_i} d_ij f(d_ij)
+    theta_dot_i = - sum_j grad_{theta_i} d_ij f(d_ij) + k_c sum_j sin(theta_j - theta_i)
 
-over the graph neighbours j (nematic: sin(2 (theta_j - theta_i)) / 2; none: 0).
+over the graph neighbours j (nematic: sin(2 (theta_j - theta_i)) / 2; none: 0), with
+the pair force f(d) = a d - b / d^2 (``barrier="centreline"``, the paper's) or
+f(d) = a d - b / (d - 2 r)^2 (``barrier="clearance"``, r = ``contact_radius``).
 
 Observation form, ``SwarmLawPolicy``: the same law computed by each agent from
-its own observation only (decentralised), in its own frame, then
+its own observation only (decentralised), in its own frame, on the neighbours
+its slots carry (it warns once if a bar has more graph neighbours than slots), then
 
 1. saturation: a command above ``max_speed`` or ``max_turn_rate`` is scaled
    down as a whole (a positive multiple of a descent direction keeps J_dot <= 0);
-2. a sampled-data clearance guard (PAPER-NOTES, "things left open"): the law is
-   continuous-time but the env holds each command for ``dt``; so the command is
-   also scaled so that in one control period no neighbour's clearance
-   d_ij - 2 r shrinks by more than ``guard_fraction`` of half of it (each of
-   the two bars owns half of the gap). Scaling again keeps J_dot <= 0.
+2. step-size control: the largest of ``step_candidates`` whose held step lowers
+   the agent's local share of J by a sufficient amount (Armijo);
+3. a sampled-data clearance guard: the law is continuous-time but the env holds
+   each command for ``dt``; so the command is also scaled so that over the
+   guard's horizon (``dt``, plus the robots' tracking lag for unicycles) no
+   neighbour's clearance d_ij - 2 r shrinks by more than ``guard_fraction`` of
+   half of it. The other half belongs to the neighbour, which runs the same
+   guard in the same period, so the pair together closes at most that fraction.
+   Scaling again keeps J_dot <= 0.
 """
 
 from __future__ import annotations
@@ -235,7 +242,9 @@ class SwarmLawPolicy:
         self._env = base
         #: Time over which the guard lets a bar close its share of a clearance: the control period,
         #: plus the robots' tracking lag when robots carry the bar.
-        self.guard_horizon = self.config.dt + (settings.unicycle_guard_lag if self.config.embodiment == "unicycle" else 0.0)
+        self.guard_horizon = self.config.dt + (
+            settings.unicycle_guard_lag if self.config.embodiment == "unicycle" else 0.0
+        )
         # Every possible neighbour has a slot: the law on the graph is always fully observed.
         self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
 

@@ -66,7 +66,7 @@ def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert")
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="bench_expert", description=__doc__.splitlines()[0])
     p.add_argument("--quick", action="store_true", help=f"sizes {QUICK_SIZES}, few steps (a smoke test)")
-    p.add_argument("--sizes", default=None, help="comma-separated N (default: %s)" % ",".join(map(str, FULL_SIZES)))
+    p.add_argument("--sizes", default=None, help=f"comma-separated N (default: {','.join(map(str, FULL_SIZES))})")
     p.add_argument("--steps", type=int, default=None, help="timed steps per size (default 200, quick 10)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)

@@ -63,7 +63,9 @@ def test_pair_terms_are_the_derivative_of_the_potential_across_the_floor():
     )
     np.testing.assert_allclose(pair_force(d, a, b, offset, floor), numeric, rtol=1e-6, atol=1e-4)
     # Continuous at the floor and finite at and below contact.
-    value, _ = barrier_terms(np.array([offset + floor - 1e-12, offset + floor + 1e-12, offset, offset - 0.01]), b, offset, floor)
+    value, _ = barrier_terms(
+        np.array([offset + floor - 1e-12, offset + floor + 1e-12, offset, offset - 0.01]), b, offset, floor
+    )
     assert value[0] == pytest.approx(value[1], rel=1e-8) and np.isfinite(value).all()
     # Centreline (0, 0) is the paper's b / d exactly.
     np.testing.assert_array_equal(pair_potential(d, a, b), 0.5 * a * d * d + b / d)
