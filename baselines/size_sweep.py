@@ -8,6 +8,9 @@ seeds at every size. Besides the per-episode summary of ``baselines.rollout``,
 each episode reports ``clusters``: the connected components of the final
 proximity graph (pairs within ``interaction_radius``), 1 for a single aggregate.
 
+``python -m baselines.size_sweep --merge DIR ... --out DIR`` joins the rows of
+several sweeps (e.g. seeds run in chunks) into one set of outputs.
+
 With ``--out DIR`` it writes ``sweep.json``, ``sweep.csv`` (one row per size,
 policy and seed), ``sweep.md`` (one table: size x policy, mean and range of every
 metric) and ``sweep_<metric>.png``, one plot per metric against N.
@@ -132,8 +135,9 @@ def plot_metric(rows, metric: str, path: Path) -> Path:
     for name in dict.fromkeys(r["policy"] for r in rows):
         sizes = sorted({n for n, p in stats if p == name})
         mean = np.array([stats[(n, name)][metric]["mean"] for n in sizes])
-        low = mean - np.array([stats[(n, name)][metric]["min"] for n in sizes])
-        high = np.array([stats[(n, name)][metric]["max"] for n in sizes]) - mean
+        with np.errstate(invalid="ignore"):  # inf - inf (never aggregated): not drawn
+            low = mean - np.array([stats[(n, name)][metric]["min"] for n in sizes])
+            high = np.array([stats[(n, name)][metric]["max"] for n in sizes]) - mean
         finite = np.isfinite(mean) & np.isfinite(low) & np.isfinite(high)
         ax.errorbar(
             np.array(sizes)[finite], mean[finite], yerr=(low[finite], high[finite]), marker="o", capsize=3, label=name
@@ -209,3 +213,40 @@ def run_from_args(args) -> int:
         meta["env"] = {n: barswarm_v0.parallel_env(**size_kwargs(n, overrides)).config.to_dict() for n in sizes}
         print("wrote " + ", ".join(str(p) for p in write_outputs(rows, args.out, meta)))
     return 0
+
+
+def merge(dirs, out: Path) -> list[Path]:
+    """Join the ``sweep.json`` rows of several sweep directories and write one set of outputs to ``out``."""
+    rows, meta = [], {"merged": [str(d) for d in dirs]}
+    for d in dirs:
+        data = json.loads((Path(d) / "sweep.json").read_text())
+        if data.get("overrides") != meta.setdefault("overrides", data.get("overrides")):
+            raise ValueError(f"{d} has overrides {data.get('overrides')}, not {meta['overrides']}: merge only like")
+        rows += data["episodes"]
+        meta.setdefault("env", {}).update(data.get("env", {}))
+    rows.sort(key=lambda r: (r["n_bars"], r["policy"], r["seed"]))
+    return write_outputs(rows, out, meta)
+
+
+def main(argv=None) -> int:
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m baselines.size_sweep", description="merge size sweeps")
+    p.add_argument("--merge", nargs="+", type=Path, required=True, help="sweep output directories")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    missing = [str(d) for d in args.merge if not (d / "sweep.json").is_file()]
+    if missing:
+        print(f"size_sweep: error: no sweep.json in {', '.join(missing)}", file=sys.stderr)
+        return 2
+    try:
+        written = merge(args.merge, args.out)
+    except ValueError as exc:
+        print(f"size_sweep: error: {exc}", file=sys.stderr)
+        return 2
+    print(format_table(json.loads(written[0].read_text())["episodes"]))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -186,3 +186,47 @@ def test_size_sweep_errors_are_one_line(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("barswarm-eval: error:") and message in err and "\n" not in err
+
+
+def test_merge_joins_chunks_of_the_same_sweep(tmp_path):
+    from baselines.size_sweep import main as sweep_main
+    from baselines.size_sweep import merge, sweep, write_outputs
+
+    small = {"max_cycles": 10}
+    for k, seeds in enumerate(((9301,), (9302,))):
+        write_outputs(sweep([3], ["idle"], seeds, small, progress=False), tmp_path / f"c{k}", {"overrides": small})
+    written = merge([tmp_path / "c0", tmp_path / "c1"], tmp_path / "all")
+    data = json.loads(written[0].read_text())
+    assert [e["seed"] for e in data["episodes"]] == [9301, 9302]
+    assert "| 3 | idle | 2 |" in (tmp_path / "all" / "sweep.md").read_text()
+    other = sweep([3], ["idle"], (9303,), {"max_cycles": 5}, progress=False)
+    write_outputs(other, tmp_path / "other", {"overrides": {}})
+    assert sweep_main(["--merge", str(tmp_path / "c0"), str(tmp_path / "other"), "--out", str(tmp_path / "x")]) == 2
+
+
+#: Held-out evaluation seeds of the documented sweep (``barswarm-eval``'s default first seed).
+HELD_OUT = range(1000, 1020)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [3, 10, 30, 100])
+def test_documented_sweep_complete_graph(n):
+    """docs/expert-at-scale.md, complete graph: no contact and aggregated in every episode (long: N = 100)."""
+    from baselines.size_sweep import sweep
+
+    rows = sweep([n], ["expert"], HELD_OUT, {}, progress=False)
+    cfg = barswarm_v0.parallel_env(**sized_kwargs(n)).unwrapped.config
+    assert [r["collisions"] for r in rows] == [0] * len(rows)
+    assert max(r["final_diameter"] for r in rows) <= cfg.aggregation_diameter
+    assert all(math.isfinite(r["time_to_aggregate"]) for r in rows)
+    assert min(r["j_reduction"] for r in rows) >= (0.75 if n == 3 else 0.94)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n", [10, 30])
+def test_documented_sweep_unicycle(n):
+    from baselines.size_sweep import sweep
+
+    rows = sweep([n], ["expert"], HELD_OUT, {"embodiment": "unicycle"}, progress=False)
+    assert [r["collisions"] for r in rows] == [0] * len(rows)
+    assert max(r["max_spacing_error"] for r in rows) <= 0.02
