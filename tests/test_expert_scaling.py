@@ -230,3 +230,15 @@ def test_documented_sweep_unicycle(n):
     rows = sweep([n], ["expert"], HELD_OUT, {"embodiment": "unicycle"}, progress=False)
     assert [r["collisions"] for r in rows] == [0] * len(rows)
     assert max(r["max_spacing_error"] for r in rows) <= 0.02
+
+
+def test_contact_log_reports_contacts_and_rest_clearance():
+    import io
+
+    from baselines.contact_log import contact_log, main
+
+    out = io.StringIO()
+    contacts, closest, clearance = contact_log(4, 9301, "clearance", {"max_cycles": 10}, "point_mass", out)
+    assert clearance == pytest.approx(closest - 0.04) and contacts == out.getvalue().count(" contact bar_")
+    assert "closest pair" in out.getvalue().splitlines()[-1]
+    assert main(["--barrier", "thin"]) == 2
