@@ -34,7 +34,7 @@ def contact_log(n_bars: int, seed: int, barrier: str, overrides: dict, policy_na
     while env.agents:
         actions = policy(obs)
         before = base.distance_matrix
-        obs, _, _, _, infos = env.step(actions)
+        obs, *_ = env.step(actions)
         step += 1
         for i, j in base._world.step_events:
             contacts += 1
@@ -51,7 +51,8 @@ def contact_log(n_bars: int, seed: int, barrier: str, overrides: dict, policy_na
     closest = float(d[iu][k])
     m = base.swarm_metrics()
     print(
-        f"N = {cfg.n_bars}, seed {seed}, barrier {cfg.barrier}, {cfg.n_slots} slots: {contacts} contacts in {step} steps; "
+        f"N = {cfg.n_bars}, seed {seed}, barrier {cfg.barrier}, {cfg.n_slots} slots: "
+        f"{contacts} contacts in {step} steps; "
         f"at the end closest pair bar_{iu[0][k]}-bar_{iu[1][k]} d = {closest:.4f} m "
         f"(clearance {closest - 2 * cfg.bar_radius:+.4f} m), diameter {m['diameter']:.3f} m",
         file=out,
