@@ -23,7 +23,7 @@ TOPOLOGIES = ("complete", "ring", "random", "proximity")
 EMBODIMENTS = ("bar", "unicycle")
 REWARD_MODES = ("potential", "global")
 #: What the potential's barrier b / (.) acts on: the centreline segment distance d
-#: (the paper's printed J, for infinitely thin bars) or the clearance d - contact_distance.
+#: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
 BARRIERS = ("centreline", "clearance")
 
 #: Scenario presets: overrides applied before the caller's keywords. The paper's

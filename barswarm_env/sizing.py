@@ -26,11 +26,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
-#: The paper's simulation: bars, spawn square (m) and episode length it is scaled from.
-REFERENCE_BARS = 10
-REFERENCE_SPAWN = 6.0
-REFERENCE_CYCLES = 500
-REFERENCE_DIAMETER = 1.0
+from .config import SCENARIO_PRESETS, BarSwarmConfig
+
+#: The paper's simulation that the rule scales: its bars and spawn square (m), and the
+#: config's default episode length and aggregation threshold (m).
+REFERENCE_BARS = SCENARIO_PRESETS["paper_simulation"]["n_bars"]
+REFERENCE_SPAWN = SCENARIO_PRESETS["paper_simulation"]["spawn_size"]
+REFERENCE_CYCLES = BarSwarmConfig.max_cycles
+REFERENCE_DIAMETER = BarSwarmConfig.aggregation_diameter
 
 
 def size_factor(n_bars: int) -> float:
