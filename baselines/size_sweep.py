@@ -35,6 +35,8 @@ from .rollout import run_episode, summary_keys
 SWEEP_POLICIES = ("expert", "expert_bare", "point_mass")
 #: Extra per-episode metric of the sweep.
 CLUSTERS = "clusters"
+#: Metrics plotted on a symmetric log axis (counts spanning 0 to thousands).
+COUNTS = ("collisions", "steps_in_contact")
 
 
 def components(n: int, edges: np.ndarray) -> int:
@@ -143,6 +145,8 @@ def plot_metric(rows, metric: str, path: Path) -> Path:
             np.array(sizes)[finite], mean[finite], yerr=(low[finite], high[finite]), marker="o", capsize=3, label=name
         )
     ax.set_xscale("log")
+    if metric in COUNTS:
+        ax.set_yscale("symlog", linthresh=1.0)  # 0 stays visible next to thousands
     ax.set_xlabel("number of bars N")
     ax.set_ylabel(f"{metric} (mean, range over seeds)")
     ax.set_title(metric)
