@@ -145,8 +145,12 @@ def plot_metric(rows, metric: str, path: Path) -> Path:
             np.array(sizes)[finite], mean[finite], yerr=(low[finite], high[finite]), marker="o", capsize=3, label=name
         )
     ax.set_xscale("log")
+    all_sizes = sorted({n for n, _ in stats})
+    ax.set_xticks(all_sizes, [str(n) for n in all_sizes])
+    ax.minorticks_off()
     if metric in COUNTS:
         ax.set_yscale("symlog", linthresh=1.0)  # 0 stays visible next to thousands
+        ax.set_ylim(bottom=0.0)
     ax.set_xlabel("number of bars N")
     ax.set_ylabel(f"{metric} (mean, range over seeds)")
     ax.set_title(metric)
