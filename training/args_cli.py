@@ -3,7 +3,9 @@
 ``training.train`` (``TrainArgs``) and ``training.rllib_train`` (``RLlibArgs``) declare
 every option once, as a dataclass field followed by its docstring; ``dataclass_parser``
 turns that into an argparse parser whose namespace holds only the options given on
-the command line, so ``--resume`` can tell them from the defaults.
+the command line, so ``--resume`` can tell them from the defaults. Float options take
+finite numbers only (``nan`` and ``inf`` are refused by the parser), and a parse error
+is one line on stderr with exit status 2 (``baselines.cli.OneLineParser``).
 """
 
 from __future__ import annotations
@@ -13,7 +15,12 @@ import ast
 import dataclasses
 import inspect
 
-_KINDS = {"int": int, "float": float, "str": str, "int | None": int, "float | None": float, "str | None": str}
+from baselines.cli import OneLineParser, finite_float
+
+_KINDS = {
+    **{"int": int, "float": finite_float, "str": str},
+    **{"int | None": int, "float | None": finite_float, "str | None": str},
+}
 
 
 def field_docs(cls) -> dict[str, str]:
@@ -32,7 +39,7 @@ def dataclass_parser(cls, prog: str, description: str, choices: dict[str, list[s
     bool fields are ``--x/--no-x``, ``env`` is repeatable ``KEY=VALUE``, ``list[int]`` fields take
     several values; absent options stay out of the namespace (``argparse.SUPPRESS``).
     """
-    p = argparse.ArgumentParser(prog=prog, description=description, argument_default=argparse.SUPPRESS)
+    p = OneLineParser(prog=prog, description=description, argument_default=argparse.SUPPRESS)
     docs, defaults, choices = field_docs(cls), cls(), choices or {}
     for f in dataclasses.fields(cls):
         flag = "--" + f.name.replace("_", "-")
