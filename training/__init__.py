@@ -22,6 +22,12 @@ def load_policy(path, env=None, device: str = "cpu"):
     Deterministic, applies the run's saved observation normalisation; with ``env``,
     refuses an env whose observation layout does not fit. See ``training.policy``;
     an RLlib run or checkpoint goes to ``training.rllib_policy``.
+
+    Load only files you trust: SB3's model files are pickle-based, and unpickling runs
+    any code a crafted file carries. For SB3 runs this function unpickles nothing it can
+    avoid (``model.zip``'s pickled entries are rebuilt from ``config.json``, statistics
+    come from ``vecnormalize.json``; see ``training.policy.load_policy``); RLlib
+    checkpoints are read by Ray's own loaders.
     """
     from .rllib_policy import is_rllib_checkpoint
 

@@ -7,6 +7,10 @@ end of training), ``n_episodes`` deterministic episodes of the current model wit
 TensorBoard (``eval/j_reduction``, ``eval/collisions``, ...) and appends one row
 per evaluation to ``eval_history.csv``: ``timesteps, wall_time_s, <SUMMARY...>, aggregated_fraction``
 (``wall_time_s`` counts from the start of this ``learn`` call).
+
+``StatsCheckpointCallback`` is SB3's ``CheckpointCallback`` that also writes each
+checkpoint's VecNormalize statistics as JSON (``model_vecnormalize_<T>_steps.json``,
+``training.sb3_files``), which ``--resume`` and ``load_policy`` read instead of the pickle.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from barswarm_env import barswarm_v0
 from baselines.rollout import SUMMARY, run_episode
@@ -104,3 +108,16 @@ class SwarmEvalCallback(BaseCallback):
         if self.eval_freq > 0:
             while self._next <= self.num_timesteps:
                 self._next += self.eval_freq
+
+
+class StatsCheckpointCallback(CheckpointCallback):
+    """``CheckpointCallback`` (model zip + VecNormalize pickle) plus the statistics as JSON."""
+
+    def _on_step(self) -> bool:
+        from .sb3_files import save_normalizer
+
+        result = super()._on_step()
+        normalizer = self.model.get_vec_normalize_env()
+        if self.n_calls % self.save_freq == 0 and self.save_vecnormalize and normalizer is not None:
+            save_normalizer(normalizer, Path(self._checkpoint_path("vecnormalize_", extension="json")))
+        return result

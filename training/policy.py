@@ -7,21 +7,32 @@ It applies the saved ``VecNormalize`` observation statistics, if the run used
 them, and acts deterministically (the Gaussian mean for PPO, clipped to the action
 box; the squashed mean for SAC). With ``env`` it refuses, in one line, an env whose
 observation layout does not fit the model.
+
+Trust: SB3's own ``PPO.load`` and ``VecNormalize.load`` unpickle parts of ``model.zip``
+and all of ``vecnormalize.pkl``, and unpickling runs any code a crafted file carries.
+``load_policy`` avoids that where the formats allow (``training.sb3_files``): it
+replaces every pickled entry of ``model.zip`` by objects rebuilt from ``config.json``
+(the weights are tensors, loaded with ``weights_only``) and reads the observation
+statistics from ``vecnormalize.json``. Only a run without ``vecnormalize.json``
+(written before it existed) still unpickles ``vecnormalize.pkl``. Load only files
+you trust all the same: ``config.json`` decides what is built.
 """
 
 from __future__ import annotations
 
-import json
-import pickle
 import re
 from pathlib import Path
 
 import numpy as np
 
-from .run_dir import CONFIG_NAME
+from .run_dir import CONFIG_NAME, read_json_object, require_keys
 
 MODEL_NAME = "model.zip"
 NORMALIZE_NAME = "vecnormalize.pkl"
+#: The same statistics as JSON (``training.sb3_files``): what ``load_policy`` reads.
+NORMALIZE_JSON = "vecnormalize.json"
+#: What ``load_policy`` needs from a run's config.json.
+RUN_CONFIG_KEYS = ("algo", "env", "observation.size", "observation.n_slots")
 CHECKPOINT_DIR = "checkpoints"
 CHECKPOINT_RE = re.compile(r"^model_(\d+)_steps\.zip$")
 
@@ -46,19 +57,21 @@ def resolve_model(path) -> tuple[Path, Path]:
 
 
 def read_run_config(path) -> dict:
-    """The ``config.json`` of a run (directory, model.zip, or the json itself)."""
+    """The ``config.json`` of a run (directory, model.zip, or the json itself); ``ValueError`` if damaged."""
     path = Path(path)
     if path.name != CONFIG_NAME:
         path = resolve_model(path)[0] / CONFIG_NAME
-    return json.loads(path.read_text())
+    config = read_json_object(path, "run config")
+    require_keys(config, RUN_CONFIG_KEYS, path, "run config")
+    return config
 
 
-def normalization_path(model: Path, run_dir: Path) -> Path:
-    """The VecNormalize pickle that belongs to ``model`` (final model or checkpoint)."""
+def normalization_path(model: Path, run_dir: Path, suffix: str = ".pkl") -> Path:
+    """The VecNormalize statistics that belong to ``model`` (final model or checkpoint): ``.pkl`` or ``.json``."""
     match = CHECKPOINT_RE.match(model.name)
     if match:
-        return model.parent / f"model_vecnormalize_{match.group(1)}_steps.pkl"
-    return run_dir / NORMALIZE_NAME
+        return model.parent / f"model_vecnormalize_{match.group(1)}_steps{suffix}"
+    return run_dir / (NORMALIZE_JSON if suffix == ".json" else NORMALIZE_NAME)
 
 
 class LayoutChecked:
@@ -140,34 +153,75 @@ def _zero(_progress_remaining: float) -> float:
     return 0.0
 
 
-def load_normalizer(path: Path):
-    """The unpickled ``VecNormalize`` (without its venv), only used for ``normalize_obs``."""
-    with path.open("rb") as fh:
-        normalizer = pickle.load(fh)
-    normalizer.training = False
-    return normalizer
+def load_normalizer(model_path: Path, run_dir: Path, obs_size: int):
+    """The observation statistics of ``model_path``: from the JSON when present, else SB3's pickle (trusted only)."""
+    from .sb3_files import ObsNormalizer, load_pickled_normalizer, read_normalizer
+
+    json_path = normalization_path(model_path, run_dir, ".json")
+    if json_path.is_file():
+        return ObsNormalizer(read_normalizer(json_path, obs_size))
+    pkl_path = normalization_path(model_path, run_dir)
+    if not pkl_path.is_file():
+        raise FileNotFoundError(
+            f"{model_path} was trained with observation normalisation but {json_path} and {pkl_path} are missing"
+        )
+    return load_pickled_normalizer(pkl_path)
+
+
+def run_spaces(run_config: dict, path: Path):
+    """(observation space, action space) of the env in a run's config.json, checked against its record."""
+    from barswarm_env import barswarm_v0, make_config
+
+    try:
+        env = barswarm_v0.parallel_env(config=make_config(**run_config["env"]))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"run config: {path} has an invalid env: {exc}") from None
+    agent = env.possible_agents[0]
+    obs_space, act_space = env.observation_space(agent), env.action_space(agent)
+    env.close()
+    expected = run_config["observation"]["size"]
+    if obs_space.shape != (expected,):
+        raise LayoutMismatchError(
+            f"{path}: its env gives observations of shape {obs_space.shape} but it records size {expected}"
+        )
+    return obs_space, act_space
 
 
 def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
-    """Load a trained model as a policy; with ``env``, refuse it if the observation layout does not fit."""
+    """Load a trained model as a policy; with ``env``, refuse it if the observation layout does not fit.
+
+    Load only files you trust. SB3 model files are pickle-based: ``model.zip`` carries
+    cloudpickled objects and ``vecnormalize.pkl`` is a pickle, and unpickling runs any
+    code a crafted file holds. This function unpickles neither when it can help it:
+    every pickled entry of ``model.zip`` is replaced by objects rebuilt from
+    ``config.json`` (an unknown one is refused), the weights are loaded by torch with
+    ``weights_only=True``, and the observation statistics come from ``vecnormalize.json``.
+    Only for a run without ``vecnormalize.json`` (from before it was written) does it
+    fall back to unpickling ``vecnormalize.pkl``.
+
+    A damaged or incomplete ``model.zip``, ``config.json`` or statistics file raises a
+    one-line ``ValueError``; a missing one ``FileNotFoundError``.
+    """
+    from .sb3_files import load_model
+
     run_dir, model_path = resolve_model(path)
     run_config = read_run_config(run_dir / CONFIG_NAME)
-    # schedules are only needed to continue training; not unpickling them keeps loading robust
-    inference_only = {"learning_rate": 0.0, "lr_schedule": _zero, "clip_range": _zero}
-    model = _algo_class(run_config["algo"]).load(model_path, device=device, custom_objects=inference_only)
+    algo_cls = _algo_class(run_config["algo"])
+    obs_space, act_space = run_spaces(run_config, run_dir / CONFIG_NAME)
+    # schedules are only needed to continue training: inference gets constant zeros
+    inference_only = {
+        "policy_class": algo_cls.policy_aliases["MlpPolicy"],
+        "observation_space": obs_space,
+        "action_space": act_space,
+        "learning_rate": 0.0,
+        "lr_schedule": _zero,
+        "clip_range": _zero,
+        "train_freq": 1,
+    }
+    model = load_model(algo_cls, model_path, inference_only, device=device)
     normalizer = None
     if run_config.get("normalize_obs"):
-        norm_path = normalization_path(model_path, run_dir)
-        if not norm_path.is_file():
-            raise FileNotFoundError(
-                f"{model_path} was trained with observation normalisation but {norm_path} is missing"
-            )
-        normalizer = load_normalizer(norm_path)
-    expected = run_config["observation"]["size"]
-    if model.observation_space.shape != (expected,):
-        raise LayoutMismatchError(
-            f"{model_path} has observation shape {model.observation_space.shape} but its config.json says ({expected},)"
-        )
+        normalizer = load_normalizer(model_path, run_dir, obs_space.shape[0])
     policy = LearnedPolicy(model, run_config, normalizer, name=str(path))
     if env is not None:
         policy.check_env(env)

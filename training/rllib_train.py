@@ -145,8 +145,9 @@ class RLlibArgs:
 RESUME_OVERRIDES = (
     *("iterations", "out", "resume", "overwrite", "address", "num_cpus", "torch_threads", "checkpoint_freq"),
 )
-#: What a run writes into --out (removed by --overwrite).
-RUN_FILES = (CONFIG_NAME, METRICS_NAME, CHECKPOINT_DIR)
+#: What a run writes into --out, as patterns of paths relative to it (training.run_dir; only these are removed by
+#: --overwrite). A checkpoint iter_<K>/ is RLlib's own directory tree, removed whole.
+RUN_FILES = (r"config\.json(\.tmp)?", r"metrics\.csv", r"checkpoints/iter_\d+/")
 
 
 class RLlibTrainError(Exception):

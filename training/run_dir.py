@@ -1,18 +1,24 @@
 """What training.train (SB3) and training.rllib_train share about a run directory ``--out``.
 
-A run writes ``config.json`` (atomically, ``write_json``); a fresh run refuses an
-``--out`` that holds one unless ``--overwrite`` (then ``clear_run`` deletes only what a
-run writes); ``--resume`` takes every setting from the saved ``config.json`` except the
-overrides the trainer allows (``resumed_args``). Errors are ``ValueError`` with a one-line
-message; each trainer re-raises them as its own user error.
+A run writes ``config.json`` (atomically, ``write_json``). A fresh run (``check_fresh``)
+starts only in an ``--out`` that does not exist or is empty; it refuses a file, an
+unwritable path, a folder that holds a run (continue it with ``--resume``) and any other
+non-empty folder, unless ``--overwrite``. With ``--overwrite`` ``clear_run`` deletes only
+the files a run writes, named by each trainer's ``RUN_FILES`` patterns (regular
+expressions of paths relative to ``--out``; one ending in ``/`` is a directory tree
+the trainer writes whole, such as an RLlib checkpoint); everything else stays.
+``--resume`` takes every setting from the saved ``config.json`` except the overrides the
+trainer allows (``resumed_args``). Errors are ``ValueError`` with a one-line message;
+each trainer re-raises them as its own user error.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 from pathlib import Path
+
+from baselines.cli import check_writable_dir, matching_files, remove_matching
 
 CONFIG_NAME = "config.json"
 
@@ -24,28 +30,77 @@ def write_json(path: Path, data: dict) -> None:
     tmp.replace(path)
 
 
+def read_json_object(path: Path, what: str) -> dict:
+    """A JSON object from ``path``; a missing, unreadable or damaged file is a one-line ``ValueError``."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise ValueError(f"{what}: {path} is missing") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{what}: cannot read {path}: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{what}: {path} is not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{what}: {path} is not a JSON object")
+    return data
+
+
+def require_keys(data: dict, keys, path: Path, what: str) -> None:
+    """Refuse a config that lacks any of ``keys`` (``"a.b"`` looks inside ``data["a"]``)."""
+    for key in keys:
+        node = data
+        for part in key.split("."):
+            if not isinstance(node, dict) or part not in node:
+                raise ValueError(f"{what}: {path} is incomplete: it has no {key!r}")
+            node = node[part]
+
+
+def holds_run(out: Path) -> bool:
+    return (Path(out) / CONFIG_NAME).exists()
+
+
 def check_fresh(out: Path, overwrite: bool) -> None:
-    """A new run may not write into a run directory unless ``--overwrite``."""
-    if (out / CONFIG_NAME).exists() and not overwrite:
+    """A new run writes only into a new or empty ``--out`` unless ``--overwrite`` (see the module docstring).
+
+    Writes nothing: checks for a file, writability, a run, and other files in that order.
+    """
+    out = Path(out)
+    check_writable_dir(out)
+    if overwrite or not out.is_dir():
+        return
+    if holds_run(out):
         raise ValueError(f"{out} already holds a run: continue it with --resume, or start afresh with --overwrite")
+    others = sorted(p.name for p in out.iterdir())
+    if others:
+        shown = ", ".join(others[:5]) + (", ..." if len(others) > 5 else "")
+        raise ValueError(
+            f"--out {out} is not empty and holds no run ({shown}): choose a new or empty directory, or --overwrite "
+            "to delete only the files a run writes there"
+        )
 
 
-def clear_run(out: Path, names) -> None:
-    """Delete what a previous run wrote into ``out``: only ``names`` (files or directories)."""
-    for name in names:
-        path = out / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
+def run_files(out: Path, patterns) -> list[Path]:
+    """What ``clear_run`` would delete."""
+    return matching_files(out, patterns) if Path(out).is_dir() else []
+
+
+def clear_run(out: Path, patterns) -> list[Path]:
+    """Delete what a previous run wrote into ``out``: only paths matching ``patterns``; returns them."""
+    if not Path(out).is_dir():
+        return []
+    return remove_matching(out, patterns)
 
 
 def read_saved(out: Path) -> dict:
-    """The ``config.json`` of the run to resume."""
-    path = out / CONFIG_NAME
+    """The ``config.json`` of the run to resume (a damaged or incomplete one is a one-line ``ValueError``)."""
+    path = Path(out) / CONFIG_NAME
     if not path.is_file():
         raise ValueError(f"--resume: no {CONFIG_NAME} in {out}: nothing to resume")
-    return json.loads(path.read_text())
+    saved = read_json_object(path, "--resume")
+    require_keys(saved, ("args",), path, "--resume")
+    if not isinstance(saved["args"], dict):
+        raise ValueError(f"--resume: {path} is incomplete: its 'args' is not an object")
+    return saved
 
 
 def resumed_args(args, given: set[str], saved: dict, overrides, out: Path):
@@ -57,5 +112,29 @@ def resumed_args(args, given: set[str], saved: dict, overrides, out: Path):
             f"--resume takes the run's settings from {out / CONFIG_NAME}; cannot change "
             + ", ".join("--" + k.replace("_", "-") for k in changed)
         )
-    known = {f.name for f in dataclasses.fields(args)}
-    return dataclasses.replace(args, **{k: v for k, v in saved_args.items() if k not in overrides and k in known})
+    fields = {f.name: f for f in dataclasses.fields(args)}
+    taken = {k: v for k, v in saved_args.items() if k not in overrides and k in fields}
+    for key, value in taken.items():
+        if not _fits(str(fields[key].type), value):
+            raise ValueError(
+                f"--resume: {out / CONFIG_NAME} is invalid: args.{key} = {value!r} is not of type {fields[key].type}"
+            )
+    return dataclasses.replace(args, **taken)
+
+
+_SCALARS = {"int": (int,), "float": (int, float), "str": (str,), "bool": (bool,)}
+
+
+def _fits(kind: str, value) -> bool:
+    """Does a JSON ``value`` fit a dataclass field annotated ``kind`` ("int", "float | None", "list[int]", ...)?"""
+    kind = kind.replace(" ", "")
+    if kind.endswith("|None"):
+        return value is None or _fits(kind[: -len("|None")], value)
+    if kind.startswith("list[") and kind.endswith("]"):
+        return isinstance(value, list) and all(_fits(kind[5:-1], v) for v in value)
+    allowed = _SCALARS.get(kind)
+    if allowed is None:
+        return True  # a kind this check does not know: the trainer's validation decides
+    if isinstance(value, bool) and kind != "bool":
+        return False
+    return isinstance(value, allowed)

@@ -4,19 +4,26 @@ Every option is a field of ``TrainArgs`` below (one docstring per field; the
 command line is generated from them, ``--help`` lists them). A run directory
 ``--out DIR`` receives:
 
-* ``model.zip`` (SB3), ``vecnormalize.pkl`` (observation/reward statistics, when
-  ``--normalize``), ``config.json`` (env config, algorithm and hyperparameters,
-  package versions, seeds, observation layout; what ``training.load_policy`` and
-  ``training.compare`` rebuild the env from);
+* ``model.zip`` (SB3), ``vecnormalize.json`` and SB3's ``vecnormalize.pkl``
+  (observation/reward statistics, when ``--normalize``; ``load_policy`` reads the JSON),
+  ``config.json`` (env config, algorithm and hyperparameters, package versions, seeds,
+  observation layout, ``status``, one ``segments`` entry per training segment and the
+  total ``wall_time_s``; what ``training.load_policy`` and ``training.compare`` rebuild the
+  env from);
 * ``tb/`` TensorBoard logs (``tensorboard --logdir DIR``): SB3's losses and
   ``rollout/ep_rew_mean`` plus ``eval/*`` swarm metrics;
-* ``checkpoints/model_<T>_steps.zip`` (+ VecNormalize) every ``--checkpoint-freq``
-  timesteps; ``--resume`` continues from the latest one;
+* ``checkpoints/model_<T>_steps.zip`` (+ VecNormalize statistics) every ``--checkpoint-freq``
+  timesteps; ``--resume`` continues from the newest complete one (a truncated zip or one
+  without its statistics is skipped, with a note on stderr);
 * ``eval_history.csv``: swarm metrics of deterministic held-out episodes against timesteps;
 * ``bc.json`` with ``--bc-warmstart``: the behaviour-cloning losses.
 
 Timesteps are agent transitions: one env step of ``n_envs`` copies of ``N`` bars
 is ``n_envs * N`` timesteps.
+
+A fresh run starts only in a new or empty ``--out`` (``training.run_dir``); with
+``--overwrite`` it deletes only the files named by ``RUN_FILES``. Every argument is
+checked before anything is written; errors are one line on stderr, exit status 2.
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .args_cli import dataclass_parser, parse_given
-from .run_dir import CONFIG_NAME, check_fresh, clear_run, read_saved, resumed_args, write_json
+from .run_dir import CONFIG_NAME, check_fresh, clear_run, read_saved, require_keys, resumed_args, write_json
 from .versions import package_versions
 
 TRAIN_SEED_BLOCK = 1_000_000
@@ -37,6 +44,9 @@ TRAIN_SEED_BLOCK = 1_000_000
 from ``(s + 0.5) * TRAIN_SEED_BLOCK``. Held-out evaluation seeds stay below ``TRAIN_SEED_BLOCK / 2``."""
 
 ALGOS = ("ppo", "sac")
+
+LOG_STD_BOUND = 20.0
+"""``--log-std-init`` must lie in [-20, 20]: the initial std exp(+-20) stays a usable float32 scale."""
 
 
 @dataclass
@@ -145,8 +155,12 @@ RESUME_OVERRIDES = (
     "n_workers",  # results do not depend on it
 )
 
-#: What a run writes into --out (removed by --overwrite).
-RUN_FILES = ("model.zip", "config.json", "vecnormalize.pkl", "eval_history.csv", "bc.json", "checkpoints", "tb")
+#: What a run writes into --out, as patterns of paths relative to it (only these are removed by --overwrite).
+RUN_FILES = (
+    *(r"model\.zip", r"vecnormalize\.pkl", r"eval_history\.csv", r"(config|bc|vecnormalize)\.json(\.tmp)?"),
+    r"checkpoints/model_(vecnormalize_)?\d+_steps\.(zip|pkl|json(\.tmp)?)",
+    r"tb/(ppo|sac)_\d+/events\.out\.tfevents\..+",
+)
 
 
 class TrainError(Exception):
@@ -194,9 +208,10 @@ def validate(args: TrainArgs):
         raise TrainError(f"--n-workers={args.n_workers} is invalid: must be from 0 to --n-envs - 1 = {args.n_envs - 1}")
     if args.n_workers and args.vec_env != "native":
         raise TrainError(f"--n-workers={args.n_workers} needs --vec-env native (SuperSuit has its own num_cpus)")
-    for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed", "action_cost"):
+    for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed", "action_cost", "learning_starts", "verbose"):
         if getattr(args, name) < 0:
             raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 0")
+    check_hyperparameters(args)
     if args.checkpoint_freq < 1:
         raise TrainError(f"--checkpoint-freq={args.checkpoint_freq} is invalid: must be >= 1")
     if not 0 < args.gamma <= 1:
@@ -209,6 +224,40 @@ def validate(args: TrainArgs):
         return make_config(**env_kwargs(args))
     except (ValueError, TypeError) as exc:
         raise TrainError(str(exc)) from None
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def check_hyperparameters(args: TrainArgs) -> None:
+    """Refuse values that would crash or poison training (NaN weights) before anything is written."""
+    for f in dataclasses.fields(args):  # also guards values taken from a config.json on --resume
+        value = getattr(args, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise TrainError(f"{_flag(f.name)}={value} is invalid: must be a finite number")
+    for name in ("learning_rate", "clip_range", "max_grad_norm"):
+        if getattr(args, name) <= 0:
+            raise TrainError(f"{_flag(name)}={getattr(args, name)} is invalid: must be > 0")
+    for name in ("ent_coef", "vf_coef", "bc_noise", "bc_value_epochs"):
+        if getattr(args, name) < 0:
+            raise TrainError(f"{_flag(name)}={getattr(args, name)} is invalid: must be >= 0")
+    for name in ("bc_epochs", "buffer_size", "train_freq", "torch_threads"):
+        if getattr(args, name) < 1:
+            raise TrainError(f"{_flag(name)}={getattr(args, name)} is invalid: must be >= 1")
+    if not (args.gradient_steps >= 1 or args.gradient_steps == -1):
+        raise TrainError(f"--gradient-steps={args.gradient_steps} is invalid: must be >= 1, or -1 (one per env step)")
+    if args.target_kl is not None and args.target_kl <= 0:
+        raise TrainError(f"--target-kl={args.target_kl} is invalid: must be > 0")
+    if not 0 <= args.gae_lambda <= 1:
+        raise TrainError(f"--gae-lambda={args.gae_lambda} is invalid: must be in [0, 1]")
+    if not 0 < args.tau <= 1:
+        raise TrainError(f"--tau={args.tau} is invalid: must be in (0, 1]")
+    if abs(args.log_std_init) > LOG_STD_BOUND:
+        bound = LOG_STD_BOUND
+        raise TrainError(f"--log-std-init={args.log_std_init} is invalid: must be in [-{bound}, {bound}]")
+    if any(units < 1 for units in args.net_arch):
+        raise TrainError(f"--net-arch {' '.join(map(str, args.net_arch))} is invalid: every layer needs >= 1 unit")
 
 
 # -------------------------------------------------------------------- run files
@@ -279,6 +328,17 @@ class TrainInterrupted(Exception):
     """Training stopped by SIGINT after writing a checkpoint."""
 
 
+def save_statistics(model, path_zip: Path, run_dir: Path) -> None:
+    """The VecNormalize statistics that belong to ``path_zip``: SB3's pickle and the JSON ``load_policy`` reads."""
+    from .policy import normalization_path
+    from .sb3_files import save_normalizer
+
+    normalizer = model.get_vec_normalize_env()
+    if normalizer is not None:
+        normalizer.save(str(normalization_path(path_zip, run_dir)))
+        save_normalizer(normalizer, normalization_path(path_zip, run_dir, ".json"))
+
+
 def save_interrupt_checkpoint(model, out: Path, normalize: bool) -> Path:
     """A checkpoint named like CheckpointCallback's, so that --resume finds it."""
     from .policy import CHECKPOINT_DIR
@@ -287,12 +347,33 @@ def save_interrupt_checkpoint(model, out: Path, normalize: bool) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"model_{model.num_timesteps}_steps.zip"
     model.save(path)
-    if normalize and model.get_vec_normalize_env() is not None:
-        model.get_vec_normalize_env().save(str(directory / f"model_vecnormalize_{model.num_timesteps}_steps.pkl"))
+    if normalize:
+        save_statistics(model, path, out)
     return path
 
 
-def latest_checkpoint(out: Path) -> tuple[Path, int]:
+def checkpoint_problem(path: Path, out: Path, normalize: bool) -> str | None:
+    """Why checkpoint ``path`` cannot be resumed (truncated zip, missing or damaged statistics), or None."""
+    from .policy import normalization_path
+    from .sb3_files import RunFileError, pickle_complete, read_normalizer, zip_complete
+
+    reason = zip_complete(path)
+    if reason or not normalize:
+        return reason
+    json_path, pkl_path = normalization_path(path, out, ".json"), normalization_path(path, out)
+    if json_path.is_file():
+        try:
+            read_normalizer(json_path)
+        except RunFileError as exc:
+            return str(exc)
+        return None
+    if pkl_path.is_file():
+        return pickle_complete(pkl_path)
+    return f"its VecNormalize statistics ({json_path.name} or {pkl_path.name}) are missing"
+
+
+def latest_checkpoint(out: Path, normalize: bool = False) -> tuple[Path, int, list[str]]:
+    """The newest complete checkpoint: (zip, timesteps, notes on the newer ones it skipped)."""
     from .policy import CHECKPOINT_DIR, CHECKPOINT_RE
 
     found = []
@@ -302,8 +383,13 @@ def latest_checkpoint(out: Path) -> tuple[Path, int]:
             found.append((int(match.group(1)), p))
     if not found:
         raise TrainError(f"--resume: no checkpoint in {out / CHECKPOINT_DIR} (model_<T>_steps.zip)")
-    steps, path = max(found)
-    return path, steps
+    skipped = []
+    for steps, path in sorted(found, reverse=True):
+        reason = checkpoint_problem(path, out, normalize)
+        if reason is None:
+            return path, steps, skipped
+        skipped.append(f"{path.name} ({reason})")
+    raise TrainError(f"--resume: no complete checkpoint in {out / CHECKPOINT_DIR}: " + "; ".join(skipped))
 
 
 # ---------------------------------------------------------------------- training
@@ -334,28 +420,96 @@ class Plan:
     checkpoint_steps: int = 0
 
 
+#: What --resume needs from a run's config.json besides its "args".
+SAVED_KEYS = ("algo", "env", "training_seeds.rollouts", "args.algo")
+
+
 def prepare(args: TrainArgs, given: set[str]) -> Plan:
-    """Check the arguments (and, for --resume, the run directory); raises ``TrainError``."""
+    """Check the arguments and the run directory, writing nothing; raises ``TrainError``."""
     out = Path(args.out)
     saved = None
     if args.resume:
         try:
             saved = read_saved(out)
+            require_keys(saved, SAVED_KEYS, out / CONFIG_NAME, "--resume")
             args = resumed_args(args, given, saved, RESUME_OVERRIDES, out)
         except ValueError as exc:
             raise TrainError(str(exc)) from None
-        checkpoint, steps = latest_checkpoint(out)
+        config = validate(args)
+        checkpoint, steps, skipped = latest_checkpoint(out, args.normalize)
+        for note in skipped:
+            print(f"barswarm-train: skipping incomplete checkpoint {note}", file=sys.stderr)
+        if skipped:
+            print(f"barswarm-train: resuming from {checkpoint.name}, the newest complete one", file=sys.stderr)
         if steps >= args.total_timesteps:
             raise TrainError(
                 f"--resume: the latest checkpoint ({steps} timesteps) already reaches --total-timesteps "
                 f"{args.total_timesteps}; raise --total-timesteps to continue"
             )
-        return Plan(args, validate(args), saved, checkpoint, steps)
+        return Plan(args, config, saved, checkpoint, steps)
+    config = validate(args)
     try:
         check_fresh(out, args.overwrite)
     except ValueError as exc:
         raise TrainError(str(exc)) from None
-    return Plan(args, validate(args))
+    return Plan(args, config)
+
+
+def load_checkpoint(algo_cls, args: TrainArgs, checkpoint: Path, venv, out: Path):
+    """The model of ``checkpoint`` around ``venv``, its pickled entries rebuilt from ``args`` (none unpickled)."""
+    from .sb3_files import RunFileError, load_model
+
+    kwargs = algo_kwargs(args)
+    replacements = {
+        "policy_class": algo_cls.policy_aliases["MlpPolicy"],
+        "observation_space": venv.observation_space,
+        "action_space": venv.action_space,
+        "learning_rate": kwargs["learning_rate"],
+        "lr_schedule": kwargs["learning_rate"],  # replaced by SB3 from learning_rate
+        "clip_range": args.clip_range,
+        "train_freq": args.train_freq,
+    }
+    try:
+        return load_model(algo_cls, checkpoint, replacements, device="cpu", env=venv, tensorboard_log=str(out / "tb"))
+    except RunFileError as exc:
+        raise TrainError(f"--resume: {exc}") from None
+
+
+def load_statistics(checkpoint: Path, out: Path, venv):
+    """VecNormalize around ``venv`` with the checkpoint's statistics (the JSON; SB3's pickle for older runs)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .policy import normalization_path
+    from .sb3_files import RunFileError, load_vec_normalize
+
+    json_path = normalization_path(checkpoint, out, ".json")
+    try:
+        if json_path.is_file():
+            return load_vec_normalize(json_path, venv)
+    except RunFileError as exc:
+        raise TrainError(f"--resume: {exc}") from None
+    norm_path = normalization_path(checkpoint, out)
+    if not norm_path.is_file():
+        raise TrainError(f"--resume: {json_path} is missing (the run normalises observations)")
+    return VecNormalize.load(str(norm_path), venv)
+
+
+def close_segment(run_config: dict, model, seconds: float, resumed: bool, venv, rollout_range, status: str) -> dict:
+    """Record a finished or interrupted segment: its timesteps and seconds, the seeds used, the total wall time."""
+    used = _rollout_seed_range(venv)
+    if rollout_range is not None:
+        if used is not None:
+            run_config["training_seeds"]["rollouts"][-1] = used
+        else:  # no episode ran (BC alone)
+            run_config["training_seeds"]["rollouts"].pop()
+    segment = {"timesteps": int(model.num_timesteps), "seconds": round(seconds, 1), "resumed": resumed}
+    if status != "done":
+        segment["status"] = status
+    run_config.setdefault("segments", []).append(segment)
+    run_config["timesteps"] = int(model.num_timesteps)
+    run_config["wall_time_s"] = round(sum(s["seconds"] for s in run_config["segments"]), 1)
+    run_config["status"] = status
+    return run_config
 
 
 def run(plan: Plan) -> Path:
@@ -366,12 +520,12 @@ def run(plan: Plan) -> Path:
 
     import torch
     from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from .callbacks import SwarmEvalCallback
-    from .policy import MODEL_NAME, NORMALIZE_NAME, normalization_path
+    from .callbacks import StatsCheckpointCallback, SwarmEvalCallback
+    from .policy import MODEL_NAME
 
     torch.set_num_threads(args.torch_threads)
     algo_cls = {"ppo": PPO, "sac": SAC}[args.algo]
@@ -380,7 +534,8 @@ def run(plan: Plan) -> Path:
     kwargs = algo_kwargs(args)
 
     if saved is None:
-        clear_run(out, RUN_FILES)
+        if args.overwrite:
+            clear_run(out, RUN_FILES)
         venv = make_vec_env(args, config, train_seed_base(args.seed))
         if args.normalize:
             venv = VecNormalize(venv, norm_obs=True, norm_reward=args.norm_reward, gamma=args.gamma)
@@ -433,13 +588,11 @@ def run(plan: Plan) -> Path:
         run_config = saved
         first_episode = steps // (args.n_envs * n_slots_per_copy * config.max_cycles) + 1
         venv = make_vec_env(args, config, train_seed_base(args.seed), first_episode=first_episode)
-        norm_path = normalization_path(checkpoint, out)
         if args.normalize:
-            if not norm_path.is_file():
-                raise TrainError(f"--resume: {norm_path} is missing (the run normalises observations)")
-            venv = VecNormalize.load(str(norm_path), venv)
+            venv = load_statistics(checkpoint, out, venv)
         set_random_seed(args.seed + steps)
-        model = algo_cls.load(checkpoint, env=venv, device="cpu", tensorboard_log=str(out / "tb"))
+        model = load_checkpoint(algo_cls, args, checkpoint, venv, out)
+        run_config.setdefault("segments", [])
         model.action_space.seed(args.seed + steps)
         reset_num_timesteps = False
         remaining = args.total_timesteps - model.num_timesteps
@@ -457,7 +610,7 @@ def run(plan: Plan) -> Path:
 
     callbacks = CallbackList(
         [
-            CheckpointCallback(
+            StatsCheckpointCallback(
                 save_freq=max(1, args.checkpoint_freq // venv.num_envs),
                 save_path=str(out / "checkpoints"),
                 name_prefix="model",
@@ -478,25 +631,19 @@ def run(plan: Plan) -> Path:
             )
         except KeyboardInterrupt:  # SIGINT / Ctrl-C: leave a checkpoint that --resume continues
             path = save_interrupt_checkpoint(model, out, args.normalize)
-            write_json(out / CONFIG_NAME, {**run_config, "status": "interrupted"})
+            seconds = time.perf_counter() - t0
+            close_segment(run_config, model, seconds, saved is not None, venv, rollout_range, "interrupted")
+            write_json(out / CONFIG_NAME, run_config)
             venv.close()
             raise TrainInterrupted(f"interrupted at {model.num_timesteps} timesteps; checkpoint {path}") from None
+        except Exception as exc:  # a crash: say so in config.json rather than leave "training"
+            write_json(out / CONFIG_NAME, {**run_config, "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
+            raise
     seconds = time.perf_counter() - t0
     model.save(out / MODEL_NAME)
     if args.normalize:
-        model.get_vec_normalize_env().save(str(out / NORMALIZE_NAME))
-    used = _rollout_seed_range(venv)
-    if rollout_range is not None:
-        if used is not None:
-            run_config["training_seeds"]["rollouts"][-1] = used
-        else:  # no episode ran (BC alone)
-            run_config["training_seeds"]["rollouts"].pop()
-    run_config["segments"].append(
-        {"timesteps": int(model.num_timesteps), "seconds": round(seconds, 1), "resumed": saved is not None}
-    )
-    run_config["timesteps"] = int(model.num_timesteps)
-    run_config["wall_time_s"] = round(sum(s["seconds"] for s in run_config["segments"]), 1)
-    run_config["status"] = "done"
+        save_statistics(model, out / MODEL_NAME, out)
+    close_segment(run_config, model, seconds, saved is not None, venv, rollout_range, "done")
     write_json(out / CONFIG_NAME, run_config)
     venv.close()
     rate = (model.num_timesteps - start_steps) / max(seconds, 1e-9)
@@ -510,11 +657,10 @@ def run(plan: Plan) -> Path:
 def main(argv=None) -> int:
     try:
         plan = prepare(*parse_args(argv))
+        run(plan)
     except TrainError as exc:
         print(f"barswarm-train: error: {exc}", file=sys.stderr)
         return 2
-    try:
-        run(plan)
     except TrainInterrupted as exc:
         print(f"barswarm-train: {exc}; continue with --resume", file=sys.stderr)
         return 130  # the shell's code for SIGINT
