@@ -16,6 +16,11 @@ overrides fields, e.g. ``max_cycles``). Writes to ``--out``:
 
 ``time_to_aggregate`` is averaged over the episodes that aggregated; ``aggregated`` is
 the fraction that did.
+
+``--out`` must be new or empty (``--overwrite`` replaces only ``RESULT_FILES``). Each
+finished episode is appended to ``episodes.jsonl`` as it ends; if a later one fails,
+the summary of the finished episodes is still written (``"complete": false``). Every
+error is one line on stderr, exit status 2.
 """
 
 from __future__ import annotations
@@ -30,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from barswarm_env import barswarm_v0, make_config
-from baselines.cli import parse_env_overrides
+from baselines.cli import OneLineParser, check_seed, fail, parse_env_overrides, results_dir
 from baselines.policies import POLICIES, make_policy
 from baselines.rollout import run_episode
 
@@ -47,6 +52,10 @@ METRICS = (
 )
 
 DEFAULT_BASELINES = "expert,point_mass,random,idle"
+PROG = "training.compare"
+EPISODES_NAME = "episodes.jsonl"
+#: What compare writes into --out (patterns; --overwrite removes only these).
+RESULT_FILES = (r"summary\.(json|csv|md)", r"episodes\.jsonl", r"metrics_over_time\.png", r"training_curves\.png")
 
 #: Two-sided 95 % Student t quantiles t_{0.975, df} for df = 1 ... 30.
 _T975 = (
@@ -115,7 +124,8 @@ def model_entry(path, name: str | None = None) -> Entry:
         from . import rllib_policy as loader  # same functions; Ray loads only for an RLlib checkpoint
     try:
         run_dir, model = loader.resolve_model(path)
-    except FileNotFoundError as exc:
+        run_config = loader.read_run_config(run_dir)
+    except (OSError, ValueError) as exc:
         raise CompareError(str(exc)) from None
     cache = {}
 
@@ -125,7 +135,7 @@ def model_entry(path, name: str | None = None) -> Entry:
             cache[id(env)] = loader.load_policy(model, env=env)
         return cache[id(env)]
 
-    return Entry(name or run_dir.name, build, run_dir, loader.read_run_config(run_dir))
+    return Entry(name or run_dir.name, build, run_dir, run_config)
 
 
 def model_entries(paths, names) -> list[Entry]:
@@ -159,23 +169,51 @@ def check_held_out(seeds: range, entries) -> None:
                 )
 
 
-def evaluate(entries, seeds, config, progress: bool = True) -> dict:
-    """{name: [EpisodeRecord, ...]} of every entry on the same seeds."""
+class EpisodeError(RuntimeError):
+    """An episode failed; ``results`` holds the episodes that finished before it."""
+
+    def __init__(self, policy: str, seed: int, cause: Exception, results: dict):
+        super().__init__(f"episode of {policy!r} from seed {seed} failed: {type(cause).__name__}: {cause}")
+        self.results = results
+
+
+def evaluate(entries, seeds, config, progress: bool = True, log=None) -> dict:
+    """{name: [EpisodeRecord, ...]} of every entry on the same seeds.
+
+    ``log(name, record)`` is called as each episode ends; a failing episode raises
+    ``EpisodeError`` carrying the finished ones.
+    """
     from tqdm.auto import tqdm
 
     bar = tqdm(total=len(entries) * len(seeds), desc="episodes", disable=not progress, file=sys.stderr)
     results = {}
     for e in entries:
         env = barswarm_v0.parallel_env(config=config)
-        records = []
+        records = results[e.name] = []
         for s in seeds:
             bar.set_postfix(policy=e.name)
-            records.append(run_episode(env, e.build(env, s), s))
+            try:
+                records.append(run_episode(env, e.build(env, s), s))
+            except Exception as exc:
+                bar.close()
+                env.close()
+                raise EpisodeError(e.name, s, exc, {n: r for n, r in results.items() if r}) from exc
+            if log is not None:
+                log(e.name, records[-1])
             bar.update()
         env.close()
-        results[e.name] = records
     bar.close()
     return results
+
+
+def episode_logger(path: Path):
+    """``log(name, record)`` appending one JSON line per finished episode (its metrics) to ``path``."""
+
+    def log(name, record):
+        with path.open("a") as fh:
+            fh.write(json.dumps({"policy": name, "seed": record.seed, **episode_metrics(record)}) + "\n")
+
+    return log
 
 
 # ------------------------------------------------------------------- outputs
@@ -273,7 +311,8 @@ def plot_training_curves(entries, path: Path) -> Path | None:
     return path
 
 
-def write_outputs(results: dict, entries, config, seeds, out: Path) -> list[Path]:
+def write_summary(results: dict, entries, config, seeds, out: Path, error: str | None = None) -> list[Path]:
+    """summary.json, summary.csv and summary.md of the finished episodes (``error``: the run stopped early)."""
     out.mkdir(parents=True, exist_ok=True)
     aggs = {name: aggregate(recs) for name, recs in results.items()}
     models = {e.name: str(e.run_dir) for e in entries if e.run_dir is not None}
@@ -281,11 +320,14 @@ def write_outputs(results: dict, entries, config, seeds, out: Path) -> list[Path
         "env": config.to_dict(),
         "seeds": [seeds[0], seeds[-1]],
         "models": models,
+        "complete": error is None,
         "policies": {
             name: {"episodes": [{"seed": r.seed, **episode_metrics(r)} for r in recs], "aggregate": aggs[name]}
             for name, recs in results.items()
         },
     }
+    if error is not None:
+        summary["error"] = error
     written = [out / "summary.json", out / "summary.csv", out / "summary.md"]
     written[0].write_text(json.dumps(summary, indent=2) + "\n")
     keys = [k for k, _ in METRICS]
@@ -297,6 +339,11 @@ def write_outputs(results: dict, entries, config, seeds, out: Path) -> list[Path
                 m = episode_metrics(r)
                 w.writerow([name, r.seed, *(m[k] for k in keys)])
     written[2].write_text(format_table(aggs) + "\n")
+    return written
+
+
+def write_outputs(results: dict, entries, config, seeds, out: Path) -> list[Path]:
+    written = write_summary(results, entries, config, seeds, out)
     written.append(plot_over_time(results, out / "metrics_over_time.png"))
     curves = plot_training_curves(entries, out / "training_curves.png")
     if curves:
@@ -306,7 +353,7 @@ def write_outputs(results: dict, entries, config, seeds, out: Path) -> list[Path
 
 # ---------------------------------------------------------------------- CLI
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m training.compare", description=__doc__.splitlines()[0])
+    p = OneLineParser(prog=f"python -m {PROG}", description=__doc__.splitlines()[0])
     p.add_argument("--models", nargs="*", default=[], metavar="PATH", help="SB3 runs or model.zip files, RLlib runs")
     p.add_argument("--names", nargs="*", default=[], help="labels of the models (default: run directory names)")
     p.add_argument(
@@ -318,7 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1000, help="first held-out seed (default: %(default)s)")
     p.add_argument("--scenario", default="paper_simulation", help="env without --models (default: %(default)s)")
     p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="override an env config field")
-    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--out", type=Path, required=True, help="output directory (new or empty)")
+    p.add_argument("--overwrite", action="store_true", help="replace the results in a non-empty --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -326,6 +374,10 @@ def build_parser() -> argparse.ArgumentParser:
 def prepare(args):
     if args.episodes < 1:
         raise CompareError(f"--episodes={args.episodes} is invalid: must be >= 1")
+    try:
+        check_seed(args.seed)
+    except ValueError as exc:
+        raise CompareError(str(exc)) from None
     baselines = [] if args.baselines == "none" else [b.strip() for b in args.baselines.split(",") if b.strip()]
     for b in baselines:
         if b not in POLICIES:
@@ -345,9 +397,13 @@ def prepare(args):
     for e in entries:
         try:
             e.build(probe, 0)
-        except ValueError as exc:  # LayoutMismatchError: one line
+        except (ValueError, OSError) as exc:  # LayoutMismatchError, a damaged or missing file: one line
             raise CompareError(str(exc)) from None
     entries.extend(baseline_entry(b) for b in baselines)
+    try:  # last: nothing is removed unless everything else is fine
+        results_dir(args.out, args.overwrite, RESULT_FILES)
+    except ValueError as exc:
+        raise CompareError(str(exc)) from None
     return entries, config, seeds
 
 
@@ -356,9 +412,15 @@ def main(argv=None) -> int:
     try:
         entries, config, seeds = prepare(args)
     except CompareError as exc:
-        print(f"training.compare: error: {exc}", file=sys.stderr)
-        return 2
-    results = evaluate(entries, seeds, config, progress=not args.no_progress)
+        return fail(PROG, exc)
+    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        results = evaluate(entries, seeds, config, not args.no_progress, episode_logger(args.out / EPISODES_NAME))
+    except EpisodeError as exc:
+        done = sum(len(r) for r in exc.results.values())
+        write_summary(exc.results, entries, config, seeds, args.out, error=str(exc))
+        where = f"the {done} finished episodes are in {args.out / EPISODES_NAME} and {args.out / 'summary.json'}"
+        return fail(PROG, f"{exc}; {where if done else 'no episode finished'}")
     written = write_outputs(results, entries, config, seeds, args.out)
     print(
         f"{config.n_bars} bars, scenario {config.scenario}, {len(seeds)} held-out episodes x "
