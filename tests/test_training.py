@@ -181,8 +181,12 @@ def smoke_run(tmp_path_factory):
 
 
 def test_smoke_run_writes_model_and_config(smoke_run):
-    for name in ("model.zip", "config.json", "vecnormalize.pkl", "eval_history.csv"):
+    for name in ("model.zip", "config.json", "vecnormalize.pkl", "vecnormalize.json", "eval_history.csv"):
         assert (smoke_run / name).is_file(), name
+    for zip_path in (smoke_run / "checkpoints").glob("model_*_steps.zip"):  # statistics beside every checkpoint
+        steps = zip_path.name.split("_")[1]
+        for suffix in ("pkl", "json"):
+            assert (smoke_run / "checkpoints" / f"model_vecnormalize_{steps}_steps.{suffix}").is_file()
     cfg = json.loads((smoke_run / "config.json").read_text())
     assert cfg["status"] == "done" and cfg["algo"] == "ppo" and cfg["seed"] == 0
     assert make_config(**cfg["env"]).to_dict() == cfg["env"]
@@ -227,6 +231,86 @@ def test_load_policy_round_trip_matches_sb3_and_training_eval(smoke_run):
     last = list(csv.DictReader((smoke_run / "eval_history.csv").open()))[-1]
     replay = run_episode(env, policy, cfg["eval_seeds"][0]).summary
     assert replay["j_reduction"] == pytest.approx(float(last["j_reduction"]), rel=1e-6, abs=1e-9)
+
+
+def test_json_statistics_restore_what_the_pickle_restores(smoke_run):
+    """Resuming from vecnormalize JSON gives SB3's VecNormalize.load state (oracle: the pickle), bit for bit."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from training.sb3_files import load_vec_normalize
+
+    cfg = json.loads((smoke_run / "config.json").read_text())
+    ckpt = smoke_run / "checkpoints"
+
+    def venv():
+        return BarSwarmVecEnv(n_envs=2, seed=0, config=make_config(**cfg["env"]))
+
+    for steps in (1000, 2000):
+        ours = load_vec_normalize(ckpt / f"model_vecnormalize_{steps}_steps.json", venv())
+        sb3 = VecNormalize.load(str(ckpt / f"model_vecnormalize_{steps}_steps.pkl"), venv())
+        for key in ("obs_rms", "ret_rms"):
+            a, b = getattr(ours, key), getattr(sb3, key)
+            np.testing.assert_array_equal(a.mean, b.mean)
+            np.testing.assert_array_equal(a.var, b.var)
+            assert a.count == b.count
+        for key in ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward", "training"):
+            assert getattr(ours, key) == getattr(sb3, key), key
+
+
+class _Touch:
+    """Unpickling this creates ``path``: a stand-in for a file that runs code when loaded."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        import pathlib
+
+        return (pathlib.Path.touch, (pathlib.Path(self.path),))
+
+
+def _craft_run(tmp_path, extra_entry: bool = False):
+    """A copy of the shipped run whose vecnormalize.pkl and model.zip entries run code when unpickled."""
+    import base64
+    import pickle
+    import shutil
+    import zipfile
+
+    run = tmp_path / "crafted"
+    shutil.copytree(PRETRAINED_DIR, run)
+    marker = tmp_path / "code_ran"
+    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(_Touch(marker)))
+    with zipfile.ZipFile(PRETRAINED_DIR / "model.zip") as src:
+        members = {n: src.read(n) for n in src.namelist()}
+    data = json.loads(members["data"])
+    payload = {":type:": "<class 'gymnasium.spaces.box.Box'>"}
+    payload[":serialized:"] = base64.b64encode(pickle.dumps(_Touch(marker))).decode()
+    data["observation_space"] = payload
+    if extra_entry:
+        data["something_else"] = payload
+    members["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(run / "model.zip", "w") as dst:
+        for name, blob in members.items():
+            dst.writestr(name, blob)
+    return run, marker
+
+
+def test_load_policy_unpickles_nothing_from_the_run_files(tmp_path):
+    """Issue 12 item 15: crafted vecnormalize.pkl and model.zip entries would run code; load_policy runs none."""
+    run, marker = _craft_run(tmp_path)
+    cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
+    env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
+    crafted, shipped = load_policy(run, env=env), load_policy(PRETRAINED_DIR, env=env)
+    assert not marker.exists()
+    obs, _ = env.reset(seed=1000)
+    np.testing.assert_array_equal(_stack(crafted(obs), env.agents), _stack(shipped(obs), env.agents))
+
+
+def test_load_policy_refuses_an_unknown_pickled_entry(tmp_path):
+    run, marker = _craft_run(tmp_path, extra_entry=True)
+    with pytest.raises(ValueError, match="carries a pickled 'something_else'"):
+        load_policy(run)
+    assert not marker.exists()
 
 
 def test_layout_mismatch_is_refused_in_one_line(smoke_run, tmp_path):
@@ -296,6 +380,33 @@ def test_training_with_a_worker_process(tmp_path):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["status"] == "done" and cfg["timesteps"] >= 600
     assert cfg["args"]["n_workers"] == 1
+
+
+def _break_latest_zip(run):
+    path = run / "checkpoints" / "model_2000_steps.zip"
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+
+
+def _drop_latest_statistics(run):
+    for suffix in ("pkl", "json"):
+        (run / "checkpoints" / f"model_vecnormalize_2000_steps.{suffix}").unlink()
+
+
+@pytest.mark.parametrize("damage, reason", [(_break_latest_zip, "truncated"), (_drop_latest_statistics, "missing")])
+def test_resume_falls_back_to_the_newest_complete_checkpoint(smoke_run, tmp_path, damage, reason):
+    """Issue 12 item 17: a truncated latest checkpoint, or one without its statistics, is skipped (said on stderr)."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(smoke_run, run)
+    damage(run)
+    proc = _train("--resume", "--out", str(run), "--total-timesteps", "2500", "--no-progress-bar")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "skipping incomplete checkpoint model_2000_steps.zip" in proc.stderr and reason in proc.stderr
+    assert "resuming from model_1000_steps.zip" in proc.stderr
+    assert "from model_1000_steps.zip (1000 timesteps)" in proc.stdout
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["status"] == "done" and cfg["timesteps"] >= 2500 and len(cfg["segments"]) == 2
 
 
 def test_resume_without_checkpoint_is_one_line(smoke_run, tmp_path, capsys):
@@ -452,6 +563,31 @@ def test_import_training_stays_light():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
+def test_pretrained_actions_match_sb3s_own_loading():
+    """The shipped policy, loaded without unpickling (vecnormalize.json), acts exactly as SB3's pickle route."""
+    import pickle
+
+    from stable_baselines3 import PPO
+
+    from training.sb3_files import ObsNormalizer
+
+    cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
+    env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
+    policy = load_policy(PRETRAINED_DIR, env=env)
+    assert isinstance(policy.obs_normalizer, ObsNormalizer)  # read from vecnormalize.json
+    schedules = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+    model = PPO.load(PRETRAINED_DIR / "model.zip", device="cpu", custom_objects=schedules)
+    with (PRETRAINED_DIR / "vecnormalize.pkl").open("rb") as fh:
+        norm = pickle.load(fh)
+    obs, _ = env.reset(seed=1000)
+    for _ in range(25):
+        stacked = _stack(obs, env.agents)
+        expected, _ = model.predict(norm.normalize_obs(stacked), deterministic=True)
+        actions = policy(obs)
+        np.testing.assert_array_equal(_stack(actions, env.agents), expected)
+        obs, *_ = env.step(actions)
+
+
 def test_pretrained_model_loads_and_acts():
     assert (PRETRAINED_DIR / "model.zip").stat().st_size < 500_000
     cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
@@ -512,7 +648,14 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, i
     assert cfg["status"] == "interrupted"
     steps = max(int(p.name.split("_")[1]) for p in (run / "checkpoints").glob("model_*_steps.zip"))
     assert steps > 0
+    # issue 12 item 17: the interrupted segment is recorded, with its time
+    ((segment),) = cfg["segments"]
+    assert segment["status"] == "interrupted" and segment["timesteps"] == steps and segment["seconds"] > 0
+    assert cfg["wall_time_s"] == segment["seconds"] and cfg["timesteps"] == steps
     resumed = _train("--resume", "--out", str(run), "--total-timesteps", str(steps + 500), "--no-progress-bar")
     assert resumed.returncode == 0, resumed.stderr
     assert f"model_{steps}_steps.zip" in resumed.stdout
-    assert json.loads((run / "config.json").read_text())["timesteps"] >= steps + 500
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["timesteps"] >= steps + 500 and cfg["status"] == "done"
+    assert [s["resumed"] for s in cfg["segments"]] == [False, True]
+    assert cfg["wall_time_s"] == pytest.approx(sum(s["seconds"] for s in cfg["segments"]), abs=0.15)
