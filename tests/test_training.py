@@ -269,8 +269,8 @@ class _Touch:
         return (pathlib.Path.touch, (pathlib.Path(self.path),))
 
 
-def _craft_run(tmp_path, extra_entry: bool = False):
-    """A copy of the shipped run whose vecnormalize.pkl and model.zip entries run code when unpickled."""
+def _craft_run(tmp_path, extra_entry: bool = False, files=("vecnormalize.pkl", "model.zip")):
+    """A copy of the shipped run whose vecnormalize.pkl and/or model.zip entries run code when unpickled."""
     import base64
     import pickle
     import shutil
@@ -279,7 +279,10 @@ def _craft_run(tmp_path, extra_entry: bool = False):
     run = tmp_path / "crafted"
     shutil.copytree(PRETRAINED_DIR, run)
     marker = tmp_path / "code_ran"
-    (run / "vecnormalize.pkl").write_bytes(pickle.dumps(_Touch(marker)))
+    if "vecnormalize.pkl" in files:
+        (run / "vecnormalize.pkl").write_bytes(pickle.dumps(_Touch(marker)))
+    if "model.zip" not in files:
+        return run, marker
     with zipfile.ZipFile(PRETRAINED_DIR / "model.zip") as src:
         members = {n: src.read(n) for n in src.namelist()}
     data = json.loads(members["data"])
@@ -295,13 +298,17 @@ def _craft_run(tmp_path, extra_entry: bool = False):
     return run, marker
 
 
-def test_load_policy_unpickles_nothing_from_the_run_files(tmp_path):
+@pytest.mark.parametrize("files", [("vecnormalize.pkl",), ("model.zip",), ("vecnormalize.pkl", "model.zip")])
+def test_load_policy_unpickles_nothing_from_the_run_files(tmp_path, files):
     """Issue 12 item 15: crafted vecnormalize.pkl and model.zip entries would run code; load_policy runs none."""
-    run, marker = _craft_run(tmp_path)
+    run, marker = _craft_run(tmp_path, files=files)
     cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
     env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
-    crafted, shipped = load_policy(run, env=env), load_policy(PRETRAINED_DIR, env=env)
-    assert not marker.exists()
+    try:
+        crafted = load_policy(run, env=env)
+    finally:
+        assert not marker.exists(), f"loading ran code carried by {files}"
+    shipped = load_policy(PRETRAINED_DIR, env=env)
     obs, _ = env.reset(seed=1000)
     np.testing.assert_array_equal(_stack(crafted(obs), env.agents), _stack(shipped(obs), env.agents))
 
