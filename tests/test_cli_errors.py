@@ -75,8 +75,9 @@ def test_argparse_errors_are_one_line(tool, tmp_path):
     _one_line_error(_run(module, *tiny, flag, "many", "--out", str(tmp_path / "o")), "invalid int value: 'many'")
 
 
-def test_rllib_refuses_a_nan_learning_rate(tmp_path):
-    _one_line_error(_run("training.rllib_train", *RLLIB_TINY, "--lr", "nan", "--out", str(tmp_path / "o")), "--lr")
+@pytest.mark.parametrize("flag, value", [("--lr", "nan"), ("--lr", "-1"), ("--gae-lambda", "2"), ("--clip-param", "0")])
+def test_rllib_refuses_bad_hyperparameters(tmp_path, flag, value):
+    _one_line_error(_run("training.rllib_train", *RLLIB_TINY, flag, value, "--out", str(tmp_path / "o")), flag)
     assert not (tmp_path / "o").exists()
 
 

@@ -220,6 +220,14 @@ def validate(args: RLlibArgs):
         raise RLlibTrainError(f"--num-cpus={args.num_cpus} is invalid: must be >= 1")
     if not 0 < args.gamma <= 1:
         raise RLlibTrainError(f"--gamma={args.gamma} is invalid: must be in (0, 1]")
+    if not args.lr > 0:
+        raise RLlibTrainError(f"--lr={args.lr} is invalid: must be > 0")
+    if not 0 <= args.gae_lambda <= 1:
+        raise RLlibTrainError(f"--gae-lambda={args.gae_lambda} is invalid: must be in [0, 1]")
+    if not args.clip_param > 0:
+        raise RLlibTrainError(f"--clip-param={args.clip_param} is invalid: must be > 0")
+    if args.entropy_coeff < 0:
+        raise RLlibTrainError(f"--entropy-coeff={args.entropy_coeff} is invalid: must be >= 0")
     if not args.hiddens or min(args.hiddens) < 1:
         raise RLlibTrainError(f"--hiddens {args.hiddens} is invalid: give positive layer sizes, e.g. 64 64")
     if args.benchmark_runners is not None:
