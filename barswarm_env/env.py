@@ -96,14 +96,19 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     **Arguments**: ``render_mode`` (None, "human", "rgb_array"), an optional
     ``config`` (``BarSwarmConfig``), and any ``BarSwarmConfig`` field as a
-    keyword (overriding ``config``). ``reset(seed, options={"poses": (N, 3)})``
-    starts from given poses.
+    keyword (overriding the fields ``config`` was given; the scenario preset
+    fills the rest, see ``BarSwarmConfig``). ``reset(seed, options={"poses": (N, 3)})``
+    starts from given poses; every reset builds a new world, so the same seed gives
+    the same episode whatever ran before, and a rejected reset changes nothing.
+
+    **Infos**: ``{"new_contacts": int}`` per agent, from ``reset`` (0) and ``step``.
+    Anything called before the first ``reset`` raises ``barswarm_env.ResetNeeded``.
 
     **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
     ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
     ``swarm_metrics()``, ``config``, ``step_array(actions)`` (``step`` on an
-    (N, action size) array, returning arrays: for batched adapters); unicycle: ``robot_positions`` (N, 2, 2),
-    ``robot_poses`` (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
+    (N, action size) array, returning arrays: for batched adapters); unicycle:
+    ``robot_positions`` (N, 2, 2), ``robot_poses`` (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
     bit for bit (the episode is replayed from its reset).
 
     **Version history**: v0, first release (bar and unicycle embodiments).
