@@ -102,28 +102,72 @@ def rotate_into(vec: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray
     return np.stack((cos * x + sin * y, cos * y - sin * x), axis=-1)
 
 
-def nearest_neighbors(distance_matrix: np.ndarray, n_slots: int) -> np.ndarray:
-    """Indices (N, n_slots) of the nearest graph neighbours; inf marks a non-neighbour."""
-    if n_slots < distance_matrix.shape[1]:
-        part = np.argpartition(distance_matrix, n_slots - 1, axis=1)[:, :n_slots]
-    else:
-        part = np.broadcast_to(np.arange(distance_matrix.shape[1]), distance_matrix.shape)
-    keys = np.take_along_axis(distance_matrix, part, axis=1)
+#: ``nearest_neighbors`` uses an (N, N) distance matrix when it has at most this many
+#: entries per half-edge (complete and dense random graphs: fewer, faster numpy calls),
+#: else a sort of the edge list (memory O(E)). Both give the same neighbours.
+DENSE_ENTRIES_PER_HALF_EDGE = 8
+
+
+def nearest_neighbors(n: int, edges: np.ndarray, edge_d: np.ndarray, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
+    """The ``n_slots`` nearest graph neighbours of every agent, from the edge list.
+
+    ``edges`` (E, 2) pairs i < j with segment distances ``edge_d`` (E,). Returns
+    ``(idx, dist)``, both (N, n_slots): neighbours by distance, ties by index (as
+    ``kernels.shares_and_observations``); a slot without a neighbour has ``dist`` inf
+    (a NaN distance sorts last and is not finite either).
+    """
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    edge_d = np.asarray(edge_d, dtype=float)
+    if n * n <= DENSE_ENTRIES_PER_HALF_EDGE * (2 * len(edges) + n):
+        return _nearest_dense(n, edges, edge_d, n_slots)
+    return _nearest_sparse(n, edges, edge_d, n_slots)
+
+
+def _nearest_sparse(n, edges, edge_d, k):
+    """Sort the 2E directed edges by (agent, distance, neighbour); keep each agent's first k."""
+    src = np.concatenate((edges[:, 0], edges[:, 1]))
+    dst = np.concatenate((edges[:, 1], edges[:, 0]))
+    dd = np.concatenate((edge_d, edge_d))
+    order = np.lexsort((dst, dd, src))
+    src, dst, dd = src[order], dst[order], dd[order]
+    rank = np.arange(len(src)) - np.searchsorted(src, src, side="left")
+    sel = rank < k
+    idx = np.zeros((n, k), dtype=np.int64)
+    dist = np.full((n, k), INF)
+    idx[src[sel], rank[sel]] = dst[sel]
+    dist[src[sel], rank[sel]] = dd[sel]
+    return idx, dist
+
+
+def _nearest_dense(n, edges, edge_d, k):
+    """Partition each row of the (N, N) distance matrix (inf off the graph), then order the k chosen."""
+    dm = np.full((n, n), INF)
+    dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
+    part = np.argpartition(dm, k - 1, axis=1)[:, :k] if k < n else np.broadcast_to(np.arange(n), (n, n))
+    keys = np.take_along_axis(dm, part, axis=1)
+    # argpartition breaks ties at the k-th distance arbitrarily: redo those rows with a stable sort
+    kth = keys.max(axis=1)
+    tied = np.isfinite(kth) & ((dm <= kth[:, None]).sum(axis=1) > k)
+    if tied.any():
+        part = np.array(part)
+        part[tied] = np.argsort(dm[tied], axis=1, kind="stable")[:, :k]
+        keys = np.take_along_axis(dm, part, axis=1)
     order = np.lexsort((part, keys), axis=1)  # by distance, ties by index
-    return np.take_along_axis(part, order, axis=1)[:, :n_slots]
+    idx = np.take_along_axis(part, order, axis=1)[:, :k]
+    return idx, np.take_along_axis(dm, idx, axis=1)
 
 
-def build_observations(layout, position, body_angle, theta, velocity, half_lengths, distance_matrix):
+def build_observations(layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d):
     """Observations (N, layout.size) float32.
 
     ``position`` (N, 2), ``body_angle`` (N,) the physical angle defining each frame,
     ``theta`` (N,) wrapped orientations, ``velocity`` (N, 3) world (vx, vy, omega),
-    ``distance_matrix`` (N, N) segment distances on graph edges, inf elsewhere.
+    ``edges`` (E, 2) graph edges i < j and ``edge_d`` (E,) their segment distances.
+    Memory O(N * n_slots + E) (an (N, N) matrix only for graphs that dense).
     """
     n, k = len(position), layout.n_slots
     cos, sin = np.cos(body_angle), np.sin(body_angle)
-    idx = nearest_neighbors(distance_matrix, k)
-    dist = np.take_along_axis(distance_matrix, idx, axis=1)
+    idx, dist = nearest_neighbors(n, edges, edge_d, k)
     present = np.isfinite(dist)
     obs = np.zeros((n, layout.size), dtype=np.float32)
     obs[:, layout.own_velocity] = np.column_stack((rotate_into(velocity[:, :2], cos, sin), velocity[:, 2]))

@@ -60,21 +60,19 @@ class NumpyBackend:
         theta = wrap_angle(state[:, ANGLE])
         pos = state[:, :2]
         u = unit(theta)
-        if static_edges is None:  # proximity: candidates by midpoint distance, then exact distance
+        if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
         else:
             edges = static_edges
         i, j = edges.T
-        d = segment_closest(pos[i], u[i], h[i], pos[j], u[j], h[j])[0]
+        d = pair_distances(pos, u, h, i, j)
         if static_edges is None:
             keep = d <= cfg.interaction_radius
             edges, d = edges[keep], d[keep]
             i, j = edges.T
         values = edge_potential(d, theta[i] - theta[j], cfg)
         n = cfg.n_bars
-        dmat = np.full((n, n), np.inf)
-        dmat[i, j] = dmat[j, i] = d
-        obs = build_observations(self.layout, pos, state[:, ANGLE], theta, state[:, VX : OMEGA + 1], h, dmat)
+        obs = build_observations(self.layout, pos, state[:, ANGLE], theta, state[:, VX : OMEGA + 1], h, edges, d)
         return Snapshot(theta, edges, d, agent_shares(n, edges, values), float(values.sum()), obs)
 
 
@@ -133,10 +131,49 @@ def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout):
     return NumpyBackend(cfg, layout)
 
 
+#: Pairs measured per block by ``pair_distance_extremes``: segment_closest keeps about 40
+#: float64 temporaries per pair, so a block peaks near 2**16 * 320 B = 21 MB. Not a setting.
+PAIR_BLOCK = 2**16
+
+
+def pair_distances(pos, u, h, i, j, block: int = PAIR_BLOCK) -> np.ndarray:
+    """Segment distance of each listed pair (i[k], j[k]), ``block`` pairs at a time (same values as in one go)."""
+    if len(i) <= block:
+        return segment_closest(pos[i], u[i], h[i], pos[j], u[j], h[j])[0]
+    out = np.empty(len(i))
+    for s in range(0, len(i), block):
+        a, b = i[s : s + block], j[s : s + block]
+        out[s : s + block] = segment_closest(pos[a], u[a], h[a], pos[b], u[b], h[b])[0]
+    return out
+
+
 def all_pair_distances(state, theta, cfg: BarSwarmConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(pairs (P, 2), d (P,)) for every pair of bars, for the on-demand metrics."""
+    """(pairs (P, 2), d (P,)) for every pair of bars, all at once: memory O(N^2) (``distance_matrix``)."""
     pairs = complete_edges(cfg.n_bars)
     h = cfg.half_lengths
     u = unit(theta)
     i, j = pairs.T
     return pairs, segment_closest(state[i, :2], u[i], h[i], state[j, :2], u[j], h[j])[0]
+
+
+def pair_distance_extremes(state, theta, cfg: BarSwarmConfig, block: int = PAIR_BLOCK) -> tuple[float, float]:
+    """(min, max) segment distance over every pair of bars, without holding all N(N-1)/2 pairs.
+
+    The same values as ``all_pair_distances(...)[1].min()`` / ``.max()`` (each pair's distance
+    is computed by the same elementwise ``segment_closest``). Rows i are taken in blocks of
+    about ``block`` pairs (i, j > i): memory O(max(N, block)), time O(N^2).
+    """
+    n = cfg.n_bars
+    h = cfg.half_lengths
+    pos = state[:, :2]
+    u = unit(theta)
+    rows_per_block = max(1, block // max(n - 1, 1))
+    lo, hi = np.inf, -np.inf
+    for first in range(0, n - 1, rows_per_block):
+        rows = np.arange(first, min(first + rows_per_block, n - 1))
+        counts = n - 1 - rows  # partners j > i of each row
+        i = np.repeat(rows, counts)
+        j = np.arange(len(i)) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(rows + 1, counts)
+        d = pair_distances(pos, u, h, i, j)
+        lo, hi = np.minimum(lo, d.min()), np.maximum(hi, d.max())  # NaN propagates, as in .min()
+    return float(lo), float(hi)

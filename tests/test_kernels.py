@@ -6,7 +6,7 @@ import shapely
 
 from barswarm_env import barswarm_v0, graph, kernels, make_config
 from barswarm_env.geometry import bar_distance
-from barswarm_env.observations import ObservationLayout
+from barswarm_env.observations import NEIGHBOR, ObservationLayout
 from barswarm_env.snapshot import NumbaBackend, NumpyBackend
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba not installed (extra 'fast')")
@@ -65,6 +65,22 @@ def test_scalar_distance_matches_shapely():
     np.testing.assert_allclose(got, expected, atol=1e-12)
 
 
+def _proximity_layout(rng, n, layout):
+    """Midpoints (n, 2): the paper's density, clusters with empty cells between, or exact ties."""
+    side = 6.0 * np.sqrt(n / 10)  # the paper's density (benchmarks.bench_step.spawn_size)
+    if layout == "uniform":
+        return rng.uniform(-side / 2, side / 2, (n, 2))
+    if layout == "clusters":  # three dense clusters far apart (empty cells between) and strays
+        centres = np.array([[-3 * side, 0.0], [0.0, 2 * side], [4 * side, -side]])
+        pos = centres[rng.integers(0, 3, n)] + rng.normal(0, 0.6, (n, 2))
+        pos[: n // 10] = rng.uniform(-5 * side, 5 * side, (n // 10, 2))
+        return pos
+    # "ties": a lattice of exactly representable coordinates, many equal distances
+    k = int(np.ceil(np.sqrt(n)))
+    grid = np.stack(np.meshgrid(np.arange(k) * 0.75, np.arange(k) * 0.5), -1).reshape(-1, 2)
+    return grid[rng.permutation(len(grid))[:n]]
+
+
 @pytest.mark.parametrize("spread", [0.5, 3.0, 20.0])
 def test_grid_candidates_equal_brute_force(spread):
     rng = np.random.default_rng(int(spread * 10))
@@ -72,6 +88,69 @@ def test_grid_candidates_equal_brute_force(spread):
     h = rng.uniform(0.1, 0.4, 300)
     ci, cj = kernels.grid_candidates(pos, h, 0.7)
     np.testing.assert_array_equal(np.stack((ci, cj), 1), graph.proximity_candidates(pos, h, 0.7))
+
+
+@pytest.mark.parametrize("layout", ["uniform", "clusters", "ties"])
+@pytest.mark.parametrize("n", [3, 64, 65, 400, 3000])
+def test_numpy_grid_candidates_equal_kernel_and_definition(n, layout):
+    """graph.proximity_candidates (brute force to 64 bars, numpy grid above) = the kernel = the definition."""
+    rng = np.random.default_rng(n)
+    pos = _proximity_layout(rng, n, layout)
+    h = rng.uniform(0.1, 0.4, n) if layout != "ties" else np.full(n, 0.25)
+    got = graph.proximity_candidates(pos, h, 0.5)
+    ci, cj = kernels.grid_candidates(pos, h, 0.5)
+    np.testing.assert_array_equal(got, np.stack((ci, cj), 1))
+    if n <= 400:  # the definition, pair by pair
+        i, j = graph.complete_edges(n).T
+        lim = 0.5 + h[i] + h[j]
+        within = (pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2 <= lim * lim
+        np.testing.assert_array_equal(got, graph.complete_edges(n)[within])
+    assert len(got) > 0 or n < 10
+
+
+@pytest.mark.parametrize("layout", ["uniform", "clusters", "ties"])
+@pytest.mark.parametrize("n", [10, 65, 300, 2000])
+def test_proximity_backends_agree_at_scale(n, layout):
+    """The numpy (grid + edge-list observations) and numba proximity snapshots agree, ties included."""
+    cfg = make_config(n_bars=n, topology="proximity", interaction_radius=0.6, observed_neighbors=4)
+    layout_ = ObservationLayout(cfg.n_slots)
+    fast, ref = NumbaBackend(cfg, layout_), NumpyBackend(cfg, layout_)
+    rng = np.random.default_rng(n + len(layout))
+    st = _state(rng, n, 1.0)
+    st[:, :2] = _proximity_layout(rng, n, layout)
+    if layout == "ties":
+        st[:, 2] = 0.0  # parallel bars on a lattice: equal distances to several neighbours
+    a, b = fast.snapshot(st, None), ref.snapshot(st, None)
+    np.testing.assert_array_equal(a.edges, b.edges)
+    np.testing.assert_allclose(a.edge_d, b.edge_d, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(a.shares, b.shares, rtol=1e-10)
+    assert a.lyapunov == pytest.approx(b.lyapunov, rel=1e-12)
+    np.testing.assert_allclose(a.obs, b.obs, rtol=1e-6, atol=1e-6)
+    present = layout_.neighbor_block(b.obs)[..., NEIGHBOR.present]
+    assert present.any() and not present.all()  # some slots full, some empty
+
+
+@pytest.mark.parametrize("topology", ["complete", "proximity"])
+def test_backends_agree_on_exact_ties_at_the_last_slot(topology):
+    """60 bars cross bar 0 (distance exactly 0) and 3 slots: both keep the 3 lowest indices.
+
+    The dense numpy path chose among the tied neighbours by argpartition, which does
+    not keep index order, so its observations differed from the kernel's.
+    """
+    n, m = 300, 60
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        st = np.zeros((n, 6))
+        st[1 : m + 1, 0] = np.linspace(-0.3, 0.3, m)
+        st[1 : m + 1, 2] = np.pi / 2
+        st[m + 1 :, 0] = 10 + 3 * np.arange(n - m - 1)
+        st = st[rng.permutation(n)]
+        cfg = make_config(n_bars=n, topology=topology, observed_neighbors=3)
+        layout = ObservationLayout(cfg.n_slots)
+        static = graph.static_edges(cfg, rng)
+        a = NumbaBackend(cfg, layout).snapshot(st, static)
+        b = NumpyBackend(cfg, layout).snapshot(st, static)
+        np.testing.assert_allclose(a.obs, b.obs, rtol=1e-6, atol=1e-6)
 
 
 def test_proximity_edges_are_exact():
