@@ -119,16 +119,19 @@ class NumbaBackend:
         return Snapshot(theta, edges, d, shares, float(total), obs)
 
 
-def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout):
-    """The numba backend when available (unless BARSWARM_BACKEND=numpy), else numpy."""
+def backend_name() -> str:
+    """``"numba"`` when available (unless BARSWARM_BACKEND=numpy), else ``"numpy"``: what ``make_backend`` builds."""
     choice = os.environ.get(BACKEND_ENV_VAR, "auto")
     if choice not in ("auto", "numpy", "numba"):
         raise ValueError(f"{BACKEND_ENV_VAR}={choice!r} is invalid: must be auto, numpy or numba")
     if choice == "numba" and not kernels.AVAILABLE:
         raise ValueError(f'{BACKEND_ENV_VAR}=numba but numba is not installed: pip install "barswarm[fast]"')
-    if kernels.AVAILABLE and choice != "numpy":
-        return NumbaBackend(cfg, layout)
-    return NumpyBackend(cfg, layout)
+    return "numba" if kernels.AVAILABLE and choice != "numpy" else "numpy"
+
+
+def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout):
+    """The numba backend when available (unless BARSWARM_BACKEND=numpy), else numpy."""
+    return NumbaBackend(cfg, layout) if backend_name() == "numba" else NumpyBackend(cfg, layout)
 
 
 #: Pairs measured per block by ``pair_distance_extremes``: segment_closest keeps about 40

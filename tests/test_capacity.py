@@ -1,0 +1,83 @@
+"""capacity: the memory estimate follows the topology's order and bounds measured peaks; check_fits refuses up front."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+
+import pytest
+
+import barswarm_env
+from barswarm_env import capacity, kernels, make_config
+
+GIB = 2**30
+BACKENDS = ["numpy", "numba"] if kernels.AVAILABLE else ["numpy"]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_config_that_cannot_fit_is_refused_naming_its_fields(backend):
+    cfg = make_config(n_bars=100_000)  # complete: 5e9 pairs
+    with pytest.raises(ValueError) as err:
+        capacity.check_fits(cfg, physical_bytes=64 * GIB, backend=backend)
+    msg = str(err.value)
+    assert "n_bars=100000" in msg and "topology='complete'" in msg
+    estimate = float(re.search(r"about ([0-9.e+]+) GB", msg).group(1))
+    assert estimate == pytest.approx(capacity.estimated_bytes(cfg, backend) / 1e9, rel=1e-2)
+    assert "68.7 GB of physical memory" in msg  # 64 GiB
+    assert "proximity" in msg  # the way out
+
+
+def test_the_default_is_this_machines_physical_memory():
+    physical = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    assert capacity.physical_memory_bytes() == physical
+    capacity.check_fits(make_config(n_bars=10))
+    with pytest.raises(ValueError, match=f"{physical / 1e9:.3g} GB of physical memory"):
+        capacity.check_fits(make_config(n_bars=10**6, topology="random"))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_proximity_at_100000_bars_is_accepted(backend):
+    cfg = make_config(n_bars=100_000, topology="proximity", spawn_size=600.0)
+    capacity.check_fits(cfg, physical_bytes=16 * GIB, backend=backend)
+    assert capacity.estimated_bytes(cfg, backend) < 8 * GIB
+
+
+@pytest.mark.parametrize("topology, order", [("proximity", 2.0), ("ring", 2.0), ("complete", 4.0), ("random", 4.0)])
+def test_estimate_grows_with_the_topologys_order(topology, order):
+    small, big = (capacity.estimated_bytes(make_config(n_bars=n, topology=topology), "numpy") for n in (10**5, 2 * 10**5))
+    assert big / small == pytest.approx(order, rel=0.05)
+
+
+def test_packed_neighbors_is_capped_by_n_and_grows_with_the_radius():
+    assert capacity.packed_neighbors(make_config(n_bars=5, topology="proximity")) == 4
+    near = capacity.packed_neighbors(make_config(n_bars=10**6, topology="proximity", interaction_radius=0.5))
+    far = capacity.packed_neighbors(make_config(n_bars=10**6, topology="proximity", interaction_radius=2.0))
+    assert 0 < near < far
+
+
+def test_unknown_backend_is_refused():
+    with pytest.raises(ValueError, match="backend='cuda' is invalid"):
+        capacity.estimated_bytes(make_config(), backend="cuda")
+
+
+def _measure(backend, n, topology, layout):
+    root = os.path.dirname(os.path.dirname(os.path.abspath(barswarm_env.__file__)))
+    env = {
+        **os.environ,
+        "BARSWARM_BACKEND": backend,
+        "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH")))),
+    }
+    cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--worker", json.dumps([n, topology, layout])]
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=root, check=True, timeout=600)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss is in KiB on Linux only")
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("topology, n, layout", [("complete", 1500, "spawn"), ("proximity", 3000, "packed")])
+def test_estimate_bounds_the_measured_peak(backend, topology, n, layout):
+    """The step's measured peak RSS growth (a subprocess) is below the estimate, by less than 5x."""
+    row = _measure(backend, n, topology, layout)
+    assert row["backend"] == backend
+    assert row["peak_growth_mb"] <= row["estimate_mb"] <= 5 * row["peak_growth_mb"]
