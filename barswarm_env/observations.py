@@ -106,6 +106,8 @@ def rotate_into(vec: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray
 #: entries per half-edge (complete and dense random graphs: fewer, faster numpy calls),
 #: else a sort of the edge list (memory O(E)). Both give the same neighbours.
 DENSE_ENTRIES_PER_HALF_EDGE = 8
+#: Up to this many agents the dense path sorts whole rows (one call, faster than partitioning).
+FULL_SORT_MAX_N = 48
 
 
 def nearest_neighbors(n: int, edges: np.ndarray, edge_d: np.ndarray, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
@@ -143,12 +145,17 @@ def _nearest_dense(n, edges, edge_d, k):
     """Partition each row of the (N, N) distance matrix (inf off the graph), then order the k chosen."""
     dm = np.full((n, n), INF)
     dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
+    if n <= FULL_SORT_MAX_N:  # a stable sort keeps index order among equal distances
+        idx = np.argsort(dm, axis=1, kind="stable")[:, :k]
+        return idx, np.take_along_axis(dm, idx, axis=1)
     part = np.argpartition(dm, k - 1, axis=1)[:, :k] if k < n else np.broadcast_to(np.arange(n), (n, n))
     keys = np.take_along_axis(dm, part, axis=1)
     # argpartition breaks ties at the k-th distance arbitrarily: redo those rows with a stable sort
     kth = keys.max(axis=1)
-    tied = np.isfinite(kth) & ((dm <= kth[:, None]).sum(axis=1) > k)
-    if tied.any():
+    finite = np.isfinite(kth)  # a row with kth inf holds all its neighbours already
+    within = dm <= np.where(finite, kth, -INF)[:, None]  # >= k entries in each finite row
+    if np.count_nonzero(within) > k * np.count_nonzero(finite):  # some row has more: a tie at its k-th
+        tied = finite & (np.count_nonzero(within, axis=1) > k)
         part = np.array(part)
         part[tied] = np.argsort(dm[tied], axis=1, kind="stable")[:, :k]
         keys = np.take_along_axis(dm, part, axis=1)

@@ -7,10 +7,11 @@ to after the steps; numba's compilation is done on a tiny config first, so it is
 the baseline. Layouts: ``spawn`` (uniform in the spawn square of side
 6 m * sqrt(N / 10), the paper's density) and ``packed`` (parallel bars touching side by
 side, the densest layout and the one ``capacity`` assumes for proximity). The physics
-world is not built (see ``capacity.WORLD_BYTES_PER_BAR``).
+world is measured on its own (``physics.make_world``, rows "world"), for
+``capacity.WORLD_BYTES_PER_BAR``.
 
     python -m benchmarks.bench_memory
-    python -m benchmarks.bench_memory --complete 1000 --random '' --proximity 1000 --backends numba
+    python -m benchmarks.bench_memory --complete 1000 --random '' --proximity 1000 --world '' --backends numba
 
 Prints a readable table, then the JSON (also written to --out). Never asserts.
 """
@@ -91,6 +92,20 @@ def worker(n: int, topology: str, layout: str) -> dict:
     }
 
 
+def world_worker(n: int, embodiment: str) -> dict:
+    """Peak RSS growth of building the pymunk world alone (``physics.make_world``)."""
+    import resource
+
+    from barswarm_env import make_config
+    from barswarm_env.physics import make_world
+
+    cfg = make_config(n_bars=n, embodiment=embodiment, spawn_size=PAPER_SPAWN * math.sqrt(n / PAPER_N))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    make_world(cfg)
+    growth = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
+    return {"embodiment": embodiment, "n_bars": n, "world_growth_mb": growth / 1e6, "bytes_per_bar": growth / n}
+
+
 def run_row(backend: str, n: int, topology: str, layout: str) -> dict:
     env = {**os.environ, "BARSWARM_BACKEND": backend}
     cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--worker", json.dumps([n, topology, layout])]
@@ -125,10 +140,15 @@ def main(argv=None) -> int:
     p.add_argument("--random", default="2000", help="comma-separated N for topology random")
     p.add_argument("--backends", default="numpy,numba", help="comma-separated: numpy, numba")
     p.add_argument("--out", default=None, help="also write the JSON here")
+    p.add_argument("--world", default="250,500,1000,2000", help="comma-separated N for the world alone")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    p.add_argument("--world-worker", default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
         print(json.dumps(worker(*json.loads(args.worker))))
+        return 0
+    if args.world_worker:
+        print(json.dumps(world_worker(*json.loads(args.world_worker))))
         return 0
     plan = [("complete", n, "spawn") for n in _sizes(args.complete)]
     plan += [("random", n, "spawn") for n in _sizes(args.random)]
@@ -139,10 +159,23 @@ def main(argv=None) -> int:
         for topology, n, layout in plan:
             rows.append(run_row(backend, n, topology, layout))
             print(format_row(rows[-1]), file=sys.stderr, flush=True)
+    worlds = []
+    for embodiment in ("bar", "unicycle"):
+        for n in _sizes(args.world):
+            cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--world-worker", json.dumps([n, embodiment])]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            worlds.append(json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else
+                          {"embodiment": embodiment, "n_bars": n, "error": proc.stderr.strip()[-200:]})
     print(HEADER)
     for r in rows:
         print(format_row(r))
-    emit_json({"machine": machine(), "rows": rows}, args.out)
+    print(f"{'world':>6} {'embod.':>9} {'N':>7} {'peak MB':>10} {'B/bar':>8}")
+    for w in worlds:
+        if "error" in w:
+            print(f"{'world':>6} {w['embodiment']:>9} {w['n_bars']:>7}  ERROR {w['error']}")
+        else:
+            print(f"{'world':>6} {w['embodiment']:>9} {w['n_bars']:>7} {w['world_growth_mb']:>10.1f} {w['bytes_per_bar']:>8.0f}")
+    emit_json({"machine": machine(), "rows": rows, "world": worlds}, args.out)
     return 0
 
 

@@ -27,10 +27,11 @@ def _oracle(n, edges, d, k):
     return [sorted(row)[:k] for row in nbrs]
 
 
+@pytest.mark.parametrize("n", [20, 80])
 @pytest.mark.parametrize("density", [0.02, 0.3, 1.0])
-def test_nearest_neighbors_dense_and_sparse_paths_equal_the_oracle(density):
+def test_nearest_neighbors_dense_and_sparse_paths_equal_the_oracle(density, n):
     rng = np.random.default_rng(int(density * 100))
-    n, k = 80, 5
+    k = 5
     pairs = graph.complete_edges(n)
     edges = pairs[rng.random(len(pairs)) < density]
     d = rng.integers(0, 4, len(edges)) * 0.25  # few distinct values: many exact ties
