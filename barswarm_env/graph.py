@@ -11,6 +11,7 @@ the paper's matrices A and L = D - A.
   probability ``edge_probability``.
 - ``proximity``: pairs whose segment distance is at most ``interaction_radius``,
   recomputed every step (the paper's "time-varying interactions" future work).
+  Candidates come from a cell list (``proximity_candidates``), O(N) at fixed density.
 """
 
 from __future__ import annotations

@@ -4,6 +4,8 @@ Two interchangeable backends turn actions into the world's commands and compute
 the same ``Snapshot``: ``NumpyBackend`` (the readable reference, built from
 geometry / graph / observations / metrics) and ``NumbaBackend`` (the fused
 kernels of ``kernels``, used when numba is installed). ``tests/test_kernels.py`` checks that they agree.
+Neither holds an N x N array for the proximity topology (memory O(N) at fixed density);
+``pair_distance_extremes`` gives the all-pairs min and max in O(N) memory.
 """
 
 from __future__ import annotations
@@ -134,8 +136,9 @@ def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout):
     return NumbaBackend(cfg, layout) if backend_name() == "numba" else NumpyBackend(cfg, layout)
 
 
-#: Pairs measured per block by ``pair_distance_extremes``: segment_closest keeps about 40
-#: float64 temporaries per pair, so a block peaks near 2**16 * 320 B = 21 MB. Not a setting.
+#: Pairs measured per block by ``pair_distances`` and ``pair_distance_extremes``: segment_closest
+#: keeps about 40 float64 temporaries per pair, so a block peaks near 2**16 * 320 B = 21 MB.
+#: A memory bound, not a setting: the distances do not depend on it.
 PAIR_BLOCK = 2**16
 
 

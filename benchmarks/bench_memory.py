@@ -126,7 +126,10 @@ def format_row(r: dict) -> str:
     )
 
 
-HEADER = f"{'backend':>6} {'topology':>9} {'layout':>6} {'N':>7} {'edges':>10} {'peak MB':>10} {'est. MB':>10} {'est/meas':>7} {'step s':>8}"
+HEADER = (
+    f"{'backend':>6} {'topology':>9} {'layout':>6} {'N':>7} {'edges':>10} {'peak MB':>10} {'est. MB':>10} "
+    f"{'est/meas':>7} {'step s':>8}"
+)
 
 
 def _sizes(text: str) -> list[int]:
@@ -164,8 +167,11 @@ def main(argv=None) -> int:
         for n in _sizes(args.world):
             cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--world-worker", json.dumps([n, embodiment])]
             proc = subprocess.run(cmd, capture_output=True, text=True)
-            worlds.append(json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else
-                          {"embodiment": embodiment, "n_bars": n, "error": proc.stderr.strip()[-200:]})
+            worlds.append(
+                json.loads(proc.stdout.strip().splitlines()[-1])
+                if proc.returncode == 0
+                else {"embodiment": embodiment, "n_bars": n, "error": proc.stderr.strip()[-200:]}
+            )
     print(HEADER)
     for r in rows:
         print(format_row(r))
@@ -174,7 +180,8 @@ def main(argv=None) -> int:
         if "error" in w:
             print(f"{'world':>6} {w['embodiment']:>9} {w['n_bars']:>7}  ERROR {w['error']}")
         else:
-            print(f"{'world':>6} {w['embodiment']:>9} {w['n_bars']:>7} {w['world_growth_mb']:>10.1f} {w['bytes_per_bar']:>8.0f}")
+            mb, per_bar = w["world_growth_mb"], w["bytes_per_bar"]
+            print(f"{'world':>6} {w['embodiment']:>9} {w['n_bars']:>7} {mb:>10.1f} {per_bar:>8.0f}")
     emit_json({"machine": machine(), "rows": rows, "world": worlds}, args.out)
     return 0
 

@@ -45,7 +45,8 @@ def test_proximity_at_100000_bars_is_accepted(backend):
 
 @pytest.mark.parametrize("topology, order", [("proximity", 2.0), ("ring", 2.0), ("complete", 4.0), ("random", 4.0)])
 def test_estimate_grows_with_the_topologys_order(topology, order):
-    small, big = (capacity.estimated_bytes(make_config(n_bars=n, topology=topology), "numpy") for n in (10**5, 2 * 10**5))
+    sizes = (10**5, 2 * 10**5)
+    small, big = (capacity.estimated_bytes(make_config(n_bars=n, topology=topology), "numpy") for n in sizes)
     assert big / small == pytest.approx(order, rel=0.05)
 
 
