@@ -145,18 +145,18 @@ def _nearest_dense(n, edges, edge_d, k):
     """Partition each row of the (N, N) distance matrix (inf off the graph), then order the k chosen."""
     dm = np.full((n, n), INF)
     dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
-    if n <= FULL_SORT_MAX_N:  # a stable sort keeps index order among equal distances
+    if n <= FULL_SORT_MAX_N or k >= n:  # a stable sort keeps index order among equal distances
         idx = np.argsort(dm, axis=1, kind="stable")[:, :k]
         return idx, np.take_along_axis(dm, idx, axis=1)
-    part = np.argpartition(dm, k - 1, axis=1)[:, :k] if k < n else np.broadcast_to(np.arange(n), (n, n))
+    part = np.argpartition(dm, k, axis=1)  # the k smallest first (any order), then the (k+1)-th
+    after = np.take_along_axis(dm, part[:, k : k + 1], axis=1)[:, 0]
+    part = part[:, :k]
     keys = np.take_along_axis(dm, part, axis=1)
-    # argpartition breaks ties at the k-th distance arbitrarily: redo those rows with a stable sort
-    kth = keys.max(axis=1)
-    finite = np.isfinite(kth)  # a row with kth inf holds all its neighbours already
-    within = dm <= np.where(finite, kth, -INF)[:, None]  # >= k entries in each finite row
-    if np.count_nonzero(within) > k * np.count_nonzero(finite):  # some row has more: a tie at its k-th
-        tied = finite & (np.count_nonzero(within, axis=1) > k)
-        part = np.array(part)
+    # argpartition breaks a tie between the k-th and (k+1)-th distance arbitrarily: sort those rows stably
+    last = keys.max(axis=1)
+    tied = np.isfinite(last) & (last == after)
+    if tied.any():
+        part = part.copy()
         part[tied] = np.argsort(dm[tied], axis=1, kind="stable")[:, :k]
         keys = np.take_along_axis(dm, part, axis=1)
     order = np.lexsort((part, keys), axis=1)  # by distance, ties by index

@@ -82,3 +82,18 @@ def test_estimate_bounds_the_measured_peak(backend, topology, n, layout):
     row = _measure(backend, n, topology, layout)
     assert row["backend"] == backend
     assert row["peak_growth_mb"] <= row["estimate_mb"] <= 5 * row["peak_growth_mb"]
+
+
+def test_bench_memory_writes_json(tmp_path):
+    root = os.path.dirname(os.path.dirname(os.path.abspath(barswarm_env.__file__)))
+    out = tmp_path / "mem.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--complete", "200", "--random", "", "--proximity", "200"]
+    cmd += ["--world", "50", "--backends", "numpy", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(out.read_text())
+    assert [(r["topology"], r["layout"]) for r in result["rows"]] == [
+        ("complete", "spawn"), ("proximity", "spawn"), ("proximity", "packed")
+    ]  # fmt: skip
+    assert all(r["peak_growth_mb"] >= 0 and r["backend"] == "numpy" for r in result["rows"])
+    assert [w["embodiment"] for w in result["world"]] == ["bar", "unicycle"]
