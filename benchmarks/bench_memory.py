@@ -2,7 +2,7 @@
 
 Each row runs in a fresh subprocess with BARSWARM_BACKEND set, builds the topology's
 graph and a state, runs the backend's snapshot twice and reports how much the peak
-resident set (``resource.getrusage(...).ru_maxrss``) grew, from just before the graph
+resident set (``peak_rss``: VmHWM, the kernel's high-water mark of resident pages) grew, from just before the graph
 to after the steps; numba's compilation is done on a tiny config first, so it is in
 the baseline. Layouts: ``spawn`` (uniform in the spawn square of side
 6 m * sqrt(N / 10), the paper's density) and ``packed`` (parallel bars touching side by
@@ -50,18 +50,31 @@ def _layout_state(cfg, layout: str, rng):
     return st
 
 
-def worker(n: int, topology: str, layout: str) -> dict:
-    """Measure one row in this process (called in a subprocess by ``main``)."""
+def peak_rss() -> int:
+    """Peak resident bytes of this process: VmHWM of /proc/self/status, else ru_maxrss.
+
+    ru_maxrss survives fork and exec on Linux, so a child of a large process would report
+    its parent's size; VmHWM belongs to the process's own address space.
+    """
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024  # kB
+    except OSError:
+        pass
     import resource
 
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
+
+
+def worker(n: int, topology: str, layout: str) -> dict:
+    """Measure one row in this process (called in a subprocess by ``main``)."""
     import numpy as np
 
     from barswarm_env import capacity, graph, make_config
     from barswarm_env.observations import ObservationLayout
     from barswarm_env.snapshot import backend_name, make_backend
-
-    def peak() -> int:
-        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # KiB on Linux
 
     cfg = make_config(n_bars=n, topology=topology, spawn_size=PAPER_SPAWN * math.sqrt(n / PAPER_N))
     rng = np.random.default_rng(0)
@@ -70,13 +83,13 @@ def worker(n: int, topology: str, layout: str) -> dict:
     wb.snapshot(_layout_state(warm, "spawn", rng), graph.static_edges(warm, rng))
     state = _layout_state(cfg, layout, rng)
     backend = make_backend(cfg, ObservationLayout(cfg.n_slots))
-    before = peak()
+    before = peak_rss()
     static = graph.static_edges(cfg, rng)
     t0 = time.perf_counter()
     for _ in range(2):
         snap = backend.snapshot(state, static)
     seconds = (time.perf_counter() - t0) / 2
-    growth = peak() - before
+    growth = peak_rss() - before
     estimate = capacity.estimated_bytes(cfg) - n * capacity.WORLD_BYTES_PER_BAR[cfg.embodiment]
     return {
         "backend": backend_name(),
@@ -94,15 +107,13 @@ def worker(n: int, topology: str, layout: str) -> dict:
 
 def world_worker(n: int, embodiment: str) -> dict:
     """Peak RSS growth of building the pymunk world alone (``physics.make_world``)."""
-    import resource
-
     from barswarm_env import make_config
     from barswarm_env.physics import make_world
 
     cfg = make_config(n_bars=n, embodiment=embodiment, spawn_size=PAPER_SPAWN * math.sqrt(n / PAPER_N))
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    before = peak_rss()
     make_world(cfg)
-    growth = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 - before
+    growth = peak_rss() - before
     return {"embodiment": embodiment, "n_bars": n, "world_growth_mb": growth / 1e6, "bytes_per_bar": growth / n}
 
 

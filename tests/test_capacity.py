@@ -74,14 +74,14 @@ def _measure(backend, n, topology, layout):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="ru_maxrss is in KiB on Linux only")
+@pytest.mark.skipif(not os.path.exists("/proc/self/status"), reason="needs Linux's VmHWM")
 @pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("topology, n, layout", [("complete", 1500, "spawn"), ("proximity", 3000, "packed")])
 def test_estimate_bounds_the_measured_peak(backend, topology, n, layout):
     """The step's measured peak RSS growth (a subprocess) is below the estimate, by less than 5x."""
     row = _measure(backend, n, topology, layout)
     assert row["backend"] == backend
-    assert row["peak_growth_mb"] <= row["estimate_mb"] <= 5 * row["peak_growth_mb"]
+    assert 0 < row["peak_growth_mb"] <= row["estimate_mb"] <= 5 * row["peak_growth_mb"]
 
 
 def test_bench_memory_writes_json(tmp_path):

@@ -95,11 +95,15 @@ DENSE_BYTES_20K = 20_000 * 20_000 * 8  # one N x N float64 matrix: 3.2 GB
 
 _PEAK_SCRIPT = textwrap.dedent(
     """
-    import json, math, resource
+    import json, math
     import numpy as np
     from barswarm_env import make_config
     from barswarm_env.observations import ObservationLayout
     from barswarm_env.snapshot import NumpyBackend
+
+    def peak():  # VmHWM: this address space's peak (ru_maxrss would include the parent's, across fork)
+        with open("/proc/self/status") as fh:
+            return next(int(line.split()[1]) * 1024 for line in fh if line.startswith("VmHWM:"))
 
     n = 20_000
     cfg = make_config(n_bars=n, topology="proximity", spawn_size=6 * math.sqrt(n / 10))
@@ -108,10 +112,9 @@ _PEAK_SCRIPT = textwrap.dedent(
     st[:, :2] = rng.uniform(-cfg.spawn_size / 2, cfg.spawn_size / 2, (n, 2))
     st[:, 2] = rng.uniform(-3, 3, n)
     backend = NumpyBackend(cfg, ObservationLayout(cfg.n_slots))
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    before = peak()
     snap = backend.snapshot(st, None)
-    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"growth_bytes": (after - before) * 1024, "edges": len(snap.edges)}))
+    print(json.dumps({"growth_bytes": peak() - before, "before_bytes": before, "edges": len(snap.edges)}))
     """
 )
 
@@ -119,11 +122,11 @@ _PEAK_SCRIPT = textwrap.dedent(
 def test_numpy_proximity_snapshot_memory_is_far_below_a_dense_matrix():
     """N = 20,000 at the paper's density: the step's peak grows by far less than one N x N matrix.
 
-    The former path built all 2e8 pairs and a dense matrix (several GB). ru_maxrss is the
-    kernel's count of the process's peak resident pages (KiB on Linux), not a timing.
+    The former path built all 2e8 pairs and a dense matrix (several GB). VmHWM is the
+    kernel's count of the process's peak resident pages, not a timing.
     """
-    if not sys.platform.startswith("linux"):
-        pytest.skip("ru_maxrss is in KiB on Linux only")
+    if not os.path.exists("/proc/self/status"):
+        pytest.skip("needs Linux's /proc/self/status (VmHWM)")
     root = os.path.dirname(os.path.dirname(os.path.abspath(barswarm_env.__file__)))  # the package under test
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
     out = subprocess.run(
@@ -131,4 +134,4 @@ def test_numpy_proximity_snapshot_memory_is_far_below_a_dense_matrix():
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["edges"] > 10_000
-    assert result["growth_bytes"] < DENSE_BYTES_20K / 10
+    assert result["before_bytes"] > 50e6  # the interpreter with numpy: the measure works    assert result["growth_bytes"] < DENSE_BYTES_20K / 10
