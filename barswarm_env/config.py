@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from .capacity import check_fits
+
 CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
 EMBODIMENTS = ("bar", "unicycle")
@@ -318,6 +320,7 @@ class BarSwarmConfig:
                 f"max_position = {self.max_position:.6g} m (where float64 still resolves start_margin and "
                 "one physics step), so spawn_size must be <= 2 * max_position"
             )
+        check_fits(self)  # the topology's memory (N^2 pairs for complete and random graphs) must fit
         if self.spawn_connected and self.topology == "proximity" and self.spawn_gap >= self.interaction_radius:
             raise ValueError(
                 f"spawn_connected=True needs spawn_gap={self.spawn_gap!r} < interaction_radius="

@@ -19,7 +19,7 @@ from .observations import ObservationLayout, build_state, state_space
 from .physics import ANGLE, OMEGA, VX, make_world
 from .robots import control_points, robot_observation, spacing_error
 from .scenarios import sample_poses, validate_poses
-from .snapshot import all_pair_distances, make_backend
+from .snapshot import all_pair_distances, make_backend, pair_distance_extremes
 
 VERSION = 0
 
@@ -283,6 +283,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._state = self._world.state()
         self._snap = self._backend.snapshot(self._state, self._static_edges)
         self._all_pairs = None
+        self._extremes = None
         if self._unicycle:
             self._robots = self._world.robot_state()
             heading, offset = robot_observation(self._state, self._robots, self._h, self.config.control_offset)
@@ -300,6 +301,16 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             else:
                 self._all_pairs = all_pair_distances(self._state, self._snap.theta, self.config)
         return self._all_pairs
+
+    def _pair_extremes(self) -> tuple[float, float]:
+        """(min, max) segment distance over every pair of bars, once per step, in O(N) memory."""
+        if self._extremes is None:
+            if self.config.topology == "complete":
+                d = self._snap.edge_d
+                self._extremes = (float(d.min()), float(d.max()))
+            else:
+                self._extremes = pair_distance_extremes(self._state, self._snap.theta, self.config)
+        return self._extremes
 
     def state(self) -> np.ndarray:
         self._require_reset("state()")
@@ -385,8 +396,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         """
         self._require_reset("swarm_metrics()")
         cfg, snap = self.config, self._snap
-        _, d = self._pair_distances()
-        diameter = float(d.max())
+        min_distance, diameter = self._pair_extremes()
         bound = cohesion_bound(cfg.n_bars, cfg)
         rate = np.nan if self._prev_j is None else (snap.lyapunov - self._prev_j) / cfg.dt
         metrics = {
@@ -394,7 +404,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             "lyapunov": snap.lyapunov,
             "lyapunov_rate": float(rate),
             "diameter": diameter,
-            "min_distance": float(d.min()),
+            "min_distance": min_distance,
             "mean_neighbor_distance": float(snap.edge_d.mean()) if len(snap.edge_d) else np.nan,
             "collisions": int(self._collisions),
             "steps_in_contact": int(self._steps_in_contact),
@@ -415,7 +425,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg, snap = self.config, self._snap
         edge_d = snap.edge_d if cfg.topology == "complete" else None
         pos = self._state[:, :2]
-        if diameter_exceeds(pos, snap.theta, self._h, cfg.aggregation_diameter, edge_d, self._pair_distances):
+        widest = lambda: self._pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
+        if diameter_exceeds(pos, snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest):
             self._last_spread_cycle = self._cycle
 
     def _time_to_aggregate(self) -> float:

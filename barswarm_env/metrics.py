@@ -132,12 +132,12 @@ def time_to_aggregate(times, diameters, threshold: float) -> float:
     return float("inf") if first >= len(diameters) else float(times[first])
 
 
-def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, all_pairs) -> bool:
+def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, max_pair_distance) -> bool:
     """Whether the largest segment distance between two bars is above ``threshold``, exactly but cheaply.
 
     ``edge_d`` is the distance of every pair when the graph is complete (else None);
-    ``all_pairs()`` returns ``(pairs, d)`` for every pair and is called only when the
-    bounds cannot decide: every d_ij <= |p_i - p_j| <= 2 max_k |p_k - centroid|, and the
+    ``max_pair_distance()`` returns the largest distance over every pair and is called only
+    when the bounds cannot decide: every d_ij <= |p_i - p_j| <= 2 max_k |p_k - centroid|, and the
     bar farthest from the centroid gives a lower bound in O(N).
     """
     if edge_d is not None:
@@ -150,4 +150,4 @@ def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, al
     d = segment_closest(position[k], u[k], half_lengths[k], position, u, half_lengths)[0]
     if d.max() > threshold:
         return True
-    return bool(all_pairs()[1].max() > threshold)
+    return bool(max_pair_distance() > threshold)

@@ -20,7 +20,7 @@ import numpy as np
 
 from .config import BarSwarmConfig
 from .geometry import HALF_PI, bar_distance, wrap_angle
-from .graph import complete_edges
+from .graph import proximity_candidates
 
 #: Candidate poses drawn per bar before the sampler gives up.
 SPAWN_ATTEMPTS = 2000
@@ -115,10 +115,12 @@ def validate_poses(poses, config: BarSwarmConfig) -> np.ndarray:
         bad = np.argwhere(~np.isfinite(arr))[0]
         raise ValueError(f"options['poses'][{bad[0]}, {bad[1]}] = {arr[tuple(bad)]} is not finite")
     _check_bounds(arr, config)
-    pairs = complete_edges(config.n_bars)
     h = config.half_lengths
-    d = bar_distance(arr[pairs[:, 0]], arr[pairs[:, 1]], h[pairs[:, 0]], h[pairs[:, 1]])
     clearance = 2 * config.bar_radius + config.start_margin
+    # only pairs whose midpoints are near enough can be closer than the clearance: O(N) memory
+    pairs = proximity_candidates(arr[:, :2], h, clearance)
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    d = bar_distance(arr[pairs[:, 0]], arr[pairs[:, 1]], h[pairs[:, 0]], h[pairs[:, 1]])
     too_close = np.nonzero(d < clearance)[0]
     if len(too_close):
         i, j = pairs[too_close[0]]

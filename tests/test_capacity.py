@@ -15,6 +15,23 @@ GIB = 2**30
 BACKENDS = ["numpy", "numba"] if kernels.AVAILABLE else ["numpy"]
 
 
+@pytest.fixture(autouse=True)
+def estimate_any_size(monkeypatch, request):
+    """The estimate is studied on configs of any size: construction's own check_fits is off here,
+    except in the test of the construction path itself."""
+    if request.node.get_closest_marker("construction") is None:
+        monkeypatch.setattr("barswarm_env.config.check_fits", lambda config: None)
+
+
+@pytest.mark.construction
+@pytest.mark.parametrize("kwargs", [{"n_bars": 100_000}, {"n_bars": 10**6, "topology": "random"}])
+def test_construction_refuses_what_cannot_fit_on_this_machine(kwargs):
+    physical = capacity.physical_memory_bytes()
+    with pytest.raises(ValueError, match=f"n_bars={kwargs['n_bars']} with topology=.*{physical / 1e9:.3g} GB"):
+        barswarm_env.barswarm_v0.parallel_env(**kwargs)
+    barswarm_env.barswarm_v0.parallel_env(n_bars=100_000, topology="proximity", spawn_size=1900.0)
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_config_that_cannot_fit_is_refused_naming_its_fields(backend):
     cfg = make_config(n_bars=100_000)  # complete: 5e9 pairs

@@ -134,4 +134,5 @@ def test_numpy_proximity_snapshot_memory_is_far_below_a_dense_matrix():
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["edges"] > 10_000
-    assert result["before_bytes"] > 50e6  # the interpreter with numpy: the measure works    assert result["growth_bytes"] < DENSE_BYTES_20K / 10
+    assert result["before_bytes"] > 50e6  # the interpreter with numpy: the measure works
+    assert result["growth_bytes"] < DENSE_BYTES_20K / 10
