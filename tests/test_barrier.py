@@ -7,6 +7,7 @@ derivative, the numpy backend for the compiled one.
 import numpy as np
 import pytest
 import shapely
+from shapely_oracle import bar_segment
 
 from barswarm_env import barswarm_v0, graph, kernels, make_config
 from barswarm_env.metrics import (
@@ -25,18 +26,13 @@ from baselines.swarm_law import swarm_law
 FD_EPS = 1e-6
 
 
-def _segment(pose, h):
-    u = np.array([np.cos(pose[2]), np.sin(pose[2])])
-    return shapely.LineString([pose[:2] - h * u, pose[:2] + h * u])
-
-
 def _oracle_j(poses, h, cfg):
     """J with shapely distances and a plain loop over pairs (complete graph)."""
     offset, floor = barrier_of(cfg)
     total = 0.0
     for i in range(len(poses)):
         for j in range(i + 1, len(poses)):
-            d = shapely.distance(_segment(poses[i], h[i]), _segment(poses[j], h[j]))
+            d = shapely.distance(bar_segment(poses[i], h[i]), bar_segment(poses[j], h[j]))
             total += pair_potential(d, cfg.attraction, cfg.repulsion, offset, floor)
             total += consensus_potential(poses[i, 2] - poses[j, 2], cfg.consensus_gain, cfg.consensus)
     return float(total)
@@ -46,7 +42,7 @@ def _clear_poses(rng, n, h, min_clearance):
     while True:
         poses = np.column_stack((rng.uniform(-1.2, 1.2, (n, 2)), rng.uniform(-1.4, 1.4, n)))
         d = [
-            shapely.distance(_segment(poses[i], h[i]), _segment(poses[j], h[j]))
+            shapely.distance(bar_segment(poses[i], h[i]), bar_segment(poses[j], h[j]))
             for i in range(n)
             for j in range(i + 1, n)
         ]

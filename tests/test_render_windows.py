@@ -123,7 +123,7 @@ def test_aec_human_envs_close_independently():
 # ------------------------------------------------------------------ render_size bound (issue 12, item 9)
 @pytest.mark.parametrize("size", [8193, 30000, 10**9])
 def test_render_size_above_the_bound_is_refused(size):
-    with pytest.raises(ValueError, match=rf"render_size={size} is invalid: must be <= 8192"):
+    with pytest.raises(ValueError, match=rf"render_size={size} is invalid: must be .*<= 8192"):
         barswarm_v0.parallel_env(render_size=size)
 
 

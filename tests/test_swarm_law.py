@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import shapely
+from shapely_oracle import bar_segment
 
 from barswarm_env import barswarm_v0
 from barswarm_env.actions import world_to_body
@@ -21,13 +22,8 @@ from baselines.swarm_law import (
 FD_EPS = 1e-6
 
 
-def _segment(pose, h):
-    u = np.array([np.cos(pose[2]), np.sin(pose[2])])
-    return shapely.LineString([pose[:2] - h * u, pose[:2] + h * u])
-
-
 def _shapely_distance(pi, pj, hi, hj):
-    return shapely.distance(_segment(pi, hi), _segment(pj, hj))
+    return shapely.distance(bar_segment(pi, hi), bar_segment(pj, hj))
 
 
 def slow_law(poses, h, adjacency, a, b, k_c, consensus):
