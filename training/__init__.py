@@ -21,14 +21,20 @@ def load_policy(path, env=None, device: str = "cpu"):
 
     Deterministic, applies the run's saved observation normalisation; with ``env``,
     refuses an env whose observation layout does not fit. See ``training.policy``;
-    an RLlib run or checkpoint goes to ``training.rllib_policy``.
+    an RLlib run or checkpoint goes to ``training.rllib_policy``, a BenchMARL export to
+    ``training.benchmarl_policy``.
     """
+    from .benchmarl_policy import is_benchmarl_run
     from .rllib_policy import is_rllib_checkpoint
 
     if is_rllib_checkpoint(path):
         from .rllib_policy import load_rllib_policy
 
         return load_rllib_policy(path, env=env)
+    if is_benchmarl_run(path):
+        from .benchmarl_policy import load_benchmarl_policy
+
+        return load_benchmarl_policy(path, env=env, device=device)
     from .policy import load_policy as _load
 
     return _load(path, env=env, device=device)

@@ -109,10 +109,13 @@ def baseline_entry(name: str) -> Entry:
 def model_entry(path, name: str | None = None) -> Entry:
     """A trained model (SB3 or RLlib); loaded once per env (deterministic, so the seed does not matter)."""
     from . import policy as loader
+    from .benchmarl_policy import is_benchmarl_run
     from .rllib_policy import is_rllib_checkpoint
 
     if is_rllib_checkpoint(path):
         from . import rllib_policy as loader  # same functions; Ray loads only for an RLlib checkpoint
+    elif is_benchmarl_run(path):
+        from . import benchmarl_policy as loader  # a BenchMARL export (training.benchmarl_policy)
     try:
         run_dir, model = loader.resolve_model(path)
     except FileNotFoundError as exc:
