@@ -24,6 +24,9 @@ import warnings
 # torch_geometric (imported by BenchMARL's models) uses torch.jit.script, which torch now warns about at
 # import: not ours to fix, and it would turn a one-line CLI error into three lines
 warnings.filterwarnings("ignore", message=r".*torch\.jit\.script.*", category=FutureWarning)
+# TorchRL says it is tested with PettingZoo 1.24.3 once per sub-env (docs/torchrl-benchmarl.md: the tests pass
+# with the PettingZoo that barswarm installs)
+warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested", category=UserWarning)
 
 import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402

@@ -36,14 +36,13 @@ from functools import partial
 from pathlib import Path
 
 import torch
+import yaml
 from benchmarl.environments import Task, TaskClass, task_config_registry
 from benchmarl.experiment.callback import Callback
-from benchmarl.utils import _read_yaml_config
 from torchrl.data import Composite
 from torchrl.envs import SerialEnv
 
 from barswarm_env import make_config
-from barswarm_env.config import SCENARIO_PRESETS
 
 from .torchrl_env import GROUP, METRICS_KEY, NEIGHBORS_KEY, OWN_KEY, SWARM_KEYS, make_torchrl_env
 
@@ -180,7 +179,7 @@ class BarSwarmTask(Task):
     def get_from_yaml(self, path: str | None = None) -> BarSwarmClass:
         """This task with its config read from ``path`` (default: the packaged YAML of the scenario)."""
         path = TASK_CONF_DIR / f"{self.name.lower()}.yaml" if path is None else Path(path)
-        config = _read_yaml_config(str(path))
+        config = yaml.safe_load(path.read_text()) or {}
         task = self.get_task(config=config)
         task.env_config()  # refuse a bad config here, not inside BenchMARL's set-up
         return task
@@ -215,11 +214,6 @@ class SwarmMetricsCallback(Callback):
         self.history.append({"frames": int(self.experiment.total_frames), **metrics})
         to_log = {f"eval/{LOG_PREFIX}/{k}": v for k, v in metrics.items()}
         self.experiment.logger.log(to_log, step=self.experiment.n_iters_performed)
-
-
-def scenario_names() -> list[str]:
-    """The scenarios the env offers (each should be a ``BarSwarmTask`` member with a YAML)."""
-    return list(SCENARIO_PRESETS)
 
 
 register_benchmarl_tasks()
