@@ -29,6 +29,9 @@ CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
 EMBODIMENTS = ("bar", "unicycle")
 REWARD_MODES = ("potential", "global")
+#: What the potential's barrier b / (.) acts on: the centreline segment distance d
+#: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
+BARRIERS = ("centreline", "clearance")
 
 #: Scenario presets: overrides applied before the caller's keywords. The paper's
 #: runs (section V) both use 2h = 0.665 m, which is the default half length.
@@ -81,6 +84,10 @@ class BarSwarmConfig:
     repulsion: float = field(default=0.02, metadata={"low": 0.0, "high": MAX_GAIN})
     consensus_gain: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
     consensus: str = field(default="paper", metadata={"choices": CONSENSUS_MODES})
+    barrier: str = field(default="centreline", metadata={"choices": BARRIERS})
+    #: barrier="clearance": below this clearance (m) the barrier continues along its tangent,
+    #: so J and the reward stay finite (and C^1) when bars do touch, e.g. under a random policy.
+    clearance_floor: float = field(default=0.001, metadata=_positive())
     topology: str = field(default="complete", metadata={"choices": TOPOLOGIES})
     interaction_radius: float = field(default=1.0, metadata=_positive())
     edge_probability: float = field(default=0.3, metadata={"low": 0.0, "high": 1.0})
@@ -177,7 +184,7 @@ class BarSwarmConfig:
     @property
     def collision_slop(self) -> float:
         """pymunk's collision_slop (m): contact_slop times the thinnest body's radius."""
-        return self.contact_slop * self.contact_radius
+        return self.contact_slop * self.thinnest_radius
 
     @property
     def collision_bias(self) -> float:
@@ -185,14 +192,14 @@ class BarSwarmConfig:
         return (1.0 - self.contact_correction) ** (1.0 / self.physics_dt)
 
     @property
-    def contact_radius(self) -> float:
+    def thinnest_radius(self) -> float:
         """Radius of the thinnest colliding body: bar_radius, or also robot_radius with robots."""
         return min(self.bar_radius, self.robot_radius) if self.embodiment == "unicycle" else self.bar_radius
 
     def actuator_pushes(self) -> dict[str, float]:
         """Per actuator bound: how far its saturated force could push its body in one physics step.
 
-        In units of contact_radius, keyed by the bounding field: the bars' actuators
+        In units of thinnest_radius, keyed by the bounding field: the bars' actuators
         (max_force, max_torque), or with embodiment="unicycle" the robots' that drive the
         bars instead (robot_max_force, robot_max_torque). A force F on mass m pushes F * physics_dt**2 / m. A torque
         pushes through the force it gives at its lever, torque / h at the tip of the shortest
@@ -201,7 +208,7 @@ class BarSwarmConfig:
         a stronger torque only turns the body about its contact. A robot's force and torque
         move the robot and half of its bar.
         """
-        h2 = self.physics_dt**2 / self.contact_radius
+        h2 = self.physics_dt**2 / self.thinnest_radius
         if self.embodiment == "unicycle":
             carried = self.robot_mass + 0.5 * self.bar_mass
             lever = min(self.robot_max_torque / self.control_offset, self.robot_max_force)
@@ -219,6 +226,22 @@ class BarSwarmConfig:
         """
         finest = min(self.start_margin, self.max_speed * self.physics_dt)
         return finest / (ROUNDING_ULPS * np.finfo(float).eps)
+
+    @property
+    def contact_radius(self) -> float:
+        """Distance from a bar's centreline within which its body (bar or carrying robots) may reach.
+
+        Bars: ``bar_radius``. Unicycles: a robot disc lies within ``control_offset +
+        robot_radius`` of its control point, which stays within ``coupling_backlash`` of its bar end.
+        """
+        if self.embodiment == "unicycle":
+            return max(self.bar_radius, self.control_offset + self.robot_radius + self.coupling_backlash)
+        return self.bar_radius
+
+    @property
+    def barrier_offset(self) -> float:
+        """What the barrier subtracts from d: 0 (centreline) or 2 * contact_radius (clearance)."""
+        return 2.0 * self.contact_radius if self.barrier == "clearance" else 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-JSON form (round-trips through ``make_config(**d)``)."""
@@ -261,6 +284,11 @@ class BarSwarmConfig:
                     f"{self.max_step_travel!r} * {self.robot_radius!r}; need (robot_max_speed + robot_max_turn_rate "
                     "* control_offset) * dt / substeps <= max_step_travel * robot_radius (raise substeps)"
                 )
+        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
+            raise ValueError(
+                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
+                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
+            )
         # Contact solver: the solver's iterations leak part of a saturated actuator's push into
         # the contact each physics step; bounded, the leak stays well inside a body's thickness.
         for name, push in self.actuator_pushes().items():
@@ -269,9 +297,9 @@ class BarSwarmConfig:
                 raise ValueError(
                     f"{name}={getattr(self, name)!r} is invalid with {mass}, dt={self.dt!r}, "
                     f"substeps={self.substeps!r}: saturated, it could push its body {push:.4g} times "
-                    f"the contact radius {self.contact_radius!r} m per physics step, more than "
+                    f"the thinnest radius {self.thinnest_radius!r} m per physics step, more than "
                     f"actuator_push={self.actuator_push!r}, and would push bars through each other; "
-                    f"need force * (dt / substeps)**2 / moved mass <= actuator_push * contact radius "
+                    f"need force * (dt / substeps)**2 / moved mass <= actuator_push * thinnest radius "
                     "(lower it, or raise substeps or the mass; see BarSwarmConfig.actuator_pushes)"
                 )
         if self.bar_radius <= CORE_THICKNESS:

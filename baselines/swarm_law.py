@@ -1,27 +1,36 @@
 """The paper's aggregation law (eq. 13, consensus sign corrected) as the expert policy.
 
-State form, ``swarm_law``: gradient descent on the Lyapunov potential J of
-docs/paper-departures.md, point 3,
+State form, ``swarm_law``: gradient descent on the env's Lyapunov potential J
+(``barswarm_env.metrics``; consensus sign corrected, docs/paper-departures.md, point 3),
 
-    p_dot_i     = - sum_j grad_{p_i} d_ij (a d_ij - b / d_ij^2)
-    theta_dot_i = - sum_j grad_{theta_i} d_ij (a d_ij - b / d_ij^2) + k_c sum_j sin(theta_j - theta_i)
+    p_dot_i     = - sum_j grad_{p_i} d_ij f(d_ij)
+    theta_dot_i = - sum_j grad_{theta_i} d_ij f(d_ij) + k_c sum_j sin(theta_j - theta_i)
 
-over the graph neighbours j (nematic: sin(2 (theta_j - theta_i)) / 2; none: 0).
+over the graph neighbours j (nematic: sin(2 (theta_j - theta_i)) / 2; none: 0), with
+the pair force f(d) = a d - b / d^2 (``barrier="centreline"``, the paper's) or
+f(d) = a d - b / (d - 2 r)^2 (``barrier="clearance"``, r = ``contact_radius``).
 
 Observation form, ``SwarmLawPolicy``: the same law computed by each agent from
-its own observation only (decentralised), in its own frame, then
+its own observation only (decentralised), in its own frame, on the neighbours
+its slots carry (it warns once if a bar has more graph neighbours than slots), then
 
 1. saturation: a command above ``max_speed`` or ``max_turn_rate`` is scaled
    down as a whole (a positive multiple of a descent direction keeps J_dot <= 0);
-2. a sampled-data clearance guard (docs/paper-departures.md, point 6): the law is
-   continuous-time but the env holds each command for ``dt``; so the command is
-   also scaled so that in one control period no neighbour's clearance
-   d_ij - 2 r shrinks by more than ``guard_fraction`` of half of it (each of
-   the two bars owns half of the gap). Scaling again keeps J_dot <= 0.
+2. step-size control: the largest of ``step_candidates`` whose held step lowers
+   the agent's local share of J by a sufficient amount (Armijo);
+3. a sampled-data clearance guard (docs/paper-departures.md, point 6): the law is continuous-time but the env holds
+   each command for ``dt``; so the command is also scaled so that over the
+   guard's horizon (``dt``, plus the robots' tracking lag for unicycles) no
+   neighbour's clearance d_ij - 2 r shrinks by more than ``guard_fraction`` of
+   half of it. The other half belongs to the neighbour, which runs the same
+   guard in the same period, so the pair together closes at most that fraction.
+   Scaling again keeps J_dot <= 0.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,14 +38,20 @@ import numpy as np
 from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
-from barswarm_env.metrics import consensus_potential, consensus_torque, pair_force, pair_potential
+from barswarm_env.metrics import barrier_of, consensus_potential, consensus_torque, pair_force, pair_potential
 from barswarm_env.observations import NEIGHBOR
 
+from .expert_kernels import closest_to_slots
 from .unicycle import unicycle_actions
 
 
-def swarm_law(poses, half_length, adjacency, attraction, repulsion, consensus_gain, consensus="paper"):
-    """Unsaturated law: (N, 3) world-frame (x_dot, y_dot, theta_dot) for poses (N, 3)."""
+def swarm_law(
+    poses, half_length, adjacency, attraction, repulsion, consensus_gain, consensus="paper", offset=0.0, floor=0.0
+):
+    """Unsaturated law: (N, 3) world-frame (x_dot, y_dot, theta_dot) for poses (N, 3).
+
+    ``offset``, ``floor``: the barrier's (``metrics.barrier_of``); 0, 0 is the paper's b / d.
+    """
     poses = np.asarray(poses, dtype=float)
     n = len(poses)
     h = np.broadcast_to(np.asarray(half_length, dtype=float), (n,))
@@ -46,7 +61,7 @@ def swarm_law(poses, half_length, adjacency, attraction, repulsion, consensus_ga
     p = poses[:, :2]
     d, t, s, w = segment_closest(p[i], u[i], h[i], p[j], u[j], h[j])
     grad_i, grad_j = distance_gradient(w, d, t, s, u[i], u[j], h[i], h[j])
-    force = pair_force(d, attraction, repulsion)[:, None]
+    force = pair_force(d, attraction, repulsion, offset, floor)[:, None]
     torque = consensus_torque(poses[j, 2] - poses[i, 2], consensus_gain, consensus)
     out = np.zeros((n, 3))
     for k in range(3):
@@ -70,6 +85,9 @@ class ExpertSettings:
     #: millimetres, and near rest the law's stiffness (2b/d^3, ~80 /s) would turn that jitter
     #: into commands chattering at saturation.
     unicycle_law_gain: float = 0.1
+    #: Unicycle embodiment: the carried bar follows a command with a lag (the robots turn, then
+    #: drive), so the clearance guard plans over dt plus this many seconds.
+    unicycle_guard_lag: float = 0.5
     #: Unicycle embodiment, eq. 29: feed-forward gain k1 and endpoint-error gain k2 (1/s).
     endpoint_feedforward: float = 1.0
     endpoint_gain: float = 2.0
@@ -114,11 +132,17 @@ def neighbourhood(obs, layout) -> Neighbourhood:
     return Neighbourhood(rel, u_j, h_i, h_j, np.arctan2(sin, cos), present)
 
 
-def _own_bar(nbh: Neighbourhood):
-    """The agent's own bar in its frame: midpoint 0 and direction (1, 0), ``[..., K, 2]``."""
-    u = np.zeros_like(nbh.rel)
-    u[..., 0] = 1.0
-    return np.zeros_like(nbh.rel), u
+def own_gradient(w, d, t, h_i):
+    """Gradient of d_ij w.r.t. the agent's own (x, y, theta) in its own frame, ``[..., K, 3]``.
+
+    ``distance_gradient`` for the own bar at the origin along (1, 0): the unit normal
+    n = w / d, and d theta: h_i (2 t - 1) n . (0, 1).
+    """
+    n = w / np.where(d > 0, d, 1.0)[..., None]
+    grad = np.empty(n.shape[:-1] + (3,))
+    grad[..., :2] = n
+    grad[..., 2] = h_i * (2.0 * t - 1.0) * n[..., 1]
+    return grad
 
 
 def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSettings()):
@@ -127,10 +151,12 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     ``rate . velocity`` is d_dot_ij caused by the agent's own motion (the gradient
     of d_ij w.r.t. its own pose); ``d`` is inf in empty slots.
     """
-    p_i, u_i = _own_bar(nbh)
-    d, t, s, w = segment_closest(p_i, u_i, nbh.h_i, nbh.rel, nbh.u_j, nbh.h_j)
-    grad_i, _ = distance_gradient(w, d, t, s, u_i, nbh.u_j, nbh.h_i, nbh.h_j)
-    force = np.where(nbh.present, pair_force(np.where(nbh.present, d, 1.0), config.attraction, config.repulsion), 0.0)
+    still = np.zeros(nbh.rel.shape[:-2] + (1, 3))
+    d, t, _, w = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
+    d, t, w = d[..., 0, :], t[..., 0, :], w[..., 0, :, :]
+    grad_i = own_gradient(w, d, t, nbh.h_i)
+    d_safe = np.where(nbh.present, d, 1.0)
+    force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier_of(config)), 0.0)
     velocity = -np.einsum("...k,...kc->...c", force, grad_i)
     sign = -1.0 if settings.printed_sign else 1.0
     torque = np.where(nbh.present, consensus_torque(nbh.dtheta, config.consensus_gain, config.consensus), 0.0)
@@ -140,28 +166,53 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
 
 def local_potential(nbh: Neighbourhood, config, displacement):
     """The agent's view of its part of J after moving by ``displacement`` ``[..., T, 3]`` (neighbours fixed)."""
-    p_i = displacement[..., :, None, :2]
-    u_i = unit(displacement[..., :, None, 2])
-    d = segment_closest(
-        p_i, u_i, nbh.h_i[..., None, :], nbh.rel[..., None, :, :], nbh.u_j[..., None, :, :], nbh.h_j[..., None, :]
-    )[0]
+    d = closest_to_slots(displacement, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)[0]
+    return _potential_at(nbh, config, d, displacement[..., :, None, 2])
+
+
+def _potential_at(nbh: Neighbourhood, config, d, rotation):
+    """Local potential from distances ``d`` ``[..., T, K]`` after the own bar turned by ``rotation``."""
     with np.errstate(divide="ignore"):
-        value = pair_potential(d, config.attraction, config.repulsion)
-    dtheta = nbh.dtheta[..., None, :] - displacement[..., :, None, 2]
-    value = value + consensus_potential(dtheta, config.consensus_gain, config.consensus)
+        value = pair_potential(d, config.attraction, config.repulsion, *barrier_of(config))
+    value = value + consensus_potential(nbh.dtheta[..., None, :] - rotation, config.consensus_gain, config.consensus)
     return np.where(nbh.present[..., None, :], value, 0.0).sum(axis=-1)
 
 
-def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates) -> np.ndarray:
-    """Largest candidate factor whose held step lowers the agent's local potential (Armijo)."""
-    taus = np.asarray(candidates, dtype=float)
-    disp = taus[:, None] * dt * velocity[..., None, :]  # [..., T, 3]
-    values = local_potential(nbh, config, disp)  # [..., T]
-    now = local_potential(nbh, config, np.zeros_like(disp[..., :1, :]))[..., 0]
-    decrease = ARMIJO * taus * dt * np.einsum("...c,...c->...", velocity, velocity)[..., None]
-    ok = values <= now[..., None] - decrease
-    first = np.argmax(ok, axis=-1)
-    return np.where(ok.any(axis=-1), taus[first], 0.0)
+def _rows(nbh: Neighbourhood, rows) -> Neighbourhood:
+    """The agents ``rows`` of a flattened (M, K) neighbourhood."""
+    return Neighbourhood(*(getattr(nbh, f.name)[rows] for f in dataclasses.fields(Neighbourhood)))
+
+
+def _flat(nbh: Neighbourhood) -> Neighbourhood:
+    k = nbh.present.shape[-1]
+    return Neighbourhood(
+        nbh.rel.reshape(-1, k, 2), nbh.u_j.reshape(-1, k, 2), nbh.h_i.reshape(-1, 1),
+        nbh.h_j.reshape(-1, k), nbh.dtheta.reshape(-1, k), nbh.present.reshape(-1, k),
+    )  # fmt: skip
+
+
+def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None) -> np.ndarray:
+    """Largest candidate factor whose held step lowers the agent's local potential (Armijo), else 0.
+
+    Candidates are tried largest first, each only for the agents no earlier one satisfied.
+    ``d_now`` (``[..., K]``, the law's distances) saves recomputing the present potential.
+    """
+    lead = np.shape(velocity)[:-1]
+    flat, v = _flat(nbh), np.asarray(velocity, dtype=float).reshape(-1, 3)
+    if d_now is None:
+        now = local_potential(flat, config, np.zeros((len(v), 1, 3)))[:, 0]
+    else:
+        now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0)[:, 0]
+    speed_sq = np.einsum("nc,nc->n", v, v)
+    scale, todo = np.zeros(len(v)), np.arange(len(v))
+    for tau in np.asarray(candidates, dtype=float):
+        if not len(todo):
+            break
+        value = local_potential(_rows(flat, todo), config, tau * dt * v[todo, None, :])[:, 0]
+        ok = value <= now[todo] - ARMIJO * tau * dt * speed_sq[todo]
+        scale[todo[ok]] = tau
+        todo = todo[~ok]
+    return scale.reshape(lead)
 
 
 def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float):
@@ -188,6 +239,33 @@ class SwarmLawPolicy:
         self.config = base.config
         self.layout = base.obs_layout
         self.settings = settings
+        self._env = base
+        #: Time over which the guard lets a bar close its share of a clearance: the control period,
+        #: plus the robots' tracking lag when robots carry the bar.
+        self.guard_horizon = self.config.dt + (
+            settings.unicycle_guard_lag if self.config.embodiment == "unicycle" else 0.0
+        )
+        # Every possible neighbour has a slot: the law on the graph is always fully observed.
+        self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
+
+    def check_slots(self) -> bool:
+        """Warn (once per policy) if a bar has more graph neighbours than observation slots; True if it did."""
+        if self._slots_checked or getattr(self._env, "edges", None) is None:
+            return False
+        cfg = self.config
+        degree = int(np.bincount(self._env.edges.ravel(), minlength=cfg.n_bars).max(initial=0))
+        if degree <= cfg.n_slots:
+            return False
+        self._slots_checked = True
+        warnings.warn(
+            f"SwarmLawPolicy: a bar has {degree} neighbours on the {cfg.topology} graph but its observation "
+            f"carries {cfg.n_slots} (observed_neighbors={cfg.observed_neighbors}): the expert runs the law on "
+            f"each bar's {cfg.n_slots} nearest only, not on the graph; set observed_neighbors={cfg.n_bars - 1} "
+            "(barswarm_env.sizing.sized_kwargs does) to run the whole law",
+            UserWarning,
+            stacklevel=3,
+        )
+        return True
 
     def body_velocity(self, obs: np.ndarray) -> np.ndarray:
         """Saturated, guarded body-frame velocity (N, 3) for stacked observations (N, size)."""
@@ -198,11 +276,14 @@ class SwarmLawPolicy:
             velocity = self.settings.unicycle_law_gain * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
-            velocity = velocity * step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates)[..., None]
+            scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, np.where(nbh.present, d, 1.0))
+            velocity = velocity * scale[..., None]
         if self.settings.clearance_guard:
             velocity = (
                 velocity
-                * guard_scale(velocity, d, rate, cfg.bar_radius, cfg.dt, self.settings.guard_fraction)[..., None]
+                * guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, self.settings.guard_fraction)[
+                    ..., None
+                ]
             )
         return velocity
 
@@ -210,6 +291,7 @@ class SwarmLawPolicy:
         agents = list(observations)
         if not agents:
             return {}
+        self.check_slots()
         obs = np.stack([observations[a] for a in agents])
         act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}
