@@ -137,15 +137,21 @@ def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, ma
 
     ``edge_d`` is the distance of every pair when the graph is complete (else None);
     ``max_pair_distance()`` returns the largest distance over every pair and is called only
-    when the bounds cannot decide: every d_ij <= |p_i - p_j| <= 2 max_k |p_k - centroid|, and the
-    bar farthest from the centroid gives a lower bound in O(N).
+    when the bounds cannot decide. Bounds, all O(N): every d_ij <= |p_i - p_j| <= 2 max_k
+    |p_k - centroid|; and for the bar k farthest from the centroid, d_kj >= |p_k - p_j| - h_k
+    - h_j, then its exact distances to every bar.
     """
     if edge_d is not None:
         return bool(len(edge_d) and edge_d.max() > threshold)
-    radius = np.linalg.norm(position - position.mean(axis=0), axis=1)
-    if 2.0 * radius.max() <= threshold:
+    offset = position - position.mean(axis=0)
+    radius2 = np.einsum("ij,ij->i", offset, offset)  # squared, and einsum: cheap for small N
+    k = int(np.argmax(radius2))
+    if 4.0 * radius2[k] <= threshold * threshold:
         return False
-    k = int(np.argmax(radius))
+    to_k = position - position[k]
+    gap = np.sqrt(np.einsum("ij,ij->i", to_k, to_k)) - half_lengths - half_lengths[k]
+    if gap.max() > threshold:
+        return True
     u = unit(theta)
     d = segment_closest(position[k], u[k], half_lengths[k], position, u, half_lengths)[0]
     if d.max() > threshold:

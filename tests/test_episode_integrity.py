@@ -187,3 +187,23 @@ def test_metrics_are_a_pure_read(topology):
     oracle = time_to_aggregate(np.arange(len(diameters)) * dt, diameters, often.unwrapped.config.aggregation_diameter)
     assert np.isfinite(oracle), "the expert should aggregate these five bars"
     assert m_often["time_to_aggregate"] == pytest.approx(oracle)
+
+
+def test_diameter_bounds_agree_with_the_exact_diameter():
+    """Every branch of the O(N) bound test gives the exact answer (oracle: shapely's all-pairs maximum)."""
+    import shapely
+    from shapely_oracle import bar_segment
+
+    from barswarm_env.metrics import diameter_exceeds
+
+    rng = np.random.default_rng(0)
+    for trial in range(200):
+        n = int(rng.integers(2, 12))
+        spread = rng.choice([0.2, 1.0, 3.0])
+        poses = np.column_stack((rng.uniform(-spread, spread, (n, 2)), rng.uniform(-np.pi, np.pi, n)))
+        h = rng.uniform(0.1, 0.5, n)
+        segs = [bar_segment(p, hk) for p, hk in zip(poses, h)]
+        exact = max(shapely.distance(a, b) for k, a in enumerate(segs) for b in segs[k + 1 :])
+        for threshold in (exact * 0.5, exact - 1e-9, exact + 1e-9, exact * 2.0):
+            got = diameter_exceeds(poses[:, :2], poses[:, 2], h, threshold, None, lambda e=exact: e)
+            assert got == (exact > threshold), (trial, threshold, exact)
