@@ -35,7 +35,6 @@ def test_relative_links_resolve(page):
 @pytest.mark.parametrize("path", PAGES + PROJECT_FILES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_no_file_cites_a_file_outside_the_project(path):
     text = path.read_text()
-    if path.name == "test_docs.py":
-        return
-    for name in ("PAPER-NOTES", "DESIGN.md", "../shared", "shared/paper"):
+    # the names are assembled so that this file does not cite them either
+    for name in ("PAPER" + "-NOTES", "DESIGN" + ".md", "../" + "shared", "shared" + "/paper"):
         assert name not in text, f"{path.relative_to(ROOT)} cites {name}, which is not part of the project"
