@@ -91,6 +91,9 @@ class ExpertSettings:
     #: Unicycle embodiment, eq. 29: feed-forward gain k1 and endpoint-error gain k2 (1/s).
     endpoint_feedforward: float = 1.0
     endpoint_gain: float = 2.0
+    #: Unicycle embodiment: share of robot_max_speed the feed-forward may use at a bar's faster
+    #: end; the rest is kept for the endpoint-error feedback, which holds the robots' spacing.
+    endpoint_speed_share: float = 0.7
     #: Step-size control: try these fractions of the command, largest first, and keep
     #: the first whose held step lowers the agent's local potential (empty: off).
     step_candidates: tuple = (1.0, 0.5, 0.25, 0.125, 0.0625)
@@ -300,5 +303,8 @@ class SwarmLawPolicy:
 def carry_out(velocity, obs, layout, config, settings: ExpertSettings = ExpertSettings()) -> np.ndarray:
     """Actions that execute body-frame bar velocities (N, 3): directly for bars, by the robots for unicycles."""
     if config.embodiment == "unicycle":  # paper V-A: robots carry the bar's ends
-        return unicycle_actions(velocity, obs, layout, config, settings.endpoint_feedforward, settings.endpoint_gain)
+        return unicycle_actions(
+            velocity, obs, layout, config,
+            settings.endpoint_feedforward, settings.endpoint_gain, settings.endpoint_speed_share,
+        )
     return body_velocity_to_action(velocity, config)

@@ -10,6 +10,11 @@ From the bar-level law (``swarm_law``; body-frame bar velocity v, omega):
        q = cos(phi) x_dot + sin(phi) y_dot,   w = (-sin(phi) x_dot + cos(phi) y_dot) / g
    which is defined for every heading (the printed matrix divides by sin and cos),
    evaluated at the heading midway through the held control period (``held_io_linearisation``);
+   with the feed-forward part first capped, per bar, to ``speed_share`` of robot_max_speed
+   at its faster end, so that the endpoint-error feedback keeps the rest of the robots'
+   speed even while the law asks for more than they can give (without the cap, a fast
+   turn saturates both robots, the feedback is scaled down with the rest, and the
+   robots' spacing stretches beyond the coupling's play);
 3. a bar whose robots' commands exceed robot_max_speed or robot_max_turn_rate has
    both robots scaled down by the same factor, which keeps the bar's motion direction.
 
@@ -64,13 +69,20 @@ def endpoint_velocities(bar_velocity, half_length):
     return out
 
 
-def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float) -> np.ndarray:
+def capped_feedforward(endpoint_velocity, max_speed: float):
+    """Endpoint velocities (N, 2, 2) scaled per bar so that the faster end moves at most ``max_speed``."""
+    peak = np.linalg.norm(endpoint_velocity, axis=-1).max(axis=1)
+    return endpoint_velocity / np.maximum(1.0, peak / max_speed)[:, None, None]
+
+
+def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float, speed_share: float) -> np.ndarray:
     """Normalised (N, 4) robot actions (q_A, w_A, q_B, w_B) that carry out body-frame ``bar_velocity``."""
     h = obs[:, layout.own_half_length][:, 0].astype(float)
     offset = obs[:, layout.robot_offset].astype(float).reshape(-1, 2, 2)
     heading_sc = obs[:, layout.robot_heading].astype(float).reshape(-1, 2, 2)
     heading = np.arctan2(heading_sc[..., 0], heading_sc[..., 1])
-    p_dot_des = k1 * endpoint_velocities(bar_velocity, h) - k2 * offset
+    feedforward = capped_feedforward(k1 * endpoint_velocities(bar_velocity, h), speed_share * config.robot_max_speed)
+    p_dot_des = feedforward - k2 * offset
     q, w = held_io_linearisation(p_dot_des, heading, config.control_offset, config.dt)
     q, w = q / config.robot_max_speed, w / config.robot_max_turn_rate
     excess = np.maximum(np.abs(q).max(axis=1), np.abs(w).max(axis=1))
