@@ -68,6 +68,16 @@ def rest_distance(config: BarSwarmConfig) -> float:
     return float(max(r.real for r in roots if abs(r.imag) < 1e-9 and r.real >= offset))
 
 
+def edge_potential_floor(config: BarSwarmConfig) -> float:
+    """Least value one edge's potential can take: the pair potential at ``rest_distance``.
+
+    The pair potential is convex in d and the consensus term is >= 0, so J >= E * this over
+    any configuration with E edges, whatever the policy: 1 - E * floor / J(0) bounds the
+    J reduction an episode can reach.
+    """
+    return float(pair_potential(rest_distance(config), config.attraction, config.repulsion, *barrier_of(config)))
+
+
 def consensus_potential(dtheta, gain: float, mode: str):
     """k_c phi(theta_i - theta_j) for the chosen consensus mode."""
     dtheta = np.asarray(dtheta, dtype=float)
