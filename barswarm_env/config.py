@@ -7,7 +7,8 @@ and what is allowed.
 There is one construction path, whatever the entry point (``BarSwarmConfig(...)``,
 ``make_config(...)``, ``parallel_env(**kwargs)``, ``parallel_env(config=cfg, **kwargs)``,
 ``cfg.replace(...)``): the fields the caller gives win, the others come from the
-scenario preset (``SCENARIO_PRESETS`` and ``EMBODIMENT_PRESETS``), then from the
+scenario preset (the scenario's ``preset`` and ``embodiment_presets``, see
+``barswarm_env.scenarios``; viewed here as ``SCENARIO_PRESETS`` and ``EMBODIMENT_PRESETS``), then from the
 field defaults; unknown names are refused with the closest field name. A config
 remembers which fields were given, so ``cfg.replace(scenario=...)`` re-applies the
 new preset to every field the caller never set. (``dataclasses.replace`` copies
@@ -21,11 +22,13 @@ import difflib
 import math
 import numbers
 from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from .capacity import check_fits
+from .scenarios.registry import scenario_class, scenario_names
 
 CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
@@ -35,19 +38,57 @@ REWARD_MODES = ("potential", "global")
 #: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
 BARRIERS = ("centreline", "clearance")
 
-#: Scenario presets: overrides applied before the caller's keywords. The paper's
-#: runs (section V) both use 2h = 0.665 m, which is the default half length.
-SCENARIO_PRESETS: dict[str, dict[str, Any]] = {
-    "random": {},
-    "paper_simulation": {"n_bars": 10, "spawn_size": 6.0},
-    "paper_experiment": {"n_bars": 3, "spawn_size": 3.0},
-}
-#: Further overrides of a preset for one embodiment. Ten aggregated bars rest 0.07-0.08 m
-#: apart at b = 0.02, closer than the robots under their ends can pass (hundreds of
-#: robot-robot contacts per episode, measured); b = 0.1 keeps them clear.
-EMBODIMENT_PRESETS: dict[tuple[str, str], dict[str, Any]] = {
-    ("paper_simulation", "unicycle"): {"repulsion": 0.1},
-}
+# ---- scenario presets (the scenario plug-in, barswarm_env/scenarios) -------------------------
+class _ScenarioChoices:
+    """The registered scenario names, read at every check (a scenario registered later is accepted)."""
+
+    def __iter__(self):
+        return iter(scenario_names())
+
+    def __contains__(self, name) -> bool:
+        return name in scenario_names()
+
+    def __len__(self) -> int:
+        return len(scenario_names())
+
+    def __repr__(self) -> str:
+        return repr(scenario_names())
+
+
+class _PresetView(Mapping):
+    """Read-only view of the scenarios' presets, loaded from the registry on access.
+
+    ``SCENARIO_PRESETS[name]``: the scenario's config overrides; ``EMBODIMENT_PRESETS[(name,
+    embodiment)]``: its further overrides for one embodiment. Both live in the scenario's module.
+    """
+
+    def __init__(self, per_embodiment: bool):
+        self._per_embodiment = per_embodiment
+
+    def _items(self) -> dict:
+        if not self._per_embodiment:
+            return {name: dict(scenario_class(name).preset) for name in scenario_names()}
+        return {
+            (name, embodiment): dict(overrides)
+            for name in scenario_names()
+            for embodiment, overrides in scenario_class(name).embodiment_presets.items()
+        }
+
+    def __getitem__(self, key):
+        return self._items()[key]
+
+    def __iter__(self):
+        return iter(scenario_names()) if not self._per_embodiment else iter(self._items())
+
+    def __len__(self) -> int:
+        return len(self._items())
+
+
+#: Scenario presets: overrides applied before the caller's keywords (defined by each scenario).
+SCENARIO_PRESETS: Mapping[str, dict[str, Any]] = _PresetView(per_embodiment=False)
+#: Further overrides of a scenario's preset for one embodiment, keyed (scenario, embodiment).
+EMBODIMENT_PRESETS: Mapping[tuple[str, str], dict[str, Any]] = _PresetView(per_embodiment=True)
+# ---- end of scenario presets --------------------------------------------------------------
 
 
 #: Upper bound of the potential's gains (and of the reward's scale and penalty): far above any
@@ -77,7 +118,7 @@ CORE_THICKNESS = 1e-6
 class BarSwarmConfig:
     """Resolved configuration of one barswarm environment (units: m, s, rad, kg, N)."""
 
-    scenario: str = field(default="random", metadata={"choices": tuple(SCENARIO_PRESETS)})
+    scenario: str = field(default="random", metadata={"choices": _ScenarioChoices()})
     n_bars: int = field(default=10, metadata={"int": True, "low": 2})
     half_length: float | tuple[float, ...] = field(default=0.3325, metadata={"per_bar": True})
     bar_radius: float = field(default=0.02, metadata=_positive())
@@ -423,7 +464,7 @@ def _init(self: BarSwarmConfig, *args: Any, **kwargs: Any) -> None:
             _check_field(_FIELDS[name], given[name], None)
     scenario = given.get("scenario", _FIELDS["scenario"].default)
     embodiment = given.get("embodiment", _FIELDS["embodiment"].default)
-    preset = {**SCENARIO_PRESETS[scenario], **EMBODIMENT_PRESETS.get((scenario, embodiment), {})}
+    preset = scenario_class(scenario).presets_for(embodiment)  # the scenario plug-in's overrides
     _dataclass_init(self, **{**preset, **given})
     object.__setattr__(self, "_given", frozenset(given))
 

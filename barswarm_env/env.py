@@ -18,7 +18,7 @@ from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_orde
 from .observations import ObservationLayout, build_state, state_space
 from .physics import ANGLE, OMEGA, VX, make_world
 from .robots import control_points, robot_observation, spacing_error
-from .scenarios import sample_poses, validate_poses
+from .scenarios.base import make_scenario
 from .snapshot import all_pair_distances, make_backend, pair_distance_extremes
 
 VERSION = 0
@@ -101,7 +101,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     starts from given poses; every reset builds a new world, so the same seed gives
     the same episode whatever ran before, and a rejected reset changes nothing.
 
-    **Infos**: ``{"new_contacts": int}`` per agent, from ``reset`` (0) and ``step``.
+    **Infos**: ``{"new_contacts": int, "new_static_contacts": int}`` per agent, from ``reset``
+    (0) and ``step``: new contacts with other agents, and (apart) with the scenario's static
+    bodies (walls, trunks), each penalised by ``collision_penalty``.
     Anything called before the first ``reset`` raises ``barswarm_env.ResetNeeded``.
 
     **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
@@ -147,6 +149,21 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._static_edges = None
+        # ---- scenario plug-in (barswarm_env/scenarios): per-step hooks only when it has any
+        self._scenario = make_scenario(cfg)
+        self.scenario_slices = self._scenario.observation_slices(self.obs_layout.size)
+        self._scenario_obs = self._scenario.observation_size > 0
+        self._scenario_reward = self._scenario.has_reward_terms
+        self._has_statics = False
+        self._no_static = np.zeros(cfg.n_bars, dtype=np.int64)
+        self._new_static = self._no_static
+        if self._scenario_obs:
+            low, high = self._scenario.observation_bounds()
+            base = self._observation_space
+            self._observation_space = gymnasium.spaces.Box(
+                np.concatenate((base.low, low)), np.concatenate((base.high, high)), dtype=np.float32
+            )
+        # ---- end scenario plug-in
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -184,18 +201,25 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             "actions": [],
         }
         unknown = sorted(set(options) - {"poses"})
+        statics = self._scenario.static_bodies(rng)  # scenario plug-in: none for the plain scenarios
         if "poses" in options:
-            poses = validate_poses(options["poses"], self.config)
+            poses = self._scenario.validate_poses(options["poses"], statics)
         else:
-            poses = sample_poses(self.config, rng, self._backend.first_clear)
+            poses = self._scenario.sample_poses(rng, self._backend.first_clear, statics)
         static_edges = graph.static_edges(self.config, rng)
         world = make_world(self.config)
+        if len(statics):
+            world.add_static_bodies(statics)
         world.set_poses(poses)
         if unknown:  # PettingZoo's api_test probes reset with an arbitrary option
             gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
         # accepted: from here on nothing raises
         self.np_random, self.np_random_seed = rng, rng_seed
         self._episode, self._world, self._static_edges = episode, world, static_edges
+        self._scenario.begin_episode(statics, poses)
+        self._has_statics = bool(len(statics))
+        self._static_collisions = 0
+        self._new_static = self._no_static
         self.agents = list(self.possible_agents)
         self._cycle = 0
         self._collisions = 0
@@ -208,7 +232,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":  # open the window now, not after the first step's physics
             self.render()
         obs = self._observations()
-        infos = {a: {"new_contacts": 0} for a in self.agents}
+        infos = {a: {"new_contacts": 0, "new_static_contacts": 0} for a in self.agents}
         return obs, infos
 
     def step(self, actions):
@@ -220,7 +244,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         rewards = dict(zip(agents, reward.tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        infos = {a: {"new_contacts": c} for a, c in zip(agents, new_contacts.tolist())}
+        statics = self._new_static.tolist()
+        infos = {a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)}
         return dict(zip(agents, obs)), rewards, terminations, truncations, infos
 
     def step_array(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -231,7 +256,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         truncated)``: the values ``step`` puts in its dicts (no agent ever terminates).
         Same validation, dynamics and episode record (pickle replays it), so the two forms
         can be mixed within an episode. The observation array is the env's own: copy it
-        to keep it past the next step.
+        to keep it past the next step. The step's new contacts with static bodies are in
+        ``new_static_contacts`` (N,) int64.
         """
         self._require_reset("step_array()")
         act = action_array(actions, self.agents, self._action_size)
@@ -267,6 +293,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             reward -= cfg.collision_penalty * new_contacts
         else:
             new_contacts = np.zeros(cfg.n_bars, dtype=np.int64)
+        if self._has_statics or self._scenario_reward:
+            reward = self._scenario_step(reward)
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
         self._cycle += 1
@@ -277,6 +305,45 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":
             self.render()
         return self._snap.obs, reward, new_contacts, truncated
+
+    # ---- scenario plug-in hooks (barswarm_env/scenarios) ----
+    def _scenario_step(self, reward: np.ndarray) -> np.ndarray:
+        """Static-body contacts of this step (counted and penalised apart) and the scenario's reward terms."""
+        events = self._world.static_events
+        if events:
+            self._new_static = np.bincount(np.array(events)[:, 0], minlength=self.config.n_bars)
+            self._static_collisions += len(events)
+            events.clear()
+            reward = reward - self.config.collision_penalty * self._new_static
+        else:
+            self._new_static = self._no_static
+        if self._scenario_reward:
+            terms = self._scenario.reward_terms(self._state, self._snap.theta, self._new_static)
+            if terms is not None:
+                reward = reward + terms
+        return reward
+
+    @property
+    def new_static_contacts(self) -> np.ndarray:
+        """(N,) new contacts of each agent with a static body in the last step (0 after reset)."""
+        self._require_reset("new_static_contacts")
+        return self._new_static.copy()
+
+    @property
+    def touching_static(self) -> np.ndarray:
+        """(N,) bool: agent is in contact with a static body now."""
+        self._require_reset("touching_static")
+        flags = np.zeros(self.config.n_bars, dtype=bool)
+        for agent, _ in self._world.touching_static:
+            flags[agent] = True
+        return flags
+
+    @property
+    def scenario(self):
+        """The scenario object (``barswarm_env.scenarios.Scenario``): its static bodies are ``scenario.statics``."""
+        return self._scenario
+
+    # ---- end scenario plug-in hooks ----
 
     def _refresh(self) -> None:
         """Read the world; recompute graph, edge distances, J shares and observations."""
@@ -289,6 +356,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             heading, offset = robot_observation(self._state, self._robots, self._h, self.config.control_offset)
             self._snap.obs[:, self.obs_layout.robot_heading] = heading
             self._snap.obs[:, self.obs_layout.robot_offset] = offset
+        if self._scenario_obs:  # scenario plug-in: its block after the embodiment's layout
+            extra = self._scenario.observe(self._state, self._snap.theta)
+            self._snap.obs = np.concatenate((self._snap.obs, np.asarray(extra, dtype=np.float32)), axis=1)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, self._snap.obs))
@@ -407,6 +477,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             "min_distance": min_distance,
             "mean_neighbor_distance": float(snap.edge_d.mean()) if len(snap.edge_d) else np.nan,
             "collisions": int(self._collisions),
+            "static_collisions": int(self._static_collisions),
             "steps_in_contact": int(self._steps_in_contact),
             "in_contact": bool(self._world.touching),
             "polar_order": polar_order(snap.theta),
@@ -418,6 +489,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if self._unicycle:
             errors = spacing_error(self._robots, self._h, cfg.control_offset)
             metrics["pair_spacing_error"] = float(np.abs(errors).max())
+        metrics.update(self._scenario.metrics(self._state, snap.theta))  # scenario plug-in
         return metrics
 
     def _record_spread(self) -> None:
@@ -448,8 +520,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
                 self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
             )
         robots = self.robot_poses if self._unicycle else None
+        extras = self._scenario.render_extras if self._scenario.has_render_extras else None  # scenario plug-in
         return self._renderer.render(
-            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots
+            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots, extras=extras
         )
 
     # --------------------------------------------------------------- pickle

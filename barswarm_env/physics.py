@@ -16,7 +16,10 @@ cross (docs/physics-guarantees.md).
 
 Contacts between distinct agents are counted with pymunk 7's
 ``space.on_collision``: the ``begin`` that brings a pair of agents from no
-contact to contact is one collision event.
+contact to contact is one collision event. A scenario's static bodies (walls,
+trunks: ``World.add_static_bodies``) are counted apart, per (agent, static body)
+pair, in ``static_events`` and ``touching_static``; the agent-agent records never
+include them.
 
 Bodies are added in a fixed order (all bars first), so pymunk's batch API
 returns bar k at row k; ``BarWorld`` adds control body k at row n_bars + k.
@@ -34,6 +37,8 @@ BAR_FRICTION = 0.5
 BAR_ELASTICITY = 0.0
 #: Collision categories: bars touch bars; robots (unicycle embodiment) touch robots.
 BAR_CATEGORY, ROBOT_CATEGORY = 0b01, 0b10
+#: A scenario's static bodies touch bars and robots (``World.add_static_bodies``).
+STATIC_CATEGORY = 0b100
 _FIELDS = batch.BodyFields
 _READ = _FIELDS.POSITION | _FIELDS.ANGLE | _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 _WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
@@ -133,6 +138,10 @@ class World:
         self.space.on_collision(begin=self._begin, separate=self._separate)
         self._read_buffer = batch.Buffer()
         self.step_events: list[tuple[int, int]] = []
+        # static bodies (scenario plug-in): (agent, static body) pairs, apart from agent pairs
+        self._shape_static: dict[pymunk.Shape, int] = {}
+        self._static_contacts: dict[tuple[int, int], int] = {}
+        self.static_events: list[tuple[int, int]] = []
 
     def _register(self, body: pymunk.Body, shape: pymunk.Shape, agent: int) -> None:
         """Add an agent's body and shape, parked at the agent's own spot on a line until ``set_poses``.
@@ -143,6 +152,57 @@ class World:
         body.position = (agent * self._parking_spacing, 0.0)
         self.space.add(body, shape)
         self._shape_agent[shape] = agent
+
+    # ------------------------------------------------ static bodies (scenario plug-in)
+    def add_static_bodies(self, statics) -> None:
+        """Add a scenario's ``StaticBodies`` as static shapes that every agent shape collides with.
+
+        Each capsule becomes a ``pymunk.Segment`` (a ``pymunk.Circle`` for a disc) of the
+        bars' material on the space's static body; static body s is row s of ``statics``.
+        Call after the agents are built (their collision masks gain ``STATIC_CATEGORY``).
+        """
+        for shape in self._shape_agent:
+            f = shape.filter
+            shape.filter = pymunk.ShapeFilter(group=f.group, categories=f.categories, mask=f.mask | STATIC_CATEGORY)
+        body = self.space.static_body
+        for s, (a, b, radius) in enumerate(zip(statics.a, statics.b, statics.radius)):
+            if np.array_equal(a, b):
+                shape = pymunk.Circle(body, float(radius), offset=(float(a[0]), float(a[1])))
+            else:
+                shape = pymunk.Segment(body, tuple(map(float, a)), tuple(map(float, b)), float(radius))
+            shape.friction = BAR_FRICTION
+            shape.elasticity = BAR_ELASTICITY
+            shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY, mask=BAR_CATEGORY | ROBOT_CATEGORY)
+            self.space.add(shape)
+            self._shape_static[shape] = s
+
+    def _static_pair(self, arbiter: pymunk.Arbiter):
+        """(agent, static body) of a contact between an agent's shape and a static shape, else None."""
+        first, second = arbiter.shapes
+        if first in self._shape_static:
+            first, second = second, first
+        agent, static = self._shape_agent.get(first), self._shape_static.get(second)
+        return None if agent is None or static is None else (agent, static)
+
+    def _static_begin(self, arbiter: pymunk.Arbiter) -> None:
+        pair = self._static_pair(arbiter)
+        if pair is not None:
+            count = self._static_contacts.get(pair, 0)
+            self._static_contacts[pair] = count + 1
+            if count == 0:  # a new contact of this agent with this static body
+                self.static_events.append(pair)
+
+    def _static_separate(self, arbiter: pymunk.Arbiter) -> None:
+        pair = self._static_pair(arbiter)
+        if pair is not None and pair in self._static_contacts:
+            self._static_contacts[pair] -= 1
+            if self._static_contacts[pair] <= 0:
+                del self._static_contacts[pair]
+
+    @property
+    def touching_static(self):
+        """(agent, static body) pairs in contact now."""
+        return self._static_contacts.keys()
 
     # ----------------------------------------------------------------- contacts
     def _pair(self, arbiter: pymunk.Arbiter):
@@ -158,6 +218,8 @@ class World:
             self._contacts[pair] = count + 1
             if count == 0:  # a new contact between these two agents: one collision event
                 self.step_events.append(pair)
+        elif self._shape_static:
+            self._static_begin(arbiter)
 
     def _separate(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data) -> None:
         pair = self._pair(arbiter)
@@ -165,6 +227,8 @@ class World:
             self._contacts[pair] -= 1
             if self._contacts[pair] <= 0:
                 del self._contacts[pair]
+        elif pair is None and self._shape_static:
+            self._static_separate(arbiter)
 
     @property
     def touching(self):
@@ -174,6 +238,8 @@ class World:
     def clear_contacts(self) -> None:
         self._contacts.clear()
         self.step_events.clear()
+        self._static_contacts.clear()
+        self.static_events.clear()
 
     # -------------------------------------------------------------- state I/O
     def read(self) -> np.ndarray:

@@ -32,6 +32,7 @@ END_B_COLOUR = (255, 210, 0)
 ROBOT_COLOUR = (30, 150, 70)
 ROBOT_HEADING_COLOUR = (0, 0, 0)
 SCALE_BAR_COLOUR = (0, 0, 0)
+STATIC_BODY_COLOUR = (120, 85, 50)  # a scenario's walls and trunks
 
 # Sizes: world sizes in metres, screen sizes in pixels.
 ROBOT_RADIUS_M = 0.03
@@ -104,8 +105,12 @@ class SwarmRenderer:
         self._font = None
         self._font_failed = False
 
-    def render(self, poses, half_lengths, bar_radius, edges, touching, robots=None) -> np.ndarray | None:
-        """Draw one frame; return an (H, W, 3) uint8 array in rgb_array mode, else None."""
+    def render(self, poses, half_lengths, bar_radius, edges, touching, robots=None, extras=None) -> np.ndarray | None:
+        """Draw one frame; return an (H, W, 3) uint8 array in rgb_array mode, else None.
+
+        ``extras(pygame, canvas, to_px)``, if given, draws a scenario's items (static bodies)
+        under the bars; ``to_px`` maps world points (M, 2) to pixels and has a ``scale`` (px/m).
+        """
         pg = self._pg
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         half = np.asarray(half_lengths, dtype=float).reshape(-1)
@@ -136,6 +141,8 @@ class SwarmRenderer:
 
         canvas = self._canvas
         canvas.fill(BACKGROUND_COLOUR)
+        if extras is not None:  # scenario plug-in: static bodies under the swarm
+            extras(pg, canvas, to_px)
         for i, j in edges:
             pg.draw.line(canvas, EDGE_COLOUR, mid_px[i], mid_px[j], EDGE_WIDTH_PX)
         for k in range(n):
@@ -243,3 +250,16 @@ class SwarmRenderer:
             _DISPLAY.release(pg, self)
             raise
         self._clock = pg.time.Clock()
+
+
+def draw_static_bodies(pg, canvas, to_px, statics) -> None:
+    """Draw a scenario's static capsules (``scenarios.StaticBodies``) to scale: discs and thick segments."""
+    if not len(statics):
+        return
+    a_px, b_px = to_px(statics.a), to_px(statics.b)
+    radius_px = np.maximum(statics.radius * to_px.scale, MIN_BAR_WIDTH_PX / 2.0)
+    for a, b, r in zip(a_px, b_px, radius_px, strict=True):
+        pg.draw.circle(canvas, STATIC_BODY_COLOUR, a, r)
+        if not np.array_equal(a, b):
+            pg.draw.circle(canvas, STATIC_BODY_COLOUR, b, r)
+            pg.draw.line(canvas, STATIC_BODY_COLOUR, a, b, max(int(round(2.0 * r)), 1))

@@ -1,10 +1,12 @@
 """Initial conditions: the seeded spawn sampler and validation of user-given poses.
 
-Default spawn (every scenario): midpoints uniform in a ``spawn_size`` square
+These are the default spawn and validation of every scenario (``base.Scenario``);
+a scenario with static bodies also checks poses against them (``statics``).
+
+Default spawn: midpoints uniform in a ``spawn_size`` square
 centred on the origin, orientations uniform in (-pi/2, pi/2], accepted one bar
 at a time when its segment distance to every bar already placed is at least
-``spawn_gap``. The scenario presets themselves (paper_simulation,
-paper_experiment) are config overrides in ``config.SCENARIO_PRESETS``.
+``spawn_gap``.
 
 Connected spawn (``spawn_connected=True`` with ``topology="proximity"``): the
 first bar as above; every next bar is drawn near a bar already placed, chosen
@@ -16,11 +18,15 @@ grown bar by bar, plus whatever other pairs happen to be close).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .config import BarSwarmConfig
-from .geometry import HALF_PI, bar_distance, wrap_angle
-from .graph import proximity_candidates
+from ..geometry import HALF_PI, bar_distance, wrap_angle
+from ..graph import proximity_candidates
+
+if TYPE_CHECKING:
+    from ..config import BarSwarmConfig
 
 #: Candidate poses drawn per bar before the sampler gives up.
 SPAWN_ATTEMPTS = 2000

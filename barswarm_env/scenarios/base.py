@@ -1,0 +1,133 @@
+"""The scenario protocol: one small class per scenario, resolved from the config by name.
+
+A scenario decides what surrounds the swarm; the embodiment decides what the agents
+are. ``Scenario`` is the base class and the behaviour of the plain aggregation
+scenarios; a new scenario overrides only what it changes:
+
+=====================  ======================================================
+class attribute/hook   meaning (default)
+=====================  ======================================================
+``preset``             config overrides applied before the caller's keywords ({})
+``embodiment_presets`` {embodiment: overrides} on top of ``preset`` ({})
+``observation_fields`` {name: width} of an extra observation block appended
+                       after the embodiment's layout ({}: no block, layout unchanged)
+``static_bodies(rng)`` the episode's ``StaticBodies`` (none); called at reset,
+                       before the spawn, with the episode's generator
+``sample_poses``       the spawn (``spawn.sample_poses``, then checked clear of
+                       the static bodies)
+``validate_poses``     user poses (``spawn.validate_poses`` plus static clearance)
+``begin_episode``      called once a reset is accepted (stores the static bodies)
+``observe``            the extra block (N, size), only if ``observation_fields``
+``reward_terms``       (N,) added to the reward, or None (the default: nothing)
+``metrics``            extra entries of ``swarm_metrics()`` ({})
+``render_extras``      draw on the frame before the bars (the static bodies)
+=====================  ======================================================
+
+The env calls the per-step hooks (``observe``, ``reward_terms``) only when the scenario
+has an observation block or overrides ``reward_terms``, so the plain scenarios add no
+per-step work. Contacts of agents with static bodies are counted by the physics and
+penalised by the env (``collision_penalty`` each), separately from agent-agent contacts.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+
+from . import spawn
+from .registry import scenario_class
+from .statics import NO_STATIC_BODIES, StaticBodies, check_clear_of_statics
+
+if TYPE_CHECKING:
+    from ..config import BarSwarmConfig
+
+
+class Scenario:
+    """Base scenario: the plain aggregation task (no static bodies, no extra observations or rewards)."""
+
+    preset: ClassVar[dict[str, Any]] = {}
+    embodiment_presets: ClassVar[dict[str, dict[str, Any]]] = {}
+    observation_fields: ClassVar[dict[str, int]] = {}
+
+    def __init__(self, config: BarSwarmConfig):
+        self.config = config
+        self.statics: StaticBodies = NO_STATIC_BODIES
+
+    # ------------------------------------------------------------- presets
+    @classmethod
+    def presets_for(cls, embodiment: str) -> dict[str, Any]:
+        """The config overrides of this scenario for ``embodiment``."""
+        return {**cls.preset, **cls.embodiment_presets.get(embodiment, {})}
+
+    # --------------------------------------------------------- observations
+    @property
+    def observation_size(self) -> int:
+        return int(sum(self.observation_fields.values()))
+
+    def observation_slices(self, offset: int) -> dict[str, slice]:
+        """Named slices of the extra block in the full observation, which starts at ``offset``."""
+        slices, start = {}, int(offset)
+        for name, width in self.observation_fields.items():
+            slices[name] = slice(start, start + int(width))
+            start += int(width)
+        return slices
+
+    def observation_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(low, high) of the extra block, each (observation_size,) (default unbounded)."""
+        size = self.observation_size
+        return np.full(size, -np.inf, dtype=np.float32), np.full(size, np.inf, dtype=np.float32)
+
+    def observe(self, state: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The extra block (N, observation_size) from the world state (N, 6) and wrapped orientations (N,)."""
+        raise NotImplementedError(f"{type(self).__name__} declares observation_fields but does not define observe")
+
+    # ------------------------------------------------------------- episode
+    def static_bodies(self, rng: np.random.Generator) -> StaticBodies:
+        """The episode's static bodies (drawn with ``rng`` if they are random); none by default."""
+        return NO_STATIC_BODIES
+
+    def sample_poses(self, rng: np.random.Generator, first_clear, statics: StaticBodies) -> np.ndarray:
+        """Spawn poses (N, 3) clear of each other and of ``statics``."""
+        poses = spawn.sample_poses(self.config, rng, first_clear)
+        check_clear_of_statics(poses, statics, self.config, what=f"scenario {self.config.scenario!r}: spawned poses")
+        return poses
+
+    def validate_poses(self, poses, statics: StaticBodies) -> np.ndarray:
+        """User poses for ``reset(options={"poses": ...})``, as a float copy (N, 3)."""
+        arr = spawn.validate_poses(poses, self.config)
+        check_clear_of_statics(arr, statics, self.config)
+        return arr
+
+    def begin_episode(self, statics: StaticBodies, poses: np.ndarray) -> None:
+        """A reset was accepted: remember its static bodies (and, in subclasses, any per-episode state)."""
+        self.statics = statics
+
+    # -------------------------------------------------------------- per step
+    def reward_terms(self, state: np.ndarray, theta: np.ndarray, new_static_contacts: np.ndarray):
+        """(N,) added to the step's rewards, or None for nothing (the default)."""
+        return None
+
+    @property
+    def has_reward_terms(self) -> bool:
+        return type(self).reward_terms is not Scenario.reward_terms
+
+    def metrics(self, state: np.ndarray, theta: np.ndarray) -> dict[str, float]:
+        """Extra entries of ``swarm_metrics()`` (none by default)."""
+        return {}
+
+    # --------------------------------------------------------------- render
+    @property
+    def has_render_extras(self) -> bool:
+        return bool(len(self.statics)) or type(self).render_extras is not Scenario.render_extras
+
+    def render_extras(self, pg, canvas, to_px) -> None:
+        """Draw scenario items on the frame before the bars: the static bodies by default."""
+        from ..render import draw_static_bodies
+
+        draw_static_bodies(pg, canvas, to_px, self.statics)
+
+
+def make_scenario(config: BarSwarmConfig) -> Scenario:
+    """The configured scenario's object."""
+    return scenario_class(config.scenario)(config)

@@ -1,0 +1,60 @@
+"""The scenario registry: scenario name -> the module (or class) that implements it.
+
+Light on purpose: it imports nothing of barswarm, so ``config`` lists the names
+(the choices of ``BarSwarmConfig.scenario``) without loading any scenario; a
+scenario's module is imported the first time its class is asked for.
+
+A built-in scenario is one module defining ``SCENARIO = <its Scenario subclass>``
+plus one line in ``BUILTIN``; other code (a test, a user package) calls
+``register(name, cls_or_module_path)``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+#: Built-in scenarios: name -> module defining ``SCENARIO``.
+BUILTIN: dict[str, str] = {
+    "random": "barswarm_env.scenarios.random",
+    "paper_simulation": "barswarm_env.scenarios.paper_simulation",
+    "paper_experiment": "barswarm_env.scenarios.paper_experiment",
+}
+
+_REGISTRY: dict[str, Any] = dict(BUILTIN)
+
+
+def scenario_names() -> tuple[str, ...]:
+    """Registered scenario names, built-ins first, then in registration order."""
+    return tuple(_REGISTRY)
+
+
+def register(name: str, target: Any) -> None:
+    """Register ``target`` (a ``Scenario`` subclass, or the path of a module defining ``SCENARIO``) as ``name``."""
+    if not isinstance(name, str) or not name.isidentifier():
+        raise ValueError(f"scenario name {name!r} is invalid: must be a Python identifier such as 'walled_square'")
+    if not isinstance(target, (str, type)):
+        raise TypeError(f"scenario {name!r}: target must be a Scenario subclass or a module path, got {target!r}")
+    if name in _REGISTRY and _REGISTRY[name] is not target:
+        raise ValueError(f"scenario {name!r} is already registered (to {_REGISTRY[name]!r}); unregister it first")
+    _REGISTRY[name] = target
+
+
+def unregister(name: str) -> None:
+    """Remove a scenario added with ``register`` (the built-ins stay)."""
+    if name in BUILTIN:
+        raise ValueError(f"scenario {name!r} is built in and cannot be unregistered")
+    if name not in _REGISTRY:
+        raise ValueError(f"scenario {name!r} is not registered: registered are {scenario_names()}")
+    del _REGISTRY[name]
+
+
+def scenario_class(name: str) -> type:
+    """The ``Scenario`` subclass registered as ``name`` (importing its module on first use)."""
+    if name not in _REGISTRY:
+        raise ValueError(f"scenario={name!r} is invalid: must be one of {scenario_names()}")
+    target = _REGISTRY[name]
+    if isinstance(target, str):
+        target = importlib.import_module(target).SCENARIO
+        _REGISTRY[name] = target
+    return target
