@@ -164,7 +164,8 @@ class World:
         for shape in self._shape_agent:
             f = shape.filter
             shape.filter = pymunk.ShapeFilter(group=f.group, categories=f.categories, mask=f.mask | STATIC_CATEGORY)
-        body = self.space.static_body
+        body = self.space.static_body  # a body of the space from now on: the batch API writes it too
+        self._pad_write_buffer()
         for s, (a, b, radius) in enumerate(zip(statics.a, statics.b, statics.radius)):
             if np.array_equal(a, b):
                 shape = pymunk.Circle(body, float(radius), offset=(float(a[0]), float(a[1])))
@@ -175,6 +176,23 @@ class World:
             shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY, mask=BAR_CATEGORY | ROBOT_CATEGORY)
             self.space.add(shape)
             self._shape_static[shape] = s
+
+    def _pad_write_buffer(self) -> None:
+        """Give the space's static body a row of zeros at the end of the command buffer.
+
+        pymunk's ``set_space_bodies`` writes every body of the space in its own order
+        (dynamic bodies, then static and kinematic ones as added), reading one row per body
+        from the buffer: without this row it would read past the buffer's end and give the
+        static body (and so every contact with it) whatever memory lies there.
+        ``command_buffer`` keeps its shape (a view of the first rows).
+        """
+        rows = len(self._write)
+        full = np.zeros((rows + 1,) + self._write.shape[1:])
+        full[:rows] = self._write
+        self._write = full[:rows]
+        self._write_buffer.set_float_buf(full)
+        if len(self.read()) != rows + 1:
+            raise RuntimeError(f"pymunk {pymunk.version}: the static body is not the last batch row; barswarm needs an update")
 
     def _static_pair(self, arbiter: pymunk.Arbiter):
         """(agent, static body) of a contact between an agent's shape and a static shape, else None."""
