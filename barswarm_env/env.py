@@ -157,6 +157,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._has_statics = False
         self._no_static = np.zeros(cfg.n_bars, dtype=np.int64)
         self._new_static = self._no_static
+        self._no_static_list = self._no_static.tolist()
         if self._scenario_obs:
             low, high = self._scenario.observation_bounds()
             base = self._observation_space
@@ -244,7 +245,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         rewards = dict(zip(agents, reward.tolist()))
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        statics = self._new_static.tolist()
+        statics = self._no_static_list if self._new_static is self._no_static else self._new_static.tolist()
         infos = {a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)}
         return dict(zip(agents, obs)), rewards, terminations, truncations, infos
 
