@@ -84,7 +84,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     **Reward** (``reward="potential"``): agent i is paid the decrease since the
     last step of its share J_i of the Lyapunov potential (half of every edge
     term it is in; shares sum to J), times ``reward_scale``, minus
-    ``collision_penalty`` per new contact it took part in. An episode's return
+    ``collision_penalty`` per new contact it took part in (with another agent or,
+    counted apart, with a static body of the scenario). An episode's return
     therefore telescopes to the drop of its share of J. ``reward="global"``
     pays every agent the mean of those rewards.
 
@@ -110,7 +111,11 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
     ``swarm_metrics()``, ``config``, ``step_array(actions)`` (``step`` on an
     (N, action size) array, returning arrays: for batched adapters); unicycle:
-    ``robot_positions`` (N, 2, 2), ``robot_poses`` (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
+    ``robot_positions`` (N, 2, 2), ``robot_poses`` (N, 2, 3); scenario plug-in
+    (docs/extending-scenarios.md): ``scenario`` (its static bodies: ``scenario.statics``),
+    ``scenario_slices`` (named slices of the scenario's observation block, appended after
+    the layout above; empty for the plain scenarios), ``touching_static`` (N,) and
+    ``new_static_contacts`` (N,) of the last step. Pickle and ``copy.deepcopy`` continue an episode
     bit for bit (the episode is replayed from its reset).
 
     **Version history**: v0, first release (bar and unicycle embodiments).
