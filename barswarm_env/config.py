@@ -21,8 +21,8 @@ import dataclasses
 import difflib
 import math
 import numbers
-from dataclasses import dataclass, field
 from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -37,6 +37,7 @@ REWARD_MODES = ("potential", "global")
 #: What the potential's barrier b / (.) acts on: the centreline segment distance d
 #: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
 BARRIERS = ("centreline", "clearance")
+
 
 # ---- scenario presets (the scenario plug-in, barswarm_env/scenarios) -------------------------
 class _ScenarioChoices:

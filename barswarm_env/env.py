@@ -251,7 +251,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         terminations = dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
         statics = self._no_static_list if self._new_static is self._no_static else self._new_static.tolist()
-        infos = {a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)}
+        infos = {
+            a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)
+        }
         return dict(zip(agents, obs)), rewards, terminations, truncations, infos
 
     def step_array(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:

@@ -192,7 +192,9 @@ class World:
         self._write = full[:rows]
         self._write_buffer.set_float_buf(full)
         if len(self.read()) != rows + 1:
-            raise RuntimeError(f"pymunk {pymunk.version}: the static body is not the last batch row; barswarm needs an update")
+            raise RuntimeError(
+                f"pymunk {pymunk.version}: the static body is not the last batch row; barswarm needs an update"
+            )
 
     def _static_pair(self, arbiter: pymunk.Arbiter):
         """(agent, static body) of a contact between an agent's shape and a static shape, else None."""

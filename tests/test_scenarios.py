@@ -54,6 +54,18 @@ def test_config_lists_registered_scenarios_and_refuses_others(walled):
     register(walled, WalledSquare)  # for the fixture's teardown
 
 
+def test_a_scenario_registers_by_module_path():
+    """The registry line of a built-in is a module path: the module is imported on first use."""
+    register("walled_by_path", "walled_square")
+    try:
+        assert BarSwarmConfig(scenario="walled_by_path").n_bars == WalledSquare.preset["n_bars"]
+        env = barswarm_v0.parallel_env(scenario="walled_by_path")
+        env.reset(seed=0)
+        assert isinstance(env.unwrapped.scenario, WalledSquare) and len(env.unwrapped.scenario.statics) == 4
+    finally:
+        unregister("walled_by_path")
+
+
 def test_presets_views_match_the_scenario_modules():
     assert dict(SCENARIO_PRESETS) == {
         "random": {},
@@ -148,9 +160,13 @@ def test_bars_hitting_walls_are_static_contacts_not_agent_contacts(walled):
         gap = bar_segment(pose, env.unwrapped.config.half_length).distance(right) - WALL_RADIUS - 0.02
         assert abs(gap) < 0.01
     # the scenario's metric and observation agree with shapely too
-    assert metrics["min_wall_clearance"] == pytest.approx(min(
-        min(bar_segment(p, 0.3325).distance(w) for w in walls_of(env)) - WALL_RADIUS - 0.02
-        for p in env.unwrapped.poses), abs=1e-6)
+    assert metrics["min_wall_clearance"] == pytest.approx(
+        min(
+            min(bar_segment(p, 0.3325).distance(w) for w in walls_of(env)) - WALL_RADIUS - 0.02
+            for p in env.unwrapped.poses
+        ),
+        abs=1e-6,
+    )
 
 
 def test_static_contacts_are_penalised_by_collision_penalty(walled):
@@ -169,7 +185,7 @@ def test_robots_hitting_walls_are_static_contacts(walled):
     env.reset(seed=0, options={"poses": [[x, -0.6, np.pi / 2], [x, 0.6, np.pi / 2]]})
     backwards = np.array([-1.0, 0.0, -1.0, 0.0], dtype=np.float32)  # robots face -x (across the bar): back up
     first = None
-    for t in range(60):
+    for _ in range(60):
         *_, infos = env.step({a: backwards for a in env.agents})
         if first is None and any(i["new_static_contacts"] for i in infos.values()):
             first = env.unwrapped.poses
@@ -214,14 +230,16 @@ def test_observation_block_has_a_named_slice(walled):
         assert env.observation_space(a).contains(obs[a])
 
 
-def test_pettingzoo_api_seed_and_max_cycles_tests_pass(walled):
+@pytest.mark.parametrize("embodiment", EMBODIMENTS)
+def test_pettingzoo_api_seed_and_max_cycles_tests_pass(walled, embodiment):
+    kw0 = {"scenario": walled, "embodiment": embodiment}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # infinite Box bounds are by design
-        parallel_api_test(barswarm_v0.parallel_env(scenario=walled), num_cycles=60)
-        parallel_seed_test(lambda: barswarm_v0.parallel_env(scenario=walled), num_cycles=100)
+        parallel_api_test(barswarm_v0.parallel_env(**kw0), num_cycles=60)
+        parallel_seed_test(lambda: barswarm_v0.parallel_env(**kw0), num_cycles=100)
         mod = types.SimpleNamespace(
-            parallel_env=lambda **kw: barswarm_v0.parallel_env(scenario=walled, **kw),
-            env=lambda **kw: barswarm_v0.env(scenario=walled, **kw),
+            parallel_env=lambda **kw: barswarm_v0.parallel_env(**kw0, **kw),
+            env=lambda **kw: barswarm_v0.env(**kw0, **kw),
         )
         max_cycles_test(mod)
 
@@ -279,7 +297,9 @@ def test_the_static_body_stays_at_rest_and_episodes_repeat(walled, embodiment):
         env = barswarm_v0.parallel_env(scenario=walled, embodiment=embodiment, n_bars=6, spawn_size=1.5)
         env.reset(seed=2)
         for _ in range(40):
-            env.step({a: np.array([1.0, 0.5] * 2, dtype=np.float32)[: env.action_space(a).shape[0]] for a in env.agents})
+            env.step(
+                {a: np.array([1.0, 0.5] * 2, dtype=np.float32)[: env.action_space(a).shape[0]] for a in env.agents}
+            )
         body = env.unwrapped._world.space.static_body
         assert tuple(body.velocity) == (0.0, 0.0) and body.angular_velocity == 0.0
         assert tuple(body.position) == (0.0, 0.0) and body.angle == 0.0
