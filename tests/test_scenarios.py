@@ -57,13 +57,16 @@ def test_config_lists_registered_scenarios_and_refuses_others(walled):
 def test_a_scenario_registers_by_module_path():
     """The registry line of a built-in is a module path: the module is imported on first use."""
     register("walled_by_path", "walled_square")
+    register("walled_by_class_path", "walled_square:WalledSquare")
     try:
         assert BarSwarmConfig(scenario="walled_by_path").n_bars == WalledSquare.preset["n_bars"]
         env = barswarm_v0.parallel_env(scenario="walled_by_path")
         env.reset(seed=0)
         assert isinstance(env.unwrapped.scenario, WalledSquare) and len(env.unwrapped.scenario.statics) == 4
+        assert BarSwarmConfig(scenario="walled_by_class_path").spawn_size == WalledSquare.preset["spawn_size"]
     finally:
         unregister("walled_by_path")
+        unregister("walled_by_class_path")
 
 
 def test_presets_views_match_the_scenario_modules():

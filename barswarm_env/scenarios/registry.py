@@ -6,7 +6,8 @@ scenario's module is imported the first time its class is asked for.
 
 A built-in scenario is one module defining ``SCENARIO = <its Scenario subclass>``
 plus one line in ``BUILTIN``; other code (a test, a user package) calls
-``register(name, cls_or_module_path)``.
+``register(name, cls_or_module_path)``. A path ``"module:Class"`` names a class other
+than ``SCENARIO`` (one module may hold variants, e.g. two presets of one task).
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def scenario_names() -> tuple[str, ...]:
 
 
 def register(name: str, target: Any) -> None:
-    """Register ``target`` (a ``Scenario`` subclass, or the path of a module defining ``SCENARIO``) as ``name``."""
+    """Register ``target`` as ``name``: a ``Scenario`` subclass, a module path (its ``SCENARIO``), or "module:Class"."""
     if not isinstance(name, str) or not name.isidentifier():
         raise ValueError(f"scenario name {name!r} is invalid: must be a Python identifier such as 'walled_square'")
     if not isinstance(target, (str, type)):
@@ -55,6 +56,7 @@ def scenario_class(name: str) -> type:
         raise ValueError(f"scenario={name!r} is invalid: must be one of {scenario_names()}")
     target = _REGISTRY[name]
     if isinstance(target, str):
-        target = importlib.import_module(target).SCENARIO
+        module, _, attribute = target.partition(":")
+        target = getattr(importlib.import_module(module), attribute or "SCENARIO")
         _REGISTRY[name] = target
     return target
