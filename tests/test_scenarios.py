@@ -22,7 +22,7 @@ import barswarm_env
 from barswarm_env import BarSwarmConfig, barswarm_v0
 from barswarm_env.config import EMBODIMENT_PRESETS, SCENARIO_PRESETS
 from barswarm_env.render import STATIC_BODY_COLOUR
-from barswarm_env.scenarios import register, scenario_names, unregister
+from barswarm_env.scenarios import Scenario, StaticBodies, register, scenario_names, unregister
 from barswarm_env.snapshot import backend_name
 
 NAME = "walled_square"
@@ -309,3 +309,49 @@ def test_the_static_body_stays_at_rest_and_episodes_repeat(walled, embodiment):
         runs.append(env.unwrapped.poses)
     np.testing.assert_array_equal(runs[0], runs[1])
     np.testing.assert_array_equal(runs[0], runs[2])
+
+
+def test_static_axis_distances_match_shapely_for_segments_and_discs():
+    rng = np.random.default_rng(4)
+    a = rng.uniform(-2, 2, (12, 2))
+    b = np.where(np.arange(12)[:, None] % 3 == 0, a, rng.uniform(-2, 2, (12, 2)))  # every third a disc
+    statics = StaticBodies(a, b, 0.1)
+    poses = np.column_stack((rng.uniform(-2, 2, (20, 2)), rng.uniform(-np.pi, np.pi, 20)))
+    h = rng.uniform(0.1, 0.5, 20)
+    d = statics.axis_distances(poses, h)
+    for k in range(20):
+        for s in range(12):
+            axis = shapely.Point(a[s]) if s % 3 == 0 else shapely.LineString([a[s], b[s]])
+            assert d[k, s] == pytest.approx(bar_segment(poses[k], h[k]).distance(axis), abs=1e-12)
+
+
+def test_static_bodies_refuse_bad_input():
+    with pytest.raises(ValueError, match="radius must be > 0"):
+        StaticBodies([[0, 0]], [[1, 0]], 0.0)
+    with pytest.raises(ValueError, match="same shape"):
+        StaticBodies([[0, 0], [1, 1]], [[1, 0]], 0.1)
+    with pytest.raises(ValueError, match="a must be finite"):
+        StaticBodies([[np.nan, 0]], [[1, 0]], 0.1)
+
+
+class Posts(Scenario):
+    """Two disc posts (a static pymunk.Circle each) on the x axis at x = 1.2 and 3.0."""
+
+    def static_bodies(self, rng):
+        return StaticBodies.discs([[1.2, 0.0], [3.0, 0.0]], 0.1)
+
+
+def test_a_bar_driven_into_a_disc_post_is_a_static_contact():
+    register("posts", Posts)
+    try:
+        env = barswarm_v0.parallel_env(scenario="posts", n_bars=2)
+        env.reset(options={"poses": [[0.0, 0.0, 0.0], [0.0, 2.0, 0.0]]})  # bar 0 heads for post 0
+        for _ in range(60):  # 0.75 m to the post at 0.025 m per step
+            env.step({a: np.array([1.0, 0.0, 0.0], dtype=np.float32) for a in env.agents})
+        m = env.unwrapped.swarm_metrics()
+        assert m["static_collisions"] == 1 and m["collisions"] == 0
+        assert env.unwrapped.touching_static.tolist() == [True, False]
+        gap = bar_segment(env.unwrapped.poses[0], 0.3325).distance(shapely.Point(1.2, 0.0)) - 0.1 - 0.02
+        assert abs(gap) < 0.01  # resting on the post's surface
+    finally:
+        unregister("posts")
