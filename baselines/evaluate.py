@@ -1,9 +1,11 @@
 """Scripted evaluation: the project's main job (``python -m baselines.evaluate``, ``barswarm-eval``).
 
 Runs the expert and the other baselines on the paper's 10-bar setting over
-several seeds, prints a table (policy x metric, mean and spread over episodes)
-and, with ``--out DIR``, writes ``summary.json``, ``summary.csv``, Fig. 1-style
-plots per policy, a comparison plot and, with ``--gif``, an animation.
+several seeds, prints a table (metric x policy, mean and 95 % confidence interval
+over episodes, ``baselines.evaluation``) and, with ``--out DIR``, writes
+``summary.json``, ``summary.csv``, ``summary.md``, Fig. 1-style plots per policy,
+a comparison plot and, with ``--gif``, an animation. ``--sizes`` runs a size
+sweep instead (``baselines.size_sweep``).
 
 ``--out`` must be new or empty (``--overwrite`` replaces only the files listed in
 ``RESULT_FILES``). Each finished episode is appended to ``episodes.jsonl`` as it ends;
@@ -15,32 +17,32 @@ command-line error.
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import sys
 from pathlib import Path
-
-import numpy as np
 
 from barswarm_env import barswarm_v0
 from barswarm_env.metrics import cohesion_bound
 
 from .cli import OneLineParser, check_seed, fail, parse_env_overrides, results_dir
+from .evaluation import EpisodeError, evaluate, named_entry
+from .evaluation.rollout import by_policy
+from .evaluation.sizes import SWEEP_FILES
+from .evaluation.writers import episode_logger, metric_table, write_summary
 from .policies import DEFAULT_POLICIES, POLICIES, make_policy
-from .rollout import run_episode, summary_keys
 
 PROG = "barswarm-eval"
 EPISODES_NAME = "episodes.jsonl"
 #: What the evaluation writes into --out (patterns; --overwrite removes only these).
-RESULT_FILES = (r"summary\.(json|csv|md)", r"episodes\.jsonl", r"fig1_.+\.png", r"comparison\.png", r"episode_.+\.gif")
-
-
-class EpisodeError(RuntimeError):
-    """An episode failed; ``results`` holds the episodes that finished before it."""
-
-    def __init__(self, policy: str, seed: int, cause: Exception, results: dict):
-        super().__init__(f"episode of policy {policy!r} from seed {seed} failed: {type(cause).__name__}: {cause}")
-        self.results = results
+RESULT_FILES = (
+    r"summary\.(json|csv|md)",
+    r"episodes\.jsonl",
+    r"fig1_.+\.png",
+    r"comparison\.png",
+    r"episode_.+\.gif",
+    *SWEEP_FILES,
+)
+#: Frames per second of the ``--gif`` animation.
+GIF_FPS = 20
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -73,114 +75,28 @@ def env_kwargs(args) -> dict:
     return kwargs
 
 
-def evaluate(policies, episodes: int, seed: int, kwargs: dict, progress: bool = True, gif_policy=None, log=None):
-    """Run every policy on the same seeds; return {policy: [EpisodeRecord, ...]}.
-
-    ``log(name, record)`` is called as each episode ends; a failing episode raises
-    ``EpisodeError`` carrying the finished ones.
-    """
-    from tqdm.auto import tqdm
-
-    bar = tqdm(total=len(policies) * episodes, desc="episodes", disable=not progress, file=sys.stderr)
-    results = {}
+def parse_policies(text: str) -> list[str]:
+    """``--policies`` as a list of known names; a clear ValueError otherwise."""
+    policies = [p.strip() for p in text.split(",") if p.strip()]
+    if not policies:
+        raise ValueError(f"--policies {text!r} names no policy: choose from {', '.join(POLICIES)}")
     for name in policies:
-        env = barswarm_v0.parallel_env(render_mode="rgb_array" if name == gif_policy else None, **kwargs)
-        records = results[name] = []
-        for k in range(episodes):
-            bar.set_postfix(policy=name)
-            try:
-                policy = make_policy(name, env, seed + k)
-                render_every = 5 if (name == gif_policy and k == 0) else 0
-                records.append(run_episode(env, policy, seed + k, render_every=render_every))
-            except Exception as exc:
-                bar.close()
-                env.close()
-                raise EpisodeError(name, seed + k, exc, {n: r for n, r in results.items() if r}) from exc
-            if log is not None:
-                log(name, records[-1])
-            bar.update()
-        env.close()
-    bar.close()
-    return results
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+    return policies
 
 
-def episode_logger(path: Path):
-    """``log(name, record)`` appending one JSON line per finished episode to ``path``."""
+def write_outputs(episodes, out: Path, config) -> list[Path]:
+    """Summary files, a Fig. 1 plot of each policy's first episode and the comparison plot."""
+    from .evaluation.plots import plot_episode, plot_over_time
 
-    def log(name, record):
-        with path.open("a") as fh:
-            fh.write(json.dumps({"policy": name, "seed": record.seed, **record.summary}) + "\n")
-
-    return log
-
-
-def aggregate(records) -> dict:
-    out = {}
-    for key in summary_keys(records):
-        values = np.array([r.summary[key] for r in records], dtype=float)
-        finite = values[np.isfinite(values)]
-        out[key] = {
-            "mean": float(values.mean()) if len(finite) == len(values) else float("inf"),
-            "std": float(finite.std()) if len(finite) else float("nan"),
-            "min": float(values.min()),
-            "max": float(values.max()),
-        }
-    return out
-
-
-def format_table(results, markdown: bool = False) -> str:
-    """Metric x policy table of mean ± std over episodes (markdown when asked)."""
-    aggs = {name: aggregate(records) for name, records in results.items()}
-    rows = [["metric", *results]]
-    for key in summary_keys([r for records in results.values() for r in records]):
-        rows.append([key, *(f"{aggs[n][key]['mean']:.3g} ± {aggs[n][key]['std']:.2g}" for n in results)])
-    widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
-    sep = " | "
-    lines = [sep.join(cell.ljust(w) for cell, w in zip(row, widths)) for row in rows]
-    rule = "-|-".join("-" * w for w in widths)
-    if markdown:
-        lines = [f"| {line} |" for line in lines]
-        rule = f"|-{rule}-|"
-    lines.insert(1, rule)
-    return "\n".join(lines)
-
-
-def write_summary(results, out: Path, config, error: str | None = None) -> list[Path]:
-    """summary.json, summary.csv and summary.md of the finished episodes (``error``: the run stopped early)."""
-    out.mkdir(parents=True, exist_ok=True)
-    summary = {
-        "env": config.to_dict(),
-        "complete": error is None,
-        "policies": {
-            name: {"episodes": [{"seed": r.seed, **r.summary} for r in recs], "aggregate": aggregate(recs)}
-            for name, recs in results.items()
-        },
-    }
-    if error is not None:
-        summary["error"] = error
-    written = [out / "summary.json", out / "summary.csv", out / "summary.md"]
-    written[0].write_text(json.dumps(summary, indent=2))
-    with written[1].open("w", newline="") as fh:
-        w = csv.writer(fh)
-        keys = summary_keys([r for recs in results.values() for r in recs])
-        w.writerow(["policy", "seed", *keys])
-        for name, recs in results.items():
-            for r in recs:
-                w.writerow([name, r.seed, *(r.summary[k] for k in keys)])
-    written[2].write_text(format_table(results, markdown=True) + "\n")
-    return written
-
-
-def write_outputs(results, out: Path, kwargs: dict, config) -> list[Path]:
-    from .plots import plot_comparison, plot_episode
-
-    written = write_summary(results, out, config)
+    written = write_summary(out, [e.row for e in episodes], {"env": config.to_dict()})
     bound = cohesion_bound(config.n_bars, config)
-    for name, recs in results.items():
+    records = {name: [e.record for e in eps] for name, eps in by_policy(episodes).items()}
+    for name, recs in records.items():
         title = f"{name}, {config.n_bars} bars ({config.embodiment}), seed {recs[0].seed}"
-        two_h = 2.0 * config.half_lengths
-        written.append(plot_episode(recs[0], bound, title, out / f"fig1_{name}.png", two_h))
-    written.append(plot_comparison(results, out / "comparison.png"))
+        written.append(plot_episode(recs[0], bound, title, out / f"fig1_{name}.png", 2.0 * config.half_lengths))
+    written.append(plot_over_time(records, out / "comparison.png"))
     return written
 
 
@@ -198,19 +114,13 @@ def main(argv=None) -> int:
 
         return run_from_args(args)
     try:
-        policies = [p.strip() for p in args.policies.split(",") if p.strip()]
-        if not policies:
-            raise ValueError(f"--policies {args.policies!r} names no policy: choose from {', '.join(POLICIES)}")
-        for name in policies:
-            if name not in POLICIES:
-                raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+        policies = parse_policies(args.policies)
         if args.episodes < 1:
             raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
         check_seed(args.seed)
         if args.gif and not args.out:
             raise ValueError("--gif needs --out DIR (the animation is written there)")
-        kwargs = env_kwargs(args)
-        probe = barswarm_v0.parallel_env(**kwargs)
+        probe = barswarm_v0.parallel_env(**env_kwargs(args))
         config = probe.config
         for name in policies:  # build each once, so a policy that does not fit fails here, in one line
             make_policy(name, probe, args.seed)
@@ -223,13 +133,15 @@ def main(argv=None) -> int:
     if args.out:
         args.out.mkdir(parents=True, exist_ok=True)
         log = episode_logger(args.out / EPISODES_NAME)
+    seeds = range(args.seed, args.seed + args.episodes)
+    plan = [(config, [named_entry(name) for name in policies])]
     try:
-        results = evaluate(policies, args.episodes, args.seed, kwargs, not args.no_progress, gif_policy, log)
+        episodes = evaluate(plan, seeds, not args.no_progress, log, gif_policy)
     except EpisodeError as exc:
-        done = sum(len(r) for r in exc.results.values())
+        done = len(exc.episodes)
         where = "; no episode finished" if not done else ""
         if args.out:
-            write_summary(exc.results, args.out, config, error=str(exc))
+            write_summary(args.out, [e.row for e in exc.episodes], {"env": config.to_dict()}, error=str(exc))
             if done:
                 where = f"; the {done} finished episodes are in {args.out / EPISODES_NAME} and {args.out}/summary.json"
         return fail(PROG, f"{exc}{where}")
@@ -237,12 +149,11 @@ def main(argv=None) -> int:
         f"{config.n_bars} bars, scenario {config.scenario}, topology {config.topology}, "
         f"consensus {config.consensus}, {args.episodes} episodes x {config.max_cycles} steps, seeds from {args.seed}"
     )
-    print(format_table(results))
+    print(metric_table([e.row for e in episodes]))
     if args.out:
-        written = write_outputs(results, args.out, kwargs, config)
+        written = write_outputs(episodes, args.out, config)
         if gif_policy:
-            frames = results[gif_policy][0].frames
-            written.append(write_gif(frames, args.out / f"episode_{gif_policy}.gif", 20))
+            written.append(write_gif(episodes[0].record.frames, args.out / f"episode_{gif_policy}.gif", GIF_FPS))
         print("wrote " + ", ".join(str(p) for p in written))
     return 0
 

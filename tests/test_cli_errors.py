@@ -200,10 +200,11 @@ def _fail_on_call(monkeypatch, module, call: int):
 @pytest.mark.parametrize("tool", ["eval", "compare"])
 def test_a_failing_episode_keeps_the_finished_ones(tool, tmp_path, monkeypatch, capsys):
     import baselines.evaluate as evaluate
+    import baselines.evaluation.rollout as core
     import training.compare as compare
 
     module = evaluate if tool == "eval" else compare
-    _fail_on_call(monkeypatch, module, call=3)
+    _fail_on_call(monkeypatch, core, call=3)  # both commands roll out through the evaluation core
     out = tmp_path / "results"
     tiny = [*(EVAL_TINY if tool == "eval" else COMPARE_TINY)]
     tiny[tiny.index("--episodes") + 1] = "4"

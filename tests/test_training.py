@@ -499,7 +499,7 @@ def test_compare_writes_table_for_model_and_expert(smoke_run, tmp_path):
     table = (out / "summary.md").read_text().splitlines()
     assert table[0].split("|")[2].strip() == "smoke" and "expert" in table[0]
     labels = [line.split("|")[1].strip() for line in table[2:]]
-    for needle in ("J reduction", "final diameter", "min distance", "collision", "contact", "polar", "aggregate"):
+    for needle in ("j_reduction", "final_diameter", "min_distance", "collision", "contact", "polar", "aggregate"):
         assert any(needle in label for label in labels), needle
     summary = json.loads((out / "summary.json").read_text())
     assert summary["env"]["n_bars"] == 4 and summary["env"]["max_cycles"] == 40  # the model's env

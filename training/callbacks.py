@@ -1,12 +1,15 @@
 """Evaluation during training: swarm metrics of deterministic episodes on held-out seeds.
 
 ``SwarmEvalCallback`` runs, every ``eval_freq`` timesteps (and at the start and the
-end of training), ``n_episodes`` deterministic episodes of the current model with
-``baselines.rollout.run_episode`` from seeds ``eval_seed ... eval_seed + n - 1``
-(held out: never used for training), logs the mean of every summary metric to
-TensorBoard (``eval/j_reduction``, ``eval/collisions``, ...) and appends one row
-per evaluation to ``eval_history.csv``: ``timesteps, wall_time_s, <SUMMARY...>, aggregated_fraction``
-(``wall_time_s`` counts from the start of this ``learn`` call).
+end of training), ``n_episodes`` deterministic episodes of the current model through
+the evaluation core (``baselines.evaluation``) from seeds ``eval_seed ... eval_seed + n - 1``
+(held out: never used for training), logs the mean of every metric (the core's
+statistic: over the episodes where it is finite, so ``time_to_aggregate`` is the mean
+over those that aggregated) to TensorBoard (``eval/j_reduction``, ``eval/collisions``, ...)
+and appends one row per evaluation to ``eval_history.csv``:
+``timesteps, wall_time_s, <SUMMARY...>, aggregated_fraction`` (``wall_time_s`` counts
+from the start of this ``learn`` call; ``aggregated_fraction`` is the mean of the
+core's ``aggregated``).
 
 ``StatsCheckpointCallback`` is SB3's ``CheckpointCallback`` that also writes each
 checkpoint's VecNormalize statistics as JSON (``model_vecnormalize_<T>_steps.json``,
@@ -15,7 +18,6 @@ checkpoint's VecNormalize statistics as JSON (``model_vecnormalize_<T>_steps.jso
 
 from __future__ import annotations
 
-import csv
 import math
 import time
 from pathlib import Path
@@ -23,8 +25,9 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
-from barswarm_env import barswarm_v0
-from baselines.rollout import SUMMARY, run_episode
+from baselines.evaluation import Entry, aggregate, evaluate
+from baselines.evaluation.writers import append_csv
+from baselines.rollout import SUMMARY
 
 HISTORY_NAME = "eval_history.csv"
 HISTORY_FIELDS = ("timesteps", "wall_time_s", *SUMMARY, "aggregated_fraction")
@@ -47,16 +50,15 @@ class ModelPolicy:
 
 
 def evaluate_model(model, config, seeds) -> dict[str, float]:
-    """Mean summary metrics of deterministic episodes of ``model`` on ``config`` from ``seeds``.
+    """Mean of every metric of deterministic episodes of ``model`` on ``config`` from ``seeds`` (the core's mean).
 
-    ``time_to_aggregate`` is inf if an episode never aggregated; ``aggregated_fraction`` counts those that did.
+    ``aggregated_fraction`` is the fraction of episodes that aggregated (the mean of ``aggregated``).
     """
-    env = barswarm_v0.parallel_env(config=config)
     policy = ModelPolicy(model)
-    records = [run_episode(env, policy, int(s)).summary for s in seeds]
-    env.close()
-    out = {k: float(np.mean([r[k] for r in records])) for k in SUMMARY}
-    out["aggregated_fraction"] = float(np.mean([np.isfinite(r["time_to_aggregate"]) for r in records]))
+    episodes = evaluate([(config, [Entry("model", lambda env, seed: policy)])], seeds, keep_records=False)
+    ((_, stats),) = aggregate([e.row for e in episodes]).items()
+    out = {k: s["mean"] for k, s in stats.items()}
+    out["aggregated_fraction"] = out.pop("aggregated")
     return out
 
 
@@ -76,9 +78,6 @@ class SwarmEvalCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self._start = time.perf_counter()
         self._next = self.num_timesteps
-        if not self.history.exists():
-            with self.history.open("w", newline="") as fh:
-                csv.writer(fh).writerow(HISTORY_FIELDS)
         self._evaluate()
 
     def _on_step(self) -> bool:
@@ -97,8 +96,11 @@ class SwarmEvalCallback(BaseCallback):
                 self.logger.record(f"eval/{key}", value)
         self.logger.dump(self.num_timesteps)
         wall = time.perf_counter() - self._start
-        with self.history.open("a", newline="") as fh:
-            csv.writer(fh).writerow([self.num_timesteps, round(wall, 2), *(metrics[k] for k in HISTORY_FIELDS[2:])])
+        append_csv(
+            self.history,
+            HISTORY_FIELDS,
+            [self.num_timesteps, round(wall, 2), *(metrics[k] for k in HISTORY_FIELDS[2:])],
+        )
         if self.verbose:
             print(
                 f"eval @ {self.num_timesteps}: J reduction {metrics['j_reduction']:.3f}, collisions "

@@ -1,0 +1,98 @@
+"""Per-episode metric records: what every evaluation table, file and plot reports.
+
+One finished episode becomes one flat record (``episode_row``): ``n_bars``,
+``policy``, ``seed`` (the ``KEYS``), then every metric. The metrics are the
+episode summary of ``baselines.rollout.run_episode`` (whatever keys it carries,
+including an embodiment's extras such as ``max_spacing_error``) followed by the
+``DERIVED`` metrics computed here from the record and the env's final state.
+
+``METRICS`` gives the table order and a one-line meaning of every metric; a metric
+that is not listed there still appears, after the listed ones.
+
+To add a metric: add a key to the summary in ``run_episode`` or, when it needs only
+the finished episode, a ``Derived`` entry below; then a line in ``METRICS``. Every
+command (``barswarm-eval``, its ``--sizes`` sweep, ``training.compare`` and the
+training callbacks) reports it from then on.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Fields of a record that identify the episode (not metrics).
+KEYS = ("n_bars", "policy", "seed")
+
+#: Table order and meaning of the metrics (unit in brackets).
+METRICS = {
+    "j_reduction": "1 - J_end / J_0: how much of the potential J the episode removed",
+    "j_max_increase": "largest relative one-step increase of J (steps where a wrapped theta crosses +-pi/2 excluded)",
+    "final_diameter": "largest segment distance between two bars at the end [m]",
+    "min_distance": "smallest segment distance between two bars over the episode [m]",
+    "collisions": "contact events (a pair that starts touching) over the episode",
+    "steps_in_contact": "steps with at least one pair in contact",
+    "final_polar_order": "|mean of exp(i theta)| at the end",
+    "final_nematic_order": "|mean of exp(2 i theta)| at the end",
+    "time_to_aggregate": "first time from which the diameter stays <= aggregation_diameter [s]; inf if never",
+    "aggregated": "1 if time_to_aggregate is finite, else 0 (its mean is the fraction of episodes)",
+    "cohesion_holds": "1 if every final pairwise distance is within Theorem 2's bound",
+    "clusters": "connected components of the final proximity graph (pairs within interaction_radius)",
+    "max_spacing_error": "unicycles: largest |robot-to-robot distance / 2h - 1| after the first 2 s",
+}
+
+
+def components(n: int, edges: np.ndarray) -> int:
+    """Number of connected components of the graph on ``n`` nodes with ``edges`` (E, 2)."""
+    labels = np.arange(n)
+    edges = np.asarray(edges, dtype=int).reshape(-1, 2)
+    while True:
+        low = np.minimum(labels[edges[:, 0]], labels[edges[:, 1]])
+        new = labels.copy()
+        np.minimum.at(new, edges[:, 0], low)
+        np.minimum.at(new, edges[:, 1], low)
+        new = new[new]  # pointer jumping: follow labels to their own label
+        if np.array_equal(new, labels):
+            return int(len(np.unique(labels)))
+        labels = new
+
+
+def final_clusters(env) -> int:
+    """Connected components of the proximity graph (d_ij <= interaction_radius) of the env's current state."""
+    base = env.unwrapped
+    d = base.distance_matrix
+    i, j = np.triu_indices(base.config.n_bars, 1)
+    close = d[i, j] <= base.config.interaction_radius
+    return components(base.config.n_bars, np.stack((i[close], j[close]), axis=1))
+
+
+@dataclass(frozen=True)
+class Derived:
+    """A metric computed from the finished episode: ``compute(record, env) -> float``."""
+
+    key: str
+    compute: Callable
+
+
+DERIVED = (
+    Derived("aggregated", lambda record, env: float(math.isfinite(record.summary["time_to_aggregate"]))),
+    Derived("clusters", lambda record, env: float(final_clusters(env))),
+)
+
+
+def episode_row(record, env, policy: str) -> dict:
+    """The metric record of a finished episode of ``policy`` (``env`` still in its final state)."""
+    row = {"n_bars": env.unwrapped.config.n_bars, "policy": policy, "seed": int(record.seed)}
+    row.update({k: float(v) for k, v in record.summary.items()})
+    row.update({d.key: d.compute(record, env) for d in DERIVED})
+    return row
+
+
+def metric_keys(rows) -> tuple[str, ...]:
+    """Metrics present in every row: those of ``METRICS`` in its order, then any others in first-seen order."""
+    if not rows:
+        return ()
+    common = [k for k in rows[0] if k not in KEYS and all(k in r for r in rows)]
+    return tuple(k for k in METRICS if k in common) + tuple(k for k in common if k not in METRICS)
