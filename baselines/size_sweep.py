@@ -92,7 +92,7 @@ def main(argv=None) -> int:
         print(f"size_sweep: error: {exc}", file=sys.stderr)
         return 2
     data = read_json(written[0])
-    print(size_table(data["episodes"], data["skipped"]))
+    print(size_table(data["episodes"], data["skipped"], data.get("policies")))
     return 0
 
 

@@ -125,13 +125,15 @@ def test_csv_and_json_round_trip(tmp_path):
 def test_size_table_has_a_row_per_size_and_policy_and_marks_skipped_ones():
     rows = _rows()
     skipped = [{"n_bars": 3, "policy": "model", "reason": "it does not fit"}]
-    lines = size_table(rows, skipped).splitlines()
+    lines = size_table(rows, skipped, policies=["model", "a", "b"]).splitlines()
     assert lines[0] == "| N | policy | episodes | j_reduction | collisions | time_to_aggregate | my_metric |"
-    assert [line.split(" | ")[:2] for line in lines[2:]] == [["| 3", "b"], ["| 3", "a"], ["| 3", "model"]] + [
-        ["| 10", "b"],
+    assert [line.split(" | ")[:2] for line in lines[2:7]] == [["| 3", "model"], ["| 3", "a"], ["| 3", "b"]] + [
         ["| 10", "a"],
+        ["| 10", "b"],
     ]
-    assert "0 (not run: it does not fit)" in lines[4] and "(n=2)" in lines[2]
+    assert lines[2] == "| 3 | model | 0 (not run) | - | - | - | - |" and "(n=2)" in lines[3]
+    assert lines[7:] == ["", "- not run: N = 3, model: it does not fit"]
+    assert len(size_table(rows).splitlines()) == 2 + 4  # nothing skipped: the table alone
 
 
 # -------------------------------------------------------------------- rollout
@@ -193,8 +195,9 @@ def test_compare_sizes_skips_a_model_where_its_layout_does_not_fit(tmp_path):
     data = json.loads((out / "sweep.json").read_text())
     assert [(s["n_bars"], s["policy"]) for s in data["skipped"]] == [(3, "mlp")]
     assert {(r["n_bars"], r["policy"]) for r in data["episodes"]} == {(3, "idle"), (10, "mlp"), (10, "idle")}
-    rows = [line for line in (out / "sweep.md").read_text().splitlines() if line.startswith("| 3 | mlp |")]
-    assert len(rows) == 1 and "not run: " in rows[0]
+    table = (out / "sweep.md").read_text().splitlines()
+    assert [line.split(" | ")[1] for line in table[2:6]] == ["mlp", "idle", "mlp", "idle"]  # entry order at each N
+    assert table[2].startswith("| 3 | mlp | 0 (not run) |") and "- not run: N = 3, mlp: model" in table[-1]
     none = _compare("--sizes", "3,4", *model, "--out", str(tmp_path / "no"))
     err = none.stderr.strip()
     assert none.returncode == 2 and "fits none of the sizes 3,4" in err and "\n" not in err

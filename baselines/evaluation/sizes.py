@@ -10,8 +10,8 @@ reason, and the outputs carry a row that says so.
 
 ``write_sweep`` writes ``sweep.json`` (metadata, every episode's record, the
 aggregate of every (N, policy) and the skipped pairs), ``sweep.csv`` (one row per
-size, policy and seed), ``sweep.md`` (``writers.size_table``) and
-``sweep_<metric>.png`` (``plots.plot_against_n``). ``merge`` joins the records of
+size, policy and seed), ``sweep.md`` (``writers.size_table``: a ``not run`` row and
+its reason for each skipped pair) and ``sweep_<metric>.png`` (``plots.plot_against_n``). ``merge`` joins the records of
 several sweeps with the same overrides (e.g. seeds run in chunks).
 """
 
@@ -83,7 +83,7 @@ def write_sweep(rows, out: Path, meta: dict, skipped=()) -> list[Path]:
         "skipped": list(skipped),
     }
     written = [write_json(out / "sweep.json", data), write_csv(out / "sweep.csv", rows)]
-    (out / "sweep.md").write_text(size_table(rows, skipped) + "\n")
+    (out / "sweep.md").write_text(size_table(rows, skipped, meta.get("policies")) + "\n")
     written.append(out / "sweep.md")
     written += [plot_against_n(stats, k, out / f"sweep_{k}.png") for k in metric_keys(rows)]
     return written

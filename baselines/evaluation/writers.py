@@ -110,20 +110,24 @@ def metric_table(rows) -> str:
     return _markdown(table)
 
 
-def size_table(rows, skipped=()) -> str:
+def size_table(rows, skipped=(), policies=None) -> str:
     """Markdown table of a size sweep: a row per (N, policy), a column per metric.
 
-    ``skipped``: ``{"n_bars", "policy", "reason"}`` of pairs that did not run, as rows that say why.
+    ``skipped``: ``{"n_bars", "policy", "reason"}`` of pairs that did not run: a row
+    ``not run`` each, and their reasons as a list below the table. Within a size the
+    rows follow ``policies`` (default: first-seen order of the rows, then the skipped).
     """
     keys = metric_keys(rows)
     stats = aggregate(rows, ("n_bars", "policy"))
     table = [["N", "policy", "episodes", *keys]]
     cells = {g: [str(next(iter(s.values()))["episodes"]), *(format_stat(s[k]) for k in keys)] for g, s in stats.items()}
     for s in skipped:
-        cells[(s["n_bars"], s["policy"])] = [f"0 (not run: {s['reason']})", *("-" for _ in keys)]
-    order = sorted(cells, key=lambda g: g[0])  # stable: policies keep their order within a size
-    table += [[str(g[0]), g[1], *cells[g]] for g in order]
-    return _markdown(table, pad=False)
+        cells[(s["n_bars"], s["policy"])] = ["0 (not run)", *("-" for _ in keys)]
+    order = list(dict.fromkeys([*(policies or ()), *(p for _, p in cells)]))
+    for g in sorted(cells, key=lambda g: (g[0], order.index(g[1]))):
+        table.append([str(g[0]), g[1], *cells[g]])
+    notes = [f"- not run: N = {s['n_bars']}, {s['policy']}: {s['reason']}" for s in skipped]
+    return "\n".join([_markdown(table, pad=False), *([""] + notes if notes else [])])
 
 
 def write_summary(out: Path, rows, meta: dict, error: str | None = None) -> list[Path]:
