@@ -25,6 +25,7 @@ from barswarm_env.metrics import cohesion_bound
 
 from .cli import OneLineParser, check_seed, fail, parse_env_overrides, results_dir
 from .evaluation import EpisodeError, evaluate, named_entry
+from .evaluation.options import add_run_options
 from .evaluation.rollout import by_policy
 from .evaluation.sizes import SWEEP_FILES
 from .evaluation.writers import episode_logger, metric_table, write_summary
@@ -52,18 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=",".join(DEFAULT_POLICIES),
         help=f"comma-separated, from: {', '.join(POLICIES)} (default: %(default)s)",
     )
-    p.add_argument("--episodes", type=int, default=5, help="episodes (seeds) per policy (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=1000, help="first seed; episode k uses seed + k (default: %(default)s)")
     p.add_argument("--scenario", default="paper_simulation", help="scenario preset (default: %(default)s)")
     p.add_argument("--n-bars", type=int, default=None, help="override the scenario's number of bars")
     p.add_argument("--topology", default=None, help="complete | ring | random | proximity")
     p.add_argument("--consensus", default=None, help="paper | nematic | none")
-    p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="any config field, repeatable")
-    p.add_argument("--out", type=Path, default=None, help="write summary.json, summary.csv and plots here")
-    p.add_argument("--overwrite", action="store_true", help="replace the results in a non-empty --out")
     p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--sizes", default=None, help="size sweep, e.g. 3,10,30,100 (see baselines.size_sweep)")
+    add_run_options(p, episodes=5, out_required=False)
     return p
 
 

@@ -41,6 +41,7 @@ from barswarm_env import barswarm_v0, make_config
 from baselines.cli import OneLineParser, check_seed, fail, parse_env_overrides, results_dir
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
 from baselines.evaluation.aggregate import mean_ci, t_quantile_975  # noqa: F401  (their home before the core)
+from baselines.evaluation.options import add_run_options
 from baselines.evaluation.rollout import by_policy
 from baselines.evaluation.sizes import SWEEP_FILES, parse_sizes, plan_sizes, write_sweep
 from baselines.evaluation.writers import episode_logger, read_csv, write_summary
@@ -165,14 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_BASELINES,
         help="comma-separated baselines.policies names, or 'none' (default: %(default)s)",
     )
-    p.add_argument("--episodes", type=int, default=20, help="held-out episodes per policy (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=1000, help="first held-out seed (default: %(default)s)")
     p.add_argument("--scenario", default=None, help="env without --models (default: paper_simulation)")
-    p.add_argument("--sizes", default=None, help="evaluate at these swarm sizes, e.g. 3,10,30,100 (sized_kwargs)")
-    p.add_argument("--env", action="append", default=[], metavar="KEY=VALUE", help="override an env config field")
-    p.add_argument("--out", type=Path, required=True, help="output directory (new or empty)")
-    p.add_argument("--overwrite", action="store_true", help="replace the results in a non-empty --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_run_options(p, episodes=20, out_required=True)
     return p
 
 
