@@ -21,8 +21,8 @@ from pathlib import Path
 from .cli import fail, results_dir
 from .evaluation import EpisodeError, evaluate, named_entry
 from .evaluation.metrics import components, final_clusters  # noqa: F401  (their home before the core)
-from .evaluation.sizes import merge, parse_sizes, plan_sizes, size_config, write_sweep
-from .evaluation.writers import read_json, size_table
+from .evaluation.sizes import merge, parse_sizes, plan_sizes, write_sweep
+from .evaluation.writers import episode_logger, read_json, size_table
 from .policies import DEFAULT_POLICIES
 
 PROG = "barswarm-eval"
@@ -43,7 +43,7 @@ def write_outputs(rows, out: Path, meta: dict, skipped=()) -> list[Path]:
 
 def run_from_args(args) -> int:
     """``barswarm-eval --sizes ...`` (``baselines.evaluate`` arguments): validate, sweep, print, write; exit status."""
-    from .evaluate import RESULT_FILES, env_kwargs, parse_policies
+    from .evaluate import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
 
     try:
         overrides = env_kwargs(args)
@@ -62,16 +62,24 @@ def run_from_args(args) -> int:
     except (ValueError, TypeError, OSError) as exc:
         return fail(PROG, exc)
     seeds = list(range(args.seed, args.seed + args.episodes))
-    try:
-        rows = [e.row for e in evaluate(plan, seeds, not args.no_progress, keep_records=False)]
-    except EpisodeError as exc:
-        return fail(PROG, exc)
-    print(f"sizes {sizes}, policies {policies}, seeds {seeds[0]}..{seeds[-1]}, overrides {overrides}")
-    print(size_table(rows))
+    meta = {"sizes": sizes, "policies": policies, "seeds": seeds, "overrides": overrides}
+    meta["env"] = {config.n_bars: config.to_dict() for config, _ in plan}
+    log = None
     if args.out:
-        meta = {"sizes": sizes, "policies": policies, "seeds": seeds, "overrides": overrides}
-        meta["env"] = {n: size_config(n, {}, overrides).to_dict() for n in sizes}
-        print("wrote " + ", ".join(str(p) for p in write_outputs(rows, args.out, meta)))
+        args.out.mkdir(parents=True, exist_ok=True)
+        log = episode_logger(args.out / EPISODES_NAME)
+    try:
+        rows = [e.row for e in evaluate(plan, seeds, not args.no_progress, log, keep_records=False)]
+    except EpisodeError as exc:
+        if args.out:
+            done = [e.row for e in exc.episodes]
+            write_outputs(done, args.out, {**meta, "complete": False, "error": str(exc)})
+        return fail(PROG, f"{exc}; {len(exc.episodes)} episodes finished" + (f", in {args.out}" if args.out else ""))
+    print(f"sizes {sizes}, policies {policies}, seeds {seeds[0]}..{seeds[-1]}, overrides {overrides}")
+    print(size_table(rows, policies=policies))
+    if args.out:
+        written = write_outputs(rows, args.out, {**meta, "complete": True})
+        print("wrote " + ", ".join(str(p) for p in written))
     return 0
 
 

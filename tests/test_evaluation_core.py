@@ -218,3 +218,30 @@ def test_compare_sizes_errors_are_one_line(args, message, tmp_path, capsys):
     assert main([*args, "--baselines", "idle", "--out", str(tmp_path / "o"), "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("training.compare: error:") and message in err and "\n" not in err
+
+
+@pytest.mark.parametrize("tool", ["eval", "compare"])
+def test_a_failing_episode_of_a_sweep_keeps_the_finished_ones(tool, tmp_path, monkeypatch, capsys):
+    import baselines.evaluate as evaluate_cli
+    import baselines.evaluation.rollout as core
+    import training.compare as compare_cli
+
+    real, calls = core.run_episode, []
+
+    def flaky(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise FloatingPointError("injected failure")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(core, "run_episode", flaky)
+    out = tmp_path / "sweep"
+    policies = ["--policies", "idle"] if tool == "eval" else ["--baselines", "idle"]
+    argv = ["--sizes", "3", *policies, "--episodes", "4", "--env", "max_cycles=5", "--out", str(out), "--no-progress"]
+    assert (evaluate_cli if tool == "eval" else compare_cli).main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "injected failure" in err
+    data = json.loads((out / "sweep.json").read_text())
+    assert data["complete"] is False and "injected failure" in data["error"]
+    assert [r["seed"] for r in data["episodes"]] == [1000, 1001]
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 2
