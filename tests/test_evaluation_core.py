@@ -11,14 +11,13 @@ import sys
 
 import numpy as np
 import pytest
+import scipy.stats as stats  # the outside oracle for the statistic (dev extra)
 
 from barswarm_env import make_config
 from baselines.evaluation import aggregate, evaluate, mean_ci, named_entry
 from baselines.evaluation.aggregate import t_quantile_975
 from baselines.evaluation.metrics import KEYS, METRICS, metric_keys
 from baselines.evaluation.writers import format_stat, read_csv, read_json, size_table, write_csv, write_json
-
-stats = pytest.importorskip("scipy.stats")
 
 
 # ------------------------------------------------------------------ statistic

@@ -23,12 +23,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from barswarm_env.metrics import edge_potential_floor
+
 #: Fields of a record that identify the episode (not metrics).
 KEYS = ("n_bars", "policy", "seed")
 
 #: Table order and meaning of the metrics (unit in brackets).
 METRICS = {
     "j_reduction": "1 - J_end / J_0: how much of the potential J the episode removed",
+    "j_reduction_bound": "1 - E * (least potential of one edge) / J_0, E the final graph's edges: no policy's j_reduction can exceed it",
     "j_max_increase": "largest relative one-step increase of J (steps where a wrapped theta crosses +-pi/2 excluded)",
     "final_diameter": "largest segment distance between two bars at the end [m]",
     "min_distance": "smallest segment distance between two bars over the episode [m]",
@@ -79,7 +82,16 @@ class Derived:
 DERIVED = (
     Derived("aggregated", lambda record, env: float(math.isfinite(record.summary["time_to_aggregate"]))),
     Derived("clusters", lambda record, env: float(final_clusters(env))),
+    Derived("j_reduction_bound", lambda record, env: j_reduction_bound(record, env)),
 )
+
+
+def j_reduction_bound(record, env) -> float:
+    """The largest j_reduction any policy could have reached: J_end >= E * ``edge_potential_floor``."""
+    j0 = float(record.series["lyapunov"][0])
+    if not j0 > 0.0:
+        return math.nan
+    return 1.0 - len(env.unwrapped.edges) * edge_potential_floor(env.unwrapped.config) / j0
 
 
 def episode_row(record, env, policy: str) -> dict:
