@@ -6,18 +6,23 @@ scripts print their ``ValueError``s with ``fail``. ``check_seed`` refuses seeds 
 cannot take, ``check_writable_dir`` an ``--out`` that is a file or cannot be written
 (without leaving anything behind), ``results_dir`` an existing results folder
 unless ``--overwrite`` (then only the files the script writes are removed).
+
+These helpers live here, in the lowest package that has a command line: ``baselines`` and
+``training`` (one layer up) import them; ``barswarm_env`` has no command line and needs none.
+``parse_env_overrides`` lives with the config (``barswarm_env.overrides``) and is re-exported.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import re
 import sys
 import tempfile
 from pathlib import Path
+
+from barswarm_env.overrides import parse_env_overrides  # noqa: F401  (re-exported for the eval scripts)
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -42,24 +47,6 @@ def fail(prog: str, exc) -> int:
     """Print ``exc`` as one line ``prog: error: ...`` on stderr; return exit status 2."""
     print(f"{prog}: error: {' '.join(str(exc).split())}", file=sys.stderr)
     return 2
-
-
-def parse_env_overrides(pairs: list[str]) -> dict:
-    """``["n_bars=5", "topology=ring"]`` -> ``{"n_bars": 5, "topology": "ring"}``.
-
-    Values are parsed as JSON when they can be (numbers, lists, true/false), else kept as strings.
-    """
-    out = {}
-    for pair in pairs:
-        key, sep, raw = pair.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--env {pair!r} is invalid: expected KEY=VALUE, e.g. --env n_bars=5")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        out[key.strip()] = value
-    return out
 
 
 def check_seed(seed: int, flag: str = "--seed") -> None:

@@ -1,41 +1,103 @@
-"""Policies by name, for the evaluation and comparison command lines.
+"""Policies by name, for the evaluation and comparison command lines: a registry that other packages add to.
 
-``make_policy(name, env, seed)`` builds one; ``POLICIES`` lists the names.
+``make_policy(name, env, seed)`` builds one; ``POLICIES`` maps every name to a one-line
+description. The built-in policies are registered below. Packages above ``baselines``
+add theirs with ``register_policy`` — ``training`` registers ``pretrained`` (the shipped
+PPO model) when it is imported, and names the same module under the ``barswarm.policies``
+entry point group of ``pyproject.toml``, which ``POLICIES`` loads on first use. So
+``barswarm-eval --policies pretrained`` works while ``baselines`` never imports ``training``
+(tests/test_layering.py). A plug-in whose package is not installed is left out.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator, Mapping
+from importlib import metadata
+
 from .simple import IdlePolicy, PointMassPolicy, RandomPolicy
 from .swarm_law import ExpertSettings, SwarmLawPolicy
 
-POLICIES = {
-    "expert": "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard",
-    "expert_bare": "the paper's law (sign-corrected), saturated only",
-    "printed_law": "the law as printed in the paper (consensus sign wrong), saturated, clearance-guarded",
-    "point_mass": "midpoint-distance aggregation law of the paper's ref. [26]",
-    "random": "uniform random actions",
-    "idle": "zero actions",
-    "pretrained": "the small PPO policy shipped in training/pretrained (needs the train extra: torch, SB3)",
-}
+#: Entry point group of the policy plug-ins (each entry point names a module that calls ``register_policy``).
+ENTRY_POINT_GROUP = "barswarm.policies"
 
 DEFAULT_POLICIES = ("expert", "point_mass", "random", "idle")
 
 
-def make_policy(name: str, env, seed: int = 0):
-    if name == "expert":
-        return SwarmLawPolicy(env)
-    if name == "expert_bare":
-        return SwarmLawPolicy(env, ExpertSettings(clearance_guard=False, step_candidates=()))
-    if name == "printed_law":
-        return SwarmLawPolicy(env, ExpertSettings(printed_sign=True, step_candidates=()))
-    if name == "point_mass":
-        return PointMassPolicy(env)
-    if name == "random":
-        return RandomPolicy(env, seed)
-    if name == "idle":
-        return IdlePolicy(env)
-    if name == "pretrained":
-        import training  # lazy: torch and SB3 load only when this policy is asked for
+class PolicyRegistry(Mapping):
+    """name -> description, with a factory ``(env, seed) -> policy`` per name; plug-ins load on first read."""
 
-        return training.load_policy(training.PRETRAINED_DIR, env=env)
-    raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+    def __init__(self):
+        self._descriptions: dict[str, str] = {}
+        self._factories: dict[str, Callable] = {}
+        self._plugins_loaded = False
+
+    def register(self, name: str, description: str, factory: Callable) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"policy name {name!r} is invalid: must be a non-empty string")
+        self._descriptions[name] = " ".join(description.split())
+        self._factories[name] = factory
+
+    def load_plugins(self) -> None:
+        if self._plugins_loaded:
+            return
+        self._plugins_loaded = True
+        for entry in metadata.entry_points(group=ENTRY_POINT_GROUP):
+            try:
+                entry.load()  # the module registers its policies on import
+            except ImportError:  # that package (e.g. training) is not installed: its policies are absent
+                continue
+
+    def factory(self, name: str) -> Callable:
+        self.load_plugins()
+        if name not in self._factories:
+            raise ValueError(f"unknown policy {name!r}: choose from {', '.join(self)}")
+        return self._factories[name]
+
+    def __getitem__(self, name: str) -> str:
+        self.load_plugins()
+        return self._descriptions[name]
+
+    def __iter__(self) -> Iterator[str]:
+        self.load_plugins()
+        return iter(self._descriptions)
+
+    def __len__(self) -> int:
+        self.load_plugins()
+        return len(self._descriptions)
+
+    def __repr__(self) -> str:
+        return f"PolicyRegistry({', '.join(self)})"
+
+
+POLICIES = PolicyRegistry()
+
+
+def register_policy(name: str, description: str, factory: Callable) -> None:
+    """Add (or replace) policy ``name``: ``factory(env, seed)`` returns a ``policy(observations) -> actions``."""
+    POLICIES.register(name, description, factory)
+
+
+def make_policy(name: str, env, seed: int = 0):
+    return POLICIES.factory(name)(env, seed)
+
+
+register_policy(
+    "expert",
+    "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard",
+    lambda env, seed: SwarmLawPolicy(env),
+)
+register_policy(
+    "expert_bare",
+    "the paper's law (sign-corrected), saturated only",
+    lambda env, seed: SwarmLawPolicy(env, ExpertSettings(clearance_guard=False, step_candidates=())),
+)
+register_policy(
+    "printed_law",
+    "the law as printed in the paper (consensus sign wrong), saturated, clearance-guarded",
+    lambda env, seed: SwarmLawPolicy(env, ExpertSettings(printed_sign=True, step_candidates=())),
+)
+register_policy(
+    "point_mass", "midpoint-distance aggregation law of the paper's ref. [26]", lambda env, seed: PointMassPolicy(env)
+)
+register_policy("random", "uniform random actions", lambda env, seed: RandomPolicy(env, seed))
+register_policy("idle", "zero actions", lambda env, seed: IdlePolicy(env))

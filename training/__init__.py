@@ -3,45 +3,13 @@
 ``import training`` stays light (no torch, no SB3); ``training.load_policy(path)``
 imports them when called. Modules: ``vec_env`` (the adapter), ``train`` (CLI),
 ``imitation`` (expert demonstrations, behaviour cloning), ``compare`` (CLI),
-``policy`` (a saved model as a ``policy(observations) -> actions`` callable).
+``policy`` (a saved model as a ``policy(observations) -> actions`` callable),
+``pretrained_policy`` (the shipped model, registered as the ``pretrained`` policy).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
-#: The small model shipped with the package (``make_policy("pretrained", env)``).
-PRETRAINED_DIR = Path(__file__).resolve().parent / "pretrained"
+from .loading import load_policy
+from .pretrained_policy import PRETRAINED_DIR  # also registers the "pretrained" policy with baselines.policies
 
 __all__ = ["PRETRAINED_DIR", "load_policy"]
-
-
-def load_policy(path, env=None, device: str = "cpu"):
-    """A trained model (run directory or model.zip) as ``policy(observations) -> actions``.
-
-    Deterministic, applies the run's saved observation normalisation; with ``env``,
-    refuses an env whose observation layout does not fit. See ``training.policy``;
-    an RLlib run or checkpoint goes to ``training.rllib_policy``, a BenchMARL export to
-    ``training.benchmarl_policy``.
-
-    Load only files you trust: SB3's model files are pickle-based, and unpickling runs
-    any code a crafted file carries. For SB3 runs this function unpickles nothing it can
-    avoid (``model.zip``'s pickled entries are rebuilt from ``config.json``, statistics
-    come from ``vecnormalize.json``; see ``training.policy.load_policy``); RLlib
-    checkpoints are read by Ray's own loaders; a BenchMARL export's ``policy.pt`` is a
-    pickled torch module (``training.benchmarl_policy``).
-    """
-    from .benchmarl_policy import is_benchmarl_run
-    from .rllib_policy import is_rllib_checkpoint
-
-    if is_rllib_checkpoint(path):
-        from .rllib_policy import load_rllib_policy
-
-        return load_rllib_policy(path, env=env)
-    if is_benchmarl_run(path):
-        from .benchmarl_policy import load_benchmarl_policy
-
-        return load_benchmarl_policy(path, env=env, device=device)
-    from .policy import load_policy as _load
-
-    return _load(path, env=env, device=device)

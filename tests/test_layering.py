@@ -1,0 +1,181 @@
+"""The packages stack as barswarm_env -> baselines -> training -> benchmarks: no upward import, no import cycle.
+
+Every ``import`` statement of every ``.py`` file of the four packages counts, including lazy
+imports inside functions and ``TYPE_CHECKING`` blocks (read with ``ast``, nothing is imported).
+A module may import its own layer or any lower one. An import cycle between modules is refused
+at any layer, lazy or not (a module's implicit import of its parent package is not an edge:
+Python imports the parent first by itself).
+"""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+LAYERS = ("barswarm_env", "baselines", "training", "benchmarks")
+
+
+def module_name(path: pathlib.Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+MODULES = {module_name(p): p for layer in LAYERS for p in sorted((ROOT / layer).rglob("*.py"))}
+
+
+def _resolve(name: str) -> str | None:
+    """The project module that ``import name`` loads (the longest known prefix), or None for outside ones."""
+    parts = name.split(".")
+    while parts:
+        candidate = ".".join(parts)
+        if candidate in MODULES:
+            return candidate
+        parts.pop()
+    return None
+
+
+def imports_of(module: str) -> set[str]:
+    """Project modules imported anywhere in ``module`` (relative imports resolved)."""
+    path = MODULES[module]
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - (node.level - 1)]
+                stem = ".".join(base + ([node.module] if node.module else []))
+            else:
+                stem = node.module
+            # "from pkg import sub" imports the submodule pkg.sub when there is one
+            names = [f"{stem}.{a.name}" if f"{stem}.{a.name}" in MODULES else stem for a in node.names]
+        else:
+            continue
+        for name in names:
+            target = _resolve(name)
+            if target is not None and target != module:
+                found.add(target)
+    return found
+
+
+GRAPH = {m: imports_of(m) for m in MODULES}
+
+
+def layer(module: str) -> int:
+    return LAYERS.index(module.split(".")[0])
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan), each sorted."""
+    index, low, stack, on_stack, out, counter = {}, {}, [], set(), [], [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, ()):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+def test_the_walk_sees_lazy_and_relative_imports():
+    # the checker itself: a lazy relative import inside a function is an edge
+    assert "training.policy" in GRAPH["training.loading"]  # load_policy imports it inside the function
+    assert "barswarm_env" in GRAPH["baselines.swarm_law"] or any(
+        m.startswith("barswarm_env") for m in GRAPH["baselines.swarm_law"]
+    )
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+
+
+@pytest.mark.parametrize("package", LAYERS)
+def test_no_upward_import(package):
+    upward = sorted(
+        f"{m} imports {t}"
+        for m, targets in GRAPH.items()
+        if m.split(".")[0] == package
+        for t in targets
+        if layer(t) > layer(m)
+    )
+    assert not upward, "imports against barswarm_env -> baselines -> training -> benchmarks: " + "; ".join(upward)
+
+
+#: Cycles that other branches of the same refactor remove (strict: this test fails once they are gone,
+#: so the mark is dropped on merge rather than left to hide a new cycle).
+OWNED_ELSEWHERE = {
+    "barswarm_env": "physics <-> unicycle_world and config <-> scenarios are split on the embodiment/scenario branches",
+    "baselines": "evaluate <-> size_sweep is split on the evaluation-core branch",
+}
+
+
+@pytest.mark.parametrize(
+    "package",
+    [
+        pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=OWNED_ELSEWHERE[p])) if p in OWNED_ELSEWHERE else p
+        for p in LAYERS
+    ],
+)
+def test_no_import_cycle(package):
+    found = [c for c in cycles(GRAPH) if any(m.split(".")[0] == package for m in c)]
+    assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+# ------------------------------------------------------------- the pretrained policy, registered from above
+def test_importing_training_registers_the_pretrained_policy():
+    import training
+    from baselines.policies import POLICIES
+
+    assert "pretrained" in POLICIES and training.PRETRAINED_DIR.is_dir()
+
+
+def test_pyproject_names_the_module_that_registers_pretrained():
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert project["entry-points"]["barswarm.policies"] == {"pretrained": "training.pretrained_policy"}
+
+
+def test_the_entry_point_brings_pretrained_to_an_eval_that_never_imports_training(tmp_path):
+    """What an install from this pyproject.toml gives barswarm-eval (a dist-info in tmp_path stands in for it)."""
+    import os
+    import subprocess
+    import sys
+
+    info = tmp_path / "barswarm-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text("Metadata-Version: 2.1\nName: barswarm\nVersion: 0.1.0\n")
+    (info / "entry_points.txt").write_text("[barswarm.policies]\npretrained = training.pretrained_policy\n")
+    code = (
+        "import sys; from baselines.policies import POLICIES, make_policy; "
+        "assert 'training' not in sys.modules; names = list(POLICIES); "
+        "print(names, 'training' in sys.modules)"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "'pretrained'" in proc.stdout and proc.stdout.strip().endswith("True")
