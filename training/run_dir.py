@@ -20,6 +20,8 @@ from pathlib import Path
 
 from baselines.cli import check_writable_dir, matching_files, remove_matching
 
+from .args_cli import field_types, type_name, value_fits
+
 CONFIG_NAME = "config.json"
 
 
@@ -112,29 +114,10 @@ def resumed_args(args, given: set[str], saved: dict, overrides, out: Path):
             f"--resume takes the run's settings from {out / CONFIG_NAME}; cannot change "
             + ", ".join("--" + k.replace("_", "-") for k in changed)
         )
-    fields = {f.name: f for f in dataclasses.fields(args)}
-    taken = {k: v for k, v in saved_args.items() if k not in overrides and k in fields}
+    kinds = field_types(type(args))
+    taken = {k: v for k, v in saved_args.items() if k not in overrides and k in kinds}
     for key, value in taken.items():
-        if not _fits(str(fields[key].type), value):
-            raise ValueError(
-                f"--resume: {out / CONFIG_NAME} is invalid: args.{key} = {value!r} is not of type {fields[key].type}"
-            )
+        if not value_fits(kinds[key], value):
+            kind = type_name(kinds[key])
+            raise ValueError(f"--resume: {out / CONFIG_NAME} is invalid: args.{key} = {value!r} is not of type {kind}")
     return dataclasses.replace(args, **taken)
-
-
-_SCALARS = {"int": (int,), "float": (int, float), "str": (str,), "bool": (bool,)}
-
-
-def _fits(kind: str, value) -> bool:
-    """Does a JSON ``value`` fit a dataclass field annotated ``kind`` ("int", "float | None", "list[int]", ...)?"""
-    kind = kind.replace(" ", "")
-    if kind.endswith("|None"):
-        return value is None or _fits(kind[: -len("|None")], value)
-    if kind.startswith("list[") and kind.endswith("]"):
-        return isinstance(value, list) and all(_fits(kind[5:-1], v) for v in value)
-    allowed = _SCALARS.get(kind)
-    if allowed is None:
-        return True  # a kind this check does not know: the trainer's validation decides
-    if isinstance(value, bool) and kind != "bool":
-        return False
-    return isinstance(value, allowed)

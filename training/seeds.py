@@ -92,3 +92,20 @@ class EpisodeSeeds:
 
     def __repr__(self) -> str:
         return f"EpisodeSeeds(base={self.base}, slot={self.slot}, n_slots={self.n_slots}, episodes={self.episodes})"
+
+
+def segment_base(seed: int, rollouts: list | None = None) -> int:
+    """First env seed of a run segment: ``train_seed_base(seed)`` for a new run; for a resumed one (``rollouts``:
+    the [first, last] seed ranges of the segments before), the seed after every one of them.
+
+    Episode e of sampling sub-env ``slot`` then starts from ``segment_base + slot + e * n_slots``.
+    """
+    ranges = [r for r in (rollouts or []) if r]
+    if rollouts is None:
+        return train_seed_base(seed)
+    return max([train_seed_base(seed) - 1, *(int(hi) for _, hi in ranges)]) + 1
+
+
+def first_episode_range(base: int, n_slots: int) -> list[int]:
+    """[first, last] seed of the first episode of every one of ``n_slots`` copies: ``[base, base + n_slots - 1]``."""
+    return [base, base + _check_int("n_slots", n_slots, 1) - 1]

@@ -1,0 +1,205 @@
+"""The arguments of ``training.train`` (SB3): ``TrainArgs``, its command line and its checks.
+
+Every option is one field of ``TrainArgs`` (``training.args_cli.arg``: default and help);
+the command line is generated from the fields. ``validate`` checks every value before anything
+is written and returns the env config; errors are ``TrainError`` (one line, exit status 2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from . import run_plan
+from .args_cli import arg, dataclass_parser, parse_given
+from .seeds import TRAIN_SEED_BLOCK
+
+PROG = "barswarm-train"
+DESCRIPTION = "Train one parameter-shared policy for every bar with Stable-Baselines3 (python -m training.train)."
+
+ALGOS = ("ppo", "sac")
+
+LOG_STD_BOUND = 20.0
+"""``--log-std-init`` must lie in [-20, 20]: the initial std exp(+-20) stays a usable float32 scale."""
+
+
+@dataclass
+class TrainArgs:
+    """Arguments of ``training.train`` (defaults: the documented recipe)."""
+
+    algo: str = arg("ppo", "RL algorithm: ppo or sac")
+    total_timesteps: int = arg(
+        15_000_000, "agent transitions to train for in total (with --resume: including the checkpoint's)"
+    )
+    scenario: str = arg(
+        "paper_simulation", "env scenario preset (paper_simulation: the paper's 10 bars in a 6 m square)"
+    )
+    n_bars: int | None = arg(None, "override the scenario's number of bars")
+    collision_penalty: float = arg(
+        10.0,
+        "training reward: the env's collision_penalty per new contact (env default 1.0; 10 trades a little J "
+        "for fewer contacts, see the README); metrics do not depend on it",
+    )
+    action_cost: float = arg(
+        0.01,
+        "training reward: minus this times ||action||^2 per agent and step (training.vec_env.ActionCost); "
+        "makes resting still pay, which the potential reward alone does not",
+    )
+    env: list[str] = arg(
+        factory=list,
+        help="any env config field as KEY=VALUE (repeatable, applied last), e.g. --env max_cycles=300",
+    )
+    n_envs: int = arg(8, "env copies batched in one VecEnv (each gives n_bars parameter-shared slots)")
+    n_workers: int = arg(
+        0, "native VecEnv: worker processes stepping copies beside the training process (0: none; 1 on 2 cores)"
+    )
+    seed: int = arg(0, "seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6)")
+    out: str = arg("runs/train", "run directory: model.zip, config.json, tb/, checkpoints/, eval_history.csv")
+    resume: bool = arg(False, "continue the run in --out from its latest checkpoint, up to --total-timesteps")
+    overwrite: bool = arg(
+        False,
+        "start afresh in an --out that already holds a run, deleting its model, checkpoints, logs and history",
+    )
+    vec_env: str = arg("native", "native (training.vec_env.BarSwarmVecEnv) or supersuit (PettingZoo tutorial route)")
+    normalize: bool = arg(
+        True, "VecNormalize observations (statistics saved beside the model and applied at load time)"
+    )
+    norm_reward: bool = arg(True, "VecNormalize also scales rewards by the running std of the discounted return")
+    bc_warmstart: int = arg(0, "expert episodes for a behaviour-cloning warm start before RL (0: learn from scratch)")
+    bc_epochs: int = arg(30, "behaviour-cloning epochs over the demonstrations")
+    bc_noise: float = arg(
+        0.2, "std of the Gaussian noise on the executed expert action while collecting (labels stay clean)"
+    )
+    bc_value_epochs: int = arg(5, "PPO only: epochs fitting the critic to the demonstrations' discounted returns")
+    learning_rate: float = arg(3e-4, "Adam learning rate (RL)")
+    lr_schedule: str = arg(
+        "linear",
+        "constant, or linear: decay the learning rate to 0 at --total-timesteps (steadier final policy)",
+    )
+    n_steps: int = arg(256, "PPO: steps per slot per rollout (rollout size n_steps * n_envs * n_bars)")
+    batch_size: int = arg(4096, "minibatch size")
+    n_epochs: int = arg(5, "PPO: epochs over each rollout")
+    gamma: float = arg(
+        0.99, "discount factor (0.99: a horizon of about 100 steps = 5 s, the expert's aggregation time)"
+    )
+    gae_lambda: float = arg(0.95, "PPO: GAE lambda")
+    clip_range: float = arg(0.2, "PPO: clipping of the probability ratio")
+    ent_coef: float = arg(0.0, "PPO: entropy bonus")
+    vf_coef: float = arg(0.5, "PPO: value loss weight")
+    max_grad_norm: float = arg(0.5, "PPO: gradient clipping")
+    target_kl: float | None = arg(None, "PPO: stop an update early when the KL to the old policy exceeds this")
+    log_std_init: float = arg(-1.0, "initial log std of the Gaussian policy (PPO) / of SAC's actor")
+    net_arch: list[int] = arg([64, 64], "hidden layers of the policy and value networks, e.g. --net-arch 64 64")
+    buffer_size: int = arg(1_000_000, "SAC: replay buffer size")
+    learning_starts: int = arg(10_000, "SAC: transitions before learning starts")
+    train_freq: int = arg(1, "SAC: env steps between updates")
+    gradient_steps: int = arg(4, "SAC: gradient steps per update")
+    tau: float = arg(0.005, "SAC: target network update rate")
+    eval_freq: int = arg(500_000, "timesteps between evaluations (0: only at start and end)")
+    eval_episodes: int = arg(5, "deterministic episodes per evaluation")
+    eval_seed: int = arg(100, "first held-out seed of the evaluation callback")
+    checkpoint_freq: int = arg(1_000_000, "timesteps between checkpoints")
+    progress_bar: bool = arg(True, "SB3's progress bar (tqdm + rich)")
+    torch_threads: int = arg(1, "torch intra-op threads (1 leaves the other core to the env and to others)")
+    verbose: int = arg(0, "SB3 verbosity (0, 1, 2)")
+
+
+#: Options that --resume takes from the command line; the rest come from the run's config.json.
+RESUME_OVERRIDES = (
+    *("total_timesteps", "out", "resume", "overwrite", "progress_bar", "verbose", "torch_threads"),
+    "n_workers",  # results do not depend on it
+)
+
+#: What a run writes into --out, as patterns of paths relative to it (only these are removed by --overwrite).
+RUN_FILES = (
+    *(r"model\.zip", r"vecnormalize\.pkl", r"eval_history\.csv", r"(config|bc|vecnormalize)\.json(\.tmp)?"),
+    r"checkpoints/model_(vecnormalize_)?\d+_steps\.(zip|pkl|json(\.tmp)?)",
+    r"tb/(ppo|sac)_\d+/events\.out\.tfevents\..+",
+)
+
+
+class TrainError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+# ------------------------------------------------------------------ command line
+def build_parser():
+    return dataclass_parser(TrainArgs, PROG, DESCRIPTION, choices={"algo": list(ALGOS)})
+
+
+def parse_args(argv=None) -> tuple[TrainArgs, set[str]]:
+    """(arguments, names given on the command line)."""
+    return parse_given(TrainArgs, build_parser(), argv)
+
+
+def env_kwargs(args: TrainArgs) -> dict:
+    return run_plan.env_kwargs(args, collision_penalty=args.collision_penalty)
+
+
+def validate(args: TrainArgs):
+    """Check the arguments; return the env config. Raises ``TrainError``."""
+    if args.algo not in ALGOS:
+        raise TrainError(f"--algo {args.algo!r} is invalid: choose from {', '.join(ALGOS)}")
+    if args.lr_schedule not in ("constant", "linear"):
+        raise TrainError(f"--lr-schedule {args.lr_schedule!r} is invalid: choose constant or linear")
+    if args.vec_env not in ("native", "supersuit"):
+        raise TrainError(f"--vec-env {args.vec_env!r} is invalid: choose native or supersuit")
+    if args.total_timesteps < 0 or (args.total_timesteps == 0 and not args.bc_warmstart):
+        raise TrainError(
+            f"--total-timesteps={args.total_timesteps} is invalid: must be >= 1 (0 only with --bc-warmstart: BC alone)"
+        )
+    for name in ("n_envs", "n_steps", "batch_size", "n_epochs", "eval_episodes"):
+        if getattr(args, name) < 1:
+            raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 1")
+    if not 0 <= args.n_workers < args.n_envs:
+        raise TrainError(f"--n-workers={args.n_workers} is invalid: must be from 0 to --n-envs - 1 = {args.n_envs - 1}")
+    if args.n_workers and args.vec_env != "native":
+        raise TrainError(f"--n-workers={args.n_workers} needs --vec-env native (SuperSuit has its own num_cpus)")
+    for name in ("bc_warmstart", "eval_freq", "seed", "eval_seed", "action_cost", "learning_starts", "verbose"):
+        if getattr(args, name) < 0:
+            raise TrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 0")
+    check_hyperparameters(args)
+    if args.checkpoint_freq < 1:
+        raise TrainError(f"--checkpoint-freq={args.checkpoint_freq} is invalid: must be >= 1")
+    if not 0 < args.gamma <= 1:
+        raise TrainError(f"--gamma={args.gamma} is invalid: must be in (0, 1]")
+    if args.bc_warmstart == 1:
+        raise TrainError("--bc-warmstart=1 is invalid: need >= 2 episodes (one is held out for validation)")
+    if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
+        raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
+    return run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
+
+
+def _flag(name: str) -> str:
+    return "--" + name.replace("_", "-")
+
+
+def check_hyperparameters(args: TrainArgs) -> None:
+    """Refuse values that would crash or poison training (NaN weights) before anything is written."""
+    for f in dataclasses.fields(args):  # also guards values taken from a config.json on --resume
+        value = getattr(args, f.name)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise TrainError(f"{_flag(f.name)}={value} is invalid: must be a finite number")
+    for name in ("learning_rate", "clip_range", "max_grad_norm"):
+        if getattr(args, name) <= 0:
+            raise TrainError(f"{_flag(name)}={getattr(args, name)} is invalid: must be > 0")
+    for name in ("ent_coef", "vf_coef", "bc_noise", "bc_value_epochs"):
+        if getattr(args, name) < 0:
+            raise TrainError(f"{_flag(name)}={getattr(args, name)} is invalid: must be >= 0")
+    for name in ("bc_epochs", "buffer_size", "train_freq", "torch_threads"):
+        if getattr(args, name) < 1:
+            raise TrainError(f"{_flag(name)}={getattr(args, name)} is invalid: must be >= 1")
+    if not (args.gradient_steps >= 1 or args.gradient_steps == -1):
+        raise TrainError(f"--gradient-steps={args.gradient_steps} is invalid: must be >= 1, or -1 (one per env step)")
+    if args.target_kl is not None and args.target_kl <= 0:
+        raise TrainError(f"--target-kl={args.target_kl} is invalid: must be > 0")
+    if not 0 <= args.gae_lambda <= 1:
+        raise TrainError(f"--gae-lambda={args.gae_lambda} is invalid: must be in [0, 1]")
+    if not 0 < args.tau <= 1:
+        raise TrainError(f"--tau={args.tau} is invalid: must be in (0, 1]")
+    if abs(args.log_std_init) > LOG_STD_BOUND:
+        bound = LOG_STD_BOUND
+        raise TrainError(f"--log-std-init={args.log_std_init} is invalid: must be in [-{bound}, {bound}]")
+    if any(units < 1 for units in args.net_arch):
+        raise TrainError(f"--net-arch {' '.join(map(str, args.net_arch))} is invalid: every layer needs >= 1 unit")
