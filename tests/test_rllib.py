@@ -252,8 +252,10 @@ def test_cli_misuse_is_one_line_without_starting_ray(args, message, tmp_path):
 
 
 def test_benchmark_prints_env_steps_per_second_for_each_runner_count(capsys):
+    from benchmarks import bench_rllib
+
     argv = [*SMALL, "--benchmark-runners", "1,2", "--benchmark-iterations", "1", "--num-cpus", "2"]
-    assert rllib_train.main(argv) == 0
+    assert bench_rllib.main(argv) == 0
     assert not ray.is_initialized()  # the local Ray it started is shut down
     report = json.loads(capsys.readouterr().out)
     assert [r["num_env_runners"] for r in report["results"]] == [1, 2]
@@ -261,6 +263,17 @@ def test_benchmark_prints_env_steps_per_second_for_each_runner_count(capsys):
         assert r["env_steps"] == 100 and r["train_env_steps_per_s"] > 0 and r["sample_env_steps_per_s"] > 0
         assert r["sample_env_steps"] >= 100
     assert report["results"][0]["train_speedup"] == 1.0
+
+
+def test_the_trainer_points_the_benchmark_options_to_benchmarks_bench_rllib(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "training.rllib_train", "--benchmark-runners", "1,2", "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "benchmarks.bench_rllib" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
 
 
 def test_same_seed_and_hash_seed_repeat_bit_for_bit(tmp_path):
