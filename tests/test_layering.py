@@ -179,3 +179,36 @@ def test_the_entry_point_brings_pretrained_to_an_eval_that_never_imports_trainin
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "'pretrained'" in proc.stdout and proc.stdout.strip().endswith("True")
+
+
+# ------------------------------------------------------------- module shape of training/
+def test_no_module_getattr_in_the_packages():
+    """Names are defined where they are looked up; no module builds its attributes lazily (PEP 562)."""
+    found = [
+        m
+        for m, path in MODULES.items()
+        if any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in ast.parse(path.read_text()).body)
+    ]
+    assert not found, f"module __getattr__ in {found}"
+
+
+MAX_LINES = 400
+#: Files of other branches of the same refactor (strict: fails once they are short, so the mark goes on merge).
+LONG_ELSEWHERE = {"training.compare": "split on the evaluation-core branch"}
+
+
+@pytest.mark.parametrize(
+    "module",
+    [
+        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=LONG_ELSEWHERE[m])) if m in LONG_ELSEWHERE else m
+        for m in MODULES
+        if m.split(".")[0] == "training"
+    ],
+)
+def test_training_modules_are_short_or_say_why(module):
+    path = MODULES[module]
+    n_lines = len(path.read_text().splitlines())
+    docstring = ast.get_docstring(ast.parse(path.read_text())) or ""
+    assert n_lines <= MAX_LINES or f"longer than {MAX_LINES} lines because" in docstring.lower(), (
+        f"{path.relative_to(ROOT)} has {n_lines} lines and its docstring gives no reason"
+    )
