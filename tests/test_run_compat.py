@@ -3,7 +3,9 @@
 ``tests/fixtures/sb3_run_format1`` is a run written by the trainer as it was before
 ``training.run_plan`` existed (commit 6074225), with the command recorded in its
 ``config.json`` (``--net-arch 8 8 --total-timesteps 96 --checkpoint-freq 48``, 3 bars,
-16-step episodes); only its last checkpoint (96 timesteps) and the record are kept.
+16-step episodes); only its last checkpoint (96 timesteps) and the record are kept. ``tests/fixtures/rllib_run_format1``
+is an RLlib run of the same commit (one iteration, ``--hiddens 8 8``; its command is in its
+``config.json``), 236 KB.
 """
 
 from __future__ import annotations
@@ -22,7 +24,8 @@ pytest.importorskip("stable_baselines3")
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from training import load_policy  # noqa: E402
 
-FIXTURE = pathlib.Path(__file__).resolve().parent / "fixtures" / "sb3_run_format1"
+FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
+FIXTURE = FIXTURES / "sb3_run_format1"
 
 
 def _train(*args):
@@ -66,3 +69,27 @@ def test_a_run_of_a_newer_format_is_refused_with_the_reason(old_run):
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "run format 2" in lines[0] and "reads formats 1..1" in lines[0], proc.stderr
+
+
+def test_an_rllib_run_of_the_old_trainer_resumes_and_its_checkpoint_loads(tmp_path):
+    pytest.importorskip("ray")
+    import csv
+
+    run = tmp_path / "rllib"
+    shutil.copytree(FIXTURES / "rllib_run_format1", run)
+    argv = [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(run), "--iterations", "2"]
+    proc = subprocess.run([*argv, "--num-cpus", "1"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["status"] == "done" and cfg["iterations"] == 2 and cfg["library"] == "rllib"
+    assert [s["resumed"] for s in cfg["segments"]] == [False, True]
+    assert cfg["checkpoints"] == ["checkpoints/iter_000001", "checkpoints/iter_000002"]
+    (lo1, hi1), (lo2, _) = cfg["training_seeds"]["rollouts"]
+    assert lo2 == hi1 + 1
+    with (run / "metrics.csv").open(newline="") as fh:
+        assert [int(r["iteration"]) for r in csv.DictReader(fh)] == [1, 2]
+    env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
+    obs, _ = env.reset(seed=3)
+    actions = load_policy(run / "checkpoints" / "iter_000001", env=env)(obs)
+    values = np.stack([actions[a] for a in env.possible_agents])
+    assert np.isfinite(values).all() and np.abs(values).max() <= 1.0

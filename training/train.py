@@ -177,9 +177,9 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> No
     )
 
 
-def episodes_per_copy(args: TrainArgs, config, timesteps: int) -> float:
-    """Episodes each env copy plays in ``timesteps`` agent transitions."""
-    return timesteps / (args.n_envs * config.n_bars * config.max_cycles)
+def transitions_per_episode_round(args: TrainArgs, config) -> int:
+    """Agent transitions while every env copy plays one episode."""
+    return args.n_envs * config.n_bars * config.max_cycles
 
 
 def start_resumed(plan: Plan, out: Path) -> Segment:
@@ -187,7 +187,7 @@ def start_resumed(plan: Plan, out: Path) -> Segment:
     from stable_baselines3.common.utils import set_random_seed
 
     args, config, steps = plan.args, plan.config, plan.done
-    first_episode = int(episodes_per_copy(args, config, steps)) + 1
+    first_episode = steps // transitions_per_episode_round(args, config) + 1
     venv = make_vec_env(args, config, train_seed_base(args.seed), first_episode=first_episode)
     if args.normalize:
         venv = load_statistics(plan.checkpoint, out, venv)
@@ -204,7 +204,7 @@ def reserve_rollout_seeds(seg: Segment, args: TrainArgs, config) -> None:
     inner = seg.venv.unwrapped
     if not hasattr(inner, "seeds_used"):
         return  # SuperSuit: its seeds are not tracked
-    per_copy = math.ceil(episodes_per_copy(args, config, seg.remaining)) + 1
+    per_copy = math.ceil(seg.remaining / transitions_per_episode_round(args, config)) + 1
     base = inner.base_seed + inner.first_episode * args.n_envs
     seg.rollout_range = [base, base + per_copy * args.n_envs - 1]
     seg.record["training_seeds"]["rollouts"].append(seg.rollout_range)
