@@ -32,7 +32,11 @@ class RLlibArgs:
         "paper_simulation", "env scenario preset (paper_simulation: the paper's 10 bars in a 6 m square)"
     )
     n_bars: int | None = arg(None, "override the scenario's number of bars")
-    env: list[str] = arg(factory=list, help="any env config field as KEY=VALUE (repeatable), e.g. --env max_cycles=300")
+    env: list[str] = arg(
+        factory=list,
+        help="any env config field as KEY=VALUE (repeatable), e.g. --env max_cycles=300",
+        metavar="KEY=VALUE",
+    )
     seed: int = arg(
         0,
         "seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6, as in "
@@ -48,7 +52,9 @@ class RLlibArgs:
     clip_param: float = arg(0.2, "PPO clipping of the probability ratio")
     entropy_coeff: float = arg(0.0, "entropy bonus")
     hiddens: list[int] = arg(
-        [64, 64], "hidden layers of the policy and of the (separate) value network, e.g. --hiddens 64 64"
+        [64, 64],
+        "hidden layers of the policy and of the (separate) value network, e.g. --hiddens 64 64",
+        metavar="UNITS",
     )
     checkpoint_freq: int = arg(10, "iterations between checkpoints (the last iteration is always checkpointed)")
     resume: bool = arg(

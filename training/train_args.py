@@ -49,6 +49,7 @@ class TrainArgs:
     env: list[str] = arg(
         factory=list,
         help="any env config field as KEY=VALUE (repeatable, applied last), e.g. --env max_cycles=300",
+        metavar="KEY=VALUE",
     )
     n_envs: int = arg(8, "env copies batched in one VecEnv (each gives n_bars parameter-shared slots)")
     n_workers: int = arg(
@@ -90,7 +91,9 @@ class TrainArgs:
     max_grad_norm: float = arg(0.5, "PPO: gradient clipping")
     target_kl: float | None = arg(None, "PPO: stop an update early when the KL to the old policy exceeds this")
     log_std_init: float = arg(-1.0, "initial log std of the Gaussian policy (PPO) / of SAC's actor")
-    net_arch: list[int] = arg([64, 64], "hidden layers of the policy and value networks, e.g. --net-arch 64 64")
+    net_arch: list[int] = arg(
+        [64, 64], "hidden layers of the policy and value networks, e.g. --net-arch 64 64", metavar="UNITS"
+    )
     buffer_size: int = arg(1_000_000, "SAC: replay buffer size")
     learning_starts: int = arg(10_000, "SAC: transitions before learning starts")
     train_freq: int = arg(1, "SAC: env steps between updates")
