@@ -100,3 +100,14 @@ def test_bad_indices_are_refused_by_name(call, error, message):
 
 def test_numpy_integers_are_accepted():
     assert episode_seed(np.int64(10), np.int32(1), np.uint8(2), 3) == 10 + 1 + 2 * 3
+
+
+def test_a_resumed_segment_starts_after_every_seed_recorded_before():
+    from training.seeds import first_episode_range, segment_base
+
+    base = train_seed_base(2)
+    assert segment_base(2) == segment_base(2, []) == base
+    assert segment_base(2, [[base, base + 9], None, [base + 10, base + 14]]) == base + 15
+    assert first_episode_range(base, 4) == [base, base + 3]
+    with pytest.raises(ValueError, match="n_slots=0"):
+        first_episode_range(base, 0)

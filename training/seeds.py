@@ -7,6 +7,8 @@
   ``reset(seed=episode_seed(base, slot, e, n_slots)) = base + slot + e * n_slots``: every
   (copy, episode) pair has its own seed, and a run's seeds form one range from ``base``.
   ``training.vec_env.BarSwarmVecEnv`` numbers its copies 0..M-1.
+* A resumed segment starts from ``segment_base(seed, rollouts)``: the seed after every
+  training seed of the segments before (their [first, last] ranges from ``config.json``).
 * RLlib: the copies are the sub-envs of the sampling env runners (``rllib_slot``).
   RLlib itself would seed sub-env ``i`` of env runner ``k`` once, with ``seed + k + i``
   (and let later episodes continue that env's generator), so with several runners and
@@ -100,9 +102,9 @@ def segment_base(seed: int, rollouts: list | None = None) -> int:
 
     Episode e of sampling sub-env ``slot`` then starts from ``segment_base + slot + e * n_slots``.
     """
-    ranges = [r for r in (rollouts or []) if r]
     if rollouts is None:
         return train_seed_base(seed)
+    ranges = [r for r in rollouts if r]
     return max([train_seed_base(seed) - 1, *(int(hi) for _, hi in ranges)]) + 1
 
 
