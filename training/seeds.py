@@ -7,6 +7,8 @@
   ``reset(seed=episode_seed(base, slot, e, n_slots)) = base + slot + e * n_slots``: every
   (copy, episode) pair has its own seed, and a run's seeds form one range from ``base``.
   ``training.vec_env.BarSwarmVecEnv`` numbers its copies 0..M-1.
+* A resumed segment starts from ``segment_base(seed, rollouts)``: the seed after every
+  training seed of the segments before (their [first, last] ranges from ``config.json``).
 * RLlib: the copies are the sub-envs of the sampling env runners (``rllib_slot``).
   RLlib itself would seed sub-env ``i`` of env runner ``k`` once, with ``seed + k + i``
   (and let later episodes continue that env's generator), so with several runners and
@@ -92,3 +94,20 @@ class EpisodeSeeds:
 
     def __repr__(self) -> str:
         return f"EpisodeSeeds(base={self.base}, slot={self.slot}, n_slots={self.n_slots}, episodes={self.episodes})"
+
+
+def segment_base(seed: int, rollouts: list | None = None) -> int:
+    """First env seed of a run segment: ``train_seed_base(seed)`` for a new run; for a resumed one (``rollouts``:
+    the [first, last] seed ranges of the segments before), the seed after every one of them.
+
+    Episode e of sampling sub-env ``slot`` then starts from ``segment_base + slot + e * n_slots``.
+    """
+    if rollouts is None:
+        return train_seed_base(seed)
+    ranges = [r for r in rollouts if r]
+    return max([train_seed_base(seed) - 1, *(int(hi) for _, hi in ranges)]) + 1
+
+
+def first_episode_range(base: int, n_slots: int) -> list[int]:
+    """[first, last] seed of the first episode of every one of ``n_slots`` copies: ``[base, base + n_slots - 1]``."""
+    return [base, base + _check_int("n_slots", n_slots, 1) - 1]
