@@ -16,9 +16,13 @@ the paper's matrices A and L = D - A.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .config import BarSwarmConfig
+if TYPE_CHECKING:  # annotations only: the scenarios package imports this module while config loads
+    from .config import BarSwarmConfig
+
 
 
 def complete_edges(n: int) -> np.ndarray:

@@ -16,69 +16,19 @@ command-line error.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 from barswarm_env import barswarm_v0
 from barswarm_env.metrics import cohesion_bound
 
-from .cli import OneLineParser, check_seed, fail, parse_env_overrides, results_dir
+from .cli import check_seed, fail, results_dir
+from .evaluate_args import EPISODES_NAME, GIF_FPS, PROG, RESULT_FILES, build_parser, env_kwargs, parse_policies
 from .evaluation import EpisodeError, evaluate, named_entry
-from .evaluation.options import add_run_options
 from .evaluation.rollout import by_policy
-from .evaluation.sizes import SWEEP_FILES
 from .evaluation.writers import episode_logger, metric_table, write_summary
-from .policies import DEFAULT_POLICIES, POLICIES, make_policy
-
-PROG = "barswarm-eval"
-EPISODES_NAME = "episodes.jsonl"
-#: What the evaluation writes into --out (patterns; --overwrite removes only these).
-RESULT_FILES = (
-    r"summary\.(json|csv|md)",
-    r"episodes\.jsonl",
-    r"fig1_.+\.png",
-    r"comparison\.png",
-    r"episode_.+\.gif",
-    *SWEEP_FILES,
-)
-#: Frames per second of the ``--gif`` animation.
-GIF_FPS = 20
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
-    p.add_argument(
-        "--policies",
-        default=",".join(DEFAULT_POLICIES),
-        help=f"comma-separated, from: {', '.join(POLICIES)} (default: %(default)s)",
-    )
-    p.add_argument("--scenario", default="paper_simulation", help="scenario preset (default: %(default)s)")
-    p.add_argument("--n-bars", type=int, default=None, help="override the scenario's number of bars")
-    p.add_argument("--topology", default=None, help="complete | ring | random | proximity")
-    p.add_argument("--consensus", default=None, help="paper | nematic | none")
-    p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
-    add_run_options(p, episodes=5, out_required=False)
-    return p
-
-
-def env_kwargs(args) -> dict:
-    kwargs = {"scenario": args.scenario, **parse_env_overrides(args.env)}
-    for key in ("n_bars", "topology", "consensus"):
-        if getattr(args, key) is not None:
-            kwargs[key] = getattr(args, key)
-    return kwargs
-
-
-def parse_policies(text: str) -> list[str]:
-    """``--policies`` as a list of known names; a clear ValueError otherwise."""
-    policies = [p.strip() for p in text.split(",") if p.strip()]
-    if not policies:
-        raise ValueError(f"--policies {text!r} names no policy: choose from {', '.join(POLICIES)}")
-    for name in policies:
-        if name not in POLICIES:
-            raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
-    return policies
+from .policies import make_policy
+from .size_sweep import run_from_args
 
 
 def write_outputs(episodes, out: Path, config) -> list[Path]:
@@ -105,8 +55,6 @@ def write_gif(frames, path: Path, fps: int) -> Path:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     if args.sizes is not None:
-        from .size_sweep import run_from_args
-
         return run_from_args(args)
     try:
         policies = parse_policies(args.policies)

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from .cli import fail, results_dir
+from .evaluate_args import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
 from .evaluation import EpisodeError, evaluate, named_entry
 from .evaluation.metrics import components, final_clusters  # noqa: F401  (their home before the core)
 from .evaluation.sizes import merge, parse_sizes, plan_sizes, write_sweep
@@ -43,8 +44,6 @@ def write_outputs(rows, out: Path, meta: dict, skipped=()) -> list[Path]:
 
 def run_from_args(args) -> int:
     """``barswarm-eval --sizes ...`` (``baselines.evaluate`` arguments): validate, sweep, print, write; exit status."""
-    from .evaluate import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
-
     try:
         overrides = env_kwargs(args)
         sizes = parse_sizes(args.sizes)

@@ -129,7 +129,6 @@ def test_no_upward_import(package):
 #: so the mark is dropped on merge rather than left to hide a new cycle).
 OWNED_ELSEWHERE = {
     "barswarm_env": "physics <-> unicycle_world and config <-> scenarios are split on the embodiment/scenario branches",
-    "baselines": "evaluate <-> size_sweep is split on the evaluation-core branch",
 }
 
 
@@ -194,7 +193,7 @@ def test_no_module_getattr_in_the_packages():
 
 MAX_LINES = 400
 #: Files of other branches of the same refactor (strict: fails once they are short, so the mark goes on merge).
-LONG_ELSEWHERE = {"training.compare": "split on the evaluation-core branch"}
+LONG_ELSEWHERE: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(

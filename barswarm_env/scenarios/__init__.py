@@ -6,39 +6,37 @@ reward terms, metrics and drawing), one small module per scenario behind one pro
 spawn sampler and pose validation, ``statics`` the static bodies (walls, trunks).
 docs/extending-scenarios.md shows how to add one.
 
-Names are resolved lazily (PEP 562) so that ``config`` can import the registry
-without loading the scenario modules (which import ``config``).
+None of these modules imports ``config`` at run time (only for annotations), so
+``config`` can import the registry, which loads this package, without a cycle; the
+scenario modules themselves are imported by the registry on first use.
 """
 
 from __future__ import annotations
 
-import importlib
+from .base import Scenario, make_scenario
+from .registry import register, scenario_class, scenario_names, unregister
+from .spawn import (
+    LINK_MARGIN,
+    SPAWN_ATTEMPTS,
+    first_clear_numpy,
+    sample_connected_poses,
+    sample_poses,
+    validate_poses,
+)
+from .statics import StaticBodies
 
-_EXPORTS = {
-    "Scenario": "base",
-    "make_scenario": "base",
-    "StaticBodies": "statics",
-    "register": "registry",
-    "unregister": "registry",
-    "scenario_class": "registry",
-    "scenario_names": "registry",
-    "sample_poses": "spawn",
-    "sample_connected_poses": "spawn",
-    "validate_poses": "spawn",
-    "first_clear_numpy": "spawn",
-    "SPAWN_ATTEMPTS": "spawn",
-    "LINK_MARGIN": "spawn",
-}
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str):
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_EXPORTS))
+__all__ = [
+    "LINK_MARGIN",
+    "SPAWN_ATTEMPTS",
+    "Scenario",
+    "StaticBodies",
+    "first_clear_numpy",
+    "make_scenario",
+    "register",
+    "sample_connected_poses",
+    "sample_poses",
+    "scenario_class",
+    "scenario_names",
+    "unregister",
+    "validate_poses",
+]

@@ -1,0 +1,64 @@
+"""What ``barswarm-eval`` accepts and writes: its options, policy names, env overrides, output files.
+
+Shared by the two modes of the command, ``baselines.evaluate`` (one setting) and
+``baselines.size_sweep`` (``--sizes``), so that neither imports the other.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from .cli import OneLineParser, parse_env_overrides
+from .evaluation.options import add_run_options
+from .evaluation.sizes import SWEEP_FILES
+from .policies import DEFAULT_POLICIES, POLICIES
+
+PROG = "barswarm-eval"
+DESCRIPTION = "Scripted evaluation: the project's main job (``python -m baselines.evaluate``, ``barswarm-eval``)."
+EPISODES_NAME = "episodes.jsonl"
+#: What the evaluation writes into --out (patterns; --overwrite removes only these).
+RESULT_FILES = (
+    r"summary\.(json|csv|md)",
+    r"episodes\.jsonl",
+    r"fig1_.+\.png",
+    r"comparison\.png",
+    r"episode_.+\.gif",
+    *SWEEP_FILES,
+)
+#: Frames per second of the ``--gif`` animation.
+GIF_FPS = 20
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = OneLineParser(prog=PROG, description=DESCRIPTION)
+    p.add_argument(
+        "--policies",
+        default=",".join(DEFAULT_POLICIES),
+        help=f"comma-separated, from: {', '.join(POLICIES)} (default: %(default)s)",
+    )
+    p.add_argument("--scenario", default="paper_simulation", help="scenario preset (default: %(default)s)")
+    p.add_argument("--n-bars", type=int, default=None, help="override the scenario's number of bars")
+    p.add_argument("--topology", default=None, help="complete | ring | random | proximity")
+    p.add_argument("--consensus", default=None, help="paper | nematic | none")
+    p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
+    add_run_options(p, episodes=5, out_required=False)
+    return p
+
+
+def env_kwargs(args) -> dict:
+    kwargs = {"scenario": args.scenario, **parse_env_overrides(args.env)}
+    for key in ("n_bars", "topology", "consensus"):
+        if getattr(args, key) is not None:
+            kwargs[key] = getattr(args, key)
+    return kwargs
+
+
+def parse_policies(text: str) -> list[str]:
+    """``--policies`` as a list of known names; a clear ValueError otherwise."""
+    policies = [p.strip() for p in text.split(",") if p.strip()]
+    if not policies:
+        raise ValueError(f"--policies {text!r} names no policy: choose from {', '.join(POLICIES)}")
+    for name in policies:
+        if name not in POLICIES:
+            raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+    return policies
