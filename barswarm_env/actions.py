@@ -1,10 +1,11 @@
-"""Action validation and conversion from the normalised body-frame action to world velocity.
+"""Action validation, and the bar frame's conversions between normalised actions and velocities.
 
-Bar embodiment: an action is ``(forward, sideways, turn)`` in [-1, 1]^3: speed
-along the bar (towards end B), speed across it, and turn rate, scaled by
-``max_speed`` and ``max_turn_rate``. Unicycle embodiment: ``(q_A, w_A, q_B, w_B)``
-in [-1, 1]^4, each robot's linear and angular speed scaled by ``robot_max_speed``
-and ``robot_max_turn_rate``.
+What an action means is its embodiment's (``barswarm_env.embodiments``): an (N, 3)
+``(forward, sideways, turn)`` array for bars, an (N, 4) ``(q_A, w_A, q_B, w_B)`` array
+for unicycles. Validation here takes the size as an argument. ``body_to_world``,
+``world_to_body`` and ``body_velocity_to_action`` convert the bar embodiment's action
+(speed along the bar towards end B, speed across it, turn rate; scaled by
+``max_speed`` and ``max_turn_rate``), which the expert's bar-level law also speaks.
 
 Accepted: arrays (or nested lists) of real numbers, that is numpy dtype kinds
 integer, unsigned integer and floating (``REAL_KINDS``). Refused with ``TypeError``:
@@ -22,9 +23,6 @@ import numpy as np
 
 from .config import BarSwarmConfig
 
-ACTION_SIZE = 3
-#: Unicycle embodiment: (linear, angular) of robot A, then of robot B.
-UNICYCLE_ACTION_SIZE = 4
 #: numpy dtype kinds accepted as actions: signed int, unsigned int, floating (not bool "b" or complex "c").
 REAL_KINDS = "iuf"
 _ALLOWED = "an array of real numbers (integer or floating dtype)"
@@ -37,12 +35,8 @@ class ActionOutOfBoundsWarning(UserWarning):
     """An action outside [-1, 1] was clipped (issued at most once per episode)."""
 
 
-def action_size(embodiment: str) -> int:
-    return UNICYCLE_ACTION_SIZE if embodiment == "unicycle" else ACTION_SIZE
-
-
-def stack_actions(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndarray:
-    """Validate an actions dict for the live ``agents``; return (N, 3) float64, unclipped.
+def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
+    """Validate an actions dict for the live ``agents``; return (N, size) float64, unclipped.
 
     Keys, types and shapes are checked here; finiteness and clipping are left to the
     backend's ``commands`` (which calls ``raise_not_finite`` on failure).
@@ -69,7 +63,7 @@ def stack_actions(actions, agents: list[str], size: int = ACTION_SIZE) -> np.nda
     return raw.astype(float)
 
 
-def action_array(actions, agents: list[str], size: int = ACTION_SIZE) -> np.ndarray:
+def action_array(actions, agents: list[str], size: int) -> np.ndarray:
     """Validate an (N, size) action array whose row k is live agent k's; return a float64 copy, unclipped.
 
     The array form of ``stack_actions`` (for ``step_array``); finiteness is left to the backend too.
@@ -190,12 +184,3 @@ def world_to_body(velocity: np.ndarray, body_angle: np.ndarray, config: BarSwarm
     vx, vy = velocity[..., 0], velocity[..., 1]
     body = np.stack((cos * vx + sin * vy, cos * vy - sin * vx, velocity[..., 2]), axis=-1)
     return body_velocity_to_action(body, config)
-
-
-def drive_commands(act: np.ndarray, config: BarSwarmConfig, drive: np.ndarray) -> bool:
-    """Unicycle: clipped (N, 4) actions into the robots' (2N, 2) (q m/s, w rad/s); False if not finite."""
-    if not np.isfinite(act).all():
-        return False
-    scale = np.array((config.robot_max_speed, config.robot_max_turn_rate))
-    drive[:] = np.clip(act, -1.0, 1.0).reshape(-1, 2) * scale
-    return True

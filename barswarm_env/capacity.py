@@ -27,9 +27,6 @@ if TYPE_CHECKING:  # no runtime import: config validation may call check_fits
 #: check_fits refuses a config whose estimate exceeds this fraction of physical memory
 #: (the rest is left to the OS, the learner and other processes).
 MEMORY_FRACTION = 0.5
-#: Resident bytes per bar of the pymunk world (bodies, shapes, joints), by embodiment:
-#: the linear term of a fit a N + c N^2 to make_world at N = 250 ... 2000 (docs/memory.md).
-WORLD_BYTES_PER_BAR = {"bar": 8_000, "unicycle": 24_000}
 #: Peak bytes per graph pair in one step, by backend: the edge list, distances, J shares
 #: and (numpy) the neighbour sort or the dense matrix. Measured with ``complete``.
 PAIR_BYTES = {"numpy": 90, "numba": 90}
@@ -41,6 +38,13 @@ STEP_BYTES_PER_BAR = {"numpy": 2_000, "numba": 1_000}
 #: Peak bytes of one step whatever N: the numpy path's blocks of pairs (snapshot.PAIR_BLOCK,
 #: graph.CANDIDATE_BLOCK) and their temporaries.
 STEP_FIXED_BYTES = {"numpy": 30_000_000, "numba": 5_000_000}
+
+
+def world_bytes_per_bar(config: BarSwarmConfig) -> int:
+    """Resident bytes per bar of the pymunk world (bodies, shapes, joints) of the config's embodiment:
+    ``Embodiment.world_bytes_per_bar``, the linear term of a fit a N + c N^2 to make_world at
+    N = 250 ... 2000 (docs/memory.md)."""
+    return config.embodiment_model.world_bytes_per_bar
 
 
 def pair_count(config: BarSwarmConfig) -> int:
@@ -83,7 +87,7 @@ def estimated_bytes(config: BarSwarmConfig, backend: str | None = None) -> int:
     if backend not in PAIR_BYTES:
         raise ValueError(f"backend={backend!r} is invalid: must be one of {tuple(PAIR_BYTES)}")
     n = config.n_bars
-    total = STEP_FIXED_BYTES[backend] + n * (WORLD_BYTES_PER_BAR[config.embodiment] + STEP_BYTES_PER_BAR[backend])
+    total = STEP_FIXED_BYTES[backend] + n * (world_bytes_per_bar(config) + STEP_BYTES_PER_BAR[backend])
     if config.topology == "proximity":
         total += pair_count(config) * CANDIDATE_BYTES[backend]
     else:

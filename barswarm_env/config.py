@@ -25,11 +25,13 @@ from typing import Any
 
 import numpy as np
 
+from . import embodiments
 from .capacity import check_fits
+from .consensus import NAMES as CONSENSUS_MODES
 
-CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
-EMBODIMENTS = ("bar", "unicycle")
+#: The registered embodiments (``barswarm_env.embodiments``), a live view: one registered later is a choice too.
+EMBODIMENTS = embodiments.NAMES
 REWARD_MODES = ("potential", "global")
 #: What the potential's barrier b / (.) acts on: the centreline segment distance d
 #: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
@@ -42,12 +44,9 @@ SCENARIO_PRESETS: dict[str, dict[str, Any]] = {
     "paper_simulation": {"n_bars": 10, "spawn_size": 6.0},
     "paper_experiment": {"n_bars": 3, "spawn_size": 3.0},
 }
-#: Further overrides of a preset for one embodiment. Ten aggregated bars rest 0.07-0.08 m
-#: apart at b = 0.02, closer than the robots under their ends can pass (hundreds of
-#: robot-robot contacts per episode, measured); b = 0.1 keeps them clear.
-EMBODIMENT_PRESETS: dict[tuple[str, str], dict[str, Any]] = {
-    ("paper_simulation", "unicycle"): {"repulsion": 0.1},
-}
+#: Further overrides of a preset for one embodiment, keyed (scenario, embodiment): a read-only
+#: view of every registered embodiment's ``Embodiment.presets`` (e.g. the unicycles' repulsion).
+EMBODIMENT_PRESETS = embodiments.PRESETS
 
 
 #: Upper bound of the potential's gains (and of the reward's scale and penalty): far above any
@@ -70,6 +69,8 @@ MASS_RANGE = {"low": 1e-6, "high": 1e6, "why": " (outside, pymunk's moments and 
 ROUNDING_ULPS = 64
 #: Thickness (m) of the box at the core of each bar's rounded collision shape; the shape's
 #: rounding radius is bar_radius - CORE_THICKNESS / 2, so its flat sides lie at bar_radius.
+#: A constant of the shape's construction, not a setting: the capsule's size does not depend
+#: on it (only on bar_radius); it only has to be far thinner than any bar_radius.
 CORE_THICKNESS = 1e-6
 
 
@@ -142,6 +143,12 @@ class BarSwarmConfig:
     #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
     #: float rounding of that test. It also bounds start coordinates (see ``max_position``).
     start_margin: float = field(default=1e-9, metadata=_positive())
+    #: Friction coefficient of the bars' collision shapes (pymunk's Shape.friction, bar-bar contacts).
+    bar_friction: float = field(default=0.5, metadata={"low": 0.0, "high": MAX_GAIN})
+    #: unicycle: friction coefficient of the robots' discs (robot-robot contacts).
+    robot_friction: float = field(default=0.7, metadata={"low": 0.0, "high": MAX_GAIN})
+    #: unicycle: heading (rad) both robots of a bar start with, relative to the bar (pi/2: across it).
+    robot_start_heading: float = field(default=0.5 * math.pi, metadata={"low": -math.pi, "high": math.pi})
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -194,9 +201,14 @@ class BarSwarmConfig:
         return (1.0 - self.contact_correction) ** (1.0 / self.physics_dt)
 
     @property
+    def embodiment_model(self):
+        """The registered ``barswarm_env.embodiments`` plug-in named by ``embodiment``."""
+        return embodiments.get(self.embodiment)
+
+    @property
     def thinnest_radius(self) -> float:
         """Radius of the thinnest colliding body: bar_radius, or also robot_radius with robots."""
-        return min(self.bar_radius, self.robot_radius) if self.embodiment == "unicycle" else self.bar_radius
+        return self.embodiment_model.thinnest_radius(self)
 
     def actuator_pushes(self) -> dict[str, float]:
         """Per actuator bound: how far its saturated force could push its body in one physics step.
@@ -210,13 +222,7 @@ class BarSwarmConfig:
         a stronger torque only turns the body about its contact. A robot's force and torque
         move the robot and half of its bar.
         """
-        h2 = self.physics_dt**2 / self.thinnest_radius
-        if self.embodiment == "unicycle":
-            carried = self.robot_mass + 0.5 * self.bar_mass
-            lever = min(self.robot_max_torque / self.control_offset, self.robot_max_force)
-            return {"robot_max_force": self.robot_max_force * h2 / carried, "robot_max_torque": lever * h2 / carried}
-        tip = min(self.max_torque / float(np.min(self.half_lengths)), self.max_force)
-        return {"max_force": self.max_force * h2 / self.bar_mass, "max_torque": tip * h2 / self.bar_mass}
+        return self.embodiment_model.actuator_pushes(self)
 
     @property
     def max_position(self) -> float:
@@ -236,9 +242,7 @@ class BarSwarmConfig:
         Bars: ``bar_radius``. Unicycles: a robot disc lies within ``control_offset +
         robot_radius`` of its control point, which stays within ``coupling_backlash`` of its bar end.
         """
-        if self.embodiment == "unicycle":
-            return max(self.bar_radius, self.control_offset + self.robot_radius + self.coupling_backlash)
-        return self.bar_radius
+        return self.embodiment_model.contact_radius(self)
 
     @property
     def barrier_offset(self) -> float:
@@ -276,16 +280,7 @@ class BarSwarmConfig:
                 f"robot_radius={self.robot_radius!r} is invalid: must be smaller than the shortest "
                 f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
-        if self.embodiment == "unicycle":
-            robot_travel = (self.robot_max_speed + self.robot_max_turn_rate * self.control_offset) * self.physics_dt
-            if robot_travel > self.max_step_travel * self.robot_radius:
-                raise ValueError(
-                    f"robot_max_speed={self.robot_max_speed!r}, robot_max_turn_rate={self.robot_max_turn_rate!r}, "
-                    f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a robot may travel "
-                    f"{robot_travel:.4g} m per physics step, more than max_step_travel * robot_radius = "
-                    f"{self.max_step_travel!r} * {self.robot_radius!r}; need (robot_max_speed + robot_max_turn_rate "
-                    "* control_offset) * dt / substeps <= max_step_travel * robot_radius (raise substeps)"
-                )
+        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
         if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
             raise ValueError(
                 f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
@@ -423,7 +418,7 @@ def _init(self: BarSwarmConfig, *args: Any, **kwargs: Any) -> None:
             _check_field(_FIELDS[name], given[name], None)
     scenario = given.get("scenario", _FIELDS["scenario"].default)
     embodiment = given.get("embodiment", _FIELDS["embodiment"].default)
-    preset = {**SCENARIO_PRESETS[scenario], **EMBODIMENT_PRESETS.get((scenario, embodiment), {})}
+    preset = {**SCENARIO_PRESETS[scenario], **embodiments.get(embodiment).presets.get(scenario, {})}
     _dataclass_init(self, **{**preset, **given})
     object.__setattr__(self, "_given", frozenset(given))
 

@@ -10,14 +10,13 @@ import numpy as np
 from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
-from . import graph
-from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions, warn_out_of_bounds
+from . import embodiments, graph
+from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_bounds
+from .columns import ANGLE, OMEGA, VX
 from .config import BarSwarmConfig, make_config
 from .errors import ResetNeeded
 from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_order
-from .observations import ObservationLayout, build_state, state_space
-from .physics import ANGLE, OMEGA, VX, make_world
-from .robots import control_points, robot_observation, spacing_error
+from .observations import build_state, state_space
 from .scenarios import sample_poses, validate_poses
 from .snapshot import all_pair_distances, make_backend, pair_distance_extremes
 
@@ -107,8 +106,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
     ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
     ``swarm_metrics()``, ``config``, ``step_array(actions)`` (``step`` on an
-    (N, action size) array, returning arrays: for batched adapters); unicycle:
-    ``robot_positions`` (N, 2, 2), ``robot_poses`` (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
+    (N, action size) array, returning arrays: for batched adapters), ``embodiment``
+    (the ``barswarm_env.embodiments`` plug-in) and ``body_state``, plus the
+    embodiment's extras; unicycle: ``robot_positions`` (N, 2, 2), ``robot_poses``
+    (N, 2, 3). Pickle and ``copy.deepcopy`` continue an episode
     bit for bit (the episode is replayed from its reset).
 
     **Version history**: v0, first release (bar and unicycle embodiments).
@@ -134,10 +135,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg = self.config
         self.possible_agents = [f"bar_{k}" for k in range(cfg.n_bars)]
         self.agents: list[str] = []
-        self._unicycle = cfg.embodiment == "unicycle"
-        self.obs_layout = ObservationLayout(cfg.n_slots, robots=self._unicycle)
+        self._embodiment = embodiments.get(cfg.embodiment)
+        self.obs_layout = self._embodiment.observation_layout(cfg.n_slots)
         self._observation_space = self.obs_layout.space()
-        self._action_size = action_size(cfg.embodiment)
+        self._action_size = self._embodiment.action_size
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (self._action_size,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
@@ -189,7 +190,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         else:
             poses = sample_poses(self.config, rng, self._backend.first_clear)
         static_edges = graph.static_edges(self.config, rng)
-        world = make_world(self.config)
+        world = self._embodiment.make_world(self.config)
         world.set_poses(poses)
         if unknown:  # PettingZoo's api_test probes reset with an arbitrary option
             gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
@@ -245,11 +246,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""
         cfg = self.config
-        if self._unicycle:
-            ok = drive_commands(act, cfg, self._world.command_buffer)
-        else:
-            ok = self._backend.commands(act, self._state, self._world.command_buffer)
-        if not ok:
+        if not self._embodiment.commands(act, self._state, self._world, self._backend):
             raise_not_finite(act, self.agents)
         self._episode["actions"].append(act)  # only actions that were applied: pickle replays them
         self._world.advance()
@@ -284,11 +281,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._snap = self._backend.snapshot(self._state, self._static_edges)
         self._all_pairs = None
         self._extremes = None
-        if self._unicycle:
-            self._robots = self._world.robot_state()
-            heading, offset = robot_observation(self._state, self._robots, self._h, self.config.control_offset)
-            self._snap.obs[:, self.obs_layout.robot_heading] = heading
-            self._snap.obs[:, self.obs_layout.robot_offset] = offset
+        self._body_state = self._embodiment.observe(self._world, self._state, self._snap.obs, self.obs_layout, self.config)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, self._snap.obs))
@@ -359,23 +352,27 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return graph.adjacency(self.config.n_bars, self._snap.edges)
 
     @property
-    def robot_positions(self) -> np.ndarray:
-        """(N, 2, 2) control points (where they hold the bar) of robots A and B of every bar (unicycle only)."""
-        self._require_robots("robot_positions")
-        return control_points(self._robots, self.config.control_offset)
+    def embodiment(self):
+        """The ``barswarm_env.embodiments`` plug-in of this env's body (``config.embodiment``)."""
+        return self._embodiment
 
     @property
-    def robot_poses(self) -> np.ndarray:
-        """(N, 2, 3) axle (x, y, heading) of robots A and B of every bar (unicycle only)."""
-        self._require_robots("robot_poses")
-        return self._robots[:, :3].reshape(-1, 2, 3).copy()
+    def body_state(self):
+        """The embodiment's per-step state (unicycle: the (2N, 6) robot axle states; bar: None)."""
+        self._require_reset("body_state")
+        return self._body_state
 
-    def _require_robots(self, name: str) -> None:
-        if not self._unicycle:
-            raise AttributeError(
-                f"{name} exists only with embodiment='unicycle' (this env: {self.config.embodiment!r})"
-            )
+    def __getattr__(self, name: str):
+        """The embodiment's extras (``Embodiment.extras``), e.g. ``robot_poses`` of unicycles."""
+        emb = self.__dict__.get("_embodiment")
+        extra = None if emb is None or name.startswith("_") else emb.extras.get(name)
+        if extra is None:
+            owners = [] if name.startswith("_") else embodiments.providing(name)
+            if owners and emb is not None:
+                raise AttributeError(f"{name} exists only with embodiment={owners[0]!r} (this env: {emb.name!r})")
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
         self._require_reset(name)
+        return extra(self._body_state, self.config)
 
     @property
     def touching(self) -> np.ndarray:
@@ -415,9 +412,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             "cohesion_holds": diameter <= bound,
             "time_to_aggregate": self._time_to_aggregate(),
         }
-        if self._unicycle:
-            errors = spacing_error(self._robots, self._h, cfg.control_offset)
-            metrics["pair_spacing_error"] = float(np.abs(errors).max())
+        metrics.update(self._embodiment.metrics(self._body_state, cfg))
         return metrics
 
     def _record_spread(self) -> None:
@@ -447,10 +442,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._renderer = SwarmRenderer(
                 self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
             )
-        robots = self.robot_poses if self._unicycle else None
-        return self._renderer.render(
-            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots
-        )
+        extras = self._embodiment.render_extras(self._body_state, self.config)
+        return self._renderer.render(self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, **extras)
 
     # --------------------------------------------------------------- pickle
     def __getstate__(self) -> dict:

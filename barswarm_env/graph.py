@@ -1,8 +1,7 @@
 """Interaction topologies: which bars see each other (the paper's graph G).
 
 Edges are returned as an ``(E, 2)`` int array of pairs ``i < j`` (each
-undirected edge once, sorted); ``adjacency`` and ``laplacian`` turn them into
-the paper's matrices A and L = D - A.
+undirected edge once, sorted); ``adjacency`` turns them into the paper's matrix A.
 
 - ``complete``: every pair (the paper's runs).
 - ``ring``: i ~ i + 1 (mod N), by agent index.
@@ -130,11 +129,6 @@ def adjacency(n: int, edges: np.ndarray) -> np.ndarray:
     a[edges[:, 0], edges[:, 1]] = 1
     a[edges[:, 1], edges[:, 0]] = 1
     return a
-
-
-def laplacian(adj: np.ndarray) -> np.ndarray:
-    adj = np.asarray(adj, dtype=float)
-    return np.diag(adj.sum(axis=1)) - adj
 
 
 def edges_from_adjacency(adj: np.ndarray) -> np.ndarray:

@@ -17,6 +17,8 @@ import math
 
 import numpy as np
 
+from .consensus import MODES, NEMATIC, PAPER
+
 try:
     from numba import njit
 
@@ -31,10 +33,10 @@ except ImportError:  # pragma: no cover - exercised only without the extra
         return wrap if not args or not callable(args[0]) else args[0]
 
 
-CONSENSUS_CODES = {"paper": 0, "nematic": 1, "none": 2}
-# Neighbour slot fields, in observations.NEIGHBOR order.
-_REL_X, _REL_Y, _SIN, _COS, _DIST, _HALF, _PRESENT = range(7)
-_SLOT = 7
+#: Consensus mode name -> the ``_phi`` branch computing it (from the ``consensus`` registry).
+CONSENSUS_CODES = {name: mode.code for name, mode in MODES.items()}
+#: Fields of ``closest``'s result tuple (d, t, u, wx, wy), for callers that store it in an array.
+CLOSEST_D, CLOSEST_T, CLOSEST_U, CLOSEST_W, CLOSEST_SIZE = 0, 1, 2, slice(3, 5), 5
 
 
 @njit(cache=True, error_model="numpy")
@@ -163,9 +165,10 @@ def _grow(arr, cap):
 
 @njit(cache=True, error_model="numpy")
 def _phi(x, gain, mode):
-    if mode == 0:
+    """Scalar ``consensus.MODES[...].potential``, by the mode's code."""
+    if mode == PAPER:
         return gain * (1.0 - math.cos(x))
-    if mode == 1:
+    if mode == NEMATIC:
         return gain * 0.25 * (1.0 - math.cos(2.0 * x))
     return 0.0
 
@@ -181,9 +184,14 @@ def _barrier(d, repulsion, offset, floor):
 
 @njit(cache=True, error_model="numpy")
 def shares_and_observations(
-    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, offset, floor, gain, mode, shares, obs
+    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares, obs
 ):
-    """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J."""
+    """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J.
+
+    ``fields`` is ``ObservationLayout.kernel_fields``: where each observed quantity goes.
+    """
+    f_v, f_h, own, slot = fields[0], fields[1], fields[2], fields[3]
+    f_rel, f_sin, f_cos, f_dist, f_half, f_present = fields[4], fields[5], fields[6], fields[7], fields[8], fields[9]
     n = len(pos)
     shares[:] = 0.0
     total = 0.0
@@ -213,10 +221,10 @@ def shares_and_observations(
     best_d = np.empty(n_slots)
     for i in range(n):
         c, s = math.cos(phi_body[i]), math.sin(phi_body[i])
-        obs[i, 0] = c * vel[i, 0] + s * vel[i, 1]
-        obs[i, 1] = c * vel[i, 1] - s * vel[i, 0]
-        obs[i, 2] = vel[i, 2]
-        obs[i, 3] = h[i]
+        obs[i, f_v] = c * vel[i, 0] + s * vel[i, 1]
+        obs[i, f_v + 1] = c * vel[i, 1] - s * vel[i, 0]
+        obs[i, f_v + 2] = vel[i, 2]
+        obs[i, f_h] = h[i]
         m = 0  # insertion sort of the n_slots nearest, ties by index
         for q in range(start[i], start[i + 1]):
             j, dj = nbr[q], nd[q]
@@ -234,26 +242,28 @@ def shares_and_observations(
                 m += 1
         for k in range(m):
             j = best[k]
-            base = own + k * _SLOT
+            base = own + k * slot
             rx, ry = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]
-            obs[i, base + _REL_X] = c * rx + s * ry
-            obs[i, base + _REL_Y] = c * ry - s * rx
+            obs[i, base + f_rel] = c * rx + s * ry
+            obs[i, base + f_rel + 1] = c * ry - s * rx
             dth = theta[j] - theta[i]
-            obs[i, base + _SIN] = math.sin(dth)
-            obs[i, base + _COS] = math.cos(dth)
-            obs[i, base + _DIST] = best_d[k]
-            obs[i, base + _HALF] = h[j]
-            obs[i, base + _PRESENT] = 1.0
+            obs[i, base + f_sin] = math.sin(dth)
+            obs[i, base + f_cos] = math.cos(dth)
+            obs[i, base + f_dist] = best_d[k]
+            obs[i, base + f_half] = h[j]
+            obs[i, base + f_present] = 1.0
     return total
 
 
 @njit(cache=True, error_model="numpy")
-def world_commands(act, state, max_speed, max_turn_rate, write):
+def world_commands(act, state, cols, max_speed, max_turn_rate, write):
     """Clip body-frame actions (N, 3) into the world velocities of ``write`` (2N, 3); False if any is not finite.
 
-    Rows 0..N-1 of ``write`` get the bars' current velocities (state columns 3-5,
-    written back unchanged), rows N..2N-1 the control bodies' commanded ones.
+    Rows 0..N-1 of ``write`` get the bars' current velocities (state columns vx, vy, omega
+    of ``cols``, ``columns.KERNEL_COLUMNS``; written back unchanged), rows N..2N-1 the
+    control bodies' commanded ones.
     """
+    c_angle, c_vx, c_vy, c_omega = cols[2], cols[3], cols[4], cols[5]
     n = len(act)
     for i in range(n):
         for c in range(3):
@@ -263,8 +273,8 @@ def world_commands(act, state, max_speed, max_turn_rate, write):
         f = min(max(act[i, 0], -1.0), 1.0) * max_speed
         s = min(max(act[i, 1], -1.0), 1.0) * max_speed
         w = min(max(act[i, 2], -1.0), 1.0) * max_turn_rate
-        c, si = math.cos(state[i, 2]), math.sin(state[i, 2])
-        write[i, 0], write[i, 1], write[i, 2] = state[i, 3], state[i, 4], state[i, 5]
+        c, si = math.cos(state[i, c_angle]), math.sin(state[i, c_angle])
+        write[i, 0], write[i, 1], write[i, 2] = state[i, c_vx], state[i, c_vy], state[i, c_omega]
         write[n + i, 0] = c * f - si * s
         write[n + i, 1] = si * f + c * s
         write[n + i, 2] = w
@@ -279,8 +289,14 @@ def wrap(angle):
 
 
 @njit(cache=True, error_model="numpy")
-def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, offset, floor, gain, mode, theta, d, shares, obs):
-    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J."""
+def refresh(
+    state, cols, h, ei, ej, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, theta, d, shares, obs
+):
+    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J.
+
+    ``cols`` is ``columns.KERNEL_COLUMNS`` (where x, y, angle, vx, vy, omega are in ``state``).
+    """
+    c_x, c_y, c_angle, c_vx, c_vy, c_omega = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
     n = len(state)
     ux = np.empty(n)
     uy = np.empty(n)
@@ -288,14 +304,15 @@ def refresh(state, h, ei, ej, n_slots, own, attraction, repulsion, offset, floor
     vel = np.empty((n, 3))
     phi = np.empty(n)
     for i in range(n):
-        theta[i] = wrap(state[i, 2])
+        theta[i] = wrap(state[i, c_angle])
         ux[i], uy[i] = math.cos(theta[i]), math.sin(theta[i])
-        pos[i, 0], pos[i, 1], phi[i] = state[i, 0], state[i, 1], state[i, 2]
-        vel[i, 0], vel[i, 1], vel[i, 2] = state[i, 3], state[i, 4], state[i, 5]
+        pos[i, 0], pos[i, 1], phi[i] = state[i, c_x], state[i, c_y], state[i, c_angle]
+        vel[i, 0], vel[i, 1], vel[i, 2] = state[i, c_vx], state[i, c_vy], state[i, c_omega]
     edge_distances(pos, ux, uy, h, ei, ej, d)
     return shares_and_observations(
-        pos, phi, theta, vel, h, ei, ej, d, n_slots, own, attraction, repulsion, offset, floor, gain, mode, shares, obs
-    )
+        pos, phi, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares,
+        obs,
+    )  # fmt: skip
 
 
 @njit(cache=True, error_model="numpy")

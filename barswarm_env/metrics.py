@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import BarSwarmConfig
+from .consensus import consensus_mode
 from .geometry import segment_closest, unit
 
 
@@ -69,27 +70,13 @@ def rest_distance(config: BarSwarmConfig) -> float:
 
 
 def consensus_potential(dtheta, gain: float, mode: str):
-    """k_c phi(theta_i - theta_j) for the chosen consensus mode."""
-    dtheta = np.asarray(dtheta, dtype=float)
-    if mode == "paper":
-        return gain * (1.0 - np.cos(dtheta))
-    if mode == "nematic":
-        return gain * 0.25 * (1.0 - np.cos(2.0 * dtheta))
-    if mode == "none":
-        return np.zeros_like(dtheta)
-    raise ValueError(f"consensus={mode!r} is invalid: must be one of ('paper', 'nematic', 'none')")
+    """k_c phi(theta_i - theta_j) for the chosen consensus mode (``consensus.MODES``)."""
+    return consensus_mode(mode).potential(np.asarray(dtheta, dtype=float), gain)
 
 
 def consensus_torque(dtheta_ji, gain: float, mode: str):
     """-dphi/dtheta_i as a function of theta_j - theta_i: the consensus term of the law."""
-    dtheta_ji = np.asarray(dtheta_ji, dtype=float)
-    if mode == "paper":
-        return gain * np.sin(dtheta_ji)
-    if mode == "nematic":
-        return gain * 0.5 * np.sin(2.0 * dtheta_ji)
-    if mode == "none":
-        return np.zeros_like(dtheta_ji)
-    raise ValueError(f"consensus={mode!r} is invalid: must be one of ('paper', 'nematic', 'none')")
+    return consensus_mode(mode).torque(np.asarray(dtheta_ji, dtype=float), gain)
 
 
 def edge_potential(d, dtheta, config: BarSwarmConfig):

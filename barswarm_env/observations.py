@@ -7,8 +7,8 @@ slice              entries                   meaning
 =================  ========================  ==========================================
 own_velocity       3                         (v_forward, v_side) m/s, omega rad/s
 own_half_length    1                         h_i, m
-robot_heading      4 (unicycle only)         (sin, cos) of robot A's, B's heading - bar angle
-robot_offset       4 (unicycle only)         robot A's, B's control point - bar end, m
+(body fields)      Embodiment.observation_fields, e.g. the unicycles' robot_heading
+                                             and robot_offset (``embodiments.unicycle``)
 neighbors          n_slots x NEIGHBOR.size   the n_slots nearest graph neighbours by
                                              segment distance, nearest first
 =================  ========================  ==========================================
@@ -28,6 +28,8 @@ Read observations through these slices (``obs[..., layout.own_velocity]``,
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from gymnasium import spaces
@@ -51,29 +53,56 @@ class NeighborFields:
 NEIGHBOR = NeighborFields()
 
 
+@dataclass(frozen=True)
+class ObsField:
+    """A named block of an agent's own observation: ``size`` entries bounded by ``low`` and ``high``."""
+
+    name: str
+    size: int
+    low: float
+    high: float
+    doc: str = ""
+
+
+#: The own block every body observes, first: its velocity and its half length.
+COMMON_OWN_FIELDS = (
+    ObsField("own_velocity", 3, -INF, INF, "(v_forward, v_side) m/s, omega rad/s"),
+    ObsField("own_half_length", 1, 0.0, INF, "h_i, m"),
+)
+
+
 class ObservationLayout:
-    """Named slices of one agent's observation vector, for ``n_slots`` neighbours."""
+    """Named slices of one agent's observation vector, for ``n_slots`` neighbours.
+
+    The own block is ``COMMON_OWN_FIELDS`` followed by the embodiment's ``body_fields``
+    (``Embodiment.observation_fields``), each available as an attribute slice of its name
+    (``layout.robot_offset`` for unicycles); the neighbour slots follow.
+    """
 
     own_velocity = slice(0, 3)
     own_half_length = slice(3, 4)
-    #: unicycle embodiment only: (sin, cos) of robot A's then B's heading relative to the bar
-    robot_heading = slice(4, 8)
-    #: unicycle embodiment only: robot A's then B's control point minus its bar end, bar frame (m)
-    robot_offset = slice(8, 12)
 
-    def __init__(self, n_slots: int, robots: bool = False):
+    def __init__(self, n_slots: int, body_fields: tuple[ObsField, ...] = ()):
         self.n_slots = int(n_slots)
-        self.robots = bool(robots)
-        self.own_size = 12 if self.robots else 4
+        self.body_fields = tuple(body_fields)
+        start = 0
+        for f in COMMON_OWN_FIELDS + self.body_fields:
+            setattr(self, f.name, slice(start, start + f.size))
+            start += f.size
+        self.own_size = start
 
     def __repr__(self) -> str:
-        return f"ObservationLayout(n_slots={self.n_slots}, robots={self.robots})"
+        names = [f.name for f in self.body_fields]
+        return f"ObservationLayout(n_slots={self.n_slots}, body_fields={names})"
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, ObservationLayout) and (other.n_slots, other.robots) == (self.n_slots, self.robots)
+        return isinstance(other, ObservationLayout) and (other.n_slots, other.body_fields) == (
+            self.n_slots,
+            self.body_fields,
+        )
 
     def __hash__(self) -> int:
-        return hash((self.n_slots, self.robots))
+        return hash((self.n_slots, self.body_fields))
 
     @property
     def neighbors(self) -> slice:
@@ -83,14 +112,29 @@ class ObservationLayout:
     def size(self) -> int:
         return self.own_size + self.n_slots * NEIGHBOR.size
 
+    @property
+    def kernel_fields(self) -> np.ndarray:
+        """Offsets for ``kernels.shares_and_observations``: own velocity, own half length, own size,
+        slot size, then the slot's rel_position, sin, cos, distance, half_length, present."""
+        nb = NEIGHBOR
+        return np.array(
+            (
+                self.own_velocity.start, self.own_half_length.start, self.own_size, nb.size,
+                nb.rel_position.start, nb.rel_orientation.start, nb.rel_orientation.start + 1,
+                nb.distance.start, nb.half_length.start, nb.present.start,
+            ),
+            dtype=np.int64,
+        )  # fmt: skip
+
     def neighbor_block(self, obs: np.ndarray) -> np.ndarray:
         """View ``obs[..., neighbors]`` as ``[..., n_slots, NEIGHBOR.size]``."""
         obs = np.asarray(obs)
         return obs[..., self.neighbors].reshape(obs.shape[:-1] + (self.n_slots, NEIGHBOR.size))
 
     def space(self) -> spaces.Box:
-        own_low = (-INF, -INF, -INF, 0.0) + ((-1.0,) * 4 + (-INF,) * 4 if self.robots else ())
-        own_high = (INF, INF, INF, INF) + ((1.0,) * 4 + (INF,) * 4 if self.robots else ())
+        own = COMMON_OWN_FIELDS + self.body_fields
+        own_low = tuple(v for f in own for v in (f.low,) * f.size)
+        own_high = tuple(v for f in own for v in (f.high,) * f.size)
         low = np.array(own_low + NEIGHBOR.low * self.n_slots, dtype=np.float32)
         high = np.array(own_high + NEIGHBOR.high * self.n_slots, dtype=np.float32)
         return spaces.Box(low, high, dtype=np.float32)

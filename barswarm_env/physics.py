@@ -19,7 +19,11 @@ Contacts between distinct agents are counted with pymunk 7's
 contact to contact is one collision event.
 
 Bodies are added in a fixed order (all bars first), so pymunk's batch API
-returns bar k at row k; ``BarWorld`` adds control body k at row n_bars + k.
+returns bar k at row k. ``World`` holds what every embodiment shares: the space,
+contact bookkeeping, batch state I/O, and the one builder of a bar (``add_bar``) and of
+a velocity actuator (``add_actuator``). The embodiments' worlds (``embodiments.bar.BarWorld``,
+``unicycle_world.UnicycleWorld``) build on it; ``make_world`` picks the configured one
+from the embodiment registry.
 """
 
 from __future__ import annotations
@@ -28,17 +32,18 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
+from .columns import ANGLE, OMEGA, VX, VY, X, Y  # noqa: F401  (re-exported: the state's columns)
 from .config import CORE_THICKNESS, BarSwarmConfig
 
-BAR_FRICTION = 0.5
+#: Not a setting: the contact guarantees (docs/physics-guarantees.md) assume contacts that do not
+#: bounce; a restitution above 0 would throw touching bars apart faster than they were driven.
 BAR_ELASTICITY = 0.0
 #: Collision categories: bars touch bars; robots (unicycle embodiment) touch robots.
 BAR_CATEGORY, ROBOT_CATEGORY = 0b01, 0b10
 _FIELDS = batch.BodyFields
 _READ = _FIELDS.POSITION | _FIELDS.ANGLE | _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
-_WRITE = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
-#: Columns of ``BarWorld.state()``.
-X, Y, ANGLE, VX, VY, OMEGA = range(6)
+#: What a world's command buffer writes to every body (``batch.set_space_bodies``): (vx, vy, omega).
+WRITE_FIELDS = _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 
 
 def _probe_read_columns() -> np.ndarray:
@@ -61,7 +66,7 @@ def _check_write_order() -> None:
     values = np.array([7.0, 8.0, 9.0])
     buffer = batch.Buffer()
     buffer.set_float_buf(values)
-    batch.set_space_bodies(space, _WRITE, buffer)
+    batch.set_space_bodies(space, WRITE_FIELDS, buffer)
     if (tuple(body.velocity), body.angular_velocity) != ((7.0, 8.0), 9.0):
         raise RuntimeError(f"pymunk {pymunk.version}: unexpected batch write order; barswarm needs an update")
 
@@ -94,7 +99,7 @@ def physics_stepper(space: pymunk.Space):
     return step
 
 
-def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.Shape:
+def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int, friction: float) -> pymunk.Shape:
     """The collision shape of a bar: a capsule of half length h and radius ``radius``.
 
     A box CORE_THICKNESS wide rounded by radius - CORE_THICKNESS / 2 (its flat sides at
@@ -103,7 +108,7 @@ def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.
     (end-to-end bars on one line pass through).
     """
     shape = pymunk.Poly.create_box(body, (2.0 * h, CORE_THICKNESS), radius=radius - 0.5 * CORE_THICKNESS)
-    shape.friction = BAR_FRICTION
+    shape.friction = friction
     shape.elasticity = BAR_ELASTICITY
     # an agent's own shapes never collide; bars collide with bars only (robots run under them)
     shape.filter = pymunk.ShapeFilter(group=agent + 1, categories=BAR_CATEGORY, mask=BAR_CATEGORY)
@@ -113,8 +118,10 @@ def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int) -> pymunk.
 class World:
     """A pymunk space with contact bookkeeping per pair of agents and batch state I/O.
 
-    Subclasses add their bodies with ``_register`` (bars first) and set ``n_read``
-    (dynamic bodies read by ``read``) and the command buffer.
+    An embodiment's world adds its bodies (bars first, with ``add_bar``; actuators with
+    ``add_actuator``; other bodies with ``_register``) and provides ``set_poses(poses)``,
+    ``command_buffer`` (what its ``Embodiment.commands`` fills) and ``advance()`` (one
+    control period of physics).
     """
 
     def __init__(self, config: BarSwarmConfig):
@@ -143,6 +150,30 @@ class World:
         body.position = (agent * self._parking_spacing, 0.0)
         self.space.add(body, shape)
         self._shape_agent[shape] = agent
+
+    def add_bar(self, k: int, h: float) -> pymunk.Body:
+        """Add bar k (half length ``h``): a dynamic body with its capsule, parked until ``set_poses``."""
+        cfg = self.config
+        body = pymunk.Body(cfg.bar_mass, pymunk.moment_for_segment(cfg.bar_mass, (-h, 0), (h, 0), cfg.bar_radius))
+        self._register(body, bar_shape(body, h, cfg.bar_radius, k, cfg.bar_friction), k)
+        return body
+
+    def add_actuator(self, body: pymunk.Body, max_force: float, max_torque: float) -> pymunk.Body:
+        """Drive ``body`` by a kinematic control body through a PivotJoint (``max_force``) and a GearJoint
+        (``max_torque``), both with ``max_bias = 0`` (velocity only); return the control body."""
+        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        pivot = pymunk.PivotJoint(control, body, (0, 0), (0, 0))
+        pivot.max_bias = 0.0
+        pivot.max_force = max_force
+        gear = pymunk.GearJoint(control, body, 0.0, 1.0)
+        gear.max_bias = 0.0
+        gear.max_force = max_torque
+        self.space.add(control, pivot, gear)
+        return control
+
+    def write(self, buffer: batch.Buffer) -> None:
+        """Write a (bodies, 3) float buffer of (vx, vy, omega) to every body, in the order they were added."""
+        batch.set_space_bodies(self.space, WRITE_FIELDS, buffer)
 
     # ----------------------------------------------------------------- contacts
     def _pair(self, arbiter: pymunk.Arbiter):
@@ -187,78 +218,8 @@ class World:
         return self.read()[: self.n]  # rows of the fresh array ``read`` returns
 
 
-class BarWorld(World):
-    """Rigid bars, each driven by its own velocity actuator (``embodiment="bar"``)."""
-
-    def __init__(self, config: BarSwarmConfig):
-        super().__init__(config)
-        self.bars: list[pymunk.Body] = []
-        self.controls: list[pymunk.Body] = []
-        for k, h in enumerate(config.half_lengths):
-            self._add_bar(k, float(h))
-        for bar in self.bars:
-            self._add_actuator(bar)
-        self._write_buffer = batch.Buffer()
-        self._write = np.zeros((2 * self.n, 3))
-        self._write_buffer.set_float_buf(self._write)
-
-    def _add_bar(self, k: int, h: float) -> None:
-        cfg = self.config
-        body = pymunk.Body(cfg.bar_mass, pymunk.moment_for_segment(cfg.bar_mass, (-h, 0), (h, 0), cfg.bar_radius))
-        self._register(body, bar_shape(body, h, cfg.bar_radius, k), k)
-        self.bars.append(body)
-
-    def _add_actuator(self, bar: pymunk.Body) -> None:
-        control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-        self.space.add(control)
-        pivot = pymunk.PivotJoint(control, bar, (0, 0), (0, 0))
-        pivot.max_bias = 0.0
-        pivot.max_force = self.config.max_force
-        gear = pymunk.GearJoint(control, bar, 0.0, 1.0)
-        gear.max_bias = 0.0
-        gear.max_force = self.config.max_torque
-        self.space.add(pivot, gear)
-        self.controls.append(control)
-
-    def set_poses(self, poses: np.ndarray) -> None:
-        """Place every bar at ``poses`` (N, 3), at rest, with contact records cleared."""
-        for body, control, (x, y, theta) in zip(self.bars, self.controls, poses):
-            for b in (body, control):
-                b.position = (float(x), float(y))
-                b.angle = float(theta)
-                b.velocity = (0.0, 0.0)
-                b.angular_velocity = 0.0
-            self.space.reindex_shapes_for_body(body)
-        self.clear_contacts()
-
-    def step(self, velocity: np.ndarray, bar_velocity: np.ndarray) -> None:
-        """Track world-frame ``velocity`` (N, 3) = (vx, vy, omega) for one control period.
-
-        ``bar_velocity`` is the bars' current (vx, vy, omega), written back unchanged
-        (the batch API writes every body of the space).
-        """
-        self._write[: self.n] = bar_velocity
-        self._write[self.n :] = velocity
-        self.advance()
-
-    @property
-    def command_buffer(self) -> np.ndarray:
-        """(2N, 3) velocities written to every body by ``advance``: bars' rows first, then control bodies'."""
-        return self._write
-
-    def advance(self) -> None:
-        """Write ``command_buffer`` to the bodies and run the control period's physics steps."""
-        batch.set_space_bodies(self.space, _WRITE, self._write_buffer)
-        self.step_events.clear()
-        h = self.config.physics_dt
-        for _ in range(self.config.substeps):
-            self.physics_step(h)
-
-
 def make_world(config: BarSwarmConfig) -> World:
-    """The world of the configured embodiment."""
-    if config.embodiment == "unicycle":
-        from .unicycle_world import UnicycleWorld  # imports this module
+    """The world of the configured embodiment (``embodiments.get(config.embodiment).make_world``)."""
+    from .embodiments import get  # the registry imports the embodiment's module on first use
 
-        return UnicycleWorld(config)
-    return BarWorld(config)
+    return get(config.embodiment).make_world(config)

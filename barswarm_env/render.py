@@ -33,8 +33,7 @@ ROBOT_COLOUR = (30, 150, 70)
 ROBOT_HEADING_COLOUR = (0, 0, 0)
 SCALE_BAR_COLOUR = (0, 0, 0)
 
-# Sizes: world sizes in metres, screen sizes in pixels.
-ROBOT_RADIUS_M = 0.03
+# Sizes: world sizes in metres, screen sizes in pixels (a robot's radius is its config's robot_radius).
 MIN_ROBOT_RADIUS_PX = 3
 ROBOT_HEADING_LENGTH = 2.0  # heading line length, in robot radii
 MIN_BAR_WIDTH_PX = 2
@@ -104,8 +103,14 @@ class SwarmRenderer:
         self._font = None
         self._font_failed = False
 
-    def render(self, poses, half_lengths, bar_radius, edges, touching, robots=None) -> np.ndarray | None:
-        """Draw one frame; return an (H, W, 3) uint8 array in rgb_array mode, else None."""
+    def render(
+        self, poses, half_lengths, bar_radius, edges, touching, robots=None, robot_radius=None
+    ) -> np.ndarray | None:
+        """Draw one frame; return an (H, W, 3) uint8 array in rgb_array mode, else None.
+
+        ``robots`` (optional): (..., 3) axle poses (x, y, heading) of robots drawn as discs of
+        ``robot_radius`` m (default: ``BarSwarmConfig``'s ``robot_radius``) with a heading line.
+        """
         pg = self._pg
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         half = np.asarray(half_lengths, dtype=float).reshape(-1)
@@ -146,7 +151,11 @@ class SwarmRenderer:
             pg.draw.circle(canvas, MIDPOINT_COLOUR, mid_px[k], MIDPOINT_DOT_RADIUS_PX)
             pg.draw.circle(canvas, END_B_COLOUR, marker_centre_px[k], marker_px)
         if robots is not None:
-            self._draw_robots(canvas, np.asarray(robots, dtype=float).reshape(-1, 3), to_px)
+            if robot_radius is None:
+                from .config import BarSwarmConfig  # lazily: the rest of this module needs no config
+
+                robot_radius = BarSwarmConfig.robot_radius  # the field's default
+            self._draw_robots(canvas, np.asarray(robots, dtype=float).reshape(-1, 3), float(robot_radius), to_px)
         self._draw_scale_bar(canvas, scale)
 
         if self.render_mode == "rgb_array":
@@ -184,9 +193,9 @@ class SwarmRenderer:
         to_px.scale = scale
         return to_px
 
-    def _draw_robots(self, canvas, robots, to_px):
+    def _draw_robots(self, canvas, robots, robot_radius, to_px):
         pg = self._pg
-        radius = max(ROBOT_RADIUS_M * to_px.scale, MIN_ROBOT_RADIUS_PX)
+        radius = max(robot_radius * to_px.scale, MIN_ROBOT_RADIUS_PX)
         centres = to_px(robots[:, :2])
         length = ROBOT_HEADING_LENGTH * radius
         tips = centres + length * np.column_stack([np.cos(robots[:, 2]), -np.sin(robots[:, 2])])

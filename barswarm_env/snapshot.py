@@ -22,7 +22,7 @@ from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, edge_potential
 from .observations import ObservationLayout, build_observations
-from .physics import ANGLE, OMEGA, VX
+from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .scenarios import first_clear_numpy
 
 #: Set BARSWARM_BACKEND=numpy to force the numpy reference path.
@@ -49,7 +49,7 @@ class NumpyBackend:
         self.cfg, self.layout = cfg, layout
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
-        """Fill the world's command buffer from actions (N, 3); False if an action is not finite."""
+        """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite."""
         if not np.isfinite(act).all():
             return False
         n = len(act)
@@ -89,9 +89,10 @@ class NumbaBackend:
         self.mode = kernels.CONSENSUS_CODES[cfg.consensus]
         self.barrier = barrier_of(cfg)
         self._static = None
+        self._fields = layout.kernel_fields
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
-        return kernels.world_commands(act, state, self.cfg.max_speed, self.cfg.max_turn_rate, write)
+        return kernels.world_commands(act, state, KERNEL_COLUMNS, self.cfg.max_speed, self.cfg.max_turn_rate, write)
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
@@ -115,7 +116,7 @@ class NumbaBackend:
         shares = np.empty(cfg.n_bars)
         obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
         total = kernels.refresh(
-            state, h, ei, ej, self.layout.n_slots, self.layout.own_size, cfg.attraction, cfg.repulsion,
+            state, KERNEL_COLUMNS, h, ei, ej, self.layout.n_slots, self._fields, cfg.attraction, cfg.repulsion,
             *self.barrier, cfg.consensus_gain, self.mode,
             theta, d, shares, obs,
         )  # fmt: skip

@@ -10,7 +10,7 @@ control body is given velocity q (cos phi, sin phi) and turn rate w, re-aimed
 along the current heading at every physics step, and drags the robot through a
 PivotJoint (bounded traction force: lateral slip resisted up to
 ``robot_max_force``) and a GearJoint (bounded torque). Robots start facing
-theta + pi/2 (across their bar).
+theta + ``robot_start_heading`` (pi/2 by default: across their bar).
 
 Body order for pymunk's batch API: bars (N), robots (2N: A_0, B_0, A_1, ...),
 control bodies (2N).
@@ -23,13 +23,10 @@ import pymunk
 import pymunk.batch as batch
 
 from .config import BarSwarmConfig
-from .physics import _WRITE, ROBOT_CATEGORY, World, bar_shape
+from .physics import ROBOT_CATEGORY, World
 
-ROBOT_FRICTION = 0.7
 #: Robot A at end -1 (p - h u), robot B at end +1 (p + h u).
 END_SIGNS = (-1.0, 1.0)
-#: Initial heading of both robots relative to their bar.
-START_HEADING = 0.5 * np.pi
 
 
 class UnicycleWorld(World):
@@ -38,19 +35,13 @@ class UnicycleWorld(World):
     def __init__(self, config: BarSwarmConfig):
         super().__init__(config)
         n, cfg = self.n, config
-        self.bars: list[pymunk.Body] = []
+        self.bars: list[pymunk.Body] = [self.add_bar(k, float(h)) for k, h in enumerate(cfg.half_lengths)]
         self.robots: list[pymunk.Body] = []
-        self.controls: list[pymunk.Body] = []
-        for k, h in enumerate(cfg.half_lengths):
-            moment = pymunk.moment_for_segment(cfg.bar_mass, (-h, 0), (h, 0), cfg.bar_radius)
-            bar = pymunk.Body(cfg.bar_mass, moment)
-            self._register(bar, bar_shape(bar, float(h), cfg.bar_radius, k), k)
-            self.bars.append(bar)
         for k, h in enumerate(cfg.half_lengths):
             for sign in END_SIGNS:
                 robot = pymunk.Body(cfg.robot_mass, pymunk.moment_for_circle(cfg.robot_mass, 0, cfg.robot_radius))
                 shape = pymunk.Circle(robot, cfg.robot_radius)
-                shape.friction = ROBOT_FRICTION
+                shape.friction = cfg.robot_friction
                 shape.filter = pymunk.ShapeFilter(group=k + 1, categories=ROBOT_CATEGORY, mask=ROBOT_CATEGORY)
                 self._register(robot, shape, k)
                 coupling = pymunk.SlideJoint(
@@ -58,14 +49,7 @@ class UnicycleWorld(World):
                 )
                 self.space.add(coupling)
                 self.robots.append(robot)
-        for robot in self.robots:
-            control = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            pivot = pymunk.PivotJoint(control, robot, (0, 0), (0, 0))
-            pivot.max_bias, pivot.max_force = 0.0, cfg.robot_max_force
-            gear = pymunk.GearJoint(control, robot, 0.0, 1.0)
-            gear.max_bias, gear.max_force = 0.0, cfg.robot_max_torque
-            self.space.add(control, pivot, gear)
-            self.controls.append(control)
+        self.controls = [self.add_actuator(r, cfg.robot_max_force, cfg.robot_max_torque) for r in self.robots]
         self._drive = np.zeros((2 * n, 2))
         self._write = np.zeros((5 * n, 3))
         self._write_buffer = batch.Buffer()
@@ -80,7 +64,7 @@ class UnicycleWorld(World):
             u = np.array([np.cos(theta), np.sin(theta)])
             bodies = [(self.bars[k], (x, y), theta)]
             for e, sign in enumerate(END_SIGNS):
-                heading = theta + START_HEADING
+                heading = theta + cfg.robot_start_heading
                 end = np.array([x, y]) + sign * h * u
                 axle = end - g * np.array([np.cos(heading), np.sin(heading)])
                 bodies.append((self.robots[2 * k + e], tuple(axle), heading))
@@ -115,5 +99,5 @@ class UnicycleWorld(World):
             self._write[3 * n :, 0] = q * np.cos(heading)
             self._write[3 * n :, 1] = q * np.sin(heading)
             self._write[3 * n :, 2] = w
-            batch.set_space_bodies(self.space, _WRITE, self._write_buffer)
+            self.write(self._write_buffer)
             self.physics_step(h)

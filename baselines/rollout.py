@@ -66,16 +66,16 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
     base = env.unwrapped
     obs, _ = env.reset(seed=seed)
     rows, dist, thetas, spacing = [], [], [], []
-    unicycle = base.config.embodiment == "unicycle"
+    body = base.embodiment  # carried bars (unicycles) also record their carriers' spacing
 
     def record():
         m = base.swarm_metrics()
         rows.append([m[k] for k in SERIES])
         dist.append(base.distance_matrix[0])
         thetas.append(base.poses[:, 2])
-        if unicycle:
-            c = base.robot_positions
-            spacing.append(np.linalg.norm(c[:, 1] - c[:, 0], axis=-1))
+        carried = body.carrier_spacing(base.body_state, base.config)
+        if carried is not None:
+            spacing.append(carried)
         return m
 
     record()
@@ -104,7 +104,7 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
         "cohesion_holds": float(metrics["cohesion_holds"]),
     }
     robot_spacing = None
-    if unicycle:
+    if spacing:
         robot_spacing = np.array(spacing)
         two_h = 2.0 * base.config.half_lengths
         after = series["time"] >= SPACING_TRANSIENT

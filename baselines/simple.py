@@ -15,7 +15,7 @@ import numpy as np
 from barswarm_env.metrics import consensus_torque, pair_force
 from barswarm_env.observations import NEIGHBOR
 
-from .swarm_law import ExpertSettings, carry_out, saturation_scale
+from .swarm_law import ExpertSettings, carry_out, expert_adapter, saturation_scale
 
 
 class RandomPolicy:
@@ -65,8 +65,7 @@ class PointMassPolicy:
         sin, cos = nb[..., NEIGHBOR.rel_orientation][..., 0], nb[..., NEIGHBOR.rel_orientation][..., 1]
         torque = consensus_torque(np.arctan2(sin, cos), cfg.consensus_gain, cfg.consensus)
         velocity[:, 2] = np.where(present, torque, 0.0).sum(axis=-1)
-        if cfg.embodiment == "unicycle":  # slowed like the expert, then carried out by the robots
-            velocity *= self.settings.unicycle_law_gain
+        velocity *= expert_adapter(cfg).law_gain(self.settings)  # slowed like the expert for its body
         velocity *= saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[:, None]
         act = carry_out(velocity, obs, self.layout, cfg, self.settings)
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}

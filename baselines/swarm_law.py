@@ -30,11 +30,13 @@ its slots carry (it warns once if a bar has more graph neighbours than slots), t
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from barswarm_env import embodiments
 from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
@@ -42,7 +44,6 @@ from barswarm_env.metrics import barrier_of, consensus_potential, consensus_torq
 from barswarm_env.observations import NEIGHBOR
 
 from .expert_kernels import closest_to_slots
-from .unicycle import unicycle_actions
 
 
 def swarm_law(
@@ -230,8 +231,9 @@ ARMIJO = 0.1  # sufficient-decrease constant of the step-size control
 class SwarmLawPolicy:
     """Decentralised expert: ``policy(observations) -> actions`` for a barswarm env.
 
-    With ``embodiment="unicycle"`` the bar-level command is carried out by the two
-    robots through ``baselines.unicycle`` (eq. 29 and the corrected eqs. 30-31).
+    The bar-level command is carried out by the embodiment's expert adapter
+    (``expert_adapter``): directly for bars, by the two robots for unicycles
+    (``baselines.unicycle``: eq. 29 and the corrected eqs. 30-31).
     """
 
     def __init__(self, env, settings: ExpertSettings = ExpertSettings()):
@@ -240,11 +242,10 @@ class SwarmLawPolicy:
         self.layout = base.obs_layout
         self.settings = settings
         self._env = base
+        self.adapter = expert_adapter(self.config)
         #: Time over which the guard lets a bar close its share of a clearance: the control period,
         #: plus the robots' tracking lag when robots carry the bar.
-        self.guard_horizon = self.config.dt + (
-            settings.unicycle_guard_lag if self.config.embodiment == "unicycle" else 0.0
-        )
+        self.guard_horizon = self.config.dt + self.adapter.guard_lag(settings)
         # Every possible neighbour has a slot: the law on the graph is always fully observed.
         self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
 
@@ -272,8 +273,7 @@ class SwarmLawPolicy:
         cfg = self.config
         nbh = neighbourhood(obs, self.layout)
         velocity, d, rate = local_law(nbh, cfg, self.settings)
-        if cfg.embodiment == "unicycle":
-            velocity = self.settings.unicycle_law_gain * velocity
+        velocity = self.adapter.law_gain(self.settings) * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
             scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, np.where(nbh.present, d, 1.0))
@@ -297,8 +297,44 @@ class SwarmLawPolicy:
         return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}
 
 
+class ExpertAdapter:
+    """How the law's body-frame bar velocity becomes one embodiment's action (``Embodiment.expert`` names it)."""
+
+    def law_gain(self, settings: ExpertSettings) -> float:
+        """Factor the bar-level law is slowed by for this body (any positive gain is still descent on J)."""
+        return 1.0
+
+    def guard_lag(self, settings: ExpertSettings) -> float:
+        """Seconds the body lags behind a command, added to the clearance guard's horizon."""
+        return 0.0
+
+    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
+        """Normalised (N, action size) actions executing body-frame velocities (N, 3)."""
+        raise NotImplementedError
+
+
+class BarExpert(ExpertAdapter):
+    """Bars: the velocity is the action, normalised by max_speed and max_turn_rate."""
+
+    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
+        return body_velocity_to_action(velocity, config)
+
+
+_ADAPTERS: dict[str, ExpertAdapter] = {}
+
+
+def expert_adapter(config) -> ExpertAdapter:
+    """The expert adapter of ``config.embodiment``: ``Embodiment.expert`` ("module:name"), imported once."""
+    path = config.embodiment_model.expert
+    if path is None:
+        raise ValueError(f"embodiment={config.embodiment!r} has no expert adapter (Embodiment.expert is None)")
+    if path not in _ADAPTERS:
+        module, name = path.split(":")
+        _ADAPTERS[path] = getattr(importlib.import_module(module), name)()
+    return _ADAPTERS[path]
+
+
 def carry_out(velocity, obs, layout, config, settings: ExpertSettings = ExpertSettings()) -> np.ndarray:
-    """Actions that execute body-frame bar velocities (N, 3): directly for bars, by the robots for unicycles."""
-    if config.embodiment == "unicycle":  # paper V-A: robots carry the bar's ends
-        return unicycle_actions(velocity, obs, layout, config, settings.endpoint_feedforward, settings.endpoint_gain)
-    return body_velocity_to_action(velocity, config)
+    """Actions that execute body-frame bar velocities (N, 3), by the embodiment's expert adapter:
+    (N, 3) bar actions directly, (N, 4) robot actions for unicycles (paper V-A: robots carry the bar's ends)."""
+    return expert_adapter(config).actions(velocity, obs, layout, config, settings)

@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .swarm_law import ExpertAdapter, ExpertSettings
+
 
 def io_linearisation(p_dot_des, heading, offset: float):
     """(q, w) making a unicycle's control point (``offset`` ahead of its axle) move at ``p_dot_des``."""
@@ -76,3 +78,18 @@ def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float) ->
     excess = np.maximum(np.abs(q).max(axis=1), np.abs(w).max(axis=1))
     scale = 1.0 / np.maximum(1.0, excess)[:, None]
     return np.stack((q * scale, w * scale), axis=-1).reshape(-1, 4)
+
+
+class UnicycleExpert(ExpertAdapter):
+    """Unicycles (``Embodiment.expert`` of ``embodiment="unicycle"``): the law slowed and planned over the
+    robots' lag (``ExpertSettings.unicycle_law_gain``, ``unicycle_guard_lag``), carried out by
+    ``unicycle_actions`` with the endpoint gains k1, k2."""
+
+    def law_gain(self, settings: ExpertSettings) -> float:
+        return settings.unicycle_law_gain
+
+    def guard_lag(self, settings: ExpertSettings) -> float:
+        return settings.unicycle_guard_lag
+
+    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
+        return unicycle_actions(velocity, obs, layout, config, settings.endpoint_feedforward, settings.endpoint_gain)

@@ -8,7 +8,7 @@ the baseline. Layouts: ``spawn`` (uniform in the spawn square of side
 6 m * sqrt(N / 10), the paper's density) and ``packed`` (parallel bars touching side by
 side, the densest layout and the one ``capacity`` assumes for proximity). The physics
 world is measured on its own (``physics.make_world``, rows "world"), for
-``capacity.WORLD_BYTES_PER_BAR``.
+``Embodiment.world_bytes_per_bar`` (``capacity.world_bytes_per_bar``).
 
     python -m benchmarks.bench_memory
     python -m benchmarks.bench_memory --complete 1000 --random '' --proximity 1000 --world '' --backends numba
@@ -90,7 +90,7 @@ def worker(n: int, topology: str, layout: str) -> dict:
         snap = backend.snapshot(state, static)
     seconds = (time.perf_counter() - t0) / 2
     growth = peak_rss() - before
-    estimate = capacity.estimated_bytes(cfg) - n * capacity.WORLD_BYTES_PER_BAR[cfg.embodiment]
+    estimate = capacity.estimated_bytes(cfg) - n * capacity.world_bytes_per_bar(cfg)
     return {
         "backend": backend_name(),
         "topology": topology,

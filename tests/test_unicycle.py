@@ -94,7 +94,7 @@ def test_spaces_layout_and_start():
     assert layout.own_size == 12 and env.observation_space("bar_0").shape == (12 + 7 * 3,)
     assert base.robot_positions.shape == (4, 2, 2) and base.robot_poses.shape == (4, 2, 3)
     # robots start on their bar ends, facing across the bar
-    np.testing.assert_allclose(spacing_error(base._robots, base.config.half_lengths, G), 0, atol=1e-12)
+    np.testing.assert_allclose(spacing_error(base.body_state, base.config.half_lengths, G), 0, atol=1e-12)
     for a in env.agents:
         np.testing.assert_allclose(obs[a][layout.robot_offset], 0, atol=1e-6)
         np.testing.assert_allclose(obs[a][layout.robot_heading], [1, 0, 1, 0], atol=1e-6)
@@ -139,7 +139,7 @@ def test_robots_are_non_holonomic_and_carry_the_bar():
     base = env.unwrapped
     for _ in range(20):  # both robots of bar_0 straight ahead: the bar moves across itself (robots face +y)
         env.step({"bar_0": np.array([0.5, 0, 0.5, 0], np.float32), "bar_1": np.zeros(4, np.float32)})
-    robots = base._robots[:2]
+    robots = base.body_state[:2]
     heading = robots[:, 2]
     lateral = -np.sin(heading) * robots[:, 3] + np.cos(heading) * robots[:, 4]
     forward = np.cos(heading) * robots[:, 3] + np.sin(heading) * robots[:, 4]

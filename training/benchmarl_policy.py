@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from barswarm_env import ObservationLayout
+from barswarm_env import embodiments
 
 from .policy import LayoutChecked, LayoutMismatchError
 from .run_dir import CONFIG_NAME, write_json
@@ -102,7 +102,7 @@ class BenchMARLPolicy(LayoutChecked):
         self.agents = list(run_config["agents"])
         self.inputs = list(run_config.get("inputs", ["observation"]))
         self._set_layout(run_config, run_config["observation"]["size"], name)
-        self._layout = ObservationLayout(self.n_slots, robots=run_config["env"]["embodiment"] == "unicycle")
+        self._layout = embodiments.get(run_config["env"]["embodiment"]).observation_layout(self.n_slots)
 
     def check_env(self, env) -> None:
         super().check_env(env)
