@@ -364,6 +364,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     def __getattr__(self, name: str):
         """The embodiment's extras (``Embodiment.extras``), e.g. ``robot_poses`` of unicycles."""
+        if hasattr(type(self), name):  # a property that raised AttributeError (ResetNeeded): raise that again
+            return object.__getattribute__(self, name)
         emb = self.__dict__.get("_embodiment")
         extra = None if emb is None or name.startswith("_") else emb.extras.get(name)
         if extra is None:
