@@ -8,8 +8,8 @@ reference (``metrics``), the kernels and the expert all read this table.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -30,9 +30,7 @@ PAPER, NEMATIC, NONE = 0, 1, 2
 MODES: dict[str, ConsensusMode] = {
     m.name: m
     for m in (
-        ConsensusMode(
-            "paper", PAPER, "1 - cos x", lambda x, g: g * (1.0 - np.cos(x)), lambda x, g: g * np.sin(x)
-        ),
+        ConsensusMode("paper", PAPER, "1 - cos x", lambda x, g: g * (1.0 - np.cos(x)), lambda x, g: g * np.sin(x)),
         ConsensusMode(
             "nematic",
             NEMATIC,

@@ -281,7 +281,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._snap = self._backend.snapshot(self._state, self._static_edges)
         self._all_pairs = None
         self._extremes = None
-        self._body_state = self._embodiment.observe(self._world, self._state, self._snap.obs, self.obs_layout, self.config)
+        body = self._embodiment
+        self._body_state = body.observe(self._world, self._state, self._snap.obs, self.obs_layout, self.config)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, self._snap.obs))
@@ -445,7 +446,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
                 self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
             )
         extras = self._embodiment.render_extras(self._body_state, self.config)
-        return self._renderer.render(self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, **extras)
+        snap, radius = self._snap, self.config.bar_radius
+        return self._renderer.render(self.poses, self._h, radius, snap.edges, self.touching, **extras)
 
     # --------------------------------------------------------------- pickle
     def __getstate__(self) -> dict:

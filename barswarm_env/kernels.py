@@ -184,8 +184,9 @@ def _barrier(d, repulsion, offset, floor):
 
 @njit(cache=True, error_model="numpy")
 def shares_and_observations(
-    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares, obs
-):
+    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode,
+    shares, obs,
+):  # fmt: skip
     """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J.
 
     ``fields`` is ``ObservationLayout.kernel_fields``: where each observed quantity goes.

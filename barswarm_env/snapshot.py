@@ -17,12 +17,12 @@ import numpy as np
 
 from . import kernels
 from .actions import body_to_world
+from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .config import BarSwarmConfig
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, edge_potential
 from .observations import ObservationLayout, build_observations
-from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .scenarios import first_clear_numpy
 
 #: Set BARSWARM_BACKEND=numpy to force the numpy reference path.

@@ -17,19 +17,25 @@ import numpy as np
 from barswarm_env import kernels
 from barswarm_env.geometry import segment_closest, unit
 
+#: Columns of a displacement (x, y, rotation) in the agent's frame.
+DX, DY, DROT = 0, 1, 2
+
 
 @kernels.njit(cache=True, error_model="numpy")
 def _closest_to_slots(disp, rel, u_j, h_i, h_j, out):
-    """out[n, t, k] = (d, t, u, wx, wy) of own bar n displaced by disp[n, t] against slot k."""
+    """out[n, t, k] = ``kernels.closest``'s (d, t, u, wx, wy) of own bar n displaced by disp[n, t] against slot k.
+
+    ``disp`` columns are (x, y, rotation); ``rel`` and ``u_j`` columns (x, y).
+    """
     for n in range(disp.shape[0]):
         for c in range(disp.shape[1]):
-            px, py, th = disp[n, c, 0], disp[n, c, 1], disp[n, c, 2]
+            px, py, th = disp[n, c, DX], disp[n, c, DY], disp[n, c, DROT]
             ux, uy = math.cos(th), math.sin(th)
             for k in range(rel.shape[1]):
                 res = kernels.closest(
                     px, py, ux, uy, h_i[n], rel[n, k, 0], rel[n, k, 1], u_j[n, k, 0], u_j[n, k, 1], h_j[n, k]
                 )
-                for f in range(5):
+                for f in range(kernels.CLOSEST_SIZE):
                     out[n, c, k, f] = res[f]
 
 
@@ -49,14 +55,15 @@ def closest_to_slots(displacement, rel, u_j, h_i, h_j, compiled: bool = kernels.
             p_i, u_i, h_i[..., None, :], rel[..., None, :, :], u_j[..., None, :, :], h_j[..., None, :]
         )
     m = int(np.prod(lead, dtype=int))
-    out = np.empty((m, n_t, n_k, 5))
+    out = np.empty((m, n_t, n_k, kernels.CLOSEST_SIZE))
     _closest_to_slots(
-        np.ascontiguousarray(np.broadcast_to(displacement, lead + (n_t, 3)).reshape(m, n_t, 3)),
+        np.ascontiguousarray(np.broadcast_to(displacement, lead + (n_t, 3)).reshape(m, n_t, 3)),  # (x, y, rotation)
         np.ascontiguousarray(rel.reshape(m, n_k, 2), dtype=float),
         np.ascontiguousarray(u_j.reshape(m, n_k, 2), dtype=float),
         np.ascontiguousarray(np.broadcast_to(h_i, lead + (1,)).reshape(m), dtype=float),
         np.ascontiguousarray(np.broadcast_to(h_j, lead + (n_k,)).reshape(m, n_k), dtype=float),
         out,
     )
-    out = out.reshape(lead + (n_t, n_k, 5))
-    return out[..., 0], out[..., 1], out[..., 2], out[..., 3:5]
+    out = out.reshape(lead + (n_t, n_k, kernels.CLOSEST_SIZE))
+    k = kernels
+    return out[..., k.CLOSEST_D], out[..., k.CLOSEST_T], out[..., k.CLOSEST_U], out[..., k.CLOSEST_W]

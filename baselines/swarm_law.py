@@ -36,7 +36,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from barswarm_env import embodiments
 from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency

@@ -36,7 +36,8 @@ def test_registry_lists_bar_and_unicycle_and_config_choices_follow_it(world_fram
     assert tuple(embodiments.NAMES)[:2] == ("bar", "unicycle")
     assert BarSwarmConfig(embodiment=world_frame).embodiment == world_frame
     embodiments.unregister(world_frame)
-    with pytest.raises(ValueError, match=r"embodiment='world_frame_bar' is invalid: must be one of \('bar', 'unicycle'\)"):
+    refused = r"embodiment='world_frame_bar' is invalid: must be one of \('bar', 'unicycle'\)"
+    with pytest.raises(ValueError, match=refused):
         BarSwarmConfig(embodiment=world_frame)
 
 
@@ -173,3 +174,34 @@ def test_robots_are_drawn_at_the_configured_radius():
         frame = renderer.render(poses, [0.3], 0.02, np.zeros((0, 2), int), [False], robots, robot_radius=radius)
         area = np.all(frame == ROBOT_COLOUR, axis=-1).sum()
         assert area == pytest.approx(math.pi * (100 * radius) ** 2, rel=0.2), radius
+
+
+def test_kernels_place_observations_by_the_layout_of_any_body(world_frame, monkeypatch):
+    """A body with a 6-wide own block: the compiled backend's observations equal the numpy reference's."""
+    obs = {}
+    for backend in ("numba", "numpy"):
+        monkeypatch.setenv("BARSWARM_BACKEND", backend)
+        env = barswarm_v0.parallel_env(embodiment=world_frame, **KW)
+        env.reset(seed=5)
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            out, *_ = env.step({a: rng.uniform(-1, 1, 3) for a in env.agents})
+        obs[backend] = np.stack([out[a] for a in env.possible_agents])
+    np.testing.assert_allclose(obs["numba"], obs["numpy"], atol=1e-6)
+
+
+# ---------------------------------------------------------------- consensus
+def test_consensus_modes_have_one_registry():
+    from barswarm_env import consensus, kernels
+    from barswarm_env.config import CONSENSUS_MODES
+    from barswarm_env.metrics import consensus_potential
+
+    assert tuple(CONSENSUS_MODES) == consensus.NAMES == tuple(kernels.CONSENSUS_CODES)
+    x = np.linspace(-3.0, 3.0, 13)
+    phi = getattr(kernels._phi, "py_func", kernels._phi)
+    for name, mode in consensus.MODES.items():
+        compiled = [kernels._phi(v, 0.7, kernels.CONSENSUS_CODES[name]) for v in x]
+        np.testing.assert_allclose(compiled, consensus_potential(x, 0.7, name), atol=1e-15)
+        np.testing.assert_allclose([phi(v, 0.7, mode.code) for v in x], compiled, atol=1e-15)
+    with pytest.raises(ValueError, match=r"consensus='polar' is invalid: must be one of \('paper', 'nematic'"):
+        consensus_potential(x, 1.0, "polar")

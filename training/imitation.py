@@ -29,7 +29,7 @@ class Demonstrations:
     """Stacked expert data, one row per (episode, step, agent)."""
 
     obs: np.ndarray  # (S, obs_size) float32, raw (unnormalised)
-    actions: np.ndarray  # (S, 3) float32, the expert's clean action (the label)
+    actions: np.ndarray  # (S, 3) bars, (S, 4) unicycles, float32: the expert's clean action (the label)
     rewards: np.ndarray  # (S,) float32, reward after the executed action
     episode: np.ndarray  # (S,) int, index of the episode (0 ... episodes - 1)
     seeds: list[int]  # reset seed of every episode

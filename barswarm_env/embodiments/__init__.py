@@ -11,8 +11,8 @@ another (docs/extending-embodiments.md). Listing the names imports nothing, so
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping
-from typing import TYPE_CHECKING, Iterator
+from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     from .base import Embodiment

@@ -10,7 +10,8 @@ own actuator; a subclass overrides what its body changes.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import TYPE_CHECKING, Any, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -66,7 +67,7 @@ class Embodiment(ABC):
         tip = min(cfg.max_torque / float(np.min(cfg.half_lengths)), cfg.max_force)
         return {"max_force": cfg.max_force * h2 / cfg.bar_mass, "max_torque": tip * h2 / cfg.bar_mass}
 
-    def check_config(self, cfg: BarSwarmConfig) -> None:
+    def check_config(self, cfg: BarSwarmConfig) -> None:  # noqa: B027  (optional hook: bars need none)
         """Raise ``ValueError`` for field combinations this body cannot run (beyond the common checks)."""
 
     # ------------------------------------------------------------------- world
@@ -95,4 +96,3 @@ class Embodiment(ABC):
     def render_extras(self, body_state: Any, cfg: BarSwarmConfig) -> dict[str, Any]:
         """Keyword arguments for ``SwarmRenderer.render`` beyond the bars (e.g. robots and their radius)."""
         return {}
-

@@ -3,8 +3,8 @@
 Run once on the code before the embodiment plug-in refactor (commit 6074225), from the
 repository root: ``python -m tests.data.record_trajectories``. It writes
 ``tests/data/trajectories.npz`` (rewards, states and swarm metrics of every case, both
-backends, and a sha256 digest of the observations) and ``tests/data/pickled_envs.pkl`` (envs pickled mid-episode, with the
-steps that follow). Re-running it on later code would overwrite the oracle: don't.
+backends, and a sha256 digest of the observations) and ``tests/data/pickled_envs.pkl``
+(envs pickled mid-episode, with the steps that follow). Re-running it on later code would overwrite the oracle: don't.
 """
 
 from __future__ import annotations
@@ -87,7 +87,9 @@ def main() -> None:
     for backend in ("numba", "numpy"):
         tmp = HERE / f"_tmp_{backend}.npz"
         env = {**os.environ, "BARSWARM_BACKEND": backend}
-        subprocess.run([sys.executable, "-m", "tests.data.record_trajectories", "--backend-worker", str(tmp)], check=True, env=env)
+        subprocess.run(
+            [sys.executable, "-m", "tests.data.record_trajectories", "--backend-worker", str(tmp)], check=True, env=env
+        )
         with np.load(tmp) as data:
             arrays.update({f"{backend}/{k}": data[k] for k in data.files})
         tmp.unlink()
