@@ -10,7 +10,8 @@ own actuator; a subclass overrides what its body changes.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -32,14 +33,14 @@ class Embodiment(ABC):
     #: Blocks this body adds to each agent's own observation, after own_velocity and own_half_length.
     observation_fields: tuple[ObsField, ...] = ()
     #: Scenario name -> config overrides applied over that scenario's preset for this body.
-    presets: dict[str, dict[str, Any]] = {}
+    presets: Mapping[str, dict[str, Any]] = MappingProxyType({})
     #: Resident bytes per bar of its pymunk world (``capacity``; measured by ``benchmarks.bench_memory``).
     world_bytes_per_bar: int = 8_000
     #: ``"module:name"`` of the expert adapter carrying out the aggregation law with this body
     #: (resolved by ``baselines.swarm_law.expert_adapter``; the env never imports it). None: no expert.
     expert: str | None = None
     #: Env attributes this body adds: name -> ``f(body_state, config)`` (e.g. ``robot_poses``).
-    extras: dict[str, Callable[[Any, BarSwarmConfig], Any]] = {}
+    extras: Mapping[str, Callable[[Any, BarSwarmConfig], Any]] = MappingProxyType({})
 
     @property
     def action_size(self) -> int:
