@@ -127,6 +127,7 @@ class World:
     def __init__(self, config: BarSwarmConfig):
         self.config = config
         self.n = config.n_bars
+        self.half_lengths = config.half_lengths  # (N,), once: the config's property builds a new array per call
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         # pymunk's defaults (0.1 m of uncorrected overlap) exceed a bar's thickness

@@ -88,7 +88,7 @@ class Unicycle(Embodiment):
 
     def observe(self, world, state, obs, layout, cfg):
         robots = world.robot_state()
-        heading, offset = robot_observation(state, robots, cfg.half_lengths, cfg.control_offset)
+        heading, offset = robot_observation(state, robots, world.half_lengths, cfg.control_offset)
         obs[:, layout.robot_heading] = heading
         obs[:, layout.robot_offset] = offset
         return robots
