@@ -1,0 +1,110 @@
+"""env.step of two checkouts side by side, interleaved, so that both see the same machine load.
+
+``bench_step`` times one checkout at a time; on a shared machine the load changes between
+two such runs by more than the differences looked for (runs of the same code differed by
+30 % and more). This starts one worker process per checkout for each case (embodiment,
+topology, N; random actions in [-1, 1] through ``step_array``), then alternates short bursts
+of steps between them (order reversed every round) and times each burst in process CPU
+time. It reports the fastest burst of each and the median of the per-round ratios b / a.
+
+    python -m benchmarks.bench_step_ab --a /path/to/main --b /path/to/branch [--c /path/to/base]
+
+Prints one JSON line per case, then the whole JSON. Never asserts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import statistics
+import subprocess
+import sys
+import time
+
+CASES = [(e, t, n) for e in ("bar", "unicycle") for t in ("complete", "proximity") for n in (10, 100)]
+
+
+def worker(embodiment: str, topology: str, n: int) -> None:
+    """Build the env, then for every line "steps" on stdin print the CPU microseconds per step."""
+    import warnings
+
+    import numpy as np
+
+    from barswarm_env import barswarm_v0
+
+    warnings.simplefilter("ignore")
+    env = barswarm_v0.parallel_env(
+        n_bars=n, spawn_size=6.0 * (n / 10) ** 0.5, topology=topology, embodiment=embodiment, max_cycles=10**9
+    ).unwrapped
+    assert pathlib.Path(barswarm_v0.__file__).resolve().is_relative_to(pathlib.Path.cwd().resolve())
+    env.reset(seed=0)
+    acts = np.random.default_rng(0).uniform(-1, 1, (2000, n, env.action_space("bar_0").shape[0]))
+    k = 0
+    for a in acts[:20]:  # warm-up (compilation, caches)
+        env.step_array(a)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        steps = int(line)
+        t0 = time.process_time()
+        for _ in range(steps):
+            env.step_array(acts[k % len(acts)])
+            k += 1
+        print((time.process_time() - t0) / steps * 1e6, flush=True)
+
+
+def compare(dirs: dict[str, str], rounds: int) -> list[dict]:
+    rows = []
+    names = list(dirs)
+    for embodiment, topology, n in CASES:
+        # this file runs the worker in every checkout (which need not have it): PYTHONPATH picks its barswarm_env
+        cmd = [sys.executable, __file__, "--worker", embodiment, topology, str(n)]
+        procs = {
+            k: subprocess.Popen(
+                cmd, cwd=d, env={"PYTHONPATH": d, "PATH": "/usr/bin:/bin"}, stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE, text=True,
+            )
+            for k, d in dirs.items()
+        }  # fmt: skip
+        for p in procs.values():
+            assert p.stdout.readline().strip() == "ready"
+        steps = 100 if n <= 10 else 15
+        times = {k: [] for k in names}
+        for r in range(rounds):
+            for k in names if r % 2 == 0 else names[::-1]:
+                procs[k].stdin.write(f"{steps}\n")
+                procs[k].stdin.flush()
+                times[k].append(float(procs[k].stdout.readline()))
+        for p in procs.values():
+            p.stdin.close()
+            p.wait()
+        row = {"embodiment": embodiment, "topology": topology, "n_bars": n}
+        row.update({f"{k}_us": round(min(times[k]), 1) for k in names})
+        for k in names[1:]:
+            ratios = [b / a for b, a in zip(times[k], times[names[0]])]
+            row[f"median_ratio_{k}_over_{names[0]}"] = round(statistics.median(ratios), 3)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--a", help="checkout A (the reference), a directory holding barswarm_env")
+    p.add_argument("--b", help="checkout B")
+    p.add_argument("--c", default=None, help="optional checkout C")
+    p.add_argument("--rounds", type=int, default=15, help="bursts per checkout and case")
+    p.add_argument("--worker", nargs=3, default=None, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.worker:
+        worker(args.worker[0], args.worker[1], int(args.worker[2]))
+        return 0
+    if not (args.a and args.b):
+        p.error("--a and --b are required")
+    dirs = {"a": args.a, "b": args.b, **({"c": args.c} if args.c else {})}
+    print(json.dumps({"checkouts": dirs, "rows": compare(dirs, args.rounds)}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
