@@ -69,7 +69,9 @@ def nearest_trunks(poses, half_lengths, index: TrunkIndex, trunk_radius: float, 
     n = len(poses)
     reach = radius + float(h.max(initial=0.0)) + trunk_radius
     if index.cell < reach:
-        raise ValueError(f"index cell {index.cell!r} is smaller than radius + max half length + trunk radius = {reach!r}")
+        raise ValueError(
+            f"index cell {index.cell!r} is smaller than radius + max half length + trunk radius = {reach!r}"
+        )
     ids = np.full((n, m), -1, dtype=np.int64)
     dist = np.full((n, m), np.inf)
     bar, trunk = index.candidates(poses[:, :2])

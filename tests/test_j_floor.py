@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from barswarm_env import barswarm_v0
-from barswarm_env import make_config
+from barswarm_env import barswarm_v0, make_config
 from barswarm_env.config import BarSwarmConfig
 from barswarm_env.metrics import barrier_of, edge_potential_floor, pair_potential
 
@@ -35,7 +34,9 @@ def test_no_policy_beats_the_reported_bound(topology):
     from baselines.evaluation import evaluate, named_entry
 
     config = make_config(scenario="paper_experiment", topology=topology, max_cycles=200)
-    episodes = evaluate([(config, [named_entry("expert"), named_entry("point_mass"), named_entry("random")])], [9301, 9302])
+    episodes = evaluate(
+        [(config, [named_entry("expert"), named_entry("point_mass"), named_entry("random")])], [9301, 9302]
+    )
     bounds = [e.row["j_reduction_bound"] for e in episodes if np.isfinite(e.row["j_reduction_bound"])]
     assert bounds and all(b <= 1.0 for b in bounds)  # 1 only when the final graph has no edge left
     if topology == "complete":

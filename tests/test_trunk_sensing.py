@@ -31,8 +31,16 @@ def _brute_force(poses, h, trunks, radius, m):
 @pytest.mark.parametrize("seed", range(4))
 def test_nearest_trunks_match_a_brute_force_scan(seed):
     rng = np.random.default_rng(seed)
-    layout = plant(rng, n_rows=5, trees_per_row=10, row_spacing=3.0, tree_spacing=1.5,
-                   trunk_radius=TRUNK_RADIUS, trunk_jitter=0.3, gap_probability=0.2)
+    layout = plant(
+        rng,
+        n_rows=5,
+        trees_per_row=10,
+        row_spacing=3.0,
+        tree_spacing=1.5,
+        trunk_radius=TRUNK_RADIUS,
+        trunk_jitter=0.3,
+        gap_probability=0.2,
+    )
     poses, h = _swarm(rng, 40)
     radius, m = 1.5, 4
     index = TrunkIndex(layout.trunks, radius + h.max() + TRUNK_RADIUS)

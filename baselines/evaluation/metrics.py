@@ -31,7 +31,9 @@ KEYS = ("n_bars", "policy", "seed")
 #: Table order and meaning of the metrics (unit in brackets).
 METRICS = {
     "j_reduction": "1 - J_end / J_0: how much of the potential J the episode removed",
-    "j_reduction_bound": "1 - E * (least potential of one edge) / J_0, E the final graph's edges: no policy's j_reduction can exceed it",
+    "j_reduction_bound": (
+        "1 - E * (least potential of one edge) / J_0, E the final graph's edges: no policy's j_reduction can exceed it"
+    ),
     "j_max_increase": "largest relative one-step increase of J (steps where a wrapped theta crosses +-pi/2 excluded)",
     "final_diameter": "largest segment distance between two bars at the end [m]",
     "min_distance": "smallest segment distance between two bars over the episode [m]",
