@@ -18,10 +18,13 @@ unknown agent raise ``ValueError``.
 from __future__ import annotations
 
 import warnings
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .config import BarSwarmConfig
+if TYPE_CHECKING:  # annotations only: config imports the modules that import this one
+    from .config import BarSwarmConfig
+
 
 #: numpy dtype kinds accepted as actions: signed int, unsigned int, floating (not bool "b" or complex "c").
 REAL_KINDS = "iuf"

@@ -18,11 +18,15 @@ with phi(x) = 1 - cos(x) for consensus "paper", (1 - cos 2x) / 4 for
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .config import BarSwarmConfig
 from .consensus import consensus_mode
 from .geometry import segment_closest, unit
+
+if TYPE_CHECKING:  # annotations only: config imports the modules that import this one
+    from .config import BarSwarmConfig
 
 
 def barrier_terms(d, repulsion: float, offset: float = 0.0, floor: float = 0.0):

@@ -110,7 +110,7 @@ class SwarmRenderer:
         """Draw one frame; return an (H, W, 3) uint8 array in rgb_array mode, else None.
 
         ``robots`` (optional): (..., 3) axle poses (x, y, heading) of robots drawn as discs of
-        ``robot_radius`` m (default: ``BarSwarmConfig``'s ``robot_radius``) with a heading line.
+        ``robot_radius`` m (required with ``robots``) with a heading line.
         ``extras(pygame, canvas, to_px)``, if given, draws a scenario's items (static bodies)
         under the bars; ``to_px`` maps world points (M, 2) to pixels and has a ``scale`` (px/m).
         """
@@ -157,9 +157,7 @@ class SwarmRenderer:
             pg.draw.circle(canvas, END_B_COLOUR, marker_centre_px[k], marker_px)
         if robots is not None:
             if robot_radius is None:
-                from .config import BarSwarmConfig  # lazily: the rest of this module needs no config
-
-                robot_radius = BarSwarmConfig.robot_radius  # the field's default
+                raise ValueError("render(robots=...) needs robot_radius (m): the robots' disc radius")
             self._draw_robots(canvas, np.asarray(robots, dtype=float).reshape(-1, 3), float(robot_radius), to_px)
         self._draw_scale_bar(canvas, scale)
 

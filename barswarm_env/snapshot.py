@@ -12,18 +12,21 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import kernels
 from .actions import body_to_world
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .config import BarSwarmConfig
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, edge_potential
 from .observations import ObservationLayout, build_observations
 from .scenarios import first_clear_numpy
+
+if TYPE_CHECKING:  # annotations only: config imports the modules that import this one
+    from .config import BarSwarmConfig
 
 #: Set BARSWARM_BACKEND=numpy to force the numpy reference path.
 BACKEND_ENV_VAR = "BARSWARM_BACKEND"

@@ -3,8 +3,9 @@
 Every ``import`` statement of every ``.py`` file of the four packages counts, including lazy
 imports inside functions and ``TYPE_CHECKING`` blocks (read with ``ast``, nothing is imported).
 A module may import its own layer or any lower one. An import cycle between modules is refused
-at any layer, lazy or not (a module's implicit import of its parent package is not an edge:
-Python imports the parent first by itself).
+at any layer, lazy or not; only imports under ``if TYPE_CHECKING:`` (annotations, never run)
+are left out of the cycle check (a module's implicit import of its parent package is not an
+edge either: Python imports the parent first by itself).
 """
 
 from __future__ import annotations
@@ -39,12 +40,27 @@ def _resolve(name: str) -> str | None:
     return None
 
 
-def imports_of(module: str) -> set[str]:
-    """Project modules imported anywhere in ``module`` (relative imports resolved)."""
+def _type_checking_nodes(tree: ast.AST) -> set[int]:
+    """ids of the nodes inside ``if TYPE_CHECKING:`` blocks."""
+    inside = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            for child in node.body:
+                inside.update(id(n) for n in ast.walk(child))
+    return inside
+
+
+def imports_of(module: str, type_only: bool = True) -> set[str]:
+    """Project modules imported anywhere in ``module`` (relative imports resolved; ``type_only``:
+    also those under ``if TYPE_CHECKING:``)."""
     path = MODULES[module]
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+    tree = ast.parse(path.read_text(), str(path))
+    skipped = set() if type_only else _type_checking_nodes(tree)
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -66,6 +82,8 @@ def imports_of(module: str) -> set[str]:
 
 
 GRAPH = {m: imports_of(m) for m in MODULES}
+#: The imports that run: what an import cycle is made of.
+RUNTIME_GRAPH = {m: imports_of(m, type_only=False) for m in MODULES}
 
 
 def layer(module: str) -> int:
@@ -127,9 +145,7 @@ def test_no_upward_import(package):
 
 #: Cycles that other branches of the same refactor remove (strict: this test fails once they are gone,
 #: so the mark is dropped on merge rather than left to hide a new cycle).
-OWNED_ELSEWHERE = {
-    "barswarm_env": "physics <-> unicycle_world and config <-> scenarios are split on the embodiment/scenario branches",
-}
+OWNED_ELSEWHERE: dict[str, str] = {}
 
 
 @pytest.mark.parametrize(
@@ -140,7 +156,7 @@ OWNED_ELSEWHERE = {
     ],
 )
 def test_no_import_cycle(package):
-    found = [c for c in cycles(GRAPH) if any(m.split(".")[0] == package for m in c)]
+    found = [c for c in cycles(RUNTIME_GRAPH) if any(m.split(".")[0] == package for m in c)]
     assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
 
 

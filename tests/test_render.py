@@ -25,6 +25,10 @@ RADIUS = 0.05
 NO_EDGES = np.zeros((0, 2), dtype=int)
 
 
+#: Disc radius of the robots drawn by ``draw`` (m): the config's default.
+ROBOT_RADIUS = 0.02
+
+
 def draw(poses, half_lengths=None, edges=NO_EDGES, touching=None, robots=None):
     poses = np.asarray(poses, dtype=float)
     n = len(poses)
@@ -32,7 +36,8 @@ def draw(poses, half_lengths=None, edges=NO_EDGES, touching=None, robots=None):
     touching = np.zeros(n, dtype=bool) if touching is None else touching
     renderer = SwarmRenderer("rgb_array", SIZE, VIEW, 30)
     try:
-        return renderer.render(poses, half_lengths, RADIUS, edges, touching, robots)
+        robot_radius = None if robots is None else ROBOT_RADIUS
+        return renderer.render(poses, half_lengths, RADIUS, edges, touching, robots, robot_radius)
     finally:
         renderer.close()
 

@@ -42,10 +42,13 @@ def actions_for(env, source, rng, expert, obs):
 
 def rollout(kwargs, source):
     from barswarm_env import barswarm_v0
-    from baselines.swarm_law import SwarmLawPolicy
+    from baselines.swarm_law import ExpertSettings, SwarmLawPolicy
 
     env = barswarm_v0.parallel_env(**kwargs)
-    expert = SwarmLawPolicy(env)
+    # The recording predates the unicycle expert's feed-forward cap (``endpoint_speed_share``, added
+    # after it); with an infinite share the cap divides by 1.0 and the expert is the recorded one bit for bit.
+    uncapped = {"endpoint_speed_share": float("inf")} if hasattr(ExpertSettings, "endpoint_speed_share") else {}
+    expert = SwarmLawPolicy(env, ExpertSettings(**uncapped))
     rng = np.random.default_rng(SEED)
     obs, _ = env.reset(seed=SEED)
     out = {"obs": [], "reward": [], "state": [], "metrics": [], "actions": []}
