@@ -1,5 +1,9 @@
 """BarSwarmConfig: every tunable number of the environment, with its default, once.
 
+This file is longer than 400 lines because every field is here with its default and the
+comment that says what it means (the one place of every default); field validation lives
+in ``field_checks`` and the scenario presets with their scenarios.
+
 The dataclass is frozen and validated at construction: a bad value raises
 ``ValueError`` (or ``TypeError`` for a wrong type) naming the field, the value
 and what is allowed.
@@ -20,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,6 +33,8 @@ import numpy as np
 from . import embodiments
 from .capacity import check_fits
 from .consensus import NAMES as CONSENSUS_MODES
+from .field_checks import check_field as _check_field
+from .field_checks import positive as _positive
 from .scenarios.registry import scenario_class, scenario_names
 
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
@@ -99,10 +104,6 @@ EMBODIMENT_PRESETS: Mapping[tuple[str, str], dict[str, Any]] = _PresetView(per_e
 MAX_GAIN = 1e6
 #: Physics steps per control step at most (a loop of more would never end in practice).
 MAX_SUBSTEPS = 1000
-
-
-def _positive(low_open: float = 0.0, high: float | None = None):
-    return {"low": low_open, "low_open": True, "high": high}
 
 
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
@@ -367,79 +368,6 @@ class BarSwarmConfig:
                 f"{self.interaction_radius!r}: a linked bar must be at least spawn_gap and at most "
                 "interaction_radius away"
             )
-
-
-def _check_field(f: dataclasses.Field, value: Any, cfg: BarSwarmConfig) -> Any:
-    meta = f.metadata
-    name = f.name
-    if "choices" in meta:
-        if not isinstance(value, str):
-            raise TypeError(f"{name}={value!r} is invalid: must be a str, one of {meta['choices']}")
-        if value not in meta["choices"]:
-            raise ValueError(f"{name}={value!r} is invalid: must be one of {meta['choices']}")
-        return value
-    if meta.get("bool"):
-        if not isinstance(value, (bool, np.bool_)):
-            raise TypeError(f"{name}={value!r} is invalid: must be True or False")
-        return bool(value)
-    if meta.get("per_bar"):
-        return _check_half_length(value, cfg.n_bars)
-    if meta.get("int"):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise TypeError(f"{name}={value!r} is invalid: must be an int")
-        value = int(value)
-    else:
-        value = _as_float(name, value)
-    _check_range(name, value, meta)
-    return value
-
-
-def _as_float(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name}={value!r} is invalid: must be a real number")
-    try:
-        value = float(value)
-    except OverflowError:
-        raise ValueError(f"{name}={_short(value)} is invalid: must be finite (it does not fit a float)") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} is invalid: must be finite")
-    return value
-
-
-def _short(value: Any, width: int = 40) -> str:
-    text = repr(value)
-    return text if len(text) <= width else f"{text[: width - 12]}...({len(text)} chars)"
-
-
-def _check_range(name: str, value: float, meta: dict) -> None:
-    low, high = meta.get("low"), meta.get("high")
-    allowed = f"> {low!r}" if meta.get("low_open") else f">= {low!r}"
-    if high is not None:
-        allowed = f"<= {high!r}" if low is None else f"{allowed} and <= {high!r}"
-    too_low = low is not None and (value < low or (meta.get("low_open") and value == low))
-    if too_low or (high is not None and value > high):
-        raise ValueError(f"{name}={value!r} is invalid: must be {allowed}{meta.get('why', '')}")
-
-
-def _check_half_length(value: Any, n_bars: int) -> float | tuple[float, ...]:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (numbers.Real, list, tuple, np.ndarray)):
-        raise TypeError(
-            f"half_length={value!r} is invalid: must be a positive number or a sequence "
-            f"of n_bars={n_bars} positive numbers"
-        )
-    if isinstance(value, numbers.Real):
-        h = _as_float("half_length", value)
-        _check_range("half_length", h, _positive())
-        return h
-    values = tuple(_as_float("half_length", v) for v in np.asarray(value, dtype=object).ravel())
-    if len(values) != n_bars or np.ndim(value) != 1:
-        raise ValueError(
-            f"half_length={value!r} is invalid: a sequence must have one value per bar "
-            f"(n_bars={n_bars}), got shape {np.shape(value)}"
-        )
-    for v in values:
-        _check_range("half_length", v, _positive())
-    return values
 
 
 FIELD_NAMES = tuple(f.name for f in dataclasses.fields(BarSwarmConfig))

@@ -1,4 +1,9 @@
-"""BarSwarmParallelEnv: glue between config, physics, geometry, graph, observations and metrics."""
+"""BarSwarmParallelEnv: glue between config, physics, geometry, graph, observations and metrics.
+
+This file is longer than 400 lines because the env class docstring is the environment's
+spec (spaces, observation table, reward, episode end, arguments, version: about 100 lines,
+parsed by the tests); the read-only views live in ``swarm_views``.
+"""
 
 from __future__ import annotations
 

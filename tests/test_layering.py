@@ -217,10 +217,9 @@ LONG_ELSEWHERE: dict[str, str] = {}
     [
         pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=LONG_ELSEWHERE[m])) if m in LONG_ELSEWHERE else m
         for m in MODULES
-        if m.split(".")[0] == "training"
     ],
 )
-def test_training_modules_are_short_or_say_why(module):
+def test_modules_are_short_or_say_why(module):
     path = MODULES[module]
     n_lines = len(path.read_text().splitlines())
     docstring = ast.get_docstring(ast.parse(path.read_text())) or ""
