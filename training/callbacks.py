@@ -42,7 +42,12 @@ class ModelPolicy:
         normalizer = self.model.get_vec_normalize_env()
         if normalizer is not None:
             obs = normalizer.normalize_obs(obs)
-        actions, _ = self.model.predict(obs, deterministic=True)
+        from .set_policy import predict_any_slots, uses_set_extractor
+
+        if uses_set_extractor(self.model):  # any slot count (varied-size training pads to more slots)
+            actions = predict_any_slots(self.model, obs)
+        else:
+            actions, _ = self.model.predict(obs, deterministic=True)
         return {a: actions[k].astype(np.float32) for k, a in enumerate(agents)}
 
 

@@ -75,15 +75,19 @@ def normalization_path(model: Path, run_dir: Path, suffix: str = ".pkl") -> Path
 
 
 class LayoutChecked:
-    """Shared by learned policies: refuse an env whose observations do not fit, list config differences.
+    """Shared by learned policies: refuse an env whose observations do not fit.
 
     Subclasses set ``KIND`` (how the message names them), ``name``, ``obs_size``,
     ``n_slots``, ``own_size`` and ``run_config`` (the training run's config.json), and
     define ``act(obs (N, size)) -> actions (N, action size)``; calling the policy on an
-    observation dict acts for every agent in it.
+    observation dict acts for every agent in it. A policy with ``any_slots`` (the set
+    policy, ``training.set_policy``) fits every env with the same block layout (own
+    block size, slot size and slot fields), whatever its number of slots; any other
+    fits only the exact observation size and slot count it was trained on.
     """
 
     KIND = "model"
+    any_slots = False
 
     def _set_layout(self, run_config: dict, obs_size: int, name: str) -> None:
         """Record what ``check_env`` compares against: the run's config and its observation layout."""
@@ -97,6 +101,9 @@ class LayoutChecked:
         """Raise ``LayoutMismatchError`` (a ``ValueError``, one line) unless ``env``'s observations fit."""
         base = getattr(env, "unwrapped", env)
         layout = base.obs_layout
+        if self.any_slots:
+            self._check_blocks(layout)
+            return
         own_fits = self.own_size is None or layout.own_size == self.own_size
         if layout.size != self.obs_size or layout.n_slots != self.n_slots or not own_fits:
             trained = self.run_config.get("env", {})
@@ -109,18 +116,27 @@ class LayoutChecked:
                 f"{cfg.observed_neighbors}, embodiment={cfg.embodiment}): evaluate it on the env of its config.json"
             )
 
+    def _check_blocks(self, layout) -> None:
+        """Same own block size, slot size and slot fields (any slot count), else ``LayoutMismatchError``."""
+        from .set_policy import slot_record
+
+        record = self.run_config["observation"]
+        trained = {"own_size": self.own_size, **{k: record.get(k) for k in ("slot_size", "slot_fields")}}
+        now = {"own_size": layout.own_size, **slot_record()}
+        differ = [k for k in trained if trained[k] != now[k]]
+        if differ:
+            raise LayoutMismatchError(
+                f"{self.KIND} {self.name!r} reads neighbour blocks of another layout: "
+                + "; ".join(f"{k} trained {trained[k]}, env {now[k]}" for k in differ)
+                + " (a set policy needs the same own block, slot size and slot fields; the slot count may differ)"
+            )
+
     def __call__(self, observations: dict) -> dict:
         agents = list(observations)
         if not agents:
             return {}
         act = self.act(np.stack([observations[a] for a in agents]))
         return {a: act[k] for k, a in enumerate(agents)}
-
-    def config_differences(self, env) -> dict:
-        """Config fields where ``env`` differs from the training env: ``{field: (trained, env)}``."""
-        trained = self.run_config.get("env", {})
-        now = getattr(env, "unwrapped", env).config.to_dict()
-        return {k: (trained.get(k), v) for k, v in now.items() if trained.get(k) != v}
 
 
 class LearnedPolicy(LayoutChecked):
@@ -129,15 +145,66 @@ class LearnedPolicy(LayoutChecked):
     def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned"):
         self.model = model
         self.obs_normalizer = obs_normalizer
+        self.any_slots = policy_kind(run_config) == "set"
         self._set_layout(run_config, model.observation_space.shape[0], name)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """Actions ``(n, 3)`` float32 in [-1, 1] for stacked raw observations ``(n, obs_size)``."""
+        """Actions ``(n, 3)`` float32 in [-1, 1] for stacked raw observations ``(n, obs_size)``.
+
+        A set policy takes observations with any number of neighbour slots.
+        """
         obs = np.asarray(obs, dtype=np.float32)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs).astype(np.float32)
+        if self.any_slots:
+            from .set_policy import predict_any_slots
+
+            return predict_any_slots(self.model, obs)
         actions, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(actions, dtype=np.float32)
+
+
+#: ``config.json``'s ``policy.kind``: SB3's MlpPolicy over the whole observation, or the set extractor.
+POLICY_KINDS = ("mlp", "set")
+
+
+def policy_kind(run_config: dict) -> str:
+    """``"mlp"`` (also for runs from before the field existed) or ``"set"``; ``ValueError`` for anything else."""
+    kind = run_config.get("policy", {}).get("kind", "mlp")
+    if kind not in POLICY_KINDS:
+        raise ValueError(f"run config: policy.kind {kind!r} is unknown: expected one of {', '.join(POLICY_KINDS)}")
+    return kind
+
+
+def rebuilt_policy_kwargs(run_config: dict) -> dict:
+    """The SB3 ``policy_kwargs`` of a set-policy run, rebuilt from config.json (never unpickled)."""
+    from .set_policy import set_policy_kwargs
+
+    record = run_config["policy"]
+    hyper = run_config.get("hyperparameters", {}).get("policy_kwargs", {})
+    kwargs = {k: hyper[k] for k in ("net_arch", "log_std_init") if k in hyper}
+    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"])}
+
+
+def set_policy_spaces(run_config: dict, path: Path):
+    """(observation space with the recorded slot count, action space) for a set-policy run."""
+    from barswarm_env import barswarm_v0, make_config
+    from barswarm_env.observations import ObservationLayout
+
+    try:
+        env = barswarm_v0.parallel_env(config=make_config(**run_config["env"]))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"run config: {path} has an invalid env: {exc}") from None
+    base = env.unwrapped
+    layout = ObservationLayout(int(run_config["observation"]["n_slots"]), robots=base.obs_layout.robots)
+    act_space = env.action_space(env.possible_agents[0])
+    env.close()
+    if layout.size != run_config["observation"]["size"]:
+        raise LayoutMismatchError(
+            f"{path}: {layout.n_slots} slots give observations of size {layout.size} "
+            f"but it records size {run_config['observation']['size']}"
+        )
+    return layout.space(), act_space
 
 
 def _algo_class(name: str):
@@ -207,7 +274,9 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
     run_dir, model_path = resolve_model(path)
     run_config = read_run_config(run_dir / CONFIG_NAME)
     algo_cls = _algo_class(run_config["algo"])
-    obs_space, act_space = run_spaces(run_config, run_dir / CONFIG_NAME)
+    is_set = policy_kind(run_config) == "set"
+    spaces_of = set_policy_spaces if is_set else run_spaces
+    obs_space, act_space = spaces_of(run_config, run_dir / CONFIG_NAME)
     # schedules are only needed to continue training: inference gets constant zeros
     inference_only = {
         "policy_class": algo_cls.policy_aliases["MlpPolicy"],
@@ -218,6 +287,8 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
         "clip_range": _zero,
         "train_freq": 1,
     }
+    if is_set:
+        inference_only["policy_kwargs"] = rebuilt_policy_kwargs(run_config)
     model = load_model(algo_cls, model_path, inference_only, device=device)
     normalizer = None
     if run_config.get("normalize_obs"):

@@ -41,6 +41,8 @@ from .seeds import TRAIN_SEED_BLOCK, demo_seed_base, train_seed_base
 from .versions import package_versions
 
 ALGOS = ("ppo", "sac")
+#: --policy choices (training.policy.POLICY_KINDS)
+POLICIES = ("mlp", "set")
 
 LOG_STD_BOUND = 20.0
 """``--log-std-init`` must lie in [-20, 20]: the initial std exp(+-20) stays a usable float32 scale."""
@@ -144,6 +146,16 @@ class TrainArgs:
     """torch intra-op threads (1 leaves the other core to the env and to others)"""
     verbose: int = 0
     """SB3 verbosity (0, 1, 2)"""
+    # --- set policy and varied sizes (training.set_policy, training.mixed_sizes) ---
+    policy: str = "mlp"
+    """mlp (SB3's MlpPolicy over the whole observation) or set (training.set_policy: one encoder per neighbour
+    slot, mean and max pooled over present slots; runs on any slot count; observations are not normalised)"""
+    set_embed: list[int] = field(default_factory=lambda: [64, 64])
+    """--policy set: hidden layers of the per-slot encoder (the last is the embedding width)"""
+    sizes: list[int] = field(default_factory=list)
+    """train over several swarm sizes at once (training.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs copies
+    of each, spawn and episode length scaled to the --n-bars env's density, all observing the largest N - 1
+    neighbour slots; empty: only the --n-bars env"""
 
 
 #: Options that --resume takes from the command line; the rest come from the run's config.json.
@@ -166,7 +178,8 @@ class TrainError(Exception):
 
 # ------------------------------------------------------------------ command line
 def build_parser():
-    return dataclass_parser(TrainArgs, "barswarm-train", __doc__.splitlines()[0], choices={"algo": list(ALGOS)})
+    choices = {"algo": list(ALGOS), "policy": list(POLICIES)}
+    return dataclass_parser(TrainArgs, "barswarm-train", __doc__.splitlines()[0], choices=choices)
 
 
 def parse_args(argv=None) -> tuple[TrainArgs, set[str]]:
@@ -194,6 +207,7 @@ def validate(args: TrainArgs):
         raise TrainError(f"--lr-schedule {args.lr_schedule!r} is invalid: choose constant or linear")
     if args.vec_env not in ("native", "supersuit"):
         raise TrainError(f"--vec-env {args.vec_env!r} is invalid: choose native or supersuit")
+    check_set_and_sizes(args)
     if args.total_timesteps < 0 or (args.total_timesteps == 0 and not args.bc_warmstart):
         raise TrainError(
             f"--total-timesteps={args.total_timesteps} is invalid: must be >= 1 (0 only with --bc-warmstart: BC alone)"
@@ -221,6 +235,24 @@ def validate(args: TrainArgs):
         return make_config(**env_kwargs(args))
     except (ValueError, TypeError) as exc:
         raise TrainError(str(exc)) from None
+
+
+def check_set_and_sizes(args: TrainArgs) -> None:
+    """--policy, --set-embed and --sizes (set policy, varied sizes); raises ``TrainError``."""
+    if args.policy not in POLICIES:
+        raise TrainError(f"--policy {args.policy!r} is invalid: choose from {', '.join(POLICIES)}")
+    if not args.set_embed or any(units < 1 for units in args.set_embed):
+        raise TrainError(f"--set-embed {' '.join(map(str, args.set_embed))} is invalid: need >= 1 layer of >= 1 unit")
+    if not args.sizes:
+        return
+    if any(n < 2 for n in args.sizes) or len(set(args.sizes)) != len(args.sizes):
+        raise TrainError(f"--sizes {' '.join(map(str, args.sizes))} is invalid: distinct swarm sizes >= 2")
+    if args.policy != "set":
+        raise TrainError("--sizes needs --policy set (an MLP has one fixed number of neighbour slots)")
+    if args.vec_env != "native" or args.n_workers:
+        raise TrainError("--sizes needs --vec-env native and --n-workers 0")
+    if args.resume:
+        raise TrainError("--resume is not supported with --sizes (the varied-size seed streams are not resumed)")
 
 
 def _flag(name: str) -> str:
@@ -258,12 +290,36 @@ def check_hyperparameters(args: TrainArgs) -> None:
 
 
 # -------------------------------------------------------------------- run files
-def observation_record(space, config) -> dict:
-    """What ``load_policy`` checks an env against: observation size, neighbour slots, own-block size."""
+def observation_record(space, config, policy: str = "mlp") -> dict:
+    """What ``load_policy`` checks an env against: observation size, neighbour slots, own-block size.
+
+    For ``policy="set"`` also the slot size and slot fields (``training.set_policy.slot_record``).
+    """
     from barswarm_env import barswarm_v0
+    from barswarm_env.observations import NEIGHBOR
 
     layout = barswarm_v0.parallel_env(config=config).unwrapped.obs_layout
-    return {"size": int(space.shape[0]), "n_slots": int(layout.n_slots), "own_size": int(layout.own_size)}
+    n_slots = (int(space.shape[0]) - layout.own_size) // NEIGHBOR.size  # the VecEnv's (varied sizes: padded)
+    record = {"size": int(space.shape[0]), "n_slots": n_slots, "own_size": int(layout.own_size)}
+    if policy == "set":
+        from .set_policy import slot_record
+
+        record.update(slot_record())
+    return record
+
+
+def own_block_size(args: TrainArgs) -> int:
+    from barswarm_env import barswarm_v0, make_config
+
+    return int(barswarm_v0.parallel_env(config=make_config(**env_kwargs(args))).unwrapped.obs_layout.own_size)
+
+
+def set_policy_records(args: TrainArgs) -> dict:
+    """config.json entries of --policy: ``policy`` (what load_policy rebuilds) and, for set, the trained sizes."""
+    if args.policy != "set":
+        return {"policy": {"kind": "mlp"}}
+    record = {"kind": "set", "own_size": own_block_size(args), "embed": list(args.set_embed)}
+    return {"policy": record, "sizes": list(args.sizes)}
 
 
 class LinearSchedule:
@@ -282,6 +338,13 @@ class LinearSchedule:
 def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
     """The keyword arguments handed to the SB3 algorithm (``for_json``: as recorded in config.json)."""
     policy_kwargs = {"net_arch": list(args.net_arch), "log_std_init": args.log_std_init}
+    if args.policy == "set":
+        from .set_policy import set_policy_kwargs
+
+        extra = set_policy_kwargs(own_block_size(args), args.set_embed)
+        if for_json:
+            extra["features_extractor_class"] = extra["features_extractor_class"].__name__
+        policy_kwargs.update(extra)
     lr = args.learning_rate
     if args.lr_schedule == "linear":
         lr = repr(LinearSchedule(lr)) if for_json else LinearSchedule(lr)
@@ -387,6 +450,10 @@ def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
 
     if args.vec_env == "supersuit":
         venv = make_supersuit_vec_env(args.n_envs, seed=seed, config=config)
+    elif args.sizes:
+        from .mixed_sizes import MixedSizeVecEnv
+
+        venv = MixedSizeVecEnv(config, args.sizes, n_envs=args.n_envs, seed=seed)
     else:
         venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, n_workers=args.n_workers, config=config)
         venv.seed(seed, first_episode=first_episode)
@@ -458,6 +525,8 @@ def load_checkpoint(algo_cls, args: TrainArgs, checkpoint: Path, venv, out: Path
         "clip_range": args.clip_range,
         "train_freq": args.train_freq,
     }
+    if args.policy == "set":
+        replacements["policy_kwargs"] = kwargs["policy_kwargs"]
     try:
         return load_model(algo_cls, checkpoint, replacements, device="cpu", env=venv, tensorboard_log=str(out / "tb"))
     except RunFileError as exc:
@@ -526,8 +595,13 @@ def run(plan: Plan) -> Path:
         if args.overwrite:
             clear_run(out, RUN_FILES)
         venv = make_vec_env(args, config, train_seed_base(args.seed))
-        if args.normalize:
-            venv = VecNormalize(venv, norm_obs=True, norm_reward=args.norm_reward, gamma=args.gamma)
+        if args.normalize:  # a set policy reads raw observations: per-column statistics would tell slots apart
+            norm_obs = args.policy == "mlp"
+            venv = VecNormalize(venv, norm_obs=norm_obs, norm_reward=args.norm_reward, gamma=args.gamma)
+            if not norm_obs:  # unused statistics, so that the run files keep their one format
+                from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+                venv.obs_rms = RunningMeanStd(shape=venv.observation_space.shape)
         # Seed torch/numpy here, not through the model's ``seed``: SB3 would also call venv.seed(seed),
         # which would move the training episodes onto small (held-out) env seeds.
         set_random_seed(args.seed)
@@ -537,9 +611,10 @@ def run(plan: Plan) -> Path:
             "format": 1,
             "algo": args.algo,
             "env": config.to_dict(),
-            "observation": observation_record(venv.observation_space, config),
+            "observation": observation_record(venv.observation_space, config, args.policy),
             "action": {"size": int(venv.action_space.shape[0])},
-            "normalize_obs": bool(args.normalize),
+            "normalize_obs": bool(args.normalize) and args.policy == "mlp",
+            **set_policy_records(args),
             "seed": args.seed,
             "args": dataclasses.asdict(args),
             "hyperparameters": algo_kwargs(args, for_json=True),
