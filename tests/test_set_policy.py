@@ -1,0 +1,274 @@
+"""The set policy (training.set_policy) and varied-size training (training.mixed_sizes).
+
+Oracles: an independent numpy forward pass of the saved weights (the DeepSets formula
+written out), permutations and padding of the observation, standalone
+``BarSwarmVecEnv`` groups for the mixed VecEnv, SB3's own ``VecCheckNan`` and PPO loop.
+"""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from barswarm_env import barswarm_v0, make_config  # noqa: E402
+from barswarm_env.observations import NEIGHBOR, ObservationLayout  # noqa: E402
+from barswarm_env.sizing import sized_kwargs  # noqa: E402
+from training import load_policy  # noqa: E402
+from training.mixed_sizes import GROUP_SEED_STRIDE, MixedSizeVecEnv, sized_config  # noqa: E402
+from training.policy import LayoutMismatchError  # noqa: E402
+from training.set_policy import SetFeaturesExtractor  # noqa: E402
+from training.vec_env import BarSwarmVecEnv  # noqa: E402
+
+TINY = [
+    *("--policy", "set", "--sizes", "3", "5", "--n-bars", "5", "--env", "max_cycles=30"),
+    *("--n-envs", "2", "--n-steps", "16", "--batch-size", "64", "--n-epochs", "1", "--set-embed", "8", "8"),
+    *("--net-arch", "16", "16", "--checkpoint-freq", "100000", "--eval-freq", "0", "--eval-episodes", "1"),
+    *("--total-timesteps", "400", "--no-progress-bar"),
+]
+
+
+def _train(*args):
+    return subprocess.run([sys.executable, "-m", "training.train", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def set_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("set") / "run"
+    proc = _train(*TINY, "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def _stack(obs, agents):
+    return np.stack([obs[a] for a in agents])
+
+
+def numpy_actions(model, obs: np.ndarray, own_size: int) -> np.ndarray:
+    """The deterministic PPO action written out in numpy from the weights: the DeepSets oracle."""
+    sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in model.policy.state_dict().items()}
+    obs = np.asarray(obs, dtype=np.float64)
+    k = (obs.shape[1] - own_size) // NEIGHBOR.size
+    slots = obs[:, own_size:].reshape(len(obs), k, NEIGHBOR.size)
+    fields = np.concatenate(
+        [slots[..., f] for f in (NEIGHBOR.rel_position, NEIGHBOR.rel_orientation, NEIGHBOR.distance, NEIGHBOR.half_length)],
+        axis=-1,
+    )
+    h = fields
+    n_layers = len([key for key in sd if key.startswith("features_extractor.phi.") and key.endswith(".weight")])
+    for i in range(n_layers):
+        h = np.maximum(0.0, h @ sd[f"features_extractor.phi.{2 * i}.weight"].T + sd[f"features_extractor.phi.{2 * i}.bias"])
+    present = slots[..., NEIGHBOR.present][..., 0] > 0.5
+    pooled_mean, pooled_max = np.zeros((len(obs), h.shape[-1])), np.zeros((len(obs), h.shape[-1]))
+    for r in range(len(obs)):
+        if present[r].any():
+            pooled_mean[r] = h[r, present[r]].mean(axis=0)
+            pooled_max[r] = h[r, present[r]].max(axis=0)
+    x = np.concatenate((obs[:, :own_size], pooled_mean, pooled_max), axis=1)
+    i = 0
+    while f"mlp_extractor.policy_net.{2 * i}.weight" in sd:
+        x = np.tanh(x @ sd[f"mlp_extractor.policy_net.{2 * i}.weight"].T + sd[f"mlp_extractor.policy_net.{2 * i}.bias"])
+        i += 1
+    return np.clip(x @ sd["action_net.weight"].T + sd["action_net.bias"], -1.0, 1.0)
+
+
+# ----------------------------------------------------------------- the policy
+@pytest.mark.parametrize(
+    "env_kwargs, n_slots",
+    [({"n_bars": 4, "max_cycles": 30}, 3), ({"n_bars": 10, "max_cycles": 30}, 9), (sized_kwargs(30), 29)],
+)
+def test_same_weights_act_on_any_slot_count_as_the_numpy_oracle(set_run, env_kwargs, n_slots):
+    env = barswarm_v0.parallel_env(**env_kwargs)
+    assert env.unwrapped.obs_layout.n_slots == n_slots
+    cfg = json.loads((set_run / "config.json").read_text())
+    assert cfg["observation"]["n_slots"] == 4  # trained on 4 slots (the largest size 5, minus one)
+    policy = load_policy(set_run, env=env)  # the layout check passes although the slot count differs
+    obs, _ = env.reset(seed=9001)
+    stacked = _stack(obs, env.possible_agents)
+    actions = _stack(policy(obs), env.possible_agents)
+    np.testing.assert_allclose(actions, numpy_actions(policy.model, stacked, cfg["policy"]["own_size"]), atol=1e-5)
+    assert np.abs(actions).max() > 0  # not a constant zero output
+
+
+def test_permuting_present_slots_and_padding_leave_the_action_unchanged(set_run):
+    env = barswarm_v0.parallel_env(n_bars=10, max_cycles=30)
+    policy = load_policy(set_run, env=env)
+    layout = env.unwrapped.obs_layout
+    obs, _ = env.reset(seed=9002)
+    stacked = _stack(obs, env.possible_agents)
+    base = policy.act(stacked)
+    rng = np.random.default_rng(9002)
+    block = layout.neighbor_block(stacked)
+    permuted = stacked.copy()
+    for r in range(len(stacked)):
+        permuted[r, layout.neighbors] = block[r, rng.permutation(layout.n_slots)].ravel()
+    assert not np.array_equal(permuted, stacked)
+    np.testing.assert_allclose(policy.act(permuted), base, atol=1e-6)
+    # six absent (all-zero) slots, interleaved with the present ones at random places
+    wide = ObservationLayout(layout.n_slots + 6)
+    padded = np.zeros((len(stacked), wide.size), dtype=np.float32)
+    padded[:, wide.own_velocity] = stacked[:, layout.own_velocity]
+    padded[:, wide.own_half_length] = stacked[:, layout.own_half_length]
+    for r in range(len(stacked)):
+        places = np.sort(rng.choice(wide.n_slots, layout.n_slots, replace=False))
+        slots = np.zeros((wide.n_slots, NEIGHBOR.size), dtype=np.float32)
+        slots[places] = block[r]
+        padded[r, wide.neighbors] = slots.ravel()
+    np.testing.assert_allclose(policy.act(padded), base, atol=1e-6)
+
+
+def test_no_present_neighbour_pools_to_zero():
+    space = ObservationLayout(5).space()
+    extractor = SetFeaturesExtractor(space, own_size=4, embed=[8, 6])
+    obs = torch.zeros((2, space.shape[0]))
+    obs[:, :4] = torch.tensor([0.1, -0.2, 0.3, 0.33])
+    obs[1, 4:10] = 5.0  # garbage in an absent slot (present = 0) is ignored as well
+    with torch.no_grad():
+        features = extractor(obs)
+    assert features.shape == (2, 4 + 2 * 6) and torch.isfinite(features).all()
+    np.testing.assert_array_equal(features[:, 4:].numpy(), 0.0)
+    np.testing.assert_allclose(features[:, :4].numpy(), obs[:, :4].numpy())
+    with pytest.raises(ValueError, match="whole slots"):
+        extractor(torch.zeros((1, space.shape[0] + 1)))
+    with pytest.raises(ValueError, match="embed"):
+        SetFeaturesExtractor(space, own_size=4, embed=[])
+
+
+def test_layout_check_compares_blocks_not_sizes(set_run, tmp_path):
+    import shutil
+
+    unicycle = barswarm_v0.parallel_env(n_bars=5, embodiment="unicycle")  # own block of 12, not 4
+    with pytest.raises(LayoutMismatchError, match="own_size trained 4, env 12") as info:
+        load_policy(set_run, env=unicycle)
+    assert "\n" not in str(info.value)
+    tampered = tmp_path / "run"
+    shutil.copytree(set_run, tampered)
+    cfg = json.loads((tampered / "config.json").read_text())
+    cfg["observation"]["slot_fields"]["distance"] = [5, 6]  # a model that read another slot layout
+    (tampered / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(LayoutMismatchError, match="slot_fields"):
+        load_policy(tampered, env=barswarm_v0.parallel_env(n_bars=10))
+
+
+def test_an_mlp_still_needs_its_own_slot_count(tmp_path):
+    """Only the set policy is slot-count free: the default MLP keeps the exact-size check."""
+    from training import PRETRAINED_DIR
+
+    with pytest.raises(LayoutMismatchError, match="expects observations of size 67"):
+        load_policy(PRETRAINED_DIR, env=barswarm_v0.parallel_env(**sized_kwargs(30)))
+
+
+# ------------------------------------------------------------- varied sizes
+SMALL = {"n_bars": 5, "max_cycles": 12}
+
+
+def test_mixed_vec_env_is_its_groups_side_by_side_padded():
+    config = make_config(**SMALL)
+    venv = MixedSizeVecEnv(config, [3, 5], n_envs=2, seed=7)
+    assert venv.num_envs == 2 * 3 + 2 * 5 and venv.obs_layout.n_slots == 4
+    assert venv.observation_space == ObservationLayout(4).space()
+    groups = [BarSwarmVecEnv(n_envs=2, seed=7 + g * GROUP_SEED_STRIDE, config=sized_config(config, n, 4)) for g, n in enumerate([3, 5])]
+    assert groups[0].obs_layout.n_slots == 2  # 3 bars: two neighbours, padded to four slots
+    rng = np.random.default_rng(0)
+    obs = venv.reset()
+    expected = [g.reset() for g in groups]
+    rows = [slice(0, 6), slice(6, 16)]
+    for step in range(2 * max(c.max_cycles for c in venv.configs) + 1):
+        for g, r in enumerate(rows):
+            width = expected[g].shape[1]
+            np.testing.assert_array_equal(obs[r, :width], expected[g])
+            np.testing.assert_array_equal(obs[r, width:], 0.0)
+        actions = rng.uniform(-1, 1, (venv.num_envs, 3)).astype(np.float32)
+        obs, rewards, dones, infos = venv.step(actions)
+        for g, r in enumerate(rows):
+            o, rw, d, inf = groups[g].step(actions[r])
+            expected[g] = o
+            np.testing.assert_array_equal(rewards[r], rw)
+            np.testing.assert_array_equal(dones[r], d)
+            for mine, theirs in zip(infos[r], inf):
+                if "terminal_observation" in theirs:
+                    t = mine["terminal_observation"]
+                    assert t.shape == (venv.obs_layout.size,)
+                    np.testing.assert_array_equal(t[: len(theirs["terminal_observation"])], theirs["terminal_observation"])
+                    assert mine["TimeLimit.truncated"] and "episode" in mine
+    assert dones.dtype == bool and rewards.dtype == np.float32
+    first, last = venv.seeds_used
+    assert first == 7 and last >= 7 + GROUP_SEED_STRIDE  # both groups' streams, disjoint
+    venv.close()
+
+
+def test_mixed_vec_env_scales_spawn_and_episode_length():
+    config = make_config(n_bars=10)
+    venv = MixedSizeVecEnv(config, [10, 40], n_envs=1, seed=0)
+    small, large = venv.configs
+    assert small.spawn_size == pytest.approx(config.spawn_size) and small.max_cycles == config.max_cycles
+    assert large.spawn_size == pytest.approx(2 * config.spawn_size)  # sqrt(40 / 10): same bars per m^2
+    assert large.max_cycles == 2 * config.max_cycles and large.observed_neighbors == 39
+    venv.close()
+
+
+def test_mixed_vec_env_vecenv_contract_and_ppo():
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecCheckNan
+
+    venv = MixedSizeVecEnv(make_config(**SMALL), [3, 5], n_envs=2, seed=0)
+    assert venv.get_attr("render_mode") == [None] * 16
+    assert venv.get_attr("possible_agents", indices=[7])[0] == [f"bar_{k}" for k in range(5)]
+    venv.set_attr("tag", "x", indices=[7])
+    assert venv.get_attr("tag", indices=[6]) == ["x"] and not hasattr(venv.groups[1].envs[1], "tag")
+    venv.reset()
+    metrics = venv.env_method("swarm_metrics", indices=[0, 1, 6, 11])
+    assert metrics[0] is metrics[1] and metrics[2] is not metrics[3]
+    assert venv.env_is_wrapped(object) == [False] * 16
+    with pytest.raises(ValueError, match=r"expected \(16, 3\)"):
+        venv.step(np.zeros((5, 3)))
+    checked = VecCheckNan(venv, raise_exception=True)
+    checked.reset()
+    for _ in range(15):
+        checked.step(np.random.default_rng(1).uniform(-1, 1, (16, 3)))
+    model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64, n_epochs=1, device="cpu", seed=0)
+    model.learn(16 * 16 * 2)
+    assert model.num_timesteps >= 16 * 16 * 2
+    venv.close()
+
+
+@pytest.mark.parametrize(
+    "sizes, message",
+    [([], "at least one"), ([3, 3], "at most once"), ([1], "int >= 2")],
+)
+def test_mixed_vec_env_refuses_bad_sizes(sizes, message):
+    with pytest.raises(ValueError, match=message):
+        MixedSizeVecEnv(make_config(**SMALL), sizes)
+
+
+# ------------------------------------------------------------------- CLI
+def test_set_run_records_what_load_policy_rebuilds(set_run):
+    cfg = json.loads((set_run / "config.json").read_text())
+    assert cfg["policy"] == {"kind": "set", "own_size": 4, "embed": [8, 8]}
+    assert cfg["sizes"] == [3, 5] and cfg["normalize_obs"] is False
+    assert cfg["observation"]["slot_size"] == NEIGHBOR.size
+    assert cfg["observation"]["slot_fields"]["present"] == [NEIGHBOR.present.start, NEIGHBOR.present.stop]
+    (lo, hi), = cfg["training_seeds"]["rollouts"]
+    assert lo >= 1_000_000 and hi > lo
+    pk = cfg["hyperparameters"]["policy_kwargs"]
+    assert pk["features_extractor_class"] == "SetFeaturesExtractor" and pk["net_arch"] == [16, 16]
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--policy", "deep"], "--policy"),
+        (["--sizes", "3", "5"], "--sizes needs --policy set"),
+        (["--policy", "set", "--sizes", "3", "3"], "--sizes 3 3 is invalid"),
+        (["--policy", "set", "--set-embed", "0"], "--set-embed 0 is invalid"),
+    ],
+)
+def test_cli_misuse_is_one_line(args, message, tmp_path):
+    proc = _train(*args, "--out", str(tmp_path / "run"))
+    assert proc.returncode == 2
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
