@@ -4,7 +4,9 @@ Every route presents M copies x N bars as one SB3 VecEnv; the same PPO (same
 network, torch on one thread) collects the same number of rollout steps through
 each, timed on ``collect_rollouts`` alone (no gradient steps). Routes: the native
 ``BarSwarmVecEnv`` with each ``--n-workers`` (0: all copies in this process) and
-SuperSuit's ``concat_vec_envs_v1`` with each ``--supersuit-cpus`` (0: in process).
+SuperSuit's ``concat_vec_envs_v1`` with each ``--supersuit-cpus`` (0: in process), and with
+``--sizes`` the varied-size route (``training.mixed_sizes.MixedSizeVecEnv``: M copies of each
+size, all padded to the largest N - 1 slots).
 Two reference routes: "physics only" steps the same bare pymunk worlds with the
 actions and returns zeros (no observations, rewards or dicts), the most any
 adapter over this physics could collect in one process; "no env" returns zeros
@@ -135,6 +137,7 @@ def main(argv=None) -> int:
     ints = comma_separated_ints
     p.add_argument("--n-workers", type=ints, default=[0, 1], help="native routes: worker processes, comma-separated")
     p.add_argument("--supersuit-cpus", type=ints, default=[0], help="SuperSuit routes: num_cpus, comma-separated")
+    p.add_argument("--sizes", type=ints, default=[], help="varied-size route: swarm sizes, comma-separated (3,5,10,20)")
     p.add_argument("--out", default=None)
     args = p.parse_args(argv)
     if not args.n_workers or not all(0 <= w < args.n_envs for w in args.n_workers):
@@ -156,6 +159,12 @@ def main(argv=None) -> int:
     routes.append(Route("physics only (reference)", 1, make, args.n_steps))
     make = lambda: physics_only_vec_env(args.n_envs, physics=False, **kwargs)  # noqa: E731
     routes.append(Route("no env (reference)", 1, make, args.n_steps))
+    if args.sizes:
+        from barswarm_env import make_config
+        from training.mixed_sizes import MixedSizeVecEnv
+
+        make = lambda: MixedSizeVecEnv(make_config(**kwargs), args.sizes, n_envs=args.n_envs, seed=0)  # noqa: E731
+        routes.append(Route(f"varied sizes {','.join(map(str, args.sizes))}", 1, make, args.n_steps))
     for cpus in args.supersuit_cpus:
         make = lambda c=cpus: make_supersuit_vec_env(n_envs=args.n_envs, seed=0, num_cpus=c, **kwargs)  # noqa: E731
         routes.append(Route(f"supersuit, num_cpus={cpus}", 1 + cpus, make, args.n_steps))

@@ -272,3 +272,15 @@ def test_cli_misuse_is_one_line(args, message, tmp_path):
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+def test_bench_adapter_has_a_varied_size_row(tmp_path):
+    pytest.importorskip("supersuit")
+    out = tmp_path / "adapter.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "2", "--n-bars", "3", "--n-steps", "8"]
+    cmd += ["--repeats", "1", "--n-workers", "0", "--sizes", "3,4", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["route"]: r for r in json.loads(out.read_text())["rows"]}
+    assert rows["varied sizes 3,4"]["slots"] == 2 * 3 + 2 * 4 and rows["varied sizes 3,4"]["agent_steps_per_s"] > 0
+    assert rows["native, 0 workers"]["slots"] == 6  # the native row is still the fixed-size adapter
