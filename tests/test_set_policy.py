@@ -284,3 +284,19 @@ def test_bench_adapter_has_a_varied_size_row(tmp_path):
     rows = {r["route"]: r for r in json.loads(out.read_text())["rows"]}
     assert rows["varied sizes 3,4"]["slots"] == 2 * 3 + 2 * 4 and rows["varied sizes 3,4"]["agent_steps_per_s"] > 0
     assert rows["native, 0 workers"]["slots"] == 6  # the native row is still the fixed-size adapter
+
+
+def test_a_set_run_resumes_from_its_checkpoint(tmp_path):
+    """Resuming rebuilds the set extractor from config.json and its reward-only statistics (no obs statistics)."""
+    out = tmp_path / "run"
+    base = list(TINY)
+    del base[base.index("--sizes") : base.index("--sizes") + 3]  # one size: --resume is refused with --sizes
+    base[base.index("--checkpoint-freq") + 1] = "200"
+    proc = _train(*base, "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    proc = _train("--resume", "--total-timesteps", "800", "--out", str(out), "--no-progress-bar")
+    assert proc.returncode == 0, proc.stderr
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["timesteps"] >= 800 and len(cfg["segments"]) == 2 and cfg["policy"]["kind"] == "set"
+    policy = load_policy(out, env=barswarm_v0.parallel_env(n_bars=7))
+    assert policy.any_slots and policy.obs_normalizer is None

@@ -201,7 +201,12 @@ def load_vec_normalize(path: Path, venv):
         epsilon=record["epsilon"],
     )
     for key in ("obs_rms", "ret_rms"):
-        rms = getattr(vn, key)
+        rms = getattr(vn, key, None)
+        if rms is None:  # VecNormalize(norm_obs=False) has no obs_rms: keep the saved (unused) one all the same
+            from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+            rms = RunningMeanStd(shape=np.shape(record[key]["mean"]))
+            setattr(vn, key, rms)
         rms.mean = np.asarray(record[key]["mean"], dtype=np.float64)
         rms.var = np.asarray(record[key]["var"], dtype=np.float64)
         rms.count = float(record[key]["count"])
