@@ -55,13 +55,18 @@ def numpy_actions(model, obs: np.ndarray, own_size: int) -> np.ndarray:
     k = (obs.shape[1] - own_size) // NEIGHBOR.size
     slots = obs[:, own_size:].reshape(len(obs), k, NEIGHBOR.size)
     fields = np.concatenate(
-        [slots[..., f] for f in (NEIGHBOR.rel_position, NEIGHBOR.rel_orientation, NEIGHBOR.distance, NEIGHBOR.half_length)],
+        [
+            slots[..., f]
+            for f in (NEIGHBOR.rel_position, NEIGHBOR.rel_orientation, NEIGHBOR.distance, NEIGHBOR.half_length)
+        ],
         axis=-1,
     )
     h = fields
     n_layers = len([key for key in sd if key.startswith("features_extractor.phi.") and key.endswith(".weight")])
     for i in range(n_layers):
-        h = np.maximum(0.0, h @ sd[f"features_extractor.phi.{2 * i}.weight"].T + sd[f"features_extractor.phi.{2 * i}.bias"])
+        h = np.maximum(
+            0.0, h @ sd[f"features_extractor.phi.{2 * i}.weight"].T + sd[f"features_extractor.phi.{2 * i}.bias"]
+        )
     present = slots[..., NEIGHBOR.present][..., 0] > 0.5
     pooled_mean, pooled_max = np.zeros((len(obs), h.shape[-1])), np.zeros((len(obs), h.shape[-1]))
     for r in range(len(obs)):
@@ -171,13 +176,16 @@ def test_mixed_vec_env_is_its_groups_side_by_side_padded():
     venv = MixedSizeVecEnv(config, [3, 5], n_envs=2, seed=7)
     assert venv.num_envs == 2 * 3 + 2 * 5 and venv.obs_layout.n_slots == 4
     assert venv.observation_space == ObservationLayout(4).space()
-    groups = [BarSwarmVecEnv(n_envs=2, seed=7 + g * GROUP_SEED_STRIDE, config=sized_config(config, n, 4)) for g, n in enumerate([3, 5])]
+    groups = [
+        BarSwarmVecEnv(n_envs=2, seed=7 + g * GROUP_SEED_STRIDE, config=sized_config(config, n, 4))
+        for g, n in enumerate([3, 5])
+    ]
     assert groups[0].obs_layout.n_slots == 2  # 3 bars: two neighbours, padded to four slots
     rng = np.random.default_rng(0)
     obs = venv.reset()
     expected = [g.reset() for g in groups]
     rows = [slice(0, 6), slice(6, 16)]
-    for step in range(2 * max(c.max_cycles for c in venv.configs) + 1):
+    for _step in range(2 * max(c.max_cycles for c in venv.configs) + 1):
         for g, r in enumerate(rows):
             width = expected[g].shape[1]
             np.testing.assert_array_equal(obs[r, :width], expected[g])
@@ -193,7 +201,9 @@ def test_mixed_vec_env_is_its_groups_side_by_side_padded():
                 if "terminal_observation" in theirs:
                     t = mine["terminal_observation"]
                     assert t.shape == (venv.obs_layout.size,)
-                    np.testing.assert_array_equal(t[: len(theirs["terminal_observation"])], theirs["terminal_observation"])
+                    np.testing.assert_array_equal(
+                        t[: len(theirs["terminal_observation"])], theirs["terminal_observation"]
+                    )
                     assert mine["TimeLimit.truncated"] and "episode" in mine
     assert dones.dtype == bool and rewards.dtype == np.float32
     first, last = venv.seeds_used
@@ -252,7 +262,7 @@ def test_set_run_records_what_load_policy_rebuilds(set_run):
     assert cfg["sizes"] == [3, 5] and cfg["normalize_obs"] is False
     assert cfg["observation"]["slot_size"] == NEIGHBOR.size
     assert cfg["observation"]["slot_fields"]["present"] == [NEIGHBOR.present.start, NEIGHBOR.present.stop]
-    (lo, hi), = cfg["training_seeds"]["rollouts"]
+    ((lo, hi),) = cfg["training_seeds"]["rollouts"]
     assert lo >= 1_000_000 and hi > lo
     pk = cfg["hyperparameters"]["policy_kwargs"]
     assert pk["features_extractor_class"] == "SetFeaturesExtractor" and pk["net_arch"] == [16, 16]
