@@ -93,6 +93,8 @@ def load_checkpoint(algo_cls, args: TrainArgs, checkpoint: Path, venv, out: Path
         "clip_range": args.clip_range,
         "train_freq": args.train_freq,
     }
+    if args.policy == "set":  # SB3 pickles the extractor's class in policy_kwargs: rebuilt instead
+        replacements["policy_kwargs"] = kwargs["policy_kwargs"]
     try:
         return load_model(algo_cls, checkpoint, replacements, device="cpu", env=venv, tensorboard_log=str(out / "tb"))
     except RunFileError as exc:

@@ -18,6 +18,10 @@ field; the command line is generated from them, ``--help`` lists them). A run di
 * ``eval_history.csv``: swarm metrics of deterministic held-out episodes against timesteps;
 * ``bc.json`` with ``--bc-warmstart``: the behaviour-cloning losses.
 
+``--policy set`` trains the permutation-invariant set policy (``training.set_policy``; its
+observations are not normalised, only its rewards) and ``--sizes`` trains it over several
+swarm sizes at once (``training.mixed_sizes``); both are built in ``training.sb3_setup``.
+
 Timesteps are agent transitions: one env step of ``n_envs`` copies of ``N`` bars
 is ``n_envs * N`` timesteps.
 
@@ -46,7 +50,14 @@ from .sb3_checkpoints import (
     save_interrupt_checkpoint,
     save_statistics,
 )
-from .sb3_setup import LinearSchedule, algo_kwargs, make_vec_env, rollout_seed_range
+from .sb3_setup import (
+    LinearSchedule,
+    algo_kwargs,
+    make_vec_env,
+    observation_record,
+    rollout_seed_range,
+    set_policy_records,
+)
 from .seeds import demo_seed_base, train_seed_base
 from .train_args import (  # noqa: F401  (the command line's names, importable from here as before)
     ALGOS,
@@ -114,7 +125,8 @@ def _algo_class(name: str):
     return {"ppo": PPO, "sac": SAC}[name]
 
 
-def new_run_record(args: TrainArgs, config) -> dict:
+def new_run_record(args: TrainArgs, config, observation_space) -> dict:
+    """config.json of a new run; a set policy records the VecEnv's observation layout (``observation_space``)."""
     return run_plan.new_record(
         TRAINER,
         args,
@@ -125,6 +137,9 @@ def new_run_record(args: TrainArgs, config) -> dict:
         command=run_plan.command_line("python -m training.train"),
         training_seeds={"rollouts": [], "demonstrations": None},
         eval_seeds=[args.eval_seed, args.eval_seed + args.eval_episodes - 1],
+        observation=observation_record(observation_space, config, args.policy),
+        normalize_obs=bool(args.normalize) and args.policy == "mlp",
+        **set_policy_records(args),
     )
 
 
@@ -137,8 +152,13 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
     if args.overwrite:
         clear_run(out, RUN_FILES)
     venv = make_vec_env(args, config, train_seed_base(args.seed))
-    if args.normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=args.norm_reward, gamma=args.gamma)
+    if args.normalize:  # a set policy reads raw observations: per-column statistics would tell slots apart
+        norm_obs = args.policy == "mlp"
+        venv = VecNormalize(venv, norm_obs=norm_obs, norm_reward=args.norm_reward, gamma=args.gamma)
+        if not norm_obs:  # unused statistics, so that the run files keep their one format
+            from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+            venv.obs_rms = RunningMeanStd(shape=venv.observation_space.shape)
     # Seed torch/numpy here, not through the model's ``seed``: SB3 would also call venv.seed(seed),
     # which would move the training episodes onto small (held-out) env seeds.
     set_random_seed(args.seed)
@@ -146,7 +166,7 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
         "MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **algo_kwargs(args)
     )
     model.action_space.seed(args.seed)
-    record = new_run_record(args, config)
+    record = new_run_record(args, config, venv.observation_space)
     if args.bc_warmstart:
         warm_start_bc(model, args, config, record, out)
     return Segment(model, venv, record, args.total_timesteps, resumed=False)

@@ -13,12 +13,15 @@ from dataclasses import dataclass
 
 from . import run_plan
 from .args_cli import arg, dataclass_parser, parse_given
+from .policy import POLICY_KINDS
 from .seeds import TRAIN_SEED_BLOCK
 
 PROG = "barswarm-train"
 DESCRIPTION = "Train one parameter-shared policy for every bar with Stable-Baselines3 (python -m training.train)."
 
 ALGOS = ("ppo", "sac")
+#: --policy choices: the kinds ``load_policy`` rebuilds (``training.policy.POLICY_KINDS``).
+POLICIES = POLICY_KINDS
 
 LOG_STD_BOUND = 20.0
 """``--log-std-init`` must lie in [-20, 20]: the initial std exp(+-20) stays a usable float32 scale."""
@@ -106,6 +109,24 @@ class TrainArgs:
     progress_bar: bool = arg(True, "SB3's progress bar (tqdm + rich)")
     torch_threads: int = arg(1, "torch intra-op threads (1 leaves the other core to the env and to others)")
     verbose: int = arg(0, "SB3 verbosity (0, 1, 2)")
+    # --- set policy and varied sizes (training.set_policy, training.mixed_sizes) ---
+    policy: str = arg(
+        "mlp",
+        "mlp (SB3's MlpPolicy over the whole observation) or set (training.set_policy: one encoder per neighbour "
+        "slot, mean and max pooled over present slots; runs on any slot count; observations are not normalised)",
+    )
+    set_embed: list[int] = arg(
+        [64, 64],
+        "--policy set: hidden layers of the per-slot encoder (the last is the embedding width)",
+        metavar="UNITS",
+    )
+    sizes: list[int] = arg(
+        factory=list,
+        help="train over several swarm sizes at once (training.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs copies "
+        "of each, spawn and episode length scaled to the --n-bars env's density, all observing the largest N - 1 "
+        "neighbour slots; empty: only the --n-bars env",
+        metavar="N",
+    )
 
 
 #: Options that --resume takes from the command line; the rest come from the run's config.json.
@@ -128,7 +149,7 @@ class TrainError(Exception):
 
 # ------------------------------------------------------------------ command line
 def build_parser():
-    return dataclass_parser(TrainArgs, PROG, DESCRIPTION, choices={"algo": list(ALGOS)})
+    return dataclass_parser(TrainArgs, PROG, DESCRIPTION, choices={"algo": list(ALGOS), "policy": list(POLICIES)})
 
 
 def parse_args(argv=None) -> tuple[TrainArgs, set[str]]:
@@ -148,6 +169,7 @@ def validate(args: TrainArgs):
         raise TrainError(f"--lr-schedule {args.lr_schedule!r} is invalid: choose constant or linear")
     if args.vec_env not in ("native", "supersuit"):
         raise TrainError(f"--vec-env {args.vec_env!r} is invalid: choose native or supersuit")
+    check_set_and_sizes(args)
     if args.total_timesteps < 0 or (args.total_timesteps == 0 and not args.bc_warmstart):
         raise TrainError(
             f"--total-timesteps={args.total_timesteps} is invalid: must be >= 1 (0 only with --bc-warmstart: BC alone)"
@@ -172,6 +194,24 @@ def validate(args: TrainArgs):
     if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     return run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
+
+
+def check_set_and_sizes(args: TrainArgs) -> None:
+    """--policy, --set-embed and --sizes (set policy, varied sizes); raises ``TrainError``."""
+    if args.policy not in POLICIES:
+        raise TrainError(f"--policy {args.policy!r} is invalid: choose from {', '.join(POLICIES)}")
+    if not args.set_embed or any(units < 1 for units in args.set_embed):
+        raise TrainError(f"--set-embed {' '.join(map(str, args.set_embed))} is invalid: need >= 1 layer of >= 1 unit")
+    if not args.sizes:
+        return
+    if any(n < 2 for n in args.sizes) or len(set(args.sizes)) != len(args.sizes):
+        raise TrainError(f"--sizes {' '.join(map(str, args.sizes))} is invalid: distinct swarm sizes >= 2")
+    if args.policy != "set":
+        raise TrainError("--sizes needs --policy set (an MLP has one fixed number of neighbour slots)")
+    if args.vec_env != "native" or args.n_workers:
+        raise TrainError("--sizes needs --vec-env native and --n-workers 0")
+    if args.resume:
+        raise TrainError("--resume is not supported with --sizes (the varied-size seed streams are not resumed)")
 
 
 def _flag(name: str) -> str:
