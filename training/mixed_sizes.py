@@ -71,8 +71,7 @@ class MixedSizeVecEnv(VecEnv):
             BarSwarmVecEnv(n_envs=n_envs, seed=seed + g * GROUP_SEED_STRIDE, config=c)
             for g, c in enumerate(self.configs)
         ]
-        robots = self.groups[0].obs_layout.robots
-        self.obs_layout = ObservationLayout(n_slots, robots=robots)
+        self.obs_layout = ObservationLayout(n_slots, self.groups[0].obs_layout.body_fields)
         self.config = config
         self.n_copies = n_envs
         counts = [g.num_envs for g in self.groups]

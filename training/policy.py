@@ -196,7 +196,7 @@ def set_policy_spaces(run_config: dict, path: Path):
     except (ValueError, TypeError) as exc:
         raise ValueError(f"run config: {path} has an invalid env: {exc}") from None
     base = env.unwrapped
-    layout = ObservationLayout(int(run_config["observation"]["n_slots"]), robots=base.obs_layout.robots)
+    layout = ObservationLayout(int(run_config["observation"]["n_slots"]), base.obs_layout.body_fields)
     act_space = env.action_space(env.possible_agents[0])
     env.close()
     if layout.size != run_config["observation"]["size"]:
