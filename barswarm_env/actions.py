@@ -140,6 +140,8 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
 
 def _is_real(value) -> bool:
     """True if ``value`` is not masked and has (or numpy infers for it) a real-number dtype."""
+    if type(value) is np.ndarray:  # the usual case, checked first: a plain array is never masked
+        return value.dtype.kind in REAL_KINDS
     dtype = getattr(value, "dtype", None)
     if not isinstance(dtype, np.dtype):  # lists, scalars, tensors of other libraries
         try:
