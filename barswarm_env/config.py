@@ -184,6 +184,30 @@ class BarSwarmConfig:
     #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
     #: float rounding of that test. It also bounds start coordinates (see ``max_position``).
     start_margin: float = field(default=1e-9, metadata=_positive())
+    # ---- orchard scenarios (barswarm_env/scenarios/orchard.py; docs/orchard.md) -----------------
+    #: Tree rows (>= 2: at least one corridor), along x, row_spacing apart (m).
+    orchard_rows: int = field(default=4, metadata={"int": True, "low": 2})
+    trees_per_row: int = field(default=8, metadata={"int": True, "low": 1})
+    row_spacing: float = field(default=3.0, metadata=_positive())
+    tree_spacing: float = field(default=1.5, metadata=_positive())
+    trunk_radius: float = field(default=0.1, metadata=_positive())
+    #: Uniform jitter of every trunk's x and y (m), drawn per episode.
+    trunk_jitter: float = field(default=0.05, metadata={"low": 0.0})
+    #: Probability that a tree is missing, drawn per episode.
+    gap_probability: float = field(default=0.0, metadata={"low": 0.0, "high": 0.9})
+    #: Length (m) of the free strip beyond both ends of the rows.
+    headland: float = field(default=3.0, metadata=_positive())
+    #: Trunk slots in each observation (nearest first) and how far (m) from its segment a bar senses trunks.
+    observed_trunks: int = field(default=4, metadata={"int": True, "low": 1})
+    trunk_sensing_radius: float = field(default=1.0, metadata=_positive())
+    #: Gain of the trunk barrier in the reward and the orchard expert (0: no trunk term).
+    trunk_repulsion: float = field(default=0.05, metadata={"low": 0.0, "high": MAX_GAIN})
+    #: orchard_transit: radius (m) of the goal disc at the centre of the east headland.
+    goal_radius: float = field(default=1.5, metadata=_positive())
+    #: orchard_transit: gain (m/s at most) and smoothing length (m) of the goal attraction.
+    goal_attraction: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
+    goal_smoothing: float = field(default=0.5, metadata=_positive())
+    # ---- end of orchard scenarios ---------------------------------------------------------------
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):

@@ -525,13 +525,14 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             from .render import SwarmRenderer
 
             self._renderer = SwarmRenderer(
-                self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
+                self.render_mode, self.config.render_size, self._scenario.view()[1], self.metadata["render_fps"]
             )
         robots = self.robot_poses if self._unicycle else None
         extras = self._scenario.render_extras if self._scenario.has_render_extras else None  # scenario plug-in
         return self._renderer.render(
-            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots, extras=extras
-        )
+            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots, extras=extras,
+            centre=self._scenario.view()[0],
+        )  # fmt: skip
 
     # --------------------------------------------------------------- pickle
     def __getstate__(self) -> dict:

@@ -105,11 +105,15 @@ class SwarmRenderer:
         self._font = None
         self._font_failed = False
 
-    def render(self, poses, half_lengths, bar_radius, edges, touching, robots=None, extras=None) -> np.ndarray | None:
+    def render(
+        self, poses, half_lengths, bar_radius, edges, touching, robots=None, extras=None, centre=None
+    ) -> np.ndarray | None:
         """Draw one frame; return an (H, W, 3) uint8 array in rgb_array mode, else None.
 
         ``extras(pygame, canvas, to_px)``, if given, draws a scenario's items (static bodies)
         under the bars; ``to_px`` maps world points (M, 2) to pixels and has a ``scale`` (px/m).
+        ``centre`` (2,), if given, fixes the view's centre (a scenario's, e.g. the orchard's
+        middle); by default the view follows the centroid of the midpoints.
         """
         pg = self._pg
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
@@ -122,7 +126,7 @@ class SwarmRenderer:
         axis = np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], axis=1)
         ends_a = mids - half[:, None] * axis
         ends_b = mids + half[:, None] * axis
-        to_px = self._make_transform(mids, ends_a, ends_b, bar_radius)
+        to_px = self._make_transform(mids, ends_a, ends_b, bar_radius, centre)
         scale = to_px.scale
 
         # One vectorised transform for every point we need.
@@ -172,9 +176,12 @@ class SwarmRenderer:
 
     # -- helpers -----------------------------------------------------------
 
-    def _make_transform(self, mids, ends_a, ends_b, bar_radius):
+    def _make_transform(self, mids, ends_a, ends_b, bar_radius, centre=None):
         """Return a world->pixel function (with a ``scale`` attribute, px per metre)."""
-        centre = mids.mean(axis=0) if len(mids) else np.zeros(2)
+        if centre is not None:
+            centre = np.asarray(centre, dtype=float).reshape(2)
+        else:
+            centre = mids.mean(axis=0) if len(mids) else np.zeros(2)
         view = self.view_size
         if len(mids):
             # Extent measured about the centroid, so the whole swarm fits the centred view.

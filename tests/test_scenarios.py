@@ -74,8 +74,14 @@ def test_presets_views_match_the_scenario_modules():
         "random": {},
         "paper_simulation": {"n_bars": 10, "spawn_size": 6.0},
         "paper_experiment": {"n_bars": 3, "spawn_size": 3.0},
+        "orchard": {"n_bars": 10, "max_cycles": 1000},
+        "orchard_aggregate": {"n_bars": 10, "max_cycles": 1000},
+        "orchard_transit": {"n_bars": 10, "max_cycles": 1500},
     }
-    assert dict(EMBODIMENT_PRESETS) == {("paper_simulation", "unicycle"): {"repulsion": 0.1}}
+    assert dict(EMBODIMENT_PRESETS) == {
+        ("paper_simulation", "unicycle"): {"repulsion": 0.1},
+        **{(name, "unicycle"): {"repulsion": 0.1} for name in ("orchard", "orchard_aggregate", "orchard_transit")},
+    }
 
 
 def test_register_refuses_bad_names_and_built_ins():
@@ -102,10 +108,11 @@ def test_config_lists_names_without_importing_scenario_modules():
     code = (
         "import sys; import barswarm_env.config as c; names = tuple(c.BarSwarmConfig.__dataclass_fields__"
         "['scenario'].metadata['choices']); print(names, sorted(m for m in sys.modules if m.startswith("
-        "('barswarm_env.scenarios.random', 'barswarm_env.scenarios.paper_'))))"
+        "('barswarm_env.scenarios.random', 'barswarm_env.scenarios.paper_', 'barswarm_env.scenarios.orchard'))))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "('random', 'paper_simulation', 'paper_experiment') []"
+    names = "'random', 'paper_simulation', 'paper_experiment', 'orchard', 'orchard_aggregate', 'orchard_transit'"
+    assert out.strip() == f"({names}) []"
 
 
 # ------------------------------------------------------------------ plain scenarios unchanged

@@ -21,6 +21,10 @@ class attribute/hook   meaning (default)
 ``reward_terms``       (N,) added to the reward, or None (the default: nothing)
 ``metrics``            extra entries of ``swarm_metrics()`` ({})
 ``render_extras``      draw on the frame before the bars (the static bodies)
+``view``               (centre or None, side in m) of the rendered view (None,
+                       ``spawn_size``: follow the swarm's centroid)
+``summary_metrics``    names of ``metrics`` entries whose final value an evaluation
+                       puts in its episode summary (())
 =====================  ======================================================
 
 The env calls the per-step hooks (``observe``, ``reward_terms``) only when the scenario
@@ -49,6 +53,8 @@ class Scenario:
     preset: ClassVar[dict[str, Any]] = {}
     embodiment_presets: ClassVar[dict[str, dict[str, Any]]] = {}
     observation_fields: ClassVar[dict[str, int]] = {}
+    #: Metric names whose final value an evaluation adds to its episode summary.
+    summary_metrics: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, config: BarSwarmConfig):
         self.config = config
@@ -120,6 +126,10 @@ class Scenario:
     @property
     def has_render_extras(self) -> bool:
         return bool(len(self.statics)) or type(self).render_extras is not Scenario.render_extras
+
+    def view(self) -> tuple[np.ndarray | None, float]:
+        """(world centre of the view, or None to follow the swarm's centroid; side of the view in m)."""
+        return None, self.config.spawn_size
 
     def render_extras(self, pg, canvas, to_px) -> None:
         """Draw scenario items on the frame before the bars: the static bodies by default."""

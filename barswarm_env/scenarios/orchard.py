@@ -1,0 +1,289 @@
+"""Scenarios ``orchard``, ``orchard_aggregate`` and ``orchard_transit``: bars among rows of tree trunks.
+
+The trunks are discs of ``trunk_radius`` planted by ``barswarm_env.orchard_layout.plant``
+(``orchard_rows`` rows along x, ``row_spacing`` apart, ``trees_per_row`` trees
+``tree_spacing`` apart, jittered by ``trunk_jitter``, missing with ``gap_probability``, a
+``headland`` of free space beyond both ends), drawn anew from the episode's generator at
+every reset and added to the physics as static pymunk circles: bars (and, with
+``embodiment="unicycle"``, their robots) collide with them, and the env counts those
+contacts apart from the bar-bar ones (``new_static_contacts``, ``static_collisions``).
+
+- ``orchard`` / ``orchard_aggregate``: bars spawn scattered in the corridors between the
+  rows and should aggregate without touching each other or a trunk.
+- ``orchard_transit``: bars spawn in the west headland and should reach the goal disc
+  (``goal_radius``) at the centre of the east headland, aggregated: the episode's
+  ``success`` is every bar wholly inside the disc with the swarm's diameter at most
+  ``aggregation_diameter`` at some step.
+
+Observation block (after the embodiment's layout, ``env.unwrapped.scenario_slices``):
+``trunks``, ``observed_trunks`` slots of ``TRUNK.size`` (nearest first by the exact
+segment-to-disc distance, within ``trunk_sensing_radius``; empty slots all zeros), and for
+transit ``goal``, the goal centre minus the midpoint in the agent's frame (2).
+
+Reward terms: the decrease since the last step of the agent's trunk barrier (its observed
+trunks) and goal attraction (``barswarm_env.orchard_potential``), times ``reward_scale``;
+the env adds them to the potential-share reward, which already subtracts
+``collision_penalty`` per new bar-bar and bar-trunk contact.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+from ..geometry import HALF_PI, wrap_angle
+from ..orchard_layout import OrchardLayout, plant
+from ..orchard_potential import goal_potential, trunk_barrier
+from ..physics import ANGLE
+from ..snapshot import pair_distance_extremes
+from ..trunk_sensing import TrunkIndex, nearest_trunks
+from .base import Scenario
+from .spawn import SPAWN_ATTEMPTS
+from .statics import StaticBodies, check_clear_of_statics
+
+#: Candidate poses drawn at once by the orchard's spawn.
+_BATCH = 64
+#: Free space (m) around the orchard (headlands included) in the rendered view.
+VIEW_MARGIN = 0.5
+#: Outline of the goal disc (RGB) and its width in pixels.
+GOAL_COLOUR = (30, 160, 60)
+GOAL_LINE_PX = 2
+
+
+class TrunkFields:
+    """Slices inside one trunk slot of the ``trunks`` block (agent's frame)."""
+
+    rel_position = slice(0, 2)  # trunk centre - own midpoint (m)
+    radius = slice(2, 3)  # trunk radius (m)
+    distance = slice(3, 4)  # exact distance from the own segment to the trunk's surface (m)
+    present = slice(4, 5)  # 1 for a trunk, 0 for an empty slot (all zeros)
+    size = 5
+    low = (-np.inf, -np.inf, 0.0, -np.inf, 0.0)
+    high = (np.inf, np.inf, np.inf, np.inf, 1.0)
+
+
+TRUNK = TrunkFields()
+
+
+def rotate_into(vec: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """World vectors ``[N, ..., 2]`` in the frames of bars at body ``angle`` (N,)."""
+    cos, sin = np.cos(angle), np.sin(angle)
+    shape = (len(angle),) + (1,) * (vec.ndim - 2)
+    cos, sin = cos.reshape(shape), sin.reshape(shape)
+    return np.stack((cos * vec[..., 0] + sin * vec[..., 1], cos * vec[..., 1] - sin * vec[..., 0]), axis=-1)
+
+
+class Orchard(Scenario):
+    """Aggregation among tree rows: the spawn is scattered over the corridors."""
+
+    preset: ClassVar[dict] = {"n_bars": 10, "max_cycles": 1000}
+    embodiment_presets: ClassVar[dict] = {"unicycle": {"repulsion": 0.1}}
+    #: Metrics whose final value an evaluation puts in its episode summary.
+    summary_metrics: ClassVar[tuple[str, ...]] = ("static_collisions", "min_trunk_clearance")
+    transit: ClassVar[bool] = False
+
+    def __init__(self, config):
+        super().__init__(config)
+        cfg = config
+        # the layout without jitter or gaps: rows, corridors, headlands (also checks the spacing)
+        self.frame: OrchardLayout = self._plant(np.random.default_rng(0), jitter=0.0, gaps=0.0)
+        plant(np.random.default_rng(0), *self._plant_args(), cfg.trunk_jitter, cfg.gap_probability, cfg.headland)
+        fields = {"trunks": cfg.observed_trunks * TRUNK.size}
+        if self.transit:
+            fields["goal"] = 2
+        self.observation_fields = fields
+        self.cell = cfg.trunk_sensing_radius + float(np.max(cfg.half_lengths)) + cfg.trunk_radius
+        self.reach = cfg.trunk_sensing_radius - cfg.contact_radius
+        if self.reach <= cfg.clearance_floor:
+            raise ValueError(
+                f"trunk_sensing_radius={cfg.trunk_sensing_radius!r} is invalid: must exceed contact_radius + "
+                f"clearance_floor = {cfg.contact_radius + cfg.clearance_floor!r}"
+            )
+        self.goal = np.array([self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, 0.0])
+        self._cached: tuple[StaticBodies, TrunkIndex] | None = None
+        self._reset_episode()
+
+    def _plant_args(self):
+        cfg = self.config
+        return cfg.orchard_rows, cfg.trees_per_row, cfg.row_spacing, cfg.tree_spacing, cfg.trunk_radius
+
+    def _plant(self, rng, jitter: float, gaps: float) -> OrchardLayout:
+        return plant(rng, *self._plant_args(), jitter, gaps, self.config.headland)
+
+    def _reset_episode(self) -> None:
+        self._cycle = -1
+        self._phi_now = self._phi_prev = None
+        self._clearance = np.inf
+        self._min_clearance = np.inf
+        self._goal_reached = False
+        self._success_cycle = None
+
+    # --------------------------------------------------------------- episode
+    def static_bodies(self, rng):
+        cfg = self.config
+        layout = self._plant(rng, cfg.trunk_jitter, cfg.gap_probability)
+        return StaticBodies.discs(layout.trunks, cfg.trunk_radius)
+
+    def index(self, statics: StaticBodies) -> TrunkIndex:
+        """The grid index of ``statics``' trunk centres (built once per episode)."""
+        if self._cached is None or self._cached[0] is not statics:
+            self._cached = (statics, TrunkIndex(statics.a, self.cell))
+        return self._cached[1]
+
+    def spawn_boxes(self) -> np.ndarray:
+        """(B, 4) boxes (x_min, x_max, y_min, y_max) the spawned midpoints are drawn in: the corridors."""
+        f, cfg = self.frame, self.config
+        free = 0.5 * cfg.row_spacing - cfg.trunk_radius - cfg.trunk_jitter
+        y = f.corridors_y
+        return np.column_stack((np.full_like(y, f.row_start), np.full_like(y, f.row_end), y - free, y + free))
+
+    def spawn_clearance(self) -> float:
+        """Least gap (m) between a spawned bar's body and a trunk's surface: half of spawn_gap."""
+        return 0.5 * self.config.spawn_gap
+
+    def sample_poses(self, rng, first_clear, statics):
+        """Uniform in the spawn boxes, each bar ``spawn_gap`` from the placed ones and clear of the trunks."""
+        cfg = self.config
+        n, h = cfg.n_bars, cfg.half_lengths
+        boxes = self.spawn_boxes()
+        area = (boxes[:, 1] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 2])
+        index = self.index(statics)
+        need = cfg.contact_radius + self.spawn_clearance()
+        poses = np.zeros((n, 3))
+        for k in range(n):
+            for _ in range(SPAWN_ATTEMPTS // _BATCH):
+                box = boxes[rng.choice(len(boxes), _BATCH, p=area / area.sum())]
+                cand = np.column_stack(
+                    (
+                        rng.uniform(box[:, 0], box[:, 1]),
+                        rng.uniform(box[:, 2], box[:, 3]),
+                        rng.uniform(-HALF_PI, HALF_PI, _BATCH),
+                    )
+                )
+                ids, _ = nearest_trunks(cand, np.full(_BATCH, h[k]), index, cfg.trunk_radius, need, 1)
+                cand = cand[ids[:, 0] < 0]
+                if not len(cand):
+                    continue
+                pick = 0 if k == 0 else first_clear(cand, poses[:k], float(h[k]), h[:k], float(cfg.spawn_gap))
+                if pick >= 0:
+                    poses[k] = cand[pick]
+                    break
+            else:
+                raise ValueError(
+                    f"scenario {cfg.scenario!r}: could not place bar {k} of n_bars={n} with spawn_gap={cfg.spawn_gap} "
+                    f"among the trunks after {SPAWN_ATTEMPTS} tries: lower n_bars or spawn_gap, or widen "
+                    "row_spacing / headland"
+                )
+        poses[:, 2] = wrap_angle(poses[:, 2])
+        check_clear_of_statics(poses, statics, cfg, what=f"scenario {cfg.scenario!r}: spawned poses")
+        return poses
+
+    def begin_episode(self, statics, poses) -> None:
+        super().begin_episode(statics, poses)
+        self.index(statics)
+        self._reset_episode()
+
+    # -------------------------------------------------------------- per step
+    def observation_bounds(self):
+        cfg = self.config
+        low = np.tile(np.array(TRUNK.low, dtype=np.float32), cfg.observed_trunks)
+        high = np.tile(np.array(TRUNK.high, dtype=np.float32), cfg.observed_trunks)
+        if self.transit:
+            low = np.concatenate((low, np.full(2, -np.inf, dtype=np.float32)))
+            high = np.concatenate((high, np.full(2, np.inf, dtype=np.float32)))
+        return low, high
+
+    def observe(self, state, theta):
+        cfg = self.config
+        n, m = cfg.n_bars, cfg.observed_trunks
+        index = self.index(self.statics)
+        pos, angle = state[:, :2], state[:, ANGLE]
+        ids, dist = nearest_trunks(np.column_stack((pos, angle)), cfg.half_lengths, index, cfg.trunk_radius,
+                                   cfg.trunk_sensing_radius, m)  # fmt: skip
+        present = ids >= 0
+        rel = rotate_into(index.centres[np.where(present, ids, 0)] - pos[:, None], angle)
+        block = np.zeros((n, m, TRUNK.size))
+        block[..., TRUNK.rel_position] = np.where(present[..., None], rel, 0.0)
+        block[..., TRUNK.radius] = np.where(present, cfg.trunk_radius, 0.0)[..., None]
+        block[..., TRUNK.distance] = np.where(present, dist, 0.0)[..., None]
+        block[..., TRUNK.present] = present[..., None]
+        clearance = dist - cfg.contact_radius  # inf in empty slots
+        self._clearance = float(clearance[:, 0].min(initial=np.inf))
+        self._min_clearance = min(self._min_clearance, self._clearance)
+        phi = trunk_barrier(clearance, cfg.trunk_repulsion, self.reach, cfg.clearance_floor)[0].sum(axis=1)
+        parts = [block.reshape(n, -1)]
+        if self.transit:
+            to_goal = self.goal - pos
+            parts.append(rotate_into(to_goal, angle))
+            phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing)[0]
+        self._cycle += 1
+        if self.transit:
+            self._check_goal(state, theta)
+        self._phi_prev = phi if self._phi_now is None else self._phi_now
+        self._phi_now = phi
+        return np.concatenate(parts, axis=1)
+
+    def reward_terms(self, state, theta, new_static_contacts):
+        return self.config.reward_scale * (self._phi_prev - self._phi_now)
+
+    def metrics(self, state, theta):
+        return {"trunk_clearance": self._clearance, "min_trunk_clearance": self._min_clearance}
+
+    # ---------------------------------------------------------------- render
+    def view(self):
+        f, cfg = self.frame, self.config
+        length = (f.row_end - f.row_start) + 2.0 * (cfg.trunk_radius + cfg.headland)
+        width = 2.0 * (f.half_width + cfg.trunk_radius)
+        return np.zeros(2), max(length, width) + 2.0 * VIEW_MARGIN
+
+
+class OrchardAggregate(Orchard):
+    """``orchard_aggregate``: the preset of the aggregation task among the rows."""
+
+
+class OrchardTransit(Orchard):
+    """``orchard_transit``: from the west headland to the goal disc in the east headland, aggregated."""
+
+    preset: ClassVar[dict] = {"n_bars": 10, "max_cycles": 1500}
+    summary_metrics: ClassVar[tuple[str, ...]] = Orchard.summary_metrics + ("success", "time_to_goal")
+    transit: ClassVar[bool] = True
+
+    def spawn_boxes(self) -> np.ndarray:
+        """The west headland, less a half length at its ends (the bars start wholly inside it)."""
+        cfg = self.config
+        x0, x1, y0, y1 = self.frame.headland_box(-1)
+        h = float(np.max(cfg.half_lengths))
+        return np.array([[x0 + h, x1 - h - cfg.trunk_jitter, y0, y1]])
+
+    def in_goal(self, state, theta) -> np.ndarray:
+        """(N,) bool: both ends of the bar lie inside the goal disc."""
+        u = np.column_stack((np.cos(theta), np.sin(theta))) * self.config.half_lengths[:, None]
+        r = self.config.goal_radius
+        rel = state[:, :2] - self.goal
+        return (np.hypot(*(rel + u).T) <= r) & (np.hypot(*(rel - u).T) <= r)
+
+    def _check_goal(self, state, theta) -> None:
+        cfg = self.config
+        reached = bool(self.in_goal(state, theta).all())
+        if reached:
+            reached = pair_distance_extremes(state, theta, cfg)[1] <= cfg.aggregation_diameter
+        self._goal_reached = reached
+        if reached and self._success_cycle is None:
+            self._success_cycle = self._cycle
+
+    def metrics(self, state, theta):
+        out = super().metrics(state, theta)
+        done = self._success_cycle is not None
+        out["goal_reached"] = self._goal_reached
+        out["success"] = float(done)
+        out["time_to_goal"] = self._success_cycle * self.config.dt if done else float("inf")
+        return out
+
+    def render_extras(self, pg, canvas, to_px) -> None:
+        super().render_extras(pg, canvas, to_px)
+        centre = to_px(self.goal[None])[0]
+        pg.draw.circle(canvas, GOAL_COLOUR, centre, self.config.goal_radius * to_px.scale, GOAL_LINE_PX)
+
+
+SCENARIO = OrchardAggregate
