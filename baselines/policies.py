@@ -10,6 +10,8 @@ from .swarm_law import ExpertSettings, SwarmLawPolicy
 
 POLICIES = {
     "expert": "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard",
+    "orchard_expert": "orchard scenarios: the expert plus trunk barriers and the goal attraction (beyond the paper; "
+    "'expert' picks it on an orchard)",
     "expert_bare": "the paper's law (sign-corrected), saturated only",
     "printed_law": "the law as printed in the paper (consensus sign wrong), saturated, clearance-guarded",
     "point_mass": "midpoint-distance aggregation law of the paper's ref. [26]",
@@ -22,6 +24,10 @@ DEFAULT_POLICIES = ("expert", "point_mass", "random", "idle")
 
 
 def make_policy(name: str, env, seed: int = 0):
+    if name == "orchard_expert" or (name == "expert" and "trunks" in getattr(env.unwrapped, "scenario_slices", {})):
+        from .orchard_expert import OrchardExpertPolicy
+
+        return OrchardExpertPolicy(env)
     if name == "expert":
         return SwarmLawPolicy(env)
     if name == "expert_bare":

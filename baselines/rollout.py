@@ -38,7 +38,8 @@ SPACING_TRANSIENT = 2.0
 
 def summary_keys(records) -> tuple[str, ...]:
     """SUMMARY plus the extra keys these records carry (unicycle spacing)."""
-    extra = tuple(k for k in (SPACING_SUMMARY,) if all(k in r.summary for r in records))
+    scenario = sorted({k for r in records for k in r.summary if k not in SUMMARY and k != SPACING_SUMMARY})
+    extra = tuple(k for k in (SPACING_SUMMARY, *scenario) if all(k in r.summary for r in records))
     return SUMMARY + extra
 
 
@@ -103,6 +104,8 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
         "time_to_aggregate": time_to_aggregate(series["time"], series["diameter"], base.config.aggregation_diameter),
         "cohesion_holds": float(metrics["cohesion_holds"]),
     }
+    for key in getattr(base.scenario, "summary_metrics", ()):  # the scenario's own (e.g. the orchard's trunk contacts)
+        summary[key] = float(metrics[key])
     robot_spacing = None
     if unicycle:
         robot_spacing = np.array(spacing)

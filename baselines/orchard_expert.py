@@ -1,0 +1,148 @@
+"""The orchard expert: the aggregation law extended with trunk barriers and a goal attraction.
+
+This goes beyond the paper, which has no obstacles and no goal. Each agent descends, from
+its own observation only (decentralised), its local share of
+
+    J_orchard = J  +  sum over its observed trunks phi(g_it)  +  psi(p_i - goal)   (transit),
+
+where J is the env's aggregation potential (the swarm law's part, ``baselines.swarm_law``),
+g_it = D_it - contact_radius the clearance from its body to trunk t, D_it the exact
+segment-to-disc distance (``barswarm_env.disc_distance``, whose gradient in the own pose is
+exact), phi the trunk barrier and psi the goal attraction of ``barswarm_env.orchard_potential``
+(the same terms the orchard reward pays). The trunks and the goal are read through the
+scenario's named observation slices (``scenario_slices["trunks"]``, ``["goal"]``).
+
+The command then gets the aggregation expert's treatment: saturation, Armijo step-size
+control on the extended local potential, and the clearance guard, extended to trunks: over
+the guard's horizon no trunk clearance may shrink by more than ``guard_fraction`` of itself
+(all of it belongs to the bar: a trunk does not move).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from barswarm_env.disc_distance import segment_disc_distance, segment_disc_distance_grad
+from barswarm_env.orchard_potential import goal_potential, trunk_barrier
+from barswarm_env.scenarios.orchard import TRUNK
+
+from .swarm_law import (
+    ARMIJO,
+    ExpertSettings,
+    SwarmLawPolicy,
+    guard_scale,
+    local_law,
+    local_potential,
+    neighbourhood,
+    saturation_scale,
+)
+
+
+class OrchardExpertPolicy(SwarmLawPolicy):
+    """``policy(observations) -> actions`` for the orchard scenarios (see the module docstring)."""
+
+    def __init__(self, env, settings: ExpertSettings = ExpertSettings()):
+        super().__init__(env, settings)
+        base = self._env
+        if "trunks" not in base.scenario_slices:
+            raise ValueError(
+                f"OrchardExpertPolicy needs an orchard scenario (a 'trunks' observation block); "
+                f"scenario={self.config.scenario!r} has {sorted(base.scenario_slices)}"
+            )
+        self.trunk_slice = base.scenario_slices["trunks"]
+        self.goal_slice = base.scenario_slices.get("goal")
+        self.reach = base.scenario.reach
+
+    # ------------------------------------------------------------ decoding
+    def trunk_view(self, obs):
+        """(centres [N, M, 2], radii [N, M], present [N, M]) of the observed trunks, own frame."""
+        block = obs[..., self.trunk_slice].reshape(*obs.shape[:-1], self.config.observed_trunks, TRUNK.size)
+        present = block[..., TRUNK.present][..., 0] > 0.5
+        radius = np.where(present, block[..., TRUNK.radius][..., 0], 1.0)
+        return block[..., TRUNK.rel_position].astype(float), radius, present
+
+    def goal_offset(self, obs):
+        """Goal centre minus own midpoint [N, 2] (own frame), or None without a goal."""
+        return None if self.goal_slice is None else obs[..., self.goal_slice].astype(float)
+
+    # ------------------------------------------------------------ terms
+    def trunk_terms(self, h, centres, radius, present):
+        """(velocity [N, 3], clearance [N, M] (inf in empty slots), rate [N, M, 3]) of the trunk barrier."""
+        cfg = self.config
+        pose = np.zeros(centres.shape[:-1] + (3,))
+        d, grad = segment_disc_distance_grad(pose, h, centres, radius)
+        g = np.where(present, d - cfg.contact_radius, np.inf)
+        _, slope = trunk_barrier(g, cfg.trunk_repulsion, self.reach, cfg.clearance_floor)
+        velocity = -np.einsum("nm,nmc->nc", np.where(present, slope, 0.0), grad)
+        return velocity, g, grad
+
+    def extra_potential(self, displacement, h, centres, radius, present, goal):
+        """Trunk barrier plus goal attraction [N, T] after the own bar moved by ``displacement`` [N, T, 3]."""
+        cfg = self.config
+        d = segment_disc_distance(displacement[:, :, None, :], h[:, None, None], centres[:, None], radius[:, None])
+        g = d - cfg.contact_radius
+        phi = trunk_barrier(
+            np.where(present[:, None], g, np.inf), cfg.trunk_repulsion, self.reach, cfg.clearance_floor
+        )[0]
+        value = phi.sum(axis=-1)
+        if goal is not None:
+            value = (
+                value
+                + goal_potential(displacement[..., :2] - goal[:, None], cfg.goal_attraction, cfg.goal_smoothing)[0]
+            )
+        return value
+
+    def body_velocity(self, obs: np.ndarray) -> np.ndarray:
+        cfg, settings = self.config, self.settings
+        obs = np.asarray(obs, dtype=float)
+        nbh = neighbourhood(obs, self.layout)
+        h = nbh.h_i[..., 0]
+        centres, radius, present = self.trunk_view(obs)
+        goal = self.goal_offset(obs)
+        v_law, d, rate = local_law(nbh, cfg, settings)
+        v_trunk, g, trunk_rate = self.trunk_terms(h[:, None], centres, radius, present)
+        velocity = v_law + v_trunk
+        if cfg.embodiment == "unicycle":
+            velocity = settings.unicycle_law_gain * velocity
+        if goal is not None:  # the goal's pull (at most goal_attraction) is not slowed with the stiff law
+            velocity[:, :2] -= goal_potential(-goal, cfg.goal_attraction, cfg.goal_smoothing)[1]
+        velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[:, None]
+        if settings.step_candidates:
+            velocity = velocity * self.step_scale(nbh, velocity, h, centres, radius, present, goal)[:, None]
+        if settings.clearance_guard:
+            velocity = velocity * guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon,
+                                              settings.guard_fraction)[:, None]  # fmt: skip
+            velocity = velocity * self.trunk_guard(velocity, g, trunk_rate)[:, None]
+        return velocity
+
+    def trunk_guard(self, velocity, g, rate):
+        """Factor in (0, 1] per bar: no trunk clearance shrinks by more than guard_fraction of it over the horizon."""
+        closing = -np.einsum("nmc,nc->nm", rate, velocity)
+        allowed = self.settings.guard_fraction * np.maximum(g, 0.0) / self.guard_horizon
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(closing > allowed, allowed / closing, 1.0)
+        return np.min(ratio, axis=-1, initial=1.0)
+
+    def step_scale(self, nbh, velocity, h, centres, radius, present, goal):
+        """Largest step candidate whose held step lowers the extended local potential (Armijo), else 0."""
+        dt = self.config.dt
+        n = len(velocity)
+
+        def potential(rows, disp):
+            sub = type(nbh)(*(getattr(nbh, f)[rows] for f in nbh.__dataclass_fields__))
+            g_rows = None if goal is None else goal[rows]
+            extra = self.extra_potential(disp, h[rows], centres[rows], radius[rows], present[rows], g_rows)
+            return local_potential(sub, self.config, disp) + extra
+
+        everyone = np.arange(n)
+        now = potential(everyone, np.zeros((n, 1, 3)))[:, 0]
+        speed_sq = np.einsum("nc,nc->n", velocity, velocity)
+        scale, todo = np.zeros(n), everyone
+        for tau in np.asarray(self.settings.step_candidates, dtype=float):
+            if not len(todo):
+                break
+            value = potential(todo, tau * dt * velocity[todo, None, :])[:, 0]
+            ok = value <= now[todo] - ARMIJO * tau * dt * speed_sq[todo]
+            scale[todo[ok]] = tau
+            todo = todo[~ok]
+        return scale
