@@ -207,6 +207,9 @@ class BarSwarmConfig:
     #: orchard_transit: gain (m/s at most) and smoothing length (m) of the goal attraction.
     goal_attraction: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
     goal_smoothing: float = field(default=0.5, metadata=_positive())
+    #: orchard_transit: weight of the offset across the rows in the goal attraction (lines the swarm up
+    #: with the goal's corridor before it enters the rows).
+    goal_lateral_weight: float = field(default=3.0, metadata=_positive(high=MAX_GAIN))
     # ---- end of orchard scenarios ---------------------------------------------------------------
 
     def __post_init__(self) -> None:

@@ -12,10 +12,13 @@ sensing reach G = trunk_sensing_radius - contact_radius:
 continued along its tangent below ``floor`` (``clearance_floor``) so that it stays finite
 (and C^1) at contact. phi'(g) = b_t (1/G^2 - 1/g^2) <= 0.
 
-Goal attraction on a bar's midpoint p, with r = p - goal (a pseudo-Huber distance: the pull
-never exceeds the gain k_g, so it does not swamp the barriers far from the goal):
+Goal attraction on a bar's midpoint p, with r = p - goal, a pseudo-Huber distance in which
+the offset across the rows (y) weighs w times more than along them, so that the swarm lines
+up with the goal's corridor in the headland before it enters the rows (the pull is at most
+k_g w, so it does not swamp the barriers far from the goal):
 
-    psi(r) = k_g (sqrt(|r|^2 + delta^2) - delta),   grad psi = k_g r / sqrt(|r|^2 + delta^2).
+    psi(r) = k_g (sqrt(r_x^2 + w^2 r_y^2 + delta^2) - delta),
+    grad psi = k_g (r_x, w^2 r_y) / sqrt(r_x^2 + w^2 r_y^2 + delta^2).
 """
 
 from __future__ import annotations
@@ -36,8 +39,12 @@ def trunk_barrier(g, gain: float, reach: float, floor: float):
     return np.where(far, 0.0, value), np.where(far, 0.0, slope)
 
 
-def goal_potential(rel, gain: float, smoothing: float):
-    """(psi (...), gradient (..., 2)) for midpoint-minus-goal vectors ``rel`` (..., 2)."""
+def goal_potential(rel, gain: float, smoothing: float, lateral: float = 1.0):
+    """(psi (...), gradient (..., 2)) for midpoint-minus-goal vectors ``rel`` (..., 2), world axes.
+
+    ``lateral`` is w, the weight of the y offset; in a bar's frame rotate ``rel`` back first.
+    """
     rel = np.asarray(rel, dtype=float)
-    root = np.sqrt(np.sum(rel * rel, axis=-1) + smoothing**2)
-    return gain * (root - smoothing), gain * rel / root[..., None]
+    weighted = rel * np.array([1.0, lateral])
+    root = np.sqrt(np.sum(weighted * weighted, axis=-1) + smoothing**2)
+    return gain * (root - smoothing), gain * weighted * np.array([1.0, lateral]) / root[..., None]

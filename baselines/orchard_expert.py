@@ -51,6 +51,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
             )
         self.trunk_slice = base.scenario_slices["trunks"]
         self.goal_slice = base.scenario_slices.get("goal")
+        self.row_slice = base.scenario_slices.get("row_direction")
         self.reach = base.scenario.reach
 
     # ------------------------------------------------------------ decoding
@@ -62,8 +63,20 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         return block[..., TRUNK.rel_position].astype(float), radius, present
 
     def goal_offset(self, obs):
-        """Goal centre minus own midpoint [N, 2] (own frame), or None without a goal."""
-        return None if self.goal_slice is None else obs[..., self.goal_slice].astype(float)
+        """(goal centre minus own midpoint [N, 2], rows' direction [N, 2]), own frame, or None without a goal."""
+        if self.goal_slice is None:
+            return None
+        return obs[..., self.goal_slice].astype(float), obs[..., self.row_slice].astype(float)
+
+    def goal_terms(self, rel, goal):
+        """(psi [N, T], gradient [N, T, 2] in the own frame) for midpoints at ``rel`` [N, T, 2] from the own one."""
+        cfg = self.config
+        offset, along = goal
+        across = np.stack((-along[:, 1], along[:, 0]), axis=-1)
+        r = rel - offset[:, None]  # midpoint - goal, own frame
+        world = np.stack((np.sum(r * along[:, None], -1), np.sum(r * across[:, None], -1)), axis=-1)
+        psi, grad = goal_potential(world, cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_lateral_weight)
+        return psi, grad[..., :1] * along[:, None] + grad[..., 1:] * across[:, None]
 
     # ------------------------------------------------------------ terms
     def trunk_terms(self, h, centres, radius, present):
@@ -86,10 +99,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         )[0]
         value = phi.sum(axis=-1)
         if goal is not None:
-            value = (
-                value
-                + goal_potential(displacement[..., :2] - goal[:, None], cfg.goal_attraction, cfg.goal_smoothing)[0]
-            )
+            value = value + self.goal_terms(displacement[..., :2], goal)[0]
         return value
 
     def body_velocity(self, obs: np.ndarray) -> np.ndarray:
@@ -104,8 +114,8 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         velocity = v_law + v_trunk
         if cfg.embodiment == "unicycle":
             velocity = settings.unicycle_law_gain * velocity
-        if goal is not None:  # the goal's pull (at most goal_attraction) is not slowed with the stiff law
-            velocity[:, :2] -= goal_potential(-goal, cfg.goal_attraction, cfg.goal_smoothing)[1]
+        if goal is not None:  # the goal's pull (bounded) is not slowed with the stiff law
+            velocity[:, :2] -= self.goal_terms(np.zeros((len(obs), 1, 2)), goal)[1][:, 0]
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[:, None]
         if settings.step_candidates:
             velocity = velocity * self.step_scale(nbh, velocity, h, centres, radius, present, goal)[:, None]
@@ -130,7 +140,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
 
         def potential(rows, disp):
             sub = type(nbh)(*(getattr(nbh, f)[rows] for f in nbh.__dataclass_fields__))
-            g_rows = None if goal is None else goal[rows]
+            g_rows = None if goal is None else (goal[0][rows], goal[1][rows])
             extra = self.extra_potential(disp, h[rows], centres[rows], radius[rows], present[rows], g_rows)
             return local_potential(sub, self.config, disp) + extra
 

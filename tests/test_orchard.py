@@ -8,7 +8,7 @@ import pytest
 import shapely
 from pettingzoo.test import max_cycles_test, parallel_api_test, parallel_seed_test
 
-from barswarm_env import barswarm_v0
+from barswarm_env import barswarm_v0, kernels
 from barswarm_env.config import BarSwarmConfig
 from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.render import STATIC_BODY_COLOUR
@@ -115,6 +115,7 @@ def test_trunk_and_goal_slices_agree_with_shapely(embodiment):
         assert np.all(block[len(ids) :] == 0.0) and np.all(block[: len(ids), TRUNK.radius] == np.float32(0.1))
         goal = obs[agent][base.scenario_slices["goal"]] @ rot.T + pose[:2]
         np.testing.assert_allclose(goal, base.scenario.goal, atol=1e-5)
+        np.testing.assert_allclose(obs[agent][base.scenario_slices["row_direction"]] @ rot.T, [1.0, 0.0], atol=1e-6)
         seen += len(ids)
     assert seen > 0
 
@@ -154,8 +155,9 @@ def oracle_potential(base):
         _, d = shapely_nearest(pose, base.scenario.statics.a, 0.1, cfg.trunk_sensing_radius, cfg.observed_trunks)
         g = np.maximum(d - cfg.contact_radius, cfg.clearance_floor)
         out[k] = np.sum(cfg.trunk_repulsion * (1 / g + g / reach**2 - 2 / reach))
-        r = np.hypot(*(pose[:2] - base.scenario.goal))
-        out[k] += cfg.goal_attraction * (np.sqrt(r**2 + cfg.goal_smoothing**2) - cfg.goal_smoothing)
+        rx, ry = pose[:2] - base.scenario.goal
+        root = np.sqrt(rx**2 + (cfg.goal_lateral_weight * ry) ** 2 + cfg.goal_smoothing**2)
+        out[k] += cfg.goal_attraction * (root - cfg.goal_smoothing)
     return out
 
 
@@ -185,11 +187,11 @@ def test_trunk_barrier_and_goal_gradients_match_finite_differences():
     np.testing.assert_allclose(slope, fd, rtol=1e-5)
     assert trunk_barrier(np.array([0.95, 2.0, np.inf]), 0.05, 0.95, 0.001)[0].tolist() == [0.0, 0.0, 0.0]
     rel = np.array([[3.0, -1.0], [0.1, 0.2]])
-    psi, grad = goal_potential(rel, 1.0, 0.5)
+    psi, grad = goal_potential(rel, 1.0, 0.5, 3.0)
     for c in range(2):
         step = np.zeros(2)
         step[c] = eps
-        fd = (goal_potential(rel + step, 1.0, 0.5)[0] - goal_potential(rel - step, 1.0, 0.5)[0]) / (2 * eps)
+        fd = (goal_potential(rel + step, 1.0, 0.5, 3.0)[0] - goal_potential(rel - step, 1.0, 0.5, 3.0)[0]) / (2 * eps)
         np.testing.assert_allclose(grad[:, c], fd, rtol=1e-6)
 
 
@@ -235,3 +237,21 @@ def test_layout_that_lets_trunks_touch_is_refused_at_construction():
         BarSwarmConfig(trunk_radius=0.0)
     with pytest.raises(TypeError, match="observed_trunks=2.5 is invalid"):
         BarSwarmConfig(observed_trunks=2.5)
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed: only the numpy path exists")
+def test_compiled_trunk_kernel_matches_the_numpy_path():
+    env = barswarm_v0.parallel_env(scenario="orchard_aggregate", gap_probability=0.3)
+    env.reset(seed=7)
+    scenario, rng = env.unwrapped.scenario, np.random.default_rng(3)
+    pos = rng.uniform(-6.0, 6.0, (10, 2))
+    pos[:3] = scenario.statics.a[:3] + [0.05, 0.2]  # some right next to a trunk
+    angle = rng.uniform(-7.0, 7.0, 10)  # unwrapped body angles
+    scenario.compiled = True
+    fast = scenario.trunk_view(pos, angle)
+    scenario.compiled = False
+    slow = scenario.trunk_view(pos, angle)
+    np.testing.assert_array_equal(fast[0], slow[0])
+    for a, b in zip(fast[1:], slow[1:]):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    assert (fast[0] >= 0).sum() > 5

@@ -18,7 +18,8 @@ contacts apart from the bar-bar ones (``new_static_contacts``, ``static_collisio
 Observation block (after the embodiment's layout, ``env.unwrapped.scenario_slices``):
 ``trunks``, ``observed_trunks`` slots of ``TRUNK.size`` (nearest first by the exact
 segment-to-disc distance, within ``trunk_sensing_radius``; empty slots all zeros), and for
-transit ``goal``, the goal centre minus the midpoint in the agent's frame (2).
+transit ``goal``, the goal centre minus the midpoint in the agent's frame (2), and
+``row_direction``, the rows' direction (+x of the world) in the agent's frame (2, a unit vector).
 
 Reward terms: the decrease since the last step of the agent's trunk barrier (its observed
 trunks) and goal attraction (``barswarm_env.orchard_potential``), times ``reward_scale``;
@@ -36,7 +37,8 @@ from ..geometry import HALF_PI, wrap_angle
 from ..orchard_layout import OrchardLayout, plant
 from ..orchard_potential import goal_potential, trunk_barrier
 from ..physics import ANGLE
-from ..snapshot import pair_distance_extremes
+from ..snapshot import backend_name, pair_distance_extremes
+from ..trunk_kernel import trunk_slots
 from ..trunk_sensing import TrunkIndex, nearest_trunks
 from .base import Scenario
 from .spawn import SPAWN_ATTEMPTS
@@ -92,6 +94,7 @@ class Orchard(Scenario):
         fields = {"trunks": cfg.observed_trunks * TRUNK.size}
         if self.transit:
             fields["goal"] = 2
+            fields["row_direction"] = 2
         self.observation_fields = fields
         self.cell = cfg.trunk_sensing_radius + float(np.max(cfg.half_lengths)) + cfg.trunk_radius
         self.reach = cfg.trunk_sensing_radius - cfg.contact_radius
@@ -100,8 +103,12 @@ class Orchard(Scenario):
                 f"trunk_sensing_radius={cfg.trunk_sensing_radius!r} is invalid: must exceed contact_radius + "
                 f"clearance_floor = {cfg.contact_radius + cfg.clearance_floor!r}"
             )
-        self.goal = np.array([self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, 0.0])
+        corridors = self.frame.corridors_y  # the goal faces the middle corridor (the northern of two middle ones)
+        self.goal = np.array(
+            [self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, corridors[len(corridors) // 2]]
+        )
         self._cached: tuple[StaticBodies, TrunkIndex] | None = None
+        self.compiled = backend_name() == "numba"  # the compiled trunk kernel (else numpy, the reference)
         self._reset_episode()
 
     def _plant_args(self):
@@ -189,18 +196,24 @@ class Orchard(Scenario):
         cfg = self.config
         low = np.tile(np.array(TRUNK.low, dtype=np.float32), cfg.observed_trunks)
         high = np.tile(np.array(TRUNK.high, dtype=np.float32), cfg.observed_trunks)
-        if self.transit:
-            low = np.concatenate((low, np.full(2, -np.inf, dtype=np.float32)))
-            high = np.concatenate((high, np.full(2, np.inf, dtype=np.float32)))
+        if self.transit:  # goal (m), then the rows' direction (a unit vector)
+            low = np.concatenate((low, np.full(2, -np.inf, dtype=np.float32), np.full(2, -1.0, dtype=np.float32)))
+            high = np.concatenate((high, np.full(2, np.inf, dtype=np.float32), np.full(2, 1.0, dtype=np.float32)))
         return low, high
 
-    def observe(self, state, theta):
+    def trunk_view(self, pos, angle):
+        """(ids, distances (N, M), block (N, M, TRUNK.size), barrier (N,)) of the observed trunks."""
         cfg = self.config
-        n, m = cfg.n_bars, cfg.observed_trunks
         index = self.index(self.statics)
-        pos, angle = state[:, :2], state[:, ANGLE]
-        ids, dist = nearest_trunks(np.column_stack((pos, angle)), cfg.half_lengths, index, cfg.trunk_radius,
-                                   cfg.trunk_sensing_radius, m)  # fmt: skip
+        args = (cfg.trunk_radius, cfg.trunk_sensing_radius)
+        barrier = (cfg.trunk_repulsion, self.reach, cfg.clearance_floor)
+        n, m = len(pos), cfg.observed_trunks
+        if self.compiled:
+            ids, dist, block = np.empty((n, m), np.int64), np.empty((n, m)), np.empty((n, m, TRUNK.size))
+            phi = trunk_slots(pos, angle, cfg.half_lengths, index.sorted_keys, index.order, index.centres, index.cell,
+                              *args, cfg.contact_radius, *barrier, ids, dist, block)  # fmt: skip
+            return ids, dist, block, phi
+        ids, dist = nearest_trunks(np.column_stack((pos, angle)), cfg.half_lengths, index, *args, m)
         present = ids >= 0
         rel = rotate_into(index.centres[np.where(present, ids, 0)] - pos[:, None], angle)
         block = np.zeros((n, m, TRUNK.size))
@@ -208,15 +221,22 @@ class Orchard(Scenario):
         block[..., TRUNK.radius] = np.where(present, cfg.trunk_radius, 0.0)[..., None]
         block[..., TRUNK.distance] = np.where(present, dist, 0.0)[..., None]
         block[..., TRUNK.present] = present[..., None]
-        clearance = dist - cfg.contact_radius  # inf in empty slots
-        self._clearance = float(clearance[:, 0].min(initial=np.inf))
+        phi = trunk_barrier(dist - cfg.contact_radius, *barrier)[0].sum(axis=1)
+        return ids, dist, block, phi
+
+    def observe(self, state, theta):
+        cfg = self.config
+        n = cfg.n_bars
+        pos, angle = state[:, :2], state[:, ANGLE]
+        _, dist, block, phi = self.trunk_view(pos, angle)
+        self._clearance = float(dist[:, 0].min(initial=np.inf)) - cfg.contact_radius
         self._min_clearance = min(self._min_clearance, self._clearance)
-        phi = trunk_barrier(clearance, cfg.trunk_repulsion, self.reach, cfg.clearance_floor)[0].sum(axis=1)
         parts = [block.reshape(n, -1)]
         if self.transit:
             to_goal = self.goal - pos
             parts.append(rotate_into(to_goal, angle))
-            phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing)[0]
+            parts.append(rotate_into(np.broadcast_to([1.0, 0.0], (n, 2)), angle))
+            phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_lateral_weight)[0]
         self._cycle += 1
         if self.transit:
             self._check_goal(state, theta)

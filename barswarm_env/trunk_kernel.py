@@ -1,0 +1,78 @@
+"""Compiled (numba) trunk sensing for the orchard's step: slots, observation block and barrier in one loop.
+
+``trunk_slots`` computes what ``trunk_sensing.nearest_trunks`` (the M nearest trunks within
+``radius`` of each bar's segment, ties by trunk id), the orchard's observation block
+(``scenarios.orchard.TRUNK`` fields in the agent's frame) and the trunk barrier sum
+(``orchard_potential.trunk_barrier``) compute with numpy, fused per bar over the 3 x 3 cells
+of the ``TrunkIndex`` around its midpoint, without temporaries. ``tests/test_orchard.py``
+checks it against the numpy path. Without numba (``kernels.AVAILABLE`` False) the orchard
+uses the numpy path.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .kernels import njit
+
+# Fields of a trunk slot, in scenarios.orchard.TRUNK order.
+_REL_X, _REL_Y, _RADIUS, _DIST, _PRESENT = range(5)
+
+
+@njit(cache=True, error_model="numpy")
+def trunk_slots(pos, angle, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block):
+    """Fill ``ids``, ``dist`` (N, M) and ``block`` (N, M, 5); return the (N,) trunk barrier of each bar."""
+    n, m = ids.shape
+    phi = np.zeros(n)
+    for i in range(n):
+        for k in range(m):
+            ids[i, k] = -1
+            dist[i, k] = np.inf
+        cu, su = math.cos(angle[i]), math.sin(angle[i])
+        px, py = pos[i, 0], pos[i, 1]
+        cx, cy = np.int64(math.floor(px / cell)), np.int64(math.floor(py / cell))
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                key = ((cx + dx) << 32) + (cy + dy)
+                lo = np.searchsorted(keys, key, side="left")
+                hi = np.searchsorted(keys, key, side="right")
+                for q in range(lo, hi):
+                    t = order[q]
+                    rx, ry = centres[t, 0] - px, centres[t, 1] - py
+                    along = min(max(rx * cu + ry * su, -h[i]), h[i])
+                    ax, ay = px + along * cu - centres[t, 0], py + along * su - centres[t, 1]
+                    d = math.sqrt(ax * ax + ay * ay) - rho
+                    if d > radius:
+                        continue
+                    k = m  # insertion sort by (distance, trunk id)
+                    while k > 0 and (dist[i, k - 1] > d or (dist[i, k - 1] == d and ids[i, k - 1] > t)):
+                        k -= 1
+                    if k >= m:
+                        continue
+                    for j in range(m - 1, k, -1):
+                        ids[i, j] = ids[i, j - 1]
+                        dist[i, j] = dist[i, j - 1]
+                    ids[i, k] = t
+                    dist[i, k] = d
+        for k in range(m):
+            t = ids[i, k]
+            if t < 0:
+                for f in range(5):
+                    block[i, k, f] = 0.0
+                continue
+            rx, ry = centres[t, 0] - px, centres[t, 1] - py
+            block[i, k, _REL_X] = cu * rx + su * ry
+            block[i, k, _REL_Y] = cu * ry - su * rx
+            block[i, k, _RADIUS] = rho
+            block[i, k, _DIST] = dist[i, k]
+            block[i, k, _PRESENT] = 1.0
+            g = dist[i, k] - contact
+            if g >= reach:
+                continue
+            gc = max(g, floor)
+            value = gain * (1.0 / gc + gc / reach**2 - 2.0 / reach)
+            slope = gain * (1.0 / reach**2 - 1.0 / gc**2)
+            phi[i] += value + slope * (min(g, floor) - floor)
+    return phi
