@@ -38,11 +38,19 @@ from .swarm_law import (
 )
 
 
+#: Bar embodiment: the actuators take up to about a control period to bring a bar from one
+#: command to the next, so the guards plan over dt plus this lag (s). Without it, a swarm
+#: moving in formation at full speed towards the goal overshot a neighbour's clearance.
+BAR_GUARD_LAG = 0.05
+
+
 class OrchardExpertPolicy(SwarmLawPolicy):
     """``policy(observations) -> actions`` for the orchard scenarios (see the module docstring)."""
 
-    def __init__(self, env, settings: ExpertSettings = ExpertSettings()):
+    def __init__(self, env, settings: ExpertSettings = ExpertSettings(), bar_guard_lag: float = BAR_GUARD_LAG):
         super().__init__(env, settings)
+        if self.config.embodiment == "bar":
+            self.guard_horizon += bar_guard_lag
         base = self._env
         if "trunks" not in base.scenario_slices:
             raise ValueError(
