@@ -1,8 +1,8 @@
 """Expert demonstrations and behaviour cloning of SB3's policy network (warm start for PPO).
 
-``collect_demonstrations`` rolls the paper's law (``SwarmLawPolicy``) out on
-training seeds and records, for every agent and step, its observation, the
-expert's action and the reward. With ``noise > 0`` the *executed* action is the
+``collect_demonstrations`` rolls the scenario's expert (``make_policy("expert")``: the paper's
+law, or the orchard expert on an orchard) out on training seeds and records, for every agent
+and step, its observation, the expert's action and the reward. With ``noise > 0`` the *executed* action is the
 expert's plus Gaussian noise while the label stays the clean expert action
 (DART-style), which shows the network states slightly off the expert's path.
 
@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from barswarm_env import barswarm_v0
-from baselines.swarm_law import SwarmLawPolicy
+from baselines.policies import make_policy
 
 
 @dataclass
@@ -51,7 +51,7 @@ class Demonstrations:
 def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0) -> Demonstrations:
     """Expert rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``."""
     env = barswarm_v0.parallel_env(config=config)
-    expert = SwarmLawPolicy(env)
+    expert = make_policy("expert", env)  # the scenario's expert (the orchard expert on an orchard)
     agents = list(env.possible_agents)
     rng = np.random.default_rng(seed)
     obs_rows, act_rows, rew_rows, ep_rows = [], [], [], []
