@@ -255,3 +255,33 @@ def test_compiled_trunk_kernel_matches_the_numpy_path():
     for a, b in zip(fast[1:], slow[1:]):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
     assert (fast[0] >= 0).sum() > 5
+
+
+def test_pickle_continues_an_orchard_episode_bit_for_bit():
+    import pickle
+
+    env = barswarm_v0.parallel_env(scenario="orchard_transit", embodiment="unicycle")
+    env.reset(seed=11)
+    rng = np.random.default_rng(2)
+    for _ in range(15):
+        env.step(random_actions(env, rng))
+    copy = pickle.loads(pickle.dumps(env))
+    act = random_actions(env, rng)
+    a, b = env.step(act), copy.step(act)
+    np.testing.assert_array_equal(env.unwrapped.poses, copy.unwrapped.poses)
+    assert a[1] == b[1] and env.unwrapped.swarm_metrics() == copy.unwrapped.swarm_metrics()
+    for agent in env.agents:
+        np.testing.assert_array_equal(a[0][agent], b[0][agent])
+
+
+def test_a_learned_policy_fits_the_orchard_observation_with_its_block():
+    from training.policy import LayoutChecked, LayoutMismatchError
+
+    env = barswarm_v0.parallel_env(scenario="orchard_transit")
+    size = env.observation_space("bar_0").shape[0]
+    assert size == env.unwrapped.obs_layout.size + 5 * 4 + 2 + 2
+    checked = LayoutChecked()
+    checked._set_layout({"observation": {"n_slots": 9, "own_size": 4}, "env": {}}, size, "orchard")
+    checked.check_env(env)  # fits: the layout plus the scenario's block
+    with pytest.raises(LayoutMismatchError, match="expects observations of size"):
+        checked.check_env(barswarm_v0.parallel_env(scenario="paper_simulation"))

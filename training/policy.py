@@ -98,14 +98,15 @@ class LayoutChecked:
         base = getattr(env, "unwrapped", env)
         layout = base.obs_layout
         own_fits = self.own_size is None or layout.own_size == self.own_size
-        if layout.size != self.obs_size or layout.n_slots != self.n_slots or not own_fits:
+        size = base.observation_space(base.possible_agents[0]).shape[0]  # with a scenario's block (the orchard's)
+        if size != self.obs_size or layout.n_slots != self.n_slots or not own_fits:
             trained = self.run_config.get("env", {})
             cfg = base.config
             raise LayoutMismatchError(
                 f"{self.KIND} {self.name!r} expects observations of size {self.obs_size} ({self.n_slots} neighbour "
                 f"slots; trained with n_bars={trained.get('n_bars')}, observed_neighbors="
                 f"{trained.get('observed_neighbors')}, embodiment={trained.get('embodiment')}) but the env gives "
-                f"size {layout.size} ({layout.n_slots} slots; n_bars={cfg.n_bars}, observed_neighbors="
+                f"size {size} ({layout.n_slots} slots; n_bars={cfg.n_bars}, observed_neighbors="
                 f"{cfg.observed_neighbors}, embodiment={cfg.embodiment}): evaluate it on the env of its config.json"
             )
 
