@@ -54,8 +54,10 @@ def bench(n: int, topology: str, steps: int, repeats: int, rows: int, trees: int
         env.reset(seed=0)
         for act in plan[:5]:
             env.step(act)
-    t_orchard = time_steps(orchard, plan, repeats)
-    t_plain = time_steps(plain, plan, repeats)
+    t_orchard = t_plain = np.inf
+    for _ in range(repeats):  # alternated, so that a change of the machine's load hits both
+        t_orchard = min(t_orchard, time_steps(orchard, plan, 1))
+        t_plain = min(t_plain, time_steps(plain, plan, 1))
     return {
         "n": n,
         "topology": topology,
@@ -74,7 +76,7 @@ def main(argv=None) -> int:
     p.add_argument("--topologies", default=",".join(TOPOLOGIES), help="default: %(default)s")
     p.add_argument("--embodiment", default="bar", help="bar or unicycle (default: %(default)s)")
     p.add_argument("--steps", type=int, default=200, help="steps per replay (default: %(default)s)")
-    p.add_argument("--repeats", type=int, default=3, help="replays, best kept (default: %(default)s)")
+    p.add_argument("--repeats", type=int, default=5, help="replays, best kept (default: %(default)s)")
     p.add_argument("--rows", type=int, default=ROWS, help="orchard_rows (default: %(default)s)")
     p.add_argument("--trees", type=int, default=TREES, help="trees_per_row (default: %(default)s)")
     p.add_argument("--out", default=None, help="also write the JSON here")

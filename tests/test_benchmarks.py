@@ -133,3 +133,13 @@ def test_missing_mpe2_reference_is_an_error_in_the_json_and_on_screen(monkeypatc
     assert set(result["mpe2_simple_spread"]) == {"error"}
     assert "n10_agent_steps_over_mpe2" not in result["ratios"] and "n10_complete_step_over_floor" in result["ratios"]
     assert f"mpe2 reference: error: {error}" in capsys.readouterr().out.splitlines()
+
+
+def test_bench_orchard_writes_json(tmp_path):
+    out = tmp_path / "orchard.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_orchard", "--sizes", "3", "--topologies", "complete"]
+    cmd += ["--steps", "5", "--repeats", "1", "--rows", "3", "--trees", "4", "--out", str(out)]
+    subprocess.run(cmd, check=True)
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["n"], r["topology"], r["trunks"]) for r in rows] == [(3, "complete", 12)]
+    assert rows[0]["ratio"] > 0

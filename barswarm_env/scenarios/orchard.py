@@ -108,6 +108,7 @@ class Orchard(Scenario):
             [self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, corridors[len(corridors) // 2]]
         )
         self._cached: tuple[StaticBodies, TrunkIndex] | None = None
+        self._h = cfg.half_lengths
         self.compiled = backend_name() == "numba"  # the compiled trunk kernel (else numpy, the reference)
         self._reset_episode()
 
@@ -210,10 +211,10 @@ class Orchard(Scenario):
         n, m = len(pos), cfg.observed_trunks
         if self.compiled:
             ids, dist, block = np.empty((n, m), np.int64), np.empty((n, m)), np.empty((n, m, TRUNK.size))
-            phi = trunk_slots(pos, angle, cfg.half_lengths, index.sorted_keys, index.order, index.centres, index.cell,
+            phi = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
                               *args, cfg.contact_radius, *barrier, ids, dist, block)  # fmt: skip
             return ids, dist, block, phi
-        ids, dist = nearest_trunks(np.column_stack((pos, angle)), cfg.half_lengths, index, *args, m)
+        ids, dist = nearest_trunks(np.column_stack((pos, angle)), self._h, index, *args, m)
         present = ids >= 0
         rel = rotate_into(index.centres[np.where(present, ids, 0)] - pos[:, None], angle)
         block = np.zeros((n, m, TRUNK.size))
@@ -229,7 +230,7 @@ class Orchard(Scenario):
         n = cfg.n_bars
         pos, angle = state[:, :2], state[:, ANGLE]
         _, dist, block, phi = self.trunk_view(pos, angle)
-        self._clearance = float(dist[:, 0].min(initial=np.inf)) - cfg.contact_radius
+        self._clearance = float(dist[:, 0].min()) - cfg.contact_radius
         self._min_clearance = min(self._min_clearance, self._clearance)
         parts = [block.reshape(n, -1)]
         if self.transit:
@@ -242,7 +243,7 @@ class Orchard(Scenario):
             self._check_goal(state, theta)
         self._phi_prev = phi if self._phi_now is None else self._phi_now
         self._phi_now = phi
-        return np.concatenate(parts, axis=1)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     def reward_terms(self, state, theta, new_static_contacts):
         return self.config.reward_scale * (self._phi_prev - self._phi_now)
