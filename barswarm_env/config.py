@@ -1,5 +1,9 @@
 """BarSwarmConfig: every tunable number of the environment, with its default, once.
 
+This file is longer than 400 lines because every field is here with its default and the
+comment that says what it means (the one place of every default); field validation lives
+in ``field_checks`` and the scenario presets with their scenarios.
+
 The dataclass is frozen and validated at construction: a bad value raises
 ``ValueError`` (or ``TypeError`` for a wrong type) naming the field, the value
 and what is allowed.
@@ -20,19 +24,22 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
+from . import embodiments
 from .capacity import check_fits
+from .consensus import NAMES as CONSENSUS_MODES
+from .field_checks import check_field as _check_field
+from .field_checks import positive as _positive
 from .scenarios.registry import scenario_class, scenario_names
 
-CONSENSUS_MODES = ("paper", "nematic", "none")
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
-EMBODIMENTS = ("bar", "unicycle")
+#: The registered embodiments (``barswarm_env.embodiments``), a live view: one registered later is a choice too.
+EMBODIMENTS = embodiments.NAMES
 REWARD_MODES = ("potential", "global")
 #: What the potential's barrier b / (.) acts on: the centreline segment distance d
 #: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
@@ -99,10 +106,6 @@ MAX_GAIN = 1e6
 MAX_SUBSTEPS = 1000
 
 
-def _positive(low_open: float = 0.0, high: float | None = None):
-    return {"low": low_open, "low_open": True, "high": high}
-
-
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
 #: underflow (bar_mass 1e200 or 1e-310 gave NaN state).
 MASS_RANGE = {"low": 1e-6, "high": 1e6, "why": " (outside, pymunk's moments and impulses overflow)"}
@@ -112,6 +115,8 @@ MASS_RANGE = {"low": 1e-6, "high": 1e6, "why": " (outside, pymunk's moments and 
 ROUNDING_ULPS = 64
 #: Thickness (m) of the box at the core of each bar's rounded collision shape; the shape's
 #: rounding radius is bar_radius - CORE_THICKNESS / 2, so its flat sides lie at bar_radius.
+#: A constant of the shape's construction, not a setting: the capsule's size does not depend
+#: on it (only on bar_radius); it only has to be far thinner than any bar_radius.
 CORE_THICKNESS = 1e-6
 
 
@@ -184,6 +189,12 @@ class BarSwarmConfig:
     #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
     #: float rounding of that test. It also bounds start coordinates (see ``max_position``).
     start_margin: float = field(default=1e-9, metadata=_positive())
+    #: Friction coefficient of the bars' collision shapes (pymunk's Shape.friction, bar-bar contacts).
+    bar_friction: float = field(default=0.5, metadata={"low": 0.0, "high": MAX_GAIN})
+    #: unicycle: friction coefficient of the robots' discs (robot-robot contacts).
+    robot_friction: float = field(default=0.7, metadata={"low": 0.0, "high": MAX_GAIN})
+    #: unicycle: heading (rad) both robots of a bar start with, relative to the bar (pi/2: across it).
+    robot_start_heading: float = field(default=0.5 * math.pi, metadata={"low": -math.pi, "high": math.pi})
     # ---- orchard scenarios (barswarm_env/scenarios/orchard.py; docs/orchard.md) -----------------
     #: Tree rows (>= 2: at least one corridor), along x, row_spacing apart (m).
     orchard_rows: int = field(default=4, metadata={"int": True, "low": 2})
@@ -263,9 +274,14 @@ class BarSwarmConfig:
         return (1.0 - self.contact_correction) ** (1.0 / self.physics_dt)
 
     @property
+    def embodiment_model(self):
+        """The registered ``barswarm_env.embodiments`` plug-in named by ``embodiment``."""
+        return embodiments.get(self.embodiment)
+
+    @property
     def thinnest_radius(self) -> float:
         """Radius of the thinnest colliding body: bar_radius, or also robot_radius with robots."""
-        return min(self.bar_radius, self.robot_radius) if self.embodiment == "unicycle" else self.bar_radius
+        return self.embodiment_model.thinnest_radius(self)
 
     def actuator_pushes(self) -> dict[str, float]:
         """Per actuator bound: how far its saturated force could push its body in one physics step.
@@ -279,13 +295,7 @@ class BarSwarmConfig:
         a stronger torque only turns the body about its contact. A robot's force and torque
         move the robot and half of its bar.
         """
-        h2 = self.physics_dt**2 / self.thinnest_radius
-        if self.embodiment == "unicycle":
-            carried = self.robot_mass + 0.5 * self.bar_mass
-            lever = min(self.robot_max_torque / self.control_offset, self.robot_max_force)
-            return {"robot_max_force": self.robot_max_force * h2 / carried, "robot_max_torque": lever * h2 / carried}
-        tip = min(self.max_torque / float(np.min(self.half_lengths)), self.max_force)
-        return {"max_force": self.max_force * h2 / self.bar_mass, "max_torque": tip * h2 / self.bar_mass}
+        return self.embodiment_model.actuator_pushes(self)
 
     @property
     def max_position(self) -> float:
@@ -305,9 +315,7 @@ class BarSwarmConfig:
         Bars: ``bar_radius``. Unicycles: a robot disc lies within ``control_offset +
         robot_radius`` of its control point, which stays within ``coupling_backlash`` of its bar end.
         """
-        if self.embodiment == "unicycle":
-            return max(self.bar_radius, self.control_offset + self.robot_radius + self.coupling_backlash)
-        return self.bar_radius
+        return self.embodiment_model.contact_radius(self)
 
     @property
     def barrier_offset(self) -> float:
@@ -345,16 +353,7 @@ class BarSwarmConfig:
                 f"robot_radius={self.robot_radius!r} is invalid: must be smaller than the shortest "
                 f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
-        if self.embodiment == "unicycle":
-            robot_travel = (self.robot_max_speed + self.robot_max_turn_rate * self.control_offset) * self.physics_dt
-            if robot_travel > self.max_step_travel * self.robot_radius:
-                raise ValueError(
-                    f"robot_max_speed={self.robot_max_speed!r}, robot_max_turn_rate={self.robot_max_turn_rate!r}, "
-                    f"dt={self.dt!r}, substeps={self.substeps!r} are invalid together: a robot may travel "
-                    f"{robot_travel:.4g} m per physics step, more than max_step_travel * robot_radius = "
-                    f"{self.max_step_travel!r} * {self.robot_radius!r}; need (robot_max_speed + robot_max_turn_rate "
-                    "* control_offset) * dt / substeps <= max_step_travel * robot_radius (raise substeps)"
-                )
+        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
         if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
             raise ValueError(
                 f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
@@ -396,79 +395,6 @@ class BarSwarmConfig:
                 f"{self.interaction_radius!r}: a linked bar must be at least spawn_gap and at most "
                 "interaction_radius away"
             )
-
-
-def _check_field(f: dataclasses.Field, value: Any, cfg: BarSwarmConfig) -> Any:
-    meta = f.metadata
-    name = f.name
-    if "choices" in meta:
-        if not isinstance(value, str):
-            raise TypeError(f"{name}={value!r} is invalid: must be a str, one of {meta['choices']}")
-        if value not in meta["choices"]:
-            raise ValueError(f"{name}={value!r} is invalid: must be one of {meta['choices']}")
-        return value
-    if meta.get("bool"):
-        if not isinstance(value, (bool, np.bool_)):
-            raise TypeError(f"{name}={value!r} is invalid: must be True or False")
-        return bool(value)
-    if meta.get("per_bar"):
-        return _check_half_length(value, cfg.n_bars)
-    if meta.get("int"):
-        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-            raise TypeError(f"{name}={value!r} is invalid: must be an int")
-        value = int(value)
-    else:
-        value = _as_float(name, value)
-    _check_range(name, value, meta)
-    return value
-
-
-def _as_float(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{name}={value!r} is invalid: must be a real number")
-    try:
-        value = float(value)
-    except OverflowError:
-        raise ValueError(f"{name}={_short(value)} is invalid: must be finite (it does not fit a float)") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name}={value!r} is invalid: must be finite")
-    return value
-
-
-def _short(value: Any, width: int = 40) -> str:
-    text = repr(value)
-    return text if len(text) <= width else f"{text[: width - 12]}...({len(text)} chars)"
-
-
-def _check_range(name: str, value: float, meta: dict) -> None:
-    low, high = meta.get("low"), meta.get("high")
-    allowed = f"> {low!r}" if meta.get("low_open") else f">= {low!r}"
-    if high is not None:
-        allowed = f"<= {high!r}" if low is None else f"{allowed} and <= {high!r}"
-    too_low = low is not None and (value < low or (meta.get("low_open") and value == low))
-    if too_low or (high is not None and value > high):
-        raise ValueError(f"{name}={value!r} is invalid: must be {allowed}{meta.get('why', '')}")
-
-
-def _check_half_length(value: Any, n_bars: int) -> float | tuple[float, ...]:
-    if isinstance(value, (str, bytes)) or not isinstance(value, (numbers.Real, list, tuple, np.ndarray)):
-        raise TypeError(
-            f"half_length={value!r} is invalid: must be a positive number or a sequence "
-            f"of n_bars={n_bars} positive numbers"
-        )
-    if isinstance(value, numbers.Real):
-        h = _as_float("half_length", value)
-        _check_range("half_length", h, _positive())
-        return h
-    values = tuple(_as_float("half_length", v) for v in np.asarray(value, dtype=object).ravel())
-    if len(values) != n_bars or np.ndim(value) != 1:
-        raise ValueError(
-            f"half_length={value!r} is invalid: a sequence must have one value per bar "
-            f"(n_bars={n_bars}), got shape {np.shape(value)}"
-        )
-    for v in values:
-        _check_range("half_length", v, _positive())
-    return values
 
 
 FIELD_NAMES = tuple(f.name for f in dataclasses.fields(BarSwarmConfig))

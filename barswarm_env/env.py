@@ -1,4 +1,9 @@
-"""BarSwarmParallelEnv: glue between config, physics, geometry, graph, observations and metrics."""
+"""BarSwarmParallelEnv: glue between config, physics, geometry, graph, observations and metrics.
+
+This file is longer than 400 lines because the env class docstring is the environment's
+spec (spaces, observation table, reward, episode end, arguments, version: about 100 lines,
+parsed by the tests); the read-only views live in ``swarm_views``.
+"""
 
 from __future__ import annotations
 
@@ -10,21 +15,19 @@ import numpy as np
 from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
-from . import graph
-from .actions import action_array, action_size, drive_commands, raise_not_finite, stack_actions, warn_out_of_bounds
+from . import embodiments, graph
+from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_bounds
 from .config import BarSwarmConfig, make_config
 from .errors import ResetNeeded
-from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_order
-from .observations import ObservationLayout, build_state, state_space
-from .physics import ANGLE, OMEGA, VX, make_world
-from .robots import control_points, robot_observation, spacing_error
+from .observations import state_space
 from .scenarios.base import make_scenario
-from .snapshot import all_pair_distances, make_backend, pair_distance_extremes
+from .snapshot import make_backend
+from .swarm_views import SwarmViews
 
 VERSION = 0
 
 
-class BarSwarmParallelEnv(ParallelEnv, EzPickle):
+class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     """Swarm of bar-shaped agents that should aggregate without colliding (barswarm_v0).
 
     Each agent ``bar_k`` is a rigid bar (a segment of half length h_k and
@@ -110,12 +113,14 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
     ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
     ``swarm_metrics()``, ``config``, ``step_array(actions)`` (``step`` on an
-    (N, action size) array, returning arrays: for batched adapters); unicycle:
-    ``robot_positions`` (N, 2, 2), ``robot_poses`` (N, 2, 3); scenario plug-in
-    (docs/extending-scenarios.md): ``scenario`` (its static bodies: ``scenario.statics``),
-    ``scenario_slices`` (named slices of the scenario's observation block, appended after
-    the layout above; empty for the plain scenarios), ``touching_static`` (N,) and
-    ``new_static_contacts`` (N,) of the last step. Pickle and ``copy.deepcopy`` continue an episode
+    (N, action size) array, returning arrays: for batched adapters), ``embodiment``
+    (the ``barswarm_env.embodiments`` plug-in) and ``body_state``, plus the
+    embodiment's extras; unicycle: ``robot_positions`` (N, 2, 2), ``robot_poses``
+    (N, 2, 3); scenario plug-in (docs/extending-scenarios.md): ``scenario`` (its static
+    bodies: ``scenario.statics``), ``scenario_slices`` (named slices of the scenario's
+    observation block, appended after the layout above; empty for the plain scenarios),
+    ``touching_static`` (N,) and ``new_static_contacts`` (N,) of the last step. Pickle and
+    ``copy.deepcopy`` continue an episode
     bit for bit (the episode is replayed from its reset).
 
     **Version history**: v0, first release (bar and unicycle embodiments).
@@ -141,10 +146,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg = self.config
         self.possible_agents = [f"bar_{k}" for k in range(cfg.n_bars)]
         self.agents: list[str] = []
-        self._unicycle = cfg.embodiment == "unicycle"
-        self.obs_layout = ObservationLayout(cfg.n_slots, robots=self._unicycle)
+        self._embodiment = embodiments.get(cfg.embodiment)
+        self.obs_layout = self._embodiment.observation_layout(cfg.n_slots)
         self._observation_space = self.obs_layout.space()
-        self._action_size = action_size(cfg.embodiment)
+        self._action_size = self._embodiment.action_size
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (self._action_size,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
@@ -213,7 +218,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         else:
             poses = self._scenario.sample_poses(rng, self._backend.first_clear, statics)
         static_edges = graph.static_edges(self.config, rng)
-        world = make_world(self.config)
+        world = self._embodiment.make_world(self.config)
         if len(statics):
             world.add_static_bodies(statics)
         world.set_poses(poses)
@@ -279,11 +284,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""
         cfg = self.config
-        if self._unicycle:
-            ok = drive_commands(act, cfg, self._world.command_buffer)
-        else:
-            ok = self._backend.commands(act, self._state, self._world.command_buffer)
-        if not ok:
+        if not self._embodiment.commands(act, self._state, self._world, self._backend):
             raise_not_finite(act, self.agents)
         self._episode["actions"].append(act)  # only actions that were applied: pickle replays them
         self._world.advance()
@@ -331,26 +332,6 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
                 reward = reward + terms
         return reward
 
-    @property
-    def new_static_contacts(self) -> np.ndarray:
-        """(N,) new contacts of each agent with a static body in the last step (0 after reset)."""
-        self._require_reset("new_static_contacts")
-        return self._new_static.copy()
-
-    @property
-    def touching_static(self) -> np.ndarray:
-        """(N,) bool: agent is in contact with a static body now."""
-        self._require_reset("touching_static")
-        flags = np.zeros(self.config.n_bars, dtype=bool)
-        for agent, _ in self._world.touching_static:
-            flags[agent] = True
-        return flags
-
-    @property
-    def scenario(self):
-        """The scenario object (``barswarm_env.scenarios.Scenario``): its static bodies are ``scenario.statics``."""
-        return self._scenario
-
     # ---- end scenario plug-in hooks ----
 
     def _refresh(self) -> None:
@@ -359,161 +340,14 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._snap = self._backend.snapshot(self._state, self._static_edges)
         self._all_pairs = None
         self._extremes = None
-        if self._unicycle:
-            self._robots = self._world.robot_state()
-            heading, offset = robot_observation(self._state, self._robots, self._h, self.config.control_offset)
-            self._snap.obs[:, self.obs_layout.robot_heading] = heading
-            self._snap.obs[:, self.obs_layout.robot_offset] = offset
+        body = self._embodiment
+        self._body_state = body.observe(self._world, self._state, self._snap.obs, self.obs_layout, self.config)
         if self._scenario_obs:  # scenario plug-in: its block after the embodiment's layout
             extra = self._scenario.observe(self._state, self._snap.theta)
             self._snap.obs = np.concatenate((self._snap.obs, np.asarray(extra, dtype=np.float32)), axis=1)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, self._snap.obs))
-
-    def _pair_distances(self) -> tuple[np.ndarray, np.ndarray]:
-        """Every pair's segment distance, computed on demand once per step."""
-        if self._all_pairs is None:
-            if self.config.topology == "complete":
-                self._all_pairs = (self._snap.edges, self._snap.edge_d)
-            else:
-                self._all_pairs = all_pair_distances(self._state, self._snap.theta, self.config)
-        return self._all_pairs
-
-    def _pair_extremes(self) -> tuple[float, float]:
-        """(min, max) segment distance over every pair of bars, once per step, in O(N) memory."""
-        if self._extremes is None:
-            if self.config.topology == "complete":
-                d = self._snap.edge_d
-                self._extremes = (float(d.min()), float(d.max()))
-            else:
-                self._extremes = pair_distance_extremes(self._state, self._snap.theta, self.config)
-        return self._extremes
-
-    def state(self) -> np.ndarray:
-        self._require_reset("state()")
-        st = self._state
-        return build_state(st[:, :2], self._snap.theta, st[:, VX : OMEGA + 1], self._h)
-
-    # ---------------------------------------------------------------- extras
-    @property
-    def poses(self) -> np.ndarray:
-        """(N, 3) of (x, y, theta), theta wrapped to (-pi/2, pi/2] as in the paper."""
-        self._require_reset("poses")
-        return np.column_stack((self._state[:, :2], self._snap.theta))
-
-    @property
-    def body_angles(self) -> np.ndarray:
-        """(N,) physical (unwrapped) angle of every bar: the frame of its actions and observations."""
-        self._require_reset("body_angles")
-        return self._state[:, ANGLE].copy()
-
-    @property
-    def distance_matrix(self) -> np.ndarray:
-        """(N, N) segment distance of every pair of bars (0 on the diagonal)."""
-        self._require_reset("distance_matrix")
-        n = self.config.n_bars
-        out = np.zeros((n, n))
-        pairs, d = self._pair_distances()
-        out[pairs[:, 0], pairs[:, 1]] = out[pairs[:, 1], pairs[:, 0]] = d
-        return out
-
-    @property
-    def velocities(self) -> np.ndarray:
-        """(N, 3) world-frame (vx, vy, omega) of every bar."""
-        self._require_reset("velocities")
-        return self._state[:, VX : OMEGA + 1].copy()
-
-    @property
-    def edges(self) -> np.ndarray:
-        """Current interaction-graph edges, (E, 2) pairs i < j."""
-        self._require_reset("edges")
-        return self._snap.edges.copy()
-
-    @property
-    def adjacency(self) -> np.ndarray:
-        """Current (N, N) symmetric 0/1 adjacency matrix of the interaction graph."""
-        self._require_reset("adjacency")
-        return graph.adjacency(self.config.n_bars, self._snap.edges)
-
-    @property
-    def robot_positions(self) -> np.ndarray:
-        """(N, 2, 2) control points (where they hold the bar) of robots A and B of every bar (unicycle only)."""
-        self._require_robots("robot_positions")
-        return control_points(self._robots, self.config.control_offset)
-
-    @property
-    def robot_poses(self) -> np.ndarray:
-        """(N, 2, 3) axle (x, y, heading) of robots A and B of every bar (unicycle only)."""
-        self._require_robots("robot_poses")
-        return self._robots[:, :3].reshape(-1, 2, 3).copy()
-
-    def _require_robots(self, name: str) -> None:
-        if not self._unicycle:
-            raise AttributeError(
-                f"{name} exists only with embodiment='unicycle' (this env: {self.config.embodiment!r})"
-            )
-        self._require_reset(name)
-
-    @property
-    def touching(self) -> np.ndarray:
-        """(N,) bool: bar is in contact with another bar now."""
-        self._require_reset("touching")
-        flags = np.zeros(self.config.n_bars, dtype=bool)
-        for i, j in self._world.touching:
-            flags[i] = flags[j] = True
-        return flags
-
-    def swarm_metrics(self) -> dict[str, float]:
-        """Metrics of the current state (see ``barswarm_env.metrics``); a pure read.
-
-        ``time_to_aggregate`` is the first time from which the diameter has stayed at
-        or below ``aggregation_diameter`` (inf while it is above): every step records
-        whether the swarm was spread wider, so the value does not depend on how often
-        this method is called.
-        """
-        self._require_reset("swarm_metrics()")
-        cfg, snap = self.config, self._snap
-        min_distance, diameter = self._pair_extremes()
-        bound = cohesion_bound(cfg.n_bars, cfg)
-        rate = np.nan if self._prev_j is None else (snap.lyapunov - self._prev_j) / cfg.dt
-        metrics = {
-            "time": self._cycle * cfg.dt,
-            "lyapunov": snap.lyapunov,
-            "lyapunov_rate": float(rate),
-            "diameter": diameter,
-            "min_distance": min_distance,
-            "mean_neighbor_distance": float(snap.edge_d.mean()) if len(snap.edge_d) else np.nan,
-            "collisions": int(self._collisions),
-            "static_collisions": int(self._static_collisions),
-            "steps_in_contact": int(self._steps_in_contact),
-            "in_contact": bool(self._world.touching),
-            "polar_order": polar_order(snap.theta),
-            "nematic_order": nematic_order(snap.theta),
-            "cohesion_bound": bound,
-            "cohesion_holds": diameter <= bound,
-            "time_to_aggregate": self._time_to_aggregate(),
-        }
-        if self._unicycle:
-            errors = spacing_error(self._robots, self._h, cfg.control_offset)
-            metrics["pair_spacing_error"] = float(np.abs(errors).max())
-        metrics.update(self._scenario.metrics(self._state, snap.theta))  # scenario plug-in
-        return metrics
-
-    def _record_spread(self) -> None:
-        """Note the cycle if the swarm's diameter now exceeds ``aggregation_diameter`` (for time_to_aggregate)."""
-        cfg, snap = self.config, self._snap
-        edge_d = snap.edge_d if cfg.topology == "complete" else None
-        pos = self._state[:, :2]
-        widest = lambda: self._pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
-        if diameter_exceeds(pos, snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest):
-            self._last_spread_cycle = self._cycle
-
-    def _time_to_aggregate(self) -> float:
-        if self._last_spread_cycle is None:
-            return 0.0
-        first = self._last_spread_cycle + 1
-        return float("inf") if first > self._cycle else first * self.config.dt
 
     # --------------------------------------------------------------- render
     def render(self):
@@ -527,12 +361,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._renderer = SwarmRenderer(
                 self.render_mode, self.config.render_size, self._scenario.view()[1], self.metadata["render_fps"]
             )
-        robots = self.robot_poses if self._unicycle else None
-        extras = self._scenario.render_extras if self._scenario.has_render_extras else None  # scenario plug-in
-        return self._renderer.render(
-            self.poses, self._h, self.config.bar_radius, self._snap.edges, self.touching, robots=robots, extras=extras,
-            centre=self._scenario.view()[0],
-        )  # fmt: skip
+        extras = self._embodiment.render_extras(self._body_state, self.config)
+        if self._scenario.has_render_extras:  # scenario plug-in
+            extras["extras"] = self._scenario.render_extras
+        snap, radius = self._snap, self.config.bar_radius
+        centre = self._scenario.view()[0]  # scenario plug-in: None follows the swarm
+        return self._renderer.render(self.poses, self._h, radius, snap.edges, self.touching, centre=centre, **extras)
 
     # --------------------------------------------------------------- pickle
     def __getstate__(self) -> dict:

@@ -44,7 +44,10 @@ def test_gradient_matches_finite_differences():
     for k in range(3):
         step = np.zeros(3)
         step[k] = eps
-        fd = (segment_disc_distance(pose + step, h, centre, radius) - segment_disc_distance(pose - step, h, centre, radius)) / (2 * eps)
+        fd = (
+            segment_disc_distance(pose + step, h, centre, radius)
+            - segment_disc_distance(pose - step, h, centre, radius)
+        ) / (2 * eps)
         np.testing.assert_allclose(grad[:, k], fd, rtol=0, atol=1e-6)
 
 

@@ -2,8 +2,8 @@
 
 ``collect_demonstrations`` rolls the scenario's expert (``make_policy("expert")``: the paper's
 law, or the orchard expert on an orchard) out on training seeds and records, for every agent
-and step, its observation, the expert's action and the reward. With ``noise > 0`` the *executed* action is the
-expert's plus Gaussian noise while the label stays the clean expert action
+and step, its observation, the expert's action and the reward. With ``noise > 0`` the
+*executed* action is the expert's plus Gaussian noise while the label stays the clean expert action
 (DART-style), which shows the network states slightly off the expert's path.
 
 ``behaviour_clone`` fits the deterministic action of the policy (the Gaussian
@@ -29,7 +29,7 @@ class Demonstrations:
     """Stacked expert data, one row per (episode, step, agent)."""
 
     obs: np.ndarray  # (S, obs_size) float32, raw (unnormalised)
-    actions: np.ndarray  # (S, 3) float32, the expert's clean action (the label)
+    actions: np.ndarray  # (S, 3) bars, (S, 4) unicycles, float32: the expert's clean action (the label)
     rewards: np.ndarray  # (S,) float32, reward after the executed action
     episode: np.ndarray  # (S,) int, index of the episode (0 ... episodes - 1)
     seeds: list[int]  # reset seed of every episode
