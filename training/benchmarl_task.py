@@ -171,6 +171,9 @@ class BarSwarmTask(Task):
     RANDOM = None
     PAPER_SIMULATION = None
     PAPER_EXPERIMENT = None
+    ORCHARD = None
+    ORCHARD_AGGREGATE = None
+    ORCHARD_TRANSIT = None
 
     @staticmethod
     def associated_class():
