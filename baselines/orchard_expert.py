@@ -37,9 +37,9 @@ from .swarm_law import (
     saturation_scale,
 )
 
-
-#: Bar embodiment: the actuators take up to about a control period to bring a bar from one
-#: command to the next, so the guards plan over dt plus this lag (s). Without it, a swarm
+#: Bar embodiment (any body whose expert adapter adds no guard lag of its own): the actuators take
+#: up to about a control period to bring a bar from one command to the next, so the guards plan
+#: over dt plus this lag (s). Without it, a swarm
 #: moving in formation at full speed towards the goal overshot a neighbour's clearance.
 BAR_GUARD_LAG = 0.05
 
@@ -49,7 +49,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
 
     def __init__(self, env, settings: ExpertSettings = ExpertSettings(), bar_guard_lag: float = BAR_GUARD_LAG):
         super().__init__(env, settings)
-        if self.config.embodiment == "bar":
+        if self.adapter.guard_lag(settings) == 0.0:  # a body driven by its own actuators (the bar)
             self.guard_horizon += bar_guard_lag
         base = self._env
         if "trunks" not in base.scenario_slices:
@@ -120,8 +120,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         v_law, d, rate = local_law(nbh, cfg, settings)
         v_trunk, g, trunk_rate = self.trunk_terms(h[:, None], centres, radius, present)
         velocity = v_law + v_trunk
-        if cfg.embodiment == "unicycle":
-            velocity = settings.unicycle_law_gain * velocity
+        velocity = self.adapter.law_gain(settings) * velocity  # the unicycle's slower law, as the expert's
         if goal is not None:  # the goal's pull (bounded) is not slowed with the stiff law
             velocity[:, :2] -= self.goal_terms(np.zeros((len(obs), 1, 2)), goal)[1][:, 0]
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[:, None]
