@@ -359,13 +359,14 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
             from .render import SwarmRenderer
 
             self._renderer = SwarmRenderer(
-                self.render_mode, self.config.render_size, self.config.spawn_size, self.metadata["render_fps"]
+                self.render_mode, self.config.render_size, self._scenario.view()[1], self.metadata["render_fps"]
             )
         extras = self._embodiment.render_extras(self._body_state, self.config)
         if self._scenario.has_render_extras:  # scenario plug-in
             extras["extras"] = self._scenario.render_extras
         snap, radius = self._snap, self.config.bar_radius
-        return self._renderer.render(self.poses, self._h, radius, snap.edges, self.touching, **extras)
+        centre = self._scenario.view()[0]  # scenario plug-in: None follows the swarm
+        return self._renderer.render(self.poses, self._h, radius, snap.edges, self.touching, centre=centre, **extras)
 
     # --------------------------------------------------------------- pickle
     def __getstate__(self) -> dict:

@@ -81,10 +81,29 @@ def make_policy(name: str, env, seed: int = 0):
     return POLICIES.factory(name)(env, seed)
 
 
+def _expert(env):
+    """The paper's law, or on an orchard scenario (a 'trunks' observation block) the orchard expert."""
+    if "trunks" in getattr(env.unwrapped, "scenario_slices", {}):
+        return _orchard_expert(env)
+    return SwarmLawPolicy(env)
+
+
+def _orchard_expert(env):
+    from .orchard_expert import OrchardExpertPolicy
+
+    return OrchardExpertPolicy(env)
+
+
 register_policy(
     "expert",
-    "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard",
-    lambda env, seed: SwarmLawPolicy(env),
+    "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard "
+    "(on an orchard scenario: orchard_expert)",
+    lambda env, seed: _expert(env),
+)
+register_policy(
+    "orchard_expert",
+    "orchard scenarios: the expert plus trunk barriers and the goal attraction (beyond the paper)",
+    lambda env, seed: _orchard_expert(env),
 )
 register_policy(
     "expert_bare",

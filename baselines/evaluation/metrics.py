@@ -46,6 +46,10 @@ METRICS = {
     "cohesion_holds": "1 if every final pairwise distance is within Theorem 2's bound",
     "clusters": "connected components of the final proximity graph (pairs within interaction_radius)",
     "max_spacing_error": "unicycles: largest |robot-to-robot distance / 2h - 1| after the first 2 s",
+    "static_collisions": "contact events of a bar (or its robots) with a scenario's static body (orchard: a trunk)",
+    "min_trunk_clearance": "orchard: smallest gap between a bar's body and a trunk over the episode [m]",
+    "success": "orchard_transit: 1 if every bar was in the goal disc with the swarm aggregated at some step",
+    "time_to_goal": "orchard_transit: first time of success [s]; inf if never",
 }
 
 
