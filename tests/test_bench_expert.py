@@ -6,11 +6,13 @@ import sys
 
 import pytest
 
+from tests.hang import HANG_TIMEOUT  # noqa: E402
+
 
 def test_bench_expert_writes_json(tmp_path):
     out = tmp_path / "expert.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_expert", "--quick", "--sizes", "3,5", "--steps", "3"]
-    proc = subprocess.run(cmd + ["--out", str(out)], capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd + ["--out", str(out)], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     assert json.loads(proc.stdout[proc.stdout.index("{") :]) == result
@@ -23,7 +25,10 @@ def test_bench_expert_writes_json(tmp_path):
 
 def test_bench_expert_bad_sizes_is_one_line():
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.bench_expert", "--sizes", "1"], capture_output=True, text=True, timeout=600
+        [sys.executable, "-m", "benchmarks.bench_expert", "--sizes", "1"],
+        capture_output=True,
+        text=True,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith("bench_expert: error:") and "\n" not in proc.stderr.strip()

@@ -9,11 +9,13 @@ import time
 
 import pytest
 
+from tests.hang import HANG_TIMEOUT  # noqa: E402
+
 
 def test_bench_step_writes_json(tmp_path):
     out = tmp_path / "bench.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_step", "--quick", "--sizes", "3", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     assert json.loads(proc.stdout[proc.stdout.index("{") :]) == result
@@ -37,7 +39,7 @@ def test_bench_adapter_writes_json(tmp_path):
     out = tmp_path / "adapter.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "2", "--n-bars", "3"]
     cmd += ["--n-steps", "16", "--repeats", "1", "--n-workers", "0,1", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     rows = {r["route"]: r for r in result["rows"]}
@@ -60,7 +62,7 @@ def test_bench_parts_writes_json(tmp_path):
     pytest.importorskip("stable_baselines3")
     out = tmp_path / "parts.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_parts", "--quick", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     parts = result["parts"]
@@ -84,7 +86,7 @@ def test_signalled_worker_reads_a_pending_wake_up_without_counting_a_round():
     here.send("wake")  # the unread wake-up of an earlier step
     worker = threading.Thread(target=_signalled, args=(step_signal, there, 1), daemon=True)
     worker.start()
-    hang = time.monotonic() + 120  # only against a hang: the loop waits for a state, not for a time
+    hang = time.monotonic() + HANG_TIMEOUT  # only against a hang: the loop waits for a state, not for a time
     while worker.is_alive() and not step_signal.values[ASLEEP] and time.monotonic() < hang:
         time.sleep(0.001)
     # the worker read the wake-up, found no step and fell asleep waiting for one (it falls asleep only
@@ -92,7 +94,7 @@ def test_signalled_worker_reads_a_pending_wake_up_without_counting_a_round():
     assert worker.is_alive() and step_signal.values[ASLEEP] == 1 and step_signal.values[DONE] == 0
     assert not there.poll()
     step_signal.post(1, here)  # sees ASLEEP and sends a wake-up
-    worker.join(timeout=120)
+    worker.join(timeout=HANG_TIMEOUT)
     assert not worker.is_alive() and step_signal.values[DONE] == 1
 
 

@@ -31,6 +31,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E4
 import training  # noqa: E402
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from barswarm_env.config import SCENARIO_PRESETS  # noqa: E402
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare  # noqa: E402
 from training.benchmarl_policy import (  # noqa: E402
     BenchMARLPolicy,
@@ -274,7 +275,7 @@ def test_deepsets_and_gnn_models_build_on_barswarm(model, tmp_path):
 def _cli(*args, cwd):
     cmd = [sys.executable, "-m", "training.benchmarl_run", *args]
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=600)
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=HANG_TIMEOUT)
 
 
 def test_cli_runs_ippo_and_exports(tmp_path):

@@ -10,6 +10,7 @@ import pytest
 
 import barswarm_env
 from barswarm_env import capacity, kernels, make_config
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 GIB = 2**30
 BACKENDS = ["numpy", "numba"] if kernels.AVAILABLE else ["numpy"]
@@ -87,7 +88,7 @@ def _measure(backend, n, topology, layout):
         "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH")))),
     }
     cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--worker", json.dumps([n, topology, layout])]
-    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=root, check=True, timeout=600)
+    out = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=root, check=True, timeout=HANG_TIMEOUT)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -106,7 +107,7 @@ def test_bench_memory_writes_json(tmp_path):
     out = tmp_path / "mem.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_memory", "--complete", "200", "--random", "", "--proximity", "200"]
     cmd += ["--world", "50", "--backends", "numpy", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=root, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     assert [(r["topology"], r["layout"]) for r in result["rows"]] == [

@@ -12,6 +12,7 @@ import sys
 
 import pytest
 
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import PRETRAINED_DIR
 
 EVAL_TINY = ["--policies", "idle", "--episodes", "1", "--env", "max_cycles=5", "--no-progress"]
@@ -27,7 +28,7 @@ TOOLS = {
 
 
 def _run(module, *args):
-    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=300)
+    return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=HANG_TIMEOUT)
 
 
 def _one_line_error(proc, needle: str) -> str:

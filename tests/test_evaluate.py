@@ -11,11 +11,12 @@ import pytest
 from barswarm_env.metrics import time_to_aggregate
 from baselines.evaluate import main
 from baselines.rollout import SUMMARY, wrap_crossings
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 
 def _run(*args):
     return subprocess.run(
-        [sys.executable, "-m", "baselines.evaluate", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "baselines.evaluate", *args], capture_output=True, text=True, timeout=HANG_TIMEOUT
     )
 
 

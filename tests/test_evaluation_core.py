@@ -18,6 +18,7 @@ from baselines.evaluation import aggregate, evaluate, mean_ci, named_entry
 from baselines.evaluation.aggregate import t_quantile_975
 from baselines.evaluation.metrics import KEYS, METRICS, metric_keys
 from baselines.evaluation.writers import format_stat, read_csv, read_json, size_table, write_csv, write_json
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 
 # ------------------------------------------------------------------ statistic
@@ -160,7 +161,7 @@ def test_rollout_records_are_run_episode_summaries_on_the_same_seeds():
 # ----------------------------------------------------------- compare --sizes
 def _compare(*args):
     cmd = [sys.executable, "-m", "training.compare", "--episodes", "2", "--env", "max_cycles=15", "--no-progress"]
-    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=600)
+    return subprocess.run([*cmd, *args], capture_output=True, text=True, timeout=HANG_TIMEOUT)
 
 
 def test_compare_sizes_writes_one_table_and_a_plot_per_metric(tmp_path):

@@ -19,6 +19,7 @@ from baselines.policies import make_policy
 from baselines.rollout import run_episode
 from baselines.size_sweep import components, final_clusters
 from baselines.swarm_law import SwarmLawPolicy
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 SEEDS = (9301, 9302, 9303)
 #: Steps of the pinned N = 30 runs: the swarm aggregates in about 200 (10 s), so 400 also test rest.
@@ -157,7 +158,7 @@ def test_size_sweep_command_writes_a_table_and_plots(tmp_path):
     out = tmp_path / "sweep"
     cmd = [sys.executable, "-m", "baselines.evaluate", "--sizes", "3,4", "--episodes", "2", "--seed", "9301"]
     cmd += ["--env", "max_cycles=15", "--no-progress", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     data = json.loads((out / "sweep.json").read_text())
     assert data["sizes"] == [3, 4] and data["policies"] == ["expert", "expert_bare", "point_mass"]

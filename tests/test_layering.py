@@ -15,6 +15,8 @@ import pathlib
 
 import pytest
 
+from tests.hang import HANG_TIMEOUT  # noqa: E402
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYERS = ("barswarm_env", "baselines", "training", "benchmarks")
 
@@ -191,7 +193,7 @@ def test_the_entry_point_brings_pretrained_to_an_eval_that_never_imports_trainin
         "print(names, 'training' in sys.modules)"
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     assert "'pretrained'" in proc.stdout and proc.stdout.strip().endswith("True")
 

@@ -20,6 +20,7 @@ ray = pytest.importorskip("ray")
 import training  # noqa: E402
 from barswarm_env import barswarm_v0  # noqa: E402
 from baselines.rollout import run_episode  # noqa: E402
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare, rllib_train  # noqa: E402
 from training.rllib_policy import (  # noqa: E402
     RLlibPolicy,
@@ -243,7 +244,7 @@ def test_cli_misuse_is_one_line_without_starting_ray(args, message, tmp_path):
         [sys.executable, "-m", "training.rllib_train", *args, "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
@@ -270,7 +271,7 @@ def test_the_trainer_points_the_benchmark_options_to_benchmarks_bench_rllib(tmp_
         [sys.executable, "-m", "training.rllib_train", "--benchmark-runners", "1,2", "--out", str(tmp_path / "o")],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 2 and "benchmarks.bench_rllib" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and not (tmp_path / "o").exists()
@@ -284,7 +285,7 @@ def test_same_seed_and_hash_seed_repeat_bit_for_bit(tmp_path):
     for k in range(2):
         out = tmp_path / f"run{k}"
         argv = [sys.executable, "-m", "training.rllib_train", *SMALL, "--iterations", "2", "--out", str(out)]
-        proc = subprocess.run(argv, capture_output=True, text=True, timeout=300, env=env)
+        proc = subprocess.run(argv, capture_output=True, text=True, timeout=HANG_TIMEOUT, env=env)
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert json.loads((out / "config.json").read_text())["pythonhashseed"] == "0"
         rows.append([{k: v for k, v in r.items() if k not in ("seconds", "env_steps_per_s")} for r in _rows(out)])
@@ -306,7 +307,7 @@ def test_resume_continues_metrics_checkpoints_and_seeds(rllib_run, tmp_path):
     with (run / "metrics.csv").open("a") as fh:  # an iteration after the last checkpoint: redone on resume
         fh.write("3" + ",0" * (len(rllib_train.METRICS_FIELDS) - 1) + "\n")
     argv = [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(run), "--iterations", "3"]
-    proc = subprocess.run([*argv, "--num-cpus", "2"], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([*argv, "--num-cpus", "2"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     rows = _rows(run)
     assert [int(r["iteration"]) for r in rows] == [1, 2, 3]
@@ -338,7 +339,7 @@ def test_run_directory_misuse_is_one_line_without_starting_ray(rllib_run, tmp_pa
         [sys.executable, "-m", "training.rllib_train", *SMALL, "--out", str(run), *extra],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
@@ -346,7 +347,7 @@ def test_run_directory_misuse_is_one_line_without_starting_ray(rllib_run, tmp_pa
         [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(tmp_path / "empty")],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 2 and "nothing to resume" in proc.stderr
 
@@ -360,12 +361,12 @@ def test_sigint_stops_at_an_iteration_with_a_checkpoint_that_resume_continues(tm
     argv = [sys.executable, "-m", "training.rllib_train", *SMALL, "--iterations", "1000", "--checkpoint-freq", "500"]
     argv += ["--num-cpus", "2", "--out", str(run)]
     proc = interruptible(argv)
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + HANG_TIMEOUT
     while time.monotonic() < deadline and not ((run / "metrics.csv").exists() and len(_rows(run)) >= 1):
         time.sleep(0.5)
     assert proc.poll() is None, proc.communicate()[1][-2000:]
     os.killpg(proc.pid, signal.SIGINT)
-    _, err = proc.communicate(timeout=180)
+    _, err = proc.communicate(timeout=HANG_TIMEOUT)
     assert proc.returncode == 130, err[-2000:]
     assert "stopping after this iteration" in err and "--resume" in err and "Traceback" not in err
     cfg = json.loads((run / "config.json").read_text())
@@ -373,7 +374,7 @@ def test_sigint_stops_at_an_iteration_with_a_checkpoint_that_resume_continues(tm
     assert cfg["status"] == "interrupted" and cfg["latest_checkpoint"] == f"checkpoints/iter_{done:06d}"
     assert [int(r["iteration"]) for r in _rows(run)] == list(range(1, done + 1))
     argv = [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(run), "--num-cpus", "2"]
-    proc = subprocess.run([*argv, "--iterations", str(done + 1)], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([*argv, "--iterations", str(done + 1)], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert json.loads((run / "config.json").read_text())["status"] == "done"
     assert [int(r["iteration"]) for r in _rows(run)] == list(range(1, done + 2))

@@ -17,6 +17,7 @@ import pytest
 
 from barswarm_env import barswarm_v0
 from baselines.policies import make_policy
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 
 def _actions(env, rng, steps):
@@ -86,7 +87,7 @@ print(h.hexdigest())
 @pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
 def test_bit_identical_across_processes(embodiment):
     cmd = [sys.executable, "-c", TRAJECTORY_SCRIPT, embodiment]
-    runs = [subprocess.run(cmd, capture_output=True, text=True, timeout=300) for _ in range(2)]
+    runs = [subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT) for _ in range(2)]
     digests = [r.stdout.strip() for r in runs]
     assert all(r.returncode == 0 for r in runs), runs[0].stderr
     assert digests[0] == digests[1] and len(digests[0]) == 64

@@ -22,6 +22,7 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
+from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import load_policy  # noqa: E402
 
 FIXTURES = pathlib.Path(__file__).resolve().parent / "fixtures"
@@ -29,7 +30,7 @@ FIXTURE = FIXTURES / "sb3_run_format1"
 
 
 def _train(*args):
-    return subprocess.run([sys.executable, "-m", "training.train", *args], capture_output=True, text=True, timeout=300)
+    return run_module("training.train", *args)
 
 
 @pytest.fixture
@@ -78,7 +79,7 @@ def test_an_rllib_run_of_the_old_trainer_resumes_and_its_checkpoint_loads(tmp_pa
     run = tmp_path / "rllib"
     shutil.copytree(FIXTURES / "rllib_run_format1", run)
     argv = [sys.executable, "-m", "training.rllib_train", "--resume", "--out", str(run), "--iterations", "2"]
-    proc = subprocess.run([*argv, "--num-cpus", "1"], capture_output=True, text=True, timeout=600)
+    proc = subprocess.run([*argv, "--num-cpus", "1"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["status"] == "done" and cfg["iterations"] == 2 and cfg["library"] == "rllib"

@@ -9,6 +9,8 @@ import sys
 
 import pytest
 
+from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
+
 pytest.importorskip("stable_baselines3")
 
 TINY = [
@@ -18,7 +20,7 @@ TINY = [
 
 
 def _train(*args):
-    return subprocess.run([sys.executable, "-m", "training.train", *args], capture_output=True, text=True, timeout=300)
+    return run_module("training.train", *args)
 
 
 def _tree(root) -> dict:
@@ -111,7 +113,7 @@ def test_rllib_fresh_run_refuses_a_foreign_folder_without_starting_ray(tmp_path)
     argv = ["--n-bars", "3", "--env", "max_cycles=20", "--train-batch-size", "60", "--minibatch-size", "60"]
     argv += ["--num-env-runners", "0", "--iterations", "1", "--num-cpus", "1", "--out", str(out)]
     proc = subprocess.run(
-        [sys.executable, "-m", "training.rllib_train", *argv], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "training.rllib_train", *argv], capture_output=True, text=True, timeout=HANG_TIMEOUT
     )
     _one_line_error(proc, "is not empty and holds no run")
     assert _tree(out) == before

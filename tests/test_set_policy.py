@@ -18,6 +18,7 @@ torch = pytest.importorskip("torch")
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from barswarm_env.observations import NEIGHBOR, ObservationLayout  # noqa: E402
 from barswarm_env.sizing import sized_kwargs  # noqa: E402
+from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import load_policy  # noqa: E402
 from training.mixed_sizes import GROUP_SEED_STRIDE, MixedSizeVecEnv, sized_config  # noqa: E402
 from training.policy import LayoutMismatchError  # noqa: E402
@@ -33,7 +34,7 @@ TINY = [
 
 
 def _train(*args):
-    return subprocess.run([sys.executable, "-m", "training.train", *args], capture_output=True, text=True, timeout=300)
+    return run_module("training.train", *args)
 
 
 @pytest.fixture(scope="module")
@@ -313,7 +314,7 @@ def test_bench_adapter_has_a_varied_size_row(tmp_path):
     out = tmp_path / "adapter.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "2", "--n-bars", "3", "--n-steps", "8"]
     cmd += ["--repeats", "1", "--n-workers", "0", "--sizes", "3,4", "--out", str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     rows = {r["route"]: r for r in json.loads(out.read_text())["rows"]}
     assert rows["varied sizes 3,4"]["slots"] == 2 * 3 + 2 * 4 and rows["varied sizes 3,4"]["agent_steps_per_s"] > 0

@@ -16,6 +16,7 @@ from barswarm_env import graph, make_config
 from barswarm_env.geometry import unit
 from barswarm_env.observations import _nearest_dense, _nearest_sparse, nearest_neighbors
 from barswarm_env.snapshot import all_pair_distances, pair_distance_extremes, pair_distances
+from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 
 def _oracle(n, edges, d, k):
@@ -130,7 +131,7 @@ def test_numpy_proximity_snapshot_memory_is_far_below_a_dense_matrix():
     root = os.path.dirname(os.path.dirname(os.path.abspath(barswarm_env.__file__)))  # the package under test
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, (root, os.environ.get("PYTHONPATH"))))}
     out = subprocess.run(
-        [sys.executable, "-c", _PEAK_SCRIPT], capture_output=True, text=True, check=True, env=env, timeout=600
+        [sys.executable, "-c", _PEAK_SCRIPT], capture_output=True, text=True, check=True, env=env, timeout=HANG_TIMEOUT
     )
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["edges"] > 10_000

@@ -13,6 +13,7 @@ pytest.importorskip("torch")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from baselines.rollout import run_episode  # noqa: E402
+from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import PRETRAINED_DIR, load_policy  # noqa: E402
 from training.vec_env import BarSwarmVecEnv  # noqa: E402
 
@@ -169,7 +170,7 @@ SMOKE_BC = ("--bc-warmstart", "2", "--bc-epochs", "2", "--bc-value-epochs", "1")
 
 
 def _train(*args):
-    return subprocess.run([sys.executable, "-m", "training.train", *args], capture_output=True, text=True, timeout=300)
+    return run_module("training.train", *args)
 
 
 @pytest.fixture(scope="module")
@@ -332,7 +333,7 @@ def test_layout_mismatch_is_refused_in_one_line(smoke_run, tmp_path):
         + ["--env", "n_bars=6", "--out", str(tmp_path), "--no-progress"],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=HANG_TIMEOUT,
     )
     err_line = proc.stderr.strip()
     assert proc.returncode == 2 and "expects observations of size" in err_line
@@ -493,7 +494,7 @@ def test_compare_writes_table_for_model_and_expert(smoke_run, tmp_path):
         + ["--baselines", "expert,idle", "--episodes", "2", "--out", str(out), "--no-progress"],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 0, proc.stderr
     table = (out / "summary.md").read_text().splitlines()
@@ -567,7 +568,7 @@ def test_import_training_stays_light():
         "import sys, training, baselines.policies; "
         "assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=HANG_TIMEOUT)
 
 
 def test_pretrained_actions_match_sb3s_own_loading():
@@ -619,7 +620,7 @@ def test_evaluate_includes_pretrained():
         + ["--env", "max_cycles=100", "--no-progress"],
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=HANG_TIMEOUT,
     )
     assert proc.returncode == 0, proc.stderr
     header = proc.stdout.splitlines()[1]
@@ -640,7 +641,7 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, i
     cmd = [sys.executable, "-m", "training.train", *SMOKE, "--total-timesteps", "10000000", "--no-progress-bar"]
     cmd += ["--n-workers", str(n_workers), "--out", str(run)]
     proc = interruptible(cmd)
-    deadline = time.monotonic() + 240
+    deadline = time.monotonic() + HANG_TIMEOUT
     while time.monotonic() < deadline and not list((run / "tb").rglob("events.out.tfevents.*")):
         time.sleep(0.5)  # wait until learning has started
     time.sleep(2.0)
@@ -648,7 +649,7 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, i
         os.killpg(proc.pid, signal.SIGINT)
     else:
         proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    _, err = proc.communicate(timeout=HANG_TIMEOUT)
     assert proc.returncode == 130, err
     assert "interrupted at" in err and "--resume" in err and "Traceback" not in err
     cfg = json.loads((run / "config.json").read_text())
