@@ -221,6 +221,28 @@ def test_mixed_vec_env_scales_spawn_and_episode_length():
     venv.close()
 
 
+def test_size_reward_pairs_rescales_each_groups_potential_reward():
+    """size_reward="pairs": every group's rewards are those of the "same" env times n(n-1)/(N(N-1))."""
+    config = make_config(**SMALL, collision_penalty=0.0)  # no contacts paid: rewards are the potential drop alone
+    same = MixedSizeVecEnv(config, [3, 8], n_envs=1, seed=0)
+    pairs = MixedSizeVecEnv(config, [3, 8], n_envs=1, seed=0, size_reward="pairs")
+    assert [c.reward_scale for c in pairs.configs] == pytest.approx([5 * 4 / (3 * 2), 5 * 4 / (8 * 7)])
+    factor = np.repeat([5 * 4 / (3 * 2), 5 * 4 / (8 * 7)], [3, 8])
+    same.reset(), pairs.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(20):  # through one auto-reset (max_cycles 12)
+        actions = rng.uniform(-1, 1, (11, 3))
+        obs_s, rew_s, done_s, _ = same.step(actions)
+        obs_p, rew_p, done_p, _ = pairs.step(actions)
+        np.testing.assert_array_equal(obs_p, obs_s)
+        np.testing.assert_array_equal(done_p, done_s)
+        np.testing.assert_allclose(rew_p, rew_s * factor, rtol=1e-5, atol=1e-7)
+    assert np.abs(rew_s).max() > 0
+    with pytest.raises(ValueError, match="size_reward='area' is invalid"):
+        MixedSizeVecEnv(config, [3], size_reward="area")
+    same.close(), pairs.close()
+
+
 def test_mixed_vec_env_vecenv_contract_and_ppo():
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecCheckNan
@@ -299,6 +321,8 @@ def test_the_command_line_has_the_set_options_with_help():
         (["--sizes", "3", "5"], "--sizes needs --policy set"),
         (["--policy", "set", "--sizes", "3", "3"], "--sizes 3 3 is invalid"),
         (["--policy", "set", "--set-embed", "0"], "--set-embed 0 is invalid"),
+        (["--policy", "set", "--sizes", "3", "5", "--size-reward", "area"], "--size-reward 'area' is invalid"),
+        (["--policy", "set", "--size-reward", "pairs"], "--size-reward pairs needs --sizes"),
     ],
 )
 def test_cli_misuse_is_one_line(args, message, tmp_path):

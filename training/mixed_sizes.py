@@ -6,7 +6,8 @@ slot of every group is acted on by the same policy (parameter sharing over all s
 Each group's env is ``config`` with ``n_bars = N`` at the density of ``config``:
 ``spawn_size * sqrt(N / n_bars)`` and ``max_cycles * sqrt(N / n_bars)`` (never shorter
 than ``config.max_cycles``), the scaling rule of ``barswarm_env.sizing`` taken relative
-to ``config``; every group observes ``n_slots`` neighbour slots (default: the largest
+to ``config``; with ``size_reward="pairs"`` each group's ``reward_scale`` is also multiplied by
+``n (n - 1) / (N (N - 1))`` (``n = config.n_bars``), see ``SIZE_REWARDS``; every group observes ``n_slots`` neighbour slots (default: the largest
 N - 1, so that every group observes all its neighbours). A group of N - 1 < n_slots
 bars gives N - 1 slots; its observations are padded with absent slots (all zeros,
 ``present = 0``) up to ``n_slots``, also in ``terminal_observation``.
@@ -31,13 +32,33 @@ from .vec_env import BarSwarmVecEnv
 
 #: Distance between the first env seeds of consecutive size groups (each group's stream stays inside it).
 GROUP_SEED_STRIDE = 100_000
+#: How each size group's ``reward_scale`` is set. "same": that of ``config`` for every size.
+#: "pairs": times n (n - 1) / (N (N - 1)), n = ``config.n_bars``: a bar's potential share sums
+#: about N - 1 pair terms of squared distances that grow like N (spawn side ~ sqrt(N)), so its
+#: rewards grow like N (N - 1) while the collision penalty and the action cost do not; this
+#: puts every size's potential rewards on the scale of the ``n``-bar env.
+SIZE_REWARDS = ("same", "pairs")
 
 
-def sized_config(config, n_bars: int, n_slots: int):
-    """``config`` with ``n_bars`` bars at its density, its episode length scaled likewise, ``n_slots`` observed."""
+def size_reward_factor(config, n_bars: int, size_reward: str = "same") -> float:
+    """The factor on ``config.reward_scale`` for the ``n_bars`` group (``SIZE_REWARDS``)."""
+    if size_reward not in SIZE_REWARDS:
+        raise ValueError(f"size_reward={size_reward!r} is invalid: choose from {', '.join(SIZE_REWARDS)}")
+    if size_reward == "same":
+        return 1.0
+    n = config.n_bars
+    return n * (n - 1) / (n_bars * (n_bars - 1))
+
+
+def sized_config(config, n_bars: int, n_slots: int, size_reward: str = "same"):
+    """``config`` with ``n_bars`` bars at its density, its episode length scaled likewise, ``n_slots`` observed.
+
+    ``size_reward`` sets the group's ``reward_scale`` (``SIZE_REWARDS``).
+    """
     if isinstance(n_bars, bool) or not isinstance(n_bars, int) or n_bars < 2:
         raise ValueError(f"sizes: {n_bars!r} is invalid: every size must be an int >= 2")
     factor = math.sqrt(n_bars / config.n_bars)
+    reward_scale = config.reward_scale * size_reward_factor(config, n_bars, size_reward)
     return make_config(
         **{
             **config.to_dict(),
@@ -45,6 +66,7 @@ def sized_config(config, n_bars: int, n_slots: int):
             "spawn_size": config.spawn_size * factor,
             "max_cycles": max(config.max_cycles, math.ceil(config.max_cycles * factor)),
             "observed_neighbors": n_slots,
+            "reward_scale": reward_scale,
         }
     )
 
@@ -52,12 +74,14 @@ def sized_config(config, n_bars: int, n_slots: int):
 class MixedSizeVecEnv(VecEnv):
     """Groups of ``n_envs`` copies for each swarm size, one SB3 ``VecEnv`` with a common slot count."""
 
-    def __init__(self, config, sizes, n_envs: int = 1, seed: int | None = 0, n_slots: int | None = None):
+    def __init__(
+        self, config, sizes, n_envs: int = 1, seed: int | None = 0, n_slots: int | None = None, size_reward="same"
+    ):
         sizes = list(sizes)
         if not sizes:
             raise ValueError("sizes=[] is invalid: give at least one swarm size")
         for n in sizes:
-            sized_config(config, n, 1)  # validates every size before any env is built
+            sized_config(config, n, 1, size_reward)  # validates every size before any env is built
         if len(set(sizes)) != len(sizes):
             raise ValueError(f"sizes={sizes} is invalid: every size at most once (use n_envs for more copies)")
         n_slots = max(sizes) - 1 if n_slots is None else n_slots
@@ -66,7 +90,7 @@ class MixedSizeVecEnv(VecEnv):
         if seed is None:
             seed = int(np.random.randint(0, 2**31 - 1 - GROUP_SEED_STRIDE * len(sizes)))
         self.sizes = sizes
-        self.configs = [sized_config(config, n, n_slots) for n in sizes]
+        self.configs = [sized_config(config, n, n_slots, size_reward) for n in sizes]
         self.groups = [
             BarSwarmVecEnv(n_envs=n_envs, seed=seed + g * GROUP_SEED_STRIDE, config=c)
             for g, c in enumerate(self.configs)

@@ -76,7 +76,7 @@ def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
     elif args.sizes:
         from .mixed_sizes import MixedSizeVecEnv
 
-        venv = MixedSizeVecEnv(config, args.sizes, n_envs=args.n_envs, seed=seed)
+        venv = MixedSizeVecEnv(config, args.sizes, n_envs=args.n_envs, seed=seed, size_reward=args.size_reward)
     else:
         venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, n_workers=args.n_workers, config=config)
         venv.seed(seed, first_episode=first_episode)

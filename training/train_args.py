@@ -127,6 +127,11 @@ class TrainArgs:
         "neighbour slots; empty: only the --n-bars env",
         metavar="N",
     )
+    size_reward: str = arg(
+        "same",
+        "--sizes: each size's reward_scale (training.mixed_sizes.SIZE_REWARDS): same (the --n-bars env's for all) or "
+        "pairs (times n(n-1)/(N(N-1)), n = --n-bars: potential rewards on one scale for every size)",
+    )
 
 
 #: Options that --resume takes from the command line; the rest come from the run's config.json.
@@ -202,7 +207,13 @@ def check_set_and_sizes(args: TrainArgs) -> None:
         raise TrainError(f"--policy {args.policy!r} is invalid: choose from {', '.join(POLICIES)}")
     if not args.set_embed or any(units < 1 for units in args.set_embed):
         raise TrainError(f"--set-embed {' '.join(map(str, args.set_embed))} is invalid: need >= 1 layer of >= 1 unit")
+    from .mixed_sizes import SIZE_REWARDS
+
+    if args.size_reward not in SIZE_REWARDS:
+        raise TrainError(f"--size-reward {args.size_reward!r} is invalid: choose from {', '.join(SIZE_REWARDS)}")
     if not args.sizes:
+        if args.size_reward != "same":
+            raise TrainError(f"--size-reward {args.size_reward} needs --sizes (one size has one reward scale)")
         return
     if any(n < 2 for n in args.sizes) or len(set(args.sizes)) != len(args.sizes):
         raise TrainError(f"--sizes {' '.join(map(str, args.sizes))} is invalid: distinct swarm sizes >= 2")
