@@ -7,10 +7,11 @@ Each group's env is ``config`` with ``n_bars = N`` at the density of ``config``:
 ``spawn_size * sqrt(N / n_bars)`` and ``max_cycles * sqrt(N / n_bars)`` (never shorter
 than ``config.max_cycles``), the scaling rule of ``barswarm_env.sizing`` taken relative
 to ``config``; with ``size_reward="pairs"`` each group's ``reward_scale`` is also multiplied by
-``n (n - 1) / (N (N - 1))`` (``n = config.n_bars``), see ``SIZE_REWARDS``; every group observes ``n_slots`` neighbour slots (default: the largest
-N - 1, so that every group observes all its neighbours). A group of N - 1 < n_slots
-bars gives N - 1 slots; its observations are padded with absent slots (all zeros,
-``present = 0``) up to ``n_slots``, also in ``terminal_observation``.
+``n (n - 1) / (N (N - 1))`` (``n = config.n_bars``), see ``SIZE_REWARDS``; every group
+observes ``n_slots`` neighbour slots (default: the largest N - 1, so that every group
+observes all its neighbours). A group of N - 1 < n_slots bars gives N - 1 slots; its
+observations are padded with absent slots (all zeros, ``present = 0``) up to ``n_slots``,
+also in ``terminal_observation``.
 
 Slots are ordered group by group (sizes in the given order), inside a group as in
 ``BarSwarmVecEnv``. Seeds: group g runs ``BarSwarmVecEnv``'s seed stream from
