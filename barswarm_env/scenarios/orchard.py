@@ -33,7 +33,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..geometry import HALF_PI, wrap_angle
+from ..geometry import HALF_PI
 from ..orchard_layout import OrchardLayout, plant
 from ..orchard_potential import goal_potential, trunk_barrier
 from ..physics import ANGLE
@@ -41,7 +41,7 @@ from ..snapshot import backend_name, pair_distance_extremes
 from ..trunk_kernel import trunk_slots
 from ..trunk_sensing import TrunkIndex, nearest_trunks
 from .base import Scenario
-from .spawn import SPAWN_ATTEMPTS
+from .spawn import place_one_by_one
 from .statics import StaticBodies, check_clear_of_statics
 
 #: Candidate poses drawn at once by the orchard's spawn.
@@ -153,37 +153,28 @@ class Orchard(Scenario):
     def sample_poses(self, rng, first_clear, statics):
         """Uniform in the spawn boxes, each bar ``spawn_gap`` from the placed ones and clear of the trunks."""
         cfg = self.config
-        n, h = cfg.n_bars, cfg.half_lengths
+        h = cfg.half_lengths
         boxes = self.spawn_boxes()
         area = (boxes[:, 1] - boxes[:, 0]) * (boxes[:, 3] - boxes[:, 2])
         index = self.index(statics)
         need = cfg.contact_radius + self.spawn_clearance()
-        poses = np.zeros((n, 3))
-        for k in range(n):
-            for _ in range(SPAWN_ATTEMPTS // _BATCH):
-                box = boxes[rng.choice(len(boxes), _BATCH, p=area / area.sum())]
-                cand = np.column_stack(
-                    (
-                        rng.uniform(box[:, 0], box[:, 1]),
-                        rng.uniform(box[:, 2], box[:, 3]),
-                        rng.uniform(-HALF_PI, HALF_PI, _BATCH),
-                    )
+
+        def draw(k: int) -> np.ndarray:
+            box = boxes[rng.choice(len(boxes), _BATCH, p=area / area.sum())]
+            cand = np.column_stack(
+                (
+                    rng.uniform(box[:, 0], box[:, 1]),
+                    rng.uniform(box[:, 2], box[:, 3]),
+                    rng.uniform(-HALF_PI, HALF_PI, _BATCH),
                 )
-                ids, _ = nearest_trunks(cand, np.full(_BATCH, h[k]), index, cfg.trunk_radius, need, 1)
-                cand = cand[ids[:, 0] < 0]
-                if not len(cand):
-                    continue
-                pick = 0 if k == 0 else first_clear(cand, poses[:k], float(h[k]), h[:k], float(cfg.spawn_gap))
-                if pick >= 0:
-                    poses[k] = cand[pick]
-                    break
-            else:
-                raise ValueError(
-                    f"scenario {cfg.scenario!r}: could not place bar {k} of n_bars={n} with spawn_gap={cfg.spawn_gap} "
-                    f"among the trunks after {SPAWN_ATTEMPTS} tries: lower n_bars or spawn_gap, or widen "
-                    "row_spacing / headland"
-                )
-        poses[:, 2] = wrap_angle(poses[:, 2])
+            )
+            ids, _ = nearest_trunks(cand, np.full(_BATCH, h[k]), index, cfg.trunk_radius, need, 1)
+            return cand[ids[:, 0] < 0]
+
+        where = f"in scenario {cfg.scenario!r} among the trunks"
+        poses = place_one_by_one(
+            cfg, draw, first_clear, where, "lower n_bars or spawn_gap, or widen row_spacing / headland"
+        )
         check_clear_of_statics(poses, statics, cfg, what=f"scenario {cfg.scenario!r}: spawned poses")
         return poses
 

@@ -52,24 +52,34 @@ def sample_poses(config: BarSwarmConfig, rng: np.random.Generator, first_clear=f
     """
     if config.spawn_connected and config.topology == "proximity":
         return sample_connected_poses(config, rng)
-    n, half = config.n_bars, 0.5 * config.spawn_size
-    h = config.half_lengths
+    half = 0.5 * config.spawn_size
+
+    def draw(k: int) -> np.ndarray:
+        return np.column_stack((rng.uniform(-half, half, (_BATCH, 2)), rng.uniform(-HALF_PI, HALF_PI, _BATCH)))
+
+    where = f"inside spawn_size={config.spawn_size}"
+    return place_one_by_one(config, draw, first_clear, where, "enlarge spawn_size or lower spawn_gap / n_bars")
+
+
+def place_one_by_one(config: BarSwarmConfig, draw, first_clear, where: str, remedy: str) -> np.ndarray:
+    """Poses (N, 3) placed bar by bar, orientations wrapped: ``draw(k)`` gives a batch of candidate
+    poses for bar k (it may be empty), and the first at ``spawn_gap`` from every bar placed so far
+    is kept; after ``SPAWN_ATTEMPTS`` candidates a ``ValueError`` says ``where`` it failed and ``remedy``."""
+    n, h = config.n_bars, config.half_lengths
     poses = np.zeros((n, 3))
     for k in range(n):
         for _ in range(SPAWN_ATTEMPTS // _BATCH):
-            cand = np.column_stack((rng.uniform(-half, half, (_BATCH, 2)), rng.uniform(-HALF_PI, HALF_PI, _BATCH)))
-            if k == 0:
-                poses[0] = cand[0]
-                break
-            index = first_clear(cand, poses[:k], float(h[k]), h[:k], float(config.spawn_gap))
+            cand = draw(k)
+            if not len(cand):
+                continue
+            index = 0 if k == 0 else first_clear(cand, poses[:k], float(h[k]), h[:k], float(config.spawn_gap))
             if index >= 0:
                 poses[k] = cand[index]
                 break
         else:
             raise ValueError(
                 f"could not place bar {k} of n_bars={n} with spawn_gap={config.spawn_gap} "
-                f"inside spawn_size={config.spawn_size} after {SPAWN_ATTEMPTS} tries: "
-                "enlarge spawn_size or lower spawn_gap / n_bars"
+                f"{where} after {SPAWN_ATTEMPTS} tries: {remedy}"
             )
     poses[:, 2] = wrap_angle(poses[:, 2])
     return poses
