@@ -1,18 +1,16 @@
 """The orchard scenarios: trunks, spawn, observation block, contacts, reward terms, metrics, rendering, API tests."""
 
-import types
-import warnings
 
 import numpy as np
 import pytest
 import shapely
-from pettingzoo.test import max_cycles_test, parallel_api_test, parallel_seed_test
 
 from barswarm_env import barswarm_v0, kernels
 from barswarm_env.config import BarSwarmConfig
 from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.render import STATIC_BODY_COLOUR
 from barswarm_env.scenarios.orchard import GOAL_COLOUR, TRUNK
+from tests.pettingzoo_suites import run_pettingzoo_suites
 from tests.shapely_oracle import bar_segment
 
 PRESETS = ("orchard_aggregate", "orchard_transit")
@@ -29,16 +27,7 @@ def random_actions(env, rng):
 @pytest.mark.parametrize("embodiment", EMBODIMENTS)
 @pytest.mark.parametrize("scenario", PRESETS)
 def test_pettingzoo_api_seed_and_max_cycles_tests_pass(scenario, embodiment):
-    kw0 = {"scenario": scenario, "embodiment": embodiment}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # infinite Box bounds are by design
-        parallel_api_test(barswarm_v0.parallel_env(**kw0), num_cycles=40)
-        parallel_seed_test(lambda: barswarm_v0.parallel_env(**kw0), num_cycles=40)
-        mod = types.SimpleNamespace(
-            parallel_env=lambda **kw: barswarm_v0.parallel_env(**kw0, **kw),
-            env=lambda **kw: barswarm_v0.env(**kw0, **kw),
-        )
-        max_cycles_test(mod)
+    run_pettingzoo_suites({"scenario": scenario, "embodiment": embodiment}, api_cycles=40, seed_cycles=40)
 
 
 def test_plain_scenarios_keep_their_observation_layout():

@@ -8,12 +8,10 @@ import pickle
 import subprocess
 import sys
 import types
-import warnings
 
 import numpy as np
 import pytest
 import shapely
-from pettingzoo.test import max_cycles_test, parallel_api_test, parallel_seed_test
 from scenario_trajectory import EMBODIMENTS, SCENARIOS, fixture_path, trajectory
 from shapely_oracle import bar_segment
 from walled_square import WALL_RADIUS, WalledSquare
@@ -24,6 +22,7 @@ from barswarm_env.config import EMBODIMENT_PRESETS, SCENARIO_PRESETS
 from barswarm_env.render import STATIC_BODY_COLOUR
 from barswarm_env.scenarios import Scenario, StaticBodies, register, scenario_names, unregister
 from barswarm_env.snapshot import backend_name
+from tests.pettingzoo_suites import run_pettingzoo_suites
 
 NAME = "walled_square"
 
@@ -242,16 +241,7 @@ def test_observation_block_has_a_named_slice(walled):
 
 @pytest.mark.parametrize("embodiment", EMBODIMENTS)
 def test_pettingzoo_api_seed_and_max_cycles_tests_pass(walled, embodiment):
-    kw0 = {"scenario": walled, "embodiment": embodiment}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # infinite Box bounds are by design
-        parallel_api_test(barswarm_v0.parallel_env(**kw0), num_cycles=60)
-        parallel_seed_test(lambda: barswarm_v0.parallel_env(**kw0), num_cycles=100)
-        mod = types.SimpleNamespace(
-            parallel_env=lambda **kw: barswarm_v0.parallel_env(**kw0, **kw),
-            env=lambda **kw: barswarm_v0.env(**kw0, **kw),
-        )
-        max_cycles_test(mod)
+    run_pettingzoo_suites({"scenario": walled, "embodiment": embodiment}, api_cycles=60, seed_cycles=100)
 
 
 def test_pickle_continues_a_walled_episode(walled):
