@@ -145,18 +145,7 @@ def test_no_upward_import(package):
     assert not upward, "imports against barswarm_env -> baselines -> training -> benchmarks: " + "; ".join(upward)
 
 
-#: Cycles that other branches of the same refactor remove (strict: this test fails once they are gone,
-#: so the mark is dropped on merge rather than left to hide a new cycle).
-OWNED_ELSEWHERE: dict[str, str] = {}
-
-
-@pytest.mark.parametrize(
-    "package",
-    [
-        pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=OWNED_ELSEWHERE[p])) if p in OWNED_ELSEWHERE else p
-        for p in LAYERS
-    ],
-)
+@pytest.mark.parametrize("package", LAYERS)
 def test_no_import_cycle(package):
     found = [c for c in cycles(RUNTIME_GRAPH) if any(m.split(".")[0] == package for m in c)]
     assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
@@ -210,17 +199,9 @@ def test_no_module_getattr_in_the_packages():
 
 
 MAX_LINES = 400
-#: Files of other branches of the same refactor (strict: fails once they are short, so the mark goes on merge).
-LONG_ELSEWHERE: dict[str, str] = {}
 
 
-@pytest.mark.parametrize(
-    "module",
-    [
-        pytest.param(m, marks=pytest.mark.xfail(strict=True, reason=LONG_ELSEWHERE[m])) if m in LONG_ELSEWHERE else m
-        for m in MODULES
-    ],
-)
+@pytest.mark.parametrize("module", sorted(MODULES))
 def test_modules_are_short_or_say_why(module):
     path = MODULES[module]
     n_lines = len(path.read_text().splitlines())
