@@ -25,6 +25,7 @@ from barswarm_env import barswarm_v0, kernels
 from barswarm_env.sizing import sized_kwargs
 from baselines.policies import make_policy
 
+from .action_plan import record_plan
 from .report import emit_json, machine
 
 FULL_SIZES = (10, 30, 100)
@@ -34,18 +35,7 @@ QUICK_SIZES = (3, 10)
 def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert") -> dict:
     env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
     policy = make_policy(policy_name, env, seed=0)
-    obs, _ = env.reset(seed=0)
-    for _ in range(warmup):  # compile kernels, warm caches
-        obs, *_ = env.step(policy(obs))
-    obs, _ = env.reset(seed=0)
-    plan, policy_time = [], 0.0
-    for _ in range(steps):
-        t0 = time.process_time()
-        act = policy(obs)
-        policy_time += time.process_time() - t0
-        plan.append(act)
-        obs, *_ = env.step(act)
-    env.reset(seed=0)
+    plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
     env_time = 0.0
     for act in plan:
         t0 = time.process_time()

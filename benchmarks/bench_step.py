@@ -30,6 +30,7 @@ from barswarm_env import barswarm_v0
 from barswarm_env.physics import make_world
 from baselines.policies import make_policy
 
+from .action_plan import record_plan
 from .report import emit_json, machine
 
 #: mpe2's names of the simple_spread reference, newest first (mpe2 1.2 renamed simple_spread_v3 to v4).
@@ -55,18 +56,10 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5):
     env = barswarm_v0.parallel_env(**kwargs)
     base = env.unwrapped
     policy = make_policy("expert" if actions == "expert" else "random", env, seed=0)
-    obs, _ = env.reset(seed=0)
-    for _ in range(warmup):  # compile kernels
-        obs, *_ = env.step(policy(obs))
-    obs, _ = env.reset(seed=0)
-    plan, policy_time = [], 0.0
-    while policy_time < budget and len(plan) < 100 * min_steps or len(plan) < min_steps:
-        t0 = time.perf_counter()
-        act = policy(obs)
-        policy_time += time.perf_counter() - t0
-        plan.append(act)
-        obs, *_ = env.step(act)
-    env.reset(seed=0)
+    def more(k: int, policy_time: float) -> bool:
+        return policy_time < budget and k < 100 * min_steps or k < min_steps
+
+    plan, policy_time = record_plan(env, policy, more, time.perf_counter, warmup)
     start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
     commands, env_time = [], 0.0
     for act in plan:
