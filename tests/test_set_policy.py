@@ -49,7 +49,17 @@ def _stack(obs, agents):
     return np.stack([obs[a] for a in agents])
 
 
-def numpy_actions(model, obs: np.ndarray, own_size: int) -> np.ndarray:
+@pytest.fixture(scope="module")
+def sum_run(tmp_path_factory):
+    """A set policy pooling by mean and sum, warm-started by cloning the expert at both sizes."""
+    out = tmp_path_factory.mktemp("sum") / "run"
+    pools = ("--set-pool", "mean", "--set-pool", "sum")
+    proc = _train(*TINY, *pools, "--bc-warmstart", "2", "--bc-epochs", "2", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")) -> np.ndarray:
     """The deterministic PPO action written out in numpy from the weights: the DeepSets oracle."""
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in model.policy.state_dict().items()}
     obs = np.asarray(obs, dtype=np.float64)
@@ -69,12 +79,13 @@ def numpy_actions(model, obs: np.ndarray, own_size: int) -> np.ndarray:
             0.0, h @ sd[f"features_extractor.phi.{2 * i}.weight"].T + sd[f"features_extractor.phi.{2 * i}.bias"]
         )
     present = slots[..., NEIGHBOR.present][..., 0] > 0.5
-    pooled_mean, pooled_max = np.zeros((len(obs), h.shape[-1])), np.zeros((len(obs), h.shape[-1]))
+    reducers = {"mean": np.mean, "max": np.max, "sum": np.sum}
+    pooled = {name: np.zeros((len(obs), h.shape[-1])) for name in pooling}
     for r in range(len(obs)):
         if present[r].any():
-            pooled_mean[r] = h[r, present[r]].mean(axis=0)
-            pooled_max[r] = h[r, present[r]].max(axis=0)
-    x = np.concatenate((obs[:, :own_size], pooled_mean, pooled_max), axis=1)
+            for name in pooling:
+                pooled[name][r] = reducers[name](h[r, present[r]], axis=0)
+    x = np.concatenate((obs[:, :own_size], *(pooled[name] for name in pooling)), axis=1)
     i = 0
     while f"mlp_extractor.policy_net.{2 * i}.weight" in sd:
         x = np.tanh(x @ sd[f"mlp_extractor.policy_net.{2 * i}.weight"].T + sd[f"mlp_extractor.policy_net.{2 * i}.bias"])
@@ -98,6 +109,71 @@ def test_same_weights_act_on_any_slot_count_as_the_numpy_oracle(set_run, env_kwa
     actions = _stack(policy(obs), env.possible_agents)
     np.testing.assert_allclose(actions, numpy_actions(policy.model, stacked, cfg["policy"]["own_size"]), atol=1e-5)
     assert np.abs(actions).max() > 0  # not a constant zero output
+
+
+@pytest.mark.parametrize("env_kwargs", [{"n_bars": 4, "max_cycles": 30}, sized_kwargs(30)])
+def test_a_sum_pooled_policy_acts_as_the_numpy_oracle_at_any_size(sum_run, env_kwargs):
+    env = barswarm_v0.parallel_env(**env_kwargs)
+    cfg = json.loads((sum_run / "config.json").read_text())
+    assert cfg["policy"]["pooling"] == ["mean", "sum"]
+    policy = load_policy(sum_run, env=env)
+    assert policy.model.policy.features_extractor.features_dim == 4 + 2 * 8
+    obs, _ = env.reset(seed=9003)
+    stacked = _stack(obs, env.possible_agents)
+    expected = numpy_actions(policy.model, stacked, cfg["policy"]["own_size"], ("mean", "sum"))
+    np.testing.assert_allclose(_stack(policy(obs), env.possible_agents), expected, atol=1e-5)
+    # the oracle with the other pooling differs: the test can tell which pools the network uses
+    assert not np.allclose(expected, numpy_actions(policy.model, stacked, cfg["policy"]["own_size"]), atol=1e-3)
+
+
+def test_a_sum_pool_grows_with_the_neighbours_and_a_mean_does_not():
+    space = ObservationLayout(6).space()
+    extractor = SetFeaturesExtractor(space, own_size=4, embed=[5], pooling=["mean", "sum"])
+    slot = torch.zeros(NEIGHBOR.size)
+    slot[NEIGHBOR.rel_position] = torch.tensor([0.4, -0.3])
+    slot[NEIGHBOR.distance] = 0.2
+    slot[NEIGHBOR.present] = 1.0
+    obs = torch.zeros((6, space.shape[0]))
+    for k in range(6):  # row k: k + 1 copies of the same neighbour
+        obs[k, 4 : 4 + (k + 1) * NEIGHBOR.size] = slot.repeat(k + 1)
+    with torch.no_grad():
+        features = extractor(obs)
+        one = extractor.phi(slot[extractor.encoded])
+    mean, total = features[:, 4:9].numpy(), features[:, 9:].numpy()
+    np.testing.assert_allclose(mean, np.tile(one.numpy(), (6, 1)), atol=1e-6)
+    np.testing.assert_allclose(total, np.arange(1, 7)[:, None] * one.numpy(), atol=1e-5)
+
+
+def test_pooling_must_name_known_pools():
+    space = ObservationLayout(3).space()
+    for bad in (["median"], [], ["mean", "mean"], "mean", [1]):
+        with pytest.raises(ValueError, match="pooling"):
+            SetFeaturesExtractor(space, own_size=4, embed=[4], pooling=bad)
+
+
+def test_a_sized_warm_start_clones_the_expert_at_every_size(sum_run):
+    from training.imitation import collect_sized_demonstrations, pad_slots
+    from training.seeds import demo_seed_base
+
+    bc = json.loads((sum_run / "bc.json").read_text())
+    assert bc["sizes"] == [3, 5] and bc["episodes"] == 2
+    assert bc["val_loss_after"] < bc["val_loss_before"]  # the cloning learned from the demonstrations
+    cfg = json.loads((sum_run / "config.json").read_text())
+    base = demo_seed_base(0)
+    assert cfg["training_seeds"]["demonstrations"] == [base, base + 3]  # 2 episodes per size, consecutive
+    # each group's first rows are its own env's reset observations, padded as MixedSizeVecEnv pads them
+    config = make_config(n_bars=5, max_cycles=30)
+    configs = [sized_config(config, n, 4) for n in (3, 5)]
+    groups = collect_sized_demonstrations(configs, 1, base)
+    venv = MixedSizeVecEnv(config, [3, 5], n_envs=1, seed=0)
+    for g, (group, n) in enumerate(zip(groups, (3, 5))):
+        env = barswarm_v0.parallel_env(config=configs[g])
+        obs, _ = env.reset(seed=base + g)
+        first = pad_slots(group.demos.obs[:n], venv.observation_space.shape[0])
+        np.testing.assert_array_equal(first, pad_slots(_stack(obs, env.possible_agents), first.shape[1]))
+        assert first.shape[1] == venv.observation_space.shape[0]
+        assert len(group.demos) == n * configs[g].max_cycles and group.max_cycles == configs[g].max_cycles
+    venv.close()
 
 
 def test_permuting_present_slots_and_padding_leave_the_action_unchanged(set_run):
@@ -281,7 +357,7 @@ def test_mixed_vec_env_refuses_bad_sizes(sizes, message):
 # ------------------------------------------------------------------- CLI
 def test_set_run_records_what_load_policy_rebuilds(set_run):
     cfg = json.loads((set_run / "config.json").read_text())
-    assert cfg["policy"] == {"kind": "set", "own_size": 4, "embed": [8, 8]}
+    assert cfg["policy"] == {"kind": "set", "own_size": 4, "embed": [8, 8], "pooling": ["mean", "max"]}
     assert cfg["sizes"] == [3, 5] and cfg["normalize_obs"] is False
     assert cfg["observation"]["slot_size"] == NEIGHBOR.size
     assert cfg["observation"]["slot_fields"]["present"] == [NEIGHBOR.present.start, NEIGHBOR.present.stop]
@@ -324,6 +400,8 @@ def test_the_command_line_has_the_set_options_with_help():
         (["--policy", "set", "--set-embed", "0"], "--set-embed 0 is invalid"),
         (["--policy", "set", "--sizes", "3", "5", "--size-reward", "area"], "--size-reward 'area' is invalid"),
         (["--policy", "set", "--size-reward", "pairs"], "--size-reward pairs needs --sizes"),
+        (["--policy", "set", "--set-pool", "median"], "--set-pool median is invalid"),
+        (["--policy", "set", "--set-pool", "sum", "--set-pool", "sum"], "--set-pool sum sum is invalid"),
     ],
 )
 def test_cli_misuse_is_one_line(args, message, tmp_path):
@@ -359,3 +437,12 @@ def test_a_set_run_resumes_from_its_checkpoint(tmp_path):
     assert cfg["timesteps"] >= 800 and len(cfg["segments"]) == 2 and cfg["policy"]["kind"] == "set"
     policy = load_policy(out, env=barswarm_v0.parallel_env(n_bars=7))
     assert policy.any_slots and policy.obs_normalizer is None
+
+
+def test_a_run_recorded_before_set_pool_rebuilds_mean_and_max():
+    from training.policy import rebuilt_policy_kwargs
+
+    old = {"policy": {"kind": "set", "own_size": 4, "embed": [8, 8]}, "hyperparameters": {"policy_kwargs": {}}}
+    assert rebuilt_policy_kwargs(old)["features_extractor_kwargs"]["pooling"] == ["mean", "max"]
+    new = {**old, "policy": {**old["policy"], "pooling": ["sum"]}}
+    assert rebuilt_policy_kwargs(new)["features_extractor_kwargs"]["pooling"] == ["sum"]

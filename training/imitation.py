@@ -11,7 +11,9 @@ mean for PPO, the squashed mean for SAC) to the expert's action by mean squared
 error, on observations normalised as during RL, and reports the validation MSE
 on held-out episodes before and after. ``pretrain_value`` fits PPO's critic to
 the demonstrations' discounted returns so that the first PPO updates do not
-start from a random value function. ``warm_start`` does all of it on a model.
+start from a random value function. ``warm_start`` does all of it on a model;
+``warm_start_groups`` on demonstrations from several swarm sizes at once
+(``collect_sized_demonstrations``, for ``training.train --sizes``).
 """
 
 from __future__ import annotations
@@ -203,11 +205,44 @@ def pretrain_value(policy, obs: np.ndarray, returns: np.ndarray, epochs: int, ba
     return before, loss_all()
 
 
-def warm_start(
+@dataclass
+class DemoGroup:
+    """Demonstrations from one swarm size: rows in (episode, step, agent) order, full-length episodes."""
+
+    demos: Demonstrations
+    n_agents: int
+    max_cycles: int
+
+
+def pad_slots(obs: np.ndarray, width: int) -> np.ndarray:
+    """Observations of a smaller swarm widened to ``width`` by appended absent (all-zero) neighbour slots.
+
+    The padding of ``training.mixed_sizes.MixedSizeVecEnv``: the rows are what a group of that
+    VecEnv observes.
+    """
+    if obs.shape[-1] == width:
+        return obs
+    out = np.zeros(obs.shape[:-1] + (width,), dtype=obs.dtype)
+    out[..., : obs.shape[-1]] = obs
+    return out
+
+
+def collect_sized_demonstrations(configs, episodes: int, seed: int, noise: float = 0.0) -> list[DemoGroup]:
+    """One ``DemoGroup`` per config (e.g. one per swarm size): ``episodes`` each, seeds consecutive over all."""
+    return [
+        DemoGroup(collect_demonstrations(c, episodes, seed + g * episodes, noise), c.n_bars, c.max_cycles)
+        for g, c in enumerate(configs)
+    ]
+
+
+def warm_start(model, demos: Demonstrations, n_agents: int, max_cycles: int, **options) -> BCReport:
+    """``warm_start_groups`` on demonstrations from one swarm size (``options`` are its keywords)."""
+    return warm_start_groups(model, [DemoGroup(demos, n_agents, max_cycles)], **options)
+
+
+def warm_start_groups(
     model,
-    demos: Demonstrations,
-    n_agents: int,
-    max_cycles: int,
+    groups: list[DemoGroup],
     epochs: int = 20,
     batch_size: int = 512,
     learning_rate: float = 1e-3,
@@ -215,40 +250,54 @@ def warm_start(
     value_epochs: int = 5,
     seed: int = 0,
 ) -> BCReport:
-    """Behaviour-clone ``model``'s policy on ``demos`` (and a PPO critic on their returns).
+    """Behaviour-clone ``model``'s policy on every group's demonstrations (and a PPO critic on their returns).
 
     If the model's env is a ``VecNormalize``, its observation (and reward) statistics are
     first set from the demonstrations so that BC and RL see identically normalised inputs.
-    ``n_agents`` and ``max_cycles`` give the (episode, step, agent) order of the rows.
+    Each group is split into training and validation episodes on its own; observations of
+    smaller swarms are padded with absent slots to the widest group's (``pad_slots``), and
+    each group's returns are discounted over its own episodes.
     """
     normalizer = model.get_vec_normalize_env()
-    train, val = demos.split(val_fraction)
+    width = max(g.demos.obs.shape[-1] for g in groups)
+    splits = [g.demos.split(val_fraction) for g in groups]
+    train_obs = np.concatenate([pad_slots(t.obs, width) for t, _ in splits])
+    val_obs = np.concatenate([pad_slots(v.obs, width) for _, v in splits])
     if normalizer is not None and normalizer.norm_obs:
-        normalizer.obs_rms.update(train.obs.astype(np.float64))
+        normalizer.obs_rms.update(train_obs.astype(np.float64))
 
     def norm(obs):
         return (normalizer.normalize_obs(obs) if normalizer is not None else obs).astype(np.float32)
 
     report = behaviour_clone(
         model.policy,
-        norm(train.obs),
-        train.actions,
-        norm(val.obs),
-        val.actions,
+        norm(train_obs),
+        np.concatenate([t.actions for t, _ in splits]),
+        norm(val_obs),
+        np.concatenate([v.actions for _, v in splits]),
         epochs=epochs,
         batch_size=batch_size,
         learning_rate=learning_rate,
         seed=seed,
     )
     if value_epochs > 0 and hasattr(model.policy, "value_net"):
-        rewards = demos.rewards
-        if normalizer is not None and normalizer.norm_reward:
-            normalizer.ret_rms.update(running_returns(rewards, n_agents, max_cycles, model.gamma))
-            rewards = normalizer.normalize_reward(rewards)
-        returns = discounted_returns(rewards, n_agents, max_cycles, model.gamma)
+        scale_rewards = normalizer is not None and normalizer.norm_reward
+        if scale_rewards:
+            for g in groups:
+                normalizer.ret_rms.update(running_returns(g.demos.rewards, g.n_agents, g.max_cycles, model.gamma))
+        returns = np.concatenate([
+            discounted_returns(
+                normalizer.normalize_reward(g.demos.rewards) if scale_rewards else g.demos.rewards,
+                g.n_agents,
+                g.max_cycles,
+                model.gamma,
+            )
+            for g in groups
+        ])  # fmt: skip
+        obs = np.concatenate([pad_slots(g.demos.obs, width) for g in groups])
         model.policy.set_training_mode(True)
         report.value_loss_before, report.value_loss_after = pretrain_value(
-            model.policy, norm(demos.obs), returns, value_epochs, batch_size, learning_rate
+            model.policy, norm(obs), returns, value_epochs, batch_size, learning_rate
         )
         model.policy.set_training_mode(False)
     return report

@@ -179,12 +179,13 @@ def policy_kind(run_config: dict) -> str:
 
 def rebuilt_policy_kwargs(run_config: dict) -> dict:
     """The SB3 ``policy_kwargs`` of a set-policy run, rebuilt from config.json (never unpickled)."""
-    from .set_policy import set_policy_kwargs
+    from .set_policy import DEFAULT_POOLING, set_policy_kwargs
 
     record = run_config["policy"]
     hyper = run_config.get("hyperparameters", {}).get("policy_kwargs", {})
     kwargs = {k: hyper[k] for k in ("net_arch", "log_std_init") if k in hyper}
-    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"])}
+    pooling = record.get("pooling", DEFAULT_POOLING)  # runs written before --set-pool pooled mean and max
+    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling)}
 
 
 def set_policy_spaces(run_config: dict, path: Path):

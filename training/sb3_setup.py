@@ -33,7 +33,7 @@ def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
     if args.policy == "set":
         from .set_policy import set_policy_kwargs
 
-        extra = set_policy_kwargs(own_block_size(args), args.set_embed)
+        extra = set_policy_kwargs(own_block_size(args), args.set_embed, args.set_pool)
         if for_json:
             extra["features_extractor_class"] = extra["features_extractor_class"].__name__
         policy_kwargs.update(extra)
@@ -112,7 +112,12 @@ def set_policy_records(args: TrainArgs) -> dict:
     """config.json entries of --policy: ``policy`` (what load_policy rebuilds) and, for set, the trained sizes."""
     if args.policy != "set":
         return {"policy": {"kind": "mlp"}}
-    record = {"kind": "set", "own_size": own_block_size(args), "embed": list(args.set_embed)}
+    record = {
+        "kind": "set",
+        "own_size": own_block_size(args),
+        "embed": list(args.set_embed),
+        "pooling": list(args.set_pool),
+    }
     return {"policy": record, "sizes": list(args.sizes)}
 
 

@@ -3,9 +3,11 @@
 ``SetFeaturesExtractor`` reads an observation through its named blocks
 (``barswarm_env.observations``): the own block is passed through unchanged; every
 neighbour slot (its fields except ``present``) goes through one shared small MLP
-``phi``; the slot embeddings are pooled by a mean and a max over the slots whose
-``present`` flag is set (both zero when no slot is present); the features are
-``[own, mean, max]``. SB3's actor and critic heads (``net_arch``) sit on top.
+``phi``; the slot embeddings are pooled over the slots whose ``present`` flag is set by
+each of ``pooling`` (``POOLINGS``: a mean and a max by default, or a sum; every pool is
+zero when no slot is present); the features are ``[own, pool_1, pool_2, ...]``. SB3's
+actor and critic heads (``net_arch``) sit on top. A sum grows with the number of
+neighbours, as the expert's velocity (a sum of pair terms) does; a mean and a max do not.
 
 The output does not depend on the order of the present slots, nor on how many
 absent (all-zero, ``present = 0``) slots pad the block, nor on the number of slots
@@ -28,6 +30,9 @@ from barswarm_env.observations import NEIGHBOR
 
 #: Hidden sizes of the per-slot encoder ``phi`` (its last entry is the embedding width).
 DEFAULT_EMBED = (64, 64)
+#: The pools a set policy may concatenate (each over the present slots), and the default choice.
+POOLINGS = ("mean", "max", "sum")
+DEFAULT_POOLING = ("mean", "max")
 #: The slot fields the encoder reads: every named field except the presence flag.
 ENCODED_FIELDS = ("rel_position", "rel_orientation", "distance", "half_length")
 #: What the layout check compares between a trained set policy and an env (not the slot count).
@@ -44,11 +49,22 @@ def _field_columns(names) -> list[int]:
     return [c for name in names for c in range(getattr(NEIGHBOR, name).start, getattr(NEIGHBOR, name).stop)]
 
 
-class SetFeaturesExtractor(BaseFeaturesExtractor):
-    """``[own block, masked mean of phi(slot), masked max of phi(slot)]`` for any number of slots."""
+def check_pooling(pooling) -> tuple[str, ...]:
+    """``pooling`` as a tuple of distinct names from ``POOLINGS``; ``ValueError`` naming the value otherwise."""
+    if isinstance(pooling, str) or not all(isinstance(p, str) for p in pooling):
+        raise ValueError(f"pooling={pooling!r} is invalid: a list of names from {', '.join(POOLINGS)}")
+    names = tuple(pooling)
+    if not names or len(set(names)) != len(names) or not set(names) <= set(POOLINGS):
+        raise ValueError(f"pooling={list(names)!r} is invalid: one or more distinct names from {', '.join(POOLINGS)}")
+    return names
 
-    def __init__(self, observation_space: spaces.Box, own_size: int, embed=DEFAULT_EMBED):
+
+class SetFeaturesExtractor(BaseFeaturesExtractor):
+    """``[own block, pool(phi(slot)) for each pool in pooling]`` over the present slots, for any number of slots."""
+
+    def __init__(self, observation_space: spaces.Box, own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING):
         embed = [int(u) for u in embed]
+        pooling = check_pooling(pooling)
         if isinstance(own_size, bool) or not isinstance(own_size, int) or own_size < 0:
             raise ValueError(f"own_size={own_size!r} is invalid: must be an int >= 0")
         if not embed or any(u < 1 for u in embed):
@@ -58,8 +74,9 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
             raise ValueError(
                 f"observation size {width} does not fit own_size={own_size} plus whole slots of {NEIGHBOR.size}"
             )
-        super().__init__(observation_space, features_dim=own_size + 2 * embed[-1])
+        super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1])
         self.own_size = own_size
+        self.pooling = pooling
         self.register_buffer("encoded", torch.tensor(_field_columns(ENCODED_FIELDS)), persistent=False)
         self.present_column = NEIGHBOR.present.start
         layers, n_in = [], len(self.encoded)
@@ -80,17 +97,23 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         present = (slots[..., self.present_column] > 0.5).unsqueeze(-1)  # (B, K, 1)
         h = self.phi(slots.index_select(-1, self.encoded))  # (B, K, E)
         count = present.sum(dim=1)  # (B, 1)
-        mean = (h * present).sum(dim=1) / count.clamp(min=1)
-        top = h.masked_fill(~present, float("-inf")).amax(dim=1) if n_slots else h.sum(dim=1)
-        top = torch.where(count > 0, top, torch.zeros_like(top))
-        return torch.cat((own, mean, top), dim=1)
+        total = (h * present).sum(dim=1)
+        pools = {"sum": total, "mean": total / count.clamp(min=1)}
+        if "max" in self.pooling:
+            top = h.masked_fill(~present, float("-inf")).amax(dim=1) if n_slots else total
+            pools["max"] = torch.where(count > 0, top, torch.zeros_like(top))
+        return torch.cat((own, *(pools[name] for name in self.pooling)), dim=1)
 
 
-def set_policy_kwargs(own_size: int, embed=DEFAULT_EMBED) -> dict:
+def set_policy_kwargs(own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING) -> dict:
     """The ``policy_kwargs`` entries that make an SB3 policy use ``SetFeaturesExtractor``."""
     return {
         "features_extractor_class": SetFeaturesExtractor,
-        "features_extractor_kwargs": {"own_size": int(own_size), "embed": [int(u) for u in embed]},
+        "features_extractor_kwargs": {
+            "own_size": int(own_size),
+            "embed": [int(u) for u in embed],
+            "pooling": list(check_pooling(pooling)),
+        },
     }
 
 

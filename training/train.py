@@ -173,28 +173,43 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> None:
-    """Behaviour cloning on expert demonstrations before RL; its losses go to ``bc.json`` and the record."""
-    from .imitation import collect_demonstrations, warm_start
+    """Behaviour cloning on expert demonstrations before RL; its losses go to ``bc.json`` and the record.
+
+    With ``--sizes`` the expert plays ``--bc-warmstart`` episodes at every size, on each size
+    group's own env (``training.mixed_sizes.sized_config``), padded to the common slot count.
+    """
+    from .imitation import collect_sized_demonstrations, warm_start_groups
 
     t0 = time.perf_counter()
-    demos = collect_demonstrations(config, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise)
-    record["training_seeds"]["demonstrations"] = [demos.seeds[0], demos.seeds[-1]]
-    report = warm_start(
+    configs = demonstration_configs(args, config)
+    groups = collect_sized_demonstrations(configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise)
+    record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
+    report = warm_start_groups(
         model,
-        demos,
-        n_agents=config.n_bars,
-        max_cycles=config.max_cycles,
+        groups,
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
     )
-    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "seconds": round(time.perf_counter() - t0, 1)}
+    sizes = [c.n_bars for c in configs]
+    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
+          "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
     record["bc"] = bc
     write_json(out / "bc.json", bc)
     print(
-        f"behaviour cloning on {args.bc_warmstart} expert episodes: validation MSE "
+        f"behaviour cloning on {args.bc_warmstart} expert episodes per size {sizes}: validation MSE "
         f"{report.val_loss_before:.4f} -> {report.val_loss_after:.4f}"
     )
+
+
+def demonstration_configs(args: TrainArgs, config) -> list:
+    """The envs the expert demonstrates on: the training env, or with ``--sizes`` each size group's env."""
+    if not args.sizes:
+        return [config]
+    from .mixed_sizes import sized_config
+
+    n_slots = max(args.sizes) - 1  # MixedSizeVecEnv's common slot count
+    return [sized_config(config, n, n_slots, args.size_reward) for n in args.sizes]
 
 
 def transitions_per_episode_round(args: TrainArgs, config) -> int:

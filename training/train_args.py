@@ -70,7 +70,9 @@ class TrainArgs:
         True, "VecNormalize observations (statistics saved beside the model and applied at load time)"
     )
     norm_reward: bool = arg(True, "VecNormalize also scales rewards by the running std of the discounted return")
-    bc_warmstart: int = arg(0, "expert episodes for a behaviour-cloning warm start before RL (0: learn from scratch)")
+    bc_warmstart: int = arg(
+        0, "expert episodes (with --sizes: per size) for a behaviour-cloning warm start before RL (0: from scratch)"
+    )
     bc_epochs: int = arg(30, "behaviour-cloning epochs over the demonstrations")
     bc_noise: float = arg(
         0.2, "std of the Gaussian noise on the executed expert action while collecting (labels stay clean)"
@@ -113,12 +115,18 @@ class TrainArgs:
     policy: str = arg(
         "mlp",
         "mlp (SB3's MlpPolicy over the whole observation) or set (training.set_policy: one encoder per neighbour "
-        "slot, mean and max pooled over present slots; runs on any slot count; observations are not normalised)",
+        "slot, pooled over present slots (--set-pool); runs on any slot count; observations are not normalised)",
     )
     set_embed: list[int] = arg(
         [64, 64],
         "--policy set: hidden layers of the per-slot encoder (the last is the embedding width)",
         metavar="UNITS",
+    )
+    set_pool: list[str] = arg(
+        ["mean", "max"],
+        "--policy set: a pool over the present slots' embeddings (training.set_policy.POOLINGS: mean, max, "
+        "sum); repeat for several: --set-pool mean --set-pool sum",
+        metavar="POOL",
     )
     sizes: list[int] = arg(
         factory=list,
@@ -208,6 +216,12 @@ def check_set_and_sizes(args: TrainArgs) -> None:
     if not args.set_embed or any(units < 1 for units in args.set_embed):
         raise TrainError(f"--set-embed {' '.join(map(str, args.set_embed))} is invalid: need >= 1 layer of >= 1 unit")
     from .mixed_sizes import SIZE_REWARDS
+    from .set_policy import check_pooling
+
+    try:
+        check_pooling(args.set_pool)
+    except ValueError as exc:
+        raise TrainError(f"--set-pool {' '.join(args.set_pool)} is invalid: {exc}") from None
 
     if args.size_reward not in SIZE_REWARDS:
         raise TrainError(f"--size-reward {args.size_reward!r} is invalid: choose from {', '.join(SIZE_REWARDS)}")
