@@ -6,6 +6,11 @@ record its actions (policy time reported separately), replays them timing
 world of the same embodiment from the same start (same bodies, joints, substeps; nothing else):
 the physics floor.
 At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
+The orchard rows (``--orchard-sizes``, default N = 10 and 100, bar embodiment, both
+topologies) run the same measurement on ``orchard_aggregate`` with 11 rows x 20 trees
+(220 trunks); the ratios give their step time over the plain row's at the same N,
+topology, embodiment and actions (target <= 1.5). ``benchmarks.bench_orchard`` measures
+the same ratio with alternated replays, which a changing machine load disturbs less.
 
     python -m benchmarks.bench_step                 # full table, JSON to stdout's end
     python -m benchmarks.bench_step --quick --out bench.json
@@ -38,19 +43,27 @@ SIMPLE_SPREAD_VERSIONS = ("simple_spread_v4", "simple_spread_v3")
 FULL_SIZES = (3, 10, 30, 100, 300, 1000)
 QUICK_SIZES = (3, 10)
 PAPER_SPAWN, PAPER_N = 6.0, 10
+#: The orchard rows: sizes, and rows x trees of the orchard (220 trunks).
+ORCHARD_SIZES = (10, 100)
+ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row": 20}
 
 
 def spawn_size(n: int) -> float:
     return PAPER_SPAWN * math.sqrt(n / PAPER_N)
 
 
-def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5):
+def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random"):
     """Time env.step for one configuration; actions are generated first, then replayed in the timed loop.
 
     Generating them in the timed loop would charge the env with the policy's cache
     pollution: interleaving the numpy-heavy expert slows env.step about 2x at N = 10.
+    ``scenario="orchard_aggregate"`` is the orchard of ``ORCHARD`` (its own spawn area).
     """
-    kwargs = dict(n_bars=n, topology=topology, spawn_size=spawn_size(n), max_cycles=10**9)
+    kwargs = dict(n_bars=n, topology=topology, max_cycles=10**9)
+    if scenario == "random":
+        kwargs["spawn_size"] = spawn_size(n)
+    else:
+        kwargs.update({**ORCHARD, "scenario": scenario})
     if embodiment != "bar":
         kwargs["embodiment"] = embodiment
     env = barswarm_v0.parallel_env(**kwargs)
@@ -72,6 +85,8 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5):
     env.close()
     return {
         "n_bars": n,
+        "scenario": scenario,
+        "trunks": len(base.scenario.statics) if scenario != "random" else 0,
         "topology": topology,
         "embodiment": embodiment,
         "actions": actions,
@@ -147,9 +162,10 @@ def mpe2_line(mpe: dict) -> str:
 
 
 def ratios(rows, mpe):
-    def find(n, topology="complete", actions="random"):
+    def find(n, topology="complete", actions="random", scenario="random"):
         for r in rows:
-            if (r["n_bars"], r["topology"], r["embodiment"], r["actions"]) == (n, topology, "bar", actions):
+            key = (r["n_bars"], r["topology"], r["embodiment"], r["actions"], r.get("scenario", "random"))
+            if key == (n, topology, "bar", actions, scenario):
                 return r
         return None
 
@@ -165,16 +181,25 @@ def ratios(rows, mpe):
     c1000 = find(1000)
     if c1000:
         out["complete_n1000_step_ms"] = c1000["step_us"] / 1000
+    for r in rows:
+        plain = find(r["n_bars"], r["topology"], r["actions"]) if r.get("scenario", "random") != "random" else None
+        if plain and r["embodiment"] == "bar":
+            key = f"orchard_n{r['n_bars']}_{r['topology']}_{r['actions']}_step_over_plain"
+            out[key] = r["step_us"] / plain["step_us"]
     return out
 
 
+#: Short names of the scenarios in the table.
+SCENARIO_LABEL = {"random": "plain", "orchard_aggregate": "orchard"}
+
+
 def format_table(rows) -> str:
-    head = f"{'N':>5} {'topology':>9} {'embod.':>8} {'actions':>7} {'step us':>9} {'floor us':>9} "
+    head = f"{'N':>5} {'scenario':>9} {'topology':>9} {'embod.':>8} {'actions':>7} {'step us':>9} {'floor us':>9} "
     head += f"{'x floor':>8} {'agent-steps/s':>14} {'policy us':>10}"
     lines = [head]
     for r in rows:
         lines.append(
-            f"{r['n_bars']:>5} {r['topology']:>9} {r['embodiment']:>8} {r['actions']:>7} {r['step_us']:>9.1f} "
+            f"{r['n_bars']:>5} {SCENARIO_LABEL.get(r['scenario'], r['scenario']):>9} {r['topology']:>9} {r['embodiment']:>8} {r['actions']:>7} {r['step_us']:>9.1f} "
             f"{r['floor_us']:>9.1f} {r['step_over_floor']:>8.2f} {r['agent_steps_per_s']:>14,.0f} "
             f"{r['policy_us']:>10.1f}"
         )
@@ -187,6 +212,11 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", default=None, help="comma-separated N (default: 3,10,30,100,300,1000)")
     p.add_argument("--budget", type=float, default=1.0, help="seconds of env.step timing per row")
     p.add_argument("--embodiments", default="bar,unicycle", help="comma-separated embodiments")
+    p.add_argument(
+        "--orchard-sizes",
+        default=None,
+        help="comma-separated N of the orchard rows (bar embodiment; empty: none; default: 10,100, with --quick: 3)",
+    )
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     sizes = QUICK_SIZES if args.quick else FULL_SIZES
@@ -200,6 +230,17 @@ def main(argv=None) -> int:
                 for n in sizes:
                     rows.append(bench_env(n, topology, embodiment, actions, budget, min_steps))
                     print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+    if args.orchard_sizes is None:
+        orchard_sizes = QUICK_SIZES[:1] if args.quick else ORCHARD_SIZES
+    else:
+        orchard_sizes = [int(s) for s in args.orchard_sizes.split(",") if s.strip()]
+    for topology in ("complete", "proximity"):
+        for n in orchard_sizes:
+            for scenario in ("random", ORCHARD["scenario"]):  # the plain row at this N, if not measured above
+                if scenario == "random" and n in sizes and "bar" in args.embodiments.split(","):
+                    continue
+                rows.append(bench_env(n, topology, "bar", "random", budget, min_steps, scenario=scenario))
+                print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
     mpe = bench_mpe2(steps=20 if args.quick else 300)
     result = {
         "machine": machine(),

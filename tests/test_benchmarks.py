@@ -19,11 +19,17 @@ def test_bench_step_writes_json(tmp_path):
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     assert json.loads(proc.stdout[proc.stdout.index("{") :]) == result
-    rows = result["rows"]
+    rows = [r for r in result["rows"] if r["scenario"] == "random"]
     assert {(r["topology"], r["actions"]) for r in rows} == {
         (t, a) for t in ("complete", "proximity") for a in ("random", "expert")
     }
-    for r in rows:
+    orchard = [r for r in result["rows"] if r["scenario"] == "orchard_aggregate"]
+    assert {(r["n_bars"], r["topology"], r["trunks"]) for r in orchard} == {(3, "complete", 220), (3, "proximity", 220)}
+    for r in orchard:
+        key = f"orchard_n3_{r['topology']}_random_step_over_plain"
+        plain = next(p for p in rows if (p["topology"], p["actions"], p["embodiment"]) == (r["topology"], "random", "bar"))
+        assert result["ratios"][key] == pytest.approx(r["step_us"] / plain["step_us"])
+    for r in result["rows"]:
         assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
     assert "machine" in result and "ratios" in result
