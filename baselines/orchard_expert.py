@@ -26,6 +26,7 @@ from barswarm_env.disc_distance import segment_disc_distance, segment_disc_dista
 from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard import TRUNK
 
+from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
 from .swarm_law import (
     ARMIJO,
     ExpertSettings,
@@ -47,8 +48,15 @@ BAR_GUARD_LAG = 0.05
 class OrchardExpertPolicy(SwarmLawPolicy):
     """``policy(observations) -> actions`` for the orchard scenarios (see the module docstring)."""
 
-    def __init__(self, env, settings: ExpertSettings = ExpertSettings(), bar_guard_lag: float = BAR_GUARD_LAG):
+    def __init__(
+        self,
+        env,
+        settings: ExpertSettings = ExpertSettings(),
+        bar_guard_lag: float = BAR_GUARD_LAG,
+        formation: FormationGuard = FormationGuard(),
+    ):
         super().__init__(env, settings)
+        self.formation = formation
         if self.adapter.guard_lag(settings) == 0.0:  # a body driven by its own actuators (the bar)
             self.guard_horizon += bar_guard_lag
         base = self._env
@@ -119,18 +127,48 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         goal = self.goal_offset(obs)
         v_law, d, rate = local_law(nbh, cfg, settings)
         v_trunk, g, trunk_rate = self.trunk_terms(h[:, None], centres, radius, present)
-        velocity = v_law + v_trunk
-        velocity = self.adapter.law_gain(settings) * velocity  # the unicycle's slower law, as the expert's
-        if goal is not None:  # the goal's pull (bounded) is not slowed with the stiff law
-            velocity[:, :2] -= self.goal_terms(np.zeros((len(obs), 1, 2)), goal)[1][:, 0]
-        velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[:, None]
-        if settings.step_candidates:
+        gain = self.adapter.law_gain(settings)
+        velocity = gain * (v_law + v_trunk)  # the unicycle's slower law, as the expert's
+        common = None  # the swarm's common translation (transit, formation-aware guard only)
+        if goal is not None and not self.formation.enabled:
+            velocity[:, :2] -= self.goal_terms(np.zeros((len(obs), 1, 2)), goal)[1][:, 0]  # not slowed
+        elif goal is not None:
+            own, common = self.goal_split(nbh, goal)
+            velocity = velocity + common + self.formation.deviation_gain * gain * (own - common)
+        scale = saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)
+        velocity = velocity * scale[:, None]
+        if settings.step_candidates and common is None:
             velocity = velocity * self.step_scale(nbh, velocity, h, centres, radius, present, goal)[:, None]
+        elif settings.step_candidates:  # on the motion relative to the common translation (which changes no distance)
+            rest = velocity - common
+            velocity = common + rest * self.step_scale(nbh, rest, h, centres, radius, present, goal)[:, None]
         if settings.clearance_guard:
-            velocity = velocity * guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon,
-                                              settings.guard_fraction)[:, None]  # fmt: skip
+            velocity = self.neighbour_guard(velocity, common, d, rate)
             velocity = velocity * self.trunk_guard(velocity, g, trunk_rate)[:, None]
         return velocity
+
+    def neighbour_guard(self, velocity, common, d, rate):
+        """Guarded velocity [N, 3]: the formation-aware guard (``baselines.formation_guard``) that keeps the
+        ``common`` translation [N, 3] whole where it can, the aggregation expert's if ``common`` is None."""
+        cfg, settings = self.config, self.settings
+        if common is None:
+            factor = guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction)
+            return velocity * factor[:, None]
+        credit = formation_credit(rate, common[:, :2], d - 2.0 * cfg.contact_radius, self.formation.share,
+                                  self.formation.margin)  # fmt: skip
+        guarded = formation_guard(
+            velocity, common, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction, credit
+        )  # keeping the common part whole can exceed the limits: scale down again (closes nothing faster)
+        return guarded * saturation_scale(guarded, cfg.max_speed, cfg.max_turn_rate)[:, None]
+
+    def goal_split(self, nbh, goal):
+        """(own saturated goal pull, mean saturated pull of the own bar and its present neighbours), [N, 3] each."""
+        n = len(nbh.rel)
+        at = np.concatenate((np.zeros((n, 1, 2)), nbh.rel), axis=1)
+        pull = saturate_drift(-self.goal_terms(at, goal)[1], self.config.max_speed)
+        own, common = np.zeros((n, 3)), np.zeros((n, 3))
+        own[:, :2], common[:, :2] = pull[:, 0], common_drift(pull[:, 0], pull[:, 1:], nbh.present)
+        return own, common
 
     def trunk_guard(self, velocity, g, rate):
         """Factor in (0, 1] per bar: no trunk clearance shrinks by more than guard_fraction of it over the horizon."""
