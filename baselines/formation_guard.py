@@ -1,4 +1,4 @@
-"""A formation-aware neighbour clearance guard for the orchard expert in transit (beyond the paper; opt-in).
+"""A formation-aware neighbour clearance guard for the orchard expert in transit (beyond the paper).
 
 The aggregation expert's clearance guard (``baselines.swarm_law.guard_scale``) lets a bar close
 each neighbour's clearance c_ik = d_ik - 2 r by at most ``guard_fraction`` of its half of it over
@@ -12,10 +12,16 @@ common translation changes no distance), yet the guard above scales it down to a
 
 Each agent computes from its own observation the goal pull of every neighbour (the attraction
 depends only on the midpoint, and a neighbour's midpoint is its observed relative position:
-``OrchardExpertPolicy.common_drift``), and takes as the swarm's common translation C the mean of
+``OrchardExpertPolicy.goal_split``), and takes as the swarm's common translation C the mean of
 the saturated pulls of itself and its present neighbours (with every bar observing every other,
-the complete graph of the presets, all bars compute the same C). The command v = C + R is then
-guarded in two parts (``formation_guard``):
+the complete graph of the presets, all bars compute the same C). The bar's command is
+
+    v = C + R,   R = g (law + trunk barrier) + g * deviation_gain * (c_i - C),
+
+with g the embodiment's law gain (``unicycle_law_gain`` for unicycles, 1 for bars) and c_i the
+own saturated pull: C, a rigid motion of the swarm, is not slowed; the own pull's deviation from
+it changes the swarm's shape like the law (with lateral weight w it squeezes the swarm onto the
+goal's line), so it is slowed with the law. Then it is guarded in two parts (``formation_guard``):
 
     credit_ik = share * taper(c_ik) * max(0, -rate_ik,xy . C)      (what k's own C takes away again)
     alpha = largest in [0, 1] with alpha * closing_ik(C) <= allowed_ik + credit_ik for all k,
@@ -42,16 +48,17 @@ import numpy as np
 class FormationGuard:
     """Settings of the formation-aware neighbour guard (orchard transit only)."""
 
-    #: Use it (False, the default: the aggregation expert's guard, neighbours assumed still). Off
-    #: by default: it did not make the unicycle transit succeed (docs/orchard.md, "What is missing").
-    enabled: bool = False
+    #: Use it (False: the aggregation expert's guard, neighbours assumed still, and the whole pull
+    #: unslowed; the expert before this guard existed).
+    enabled: bool = True
     #: Share of the common drift's closing rate credited (0: the plain guard).
     share: float = 1.0
     #: Clearance (m) below which nothing is credited; the credit reaches ``share`` at twice it.
     margin: float = 0.02
     #: The own pull's deviation from the common one changes the swarm's shape, like the law: it is
-    #: slowed by the law's gain (``unicycle_law_gain`` with unicycles) times this factor.
-    deviation_gain: float = 1.0
+    #: slowed by the law's gain (``unicycle_law_gain`` with unicycles) times this factor. Tuned on
+    #: seeds 9000-9019: 1.0 left one unicycle swarm at 1.06 m diameter, 2.0 two; 0.5 none.
+    deviation_gain: float = 0.5
 
     def __post_init__(self):
         if not 0.0 <= self.share <= 1.0:
