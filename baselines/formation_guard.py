@@ -27,8 +27,9 @@ goal's line), so it is slowed with the law. Then it is guarded in two parts (``f
     alpha = largest in [0, 1] with alpha * closing_ik(C) <= allowed_ik + credit_ik for all k,
     s     = largest in [0, 1] with s * closing_ik(R) <= what alpha * C leaves of it,
 
-v' = alpha C + s R, scaled down again to the speed limits. The step-size control (Armijo) runs on
-R only, with the neighbours moving by C. The swarm keeps its common speed; only the motion
+v' = alpha C + s R, scaled down again to the speed limits. The step-size control (Armijo) scales
+R only: its pair terms are those of the neighbours moving by C too; its trunk and goal terms are
+also evaluated for R alone (the trunk guard, after this one, covers all of v'). The swarm keeps its common speed; only the motion
 relative to it is throttled.
 
 Safety: a neighbour may not follow C (its trunk guard, a bar ahead, its robots' lag). Then the

@@ -16,6 +16,13 @@ The command then gets the aggregation expert's treatment: saturation, Armijo ste
 control on the extended local potential, and the clearance guard, extended to trunks: over
 the guard's horizon no trunk clearance may shrink by more than ``guard_fraction`` of itself
 (all of it belongs to the bar: a trunk does not move).
+
+In transit the neighbour guard is formation-aware (``baselines.formation_guard``, default on,
+``FormationGuard``): the goal pull's common part over the agent's neighbourhood, a rigid motion
+of the swarm, passes the Armijo control and the neighbour guard whole; only the motion relative
+to it is controlled and guarded, and the own pull's deviation from it is slowed with the law.
+``FormationGuard(enabled=False)`` gives the expert as it was before (the aggregate preset, which
+has no goal, always runs that).
 """
 
 from __future__ import annotations
