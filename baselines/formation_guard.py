@@ -57,8 +57,8 @@ class FormationGuard:
     #: Clearance (m) below which nothing is credited; the credit reaches ``share`` at twice it.
     margin: float = 0.02
     #: The own pull's deviation from the common one changes the swarm's shape, like the law: it is
-    #: slowed by the law's gain (``unicycle_law_gain`` with unicycles) times this factor. Tuned on
-    #: seeds 9000-9019: 1.0 left one unicycle swarm at 1.06 m diameter, 2.0 two; 0.5 none.
+    #: slowed by the law's gain (``unicycle_law_gain`` with unicycles) times this factor. Chosen on
+    #: seeds 9000-9019 among 0.5, 1.0 and 2.0: only 0.5 reached the goal in every tuning episode.
     deviation_gain: float = 0.5
 
     def __post_init__(self):
