@@ -274,3 +274,25 @@ def test_a_learned_policy_fits_the_orchard_observation_with_its_block():
     checked.check_env(env)  # fits: the layout plus the scenario's block
     with pytest.raises(LayoutMismatchError, match="expects observations of size"):
         checked.check_env(barswarm_v0.parallel_env(scenario="paper_simulation"))
+
+
+def test_a_run_trained_on_the_orchard_loads_back_onto_the_orchard(tmp_path):
+    """config.json records the whole observation (layout plus the orchard's block), which load_policy checks."""
+    pytest.importorskip("stable_baselines3")
+    import json
+
+    from tests.hang import run_module
+    from training import load_policy
+
+    run = tmp_path / "run"
+    tiny = ["--scenario", "orchard_transit", "--env", "max_cycles=20", "--n-envs", "1", "--n-steps", "16"]
+    tiny += ["--batch-size", "32", "--n-epochs", "1", "--total-timesteps", "320", "--eval-freq", "0"]
+    proc = run_module("training.train", *tiny, "--checkpoint-freq", "100000", "--no-progress-bar", "--out", str(run))
+    assert proc.returncode == 0, proc.stderr
+    env = barswarm_v0.parallel_env(scenario="orchard_transit", max_cycles=20)
+    size = env.observation_space("bar_0").shape[0]
+    assert json.loads((run / "config.json").read_text())["observation"]["size"] == size
+    policy = load_policy(run, env=env)
+    obs, _ = env.reset(seed=9001)
+    actions = policy(obs)
+    assert set(actions) == set(env.agents) and all(np.isfinite(a).all() for a in actions.values())
