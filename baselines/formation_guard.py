@@ -29,8 +29,8 @@ goal's line), so it is slowed with the law. Then it is guarded in two parts (``f
 
 v' = alpha C + s R, scaled down again to the speed limits. The step-size control (Armijo) scales
 R only: its pair terms are those of the neighbours moving by C too; its trunk and goal terms are
-also evaluated for R alone (the trunk guard, after this one, covers all of v'). The swarm keeps its common speed; only the motion
-relative to it is throttled.
+also evaluated for R alone (the trunk guard, after this one, covers all of v'). The swarm keeps
+its common speed; only the motion relative to it is throttled.
 
 Safety: a neighbour may not follow C (its trunk guard, a bar ahead, its robots' lag). Then the
 credit is a closing the pair's guard does not cover, so it is tapered to 0 over the clearance,

@@ -69,6 +69,7 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, sce
     env = barswarm_v0.parallel_env(**kwargs)
     base = env.unwrapped
     policy = make_policy("expert" if actions == "expert" else "random", env, seed=0)
+
     def more(k: int, policy_time: float) -> bool:
         return policy_time < budget and k < 100 * min_steps or k < min_steps
 
@@ -199,7 +200,8 @@ def format_table(rows) -> str:
     lines = [head]
     for r in rows:
         lines.append(
-            f"{r['n_bars']:>5} {SCENARIO_LABEL.get(r['scenario'], r['scenario']):>9} {r['topology']:>9} {r['embodiment']:>8} {r['actions']:>7} {r['step_us']:>9.1f} "
+            f"{r['n_bars']:>5} {SCENARIO_LABEL.get(r['scenario'], r['scenario']):>9} {r['topology']:>9} "
+            f"{r['embodiment']:>8} {r['actions']:>7} {r['step_us']:>9.1f} "
             f"{r['floor_us']:>9.1f} {r['step_over_floor']:>8.2f} {r['agent_steps_per_s']:>14,.0f} "
             f"{r['policy_us']:>10.1f}"
         )

@@ -27,7 +27,8 @@ def test_bench_step_writes_json(tmp_path):
     assert {(r["n_bars"], r["topology"], r["trunks"]) for r in orchard} == {(3, "complete", 220), (3, "proximity", 220)}
     for r in orchard:
         key = f"orchard_n3_{r['topology']}_random_step_over_plain"
-        plain = next(p for p in rows if (p["topology"], p["actions"], p["embodiment"]) == (r["topology"], "random", "bar"))
+        same = (r["topology"], "random", "bar")
+        plain = next(p for p in rows if (p["topology"], p["actions"], p["embodiment"]) == same)
         assert result["ratios"][key] == pytest.approx(r["step_us"] / plain["step_us"])
     for r in result["rows"]:
         assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0
