@@ -8,6 +8,7 @@ written out), permutations and padding of the observation, standalone
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -446,3 +447,36 @@ def test_a_run_recorded_before_set_pool_rebuilds_mean_and_max():
     assert rebuilt_policy_kwargs(old)["features_extractor_kwargs"]["pooling"] == ["mean", "max"]
     new = {**old, "policy": {**old["policy"], "pooling": ["sum"]}}
     assert rebuilt_policy_kwargs(new)["features_extractor_kwargs"]["pooling"] == ["sum"]
+
+
+# ----------------------------------------------------------------- the shipped set policy
+@pytest.mark.parametrize("env_kwargs", [sized_kwargs(3), {"n_bars": 10}, sized_kwargs(30)], ids=["N3", "N10", "N30"])
+def test_the_shipped_set_policy_acts_at_any_size_as_its_weights_say(env_kwargs):
+    from baselines.policies import make_policy
+    from training import PRETRAINED_SET_DIR
+
+    assert (PRETRAINED_SET_DIR / "model.zip").stat().st_size < 500_000
+    cfg = json.loads((PRETRAINED_SET_DIR / "config.json").read_text())
+    assert cfg["policy"]["kind"] == "set" and cfg["status"] == "done"
+    env = barswarm_v0.parallel_env(**env_kwargs)
+    policy = make_policy("pretrained_set", env)
+    obs, _ = env.reset(seed=1000)
+    for _ in range(5):
+        stacked = _stack(obs, env.possible_agents)
+        actions = _stack(policy(obs), env.possible_agents)
+        own = cfg["policy"]["own_size"]
+        expected = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"])
+        np.testing.assert_allclose(actions, expected, atol=1e-5)
+        assert np.abs(actions).max() > 0
+        obs, *_ = env.step(dict(zip(env.possible_agents, actions)))
+
+
+def test_the_shipped_set_policy_is_made_by_the_documented_command():
+    from training import PRETRAINED_SET_DIR
+
+    cfg = json.loads((PRETRAINED_SET_DIR / "config.json").read_text())
+    command = cfg["command"].split(" --out ")[0]
+    assert command.startswith("python -m training.train --policy set")
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "set-policy.md").read_text()
+    assert command in " ".join(docs.replace("\\\n", " ").split())
+    assert cfg["wall_time_s"] + cfg["bc"]["seconds"] <= 30 * 60  # the budget: at most 30 minutes of training

@@ -4,12 +4,13 @@
 imports them when called. Modules: ``vec_env`` (the adapter), ``train`` (CLI),
 ``imitation`` (expert demonstrations, behaviour cloning), ``compare`` (CLI),
 ``policy`` (a saved model as a ``policy(observations) -> actions`` callable),
-``pretrained_policy`` (the shipped model, registered as the ``pretrained`` policy).
+``pretrained_policy`` (the shipped models, registered as the ``pretrained`` and
+``pretrained_set`` policies).
 """
 
 from __future__ import annotations
 
 from .loading import load_policy
-from .pretrained_policy import PRETRAINED_DIR  # also registers the "pretrained" policy with baselines.policies
+from .pretrained_policy import PRETRAINED_DIR, PRETRAINED_SET_DIR  # also registers both with baselines.policies
 
-__all__ = ["PRETRAINED_DIR", "load_policy"]
+__all__ = ["PRETRAINED_DIR", "PRETRAINED_SET_DIR", "load_policy"]
