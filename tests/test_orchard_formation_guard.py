@@ -26,16 +26,22 @@ def transit_obs(embodiment="unicycle", steps=60):
     return env, policy, np.stack([obs[a] for a in env.unwrapped.possible_agents]).astype(float)
 
 
-def segment(centre, direction, h):
-    return LineString([centre - h * direction, centre + h * direction])
-
-
-def test_credit_is_the_common_translations_closing_rate_which_the_neighbour_takes_back():
+def transit_terms():
+    """(config, policy, observations, neighbourhood, distances, their gradients, common translation) mid-transit."""
     env, policy, obs = transit_obs()
     cfg = env.unwrapped.config
     nbh = neighbourhood(obs, policy.layout)
     _, d, rate = local_law(nbh, cfg, policy.settings)
     _, common = policy.goal_split(nbh, policy.goal_offset(obs))
+    return cfg, policy, obs, nbh, d, rate, common
+
+
+def segment(centre, direction, h):
+    return LineString([centre - h * direction, centre + h * direction])
+
+
+def test_credit_is_the_common_translations_closing_rate_which_the_neighbour_takes_back():
+    cfg, policy, obs, nbh, d, rate, common = transit_terms()
     eps = 1e-6
     checked = 0
     for i in range(len(obs)):
@@ -58,11 +64,7 @@ def test_credit_is_the_common_translations_closing_rate_which_the_neighbour_take
 
 
 def test_a_common_translation_passes_whole_where_the_plain_guard_slows_it():
-    env, policy, obs = transit_obs()
-    cfg = env.unwrapped.config
-    nbh = neighbourhood(obs, policy.layout)
-    _, d, rate = local_law(nbh, cfg, policy.settings)
-    _, common = policy.goal_split(nbh, policy.goal_offset(obs))
+    cfg, policy, obs, nbh, d, rate, common = transit_terms()
     clearance = d - 2 * cfg.contact_radius
     credit = formation_credit(rate, common[:, :2], clearance, 1.0, policy.formation.margin)
     free = np.all(np.where(nbh.present, clearance, np.inf) >= 2 * policy.formation.margin, axis=1)
