@@ -25,6 +25,8 @@ import numpy as np
 from barswarm_env import barswarm_v0
 from baselines.policies import make_policy
 
+from .mixed_sizes import pad_slots
+
 
 @dataclass
 class Demonstrations:
@@ -212,19 +214,6 @@ class DemoGroup:
     demos: Demonstrations
     n_agents: int
     max_cycles: int
-
-
-def pad_slots(obs: np.ndarray, width: int) -> np.ndarray:
-    """Observations of a smaller swarm widened to ``width`` by appended absent (all-zero) neighbour slots.
-
-    The padding of ``training.mixed_sizes.MixedSizeVecEnv``: the rows are what a group of that
-    VecEnv observes.
-    """
-    if obs.shape[-1] == width:
-        return obs
-    out = np.zeros(obs.shape[:-1] + (width,), dtype=obs.dtype)
-    out[..., : obs.shape[-1]] = obs
-    return out
 
 
 def collect_sized_demonstrations(configs, episodes: int, seed: int, noise: float = 0.0) -> list[DemoGroup]:

@@ -72,6 +72,19 @@ def sized_config(config, n_bars: int, n_slots: int, size_reward: str = "same"):
     )
 
 
+def pad_slots(obs: np.ndarray, width: int) -> np.ndarray:
+    """Observations of a smaller swarm widened to ``width`` by appended absent (all-zero) neighbour slots.
+
+    ``MixedSizeVecEnv`` pads each group's rows so; ``training.imitation`` pads the
+    demonstrations of smaller swarms the same way.
+    """
+    if obs.shape[-1] == width:
+        return obs
+    out = np.zeros(obs.shape[:-1] + (width,), dtype=obs.dtype)
+    out[..., : obs.shape[-1]] = obs
+    return out
+
+
 class MixedSizeVecEnv(VecEnv):
     """Groups of ``n_envs`` copies for each swarm size, one SB3 ``VecEnv`` with a common slot count."""
 
@@ -111,11 +124,7 @@ class MixedSizeVecEnv(VecEnv):
 
     def _pad(self, obs: np.ndarray) -> np.ndarray:
         """One group's observations (rows, its width) as (rows, common width), absent slots appended."""
-        if obs.shape[-1] == self.obs_layout.size:
-            return obs
-        out = np.zeros(obs.shape[:-1] + (self.obs_layout.size,), dtype=np.float32)
-        out[..., : obs.shape[-1]] = obs
-        return out
+        return pad_slots(obs, self.obs_layout.size)
 
     def _locate(self, indices) -> list[tuple[int, int]]:
         """(group, index inside the group) of each requested slot."""
