@@ -137,3 +137,16 @@ def test_split_copies_covers_every_copy_once():
             assert len(parts) == n_workers + 1 and all(parts)
             assert [m for part in parts for m in part] == list(range(n_copies))
     assert split_copies(8, 1) == [[0, 1, 2], [3, 4, 5, 6, 7]]  # the training process takes a smaller share
+
+
+def test_a_worker_whose_training_process_closed_the_pipe_stops_quietly():
+    """On Ctrl-C the training process may close its end before reading a reply (BrokenPipeError once)."""
+    import multiprocessing
+
+    from training.copy_group import _reply
+
+    parent, child = multiprocessing.Pipe()
+    assert _reply(child, ("ok", 1)) and parent.recv() == ("ok", 1)
+    parent.close()
+    assert _reply(child, ("ok", 2)) is False  # no exception, no traceback
+    child.close()

@@ -260,8 +260,8 @@ def _serve(conn, step_signal: StepSignal, copies, n_copies, raw, render_mode, en
                 message = ("ok", ended) if ended else None
             except Exception as exc:  # reported to, and raised in, the training process
                 message = ("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-            if message is not None:
-                conn.send(message)
+            if message is not None and not _reply(conn, message):
+                break
             step_signal.finish(last, message is not None)
             continue
         try:
@@ -275,10 +275,22 @@ def _serve(conn, step_signal: StepSignal, copies, n_copies, raw, render_mode, en
             reply = ("ok", getattr(group, method)(*args))
         except Exception as exc:
             reply = ("error", f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}")
-        conn.send(reply)
-        if method == "close":
+        if not _reply(conn, reply) or method == "close":
             break
     conn.close()
+
+
+def _reply(conn, message) -> bool:
+    """Send ``message`` to the training process; False if it has already closed its end.
+
+    On Ctrl-C the training process may close the pipe before it reads the reply to its last
+    request; the worker then stops quietly instead of printing a BrokenPipeError traceback.
+    """
+    try:
+        conn.send(message)
+    except (BrokenPipeError, ConnectionResetError):
+        return False
+    return True
 
 
 class RemoteCopyGroup:
