@@ -1,4 +1,9 @@
-"""Shared test setup: make the package importable, keep pygame off-screen, start interruptible children."""
+"""Shared test setup: make the package importable, keep pygame off-screen, start interruptible children.
+
+A test module whose import fails (an optional library that is installed but broken, see
+``tests/optional.py``) is collected as one failing test instead of an error that would
+interrupt the collection of the whole suite: every other module still runs.
+"""
 
 import os
 import pathlib
@@ -15,6 +20,43 @@ os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
+
+from tests.optional import BrokenOptionalLibrary  # noqa: E402
+
+
+class ImportFailed(pytest.Item):
+    """Stands for a test module that could not be imported: fails with the reason, names the library."""
+
+    def __init__(self, *, message: str, **kwargs):
+        super().__init__(**kwargs)
+        self.message = message
+
+    def runtest(self) -> None:
+        pytest.fail(self.message, pytrace=False)
+
+    def reportinfo(self):
+        return self.path, None, f"{self.path.name}::{self.name}"
+
+
+class GuardedModule(pytest.Module):
+    """A test module whose import failure becomes a failing item (``ImportFailed``), not a collection error."""
+
+    def collect(self):
+        try:
+            self.obj  # noqa: B018 - imports the module
+        except BrokenOptionalLibrary as exc:
+            return [ImportFailed.from_parent(self, name=f"import {exc.library}", message=str(exc))]
+        except Exception as exc:  # a module-level import error of any other kind: still one failure, not a halt
+            message = f"importing {self.path.name} failed: {type(exc).__name__}: {exc}"
+            return [ImportFailed.from_parent(self, name="import", message=message)]
+        return super().collect()
+
+
+def pytest_pycollect_makemodule(module_path, parent):
+    """Collect every test module through ``GuardedModule``."""
+    if module_path.name != "__init__.py":
+        return GuardedModule.from_parent(parent, path=module_path)
+    return None
 
 
 def _default_sigint() -> None:

@@ -10,6 +10,7 @@ import time
 import pytest
 
 from tests.hang import HANG_TIMEOUT  # noqa: E402
+from tests.optional import require
 
 
 def test_bench_step_writes_json(tmp_path):
@@ -41,8 +42,8 @@ def test_bench_step_writes_json(tmp_path):
 
 
 def test_bench_adapter_writes_json(tmp_path):
-    pytest.importorskip("stable_baselines3")
-    pytest.importorskip("supersuit")
+    require("stable_baselines3")
+    require("supersuit")
     out = tmp_path / "adapter.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "2", "--n-bars", "3"]
     cmd += ["--n-steps", "16", "--repeats", "1", "--n-workers", "0,1", "--out", str(out)]
@@ -66,7 +67,7 @@ def test_bench_adapter_writes_json(tmp_path):
 
 
 def test_bench_parts_writes_json(tmp_path):
-    pytest.importorskip("stable_baselines3")
+    require("stable_baselines3")
     out = tmp_path / "parts.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_parts", "--quick", "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
@@ -107,7 +108,7 @@ def test_signalled_worker_reads_a_pending_wake_up_without_counting_a_round():
 
 # ------------------------------------------------------------------ mpe2 reference
 def test_mpe2_reference_is_the_newest_simple_spread_installed():
-    pytest.importorskip("mpe2")
+    require("mpe2")
     from benchmarks.bench_step import SIMPLE_SPREAD_VERSIONS, bench_mpe2
 
     newest = next(name for name in SIMPLE_SPREAD_VERSIONS if importlib.util.find_spec(f"mpe2.{name}"))
@@ -117,7 +118,7 @@ def test_mpe2_reference_is_the_newest_simple_spread_installed():
 
 
 def test_mpe2_before_1_2_is_read_under_its_old_name(monkeypatch):
-    mpe2 = pytest.importorskip("mpe2")
+    mpe2 = require("mpe2")
     from benchmarks.bench_step import bench_mpe2
 
     current = importlib.import_module("mpe2.simple_spread_v4")

@@ -18,7 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-benchmarl = pytest.importorskip("benchmarl")
+from tests.optional import require
+
+benchmarl = require("benchmarl")
 
 import torch  # noqa: E402
 from benchmarl.algorithms import IppoConfig, MappoConfig  # noqa: E402
@@ -250,6 +252,7 @@ def test_deepsets_and_gnn_models_build_on_barswarm(model, tmp_path):
         task.config["neighbor_sets"] = True
         actor = critic = DeepsetsConfig.get_from_yaml()
     else:
+        require("torch_geometric")  # the gnn extra: skipped where it is not installed, failed where broken
         actor, critic = GnnConfig.get_from_yaml(), MlpConfig.get_from_yaml()
     experiment = Experiment(
         task=task,
@@ -300,3 +303,24 @@ def test_cli_bad_task_field_is_one_line(tmp_path):
     proc = _cli("algorithm=mappo", "task=barswarm/paper_simulation", "task.max_cycles=-1", cwd=tmp_path)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "max_cycles" in proc.stderr, proc.stderr
+
+
+@pytest.mark.parametrize(
+    "model",
+    [{"name": "gnn"}, {"layers": {"l1": {"name": "mlp"}, "l2": {"name": "gnn"}}, "intermediate_sizes": [8]}],
+    ids=["gnn", "layers-with-gnn"],
+)
+def test_asking_for_the_gnn_without_torch_geometric_names_the_missing_library(model, monkeypatch):
+    """The GNN is optional (the gnn extra): without torch_geometric, asking for it is one clear error."""
+    import importlib.util
+
+    from training.benchmarl_run import check_model_libraries
+
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "torch_geometric" else real_find_spec(name, *a)
+    )
+    cfg = {"model": model, "critic_model": {"name": "mlp"}}
+    with pytest.raises(ValueError, match=r"model: the 'gnn' model needs torch_geometric, .*\.\[gnn\]"):
+        check_model_libraries(cfg)
+    check_model_libraries({"model": {"name": "mlp"}, "critic_model": {"name": "deepsets"}})  # others need nothing

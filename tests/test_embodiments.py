@@ -20,6 +20,7 @@ from barswarm_env import BarSwarmConfig, barswarm_v0, embodiments
 from barswarm_env.physics import make_world
 from baselines.swarm_law import SwarmLawPolicy
 from tests import world_frame_bar
+from tests.optional import require
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 KW = {"n_bars": 4, "spawn_size": 3.0}
@@ -164,7 +165,7 @@ def test_new_config_fields_are_validated(field, value):
 
 # ------------------------------------------------------------------- render
 def test_robots_are_drawn_at_the_configured_radius():
-    pytest.importorskip("pygame")
+    require("pygame")
     from barswarm_env.render import ROBOT_COLOUR, SwarmRenderer
 
     renderer = SwarmRenderer("rgb_array", 600, 6.0, 20)  # 100 px per metre

@@ -19,6 +19,7 @@ from baselines.evaluation.aggregate import t_quantile_975
 from baselines.evaluation.metrics import KEYS, METRICS, metric_keys
 from baselines.evaluation.writers import format_stat, read_csv, read_json, size_table, write_csv, write_json
 from tests.hang import HANG_TIMEOUT  # noqa: E402
+from tests.optional import require
 
 
 # ------------------------------------------------------------------ statistic
@@ -184,7 +185,7 @@ def test_compare_sizes_writes_one_table_and_a_plot_per_metric(tmp_path):
 
 def test_compare_sizes_skips_a_model_where_its_layout_does_not_fit(tmp_path):
     """The shipped MLP has 9 neighbour slots: it runs at N = 10 only, with a row that says why not at N = 3."""
-    pytest.importorskip("stable_baselines3")
+    require("stable_baselines3")
     from training import PRETRAINED_DIR
 
     out = tmp_path / "sizes"

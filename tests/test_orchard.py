@@ -10,6 +10,7 @@ from barswarm_env.config import BarSwarmConfig
 from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.render import STATIC_BODY_COLOUR
 from barswarm_env.scenarios.orchard import GOAL_COLOUR, TRUNK
+from tests.optional import require
 from tests.pettingzoo_suites import run_pettingzoo_suites
 from tests.shapely_oracle import bar_segment
 
@@ -278,7 +279,7 @@ def test_a_learned_policy_fits_the_orchard_observation_with_its_block():
 
 def test_a_run_trained_on_the_orchard_loads_back_onto_the_orchard(tmp_path):
     """config.json records the whole observation (layout plus the orchard's block), which load_policy checks."""
-    pytest.importorskip("stable_baselines3")
+    require("stable_baselines3")
     import json
 
     from tests.hang import run_module

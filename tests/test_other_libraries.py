@@ -9,6 +9,7 @@ import pytest
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from barswarm_env import barswarm_v0
+from tests.optional import require
 
 N_BARS, CYCLES = 3, 20
 
@@ -59,7 +60,7 @@ def test_parallel_to_aec_pays_every_bar_on_the_last_bars_turn():
 
 
 def test_supersuit_black_death_never_ends_barswarm_episodes():
-    supersuit = pytest.importorskip("supersuit")
+    supersuit = require("supersuit")
     env = supersuit.black_death_v3(barswarm_v0.parallel_env(n_bars=N_BARS, max_cycles=CYCLES))
     env.reset(seed=0)
     zero = np.zeros(3, dtype=np.float32)
@@ -74,7 +75,7 @@ def test_supersuit_black_death_never_ends_barswarm_episodes():
 
 
 def test_supersuit_normalize_obs_refuses_the_unbounded_observation_space():
-    supersuit = pytest.importorskip("supersuit")
+    supersuit = require("supersuit")
     env = barswarm_v0.parallel_env(n_bars=N_BARS)
     space = env.observation_space("bar_0")
     assert not np.isfinite(space.low).all() and not np.isfinite(space.high).all()

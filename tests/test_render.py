@@ -6,7 +6,9 @@ import pathlib
 import numpy as np
 import pytest
 
-pytest.importorskip("pygame")
+from tests.optional import require
+
+require("pygame")
 
 try:
     from barswarm_env.render import SwarmRenderer

@@ -14,7 +14,9 @@ import gc
 import numpy as np
 import pytest
 
-pygame = pytest.importorskip("pygame")
+from tests.optional import require
+
+pygame = require("pygame")
 
 from barswarm_env import barswarm_v0  # noqa: E402
 

@@ -15,7 +15,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-ray = pytest.importorskip("ray")
+from tests.optional import require
+
+ray = require("ray")
 
 import training  # noqa: E402
 from barswarm_env import barswarm_v0  # noqa: E402

@@ -19,7 +19,9 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+from tests.optional import require
+
+require("stable_baselines3")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
@@ -73,7 +75,7 @@ def test_a_run_of_a_newer_format_is_refused_with_the_reason(old_run):
 
 
 def test_an_rllib_run_of_the_old_trainer_resumes_and_its_checkpoint_loads(tmp_path):
-    pytest.importorskip("ray")
+    require("ray")
     import csv
 
     run = tmp_path / "rllib"

@@ -10,8 +10,9 @@ import sys
 import pytest
 
 from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
+from tests.optional import require
 
-pytest.importorskip("stable_baselines3")
+require("stable_baselines3")
 
 TINY = [
     *("--n-bars", "3", "--env", "max_cycles=16", "--n-envs", "1", "--n-steps", "16", "--batch-size", "48"),

@@ -22,6 +22,7 @@ from barswarm_env.config import EMBODIMENT_PRESETS, SCENARIO_PRESETS
 from barswarm_env.render import STATIC_BODY_COLOUR
 from barswarm_env.scenarios import Scenario, StaticBodies, register, scenario_names, unregister
 from barswarm_env.snapshot import backend_name
+from tests.optional import require
 from tests.pettingzoo_suites import run_pettingzoo_suites
 
 NAME = "walled_square"
@@ -273,7 +274,7 @@ def test_reward_terms_hook_adds_to_the_reward(walled):
 
 def test_render_draws_the_walls(walled):
     """Bars by the right wall (the view follows the swarm): the wall is drawn, the plain scenario draws none."""
-    pytest.importorskip("pygame")
+    require("pygame")
     frames = {}
     for scenario in ("random", walled):
         env = barswarm_v0.parallel_env(scenario=scenario, n_bars=2, spawn_size=2.0, render_mode="rgb_array")

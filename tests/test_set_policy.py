@@ -13,8 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
-torch = pytest.importorskip("torch")
+from tests.optional import require
+
+require("stable_baselines3")
+torch = require("torch")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from barswarm_env.observations import NEIGHBOR, ObservationLayout  # noqa: E402
@@ -413,7 +415,7 @@ def test_cli_misuse_is_one_line(args, message, tmp_path):
 
 
 def test_bench_adapter_has_a_varied_size_row(tmp_path):
-    pytest.importorskip("supersuit")
+    require("supersuit")
     out = tmp_path / "adapter.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_adapter", "--n-envs", "2", "--n-bars", "3", "--n-steps", "8"]
     cmd += ["--repeats", "1", "--n-workers", "0", "--sizes", "3,4", "--out", str(out)]

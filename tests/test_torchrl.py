@@ -8,7 +8,9 @@ seed and actions (observations, state, metrics must match it).
 import numpy as np
 import pytest
 
-torchrl = pytest.importorskip("torchrl")
+from tests.optional import require
+
+torchrl = require("torchrl")
 
 import torch  # noqa: E402
 from torchrl.envs.utils import check_env_specs, step_mdp  # noqa: E402

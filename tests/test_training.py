@@ -8,8 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
-pytest.importorskip("torch")
+from tests.optional import require
+
+require("stable_baselines3")
+require("torch")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from baselines.rollout import run_episode  # noqa: E402
@@ -121,7 +123,7 @@ def test_adapter_attribute_api():
 
 
 def test_adapter_renders_one_tile_per_copy():
-    pytest.importorskip("pygame")
+    require("pygame")
     venv = BarSwarmVecEnv(n_envs=2, seed=0, render_mode="rgb_array", render_size=64, **SMALL)
     venv.reset()
     image = venv.render()
@@ -143,7 +145,7 @@ def test_action_cost_subtracts_squared_clipped_action():
 
 
 def test_supersuit_route_trains_ppo():
-    pytest.importorskip("supersuit")
+    require("supersuit")
     from stable_baselines3 import PPO
 
     from training.vec_env import make_supersuit_vec_env

@@ -7,7 +7,9 @@ parallel env in ``test_training.py``; every array and info must be identical.
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
+from tests.optional import require
+
+require("stable_baselines3")
 
 from training.copy_group import split_copies  # noqa: E402
 from training.vec_env import BarSwarmVecEnv  # noqa: E402
@@ -70,7 +72,7 @@ def test_worker_copies_answer_the_attribute_api():
         np.testing.assert_equal(metrics, reference.env_method("swarm_metrics", indices=[0, 3]))  # NaN == NaN
         with pytest.raises(RuntimeError, match=r"worker process of copies \[1\].*AttributeError"):
             venv.env_method("no_such_method", indices=[3])
-        pytest.importorskip("pygame")
+        require("pygame")
         assert venv.render().shape == (128, 64, 3)  # one tile per copy, the worker's included
     finally:
         venv.close()

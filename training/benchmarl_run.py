@@ -21,8 +21,8 @@ from __future__ import annotations
 import sys
 import warnings
 
-# torch_geometric (imported by BenchMARL's models) uses torch.jit.script, which torch now warns about at
-# import: not ours to fix, and it would turn a one-line CLI error into three lines
+# torch_geometric (imported by BenchMARL's models when it is installed) uses torch.jit.script, which torch
+# warns about at import: not ours to fix, and it would turn a one-line CLI error into three lines
 warnings.filterwarnings("ignore", message=r".*torch\.jit\.script.*", category=FutureWarning)
 # TorchRL says it is tested with PettingZoo 1.24.3 once per sub-env (docs/torchrl-benchmarl.md: the tests pass
 # with the PettingZoo that barswarm installs)
@@ -46,6 +46,31 @@ def load_task(cfg: DictConfig, task_name: str):
     task = task_config_registry[task_name].get_task(OmegaConf.to_container(cfg.task, resolve=True))
     task.env_config()  # validates every field
     return task
+
+
+#: Model names of BenchMARL's configs -> the library each needs beyond the ``benchmarl`` extra, and its extra.
+MODEL_LIBRARIES = {"gnn": ("torch_geometric", "gnn")}
+
+
+def _model_names(model_cfg) -> list[str]:
+    """The model names in a model config (a ``layers/...`` sequence has one per layer)."""
+    if "layers" in model_cfg:
+        return [name for layer in model_cfg["layers"].values() for name in _model_names(layer)]
+    return [model_cfg.get("name")]
+
+
+def check_model_libraries(cfg) -> None:
+    """``ValueError`` (one line) naming the missing library when a model of ``cfg`` needs one not installed."""
+    import importlib.util
+
+    for key in ("model", "critic_model"):
+        for name in _model_names(cfg[key]):
+            library, extra = MODEL_LIBRARIES.get(name, (None, None))
+            if library is not None and importlib.util.find_spec(library) is None:
+                raise ValueError(
+                    f"{key}: the {name!r} model needs {library}, which is not installed: "
+                    f'pip install -e ".[{extra}]" (it caps torch below 2.16: docs/install.md)'
+                )
 
 
 def load_experiment(cfg: DictConfig, task, callbacks=()):
@@ -90,6 +115,7 @@ def hydra_experiment(cfg: DictConfig) -> None:
     task_name = HydraConfig.get().runtime.choices.task
     try:
         task = load_task(cfg, task_name)
+        check_model_libraries(cfg)
     except (ValueError, TypeError) as exc:
         print(f"{PROG}: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         sys.exit(2)

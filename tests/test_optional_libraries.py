@@ -1,0 +1,68 @@
+"""One broken optional library fails its own tests, names itself, and hides nothing else.
+
+Oracle: pytest itself, run in a child process with a broken ``benchmarl`` stub first on the
+path (what a release that breaks at import looks like: torch_geometric on torch 2.16 raised
+``AttributeError`` from inside ``import benchmarl``).
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.hang import HANG_TIMEOUT
+from tests.optional import BrokenOptionalLibrary, installed_version, require
+
+ROOT = Path(__file__).resolve().parents[1]
+SIMULATED = "module 'torch.jit' has no attribute 'script' (simulated)"
+
+
+def _broken_stub(tmp_path: Path, name: str) -> Path:
+    package = tmp_path / name
+    package.mkdir()
+    (package / "__init__.py").write_text(f"raise AttributeError({SIMULATED!r})\n")
+    return tmp_path
+
+
+def _pytest_with_stub(stub_dir: Path, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(stub_dir)}
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", *args]
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=HANG_TIMEOUT)
+
+
+def test_a_broken_benchmarl_fails_its_tests_naming_it_and_the_others_still_run(tmp_path):
+    stub = _broken_stub(tmp_path, "benchmarl")
+    result = _pytest_with_stub(stub, "tests/test_benchmarl.py", "tests/test_readme.py")
+    out = result.stdout
+    assert result.returncode == 1, out + result.stderr
+    assert "Interrupted" not in out and "error" not in out.splitlines()[-1]
+    assert "1 failed, 2 passed" in out.splitlines()[-1]
+    version = installed_version("benchmarl") or "(version unknown)"
+    assert f"benchmarl {version} is installed but `import benchmarl` fails: AttributeError" in out
+    assert "simulated" in out
+
+
+def test_a_broken_benchmarl_leaves_every_other_module_collected(tmp_path):
+    stub = _broken_stub(tmp_path, "benchmarl")
+    result = _pytest_with_stub(stub, "--collect-only", "-m", "")
+    out = result.stdout
+    assert result.returncode == 0, out + result.stderr
+    stand_ins = [line for line in out.splitlines() if line.endswith("::import benchmarl")]
+    assert stand_ins == ["tests/test_benchmarl.py::import benchmarl"]
+    assert "error" not in out.splitlines()[-1]
+    assert "tests/test_geometry.py::" in out and "tests/test_training.py::" in out
+
+
+def test_require_skips_a_library_that_is_not_installed():
+    with pytest.raises(pytest.skip.Exception, match="not installed"):
+        require("barswarm_no_such_library")
+
+
+def test_require_fails_an_installed_library_that_cannot_be_imported(tmp_path, monkeypatch):
+    stub = _broken_stub(tmp_path, "barswarm_broken_library")
+    monkeypatch.syspath_prepend(str(stub))
+    with pytest.raises(BrokenOptionalLibrary, match="barswarm_broken_library .* AttributeError: module 'torch.jit'"):
+        require("barswarm_broken_library")
+    assert not issubclass(BrokenOptionalLibrary, ImportError)  # pytest.importorskip would skip an ImportError
