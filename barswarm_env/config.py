@@ -104,6 +104,9 @@ EMBODIMENT_PRESETS: Mapping[tuple[str, str], dict[str, Any]] = _PresetView(per_e
 MAX_GAIN = 1e6
 #: Physics steps per control step at most (a loop of more would never end in practice).
 MAX_SUBSTEPS = 1000
+#: Longest observation_delay and command_delay (steps): the delay lines hold that many
+#: observations or actions per bar (1000 steps of 10 bars' 67 floats: 2.7 MB).
+MAX_DELAY = 1000
 
 
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
@@ -222,6 +225,34 @@ class BarSwarmConfig:
     #: with the goal's corridor before it enters the rows).
     goal_lateral_weight: float = field(default=3.0, metadata=_positive(high=MAX_GAIN))
     # ---- end of orchard scenarios ---------------------------------------------------------------
+    # ---- imperfect sensing and actuation (barswarm_env/sensing.py, actuation.py; docs/imperfections.md) --
+    # Every default is "perfect": 0 (or False) turns the model off and draws no random number.
+    #: Std (m) of additive Gaussian noise on each observed neighbour's (and trunk's) relative
+    #: position, per axis; the slot's distance is recomputed from the noisy pose.
+    sensing_position_noise: float = field(default=0.0, metadata={"low": 0.0})
+    #: Std (rad) of additive Gaussian noise on each observed neighbour's relative orientation.
+    sensing_orientation_noise: float = field(default=0.0, metadata={"low": 0.0})
+    #: Std (m/s) of additive Gaussian noise on the own velocity reading (v_forward and v_side).
+    sensing_velocity_noise: float = field(default=0.0, metadata={"low": 0.0})
+    #: Std (rad/s) of additive Gaussian noise on the own turn rate reading (omega).
+    sensing_turn_rate_noise: float = field(default=0.0, metadata={"low": 0.0})
+    #: Probability that an observed neighbour is missing from a slot (all zeros, present = 0), per step.
+    sensing_drop_probability: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
+    #: Neighbours farther than this (measured) segment distance (m) are not seen; 0: unlimited.
+    sensing_range: float = field(default=0.0, metadata={"low": 0.0})
+    #: Steps by which every observation lags behind the world (a ring buffer of delay + 1 observations).
+    observation_delay: int = field(default=0, metadata={"int": True, "low": 0, "high": MAX_DELAY})
+    #: True: each bar's lag is drawn per step, uniform in 0 ... observation_delay.
+    observation_delay_random: bool = field(default=False, metadata={"bool": True})
+    #: Steps by which every command lags behind the action given (zero actions at first).
+    command_delay: int = field(default=0, metadata={"int": True, "low": 0, "high": MAX_DELAY})
+    #: Std of multiplicative Gaussian noise on every action component: a * (1 + e).
+    actuation_gain_noise: float = field(default=0.0, metadata={"low": 0.0})
+    #: Std of additive Gaussian noise on every (normalised) action component.
+    actuation_noise: float = field(default=0.0, metadata={"low": 0.0})
+    #: Wheeled carriers (unicycle): each robot delivers 1 - s of its command, s uniform in [0, wheel_slip].
+    wheel_slip: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
+    # ---- end of imperfect sensing and actuation -------------------------------------------------
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
@@ -354,6 +385,11 @@ class BarSwarmConfig:
                 f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
         self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
+        if self.wheel_slip > 0 and not self.embodiment_model.slip_groups:
+            raise ValueError(
+                f"wheel_slip={self.wheel_slip!r} is invalid with embodiment={self.embodiment!r}: it has no "
+                "wheeled carriers; use embodiment='unicycle' or wheel_slip=0"
+            )
         if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
             raise ValueError(
                 f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "

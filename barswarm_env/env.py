@@ -17,10 +17,12 @@ from pettingzoo import ParallelEnv
 
 from . import embodiments, graph
 from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_bounds
+from .actuation import ActuationModel
 from .config import BarSwarmConfig, make_config
 from .errors import ResetNeeded
 from .observations import state_space
 from .scenarios.base import make_scenario
+from .sensing import SensingModel
 from .snapshot import make_backend
 from .swarm_views import SwarmViews
 
@@ -104,6 +106,13 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     fills the rest, see ``BarSwarmConfig``). ``reset(seed, options={"poses": (N, 3)})``
     starts from given poses; every reset builds a new world, so the same seed gives
     the same episode whatever ran before, and a rejected reset changes nothing.
+    Imperfect robots (docs/imperfections.md; every default is perfect, 0 or off):
+    sensing noise ``sensing_position_noise``, ``sensing_orientation_noise`` (the slot's
+    distance recomputed from the noisy pose), ``sensing_velocity_noise``,
+    ``sensing_turn_rate_noise``; lost neighbours ``sensing_drop_probability``,
+    ``sensing_range``; latency ``observation_delay``, ``observation_delay_random``;
+    actuation ``command_delay``, ``actuation_gain_noise``, ``actuation_noise`` and, for
+    unicycles, ``wheel_slip``. All drawn from the env's generator: a seed fixes the episode.
 
     **Infos**: ``{"new_contacts": int, "new_static_contacts": int}`` per agent, from ``reset``
     (0) and ``step``: new contacts with other agents, and (apart) with the scenario's static
@@ -175,6 +184,11 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
                 np.concatenate((base.low, low)), np.concatenate((base.high, high)), dtype=np.float32
             )
         # ---- end scenario plug-in
+        # ---- imperfect sensing and actuation: None when perfect (the default), so nothing is drawn
+        sensing = SensingModel(cfg, self.obs_layout, self.scenario_slices)
+        self._sensing = sensing if sensing.active else None
+        actuation = ActuationModel(cfg, self._action_size, self._embodiment.slip_groups)
+        self._actuation = actuation if actuation.active else None
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -238,7 +252,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         self._last_spread_cycle = None
         self._prev_j = None
         self._clip_warned = False  # ActionOutOfBoundsWarning: once per episode
-        self._refresh()
+        if self._actuation is not None:
+            self._actuation.begin()
+        self._refresh(begin=True)
         self._record_spread()
         if self.render_mode == "human":  # open the window now, not after the first step's physics
             self.render()
@@ -284,7 +300,12 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""
         cfg = self.config
-        if not self._embodiment.commands(act, self._state, self._world, self._backend):
+        applied = act
+        if self._actuation is not None:  # delay and noise act on finite actions only: check them first
+            if not np.isfinite(act).all():
+                raise_not_finite(act, self.agents)
+            applied = self._actuation.apply(act, self.np_random)
+        if not self._embodiment.commands(applied, self._state, self._world, self._backend):
             raise_not_finite(act, self.agents)
         self._episode["actions"].append(act)  # only actions that were applied: pickle replays them
         self._world.advance()
@@ -334,8 +355,8 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
 
     # ---- end scenario plug-in hooks ----
 
-    def _refresh(self) -> None:
-        """Read the world; recompute graph, edge distances, J shares and observations."""
+    def _refresh(self, begin: bool = False) -> None:
+        """Read the world; recompute graph, edge distances, J shares and observations (``begin``: at reset)."""
         self._state = self._world.state()
         self._snap = self._backend.snapshot(self._state, self._static_edges)
         self._all_pairs = None
@@ -345,6 +366,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         if self._scenario_obs:  # scenario plug-in: its block after the embodiment's layout
             extra = self._scenario.observe(self._state, self._snap.theta)
             self._snap.obs = np.concatenate((self._snap.obs, np.asarray(extra, dtype=np.float32)), axis=1)
+        if self._sensing is not None:  # what the bars' sensors make of it (barswarm_env/sensing.py)
+            sense = self._sensing.begin if begin else self._sensing.observe
+            self._snap.obs = sense(self._snap.obs, self.np_random)
 
     def _observations(self) -> dict[str, np.ndarray]:
         return dict(zip(self.possible_agents, self._snap.obs))

@@ -40,6 +40,9 @@ class Embodiment(ABC):
     expert: str | None = None
     #: Env attributes this body adds: name -> ``f(body_state, config)`` (e.g. ``robot_poses``).
     extras: Mapping[str, Callable[[Any, BarSwarmConfig], Any]] = MappingProxyType({})
+    #: Action columns driven by each wheeled carrier, one tuple per carrier (``wheel_slip`` scales
+    #: each carrier's columns by one factor); empty: no wheels, ``wheel_slip`` is refused.
+    slip_groups: tuple[tuple[int, ...], ...] = ()
 
     @property
     def action_size(self) -> int:

@@ -50,6 +50,7 @@ class Unicycle(Embodiment):
     world_bytes_per_bar = 24_000
     expert = "baselines.unicycle:UnicycleExpert"
     extras = {"robot_positions": robot_positions, "robot_poses": robot_poses}
+    slip_groups = ((0, 1), (2, 3))  # robot A drives (q_A, w_A), robot B (q_B, w_B)
 
     # ------------------------------------------------------------------ config
     def thinnest_radius(self, cfg):
