@@ -54,7 +54,8 @@ def test_position_noise_statistics():
     # nothing else of the slot changes but the distance
     for field in (NEIGHBOR.rel_orientation, NEIGHBOR.half_length, NEIGHBOR.present):
         np.testing.assert_allclose(nb[..., field], np.broadcast_to(nb0[..., field], nb[..., field].shape), atol=1e-6)
-    np.testing.assert_array_equal(out[:, :, : layout.own_size], np.broadcast_to(obs[:, : layout.own_size], out[:, :, : layout.own_size].shape))
+    own = slice(0, layout.own_size)
+    np.testing.assert_array_equal(out[..., own], np.broadcast_to(obs[:, own], out[..., own].shape))
 
 
 def test_orientation_noise_statistics():
@@ -80,8 +81,8 @@ def test_noisy_distance_is_the_segment_distance_of_the_noisy_pose():
     for i in range(N):
         own = shapely.LineString([(-h_i[i], 0.0), (h_i[i], 0.0)])
         for slot in nb[i]:
-            rel, (s, c), h_j = slot[NEIGHBOR.rel_position], slot[NEIGHBOR.rel_orientation], slot[NEIGHBOR.half_length][0]
-            u = np.array([c, s])
+            rel, h_j = slot[NEIGHBOR.rel_position], slot[NEIGHBOR.half_length][0]
+            u = slot[NEIGHBOR.rel_orientation][::-1]  # (sin, cos) -> (cos, sin)
             other = shapely.LineString([rel - h_j * u, rel + h_j * u])
             assert slot[NEIGHBOR.distance][0] == pytest.approx(own.distance(other), abs=2e-6)
 
@@ -106,7 +107,8 @@ def test_own_velocity_noise_statistics():
     vel, vel0 = out[..., env.obs_layout.own_velocity], obs[:, env.obs_layout.own_velocity]
     _check_normal(vel[..., OWN_LINEAR] - vel0[:, OWN_LINEAR], 0.02)
     _check_normal(vel[..., OWN_OMEGA] - vel0[:, OWN_OMEGA], 0.2)
-    np.testing.assert_array_equal(out[..., env.obs_layout.neighbors], np.broadcast_to(obs[:, env.obs_layout.neighbors], out[..., env.obs_layout.neighbors].shape))
+    nb = env.obs_layout.neighbors
+    np.testing.assert_array_equal(out[..., nb], np.broadcast_to(obs[:, nb], out[..., nb].shape))
 
 
 def test_drop_rate_and_dropped_slots_look_empty():
@@ -172,7 +174,8 @@ def test_observation_delay_is_exact(k):
 def test_random_delay_draws_every_lag_from_zero_to_k():
     k, steps = 3, 60
     perfect = _rollout(barswarm_v0.parallel_env(n_bars=N).unwrapped, steps)
-    late = _rollout(barswarm_v0.parallel_env(n_bars=N, observation_delay=k, observation_delay_random=True).unwrapped, steps)
+    env = barswarm_v0.parallel_env(n_bars=N, observation_delay=k, observation_delay_random=True).unwrapped
+    late = _rollout(env, steps)
     lags = []
     for t in range(k, len(late)):  # from step k on every lag 0..k is a distinct past step
         for i in range(N):
