@@ -107,6 +107,10 @@ MAX_SUBSTEPS = 1000
 #: Longest observation_delay and command_delay (steps): the delay lines hold that many
 #: observations or actions per bar (1000 steps of 10 bars' 67 floats: 2.7 MB).
 MAX_DELAY = 1000
+#: Upper bound of the noise fields' standard deviations: far beyond any useful value, low enough
+#: that noisy observations (float32) and the distances computed from them stay finite.
+MAX_NOISE = 1e6
+NOISE_RANGE = {"low": 0.0, "high": MAX_NOISE}
 
 
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
@@ -229,13 +233,13 @@ class BarSwarmConfig:
     # Every default is "perfect": 0 (or False) turns the model off and draws no random number.
     #: Std (m) of additive Gaussian noise on each observed neighbour's (and trunk's) relative
     #: position, per axis; the slot's distance is recomputed from the noisy pose.
-    sensing_position_noise: float = field(default=0.0, metadata={"low": 0.0})
+    sensing_position_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Std (rad) of additive Gaussian noise on each observed neighbour's relative orientation.
-    sensing_orientation_noise: float = field(default=0.0, metadata={"low": 0.0})
+    sensing_orientation_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Std (m/s) of additive Gaussian noise on the own velocity reading (v_forward and v_side).
-    sensing_velocity_noise: float = field(default=0.0, metadata={"low": 0.0})
+    sensing_velocity_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Std (rad/s) of additive Gaussian noise on the own turn rate reading (omega).
-    sensing_turn_rate_noise: float = field(default=0.0, metadata={"low": 0.0})
+    sensing_turn_rate_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Probability that an observed neighbour is missing from a slot (all zeros, present = 0), per step.
     sensing_drop_probability: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
     #: Neighbours farther than this (measured) segment distance (m) are not seen; 0: unlimited.
@@ -247,9 +251,9 @@ class BarSwarmConfig:
     #: Steps by which every command lags behind the action given (zero actions at first).
     command_delay: int = field(default=0, metadata={"int": True, "low": 0, "high": MAX_DELAY})
     #: Std of multiplicative Gaussian noise on every action component: a * (1 + e).
-    actuation_gain_noise: float = field(default=0.0, metadata={"low": 0.0})
+    actuation_gain_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Std of additive Gaussian noise on every (normalised) action component.
-    actuation_noise: float = field(default=0.0, metadata={"low": 0.0})
+    actuation_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Wheeled carriers (unicycle): each robot delivers 1 - s of its command, s uniform in [0, wheel_slip].
     wheel_slip: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
     # ---- end of imperfect sensing and actuation -------------------------------------------------
