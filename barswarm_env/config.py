@@ -256,6 +256,12 @@ class BarSwarmConfig:
     actuation_noise: float = field(default=0.0, metadata=NOISE_RANGE)
     #: Wheeled carriers (unicycle): each robot delivers 1 - s of its command, s uniform in [0, wheel_slip].
     wheel_slip: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
+    #: Failed bars (barswarm_env/failures.py): at the start of step failure_step (0: never),
+    #: failure_count live bars drawn at random fail; a failed bar is held still and terminated.
+    failure_step: int = field(default=0, metadata={"int": True, "low": 0})
+    failure_count: int = field(default=1, metadata={"int": True, "low": 1})
+    #: Probability that each live bar fails at the start of each step.
+    failure_rate: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
     # ---- end of imperfect sensing and actuation -------------------------------------------------
 
     def __post_init__(self) -> None:
@@ -389,6 +395,15 @@ class BarSwarmConfig:
                 f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
         self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
+        if self.failure_step > self.max_cycles:
+            raise ValueError(
+                f"failure_step={self.failure_step!r} is invalid with max_cycles={self.max_cycles!r}: the episode "
+                "ends first; must be 0 (no failure) or at most max_cycles"
+            )
+        if self.failure_count > self.n_bars:
+            raise ValueError(
+                f"failure_count={self.failure_count!r} is invalid with n_bars={self.n_bars!r}: must be at most n_bars"
+            )
         if self.wheel_slip > 0 and not self.embodiment_model.slip_groups:
             raise ValueError(
                 f"wheel_slip={self.wheel_slip!r} is invalid with embodiment={self.embodiment!r}: it has no "

@@ -20,6 +20,7 @@ from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_
 from .actuation import ActuationModel
 from .config import BarSwarmConfig, make_config
 from .errors import ResetNeeded
+from .failures import FailureModel
 from .observations import state_space
 from .scenarios.base import make_scenario
 from .sensing import SensingModel
@@ -37,7 +38,7 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     after Carpio et al., "A Distributed Swarm Aggregation Algorithm for Bar
     Shaped Multi-Agent Systems" (docs/paper-departures.md lists the corrections used).
 
-    **Agents**: ``bar_0`` ... ``bar_{N-1}``, all alive until truncation.
+    **Agents**: ``bar_0`` ... ``bar_{N-1}``, all alive until truncation (unless failures are on).
 
     **Action space** (per agent): ``Box(-1, 1, (3,), float32)`` =
     (forward, sideways, turn) in the bar's own frame (x along the bar towards
@@ -97,8 +98,8 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     J = sum over graph edges [a d^2/2 + b/d + k_c phi(theta_i - theta_j)],
     phi = 1 - cos (consensus "paper"), (1 - cos 2x)/4 ("nematic"), 0 ("none").
 
-    **Episode end**: no termination; every agent is truncated after
-    ``max_cycles`` steps.
+    **Episode end**: every agent is truncated after ``max_cycles`` steps; with failed
+    bars on (``failure_step``, ``failure_rate``) a bar that fails is terminated then.
 
     **Arguments**: ``render_mode`` (None, "human", "rgb_array"), an optional
     ``config`` (``BarSwarmConfig``), and any ``BarSwarmConfig`` field as a
@@ -112,7 +113,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     ``sensing_turn_rate_noise``; lost neighbours ``sensing_drop_probability``,
     ``sensing_range``; latency ``observation_delay``, ``observation_delay_random``;
     actuation ``command_delay``, ``actuation_gain_noise``, ``actuation_noise`` and, for
-    unicycles, ``wheel_slip``. All drawn from the env's generator: a seed fixes the episode.
+    unicycles, ``wheel_slip``; failed bars ``failure_step``, ``failure_count``, ``failure_rate``
+    (held still, terminated and removed from ``agents``). All drawn from the env's generator:
+    a seed fixes the episode.
 
     **Infos**: ``{"new_contacts": int, "new_static_contacts": int}`` per agent, from ``reset``
     (0) and ``step``: new contacts with other agents, and (apart) with the scenario's static
@@ -189,6 +192,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         self._sensing = sensing if sensing.active else None
         actuation = ActuationModel(cfg, self._action_size, self._embodiment.slip_groups)
         self._actuation = actuation if actuation.active else None
+        failures = FailureModel(cfg)  # failed bars (barswarm_env/failures.py): None when off
+        self._failures = failures if failures.active else None
+        self._failed = self._newly_failed = np.zeros(cfg.n_bars, dtype=bool)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -254,6 +260,7 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         self._clip_warned = False  # ActionOutOfBoundsWarning: once per episode
         if self._actuation is not None:
             self._actuation.begin()
+        self._failed = self._newly_failed = np.zeros(self.config.n_bars, dtype=bool)
         self._refresh(begin=True)
         self._record_spread()
         if self.render_mode == "human":  # open the window now, not after the first step's physics
@@ -267,11 +274,20 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         agents = self.agents
         act = stack_actions(actions, agents, self._action_size)
         self._clip_warned = self._clip_warned or warn_out_of_bounds(act, agents)
+        rows = None
+        if len(agents) < self.config.n_bars:  # failed bars: only the live ones act, the others' rows are 0
+            rows = np.flatnonzero(~self._failed)
+            act, live = np.zeros((self.config.n_bars, self._action_size)), act
+            act[rows] = live
         obs, reward, new_contacts, truncated = self._advance(act)
+        new_static = self._new_static
+        if rows is not None:
+            obs, reward, new_contacts, new_static = obs[rows], reward[rows], new_contacts[rows], new_static[rows]
         rewards = dict(zip(agents, reward.tolist()))
-        terminations = dict.fromkeys(agents, False)
+        newly = self._newly_failed if rows is None else self._newly_failed[rows]
+        terminations = dict(zip(agents, newly.tolist())) if newly.any() else dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        statics = self._no_static_list if self._new_static is self._no_static else self._new_static.tolist()
+        statics = self._no_static_list if new_static is self._no_static else new_static.tolist()
         infos = {
             a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)
         }
@@ -282,15 +298,19 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
 
         ``actions`` is an (N, action size) array, row k for ``bar_k``. Returns
         ``(observations (N, obs size) float32, rewards (N,) float64, new_contacts (N,) int64,
-        truncated)``: the values ``step`` puts in its dicts (no agent ever terminates).
+        truncated)``: the values ``step`` puts in its dicts. With failed bars (``failure_step``,
+        ``failure_rate``) the arrays keep one row per bar: a failed bar's action row is ignored,
+        its reward is 0 after the step it failed in, and ``failed`` (N,) says which bars failed.
         Same validation, dynamics and episode record (pickle replays it), so the two forms
         can be mixed within an episode. The observation array is the env's own: copy it
         to keep it past the next step. The step's new contacts with static bodies are in
         ``new_static_contacts`` (N,) int64.
         """
         self._require_reset("step_array()")
-        act = action_array(actions, self.agents, self._action_size)
-        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, self.agents)
+        act = action_array(actions, self.possible_agents if self.agents else [], self._action_size)
+        if self._failed.any():  # a failed bar's row is ignored
+            act[self._failed] = 0.0
+        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, self.possible_agents)
         return self._advance(act)
 
     def _require_reset(self, what: str) -> None:
@@ -300,13 +320,20 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """One control step from validated (N, action size) actions; what ``step_array`` returns."""
         cfg = self.config
-        applied = act
-        if self._actuation is not None:  # delay and noise act on finite actions only: check them first
+        failing = self._failures is not None
+        if failing or self._actuation is not None:  # failures, delay and noise draw only for finite actions
             if not np.isfinite(act).all():
-                raise_not_finite(act, self.agents)
+                raise_not_finite(act, self.possible_agents)
+        if failing:  # who fails at the start of this step: from now on held still
+            self._newly_failed = self._failures.draw(self._cycle, self._failed, self.np_random)
+            self._failed = self._failed | self._newly_failed
+        applied = act
+        if self._actuation is not None:
             applied = self._actuation.apply(act, self.np_random)
+        if failing and self._failed.any():
+            applied = np.where(self._failed[:, None], 0.0, applied)
         if not self._embodiment.commands(applied, self._state, self._world, self._backend):
-            raise_not_finite(act, self.agents)
+            raise_not_finite(act, self.possible_agents)
         self._episode["actions"].append(act)  # only actions that were applied: pickle replays them
         self._world.advance()
         events = self._world.step_events
@@ -327,11 +354,15 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
             reward = self._scenario_step(reward)
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
+        if failing and self._failed.any():  # bars failed in an earlier step earn nothing
+            reward = np.where(self._failed & ~self._newly_failed, 0.0, reward)
         self._cycle += 1
         self._record_spread()
         truncated = self._cycle >= cfg.max_cycles
         if truncated:
             self.agents = []
+        elif failing and self._newly_failed.any():  # terminated: they leave the agent list
+            self.agents = [a for a, dead in zip(self.possible_agents, self._failed.tolist()) if not dead]
         if self.render_mode == "human":
             self.render()
         return self._snap.obs, reward, new_contacts, truncated

@@ -12,6 +12,7 @@ import numpy as np
 
 from . import embodiments, graph
 from .columns import ANGLE, OMEGA, VX
+from .failures import failure_metrics
 from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_order
 from .observations import build_state
 from .snapshot import all_pair_distances, pair_distance_extremes
@@ -151,7 +152,15 @@ class SwarmViews:
         }
         metrics.update(self._embodiment.metrics(self._body_state, cfg))
         metrics.update(self._scenario.metrics(self._state, snap.theta))  # scenario plug-in
+        if self._failures is not None:  # failed bars: how many, and whether the live ones aggregate
+            metrics.update(failure_metrics(self._failed, self._state, snap.theta, cfg))
         return metrics
+
+    @property
+    def failed(self) -> np.ndarray:
+        """(N,) bool: the bar has failed (``failure_step``, ``failure_rate``): held still, out of ``agents``."""
+        self._require_reset("failed")
+        return self._failed.copy()
 
     def _record_spread(self) -> None:
         """Note the cycle if the swarm's diameter now exceeds ``aggregation_diameter`` (for time_to_aggregate)."""
