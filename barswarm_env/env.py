@@ -157,6 +157,7 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         self.render_mode = render_mode
         cfg = self.config
         self.possible_agents = [f"bar_{k}" for k in range(cfg.n_bars)]
+        self._index = {a: k for k, a in enumerate(self.possible_agents)}
         self.agents: list[str] = []
         self._embodiment = embodiments.get(cfg.embodiment)
         self.obs_layout = self._embodiment.observation_layout(cfg.n_slots)
@@ -272,6 +273,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     def step(self, actions):
         self._require_reset("step()")
         agents = self.agents
+        if agents and len(agents) < self.config.n_bars and isinstance(actions, dict):
+            # failed bars: their actions are ignored (TorchRL's wrapper sends one for every agent of its group)
+            actions = {a: v for a, v in actions.items() if not (a in self._index and self._failed[self._index[a]])}
         act = stack_actions(actions, agents, self._action_size)
         self._clip_warned = self._clip_warned or warn_out_of_bounds(act, agents)
         rows = None

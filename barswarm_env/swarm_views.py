@@ -157,6 +157,11 @@ class SwarmViews:
         return metrics
 
     @property
+    def failed_bars_possible(self) -> bool:
+        """True if bars can fail in this env's episodes (``failure_step`` or ``failure_rate`` set)."""
+        return self._failures is not None
+
+    @property
     def failed(self) -> np.ndarray:
         """(N,) bool: the bar has failed (``failure_step``, ``failure_rate``): held still, out of ``agents``."""
         self._require_reset("failed")

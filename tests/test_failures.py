@@ -6,9 +6,11 @@ env's own distance matrix for the live diameter, PettingZoo's API, seed and max-
 
 import copy
 import pickle
+import warnings
 
 import numpy as np
 import pytest
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from barswarm_env import BarSwarmConfig, barswarm_v0
 from tests.pettingzoo_suites import run_pettingzoo_suites
@@ -33,8 +35,6 @@ def test_failure_step_terminates_the_drawn_bars_then_and_removes_them():
             assert list(np.flatnonzero(env.unwrapped.failed)) == [int(a.split("_")[1]) for a in dead]
     assert len(env.agents) == 4
     assert env.unwrapped.swarm_metrics()["failed"] == 2
-    with pytest.raises(ValueError, match="unknown or finished agent"):
-        env.step({a: np.zeros(3) for a in env.possible_agents})
 
 
 def test_a_failed_bar_stops_and_stays_in_the_world():
@@ -131,10 +131,19 @@ def test_failures_are_seeded_and_copies_continue():
 
 @pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
 def test_pettingzoo_suites_with_failures(embodiment):
-    kw = {"n_bars": 6, "embodiment": embodiment, "failure_step": 3, "failure_count": 2, "failure_rate": 0.02}
+    # no rate here: max_cycles_test resets unseeded and needs most agents alive after 4 steps
+    kw = {"n_bars": 6, "embodiment": embodiment, "failure_step": 3, "failure_count": 2}
     if embodiment == "unicycle":
         kw["scenario"] = "paper_simulation"
     run_pettingzoo_suites(kw, api_cycles=60, seed_cycles=60)
+
+
+def test_pettingzoo_api_and_seed_tests_with_a_failure_rate():
+    kw = {"n_bars": 6, "failure_rate": 0.05, "actuation_noise": 0.1, "sensing_position_noise": 0.01}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # infinite Box bounds are by design
+        parallel_api_test(barswarm_v0.parallel_env(**kw), num_cycles=100)
+        parallel_seed_test(lambda: barswarm_v0.parallel_env(**kw), num_cycles=100)
 
 
 def test_every_bar_failing_ends_the_episode():
@@ -158,3 +167,15 @@ def test_failure_fields_are_validated():
         BarSwarmConfig(failure_count=0)
     with pytest.raises(TypeError, match="failure_step"):
         BarSwarmConfig(failure_step=2.5)
+
+
+def test_actions_for_failed_bars_are_ignored_unknown_names_still_refused():
+    """TorchRL's wrapper sends an action for every agent of its group: a failed bar's is ignored."""
+    env = barswarm_v0.parallel_env(n_bars=4, failure_step=1, failure_count=2)
+    env.reset(seed=0)
+    env.step({a: np.zeros(3) for a in env.agents})
+    _, rewards, _, _, _ = env.step({a: np.full(3, np.nan) if a not in env.agents else np.zeros(3)
+                                    for a in env.possible_agents})  # fmt: skip
+    assert set(rewards) == set(env.agents)
+    with pytest.raises(ValueError, match="unknown or finished agent"):
+        env.step({**{a: np.zeros(3) for a in env.agents}, "bar_9": np.zeros(3)})

@@ -134,3 +134,18 @@ def test_bad_arguments_are_clear_errors():
         make_torchrl_env(n_barz=3)
     with pytest.raises(TypeError, match="aec"):
         make_torchrl_env(aec="yes")
+
+
+def test_failed_bars_are_masked_and_the_episode_goes_on():
+    """Failures on: a failed bar is done and masked from its step on, and the episode runs to max_cycles."""
+    env = make_torchrl_env(seed=0, n_bars=4, failure_step=3, failure_count=2, max_cycles=10)
+    check_env_specs(env, seed=None)
+    td = env.rollout(10, break_when_any_done=False)
+    done = td["next", "done"].squeeze(-1)
+    assert not done[:9].any() and done[9]  # no reset at the failure: only the time limit ends it
+    mask = td["next", GROUP, "mask"]
+    assert mask[:2].all()
+    dead = ~mask[2]
+    assert int(dead.sum()) == 2 and (mask[2:9] == mask[2]).all()  # at the time limit every bar is done
+    assert td["next", GROUP, "terminated"][2].squeeze(-1)[dead].all()
+    assert (td["next", GROUP, "reward"][3:].squeeze(-1)[:, dead] == 0).all()

@@ -28,6 +28,11 @@ Seeding: ``seed`` is given to the wrapper, which resets the env with it once whe
 it is built (to read the specs); every TorchRL reset after that, the first one
 included, continues that env's random stream. So the first episode starts as a
 PettingZoo env's second reset after ``reset(seed=seed)`` does.
+
+Failed bars (``failure_step``, ``failure_rate``; docs/imperfections.md): the wrapper is built
+with ``use_mask=True`` and ``done_on_any=False``, so a bar that fails is done from its step on,
+``("bar", "mask")`` is False for it, its later observations and rewards are zeros (TorchRL's
+padding of a dead agent), and the episode goes on until every bar is done.
 """
 
 from __future__ import annotations
@@ -154,11 +159,13 @@ def make_torchrl_env(
     maker = barswarm_v0.env if aec else barswarm_v0.parallel_env
     pz_env = maker(render_mode=render_mode, **env_kwargs)
     agents = list(pz_env.possible_agents)
+    failures = _barswarm(pz_env).failed_bars_possible
     env = PettingZooWrapper(
         env=pz_env,
         return_state=True,
         group_map={GROUP: agents},
-        use_mask=aec,
+        use_mask=aec or failures,
+        done_on_any=False if failures else None,  # failed bars: the episode goes on until every bar is done
         categorical_actions=True,
         seed=seed,
         device=device,
