@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
 from barswarm_env import BarSwarmConfig, barswarm_v0
 from tests.pettingzoo_suites import run_pettingzoo_suites
@@ -144,6 +144,7 @@ def test_pettingzoo_api_and_seed_tests_with_a_failure_rate():
         warnings.simplefilter("ignore", UserWarning)  # infinite Box bounds are by design
         parallel_api_test(barswarm_v0.parallel_env(**kw), num_cycles=100)
         parallel_seed_test(lambda: barswarm_v0.parallel_env(**kw), num_cycles=100)
+        api_test(barswarm_v0.env(**kw, failure_step=3, failure_count=2), num_cycles=80)  # the AEC form
 
 
 def test_every_bar_failing_ends_the_episode():
