@@ -400,6 +400,16 @@ class BarSwarmConfig:
                 f"failure_step={self.failure_step!r} is invalid with max_cycles={self.max_cycles!r}: the episode "
                 "ends first; must be 0 (no failure) or at most max_cycles"
             )
+        if self.failure_count != 1 and self.failure_step == 0:
+            raise ValueError(
+                f"failure_count={self.failure_count!r} is invalid with failure_step=0: no bar fails at a given "
+                "step; set failure_step (or leave failure_count at 1)"
+            )
+        if self.observation_delay_random and self.observation_delay == 0:
+            raise ValueError(
+                "observation_delay_random=True is invalid with observation_delay=0: it draws each lag from "
+                "0 ... observation_delay; set observation_delay > 0"
+            )
         if self.failure_count > self.n_bars:
             raise ValueError(
                 f"failure_count={self.failure_count!r} is invalid with n_bars={self.n_bars!r}: must be at most n_bars"

@@ -16,6 +16,8 @@ uniforms every step, then the choice at ``failure_step``; nothing is drawn when 
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 
 #: Config fields of the failure models (off at their defaults).
@@ -45,17 +47,15 @@ def failure_metrics(failed: np.ndarray, state: np.ndarray, theta: np.ndarray, cf
     """``swarm_metrics`` entries when failures are on: how many failed, and whether the live bars aggregate.
 
     ``live_diameter``: the largest segment distance between two live bars (nan with fewer than two),
-    over all their pairs (memory O(L^2) for L live bars); ``live_aggregated``: it is at most
-    ``aggregation_diameter``.
+    by ``snapshot.pair_distance_extremes`` over the live bars (memory O(N)); ``live_aggregated``:
+    it is at most ``aggregation_diameter``.
     """
-    from .geometry import unit
-    from .snapshot import pair_distances
+    from .snapshot import pair_distance_extremes
 
     live = np.flatnonzero(~failed)
-    i, j = np.triu_indices(len(live), 1)
-    if len(i):
-        d = pair_distances(state[:, :2], unit(theta), cfg.half_lengths, live[i], live[j])
-        diameter = float(d.max())
+    if len(live) >= 2:
+        swarm = SimpleNamespace(n_bars=len(live), half_lengths=cfg.half_lengths[live])  # the live bars only
+        diameter = pair_distance_extremes(state[live], theta[live], swarm)[1]
     else:
         diameter = float("nan")
     return {

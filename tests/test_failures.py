@@ -161,7 +161,7 @@ def test_failure_fields_are_validated():
     with pytest.raises(ValueError, match="failure_step=600 is invalid with max_cycles=500"):
         BarSwarmConfig(failure_step=600)
     with pytest.raises(ValueError, match="failure_count=11 is invalid with n_bars=10"):
-        BarSwarmConfig(failure_count=11)
+        BarSwarmConfig(failure_count=11, failure_step=5)
     with pytest.raises(ValueError, match="failure_rate"):
         BarSwarmConfig(failure_rate=1.5)
     with pytest.raises(ValueError, match="failure_count"):
@@ -180,3 +180,10 @@ def test_actions_for_failed_bars_are_ignored_unknown_names_still_refused():
     assert set(rewards) == set(env.agents)
     with pytest.raises(ValueError, match="unknown or finished agent"):
         env.step({**{a: np.zeros(3) for a in env.agents}, "bar_9": np.zeros(3)})
+
+
+def test_fields_that_would_do_nothing_are_refused():
+    with pytest.raises(ValueError, match="failure_count=2 is invalid with failure_step=0"):
+        BarSwarmConfig(failure_count=2)
+    with pytest.raises(ValueError, match="observation_delay_random=True is invalid with observation_delay=0"):
+        BarSwarmConfig(observation_delay_random=True)
