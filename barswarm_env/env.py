@@ -70,7 +70,7 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
       rel_orientation   2      (sin, cos)(theta_j - theta_i), wrapped thetas
       distance          1      exact segment distance d_ij (m)
       half_length       1      h_j (m)
-      present           1      1 for a neighbour, 0 for an empty slot (zeros)
+      present           1      1 for a neighbour, 0 for an empty or missed slot (zeros)
     ==================  =====  ===============================================
 
     With ``embodiment="unicycle"`` the own block grows to 12 and the neighbour
