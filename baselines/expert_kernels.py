@@ -3,8 +3,8 @@
 The expert evaluates the segment distance to every observed neighbour once for
 the law and once per step-size candidate. With every neighbour of a large swarm
 observed (N = 100 bars, 99 slots) that is most of its cost, so when numba is
-installed the pairs go through the env's compiled scalar ``kernels.closest``
-(one fused loop, no temporaries); otherwise ``geometry.segment_closest`` in
+installed (and the env's backend is numba) the pairs go through the env's compiled scalar
+``kernels.closest`` (one fused loop, no temporaries); otherwise ``geometry.segment_closest`` in
 vectorised numpy computes the same (``tests/test_expert_scaling.py`` checks that they agree).
 """
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from barswarm_env import kernels
 from barswarm_env.geometry import segment_closest, unit
+from barswarm_env.snapshot import backend_name
 
 #: Columns of a displacement (x, y, rotation) in the agent's frame.
 DX, DY, DROT = 0, 1, 2
@@ -39,13 +40,16 @@ def _closest_to_slots(disp, rel, u_j, h_i, h_j, out):
                     out[n, c, k, f] = res[f]
 
 
-def closest_to_slots(displacement, rel, u_j, h_i, h_j, compiled: bool = kernels.AVAILABLE):
+def closest_to_slots(displacement, rel, u_j, h_i, h_j, compiled: bool | None = None):
     """``(d, t, u, w)`` for the own bar (midpoint 0, direction (1, 0) before ``displacement``) and every slot.
 
     ``displacement`` is ``[..., T, 3]`` (x, y, rotation) in the agent's frame, ``rel`` and
     ``u_j`` ``[..., K, 2]``, ``h_i`` ``[..., 1]``, ``h_j`` ``[..., K]``; results are ``[..., T, K]``
-    (``w`` ``[..., T, K, 2]``). ``compiled=False`` forces the numpy reference.
+    (``w`` ``[..., T, K, 2]``). ``compiled`` defaults to the env's backend (``snapshot.backend_name``:
+    numba when installed, unless BARSWARM_BACKEND=numpy); ``compiled=False`` forces the numpy reference.
     """
+    if compiled is None:
+        compiled = backend_name() == "numba"
     displacement = np.asarray(displacement, dtype=float)
     lead, n_t, n_k = rel.shape[:-2], displacement.shape[-2], rel.shape[-2]
     if not compiled:

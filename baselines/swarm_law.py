@@ -39,10 +39,13 @@ import numpy as np
 from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
+from barswarm_env.kernels import CONSENSUS_CODES
 from barswarm_env.metrics import barrier_of, consensus_potential, consensus_torque, pair_force, pair_potential
 from barswarm_env.observations import NEIGHBOR
+from barswarm_env.snapshot import backend_name
 
 from .expert_kernels import closest_to_slots
+from .law_kernel import law_velocities
 
 
 def swarm_law(
@@ -197,8 +200,9 @@ def _flat(nbh: Neighbourhood) -> Neighbourhood:
 def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None) -> np.ndarray:
     """Largest candidate factor whose held step lowers the agent's local potential (Armijo), else 0.
 
-    Candidates are tried largest first, each only for the agents no earlier one satisfied.
-    ``d_now`` (``[..., K]``, the law's distances) saves recomputing the present potential.
+    The largest candidate is tried for every agent, then all the others at once for the agents it
+    did not satisfy (two batches whatever the number of candidates); each agent keeps the first
+    that satisfies it. ``d_now`` (``[..., K]``, the law's distances) saves recomputing the present potential.
     """
     lead = np.shape(velocity)[:-1]
     flat, v = _flat(nbh), np.asarray(velocity, dtype=float).reshape(-1, 3)
@@ -207,14 +211,16 @@ def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_no
     else:
         now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0)[:, 0]
     speed_sq = np.einsum("nc,nc->n", v, v)
+    taus = np.asarray(candidates, dtype=float)
     scale, todo = np.zeros(len(v)), np.arange(len(v))
-    for tau in np.asarray(candidates, dtype=float):
-        if not len(todo):
+    for group in (taus[:1], taus[1:]):
+        if not len(todo) or not len(group):
             break
-        value = local_potential(_rows(flat, todo), config, tau * dt * v[todo, None, :])[:, 0]
-        ok = value <= now[todo] - ARMIJO * tau * dt * speed_sq[todo]
-        scale[todo[ok]] = tau
-        todo = todo[~ok]
+        value = local_potential(_rows(flat, todo), config, (group * dt)[:, None] * v[todo, None, :])
+        ok = value <= now[todo, None] - (ARMIJO * group * dt) * speed_sq[todo, None]
+        first, hit = np.argmax(ok, axis=1), ok.any(axis=1)
+        scale[todo[hit]] = group[first[hit]]
+        todo = todo[~hit]
     return scale.reshape(lead)
 
 
@@ -250,6 +256,9 @@ class SwarmLawPolicy:
         self.guard_horizon = self.config.dt + self.adapter.guard_lag(settings)
         # Every possible neighbour has a slot: the law on the graph is always fully observed.
         self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
+        #: The law in one compiled loop over bars (``baselines.law_kernel``) when the env's backend is
+        #: numba (``snapshot.backend_name``: unless BARSWARM_BACKEND=numpy), else the numpy reference.
+        self.compiled = backend_name() == "numba"
 
     def check_slots(self) -> bool:
         """Warn (once per policy) if a bar has more graph neighbours than observation slots; True if it did."""
@@ -270,8 +279,31 @@ class SwarmLawPolicy:
         )
         return True
 
+    def _law_kernel_args(self) -> tuple:
+        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring)."""
+        cfg, settings = self.config, self.settings
+        law = (
+            cfg.attraction, cfg.repulsion, *barrier_of(cfg), cfg.consensus_gain, CONSENSUS_CODES[cfg.consensus],
+            -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
+        )  # fmt: skip
+        limits = (cfg.max_speed, cfg.max_turn_rate, cfg.dt, ARMIJO)
+        guard = (float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction)
+        return (
+            self.layout.kernel_fields, self.layout.n_slots, np.array(law, dtype=float), np.array(limits, dtype=float),
+            np.asarray(settings.step_candidates, dtype=float), np.array(guard, dtype=float),
+        )  # fmt: skip
+
     def body_velocity(self, obs: np.ndarray) -> np.ndarray:
         """Saturated, guarded body-frame velocity (N, 3) for stacked observations (N, size)."""
+        if self.compiled:
+            obs = np.asarray(obs, dtype=float)  # as the numpy path reads them (numba's float32 reads differ)
+            out = np.empty((len(obs), 3))
+            law_velocities(obs, *self._law_kernel_args(), out)
+            return out
+        return self.body_velocity_numpy(obs)
+
+    def body_velocity_numpy(self, obs: np.ndarray) -> np.ndarray:
+        """``body_velocity`` in vectorised numpy (the reference the compiled law is checked against)."""
         cfg = self.config
         nbh = neighbourhood(obs, self.layout)
         velocity, d, rate = local_law(nbh, cfg, self.settings)
@@ -296,7 +328,7 @@ class SwarmLawPolicy:
         self.check_slots()
         obs = np.stack([observations[a] for a in agents])
         act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
-        return {a: act[k].astype(np.float32) for k, a in enumerate(agents)}
+        return dict(zip(agents, act.astype(np.float32)))
 
 
 class ExpertAdapter:
