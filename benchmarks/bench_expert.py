@@ -5,24 +5,31 @@ slots, clearance barrier), rolls the expert out recording its observations and
 actions, timing the policy call alone; then replays the very same actions from
 the same reset, timing ``env.step`` alone (interleaving the two would charge
 each with the other's cache pollution). The ratio policy / step is the number
-to watch: issue target at N = 100 with 99 slots, at most 5. Times are CPU time of
+to watch (issue 25's targets: at most 1 at N = 10, at most 0.5 at N = 100 with 99 slots).
+Each size runs on every backend of ``--backends``: ``numba`` (the compiled env kernels
+and the compiled expert, ``baselines.law_kernel``) and ``numpy`` (``BARSWARM_BACKEND=numpy``:
+the numpy reference of both, what an install without numba runs). Times are CPU time of
 this process (``time.process_time``), so that other programs on a busy machine do
 not enter the ratio (both parts are single-threaded).
 
-    python -m benchmarks.bench_expert                 # N = 10, 30, 100
-    python -m benchmarks.bench_expert --quick --out expert.json
+    python -m benchmarks.bench_expert                 # N = 10, 30, 100, both backends
+    python -m benchmarks.bench_expert --sizes 10,100 --backends numpy --out expert.json
 
-Prints one line per size, then the JSON (also written to --out). Never asserts.
+Prints one line per size and backend, then the JSON (also written to --out), whose
+``ratios`` maps ``"<backend>/n<N>"`` to policy / step. Never asserts.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
 import time
 
 from barswarm_env import barswarm_v0, kernels
 from barswarm_env.sizing import sized_kwargs
+from barswarm_env.snapshot import BACKEND_ENV_VAR
 from baselines.policies import make_policy
 
 from .action_plan import record_plan
@@ -30,20 +37,37 @@ from .report import emit_json, machine
 
 FULL_SIZES = (10, 30, 100)
 QUICK_SIZES = (3, 10)
+BACKENDS = ("numba", "numpy")
 
 
-def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert") -> dict:
-    env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
-    policy = make_policy(policy_name, env, seed=0)
-    plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
-    env_time = 0.0
-    for act in plan:
-        t0 = time.process_time()
-        env.step(act)
-        env_time += time.process_time() - t0
-    env.close()
+@contextlib.contextmanager
+def backend(name: str):
+    """Env and expert built inside run on backend ``name`` (``BARSWARM_BACKEND``), restored after."""
+    old = os.environ.get(BACKEND_ENV_VAR)
+    os.environ[BACKEND_ENV_VAR] = name
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(BACKEND_ENV_VAR, None)
+        else:
+            os.environ[BACKEND_ENV_VAR] = old
+
+
+def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert", backend_name: str = "numba") -> dict:
+    with backend(backend_name):
+        env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
+        policy = make_policy(policy_name, env, seed=0)
+        plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
+        env_time = 0.0
+        for act in plan:
+            t0 = time.process_time()
+            env.step(act)
+            env_time += time.process_time() - t0
+        env.close()
     return {
         "n_bars": n,
+        "backend": backend_name,
         "slots": env.unwrapped.config.n_slots,
         "policy": policy_name,
         "steps": steps,
@@ -58,6 +82,9 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help=f"sizes {QUICK_SIZES}, few steps (a smoke test)")
     p.add_argument("--sizes", default=None, help=f"comma-separated N (default: {','.join(map(str, FULL_SIZES))})")
     p.add_argument("--steps", type=int, default=None, help="timed steps per size (default 200, quick 10)")
+    p.add_argument(
+        "--backends", default=None, help=f"comma-separated, from {','.join(BACKENDS)} (default: those installed)"
+    )
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     try:
@@ -66,23 +93,28 @@ def main(argv=None) -> int:
         sizes = [int(s) for s in text.split(",")] if all(s.strip().isdigit() for s in text.split(",")) else [0]
         if steps < 1 or any(n < 2 for n in sizes):
             raise ValueError(f"--sizes {text!r} / --steps {steps} are invalid: need N >= 2 and steps >= 1")
+        installed = BACKENDS if kernels.AVAILABLE else BACKENDS[1:]
+        backends = installed if args.backends is None else tuple(args.backends.split(","))
+        if not backends or any(b not in installed for b in backends):
+            raise ValueError(f"--backends {args.backends!r} is invalid: choose from {','.join(installed)}")
     except ValueError as exc:
         print(f"bench_expert: error: {exc}", file=sys.stderr)
         return 2
     rows = []
     for n in sizes:
-        row = bench_size(n, steps)
-        rows.append(row)
-        print(
-            f"N={n:4d} slots={row['slots']:3d}  policy {row['policy_us'] / 1e3:8.2f} ms  "
-            f"step {row['step_us'] / 1e3:7.2f} ms  policy/step {row['policy_over_step']:5.2f}",
-            file=sys.stderr,
-        )
+        for name in backends:
+            row = bench_size(n, steps, backend_name=name)
+            rows.append(row)
+            print(
+                f"N={n:4d} slots={row['slots']:3d} {name:>5}  policy {row['policy_us'] / 1e3:8.2f} ms  "
+                f"step {row['step_us'] / 1e3:7.2f} ms  policy/step {row['policy_over_step']:5.2f}",
+                file=sys.stderr,
+            )
     result = {
         "machine": machine(),
         "compiled": kernels.AVAILABLE,
         "rows": rows,
-        "ratios": {str(r["n_bars"]): r["policy_over_step"] for r in rows},
+        "ratios": {f"{r['backend']}/n{r['n_bars']}": r["policy_over_step"] for r in rows},
     }
     emit_json(result, args.out)
     return 0

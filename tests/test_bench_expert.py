@@ -12,20 +12,25 @@ from tests.hang import HANG_TIMEOUT  # noqa: E402
 def test_bench_expert_writes_json(tmp_path):
     out = tmp_path / "expert.json"
     cmd = [sys.executable, "-m", "benchmarks.bench_expert", "--quick", "--sizes", "3,5", "--steps", "3"]
+    cmd += ["--backends", "numpy"]
     proc = subprocess.run(cmd + ["--out", str(out)], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
     result = json.loads(out.read_text())
     assert json.loads(proc.stdout[proc.stdout.index("{") :]) == result
-    assert [(r["n_bars"], r["slots"], r["steps"]) for r in result["rows"]] == [(3, 2, 3), (5, 4, 3)]
+    assert [(r["n_bars"], r["slots"], r["steps"], r["backend"]) for r in result["rows"]] == [
+        (3, 2, 3, "numpy"),
+        (5, 4, 3, "numpy"),
+    ]
     for r in result["rows"]:
         assert r["policy_us"] > 0 and r["step_us"] > 0
         assert r["policy_over_step"] == pytest.approx(r["policy_us"] / r["step_us"])
-    assert result["ratios"] == {str(r["n_bars"]): r["policy_over_step"] for r in result["rows"]}
+    assert result["ratios"] == {f"numpy/n{r['n_bars']}": r["policy_over_step"] for r in result["rows"]}
 
 
-def test_bench_expert_bad_sizes_is_one_line():
+@pytest.mark.parametrize("bad", [["--sizes", "1"], ["--backends", "fortran"]])
+def test_bench_expert_bad_arguments_are_one_line(bad):
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.bench_expert", "--sizes", "1"],
+        [sys.executable, "-m", "benchmarks.bench_expert", *bad],
         capture_output=True,
         text=True,
         timeout=HANG_TIMEOUT,
