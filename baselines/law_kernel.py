@@ -42,10 +42,9 @@ def _potential(d, dtheta, attraction, repulsion, offset, floor, gain, mode):
     """One slot's share of the local potential: ``metrics.pair_potential`` plus ``consensus_potential``."""
     gap = d - offset
     g = max(gap, floor) if floor > 0 else gap
-    slope = -repulsion / (g * g)
     barrier = repulsion / g
-    if floor > 0:
-        barrier = barrier + slope * min(gap - floor, 0.0)
+    if floor > 0 and gap < floor:  # the tangent continuation (numpy adds slope * 0 above the floor)
+        barrier = barrier + (-repulsion / (g * g)) * (gap - floor)
     return 0.5 * attraction * d * d + barrier + kernels._phi(dtheta, gain, mode)
 
 
@@ -142,24 +141,26 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
                 rx[k], ry[k], ux[k], uy[k], hj[k] = 0.0, 2.0 * (1.0 + h), 1.0, 0.0, 1.0
             dth[k] = math.atan2(sin, cos)
         # ---- the law (``local_law``): distances, own-pose gradients, pair forces, consensus
-        vx, vy, vw, torque = 0.0, 0.0, 0.0, 0.0
+        vx, vy, vw = 0.0, 0.0, 0.0
         for k in range(n_slots):
+            terms[k] = 0.0
+            if not present[k]:  # its clearance is unbounded (d = inf): the guard ignores its rate
+                rate[k, 0], rate[k, 1], rate[k, 2] = 0.0, 0.0, 0.0
+                d_law[k] = np.inf
+                continue
             d, t, _, wx, wy = kernels.closest(0.0, 0.0, 1.0, 0.0, h, rx[k], ry[k], ux[k], uy[k], hj[k])
             safe = d if d > 0 else 1.0
             nx, ny = wx / safe, wy / safe
             rate[k, 0], rate[k, 1], rate[k, 2] = nx, ny, h * (2.0 * t - 1.0) * ny
-            if present[k]:
-                gap = d - offset
-                g = max(gap, floor) if floor > 0 else gap
-                force = attraction * d + (-repulsion / (g * g))
-                vx += force * rate[k, 0]
-                vy += force * rate[k, 1]
-                vw += force * rate[k, 2]
-                torque += _torque(dth[k], gain, mode)
-                d_law[k] = d
-            else:
-                d_law[k] = np.inf
-        vx, vy, vw = -vx, -vy, -vw + sign * torque
+            gap = d - offset
+            g = max(gap, floor) if floor > 0 else gap
+            force = attraction * d + (-repulsion / (g * g))
+            vx += force * rate[k, 0]
+            vy += force * rate[k, 1]
+            vw += force * rate[k, 2]
+            terms[k] = _torque(dth[k], gain, mode)
+            d_law[k] = d
+        vx, vy, vw = -vx, -vy, -vw + sign * pairwise_sum(terms, n_slots)
         vx, vy, vw = law_gain * vx, law_gain * vy, law_gain * vw
         # ---- saturation (``saturation_scale``)
         excess = max(math.sqrt(vx * vx + vy * vy) / max_speed, abs(vw) / max_turn)

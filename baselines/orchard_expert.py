@@ -186,7 +186,11 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         return np.min(ratio, axis=-1, initial=1.0)
 
     def step_scale(self, nbh, velocity, h, centres, radius, present, goal):
-        """Largest step candidate whose held step lowers the extended local potential (Armijo), else 0."""
+        """Largest step candidate whose held step lowers the extended local potential (Armijo), else 0.
+
+        As ``swarm_law.step_scale``: the largest candidate for every bar, then all the others at once
+        for the bars it did not satisfy; each bar keeps the first that satisfies it.
+        """
         dt = self.config.dt
         n = len(velocity)
 
@@ -199,12 +203,14 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         everyone = np.arange(n)
         now = potential(everyone, np.zeros((n, 1, 3)))[:, 0]
         speed_sq = np.einsum("nc,nc->n", velocity, velocity)
+        taus = np.asarray(self.settings.step_candidates, dtype=float)
         scale, todo = np.zeros(n), everyone
-        for tau in np.asarray(self.settings.step_candidates, dtype=float):
-            if not len(todo):
+        for group in (taus[:1], taus[1:]):
+            if not len(todo) or not len(group):
                 break
-            value = potential(todo, tau * dt * velocity[todo, None, :])[:, 0]
-            ok = value <= now[todo] - ARMIJO * tau * dt * speed_sq[todo]
-            scale[todo[ok]] = tau
-            todo = todo[~ok]
+            value = potential(todo, (group * dt)[:, None] * velocity[todo, None, :])
+            ok = value <= now[todo, None] - (ARMIJO * group * dt) * speed_sq[todo, None]
+            first, hit = np.argmax(ok, axis=1), ok.any(axis=1)
+            scale[todo[hit]] = group[first[hit]]
+            todo = todo[~hit]
         return scale
