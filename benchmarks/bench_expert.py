@@ -16,7 +16,8 @@ not enter the ratio (both parts are single-threaded).
     python -m benchmarks.bench_expert --sizes 10,100 --backends numpy --out expert.json
 
 Prints one line per size and backend, then the JSON (also written to --out), whose
-``ratios`` maps ``"<backend>/n<N>"`` to policy / step. Never asserts.
+``ratios`` maps ``"<backend>/n<N>"`` to policy / step. ``--scenario orchard_aggregate`` (or
+``orchard_transit``) times the orchard expert on that preset with N bars instead. Never asserts.
 """
 
 from __future__ import annotations
@@ -38,6 +39,15 @@ from .report import emit_json, machine
 FULL_SIZES = (10, 30, 100)
 QUICK_SIZES = (3, 10)
 BACKENDS = ("numba", "numpy")
+#: ``--scenario`` choices: the sized paper simulation (the default), or an orchard preset at N bars
+#: (its own layout and observed slots; the expert is then ``OrchardExpertPolicy``).
+SCENARIOS = ("sized", "orchard_aggregate", "orchard_transit")
+
+
+def env_kwargs(n: int, scenario: str) -> dict:
+    """The env keywords of one row: ``sized_kwargs(n)``, or the orchard preset ``scenario`` with n bars."""
+    base = sized_kwargs(n) if scenario == "sized" else {"scenario": scenario, "n_bars": n}
+    return {**base, "max_cycles": 10**9}
 
 
 @contextlib.contextmanager
@@ -54,9 +64,11 @@ def backend(name: str):
             os.environ[BACKEND_ENV_VAR] = old
 
 
-def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert", backend_name: str = "numba") -> dict:
+def bench_size(
+    n: int, steps: int, warmup: int = 5, policy_name: str = "expert", backend_name: str = "numba", scenario="sized"
+) -> dict:
     with backend(backend_name):
-        env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
+        env = barswarm_v0.parallel_env(**env_kwargs(n, scenario))
         policy = make_policy(policy_name, env, seed=0)
         plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
         env_time = 0.0
@@ -67,6 +79,7 @@ def bench_size(n: int, steps: int, warmup: int = 5, policy_name: str = "expert",
         env.close()
     return {
         "n_bars": n,
+        "scenario": scenario,
         "backend": backend_name,
         "slots": env.unwrapped.config.n_slots,
         "policy": policy_name,
@@ -85,6 +98,7 @@ def main(argv=None) -> int:
     p.add_argument(
         "--backends", default=None, help=f"comma-separated, from {','.join(BACKENDS)} (default: those installed)"
     )
+    p.add_argument("--scenario", default="sized", help=f"one of {', '.join(SCENARIOS)} (default sized)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     try:
@@ -95,6 +109,8 @@ def main(argv=None) -> int:
             raise ValueError(f"--sizes {text!r} / --steps {steps} are invalid: need N >= 2 and steps >= 1")
         installed = BACKENDS if kernels.AVAILABLE else BACKENDS[1:]
         backends = installed if args.backends is None else tuple(args.backends.split(","))
+        if args.scenario not in SCENARIOS:
+            raise ValueError(f"--scenario {args.scenario!r} is invalid: choose from {', '.join(SCENARIOS)}")
         if not backends or any(b not in installed for b in backends):
             raise ValueError(f"--backends {args.backends!r} is invalid: choose from {','.join(installed)}")
     except ValueError as exc:
@@ -103,7 +119,7 @@ def main(argv=None) -> int:
     rows = []
     for n in sizes:
         for name in backends:
-            row = bench_size(n, steps, backend_name=name)
+            row = bench_size(n, steps, backend_name=name, scenario=args.scenario)
             rows.append(row)
             print(
                 f"N={n:4d} slots={row['slots']:3d} {name:>5}  policy {row['policy_us'] / 1e3:8.2f} ms  "

@@ -27,7 +27,7 @@ def test_bench_expert_writes_json(tmp_path):
     assert result["ratios"] == {f"numpy/n{r['n_bars']}": r["policy_over_step"] for r in result["rows"]}
 
 
-@pytest.mark.parametrize("bad", [["--sizes", "1"], ["--backends", "fortran"]])
+@pytest.mark.parametrize("bad", [["--sizes", "1"], ["--backends", "fortran"], ["--scenario", "moon"]])
 def test_bench_expert_bad_arguments_are_one_line(bad):
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.bench_expert", *bad],
@@ -37,3 +37,14 @@ def test_bench_expert_bad_arguments_are_one_line(bad):
     )
     assert proc.returncode == 2
     assert proc.stderr.strip().startswith("bench_expert: error:") and "\n" not in proc.stderr.strip()
+
+
+def test_bench_expert_orchard_rows(tmp_path):
+    out = tmp_path / "orchard.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_expert", "--sizes", "3", "--steps", "2", "--backends", "numpy"]
+    proc = subprocess.run(
+        cmd + ["--scenario", "orchard_transit", "--out", str(out)], capture_output=True, text=True, timeout=HANG_TIMEOUT
+    )
+    assert proc.returncode == 0, proc.stderr
+    [row] = json.loads(out.read_text())["rows"]
+    assert (row["scenario"], row["n_bars"], row["backend"]) == ("orchard_transit", 3, "numpy")
