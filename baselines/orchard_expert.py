@@ -34,6 +34,7 @@ from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard import TRUNK
 
 from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
+from .orchard_kernel import orchard_step_scale
 from .swarm_law import (
     ARMIJO,
     ExpertSettings,
@@ -193,6 +194,8 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         """
         dt = self.config.dt
         n = len(velocity)
+        if self.compiled:
+            return self._compiled_step_scale(nbh, velocity, centres, radius, present, goal)
 
         def potential(rows, disp):
             sub = type(nbh)(*(getattr(nbh, f)[rows] for f in nbh.__dataclass_fields__))
@@ -214,3 +217,26 @@ class OrchardExpertPolicy(SwarmLawPolicy):
             scale[todo[hit]] = group[first[hit]]
             todo = todo[~hit]
         return scale
+
+    def _compiled_step_scale(self, nbh, velocity, centres, radius, present, goal):
+        """``step_scale`` through ``orchard_kernel.orchard_step_scale`` (the same factors)."""
+        cfg = self.config
+        n = len(velocity)
+        law = self._law_kernel_args()[2]
+        has_goal = goal is not None
+        offset, along = goal if has_goal else (np.zeros((n, 2)), np.zeros((n, 2)))
+        orchard = np.array(
+            (
+                cfg.contact_radius, cfg.trunk_repulsion, self.reach, self.reach**2, cfg.clearance_floor,
+                float(has_goal), cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_smoothing**2,
+                cfg.goal_lateral_weight,
+            ),
+            dtype=float,
+        )  # fmt: skip
+        fields = (nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j, nbh.dtheta, nbh.present)
+        out = np.empty(n)
+        orchard_step_scale(
+            np.ascontiguousarray(velocity, dtype=float), fields, (centres, radius, present), (offset, along), law,
+            orchard, np.asarray(self.settings.step_candidates, dtype=float), cfg.dt, ARMIJO, out,
+        )  # fmt: skip
+        return out

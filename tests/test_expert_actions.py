@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from barswarm_env import kernels
+from baselines.swarm_law import neighbourhood
 from tests.data import record_expert_actions as record
 
 DATA = np.load(record.OUT)
@@ -70,4 +71,27 @@ def test_each_action_depends_on_its_own_row_only(name, backend, monkeypatch):
     others = np.arange(len(obs)) != k
     np.testing.assert_array_equal(after[others], before[others])
     assert not np.allclose(after[k], before[k], rtol=0, atol=1e-6)
+    env.close()
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+@pytest.mark.parametrize("name", ["orchard_aggregate_n10_proximity", "orchard_transit_n10_bar"])
+def test_orchard_compiled_step_scale_is_the_numpy_one(name, monkeypatch):
+    """Random commands (many rejected steps) on recorded orchard observations: the compiled Armijo
+    control (``baselines.orchard_kernel``) picks the numpy reference's factor for every bar."""
+    env, policy = _policy(name, "numba", monkeypatch)
+    rng = np.random.default_rng(0)
+    rejected = 0
+    for obs in DATA[f"{name}/obs"]:
+        obs = np.asarray(obs, dtype=float)
+        nbh = neighbourhood(obs, policy.layout)
+        trunks, goal = policy.trunk_view(obs), policy.goal_offset(obs)
+        velocity = rng.normal(0.0, 0.3, (len(obs), 3))
+        args = (nbh, velocity, nbh.h_i[..., 0], *trunks, goal)
+        fast = policy.step_scale(*args)
+        policy.compiled = False
+        np.testing.assert_array_equal(fast, policy.step_scale(*args))
+        policy.compiled = True
+        rejected += int(np.sum(fast < 1.0))
+    assert rejected > 50  # the comparison covers the smaller candidates and the zero factor
     env.close()
