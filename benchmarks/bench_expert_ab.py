@@ -2,7 +2,8 @@
 
 ``bench_expert`` measures one checkout at a time; to compare an expert with the one before it on a
 shared machine, this starts one worker process per checkout for each case (N, backend; the complete
-graph with every neighbour observed, ``sizing.sized_kwargs(N)``). Each worker records the expert's
+graph with every neighbour observed, ``sizing.sized_kwargs(N)``; ``--scenario orchard_transit`` or
+``orchard_aggregate``: that preset with N bars and the orchard expert). Each worker records the expert's
 observations and actions on a seeded rollout, then on every request times one burst of the expert
 on those observations and one burst of ``env.step`` replaying those actions from the same reset
 (process CPU time; the reset is not timed). Bursts alternate between the checkouts, the order
@@ -37,7 +38,7 @@ class HideNumba:
         return None
 
 
-def worker(n: int, steps: int, backend: str) -> None:
+def worker(n: int, steps: int, backend: str, scenario: str) -> None:
     """Record the expert's rollout, then for every line on stdin print 'policy_us step_us' of one burst."""
     import warnings
 
@@ -52,7 +53,8 @@ def worker(n: int, steps: int, backend: str) -> None:
 
     assert kernels.AVAILABLE == (backend == "numba")
     warnings.simplefilter("ignore")
-    env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
+    base = sized_kwargs(n) if scenario == "sized" else {"scenario": scenario, "n_bars": n}
+    env = barswarm_v0.parallel_env(**{**base, "max_cycles": 10**9})
     policy = make_policy("expert", env, seed=0)
     obs, _ = env.reset(seed=0)
     for _ in range(5):  # warm-up (compilation, caches)
@@ -79,11 +81,11 @@ def worker(n: int, steps: int, backend: str) -> None:
         print(policy_us, step_us, flush=True)
 
 
-def compare(dirs: dict[str, str], sizes, backends, rounds: int) -> list[dict]:
+def compare(dirs: dict[str, str], sizes, backends, rounds: int, scenario: str = "sized") -> list[dict]:
     rows, names = [], list(dirs)
     for backend in backends:
         for n in sizes:
-            cmd = [sys.executable, __file__, "--worker", str(n), str(STEPS.get(n, 20)), backend]
+            cmd = [sys.executable, __file__, "--worker", str(n), str(STEPS.get(n, 20)), backend, scenario]
             procs = {
                 k: subprocess.Popen(
                     cmd, cwd=d, env={"PATH": "/usr/bin:/bin", "PYTHONPATH": d}, stdin=subprocess.PIPE,
@@ -102,7 +104,7 @@ def compare(dirs: dict[str, str], sizes, backends, rounds: int) -> list[dict]:
             for p in procs.values():
                 p.stdin.close()
                 p.wait()
-            row = {"backend": backend, "n_bars": n}
+            row = {"scenario": scenario, "backend": backend, "n_bars": n}
             for k in names:
                 policy_us, step_us = min(t[0] for t in times[k]), min(t[1] for t in times[k])
                 row.update({f"{k}_policy_us": round(policy_us, 1), f"{k}_step_us": round(step_us, 1)})
@@ -122,10 +124,13 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", default="10,100", help="comma-separated N (default 10,100)")
     p.add_argument("--backends", default="numba,numpy", help="comma-separated, from numba,numpy")
     p.add_argument("--rounds", type=int, default=7, help="bursts per checkout and case")
-    p.add_argument("--worker", nargs=3, default=None, help=argparse.SUPPRESS)
+    p.add_argument(
+        "--scenario", default="sized", help="sized (default), or orchard_aggregate / orchard_transit with N bars"
+    )
+    p.add_argument("--worker", nargs=4, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
-        worker(int(args.worker[0]), int(args.worker[1]), args.worker[2])
+        worker(int(args.worker[0]), int(args.worker[1]), args.worker[2], args.worker[3])
         return 0
     if not (args.a and args.b):
         p.error("--a and --b are required")
@@ -133,8 +138,10 @@ def main(argv=None) -> int:
     backends = args.backends.split(",")
     if any(b not in ("numba", "numpy") for b in backends) or any(n < 2 for n in sizes):
         p.error(f"--sizes {args.sizes!r} / --backends {args.backends!r}: need N >= 2 and backends numba, numpy")
+    if args.scenario not in ("sized", "orchard_aggregate", "orchard_transit"):
+        p.error(f"--scenario {args.scenario!r} is invalid: choose from sized, orchard_aggregate, orchard_transit")
     dirs = {"a": args.a, "b": args.b}
-    print(json.dumps({"checkouts": dirs, "rows": compare(dirs, sizes, backends, args.rounds)}))
+    print(json.dumps({"checkouts": dirs, "rows": compare(dirs, sizes, backends, args.rounds, args.scenario)}))
     return 0
 
 
