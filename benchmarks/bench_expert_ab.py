@@ -8,7 +8,8 @@ observations and actions on a seeded rollout, then on every request times one bu
 on those observations and one burst of ``env.step`` replaying those actions from the same reset
 (process CPU time; the reset is not timed). Bursts alternate between the checkouts, the order
 reversed every round. It reports per checkout the fastest policy and step bursts and their ratio,
-and the median over rounds of the per-round ratio of policy times b / a.
+the median over rounds of each round's policy / step, and the median over rounds of the
+per-round ratio of policy times b / a.
 
     python -m benchmarks.bench_expert_ab --a /path/to/base --b /path/to/branch [--sizes 10,100]
 
@@ -109,6 +110,8 @@ def compare(dirs: dict[str, str], sizes, backends, rounds: int, scenario: str = 
                 policy_us, step_us = min(t[0] for t in times[k]), min(t[1] for t in times[k])
                 row.update({f"{k}_policy_us": round(policy_us, 1), f"{k}_step_us": round(step_us, 1)})
                 row[f"{k}_policy_over_step"] = round(policy_us / step_us, 3)
+                # the same ratio per round (policy and step bursts back to back), its median: less load noise
+                row[f"{k}_median_policy_over_step"] = round(statistics.median(t[0] / t[1] for t in times[k]), 3)
             for k in names[1:]:
                 ratios = [b[0] / a[0] for b, a in zip(times[k], times[names[0]])]
                 row[f"median_policy_ratio_{k}_over_{names[0]}"] = round(statistics.median(ratios), 3)
