@@ -331,3 +331,32 @@ def first_clear(cand, placed, h_new, h_placed, gap):
         if clear:
             return c
     return -1
+
+
+@njit(cache=True, error_model="numpy")
+def diameter_bounds(pos, theta, h, threshold):
+    """Compiled bound tests of ``metrics.diameter_exceeds`` (graph not complete): 1 if the largest segment
+    distance between two bars exceeds ``threshold``, 0 if it does not, -1 if only the all-pairs maximum can tell."""
+    n = len(pos)
+    mx, my = 0.0, 0.0
+    for i in range(n):
+        mx += pos[i, 0]
+        my += pos[i, 1]
+    mx, my = mx / n, my / n
+    k, r2 = 0, -1.0
+    for i in range(n):
+        ox, oy = pos[i, 0] - mx, pos[i, 1] - my
+        if ox * ox + oy * oy > r2:
+            k, r2 = i, ox * ox + oy * oy
+    if 4.0 * r2 <= threshold * threshold:  # every d_ij <= |p_i - p_j| <= 2 max |p - centroid|
+        return 0
+    for j in range(n):  # d_kj >= |p_k - p_j| - h_k - h_j
+        dx, dy = pos[j, 0] - pos[k, 0], pos[j, 1] - pos[k, 1]
+        if math.sqrt(dx * dx + dy * dy) - h[j] - h[k] > threshold:
+            return 1
+    ux, uy = math.cos(theta[k]), math.sin(theta[k])
+    for j in range(n):  # the farthest bar's exact distances
+        vx, vy = math.cos(theta[j]), math.sin(theta[j])
+        if closest(pos[k, 0], pos[k, 1], ux, uy, h[k], pos[j, 0], pos[j, 1], vx, vy, h[j])[0] > threshold:
+            return 1
+    return -1

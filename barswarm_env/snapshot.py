@@ -21,7 +21,7 @@ from .actions import body_to_world
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
-from .metrics import agent_shares, barrier_of, edge_potential
+from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
 from .scenarios import first_clear_numpy
 
@@ -47,6 +47,8 @@ class NumpyBackend:
 
     #: the spawn sampler's distance test
     first_clear = staticmethod(first_clear_numpy)
+    #: the aggregation record's test: is the swarm's diameter above a threshold
+    diameter_exceeds = staticmethod(diameter_exceeds)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
         self.cfg, self.layout = cfg, layout
@@ -85,6 +87,14 @@ class NumbaBackend:
     """Fused-kernel backend (``kernels``): the same results in two compiled calls per step."""
 
     first_clear = staticmethod(kernels.first_clear)
+
+    @staticmethod
+    def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, max_pair_distance) -> bool:
+        """``metrics.diameter_exceeds`` with its O(N) bound tests in one compiled call (``kernels.diameter_bounds``)."""
+        if edge_d is not None:
+            return bool(len(edge_d) and edge_d.max() > threshold)
+        found = kernels.diameter_bounds(position, theta, half_lengths, threshold)
+        return bool(found) if found >= 0 else bool(max_pair_distance() > threshold)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
         self.cfg, self.layout = cfg, layout

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import embodiments, graph
 from .columns import ANGLE, OMEGA, VX
-from .metrics import cohesion_bound, diameter_exceeds, nematic_order, polar_order
+from .metrics import cohesion_bound, nematic_order, polar_order
 from .observations import build_state
 from .snapshot import all_pair_distances, pair_distance_extremes
 
@@ -159,7 +159,7 @@ class SwarmViews:
         edge_d = snap.edge_d if cfg.topology == "complete" else None
         pos = self._state[:, :2]
         widest = lambda: self._pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
-        if diameter_exceeds(pos, snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest):
+        if self._backend.diameter_exceeds(pos, snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest):
             self._last_spread_cycle = self._cycle
 
     def _time_to_aggregate(self) -> float:

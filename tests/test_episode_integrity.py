@@ -189,14 +189,22 @@ def test_metrics_are_a_pure_read(topology):
     assert m_often["time_to_aggregate"] == pytest.approx(oracle)
 
 
-def test_diameter_bounds_agree_with_the_exact_diameter():
-    """Every branch of the O(N) bound test gives the exact answer (oracle: shapely's all-pairs maximum)."""
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_diameter_bounds_agree_with_the_exact_diameter(backend):
+    """Every branch of the O(N) bound test gives the exact answer (oracle: shapely's all-pairs maximum),
+    in numpy (``metrics.diameter_exceeds``) and compiled (``NumbaBackend.diameter_exceeds``)."""
     import shapely
     from shapely_oracle import bar_segment
 
-    from barswarm_env.metrics import diameter_exceeds
+    from barswarm_env import kernels
+    from barswarm_env.snapshot import NumbaBackend, NumpyBackend
+
+    if backend == "numba" and not kernels.AVAILABLE:
+        pytest.skip("numba is not installed")
+    diameter_exceeds = (NumbaBackend if backend == "numba" else NumpyBackend).diameter_exceeds
 
     rng = np.random.default_rng(0)
+    fallbacks = []
     for trial in range(200):
         n = int(rng.integers(2, 12))
         spread = rng.choice([0.2, 1.0, 3.0])
@@ -205,5 +213,8 @@ def test_diameter_bounds_agree_with_the_exact_diameter():
         segs = [bar_segment(p, hk) for p, hk in zip(poses, h)]
         exact = max(shapely.distance(a, b) for k, a in enumerate(segs) for b in segs[k + 1 :])
         for threshold in (exact * 0.5, exact - 1e-9, exact + 1e-9, exact * 2.0):
-            got = diameter_exceeds(poses[:, :2], poses[:, 2], h, threshold, None, lambda e=exact: e)
+            widest = lambda e=exact: fallbacks.append(e) or e  # noqa: E731
+            got = diameter_exceeds(poses[:, :2], poses[:, 2], h, threshold, None, widest)
             assert got == (exact > threshold), (trial, threshold, exact)
+    # the bounds decide most cases themselves (the all-pairs fallback alone would pass the loop above)
+    assert 0 < len(fallbacks) < 0.5 * 200 * 4
