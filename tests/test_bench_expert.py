@@ -48,3 +48,21 @@ def test_bench_expert_orchard_rows(tmp_path):
     assert proc.returncode == 0, proc.stderr
     [row] = json.loads(out.read_text())["rows"]
     assert (row["scenario"], row["n_bars"], row["backend"]) == ("orchard_transit", 3, "numpy")
+
+
+def test_bench_expert_ab_compares_two_checkouts(tmp_path):
+    """Both sides of the comparison are this checkout: the rows carry both sides' times and ratios."""
+    import pathlib
+
+    root = str(pathlib.Path(__file__).resolve().parents[1])
+    cmd = [sys.executable, "-m", "benchmarks.bench_expert_ab", "--a", root, "--b", root, "--sizes", "3"]
+    proc = subprocess.run(
+        cmd + ["--backends", "numpy", "--rounds", "2"], capture_output=True, text=True, timeout=HANG_TIMEOUT, cwd=root
+    )
+    assert proc.returncode == 0, proc.stderr
+    [row] = json.loads(proc.stdout.splitlines()[-1])["rows"]
+    assert (row["scenario"], row["backend"], row["n_bars"]) == ("sized", "numpy", 3)
+    for side in ("a", "b"):
+        assert row[f"{side}_policy_us"] > 0 and row[f"{side}_step_us"] > 0
+        assert row[f"{side}_policy_over_step"] == pytest.approx(row[f"{side}_policy_us"] / row[f"{side}_step_us"], 1e-2)
+    assert row["median_policy_ratio_b_over_a"] > 0

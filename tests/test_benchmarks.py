@@ -152,3 +152,14 @@ def test_bench_orchard_writes_json(tmp_path):
     rows = json.loads(out.read_text())["rows"]
     assert [(r["n"], r["topology"], r["trunks"]) for r in rows] == [(3, "complete", 12)]
     assert rows[0]["ratio"] > 0
+
+
+def test_bench_step_parts_writes_json():
+    cmd = [sys.executable, "-m", "benchmarks.bench_step_parts", "--n", "3", "--reps", "60"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    rows = json.loads(proc.stdout)["rows"]
+    assert [(r["topology"], r["n_bars"]) for r in rows] == [("complete", 3), ("proximity", 3)]
+    assert all(v > 0 for r in rows for k, v in r.items() if k not in ("topology", "n_bars"))
+    bad = subprocess.run(cmd[:3] + ["--n", "1"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert bad.returncode == 2 and bad.stderr.startswith("bench_step_parts: error:")
