@@ -61,7 +61,6 @@ def _local_value(n, px, py, rot, nbh, trunks, goal, law, orchard, slot_terms, tr
         rx, ry = px - off[n, 0], py - off[n, 1]
         wx = rx * along[n, 0] + ry * along[n, 1]
         wy = (rx * -along[n, 1] + ry * along[n, 0]) * lateral
-        wx = wx * 1.0
         extra = extra + g_gain * (math.sqrt((wx * wx + wy * wy) + smoothing_sq) - smoothing)
     return pairwise_sum(slot_terms, k_slots) + extra
 
