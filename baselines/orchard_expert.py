@@ -34,6 +34,7 @@ from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard import TRUNK
 
 from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
+from .orchard_kernel import orchard_step_scale
 from .swarm_law import (
     ARMIJO,
     ExpertSettings,
@@ -186,9 +187,15 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         return np.min(ratio, axis=-1, initial=1.0)
 
     def step_scale(self, nbh, velocity, h, centres, radius, present, goal):
-        """Largest step candidate whose held step lowers the extended local potential (Armijo), else 0."""
+        """Largest step candidate whose held step lowers the extended local potential (Armijo), else 0.
+
+        As ``swarm_law.step_scale``: the largest candidate for every bar, then all the others at once
+        for the bars it did not satisfy; each bar keeps the first that satisfies it.
+        """
         dt = self.config.dt
         n = len(velocity)
+        if self.compiled:
+            return self._compiled_step_scale(nbh, velocity, centres, radius, present, goal)
 
         def potential(rows, disp):
             sub = type(nbh)(*(getattr(nbh, f)[rows] for f in nbh.__dataclass_fields__))
@@ -199,12 +206,37 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         everyone = np.arange(n)
         now = potential(everyone, np.zeros((n, 1, 3)))[:, 0]
         speed_sq = np.einsum("nc,nc->n", velocity, velocity)
+        taus = np.asarray(self.settings.step_candidates, dtype=float)
         scale, todo = np.zeros(n), everyone
-        for tau in np.asarray(self.settings.step_candidates, dtype=float):
-            if not len(todo):
+        for group in (taus[:1], taus[1:]):
+            if not len(todo) or not len(group):
                 break
-            value = potential(todo, tau * dt * velocity[todo, None, :])[:, 0]
-            ok = value <= now[todo] - ARMIJO * tau * dt * speed_sq[todo]
-            scale[todo[ok]] = tau
-            todo = todo[~ok]
+            value = potential(todo, (group * dt)[:, None] * velocity[todo, None, :])
+            ok = value <= now[todo, None] - (ARMIJO * group * dt) * speed_sq[todo, None]
+            first, hit = np.argmax(ok, axis=1), ok.any(axis=1)
+            scale[todo[hit]] = group[first[hit]]
+            todo = todo[~hit]
         return scale
+
+    def _compiled_step_scale(self, nbh, velocity, centres, radius, present, goal):
+        """``step_scale`` through ``orchard_kernel.orchard_step_scale`` (the same factors)."""
+        cfg = self.config
+        n = len(velocity)
+        law = self._law_kernel_args()[2]
+        has_goal = goal is not None
+        offset, along = goal if has_goal else (np.zeros((n, 2)), np.zeros((n, 2)))
+        orchard = np.array(
+            (
+                cfg.contact_radius, cfg.trunk_repulsion, self.reach, self.reach**2, cfg.clearance_floor,
+                float(has_goal), cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_smoothing**2,
+                cfg.goal_lateral_weight,
+            ),
+            dtype=float,
+        )  # fmt: skip
+        fields = (nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j, nbh.dtheta, nbh.present)
+        out = np.empty(n)
+        orchard_step_scale(
+            np.ascontiguousarray(velocity, dtype=float), fields, (centres, radius, present), (offset, along), law,
+            orchard, np.asarray(self.settings.step_candidates, dtype=float), cfg.dt, ARMIJO, out,
+        )  # fmt: skip
+        return out
