@@ -5,7 +5,8 @@ several seeds, prints a table (metric x policy, mean and 95 % confidence interva
 over episodes, ``baselines.evaluation``) and, with ``--out DIR``, writes
 ``summary.json``, ``summary.csv``, ``summary.md``, Fig. 1-style plots per policy,
 a comparison plot and, with ``--gif``, an animation. ``--sizes`` runs a size
-sweep instead (``baselines.size_sweep``).
+sweep instead (``baselines.size_sweep``), ``--sweep FIELD=v1,v2,...`` degradation curves
+over one config field (``baselines.field_sweep``, with ``--sizes`` at each size).
 
 ``--out`` must be new or empty (``--overwrite`` replaces only the files listed in
 ``RESULT_FILES``). Each finished episode is appended to ``episodes.jsonl`` as it ends;
@@ -54,6 +55,10 @@ def write_gif(frames, path: Path, fps: int) -> Path:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    if args.sweep is not None:
+        from .field_sweep import run_from_args as run_field_sweep
+
+        return run_field_sweep(args)
     if args.sizes is not None:
         return run_from_args(args)
     try:

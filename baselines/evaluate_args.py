@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from .cli import OneLineParser, parse_env_overrides
+from .evaluation.field_sweep import FIELD_SWEEP_FILES
 from .evaluation.options import add_run_options
 from .evaluation.sizes import SWEEP_FILES
 from .policies import DEFAULT_POLICIES, POLICIES
@@ -24,6 +25,7 @@ RESULT_FILES = (
     r"comparison\.png",
     r"episode_.+\.gif",
     *SWEEP_FILES,
+    *FIELD_SWEEP_FILES,
 )
 #: Frames per second of the ``--gif`` animation.
 GIF_FPS = 20
@@ -41,6 +43,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topology", default=None, help="complete | ring | random | proximity")
     p.add_argument("--consensus", default=None, help="paper | nematic | none")
     p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
+    p.add_argument(
+        "--sweep",
+        default=None,
+        metavar="FIELD=V1,V2,...",
+        help="degradation curves: run every value of one config field (baselines.field_sweep); with --sizes per size",
+    )
     add_run_options(p, episodes=5, out_required=False)
     return p
 
