@@ -9,6 +9,11 @@ there are workers), so a step moves no observation through a pipe: the
 training process raises each worker's step counter (``StepSignal``) and gets a
 message back only for the copies whose episode ended.
 
+Failed bars (``failure_step``, ``failure_rate``): ``SlotArrays.status`` says per slot whether
+its bar is live, failed in this step (``FAILED_NOW``: the slot's episode ends, terminated) or
+failed earlier (``PADDED``: its observation row is written as zeros); a copy whose bars have
+all failed ends like one that reached the time limit (reported and reset at once).
+
 Seeds: copy m's episode e starts from ``reset(seed=base + m + e * M)``; the
 base seed and each copy's episode counter live in the shared arrays too, so
 the training process and the workers agree on them without messages.
@@ -28,6 +33,9 @@ import numpy as np
 
 from barswarm_env import barswarm_v0
 
+#: ``SlotArrays.status`` values: the bar is live, failed in this step, or failed in an earlier step (padded).
+LIVE, FAILED_NOW, PADDED = 0, 1, 2
+
 
 @dataclass
 class SlotArrays:
@@ -39,6 +47,10 @@ class SlotArrays:
     new_contacts: np.ndarray  # (M N,) int64
     episode: np.ndarray  # (M,) int64: index of each copy's next episode
     base_seed: np.ndarray  # (1,) int64
+    status: np.ndarray  # (M N,) int8: LIVE, FAILED_NOW or PADDED
+    returns: np.ndarray  # (M N,) float64: each slot's return in the current episode
+    lengths: np.ndarray  # (M,) int64: steps of each copy's current episode
+    started: np.ndarray  # (M,) float64: time.perf_counter() at each copy's reset
 
     @classmethod
     def allocate(cls, n_copies: int, n_agents: int, obs_size: int, action_size: int, ctx=None) -> SlotArrays:
@@ -51,6 +63,10 @@ class SlotArrays:
             "new_contacts": ((slots,), np.int64, ctypes.c_int64),
             "episode": ((n_copies,), np.int64, ctypes.c_int64),
             "base_seed": ((1,), np.int64, ctypes.c_int64),
+            "status": ((slots,), np.int8, ctypes.c_int8),
+            "returns": ((slots,), np.float64, ctypes.c_double),
+            "lengths": ((n_copies,), np.int64, ctypes.c_int64),
+            "started": ((n_copies,), np.float64, ctypes.c_double),
         }
         arrays = {}
         for name, (shape, dtype, ctype) in shapes.items():
@@ -69,7 +85,7 @@ class SlotArrays:
 
 @dataclass
 class EndedEpisode:
-    """A copy whose episode was truncated in this step and that was reset at once."""
+    """A copy whose episode ended in this step (time limit, or every bar failed) and that was reset at once."""
 
     copy: int
     terminal_obs: np.ndarray  # (N, obs size): the last observation of the ended episode
@@ -77,6 +93,7 @@ class EndedEpisode:
     length: int
     seconds: float
     reset_infos: list[dict]  # per slot, from the new episode's reset
+    status: np.ndarray  # (N,) int8: each slot's SlotArrays.status in the ending step
 
 
 class CopyGroup:
@@ -93,14 +110,8 @@ class CopyGroup:
             raise ValueError(f"copies={copies!r} is invalid: a group's copies must be consecutive")
         self._rows = slice(first * n, (last + 1) * n)  # the group's slots in the shared arrays
         self._slices = {m: slice(m * n, (m + 1) * n) for m in self.copies}
-        self._returns = np.zeros(len(self.copies) * n)  # episode return of each of the group's slots
-        self._lengths = np.zeros(len(self.copies), dtype=np.int64)
-        self._started = dict.fromkeys(self.copies, 0.0)
-
-    def _local_rows(self, m: int) -> slice:
-        """Copy m's rows in the group's own arrays."""
-        k = m - self.copies[0]
-        return slice(k * self.n_agents, (k + 1) * self.n_agents)
+        self._copy_rows = slice(first, last + 1)
+        self._failing = {m: env.unwrapped.failed_bars_possible for m, env in self.envs.items()}
 
     def _reset_copy(self, m: int, options: dict | None) -> list[dict]:
         arrays = self.arrays
@@ -109,9 +120,10 @@ class CopyGroup:
         obs, infos = env.reset(seed=seed, options=options or None)
         arrays.episode[m] += 1
         arrays.obs[self._slices[m]] = np.stack([obs[a] for a in env.possible_agents])
-        self._returns[self._local_rows(m)] = 0.0
-        self._lengths[m - self.copies[0]] = 0
-        self._started[m] = time.perf_counter()
+        arrays.status[self._slices[m]] = LIVE
+        arrays.returns[self._slices[m]] = 0.0
+        arrays.lengths[m] = 0
+        arrays.started[m] = time.perf_counter()
         return [dict(infos.get(a, {})) for a in env.possible_agents]
 
     def reset(self, options: dict[int, dict]) -> list[list[dict]]:
@@ -119,28 +131,40 @@ class CopyGroup:
         return [self._reset_copy(m, options.get(m)) for m in self.copies]
 
     def step(self) -> list[EndedEpisode]:
-        """Step every copy from the shared actions; reset (and report) the copies whose episode ended."""
+        """Step every copy from the shared actions; reset (and report) the copies whose episode ended.
+
+        A copy ends at the time limit or when all its bars have failed. Slots whose bar failed in
+        an earlier step get a zero observation row (``PADDED``); see ``SlotArrays.status``.
+        """
         arrays = self.arrays
         ended = []
         for m in self.copies:
             rows = self._slices[m]
-            obs, reward, new_contacts, truncated = self.envs[m].step_array(arrays.actions[rows])
+            env = self.envs[m]
+            obs, reward, new_contacts, truncated = env.step_array(arrays.actions[rows])
             arrays.obs[rows] = obs
             arrays.rewards[rows] = reward
             arrays.new_contacts[rows] = new_contacts
-            if truncated:
+            all_failed = False
+            if self._failing[m]:
+                failed = env.unwrapped.failed
+                before = arrays.status[rows] != LIVE
+                arrays.status[rows] = np.where(failed, np.where(before, PADDED, FAILED_NOW), LIVE)
+                arrays.obs[rows][before] = 0.0
+                all_failed = bool(failed.all())
+            if truncated or all_failed:
                 ended.append(m)
-        self._returns += arrays.rewards[self._rows]  # the group's rows, in one operation
-        self._lengths += 1
+        arrays.returns[self._rows] += arrays.rewards[self._rows]  # the group's rows, in one operation
+        arrays.lengths[self._copy_rows] += 1
         return [self._end_episode(m) for m in ended]
 
     def _end_episode(self, m: int) -> EndedEpisode:
-        """Every agent of a copy ends together (barswarm only truncates): report and reset it."""
-        rows, local = self._slices[m], self._local_rows(m)
-        terminal = self.arrays.obs[rows].copy()
-        returns, length = self._returns[local].copy(), int(self._lengths[m - self.copies[0]])
-        seconds = round(time.perf_counter() - self._started[m], 6)
-        return EndedEpisode(m, terminal, returns, length, seconds, self._reset_copy(m, None))
+        """Report and reset copy m, whose episode ended in this step (time limit, or every bar failed)."""
+        rows, arrays = self._slices[m], self.arrays
+        terminal, status = arrays.obs[rows].copy(), arrays.status[rows].copy()
+        returns, length = arrays.returns[rows].copy(), int(arrays.lengths[m])
+        seconds = round(time.perf_counter() - arrays.started[m], 6)
+        return EndedEpisode(m, terminal, returns, length, seconds, self._reset_copy(m, None), status)
 
     # ---------------------------------------------- attributes of one copy
     def get_attr(self, m: int, name: str) -> Any:

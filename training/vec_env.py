@@ -15,6 +15,14 @@ SB3 conventions:
   limit, not a terminal state), and ``episode = {"r", "l", "t"}`` (the slot's
   return and length, as SB3's ``Monitor`` would write, so ``ep_rew_mean`` is
   logged without a ``VecMonitor``), and the copy is reset at once.
+* Failed bars (``failure_step``, ``failure_rate``): a bar's slot ends its episode in the step
+  its bar fails, as a terminal state: ``dones[i] = True``, ``terminal_observation`` (that step's
+  observation), ``episode`` (its return and length so far) and no ``TimeLimit.truncated`` (SB3
+  does not bootstrap its value). Until its copy resets, the slot is padded: observation zeros,
+  reward 0, done False (its action is ignored); when the copy resets (every bar failed, or
+  the time limit), a padded slot is done again, terminal, with ``terminal_observation`` zeros
+  and no ``episode`` info, so the padding never bootstraps into the next episode. A bar that
+  fails in the time limit's step is reported terminated, not truncated.
 * Seeding: episode ``e`` of copy ``m`` starts from ``reset(seed=seed + m + e * M)``
   (``e`` counts from ``first_episode``), so a run's training seeds are the
   contiguous range ``seed ... seed + M * episodes - 1`` (``seeds_used``).
@@ -34,6 +42,7 @@ tutorial route, as an alternative.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -41,7 +50,16 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from barswarm_env import barswarm_v0
 
-from .copy_group import CopyGroup, RemoteCopyGroup, SlotArrays, split_copies, worker_context
+from .copy_group import (
+    FAILED_NOW,
+    LIVE,
+    PADDED,
+    CopyGroup,
+    RemoteCopyGroup,
+    SlotArrays,
+    split_copies,
+    worker_context,
+)
 
 
 class BarSwarmVecEnv(VecEnv):
@@ -159,17 +177,27 @@ class BarSwarmVecEnv(VecEnv):
         for remote in self._remotes:
             ended += remote.finish_step()
         arrays, n = self._arrays, self.n_agents
+        obs = arrays.obs.copy()
         infos = [{"new_contacts": c} for c in arrays.new_contacts.tolist()]
         dones = np.zeros(self.num_envs, dtype=bool)
+        for slot in np.flatnonzero(arrays.status == FAILED_NOW).tolist():  # its bar failed: terminated
+            m = slot // n
+            dones[slot] = True
+            infos[slot]["terminal_observation"] = obs[slot].copy()
+            seconds = round(time.perf_counter() - float(arrays.started[m]), 6)
+            infos[slot]["episode"] = {"r": float(arrays.returns[slot]), "l": int(arrays.lengths[m]), "t": seconds}
+            obs[slot] = 0.0  # padded from now on, until its copy resets
         for end in ended:
             rows = slice(end.copy * n, (end.copy + 1) * n)
             dones[rows] = True
             for k, info in enumerate(infos[rows]):
                 info["terminal_observation"] = end.terminal_obs[k]
-                info["TimeLimit.truncated"] = True
-                info["episode"] = {"r": float(end.returns[k]), "l": end.length, "t": end.seconds}
+                if end.status[k] == LIVE:  # the time limit
+                    info["TimeLimit.truncated"] = True
+                if end.status[k] != PADDED:  # a padded slot's episode was reported when its bar failed
+                    info["episode"] = {"r": float(end.returns[k]), "l": end.length, "t": end.seconds}
                 info.update(end.reset_infos[k])
-        return arrays.obs.copy(), arrays.rewards.copy(), dones, infos
+        return obs, arrays.rewards.copy(), dones, infos
 
     def close(self) -> None:
         if self._closed:
