@@ -1,7 +1,8 @@
 """The SB3 and RLlib routes run an episode in which bars fail (the TorchRL route: tests/test_torchrl.py).
 
-SB3 (``BarSwarmVecEnv``, ``MixedSizeVecEnv``) keeps one slot per bar: a failed bar's slot earns
-0 and is done only at the time limit. RLlib's PettingZoo wrapper drops a failed agent from its
+SB3 (``BarSwarmVecEnv``, ``MixedSizeVecEnv``) keeps one slot per bar: a failed bar's slot is done
+(terminated) in its failure step, then padded (zeros, reward 0) until its copy resets
+(tests/test_vec_env_failures.py). RLlib's PettingZoo wrapper drops a failed agent from its
 dicts after the step it terminated in.
 """
 
@@ -24,9 +25,10 @@ def test_sb3_vec_env_runs_an_episode_with_failed_bars():
         rewards.append(r)
         dones.append(d)
     rewards, dones = np.array(rewards), np.array(dones)
-    assert not dones[:9].any() and dones[9].all()  # done only at the time limit
+    failed = dones[2]  # the failure step: the failed slots are done (terminated) there
+    assert failed.sum() == 4 and not dones[:2].any() and not dones[3:9].any() and dones[9].all()
     dead = rewards[3:9] == 0  # failed slots earn 0 after their failure step; live ones move and earn
-    assert dead.all(axis=0).sum() == 4 and not dead[:, ~dead.all(axis=0)].all()
+    assert dead[:, failed].all() and not dead[:, ~failed].all()
 
 
 def test_mixed_size_vec_env_runs_an_episode_with_failed_bars():
