@@ -1,7 +1,7 @@
 """The evaluation core: one rollout, one set of per-episode metrics, one statistic, one set of writers.
 
 ``barswarm-eval`` (``baselines.evaluate``), its size sweep (``--sizes``,
-``baselines.size_sweep``), ``training.compare`` (with or without ``--sizes``) and
+``baselines.size_sweep``), its field sweep (``--sweep``, ``baselines.field_sweep``), ``training.compare`` (with or without ``--sizes``) and
 the training callback (``training.callbacks``) all go through it:
 
 * ``rollout``: seeded episodes of named policies -> ``Episode`` (metric record + time series);
@@ -10,6 +10,7 @@ the training callback (``training.callbacks``) all go through it:
 * ``writers``: JSON, CSV, JSON lines and the markdown tables;
 * ``plots``: Fig. 1 of one episode, metrics over time, a metric against N, training curves;
 * ``sizes``: size sweeps on ``barswarm_env.sizing.sized_kwargs``.
+* ``field_sweep``: degradation curves over one config field (``--sweep FIELD=v1,v2``).
 
 See docs/evaluation.md.
 """
