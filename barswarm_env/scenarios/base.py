@@ -8,6 +8,10 @@ scenarios; a new scenario overrides only what it changes:
 class attribute/hook   meaning (default)
 =====================  ======================================================
 ``preset``             config overrides applied before the caller's keywords ({})
+``check_config``       classmethod: refuse configs the scenario cannot run (nothing);
+                       called by the config's validation, so a bad one never builds
+``uses_spawn_size``    whether the spawn reads ``spawn_size`` (True); the sizing rules
+                       scale it only then
 ``embodiment_presets`` {embodiment: overrides} on top of ``preset`` ({})
 ``observation_fields`` {name: width} of an extra observation block appended
                        after the embodiment's layout ({}: no block, layout unchanged)
@@ -55,6 +59,8 @@ class Scenario:
     observation_fields: ClassVar[dict[str, int]] = {}
     #: Metric names whose final value an evaluation adds to its episode summary.
     summary_metrics: ClassVar[tuple[str, ...]] = ()
+    #: Whether the spawn draws midpoints in the ``spawn_size`` square (the sizing rules scale it only then).
+    uses_spawn_size: ClassVar[bool] = True
 
     def __init__(self, config: BarSwarmConfig):
         self.config = config
@@ -65,6 +71,10 @@ class Scenario:
     def presets_for(cls, embodiment: str) -> dict[str, Any]:
         """The config overrides of this scenario for ``embodiment``."""
         return {**cls.preset, **cls.embodiment_presets.get(embodiment, {})}
+
+    @classmethod
+    def check_config(cls, config: BarSwarmConfig) -> None:
+        """Raise ``ValueError`` naming a field for a config this scenario cannot run (none by default)."""
 
     # --------------------------------------------------------- observations
     @property

@@ -46,6 +46,9 @@ from .statics import StaticBodies, check_clear_of_statics
 
 #: Candidate poses drawn at once by the orchard's spawn.
 _BATCH = 64
+#: Most trunks (orchard_rows * trees_per_row) an orchard may plant: 10 000 reset in about 0.4 s
+#: (pymunk's insertion of the static shapes dominates); far more make every reset slow.
+MAX_TRUNKS = 10_000
 #: Free space (m) around the orchard (headlands included) in the rendered view.
 VIEW_MARGIN = 0.5
 #: Outline of the goal disc (RGB) and its width in pixels.
@@ -79,6 +82,7 @@ def rotate_into(vec: np.ndarray, angle: np.ndarray) -> np.ndarray:
 class Orchard(Scenario):
     """Aggregation among tree rows: the spawn is scattered over the corridors."""
 
+    uses_spawn_size: ClassVar[bool] = False
     preset: ClassVar[dict] = {"n_bars": 10, "max_cycles": 1000}
     embodiment_presets: ClassVar[dict] = {"unicycle": {"repulsion": 0.1}}
     #: Metrics whose final value an evaluation puts in its episode summary.
@@ -88,9 +92,8 @@ class Orchard(Scenario):
     def __init__(self, config):
         super().__init__(config)
         cfg = config
-        # the layout without jitter or gaps: rows, corridors, headlands (also checks the spacing)
+        # the layout without jitter or gaps: rows, corridors, headlands
         self.frame: OrchardLayout = self._plant(np.random.default_rng(0), jitter=0.0, gaps=0.0)
-        plant(np.random.default_rng(0), *self._plant_args(), cfg.trunk_jitter, cfg.gap_probability, cfg.headland)
         fields = {"trunks": cfg.observed_trunks * TRUNK.size}
         if self.transit:
             fields["goal"] = 2
@@ -98,11 +101,6 @@ class Orchard(Scenario):
         self.observation_fields = fields
         self.cell = cfg.trunk_sensing_radius + float(np.max(cfg.half_lengths)) + cfg.trunk_radius
         self.reach = cfg.trunk_sensing_radius - cfg.contact_radius
-        if self.reach <= cfg.clearance_floor:
-            raise ValueError(
-                f"trunk_sensing_radius={cfg.trunk_sensing_radius!r} is invalid: must exceed contact_radius + "
-                f"clearance_floor = {cfg.contact_radius + cfg.clearance_floor!r}"
-            )
         corridors = self.frame.corridors_y  # the goal faces the middle corridor (the northern of two middle ones)
         self.goal = np.array(
             [self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, corridors[len(corridors) // 2]]
@@ -112,9 +110,62 @@ class Orchard(Scenario):
         self.compiled = backend_name() == "numba"  # the compiled trunk kernel (else numpy, the reference)
         self._reset_episode()
 
-    def _plant_args(self):
-        cfg = self.config
+    @classmethod
+    def check_config(cls, cfg) -> None:
+        """Refuse what the orchard cannot run: every reset must plant, spawn and accept its own poses."""
+        trunks = cfg.orchard_rows * cfg.trees_per_row
+        if trunks > MAX_TRUNKS:
+            raise ValueError(
+                f"orchard_rows={cfg.orchard_rows!r} x trees_per_row={cfg.trees_per_row!r} = {trunks} trunks is "
+                f"invalid: at most MAX_TRUNKS = {MAX_TRUNKS} (each reset inserts every trunk into the physics)"
+            )
+        # the spacing (jittered trunks never touch), checked on a layout without gaps
+        plant(np.random.default_rng(0), *cls._layout_args(cfg), cfg.trunk_jitter, 0.0, cfg.headland)
+        reach = cfg.trunk_sensing_radius - cfg.contact_radius
+        if reach <= cfg.clearance_floor:
+            raise ValueError(
+                f"trunk_sensing_radius={cfg.trunk_sensing_radius!r} is invalid: must exceed contact_radius + "
+                f"clearance_floor = {cfg.contact_radius + cfg.clearance_floor!r}"
+            )
+        if cfg.spawn_connected:
+            raise ValueError(
+                f"spawn_connected=True is invalid with scenario={cfg.scenario!r}: the orchard spawns bars scattered "
+                "among the trunks and cannot grow a connected spawn; use spawn_connected=False"
+            )
+        default_size = type(cfg).__dataclass_fields__["spawn_size"].default
+        if cfg.spawn_size != default_size:
+            raise ValueError(
+                f"spawn_size={cfg.spawn_size!r} is invalid with scenario={cfg.scenario!r}: the orchard spawns in its "
+                f"corridors or headland, not in a square; leave spawn_size at {default_size!r} and size the orchard "
+                "(orchard_rows, trees_per_row, row_spacing, tree_spacing, headland)"
+            )
+        h = float(np.max(cfg.half_lengths))
+        half_rows = 0.5 * (cfg.trees_per_row - 1) * cfg.tree_spacing
+        extent = max(half_rows + cfg.trunk_radius + cfg.headland, 0.5 * (cfg.orchard_rows - 1) * cfg.row_spacing) + h
+        if extent > cfg.max_position:
+            raise ValueError(
+                f"the orchard (orchard_rows={cfg.orchard_rows!r}, trees_per_row={cfg.trees_per_row!r}, "
+                f"row_spacing={cfg.row_spacing!r}, tree_spacing={cfg.tree_spacing!r}, headland={cfg.headland!r}) "
+                f"reaches {extent:.6g} m from the origin: spawned bars must stay within "
+                f"BarSwarmConfig.max_position = {cfg.max_position:.6g} m; shrink the orchard"
+            )
+        cls._check_spawn_region(cfg, h)
+
+    @classmethod
+    def _check_spawn_region(cls, cfg, h: float) -> None:
+        """Aggregation: the corridors must have a length to spawn along (two trees per row at least)."""
+        if cfg.trees_per_row < 2:
+            raise ValueError(
+                f"trees_per_row={cfg.trees_per_row!r} is invalid with scenario={cfg.scenario!r}: must be >= 2 "
+                "(the bars spawn along the corridors, which run from the first tree to the last)"
+            )
+
+    @staticmethod
+    def _layout_args(cfg):
         return cfg.orchard_rows, cfg.trees_per_row, cfg.row_spacing, cfg.tree_spacing, cfg.trunk_radius
+
+    def _plant_args(self):
+        return self._layout_args(self.config)
 
     def _plant(self, rng, jitter: float, gaps: float) -> OrchardLayout:
         return plant(rng, *self._plant_args(), jitter, gaps, self.config.headland)
@@ -260,6 +311,21 @@ class OrchardTransit(Orchard):
     preset: ClassVar[dict] = {"n_bars": 10, "max_cycles": 1500}
     summary_metrics: ClassVar[tuple[str, ...]] = Orchard.summary_metrics + ("success", "time_to_goal")
     transit: ClassVar[bool] = True
+
+    @classmethod
+    def _check_spawn_region(cls, cfg, h: float) -> None:
+        """Transit: the bars start wholly inside the west headland and can end wholly inside the goal disc."""
+        need = 2.0 * h + cfg.trunk_jitter
+        if cfg.headland <= need:
+            raise ValueError(
+                f"headland={cfg.headland!r} is invalid with scenario={cfg.scenario!r}: must exceed the longest bar "
+                f"plus trunk_jitter, 2 max(half_length) + trunk_jitter = {need!r} (the bars spawn wholly inside it)"
+            )
+        if cfg.goal_radius < h:
+            raise ValueError(
+                f"goal_radius={cfg.goal_radius!r} is invalid: must be >= the longest half_length {h!r}, "
+                "or no bar fits wholly inside the goal disc and the transit can never succeed"
+            )
 
     def spawn_boxes(self) -> np.ndarray:
         """The west headland, less a half length at its ends (the bars start wholly inside it)."""
