@@ -21,6 +21,8 @@ import math
 import os
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 if TYPE_CHECKING:  # no runtime import: config validation may call check_fits
     from .config import BarSwarmConfig
 
@@ -66,7 +68,7 @@ def packed_neighbors(config: BarSwarmConfig) -> int:
     the candidate reach (plus half a bar's footprint at its rim) holds at most its area
     over that. Capped at N - 1.
     """
-    h = config.half_lengths
+    h = np.asarray(config.half_length, dtype=float)  # one value or one per bar: no (n_bars,) copy
     r = config.bar_radius
     reach = config.interaction_radius + 2.0 * float(h.max())
     footprint = (2.0 * float(h.min()) + 2.0 * r) * 2.0 * r

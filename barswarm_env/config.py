@@ -331,6 +331,9 @@ class BarSwarmConfig:
 
     # --------------------------------------------------------------- relations
     def _check_relations(self) -> None:
+        # first, before anything allocates per bar: the topology's memory (N^2 pairs for complete
+        # and random graphs, O(N) otherwise) must fit, so a huge n_bars is one clear ValueError
+        check_fits(self)
         h_min = float(np.min(self.half_lengths))
         if self.bar_radius >= h_min:
             raise ValueError(
@@ -388,7 +391,7 @@ class BarSwarmConfig:
                 f"max_position = {self.max_position:.6g} m (where float64 still resolves start_margin and "
                 "one physics step), so spawn_size must be <= 2 * max_position"
             )
-        check_fits(self)  # the topology's memory (N^2 pairs for complete and random graphs) must fit
+        scenario_class(self.scenario).check_config(self)  # the scenario's own rules (the orchard's layout)
         if self.spawn_connected and self.topology == "proximity" and self.spawn_gap >= self.interaction_radius:
             raise ValueError(
                 f"spawn_connected=True needs spawn_gap={self.spawn_gap!r} < interaction_radius="

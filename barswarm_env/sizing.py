@@ -24,6 +24,7 @@ after it override it.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 from .config import SCENARIO_PRESETS, BarSwarmConfig
@@ -38,14 +39,15 @@ REFERENCE_DIAMETER = BarSwarmConfig.aggregation_diameter
 
 def size_factor(n_bars: int) -> float:
     """sqrt(N / 10): how the swarm's linear size grows at fixed density."""
-    if isinstance(n_bars, bool) or not isinstance(n_bars, int) or n_bars < 2:
+    if isinstance(n_bars, bool) or not isinstance(n_bars, numbers.Integral) or n_bars < 2:
         raise ValueError(f"n_bars={n_bars!r} is invalid: must be an int >= 2")
-    return math.sqrt(n_bars / REFERENCE_BARS)
+    return math.sqrt(int(n_bars) / REFERENCE_BARS)
 
 
 def sized_kwargs(n_bars: int, barrier: str = "clearance") -> dict[str, Any]:
     """Config keywords for ``n_bars`` bars at the paper's density (see the module docstring)."""
     f = size_factor(n_bars)
+    n_bars = int(n_bars)  # numpy ints too, as the config accepts them
     return {
         "scenario": "paper_simulation",
         "n_bars": n_bars,

@@ -115,3 +115,30 @@ def test_bench_memory_writes_json(tmp_path):
     ]  # fmt: skip
     assert all(r["peak_growth_mb"] >= 0 and r["backend"] == "numpy" for r in result["rows"])
     assert [w["embodiment"] for w in result["world"]] == ["bar", "unicycle"]
+
+
+@pytest.mark.construction
+@pytest.mark.parametrize("n", [2**27, 2**40, 2**63, 10**20])
+def test_sized_kwargs_of_a_huge_swarm_is_refused_by_the_capacity_check_before_any_allocation(n):
+    import tracemalloc
+
+    from barswarm_env.sizing import sized_kwargs
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(ValueError, match=rf"n_bars={n} with topology='complete' is too large for this machine"):
+            make_config(**sized_kwargs(n))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 10 * 2**20  # no per-bar array was allocated (2**27 bars would take 1 GiB)
+
+
+def test_sized_kwargs_accepts_numpy_ints_as_the_config_does():
+    import numpy as np
+
+    from barswarm_env.sizing import sized_kwargs
+
+    assert sized_kwargs(np.int64(5)) == sized_kwargs(5)
+    assert type(sized_kwargs(np.int64(5))["n_bars"]) is int
+    assert make_config(**sized_kwargs(np.int64(5))).n_bars == 5
