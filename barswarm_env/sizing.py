@@ -18,7 +18,9 @@ paper's simulation density and scales what must grow with N:
   d - 2 r keeps them apart at any N (``barswarm_env.metrics``).
 
 Pass the result to ``barswarm_v0.parallel_env(**sized_kwargs(n), ...)``; keywords given
-after it override it.
+after it override it. ``sized_kwargs(n, scenario=...)`` scales another scenario the same
+way; a scenario whose spawn does not read ``spawn_size`` (the orchards, ``uses_spawn_size``)
+keeps its own spawn region, so there the rule scales everything but the spawn.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numbers
 from typing import Any
 
 from .config import SCENARIO_PRESETS, BarSwarmConfig
+from .scenarios.registry import scenario_class
 
 #: The paper's simulation that the rule scales: its bars and spawn square (m), and the
 #: config's default episode length and aggregation threshold (m).
@@ -35,6 +38,8 @@ REFERENCE_BARS = SCENARIO_PRESETS["paper_simulation"]["n_bars"]
 REFERENCE_SPAWN = SCENARIO_PRESETS["paper_simulation"]["spawn_size"]
 REFERENCE_CYCLES = BarSwarmConfig.max_cycles
 REFERENCE_DIAMETER = BarSwarmConfig.aggregation_diameter
+#: The scenario the rule scales unless told otherwise.
+SIZED_SCENARIO = "paper_simulation"
 
 
 def size_factor(n_bars: int) -> float:
@@ -44,12 +49,12 @@ def size_factor(n_bars: int) -> float:
     return math.sqrt(int(n_bars) / REFERENCE_BARS)
 
 
-def sized_kwargs(n_bars: int, barrier: str = "clearance") -> dict[str, Any]:
+def sized_kwargs(n_bars: int, barrier: str = "clearance", scenario: str = SIZED_SCENARIO) -> dict[str, Any]:
     """Config keywords for ``n_bars`` bars at the paper's density (see the module docstring)."""
     f = size_factor(n_bars)
     n_bars = int(n_bars)  # numpy ints too, as the config accepts them
-    return {
-        "scenario": "paper_simulation",
+    kwargs = {
+        "scenario": scenario,
         "n_bars": n_bars,
         "spawn_size": REFERENCE_SPAWN * f,
         "max_cycles": max(REFERENCE_CYCLES, math.ceil(REFERENCE_CYCLES * f)),
@@ -57,3 +62,6 @@ def sized_kwargs(n_bars: int, barrier: str = "clearance") -> dict[str, Any]:
         "observed_neighbors": n_bars - 1,
         "barrier": barrier,
     }
+    if not scenario_class(scenario).uses_spawn_size:
+        del kwargs["spawn_size"]
+    return kwargs

@@ -22,9 +22,10 @@ from pathlib import Path
 from barswarm_env import barswarm_v0
 from barswarm_env.metrics import cohesion_bound
 
-from .cli import check_seed, fail, results_dir
+from .cli import fail, results_dir
 from .evaluate_args import EPISODES_NAME, GIF_FPS, PROG, RESULT_FILES, build_parser, env_kwargs, parse_policies
 from .evaluation import EpisodeError, evaluate, named_entry
+from .evaluation.options import check_run_options
 from .evaluation.rollout import by_policy
 from .evaluation.writers import episode_logger, metric_table, write_summary
 from .policies import make_policy
@@ -58,9 +59,7 @@ def main(argv=None) -> int:
         return run_from_args(args)
     try:
         policies = parse_policies(args.policies)
-        if args.episodes < 1:
-            raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
-        check_seed(args.seed)
+        check_run_options(args)
         if args.gif and not args.out:
             raise ValueError("--gif needs --out DIR (the animation is written there)")
         probe = barswarm_v0.parallel_env(**env_kwargs(args))

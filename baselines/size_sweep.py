@@ -2,8 +2,10 @@
 
 Each size N runs on ``barswarm_env.sizing.sized_kwargs(N)`` (the paper's density,
 episode length and aggregation threshold scaled with N, every graph neighbour
-observed, the clearance barrier), then the caller's ``--topology``,
-``--consensus`` and ``--env KEY=VALUE`` overrides. Every policy runs on the same
+observed, the clearance barrier) of the ``--scenario`` (or ``--env scenario=...``; an
+orchard keeps its own spawn region), then the caller's ``--topology``, ``--consensus`` and
+``--env KEY=VALUE`` overrides. The options are checked (``check_run_options``, as for one
+setting) before ``--out`` is touched. Every policy runs on the same
 seeds at every size. The rollout, the per-episode metrics (including
 ``clusters``, the connected components of the final proximity graph), the
 statistic and the files are those of ``baselines.evaluation`` (``sizes``):
@@ -22,7 +24,8 @@ from .cli import fail, results_dir
 from .evaluate_args import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
 from .evaluation import EpisodeError, evaluate, named_entry
 from .evaluation.metrics import components, final_clusters  # noqa: F401  (their home before the core)
-from .evaluation.sizes import merge, parse_sizes, plan_sizes, write_sweep
+from .evaluation.options import check_run_options
+from .evaluation.sizes import merge, plan_sizes, write_sweep
 from .evaluation.writers import episode_logger, read_json, size_table
 from .policies import DEFAULT_POLICIES
 
@@ -45,15 +48,12 @@ def write_outputs(rows, out: Path, meta: dict, skipped=()) -> list[Path]:
 def run_from_args(args) -> int:
     """``barswarm-eval --sizes ...`` (``baselines.evaluate`` arguments): validate, sweep, print, write; exit status."""
     try:
-        overrides = env_kwargs(args)
-        sizes = parse_sizes(args.sizes)
-        if args.n_bars is not None:
-            raise ValueError("--n-bars and --sizes are exclusive: --sizes sets the number of bars")
+        overrides = env_kwargs(args)  # --scenario (and --env scenario=...) is kept: the sweep scales that scenario
+        sizes = check_run_options(args)
+        if args.n_bars is not None or "n_bars" in overrides:
+            raise ValueError("--n-bars and --sizes are exclusive (so is --env n_bars=...): --sizes sets the bar count")
         default = args.policies == ",".join(DEFAULT_POLICIES)
         policies = parse_policies(",".join(SWEEP_POLICIES) if default else args.policies)
-        if args.episodes < 1:
-            raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
-        overrides = {k: v for k, v in overrides.items() if k not in ("scenario", "n_bars")}
         # builds every env and policy once, so a bad override fails here, in one line
         plan, _ = plan_sizes(sizes, [named_entry(p) for p in policies], {}, overrides)
         if args.out:  # last: nothing is removed unless everything else is fine

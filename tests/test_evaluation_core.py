@@ -208,7 +208,7 @@ def test_compare_sizes_skips_a_model_where_its_layout_does_not_fit(tmp_path):
     "args, message",
     [
         (["--sizes", "3,x"], "--sizes '3,x' is invalid"),
-        (["--sizes", "3", "--scenario", "paper_experiment"], "--scenario and --sizes are exclusive"),
+        (["--sizes", "3,3"], "size 3 is given more than once"),
         (["--sizes", "3", "--env", "barrier=thin"], "barrier='thin' is invalid"),
     ],
 )

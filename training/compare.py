@@ -16,8 +16,10 @@ of ``baselines.evaluation`` (docs/evaluation.md). Writes to ``--out``:
   training timesteps), when present.
 
 ``--sizes 3,10,30,100`` evaluates every policy at each size instead, on
-``barswarm_env.sizing.sized_kwargs(N)`` (paper density, every neighbour observed)
-over the first model's env, then ``--env``; it writes ``sweep.json``, ``sweep.csv``,
+``barswarm_env.sizing.sized_kwargs(N)`` (paper density, every neighbour observed) of the
+scenario (``--scenario`` or ``--env scenario=...``, else the first model's, else
+``paper_simulation``: the same rule as ``barswarm-eval --sizes``) over the first model's env,
+then ``--env``; repeated sizes are refused; it writes ``sweep.json``, ``sweep.csv``,
 ``sweep.md`` (one row per size and policy) and ``sweep_<metric>.png`` (each metric
 against N). A model whose observation layout does not fit a size (an MLP trained
 with K neighbour slots, where N - 1 != K) is not run there: the command prints the
@@ -38,12 +40,12 @@ from pathlib import Path
 import numpy as np
 
 from barswarm_env import barswarm_v0, make_config
-from baselines.cli import OneLineParser, check_seed, fail, parse_env_overrides, results_dir
+from baselines.cli import OneLineParser, fail, parse_env_overrides, results_dir
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
 from baselines.evaluation.aggregate import mean_ci, t_quantile_975  # noqa: F401  (their home before the core)
-from baselines.evaluation.options import add_run_options
+from baselines.evaluation.options import add_run_options, check_run_options
 from baselines.evaluation.rollout import by_policy
-from baselines.evaluation.sizes import SWEEP_FILES, parse_sizes, plan_sizes, write_sweep
+from baselines.evaluation.sizes import SWEEP_FILES, plan_sizes, write_sweep
 from baselines.evaluation.writers import episode_logger, read_csv, write_summary
 from baselines.policies import POLICIES
 
@@ -166,7 +168,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_BASELINES,
         help="comma-separated baselines.policies names, or 'none' (default: %(default)s)",
     )
-    p.add_argument("--scenario", default=None, help="env without --models (default: paper_simulation)")
+    p.add_argument(
+        "--scenario",
+        default=None,
+        help="scenario of the env (default: the first model's, else paper_simulation); with --sizes the scenario "
+        "sized_kwargs(N) scales; --env scenario=... wins",
+    )
     add_run_options(p, episodes=20, out_required=True)
     return p
 
@@ -181,9 +188,7 @@ def _user_errors(fn, *args):
 
 def prepare(args):
     """Validated ``(entries, plan, seeds, skipped)``; ``plan`` is one ``(config, entries)`` per size."""
-    if args.episodes < 1:
-        raise CompareError(f"--episodes={args.episodes} is invalid: must be >= 1")
-    _user_errors(check_seed, args.seed)
+    sizes = _user_errors(check_run_options, args)
     baselines = [] if args.baselines == "none" else [b.strip() for b in args.baselines.split(",") if b.strip()]
     for b in baselines:
         if b not in POLICIES:
@@ -191,31 +196,38 @@ def prepare(args):
     entries = model_entries(args.models, args.names)
     if not entries and not baselines:
         raise CompareError("nothing to compare: give --models and/or --baselines")
-    overrides = _user_errors(parse_env_overrides, args.env)
+    overrides = env_overrides(args)
     seeds = range(args.seed, args.seed + args.episodes)
     check_held_out(seeds, entries)
     models = list(entries)
     entries.extend(named_entry(b) for b in baselines)
-    if args.sizes is None:
-        env_dict = dict(models[0].run_config["env"]) if models else {"scenario": args.scenario or "paper_simulation"}
+    if sizes is None:
+        env_dict = dict(models[0].run_config["env"]) if models else {"scenario": "paper_simulation"}
         config = _user_errors(lambda: make_config(**{**env_dict, **overrides}))
         probe = barswarm_v0.parallel_env(config=config)
         for e in models:  # LayoutMismatchError, a damaged or missing file: one line
             _user_errors(e.build, probe, 0)
         plan, skipped = [(config, entries)], []
     else:
-        plan, skipped = plan_by_size(args, models, entries, overrides)
+        plan, skipped = plan_by_size(args, sizes, models, entries, overrides)
     _user_errors(results_dir, args.out, args.overwrite, RESULT_FILES)  # last: nothing removed unless all is fine
     return entries, plan, seeds, skipped
 
 
-def plan_by_size(args, models, entries, overrides):
+def env_overrides(args) -> dict:
+    """``--scenario``, then ``--env KEY=VALUE`` (which wins): overrides of the models' env or of the sizing rule."""
+    overrides = _user_errors(parse_env_overrides, args.env)
+    if args.scenario is not None:
+        overrides = {"scenario": args.scenario, **overrides}
+    if args.sizes is not None and "n_bars" in overrides:
+        raise CompareError("--env n_bars=... and --sizes are exclusive: --sizes sets the number of bars")
+    return overrides
+
+
+def plan_by_size(args, sizes, models, entries, overrides):
     """``--sizes``: the plan per size and the (size, model) pairs that do not fit; a model fitting none is an error."""
     from .policy import LayoutMismatchError
 
-    if args.scenario is not None:
-        raise CompareError("--scenario and --sizes are exclusive: --sizes runs barswarm_env.sizing.sized_kwargs(N)")
-    sizes = _user_errors(parse_sizes, args.sizes)
     base = dict(models[0].run_config["env"]) if models else {}
     plan, skipped = _user_errors(plan_sizes, sizes, entries, base, overrides, (LayoutMismatchError,))
     for e in models:
@@ -235,7 +247,7 @@ def run_sizes(args, entries, plan, seeds, skipped) -> int:
         "sizes": sizes,
         "policies": [e.name for e in entries],
         "seeds": [seeds[0], seeds[-1]],
-        "overrides": parse_env_overrides(args.env),
+        "overrides": env_overrides(args),
         "models": {e.name: str(e.run_dir) for e in entries if e.run_dir is not None},
         "env": {config.n_bars: config.to_dict() for config, _ in plan},
     }

@@ -4,7 +4,8 @@
 ``BarSwarmVecEnv`` per size (``n_envs`` copies of N bars each, N fixed per copy); every
 slot of every group is acted on by the same policy (parameter sharing over all sizes).
 Each group's env is ``config`` with ``n_bars = N`` at the density of ``config``:
-``spawn_size * sqrt(N / n_bars)`` and ``max_cycles * sqrt(N / n_bars)`` (never shorter
+``spawn_size * sqrt(N / n_bars)`` (not for an orchard, which keeps its spawn region) and
+``max_cycles * sqrt(N / n_bars)`` (never shorter
 than ``config.max_cycles``), the scaling rule of ``barswarm_env.sizing`` taken relative
 to ``config``; with ``size_reward="pairs"`` each group's ``reward_scale`` is also multiplied by
 ``n (n - 1) / (N (N - 1))`` (``n = config.n_bars``), see ``SIZE_REWARDS``; every group
@@ -28,6 +29,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from barswarm_env import make_config
 from barswarm_env.observations import ObservationLayout
+from barswarm_env.scenarios.registry import scenario_class
 
 from .vec_env import BarSwarmVecEnv
 
@@ -60,16 +62,15 @@ def sized_config(config, n_bars: int, n_slots: int, size_reward: str = "same"):
         raise ValueError(f"sizes: {n_bars!r} is invalid: every size must be an int >= 2")
     factor = math.sqrt(n_bars / config.n_bars)
     reward_scale = config.reward_scale * size_reward_factor(config, n_bars, size_reward)
-    return make_config(
-        **{
-            **config.to_dict(),
-            "n_bars": n_bars,
-            "spawn_size": config.spawn_size * factor,
-            "max_cycles": max(config.max_cycles, math.ceil(config.max_cycles * factor)),
-            "observed_neighbors": n_slots,
-            "reward_scale": reward_scale,
-        }
-    )
+    sized = {
+        "n_bars": n_bars,
+        "max_cycles": max(config.max_cycles, math.ceil(config.max_cycles * factor)),
+        "observed_neighbors": n_slots,
+        "reward_scale": reward_scale,
+    }
+    if scenario_class(config.scenario).uses_spawn_size:  # an orchard keeps its own spawn region
+        sized["spawn_size"] = config.spawn_size * factor
+    return make_config(**{**config.to_dict(), **sized})
 
 
 def pad_slots(obs: np.ndarray, width: int) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 ``add_run_options`` adds ``--episodes``, ``--seed``, ``--sizes``, ``--env``, ``--out``,
 ``--overwrite`` and ``--no-progress`` with one meaning everywhere; the commands add
-their own (which policies, which env) around them.
+their own (which policies, which env) around them. ``check_run_options`` validates them
+the same way for every command and every mode (one setting or ``--sizes``), before any
+command touches ``--out``.
 """
 
 from __future__ import annotations
@@ -12,6 +14,17 @@ from pathlib import Path
 
 #: First evaluation seed of every command: held out, below the training seeds (``training.seeds``).
 HELD_OUT_SEED = 1000
+
+
+def check_run_options(args) -> list[int] | None:
+    """Refuse bad ``--episodes``, ``--seed``, ``--sizes`` (``ValueError``, one line); the sizes, or None."""
+    from ..cli import check_seed
+    from .sizes import parse_sizes
+
+    if args.episodes < 1:
+        raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
+    check_seed(args.seed)
+    return None if args.sizes is None else parse_sizes(args.sizes)
 
 
 def add_run_options(p: argparse.ArgumentParser, episodes: int, out_required: bool) -> None:

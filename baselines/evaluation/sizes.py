@@ -20,7 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from barswarm_env import make_config
-from barswarm_env.sizing import sized_kwargs
+from barswarm_env.sizing import SIZED_SCENARIO, sized_kwargs
 
 from .aggregate import aggregate
 from .metrics import metric_keys
@@ -32,19 +32,32 @@ SWEEP_FILES = (r"sweep\.(json|csv|md)", r"sweep_.+\.png")
 
 
 def parse_sizes(text: str) -> list[int]:
-    """``"3,10,30"`` -> [3, 10, 30]; a clear ValueError otherwise."""
+    """``"3,10,30"`` -> [3, 10, 30]; a clear ValueError for anything else (an empty entry, a repeated size)."""
+    example = "e.g. --sizes 3,10,30,100"
+    parts = [s.strip() for s in str(text).split(",")]
     try:
-        sizes = [int(s) for s in text.split(",") if s.strip()]
+        sizes = [int(s) for s in parts]
     except ValueError:
         sizes = []
     if not sizes or any(n < 2 for n in sizes):
-        raise ValueError(f"--sizes {text!r} is invalid: expected comma-separated ints >= 2, e.g. --sizes 3,10,30,100")
+        raise ValueError(f"--sizes {text!r} is invalid: expected comma-separated ints >= 2, {example}")
+    repeated = sorted({n for n in sizes if sizes.count(n) > 1})
+    if repeated:
+        raise ValueError(
+            f"--sizes {text!r} is invalid: size {repeated[0]} is given more than once (each size's episodes are its "
+            f"seeds; raise --episodes for more), {example}"
+        )
     return sizes
 
 
 def size_config(n: int, base: dict, overrides: dict):
-    """Config of size ``n``: ``base`` (e.g. a model's env), then the sizing rule, then ``overrides``."""
-    return make_config(**{**base, **sized_kwargs(n), **overrides})
+    """Config of size ``n``: ``base`` (e.g. a model's env), then the sizing rule, then ``overrides``.
+
+    The sizing rule is that of the scenario the result runs (``overrides``' or ``base``'s;
+    ``paper_simulation`` by default): an orchard keeps its own spawn region (``sized_kwargs``).
+    """
+    scenario = overrides.get("scenario", base.get("scenario", SIZED_SCENARIO))
+    return make_config(**{**base, **sized_kwargs(n, scenario=scenario), **overrides})
 
 
 def plan_sizes(sizes, entries, base: dict, overrides: dict, does_not_fit=()):
