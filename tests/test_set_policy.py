@@ -403,6 +403,10 @@ def test_the_command_line_has_the_set_options_with_help():
         (["--policy", "set", "--size-reward", "pairs"], "--size-reward pairs needs --sizes"),
         (["--policy", "set", "--set-pool", "median"], "--set-pool median is invalid"),
         (["--policy", "set", "--set-pool", "sum", "--set-pool", "sum"], "--set-pool sum sum is invalid"),
+        (["--policy", "set", "--scenario", "orchard_aggregate"], "--policy set is invalid with scenario"),
+        (["--policy", "set", "--scenario", "orchard_aggregate", "--sizes", "3", "5"], "its observation block(s)"),
+        (["--policy", "set", "--sizes", "3", "100000"], "size 100000: n_bars=100000 with topology='complete' is too"),
+        (["--policy", "set", "--sizes", "3", "5", "--env", "observed_neighbors=1"], "observed_neighbors=... and --s"),
     ],
 )
 def test_cli_misuse_is_one_line(args, message, tmp_path):
@@ -410,6 +414,33 @@ def test_cli_misuse_is_one_line(args, message, tmp_path):
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize("observed_trunks", [4, 7])
+def test_a_set_policy_refuses_an_env_with_a_scenario_block(observed_trunks, tmp_path, capsys):
+    """With 7 trunk slots (35 entries) the trunks would pass for 5 neighbour slots: the blocks are compared by name."""
+    from baselines.evaluate import main as eval_main
+    from training import PRETRAINED_SET_DIR
+
+    env = barswarm_v0.parallel_env(scenario="orchard_aggregate", observed_trunks=observed_trunks)
+    with pytest.raises(LayoutMismatchError, match=r"scenario observation blocks none but .* gives \{'trunks': "):
+        load_policy(PRETRAINED_SET_DIR, env=env)
+    argv = ["--policies", "pretrained_set", "--scenario", "orchard_aggregate", "--episodes", "1", "--no-progress"]
+    argv += ["--env", f"observed_trunks={observed_trunks}", "--env", "max_cycles=5", "--out", str(tmp_path / "o")]
+    assert eval_main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "scenario observation blocks" in err and not (tmp_path / "o").exists()
+
+
+def test_the_run_record_names_the_scenario_blocks():
+    from training import run_plan
+
+    assert run_plan.observation_record(make_config(scenario="orchard_transit"))["scenario_blocks"] == {
+        "trunks": 20,
+        "goal": 2,
+        "row_direction": 2,
+    }
+    assert run_plan.observation_record(make_config(n_bars=3))["scenario_blocks"] == {}
 
 
 def test_bench_adapter_has_a_varied_size_row(tmp_path):

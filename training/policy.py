@@ -41,6 +41,12 @@ class LayoutMismatchError(ValueError):
     """The env's observation layout does not fit the one the model was trained on."""
 
 
+def scenario_blocks(env) -> dict[str, int]:
+    """{name: width} of the scenario's observation blocks after the neighbour slots (none for the plain scenarios)."""
+    base = getattr(env, "unwrapped", env)
+    return {name: int(sl.stop - sl.start) for name, sl in base.scenario_slices.items()}
+
+
 def resolve_model(path) -> tuple[Path, Path]:
     """``(run_dir, model_zip)`` for a run directory, its ``model.zip`` or a checkpoint zip."""
     path = Path(path)
@@ -101,6 +107,7 @@ class LayoutChecked:
         """Raise ``LayoutMismatchError`` (a ``ValueError``, one line) unless ``env``'s observations fit."""
         base = getattr(env, "unwrapped", env)
         layout = base.obs_layout
+        self._check_scenario_blocks(base)
         if self.any_slots:
             self._check_blocks(layout)
             return
@@ -115,6 +122,23 @@ class LayoutChecked:
                 f"{trained.get('observed_neighbors')}, embodiment={trained.get('embodiment')}) but the env gives "
                 f"size {size} ({layout.n_slots} slots; n_bars={cfg.n_bars}, observed_neighbors="
                 f"{cfg.observed_neighbors}, embodiment={cfg.embodiment}): evaluate it on the env of its config.json"
+            )
+
+    def _check_scenario_blocks(self, base) -> None:
+        """The scenario's blocks after the neighbour slots (the orchard's trunks, goal, ...) must be the trained ones.
+
+        A record without ``scenario_blocks`` (a run from before it was written) is taken at its
+        word only for an MLP, whose total size check covers them; a set policy reads everything
+        after its own block as neighbour slots, so it was trained with none.
+        """
+        record = self.run_config["observation"]
+        trained = record.get("scenario_blocks", None if not self.any_slots else {})
+        now = scenario_blocks(base)
+        if trained is not None and dict(trained) != now:
+            raise LayoutMismatchError(
+                f"{self.KIND} {self.name!r} was trained with the scenario observation blocks {dict(trained) or 'none'} "
+                f"but the env (scenario={base.config.scenario!r}) gives {now or 'none'}: evaluate it on the env of "
+                "its config.json"
             )
 
     def _check_blocks(self, layout) -> None:
@@ -188,17 +212,67 @@ def rebuilt_policy_kwargs(run_config: dict) -> dict:
     return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling)}
 
 
+def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> None:
+    """The set extractor config.json rebuilds must be the one ``model.zip`` records (read as JSON, never unpickled).
+
+    SB3 writes a readable copy of ``policy_kwargs`` beside its pickle: the extractor's
+    ``own_size``, ``embed`` and ``pooling`` there must equal config.json's ``policy`` (a
+    reordered pooling loads the same weights into other meanings).
+    """
+    rebuilt = rebuilt_policy_kwargs(run_config)["features_extractor_kwargs"]
+    stored = data.get("policy_kwargs", {})
+    stored = stored.get("features_extractor_kwargs") if isinstance(stored, dict) else None
+    if not isinstance(stored, dict):
+        raise ValueError(f"{model_path} records no set extractor, but its config.json names policy.kind 'set'")
+    from .set_policy import DEFAULT_EMBED, DEFAULT_POOLING
+
+    defaults = {"embed": list(DEFAULT_EMBED), "pooling": list(DEFAULT_POOLING)}  # what an older extractor used
+    stored = {**defaults, **stored}
+    differ = [k for k in rebuilt if stored.get(k) != rebuilt[k]]
+    if differ:
+        raise ValueError(
+            f"{model_path.parent / CONFIG_NAME} does not match {model_path}: "
+            + "; ".join(f"policy {k} {rebuilt[k]!r} in config.json, {stored.get(k)!r} in the model" for k in differ)
+        )
+
+
+def check_recorded_algo(algo_cls, data: dict, model_path: Path) -> None:
+    """config.json's ``algo`` must be the algorithm whose policy ``model.zip`` holds (read as JSON, never unpickled)."""
+    expected = algo_cls.policy_aliases["MlpPolicy"].__module__
+    stored = data.get("policy_class", {})
+    module = stored.get("__module__") if isinstance(stored, dict) else None
+    if module != expected:
+        raise ValueError(
+            f"{model_path.parent / CONFIG_NAME} names algo {algo_cls.__name__.lower()!r} but {model_path} holds a "
+            f"policy from {module!r}, not {expected!r}: the record does not belong to this model"
+        )
+
+
+def check_slot_count(run_config: dict, path: Path) -> int:
+    """The recorded slot count of a set-policy run: an int from 1 to the largest trained swarm's N - 1."""
+    n_slots = run_config["observation"]["n_slots"]
+    env = run_config.get("env", {})
+    largest = max([int(env.get("n_bars", 2)), *[int(n) for n in run_config.get("sizes") or []]])
+    if isinstance(n_slots, bool) or not isinstance(n_slots, int) or not 1 <= n_slots <= largest - 1:
+        raise ValueError(
+            f"run config: {path} records observation.n_slots={n_slots!r}: must be an int from 1 to the largest "
+            f"trained swarm's N - 1 = {largest - 1} (env n_bars and sizes)"
+        )
+    return n_slots
+
+
 def set_policy_spaces(run_config: dict, path: Path):
     """(observation space with the recorded slot count, action space) for a set-policy run."""
     from barswarm_env import barswarm_v0, make_config
     from barswarm_env.observations import ObservationLayout
 
+    n_slots = check_slot_count(run_config, path)
     try:
         env = barswarm_v0.parallel_env(config=make_config(**run_config["env"]))
     except (ValueError, TypeError) as exc:
         raise ValueError(f"run config: {path} has an invalid env: {exc}") from None
     base = env.unwrapped
-    layout = ObservationLayout(int(run_config["observation"]["n_slots"]), base.obs_layout.body_fields)
+    layout = ObservationLayout(n_slots, base.obs_layout.body_fields)
     act_space = env.action_space(env.possible_agents[0])
     env.close()
     if layout.size != run_config["observation"]["size"]:
@@ -271,12 +345,16 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
     A damaged or incomplete ``model.zip``, ``config.json`` or statistics file raises a
     one-line ``ValueError``; a missing one ``FileNotFoundError``.
     """
-    from .sb3_files import load_model
+    from .sb3_files import load_model, read_model_data
 
     run_dir, model_path = resolve_model(path)
     run_config = read_run_config(run_dir / CONFIG_NAME)
     algo_cls = _algo_class(run_config["algo"])
     is_set = policy_kind(run_config) == "set"
+    data = read_model_data(model_path)  # the readable JSON part only: nothing is unpickled
+    check_recorded_algo(algo_cls, data, model_path)
+    if is_set:
+        check_recorded_extractor(run_config, data, model_path)
     spaces_of = set_policy_spaces if is_set else run_spaces
     obs_space, act_space = spaces_of(run_config, run_dir / CONFIG_NAME)
     # schedules are only needed to continue training: inference gets constant zeros

@@ -131,16 +131,24 @@ def prepare(trainer: Trainer, args, given: set[str]) -> Plan:
 
 
 def observation_record(config) -> dict:
-    """What the loaders check an env against: observation size, neighbour slots, own-block size.
+    """What the loaders check an env against: observation size, neighbour slots, own-block size, scenario blocks.
 
-    The size is the env's whole observation: the embodiment's layout plus the scenario's block
-    (the orchard's trunks, goal and rows' direction), which the layout alone does not count.
+    The size is the env's whole observation: the embodiment's layout plus the scenario's blocks
+    (the orchard's trunks, goal and rows' direction), which the layout alone does not count;
+    ``scenario_blocks`` names each of them with its width (``training.policy.scenario_blocks``).
     """
     from barswarm_env import barswarm_v0
 
+    from .policy import scenario_blocks
+
     env = barswarm_v0.parallel_env(config=config)
     layout, space = env.unwrapped.obs_layout, env.observation_space(env.possible_agents[0])
-    return {"size": int(space.shape[0]), "n_slots": int(layout.n_slots), "own_size": int(layout.own_size)}
+    return {
+        "size": int(space.shape[0]),
+        "n_slots": int(layout.n_slots),
+        "own_size": int(layout.own_size),
+        "scenario_blocks": scenario_blocks(env),
+    }
 
 
 def action_size(config) -> int:

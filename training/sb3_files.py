@@ -28,6 +28,14 @@ from pathlib import Path
 import numpy as np
 
 NORMALIZER_FORMAT = "barswarm-vecnormalize-1"
+#: The numbers of a ``vecnormalize.json`` and what each may be, finite in (low, high]: VecNormalize's clips and
+#: epsilon are positive (a negative clip would flip every observation), its discount in (0, 1].
+NORMALIZER_NUMBERS = {
+    "clip_obs": (0.0, np.inf, "> 0"),
+    "clip_reward": (0.0, np.inf, "> 0"),
+    "epsilon": (0.0, np.inf, "> 0"),
+    "gamma": (0.0, 1.0, "in (0, 1]"),
+}
 #: Pickled entries of a model's ``data`` that inference and resuming do without (SB3 rebuilds them).
 NOT_NEEDED = (
     "_last_obs",
@@ -150,15 +158,27 @@ def read_normalizer(path: Path, obs_size: int | None = None) -> dict:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RunFileError(f"{path} is damaged or unreadable: {exc}") from None
     try:
+        if not isinstance(record, dict):
+            raise RunFileError(f"{path} is damaged: not a JSON object")
         if record["format"] != NORMALIZER_FORMAT:
             raise RunFileError(f"{path} has format {record['format']!r}, expected {NORMALIZER_FORMAT!r}")
-        for key in ("clip_obs", "clip_reward", "gamma", "epsilon"):
-            float(record[key])
+        for key in ("norm_obs", "norm_reward"):
+            if not isinstance(record[key], bool):
+                raise RunFileError(f"{path} is damaged: {key}={record[key]!r} must be true or false")
+        for key, (low, high, allowed) in NORMALIZER_NUMBERS.items():
+            value = record[key]
+            number = not isinstance(value, bool) and isinstance(value, (int, float))
+            if not (number and np.isfinite(value) and low < value <= high):
+                raise RunFileError(f"{path} is damaged: {key}={value!r} must be a number {allowed}")
         for key in ("obs_rms", "ret_rms"):
             mean, var = np.asarray(record[key]["mean"], float), np.asarray(record[key]["var"], float)
             if mean.shape != var.shape or not (np.isfinite(mean).all() and np.isfinite(var).all()):
                 raise RunFileError(f"{path} is damaged: {key} mean and var do not fit or are not finite")
-            float(record[key]["count"])
+            if (var < 0).any():
+                raise RunFileError(f"{path} is damaged: {key} var holds {float(var.min())!r}: a variance is >= 0")
+            count = float(record[key]["count"])
+            if not (np.isfinite(count) and count >= 0):
+                raise RunFileError(f"{path} is damaged: {key} count={count!r} must be a finite number >= 0")
     except (KeyError, TypeError, ValueError) as exc:
         if isinstance(exc, RunFileError):
             raise

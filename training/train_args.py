@@ -206,7 +206,48 @@ def validate(args: TrainArgs):
         raise TrainError("--bc-warmstart=1 is invalid: need >= 2 episodes (one is held out for validation)")
     if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
-    return run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
+    config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
+    check_set_env(args, config)
+    return config
+
+
+def check_set_env(args: TrainArgs, config) -> None:
+    """--policy set and --sizes against the env: no scenario blocks, every size group buildable; ``TrainError``.
+
+    The set extractor reads everything after the own block as neighbour slots, so an env whose
+    scenario appends a block (the orchard's trunks) is refused rather than misread. With
+    ``--sizes`` every group observes ``max(sizes) - 1`` slots, so an ``--env observed_neighbors``
+    is refused rather than replaced; each group's config is built here (the capacity check
+    included), before anything is written.
+    """
+    if args.policy != "set":
+        return
+    from barswarm_env import barswarm_v0
+
+    from .policy import scenario_blocks
+
+    blocks = scenario_blocks(barswarm_v0.parallel_env(config=config))
+    if blocks:
+        raise TrainError(
+            f"--policy set is invalid with scenario {config.scenario!r}: its observation block(s) {blocks} follow the "
+            "neighbour slots and the set extractor would read them as slots; use --policy mlp there"
+        )
+    if not args.sizes:
+        return
+    from barswarm_env.overrides import parse_env_overrides
+
+    if "observed_neighbors" in parse_env_overrides(args.env):
+        raise TrainError(
+            f"--env observed_neighbors=... and --sizes are exclusive: every size group observes max(sizes) - 1 = "
+            f"{max(args.sizes) - 1} neighbour slots (padded), the set policy's common slot count"
+        )
+    from .mixed_sizes import sized_config
+
+    for n in args.sizes:
+        try:
+            sized_config(config, n, max(args.sizes) - 1, args.size_reward)
+        except (ValueError, TypeError) as exc:
+            raise TrainError(f"--sizes {' '.join(map(str, args.sizes))}: size {n}: {exc}") from None
 
 
 def check_set_and_sizes(args: TrainArgs) -> None:
