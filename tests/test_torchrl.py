@@ -134,3 +134,23 @@ def test_bad_arguments_are_clear_errors():
         make_torchrl_env(n_barz=3)
     with pytest.raises(TypeError, match="aec"):
         make_torchrl_env(aec="yes")
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"topology": "proximity", "interaction_radius": 0.1},
+        {"topology": "proximity", "n_bars": 2, "interaction_radius": 0.3},
+    ],
+    ids=["no_edge", "two_bars"],
+)
+def test_a_reset_without_any_edge_gives_nan_j_reduction_not_a_crash(kwargs):
+    """J_0 = 0 when the proximity graph has no edge at reset: j_reduction is nan, as in the evaluation's summaries."""
+    base = barswarm_v0.parallel_env(**kwargs)
+    base.reset(seed=0)
+    assert base.unwrapped.swarm_metrics()["lyapunov"] == 0.0  # the case under test: no edge at reset
+    env = make_torchrl_env(seed=0, **kwargs)
+    check_env_specs(env, seed=None)
+    td = env.reset()
+    assert torch.isnan(td[METRICS_KEY, "j_reduction"]).all()
+    assert torch.isfinite(td[METRICS_KEY, "lyapunov"]).all()

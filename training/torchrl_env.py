@@ -13,7 +13,7 @@ instead, with ``use_mask=True``: one bar acts per TorchRL step and
 Unless ``swarm_metrics=False``, the ``SwarmMetrics`` transform adds the
 swarm's metrics after every reset and step, one float each, under
 ``("swarm", name)`` for ``name`` in ``SWARM_KEYS``: ``j_reduction``
-(1 - J / J at the episode's reset, as ``training.compare`` reports it at the
+(1 - J / J at the episode's reset, nan when J is 0 there, as ``training.compare`` reports it at the
 end), ``lyapunov`` (J), ``diameter``, ``min_distance`` (m), ``collisions``
 (contact events so far in the episode), ``steps_in_contact`` and
 ``polar_order``; they are the values of the env's ``swarm_metrics()``. Loggers
@@ -32,6 +32,7 @@ PettingZoo env's second reset after ``reset(seed=seed)`` does.
 
 from __future__ import annotations
 
+import math
 from functools import partial
 
 import torch
@@ -77,7 +78,8 @@ class SwarmMetrics(Transform):
     def _write(self, td):
         metrics = self._base.swarm_metrics()
         values = {k: metrics[k] for k in SWARM_KEYS if k != "j_reduction"}
-        values["j_reduction"] = 1.0 - metrics["lyapunov"] / self._j0
+        # nan when J_0 = 0 (no edge at reset, e.g. a sparse proximity graph), as in the evaluation's summaries
+        values["j_reduction"] = 1.0 - metrics["lyapunov"] / self._j0 if self._j0 > 0.0 else math.nan
         for k in SWARM_KEYS:
             td.set((METRICS_KEY, k), torch.tensor([float(values[k])], dtype=torch.float32, device=td.device))
         return td
