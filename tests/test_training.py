@@ -667,3 +667,51 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, i
     assert cfg["timesteps"] >= steps + 500 and cfg["status"] == "done"
     assert [s["resumed"] for s in cfg["segments"]] == [False, True]
     assert cfg["wall_time_s"] == pytest.approx(sum(s["seconds"] for s in cfg["segments"]), abs=0.15)
+
+
+@pytest.mark.parametrize("stage", ["collect_sized_demonstrations", "warm_start_groups"])
+def test_sigint_during_the_warm_start_keeps_a_run_that_resume_continues(stage, tmp_path, monkeypatch, capsys):
+    """Issue 26 item 14: SIGINT (KeyboardInterrupt) while the expert demonstrates or while the policy is
+    cloned exits 130 in one line, records ``interrupted`` and keeps the policy as a checkpoint."""
+    import training.imitation as imitation
+    from training.train import main
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(imitation, stage, interrupt)
+    run = tmp_path / "run"
+    assert main([*SMOKE, *SMOKE_BC, "--total-timesteps", "256", "--no-progress-bar", "--out", str(run)]) == 130
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "interrupted during the behaviour-cloning warm start" in err and "--resume" in err
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["status"] == "interrupted" and cfg["bc"]["interrupted"] is True and cfg["timesteps"] == 0
+    assert cfg["segments"][0]["status"] == "interrupted" and cfg["training_seeds"]["rollouts"] == []
+    assert (run / "checkpoints" / "model_0_steps.zip").is_file()
+    load_policy(run / "checkpoints" / "model_0_steps.zip", env=barswarm_v0.parallel_env(n_bars=4))
+    monkeypatch.undo()
+    assert main(["--resume", "--out", str(run), "--total-timesteps", "256", "--no-progress-bar"]) == 0
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["status"] == "done" and cfg["timesteps"] >= 256 and [s["resumed"] for s in cfg["segments"]] == [
+        False,
+        True,
+    ]
+
+
+def test_sigint_of_a_sizes_run_does_not_offer_resume(tmp_path, monkeypatch, capsys):
+    """Issue 26 item 15: --resume is refused with --sizes, so an interrupted --sizes run does not suggest it."""
+    from stable_baselines3 import PPO
+
+    from training.train import main
+
+    def interrupt(self, *args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(PPO, "learn", interrupt)
+    run = tmp_path / "run"
+    argv = [*SMOKE, "--policy", "set", "--sizes", "3", "4", "--total-timesteps", "256", "--no-progress-bar"]
+    assert main([*argv, "--out", str(run)]) == 130
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "interrupted at 0 timesteps" in err
+    assert "continue with --resume" not in err and "--resume is not supported with --sizes" in err
+    assert json.loads((run / "config.json").read_text())["status"] == "interrupted"

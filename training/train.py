@@ -82,7 +82,16 @@ SAVED_KEYS = ("algo", "env", "training_seeds.rollouts", "args.algo")
 
 
 class TrainInterrupted(Exception):
-    """Training stopped by SIGINT after writing a checkpoint."""
+    """Training stopped by SIGINT after writing a checkpoint; ``resumable``: whether ``--resume`` can continue it."""
+
+    def __init__(self, message: str, resumable: bool = True):
+        super().__init__(message)
+        self.resumable = resumable
+
+
+def interrupted(args: TrainArgs, message: str) -> TrainInterrupted:
+    """The SIGINT report of a run: ``--resume`` is offered only where it is supported (not with ``--sizes``)."""
+    return TrainInterrupted(message, resumable=not args.sizes)
 
 
 def _newest_checkpoint(out: Path, args: TrainArgs, saved: dict):
@@ -167,9 +176,24 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
     )
     model.action_space.seed(args.seed)
     record = new_run_record(args, config, venv.observation_space)
-    if args.bc_warmstart:
-        warm_start_bc(model, args, config, record, out)
     return Segment(model, venv, record, args.total_timesteps, resumed=False)
+
+
+def warm_start_or_checkpoint(seg: Segment, args: TrainArgs, config, out: Path) -> None:
+    """``warm_start_bc``; SIGINT during it leaves the policy as far as it was cloned as a checkpoint
+    (``TrainInterrupted``), and the record says ``interrupted``, as SIGINT during RL does."""
+    t0 = time.perf_counter()
+    try:
+        warm_start_bc(seg.model, args, config, seg.record, out)
+    except KeyboardInterrupt:
+        path = save_interrupt_checkpoint(seg.model, out, args.normalize)
+        seg.record["bc"] = {"interrupted": True, "episodes": args.bc_warmstart}
+        write_json(out / CONFIG_NAME, end_segment(seg, time.perf_counter() - t0, "interrupted"))
+        seg.venv.close()
+        raise interrupted(
+            args, f"interrupted during the behaviour-cloning warm start, before any RL step; checkpoint {path} "
+            "holds the policy as far as it was cloned"
+        ) from None
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> None:
@@ -294,7 +318,7 @@ def learn(seg: Segment, args: TrainArgs, config, out: Path) -> float:
         path = save_interrupt_checkpoint(seg.model, out, args.normalize)
         write_json(out / CONFIG_NAME, end_segment(seg, time.perf_counter() - t0, "interrupted"))
         seg.venv.close()
-        raise TrainInterrupted(f"interrupted at {seg.model.num_timesteps} timesteps; checkpoint {path}") from None
+        raise interrupted(args, f"interrupted at {seg.model.num_timesteps} timesteps; checkpoint {path}") from None
     except Exception as exc:  # a crash: say so in config.json rather than leave "training"
         write_json(out / CONFIG_NAME, {**seg.record, "status": "failed", "error": f"{type(exc).__name__}: {exc}"})
         raise
@@ -323,7 +347,9 @@ def run(plan: Plan) -> Path:
     seg = start_resumed(plan, out) if plan.resumed else start_fresh(plan, out)
     seg.record["args"]["total_timesteps"] = args.total_timesteps
     reserve_rollout_seeds(seg, args, config)
-    write_json(out / CONFIG_NAME, {**seg.record, "status": "training"})
+    write_json(out / CONFIG_NAME, {**seg.record, "status": "training"})  # before the warm start: SIGINT keeps a run
+    if not plan.resumed and args.bc_warmstart:
+        warm_start_or_checkpoint(seg, args, config, out)
     start_steps = seg.model.num_timesteps
     seconds = learn(seg, args, config, out)
     save_model(seg, args, out, seconds)
@@ -342,7 +368,8 @@ def main(argv=None) -> int:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
     except TrainInterrupted as exc:
-        print(f"{PROG}: {exc}; continue with --resume", file=sys.stderr)
+        then = "continue with --resume" if exc.resumable else "--resume is not supported with --sizes: start anew"
+        print(f"{PROG}: {exc}; {then}", file=sys.stderr)
         return 130  # the shell's code for SIGINT
     return 0
 
