@@ -86,7 +86,7 @@ def test_run_writes_config_checkpoints_and_metrics(rllib_run):
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["library"] == "rllib" and cfg["algo"] == "ppo" and cfg["status"] == "done"
     assert cfg["env"]["n_bars"] == 3 and cfg["env"]["max_cycles"] == 50
-    assert cfg["observation"] == {"size": 4 + 7 * 2, "n_slots": 2, "own_size": 4}
+    assert cfg["observation"] == {"size": 4 + 7 * 2, "n_slots": 2, "own_size": 4, "scenario_blocks": {}}
     assert {"ray", "torch", "gymnasium", "pettingzoo", "barswarm"} <= set(cfg["versions"])
     assert cfg["hyperparameters"]["train_batch_size_per_learner"] == 100
     assert cfg["checkpoints"] == ["checkpoints/iter_000001", "checkpoints/iter_000002"]

@@ -194,7 +194,7 @@ def test_smoke_run_writes_model_and_config(smoke_run):
     env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
     assert cfg["env"]["n_bars"] == 4 and cfg["env"]["max_cycles"] == 40
     layout = env.unwrapped.obs_layout
-    assert cfg["observation"] == {"size": layout.size, "n_slots": 3, "own_size": layout.own_size}
+    assert cfg["observation"] == {"size": layout.size, "n_slots": 3, "own_size": layout.own_size, "scenario_blocks": {}}
     assert set(cfg["versions"]) >= {"barswarm", "stable_baselines3", "torch", "pettingzoo", "gymnasium", "pymunk"}
     assert cfg["hyperparameters"]["n_steps"] == 32 and cfg["timesteps"] >= 2000
     ((lo, hi),) = cfg["training_seeds"]["rollouts"]
