@@ -120,3 +120,16 @@ register_policy(
 )
 register_policy("random", "uniform random actions", lambda env, seed: RandomPolicy(env, seed))
 register_policy("idle", "zero actions", lambda env, seed: IdlePolicy(env))
+
+
+def _charge(env):
+    from .safety.charge import ChargePolicy
+
+    return ChargePolicy(env)
+
+
+register_policy(
+    "charge",
+    "adversarial test policy: every bar drives at full speed at its nearest observed neighbour, turning at full rate",
+    lambda env, seed: _charge(env),
+)

@@ -1,0 +1,14 @@
+"""A decentralised safety filter on exact segment distances, for any barswarm policy (docs/safety-filter.md).
+
+* ``settings.ShieldSettings``: the filter's tunables (margin, barrier rate, QP size);
+* ``barrier``: one discrete-time barrier condition per observed neighbour and trunk;
+* ``qp``: the per-bar minimal-change QP over 3 variables, exact, vectorised over all bars;
+* ``filter.SafetyFilter``: observations and proposed actions -> filtered actions;
+* ``shield.shielded``: the policy wrapper and its intervention metrics.
+"""
+
+from .filter import FilterStep, SafetyFilter
+from .settings import ShieldSettings
+from .shield import SHIELD_METRICS, ShieldedPolicy, shielded
+
+__all__ = ["SHIELD_METRICS", "FilterStep", "SafetyFilter", "ShieldSettings", "ShieldedPolicy", "shielded"]

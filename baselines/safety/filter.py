@@ -1,0 +1,129 @@
+"""SafetyFilter: each bar's proposed action changed as little as possible to keep its clearances.
+
+Decentralised: bar i's filtered action depends on its own observation row only (its
+velocity, half length, observed neighbours, and in the orchard its observed trunks,
+read through ``obs_layout``, ``NEIGHBOR`` and ``scenario_slices["trunks"]``). Per bar it
+solves the QP
+
+    minimise |a - a_proposed|^2  over a in [-1, 1]^3 (the bar's normalised twist)
+    subject to one barrier condition per observed neighbour and trunk (``barrier``)
+
+with ``qp.min_change`` on the ``ShieldSettings.qp_constraints`` conditions nearest to
+binding, all bars at once; every condition is then checked at the solution. The
+actuator's lag is predicted from the observed velocity and re-evaluated at the first
+solution (two solves). A bar whose QP has no feasible point, or whose solution breaks a
+condition left out of the QP, is stopped (action 0: the safe stop) and counted as a
+fallback.
+
+Only the bar embodiment (an (N, 3) twist action) is filtered; see docs/safety-filter.md
+for what the filter guarantees and what it does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+
+from .barrier import Actuator, Barriers, linear_constraints, neighbour_barriers, trunk_barriers
+from .qp import min_change
+from .settings import ShieldSettings
+
+#: Box constraints of the normalised action, as rows of G a >= b: a_c >= -1 and -a_c >= -1.
+_BOX_G = np.concatenate((np.eye(3), -np.eye(3)))
+_BOX_B = -np.ones(6)
+
+
+@dataclass
+class FilterStep:
+    """What the filter did to one step's actions: per bar, whether it changed it, by how much, fallback."""
+
+    intervened: np.ndarray  # [N] bool
+    change: np.ndarray  # [N] |a_filtered - a_proposed| (normalised action units)
+    fallback: np.ndarray  # [N] bool: no feasible action, stopped
+
+
+class SafetyFilter:
+    """``filter(obs [N, size], actions [N, 3]) -> (actions [N, 3], FilterStep)`` for one barswarm env."""
+
+    def __init__(self, env, settings: ShieldSettings | None = None):
+        base = getattr(env, "unwrapped", env)
+        self.config = cfg = base.config
+        self.settings = settings if settings is not None else ShieldSettings()
+        if not isinstance(self.settings, ShieldSettings):
+            raise TypeError(f"settings={self.settings!r} is invalid: must be a ShieldSettings")
+        if cfg.embodiment != "bar":
+            raise ValueError(
+                f"embodiment={cfg.embodiment!r} is invalid for SafetyFilter: only 'bar' (an (N, 3) twist action) "
+                "is filtered"
+            )
+        self.layout = base.obs_layout
+        self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
+        self.scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
+        h = cfg.half_lengths
+        moment = np.array([pymunk.moment_for_segment(cfg.bar_mass, (-x, 0), (x, 0), cfg.bar_radius) for x in h])
+        self.actuator = Actuator(np.full(len(h), cfg.max_force / cfg.bar_mass), cfg.max_torque / moment, cfg.dt)
+        #: e_i: largest distance a point of bar i leaves its linearised path when it turns by max_turn_rate * dt.
+        self.curvature = h * (cfg.max_turn_rate * cfg.dt) ** 2 / 2.0
+
+    def barriers(self, obs) -> Barriers:
+        s, cfg = self.settings, self.config
+        out = neighbour_barriers(obs, self.layout, cfg.contact_radius, s.margin, s.rate)
+        if self.trunk_slice is not None:
+            from barswarm_env.scenarios.orchard import TRUNK
+
+            block = obs[:, self.trunk_slice].reshape(len(obs), cfg.observed_trunks, TRUNK.size).astype(float)
+            present = block[..., TRUNK.present][..., 0] > 0.5
+            radius = np.where(present, block[..., TRUNK.radius][..., 0], 1.0)
+            h = obs[:, self.layout.own_half_length][:, 0].astype(float)
+            trunks = trunk_barriers(
+                block[..., TRUNK.rel_position], radius, present, h, cfg.contact_radius, s.margin, s.rate
+            )
+            out = out.concat(trunks)
+        return out
+
+    def __call__(self, obs, actions):
+        obs = np.asarray(obs, dtype=float)
+        proposed = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)  # what the env would apply
+        n = len(proposed)
+        if n == 0:
+            return proposed, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
+        barriers = self.barriers(obs)
+        v_prev = obs[:, self.layout.own_velocity].astype(float)
+        x, ok = proposed, np.ones(n, dtype=bool)
+        for _ in range(2):  # the actuator's lag at the proposal, then at the first solution
+            lag = self.actuator.lag(v_prev, x * self.scale)
+            g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
+            x, ok = self._solve(proposed, g, b)
+        x = np.where(ok[:, None], x, 0.0)  # the safe stop
+        change = np.linalg.norm(x - proposed, axis=1)
+        return x, FilterStep(np.any(x != proposed, axis=1), change, ~ok)
+
+    def _solve(self, proposed, g, b):
+        """QP on the constraints nearest to binding at the proposal, then every constraint checked.
+
+        Bars whose proposal already satisfies every constraint keep it (the QP's optimum) unsolved.
+        """
+        tol = self.settings.tolerance
+        norm = np.linalg.norm(g, axis=-1)
+        slack = np.einsum("nkc,nc->nk", g, proposed) - b
+        todo = np.flatnonzero(~np.all(slack >= -tol * np.maximum(1.0, norm), axis=1))
+        x, ok = proposed.copy(), np.ones(len(proposed), dtype=bool)
+        if len(todo):
+            x[todo], ok[todo] = self._solve_rows(proposed[todo], g[todo], b[todo], norm[todo], slack[todo])
+        return x, ok
+
+    def _solve_rows(self, proposed, g, b, norm, slack):
+        tol = self.settings.tolerance
+        m = min(self.settings.qp_constraints, g.shape[1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            distance = np.where(norm > 0, slack / norm, np.where(slack >= 0, np.inf, -np.inf))
+        pick = np.argpartition(distance, m - 1, axis=1)[:, :m] if m < g.shape[1] else np.arange(m)[None]
+        pick = np.broadcast_to(pick, (len(g), m))
+        g_qp = np.concatenate((np.take_along_axis(g, pick[..., None], 1), np.broadcast_to(_BOX_G, (len(g), 6, 3))), 1)
+        b_qp = np.concatenate((np.take_along_axis(b, pick, 1), np.broadcast_to(_BOX_B, (len(g), 6))), 1)
+        x, feasible = min_change(proposed, g_qp, b_qp, tol)
+        all_slack = np.einsum("nkc,nc->nk", g, x) - b
+        holds = np.all(all_slack >= -tol * np.maximum(1.0, norm), axis=1)
+        return x, feasible & holds
