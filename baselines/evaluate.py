@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     if args.sizes is not None:
         return run_from_args(args)
     try:
-        policies = parse_policies(args.policies)
+        policies = parse_policies(args.policies, args.shield)
         if args.episodes < 1:
             raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
         check_seed(args.seed)

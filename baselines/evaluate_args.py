@@ -11,7 +11,7 @@ import argparse
 from .cli import OneLineParser, parse_env_overrides
 from .evaluation.options import add_run_options
 from .evaluation.sizes import SWEEP_FILES
-from .policies import DEFAULT_POLICIES, POLICIES
+from .policies import DEFAULT_POLICIES, POLICIES, SHIELD_SUFFIX, base_name
 
 PROG = "barswarm-eval"
 DESCRIPTION = "Scripted evaluation: the project's main job (``python -m baselines.evaluate``, ``barswarm-eval``)."
@@ -41,6 +41,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topology", default=None, help="complete | ring | random | proximity")
     p.add_argument("--consensus", default=None, help="paper | nematic | none")
     p.add_argument("--gif", action="store_true", help="with --out: animate the first episode of the first policy")
+    p.add_argument(
+        "--shield",
+        action="store_true",
+        help=f"every policy wears the safety filter (named <policy>{SHIELD_SUFFIX}; docs/safety-filter.md)",
+    )
     add_run_options(p, episodes=5, out_required=False)
     return p
 
@@ -53,12 +58,16 @@ def env_kwargs(args) -> dict:
     return kwargs
 
 
-def parse_policies(text: str) -> list[str]:
-    """``--policies`` as a list of known names; a clear ValueError otherwise."""
+def parse_policies(text: str, shield: bool = False) -> list[str]:
+    """``--policies`` as a list of known names (``shield``: each with ``+shield``); a clear ValueError otherwise."""
     policies = [p.strip() for p in text.split(",") if p.strip()]
     if not policies:
         raise ValueError(f"--policies {text!r} names no policy: choose from {', '.join(POLICIES)}")
     for name in policies:
-        if name not in POLICIES:
-            raise ValueError(f"unknown policy {name!r}: choose from {', '.join(POLICIES)}")
+        if base_name(name) not in POLICIES:
+            raise ValueError(
+                f"unknown policy {name!r}: choose from {', '.join(POLICIES)} (each also as <name>{SHIELD_SUFFIX})"
+            )
+    if shield:
+        policies = [p if p != base_name(p) else p + SHIELD_SUFFIX for p in policies]
     return policies

@@ -6,7 +6,8 @@ add theirs with ``register_policy`` — ``training`` registers ``pretrained`` (t
 PPO model) when it is imported, and names the same module under the ``barswarm.policies``
 entry point group of ``pyproject.toml``, which ``POLICIES`` loads on first use. So
 ``barswarm-eval --policies pretrained`` works while ``baselines`` never imports ``training``
-(tests/test_layering.py). A plug-in whose package is not installed is left out.
+(tests/test_layering.py). A plug-in whose package is not installed is left out. Any name
+followed by ``+shield`` (``expert+shield``) is that policy wearing the safety filter.
 """
 
 from __future__ import annotations
@@ -77,8 +78,23 @@ def register_policy(name: str, description: str, factory: Callable) -> None:
     POLICIES.register(name, description, factory)
 
 
+#: A policy name with this suffix is that policy wearing the safety filter (``baselines.safety``).
+SHIELD_SUFFIX = "+shield"
+
+
+def base_name(name: str) -> str:
+    """``name`` without the ``SHIELD_SUFFIX`` (the registered policy it names)."""
+    return name[: -len(SHIELD_SUFFIX)] if isinstance(name, str) and name.endswith(SHIELD_SUFFIX) else name
+
+
 def make_policy(name: str, env, seed: int = 0):
-    return POLICIES.factory(name)(env, seed)
+    """Policy ``name`` for ``env``; ``<name>+shield``: policy ``name`` wearing the safety filter."""
+    policy = POLICIES.factory(base_name(name))(env, seed)
+    if name != base_name(name):
+        from .safety import shielded
+
+        return shielded(policy, env)
+    return policy
 
 
 def _expert(env):

@@ -27,6 +27,7 @@ SUMMARY = (
     "final_nematic_order",
     "time_to_aggregate",
     "cohesion_holds",
+    "safety_rate",
 )
 
 
@@ -82,10 +83,12 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
     record()
     frames = []
     step = 0
+    touched = np.zeros(base.config.n_bars, dtype=bool)  # agents with a contact (bar or static) so far
     while env.agents:
         if render_every and step % render_every == 0:
             frames.append(env.render())
-        obs, *_ = env.step(policy(obs))
+        obs, _, _, _, infos = env.step(policy(obs))
+        touched |= np.fromiter((i["new_contacts"] + i["new_static_contacts"] > 0 for i in infos.values()), bool)
         metrics = record()
         step += 1
     series = {k: np.array(col, dtype=float) for k, col in zip(SERIES, zip(*rows))}
@@ -103,6 +106,7 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
         "final_nematic_order": metrics["nematic_order"],
         "time_to_aggregate": time_to_aggregate(series["time"], series["diameter"], base.config.aggregation_diameter),
         "cohesion_holds": float(metrics["cohesion_holds"]),
+        "safety_rate": float(1.0 - touched.mean()),
     }
     for key in getattr(base.scenario, "summary_metrics", ()):  # the scenario's own (e.g. the orchard's trunk contacts)
         summary[key] = float(metrics[key])

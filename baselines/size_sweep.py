@@ -50,7 +50,7 @@ def run_from_args(args) -> int:
         if args.n_bars is not None:
             raise ValueError("--n-bars and --sizes are exclusive: --sizes sets the number of bars")
         default = args.policies == ",".join(DEFAULT_POLICIES)
-        policies = parse_policies(",".join(SWEEP_POLICIES) if default else args.policies)
+        policies = parse_policies(",".join(SWEEP_POLICIES) if default else args.policies, args.shield)
         if args.episodes < 1:
             raise ValueError(f"--episodes={args.episodes} is invalid: must be >= 1")
         overrides = {k: v for k, v in overrides.items() if k not in ("scenario", "n_bars")}

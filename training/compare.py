@@ -23,6 +23,9 @@ against N). A model whose observation layout does not fit a size (an MLP trained
 with K neighbour slots, where N - 1 != K) is not run there: the command prints the
 reason and the table has a row ``not run: ...``; a model that fits no size is an error.
 
+``--shield`` runs every model and baseline wearing the safety filter (``baselines.safety``),
+named ``<name>+shield``; a baseline named ``expert+shield`` wears it without the flag.
+
 ``--out`` must be new or empty (``--overwrite`` replaces only ``RESULT_FILES``). Each
 finished episode is appended to ``episodes.jsonl`` as it ends; if a later one fails,
 the summary of the finished episodes is still written (``"complete": false``). Every
@@ -42,10 +45,10 @@ from baselines.cli import OneLineParser, check_seed, fail, parse_env_overrides, 
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
 from baselines.evaluation.aggregate import mean_ci, t_quantile_975  # noqa: F401  (their home before the core)
 from baselines.evaluation.options import add_run_options
-from baselines.evaluation.rollout import by_policy
+from baselines.evaluation.rollout import by_policy, shielded_entry
 from baselines.evaluation.sizes import SWEEP_FILES, parse_sizes, plan_sizes, write_sweep
 from baselines.evaluation.writers import episode_logger, read_csv, write_summary
-from baselines.policies import POLICIES
+from baselines.policies import POLICIES, SHIELD_SUFFIX, base_name
 
 DEFAULT_BASELINES = "expert,point_mass,random,idle"
 PROG = "training.compare"
@@ -167,6 +170,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated baselines.policies names, or 'none' (default: %(default)s)",
     )
     p.add_argument("--scenario", default=None, help="env without --models (default: paper_simulation)")
+    p.add_argument(
+        "--shield",
+        action="store_true",
+        help="every model and baseline wears the safety filter (named <name>+shield; docs/safety-filter.md)",
+    )
     add_run_options(p, episodes=20, out_required=True)
     return p
 
@@ -186,16 +194,19 @@ def prepare(args):
     _user_errors(check_seed, args.seed)
     baselines = [] if args.baselines == "none" else [b.strip() for b in args.baselines.split(",") if b.strip()]
     for b in baselines:
-        if b not in POLICIES:
-            raise CompareError(f"unknown baseline {b!r}: choose from {', '.join(POLICIES)}")
+        if base_name(b) not in POLICIES:
+            choices = ", ".join(POLICIES)
+            raise CompareError(f"unknown baseline {b!r}: choose from {choices} (each also as <name>{SHIELD_SUFFIX})")
     entries = model_entries(args.models, args.names)
     if not entries and not baselines:
         raise CompareError("nothing to compare: give --models and/or --baselines")
     overrides = _user_errors(parse_env_overrides, args.env)
     seeds = range(args.seed, args.seed + args.episodes)
     check_held_out(seeds, entries)
-    models = list(entries)
     entries.extend(named_entry(b) for b in baselines)
+    if args.shield:
+        entries = [e if e.name.endswith(SHIELD_SUFFIX) else shielded_entry(e) for e in entries]
+    models = entries[: len(entries) - len(baselines)]
     if args.sizes is None:
         env_dict = dict(models[0].run_config["env"]) if models else {"scenario": args.scenario or "paper_simulation"}
         config = _user_errors(lambda: make_config(**{**env_dict, **overrides}))

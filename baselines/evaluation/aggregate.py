@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from .metrics import metric_keys
+from .metrics import complete, metric_keys
 
 #: Two-sided 95 % Student t quantiles t_{0.975, df} for df = 1 ... 30.
 _T975 = (
@@ -78,5 +78,6 @@ def group(rows, by=("policy",)) -> dict[tuple, list[dict]]:
 
 def aggregate(rows, by=("policy",)) -> dict[tuple, dict[str, dict]]:
     """{group: {metric: mean_ci(...)}} over the rows of each group, for the metrics every row has."""
+    rows = complete(rows)
     keys = metric_keys(rows)
     return {g: {k: mean_ci([r[k] for r in members]) for k in keys} for g, members in group(rows, by).items()}

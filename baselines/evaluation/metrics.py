@@ -39,6 +39,14 @@ METRICS = {
     "min_distance": "smallest segment distance between two bars over the episode [m]",
     "collisions": "contact events (a pair that starts touching) over the episode",
     "steps_in_contact": "steps with at least one pair in contact",
+    "safety_rate": "share of the agents that had no contact (with a bar or a static body) in the episode",
+    "min_clearance": "min_distance - 2 contact_radius: the smallest gap between two bars' bodies over the episode [m]",
+    "safe_success": (
+        "1 if the episode succeeded (orchard_transit: success; otherwise: aggregated) with no contact at all"
+    ),
+    "intervention_rate": "shielded policies: agent-steps whose action the safety filter changed / agent-steps",
+    "intervention_size": "shielded policies: mean |filtered - proposed action| over the changed agent-steps",
+    "fallback_rate": "shielded policies: agent-steps stopped because no action met the filter / agent-steps",
     "final_polar_order": "|mean of exp(i theta)| at the end",
     "final_nematic_order": "|mean of exp(2 i theta)| at the end",
     "time_to_aggregate": "first time from which the diameter stays <= aggregation_diameter [s]; inf if never",
@@ -85,8 +93,21 @@ class Derived:
     compute: Callable
 
 
+def safe_success(record, env) -> float:
+    """1 if the episode succeeded (the scenario's ``success`` if it has one, else aggregated) with no contact."""
+    s = record.summary
+    done = s["success"] if "success" in s else float(math.isfinite(s["time_to_aggregate"]))
+    contacts = s["collisions"] + s.get("static_collisions", 0.0)
+    return float(done > 0.0 and contacts == 0.0)
+
+
 DERIVED = (
     Derived("aggregated", lambda record, env: float(math.isfinite(record.summary["time_to_aggregate"]))),
+    Derived(
+        "min_clearance",
+        lambda record, env: float(record.summary["min_distance"] - 2.0 * env.unwrapped.config.contact_radius),
+    ),
+    Derived("safe_success", safe_success),
     Derived("clusters", lambda record, env: float(final_clusters(env))),
     Derived("j_reduction_bound", lambda record, env: j_reduction_bound(record, env)),
 )
@@ -100,12 +121,33 @@ def j_reduction_bound(record, env) -> float:
     return 1.0 - len(env.unwrapped.edges) * edge_potential_floor(env.unwrapped.config) / j0
 
 
-def episode_row(record, env, policy: str) -> dict:
-    """The metric record of a finished episode of ``policy`` (``env`` still in its final state)."""
+def episode_row(record, env, policy: str, actor=None) -> dict:
+    """The metric record of a finished episode of ``policy`` (``env`` still in its final state).
+
+    ``actor``: the policy object that ran the episode; if it has ``episode_metrics()`` (a shielded
+    policy's intervention counts, ``baselines.safety.shield``), its entries are metrics too.
+    """
     row = {"n_bars": env.unwrapped.config.n_bars, "policy": policy, "seed": int(record.seed)}
     row.update({k: float(v) for k, v in record.summary.items()})
     row.update({d.key: d.compute(record, env) for d in DERIVED})
+    own = getattr(actor, "episode_metrics", None)
+    if callable(own):
+        row.update({k: float(v) for k, v in own().items()})
     return row
+
+
+#: Metrics only some policies have (a shielded policy's intervention counts): in a table where one row
+#: has them, ``complete`` gives the other rows nan (printed ``nan (n=0)``: not applicable).
+OPTIONAL = ("intervention_rate", "intervention_size", "fallback_rate")
+
+
+def complete(rows) -> list[dict]:
+    """``rows`` with every ``OPTIONAL`` metric that some row has added as nan to the rows without it."""
+    rows = list(rows)
+    present = [k for k in OPTIONAL if any(k in r for r in rows)]
+    if not present or all(k in r for r in rows for k in present):
+        return rows
+    return [{**r, **{k: math.nan for k in present if k not in r}} for r in rows]
 
 
 def metric_keys(rows) -> tuple[str, ...]:

@@ -36,10 +36,21 @@ class Entry:
 
 
 def named_entry(name: str) -> Entry:
-    """A policy of ``baselines.policies`` by name."""
+    """A policy of ``baselines.policies`` by name (``<name>+shield``: it wearing the safety filter)."""
     from baselines.policies import make_policy
 
     return Entry(name, lambda env, seed: make_policy(name, env, seed))
+
+
+def shielded_entry(entry: Entry) -> Entry:
+    """``entry`` wearing the safety filter (``baselines.safety.shielded``), named ``<name>+shield``."""
+    from baselines.policies import SHIELD_SUFFIX
+    from baselines.safety import shielded
+
+    def build(env, seed):
+        return shielded(entry.build(env, seed), env)
+
+    return Entry(entry.name + SHIELD_SUFFIX, build, entry.run_dir, entry.run_config)
 
 
 @dataclass
@@ -84,7 +95,7 @@ def evaluate(
                 try:
                     policy = entry.build(env, seed)
                     record = run_episode(env, policy, seed, render_every=RENDER_EVERY if render and k == 0 else 0)
-                    episode = Episode(episode_row(record, env, entry.name), record if keep_records else None)
+                    episode = Episode(episode_row(record, env, entry.name, policy), record if keep_records else None)
                 except Exception as exc:
                     env.close()
                     if bar is not None:

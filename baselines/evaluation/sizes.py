@@ -23,7 +23,7 @@ from barswarm_env import make_config
 from barswarm_env.sizing import sized_kwargs
 
 from .aggregate import aggregate
-from .metrics import metric_keys
+from .metrics import complete, metric_keys
 from .plots import plot_against_n
 from .writers import read_json, size_table, write_csv, write_json
 
@@ -85,7 +85,7 @@ def write_sweep(rows, out: Path, meta: dict, skipped=()) -> list[Path]:
     written = [write_json(out / "sweep.json", data), write_csv(out / "sweep.csv", rows)]
     (out / "sweep.md").write_text(size_table(rows, skipped, meta.get("policies")) + "\n")
     written.append(out / "sweep.md")
-    written += [plot_against_n(stats, k, out / f"sweep_{k}.png") for k in metric_keys(rows)]
+    written += [plot_against_n(stats, k, out / f"sweep_{k}.png") for k in metric_keys(complete(rows))]
     return written
 
 

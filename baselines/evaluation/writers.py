@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from .aggregate import aggregate
-from .metrics import KEYS, metric_keys
+from .metrics import KEYS, complete, metric_keys
 
 #: Fields ``read_csv`` parses as ints.
 INT_FIELDS = ("n_bars", "seed")
@@ -34,7 +34,8 @@ def read_json(path: Path) -> dict:
 
 
 def write_csv(path: Path, rows, columns=None) -> Path:
-    """``rows`` (dicts) as CSV; ``columns`` default to ``KEYS`` then the metrics every row has."""
+    """``rows`` (dicts) as CSV; ``columns`` default to ``KEYS`` then the metrics every row has (``complete``)."""
+    rows = complete(rows)
     columns = list(columns) if columns is not None else [*KEYS, *metric_keys(rows)]
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -103,6 +104,7 @@ def _markdown(rows: list[list[str]], pad: bool = True) -> str:
 
 def metric_table(rows) -> str:
     """Markdown table of one size: a row per metric, a column per policy."""
+    rows = complete(rows)
     stats = aggregate(rows, ("policy",))
     names = [g[0] for g in stats]
     table = [["metric", *names]]
@@ -117,6 +119,7 @@ def size_table(rows, skipped=(), policies=None) -> str:
     ``not run`` each, and their reasons as a list below the table. Within a size the
     rows follow ``policies`` (default: first-seen order of the rows, then the skipped).
     """
+    rows = complete(rows)
     keys = metric_keys(rows)
     stats = aggregate(rows, ("n_bars", "policy"))
     table = [["N", "policy", "episodes", *keys]]
