@@ -1,0 +1,143 @@
+"""The safety metrics of every evaluation table, against hand-computed episodes, and the --shield commands.
+
+safety_rate, min_clearance and safe_success (``baselines.evaluation.metrics``, ``baselines.rollout``),
+the shielded policies' intervention metrics (``baselines.safety.shield``), and ``--shield`` /
+``<policy>+shield`` in ``barswarm-eval`` and ``training.compare``.
+"""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from barswarm_env import barswarm_v0, make_config
+from baselines.evaluate import main as eval_main
+from baselines.evaluation import episode_row, evaluate, named_entry
+from baselines.evaluation.metrics import safe_success
+from baselines.evaluation.writers import metric_table
+from baselines.policies import make_policy
+from baselines.rollout import run_episode
+from baselines.safety import shielded
+
+#: Three bars: 0 and 1 parallel, 0.2 m apart (clearance 0.16 m), bar 2 five metres away.
+POSES = [[0.0, 0.0, 0.0], [0.0, 0.2, 0.0], [5.0, 0.0, 0.0]]
+
+
+def _squeeze(observations):
+    """Bars 0 and 1 drive sideways into each other at full speed; bar 2 holds still."""
+    act = {"bar_0": [0.0, 1.0, 0.0], "bar_1": [0.0, -1.0, 0.0], "bar_2": [0.0, 0.0, 0.0]}
+    return {a: np.array(v, dtype=np.float32) for a, v in act.items()}
+
+
+class _Scripted:
+    def __init__(self, env, action):
+        self.env, self.action = env, action
+
+    def __call__(self, observations):
+        return self.action(observations)
+
+
+def _episode(policy_of, cycles=12):
+    env = barswarm_v0.parallel_env(scenario="paper_simulation", n_bars=3, max_cycles=cycles)
+    env.reset(seed=0, options={"poses": POSES})
+    policy = policy_of(env)
+    orig = env.reset
+
+    def reset(seed=None, options=None):  # run_episode resets by seed: keep the hand-placed poses
+        return orig(seed=seed, options={"poses": POSES})
+
+    env.reset = reset
+    record = run_episode(env, policy, 0)
+    return env, record, episode_row(record, env, "hand", policy)
+
+
+def test_safety_rate_min_clearance_and_safe_success_of_a_hand_made_collision():
+    env, record, row = _episode(lambda env: _Scripted(env, _squeeze))
+    assert row["collisions"] >= 1
+    assert row["safety_rate"] == pytest.approx(1 / 3)  # bars 0 and 1 touched, bar 2 did not
+    base = env.unwrapped
+    assert row["min_clearance"] == pytest.approx(row["min_distance"] - 2 * base.config.bar_radius)
+    assert row["min_clearance"] <= 0.0  # they touched
+    assert row["safe_success"] == 0.0
+
+
+def test_the_same_squeeze_shielded_keeps_every_bar_safe_and_counts_its_interventions():
+    steps = []
+
+    class Recorder:  # keeps what the filter did at every step
+        def __init__(self, env):
+            self.shielded = shielded(_Scripted(env, _squeeze), env)
+            self.episode_metrics = self.shielded.episode_metrics
+
+        def __call__(self, obs):
+            out = self.shielded(obs)
+            steps.append(self.shielded.last)
+            return out
+
+    env, record, row = _episode(Recorder)
+    assert row["collisions"] == 0 and row["safety_rate"] == 1.0 and row["min_clearance"] > 0.0
+    intervened = np.array([s.intervened for s in steps])
+    change = np.array([s.change for s in steps])
+    assert intervened[:, 2].sum() == 0  # the idle, far bar was never touched by the filter
+    assert row["intervention_rate"] == pytest.approx(intervened.mean())
+    assert row["intervention_size"] == pytest.approx(change[intervened].mean())
+    assert row["fallback_rate"] == pytest.approx(np.mean([s.fallback for s in steps]))
+    assert 0.0 < row["intervention_rate"] < 1.0
+
+
+def test_safe_success_definition():
+    def rec(**summary):
+        return SimpleNamespace(summary={"collisions": 0.0, "time_to_aggregate": math.inf, **summary})
+
+    assert safe_success(rec(time_to_aggregate=3.0), None) == 1.0
+    assert safe_success(rec(time_to_aggregate=3.0, collisions=1.0), None) == 0.0
+    assert safe_success(rec(), None) == 0.0  # never aggregated
+    assert safe_success(rec(success=1.0, static_collisions=0.0), None) == 1.0  # transit: the goal counts
+    assert safe_success(rec(success=1.0, static_collisions=2.0), None) == 0.0
+    assert safe_success(rec(success=0.0, time_to_aggregate=1.0), None) == 0.0  # aggregated is not the goal
+
+
+def test_tables_show_intervention_metrics_for_shielded_policies_and_nan_for_the_others():
+    config = make_config(scenario="paper_simulation", max_cycles=10)
+    episodes = evaluate([(config, [named_entry("idle"), named_entry("idle+shield")])], [1000])
+    rows = [e.row for e in episodes]
+    assert "intervention_rate" not in rows[0] and rows[1]["intervention_rate"] == 0.0
+    table = metric_table(rows)
+    line = next(t for t in table.splitlines() if t.startswith("| intervention_rate"))
+    assert "nan (n=0)" in line and "idle+shield" in table.splitlines()[0]
+
+
+def test_barswarm_eval_shield_runs_every_policy_shielded(capsys):
+    assert eval_main(["--policies", "idle,random", "--shield", "--episodes", "1", "--env", "max_cycles=5"]) == 0
+    out = capsys.readouterr().out
+    assert "idle+shield" in out and "random+shield" in out and "intervention_rate" in out and "safety_rate" in out
+
+
+def test_unknown_shielded_policy_is_a_one_line_error(capsys):
+    assert eval_main(["--policies", "nosuch+shield", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "nosuch+shield" in err and "\n" not in err
+
+
+def test_shield_refuses_the_unicycle_embodiment_in_one_line(capsys):
+    assert eval_main(["--policies", "idle", "--shield", "--env", "embodiment=unicycle", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "embodiment='unicycle'" in err and "\n" not in err
+
+
+def test_compare_shield_runs_the_baselines_shielded(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    from training.compare import main
+
+    code = main(
+        ["--baselines", "idle", "--shield", "--episodes", "1", "--env", "max_cycles=5", "--out", str(tmp_path / "o")]
+    )
+    assert code == 0
+    assert "idle+shield" in (tmp_path / "o" / "summary.md").read_text()
+
+
+def test_make_policy_plus_shield_is_the_shielded_policy():
+    env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)
+    policy = make_policy("expert+shield", env)
+    assert type(policy).__name__ == "ShieldedPolicy" and type(policy.policy).__name__ == "SwarmLawPolicy"
