@@ -189,3 +189,34 @@ def test_bad_settings_and_uses_are_refused_naming_the_field():
         SafetyFilter(barswarm_v0.parallel_env(scenario="paper_simulation", embodiment="unicycle"))
     with pytest.raises(TypeError, match="settings"):
         SafetyFilter(env, settings={"margin": 0.01})
+
+
+def test_orchard_trunks_are_kept_clear():
+    """Trunks are constraints too (read through scenario_slices["trunks"]): the charge hits one unfiltered."""
+    env = barswarm_v0.parallel_env(scenario="orchard_aggregate", max_cycles=100)
+    for name, touches in (("charge", True), ("charge+shield", False)):
+        obs, _ = env.reset(seed=1000)
+        policy = make_policy(name, env, 0)
+        while env.agents:
+            obs, *_ = env.step(policy(obs))
+        m = env.unwrapped.swarm_metrics()
+        assert (m["static_collisions"] > 0) == touches
+        if not touches:
+            assert m["collisions"] == 0 and m["min_trunk_clearance"] >= 0.0
+
+
+# --------------------------------------------------------- what it does not guarantee
+def test_a_neighbour_without_a_slot_is_not_protected():
+    """observed_neighbors=1: bar 0 observes bar 1 (nearest) only, and may drive into bar 2."""
+    env = barswarm_v0.parallel_env(scenario="paper_simulation", n_bars=3, observed_neighbors=1, max_cycles=5)
+    poses = [[0.0, 0.0, 0.0], [0.0, 0.1, 0.0], [0.0, -0.12, 0.0]]  # bar 2 is 0.12 m below, bar 1 0.1 m above
+    obs, _ = env.reset(seed=0, options={"poses": poses})
+    stacked = np.stack(list(obs.values()))
+    proposed = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # bar 0 at full speed towards bar 2
+    out, step = SafetyFilter(env)(stacked, proposed)
+    assert not step.intervened[0] and np.array_equal(out[0], proposed[0])
+    # with every neighbour observed the same action is cut
+    env = barswarm_v0.parallel_env(scenario="paper_simulation", n_bars=3, observed_neighbors=2, max_cycles=5)
+    obs, _ = env.reset(seed=0, options={"poses": poses})
+    out, step = SafetyFilter(env)(np.stack(list(obs.values())), proposed)
+    assert step.intervened[0] and out[0, 1] > -1.0

@@ -38,8 +38,8 @@ class Actuator:
     angular: np.ndarray
     dt: float
 
-    def lag(self, v_prev, v):
-        """Per bar and axis c in D = T v - c (v - v_prev): the ramp from v_prev to v at the limits, [R, 3].
+    def lag(self, v_prev, v, rows=slice(None)):
+        """Per bar (of ``rows``) and axis c in D = T v - c (v - v_prev): the ramp from v_prev to v at the limits, [R, 3].
 
         A ramp of |dv| at acceleration a takes tau = |dv| / a; when tau <= T the bar loses
         tau / 2 of the commanded motion (c = tau / 2), else it ramps all period long
@@ -50,7 +50,7 @@ class Actuator:
         lin = np.hypot(dv[:, 0], dv[:, 1])
         ang = np.abs(dv[:, 2])
         out = np.empty_like(dv)
-        for axis, speed, acc in ((slice(0, 2), lin, self.linear), (slice(2, 3), ang, self.angular)):
+        for axis, speed, acc in ((slice(0, 2), lin, self.linear[rows]), (slice(2, 3), ang, self.angular[rows])):
             tau = speed / acc
             with np.errstate(divide="ignore"):
                 long = t - acc * t * t / (2.0 * np.where(speed > 0, speed, 1.0))
@@ -60,7 +60,7 @@ class Actuator:
 
 @dataclass(frozen=True)
 class Barriers:
-    """Per bar and constraint: gradient g [N, C, 3] (own pose), barrier h [N, C], own share [N, C], present."""
+    """Per bar and constraint: gradient g [N, C, 3] (own pose), allowance h [N, C], own share [N, C], present."""
 
     grad: np.ndarray
     h: np.ndarray
@@ -72,6 +72,10 @@ class Barriers:
 
     def fields(self):
         return (self.grad, self.h, self.share, self.present)
+
+    def rows(self, idx) -> Barriers:
+        """The constraints of bars ``idx`` only."""
+        return Barriers(*(a[idx] for a in self.fields()))
 
 
 def endpoint_candidates(rel, u_j, h_i, h_j):

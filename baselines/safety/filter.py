@@ -26,6 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 
+from barswarm_env.observations import NEIGHBOR, ObservationLayout
+
 from .barrier import Actuator, Barriers, linear_constraints, neighbour_barriers, trunk_barriers
 from .qp import min_change
 from .settings import ShieldSettings
@@ -67,9 +69,32 @@ class SafetyFilter:
         #: e_i: largest distance a point of bar i leaves its linearised path when it turns by max_turn_rate * dt.
         self.curvature = h * (cfg.max_turn_rate * cfg.dt) ** 2 / 2.0
 
+    def relevant_slots(self, obs) -> int:
+        """How many of the (nearest-first) neighbour slots can bind any bar this step (at least 1).
+
+        A bar's points move by at most ``reach`` in one period (its speed bound, or its observed
+        speed if higher, at its ends); a neighbour whose every condition allows more than that
+        (rate / 2 * h - e_i > reach) can never bind, nor can any farther slot.
+        """
+        cfg, s, lay = self.config, self.settings, self.layout
+        v_prev = obs[:, lay.own_velocity]
+        h_i = obs[:, lay.own_half_length][:, 0]
+        speed = np.maximum(np.sqrt(2.0) * cfg.max_speed, np.hypot(v_prev[:, 0], v_prev[:, 1]))
+        turn = np.maximum(cfg.max_turn_rate, np.abs(v_prev[:, 2]))
+        reach = cfg.dt * (speed + h_i * turn)
+        nb = lay.neighbor_block(obs)
+        present = nb[..., NEIGHBOR.present][..., 0] > 0.5
+        h = nb[..., NEIGHBOR.distance][..., 0] - 2.0 * cfg.contact_radius - s.margin
+        binds = present & (0.5 * s.rate * h - self.curvature[:, None] <= reach[:, None])
+        far = ~binds[:, ::-1]  # slots are nearest first: count back from the last slot that can bind
+        last = np.where(binds.any(axis=1), binds.shape[1] - np.argmin(far, axis=1), 0)
+        return max(int(last.max(initial=0)), 1)
+
     def barriers(self, obs) -> Barriers:
-        s, cfg = self.settings, self.config
-        out = neighbour_barriers(obs, self.layout, cfg.contact_radius, s.margin, s.rate)
+        s, cfg, lay = self.settings, self.config, self.layout
+        k = self.relevant_slots(obs)
+        near = np.concatenate((obs[:, : lay.own_size], obs[:, lay.neighbors][:, : k * NEIGHBOR.size]), axis=1)
+        out = neighbour_barriers(near, ObservationLayout(k, lay.body_fields), cfg.contact_radius, s.margin, s.rate)
         if self.trunk_slice is not None:
             from barswarm_env.scenarios.orchard import TRUNK
 
@@ -91,12 +116,17 @@ class SafetyFilter:
             return proposed, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
         barriers = self.barriers(obs)
         v_prev = obs[:, self.layout.own_velocity].astype(float)
-        x, ok = proposed, np.ones(n, dtype=bool)
-        for _ in range(2):  # the actuator's lag at the proposal, then at the first solution
-            lag = self.actuator.lag(v_prev, x * self.scale)
-            g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
-            x, ok = self._solve(proposed, g, b)
-        x = np.where(ok[:, None], x, 0.0)  # the safe stop
+        # the actuator's lag at the proposal; then, for the bars the filter changed, at the first solution
+        lag = self.actuator.lag(v_prev, proposed * self.scale)
+        g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
+        x, ok = self._solve(proposed, g, b)
+        again = np.flatnonzero(np.any(x != proposed, axis=1))
+        if len(again):
+            lag = self.actuator.lag(v_prev[again], x[again] * self.scale, again)
+            sub = barriers.rows(again)
+            g, b = linear_constraints(sub, self.scale, v_prev[again], lag, self.config.dt, self.curvature[again])
+            x[again], ok[again] = self._solve(proposed[again], g, b)
+        x = np.where(ok[:, None], np.clip(x, -1.0, 1.0), 0.0)  # the safe stop; clip: the QP's tolerance
         change = np.linalg.norm(x - proposed, axis=1)
         return x, FilterStep(np.any(x != proposed, axis=1), change, ~ok)
 
