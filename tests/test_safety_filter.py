@@ -220,3 +220,19 @@ def test_a_neighbour_without_a_slot_is_not_protected():
     obs, _ = env.reset(seed=0, options={"poses": poses})
     out, step = SafetyFilter(env)(np.stack(list(obs.values())), proposed)
     assert step.intervened[0] and out[0, 1] > -1.0
+
+
+def test_shielded_env_filters_before_the_physics_and_reports_in_infos():
+    from pettingzoo.test import parallel_api_test
+
+    from baselines.safety import ShieldedEnv
+
+    env = ShieldedEnv(_env(10, 60))
+    obs, _ = env.reset(seed=1000)
+    policy = make_policy("charge", env, 0)
+    changed = 0
+    while env.agents:
+        obs, _, _, _, infos = env.step(policy(obs))
+        changed += sum(i["shield_intervened"] for i in infos.values())
+    assert env.unwrapped.swarm_metrics()["collisions"] == 0 and changed > 0
+    parallel_api_test(ShieldedEnv(_env(10, 20)), num_cycles=20)

@@ -4,11 +4,22 @@
 * ``barrier``: one discrete-time barrier condition per observed neighbour and trunk;
 * ``qp``: the per-bar minimal-change QP over 3 variables, exact, vectorised over all bars;
 * ``filter.SafetyFilter``: observations and proposed actions -> filtered actions;
-* ``shield.shielded``: the policy wrapper and its intervention metrics.
+* ``shield.shielded``: the policy wrapper and its intervention metrics;
+* ``env_wrapper.ShieldedEnv``: an env whose actions are filtered before the physics (training);
+* ``charge.ChargePolicy``: the adversarial test policy (``charge``).
 """
 
+from .env_wrapper import ShieldedEnv
 from .filter import FilterStep, SafetyFilter
 from .settings import ShieldSettings
 from .shield import SHIELD_METRICS, ShieldedPolicy, shielded
 
-__all__ = ["SHIELD_METRICS", "FilterStep", "SafetyFilter", "ShieldSettings", "ShieldedPolicy", "shielded"]
+__all__ = [
+    "SHIELD_METRICS",
+    "FilterStep",
+    "SafetyFilter",
+    "ShieldSettings",
+    "ShieldedEnv",
+    "ShieldedPolicy",
+    "shielded",
+]

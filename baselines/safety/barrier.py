@@ -39,7 +39,7 @@ class Actuator:
     dt: float
 
     def lag(self, v_prev, v, rows=slice(None)):
-        """Per bar (of ``rows``) and axis c in D = T v - c (v - v_prev): the ramp from v_prev to v at the limits, [R, 3].
+        """Per bar (of ``rows``) and axis, c in D = T v - c (v - v_prev): the ramp from v_prev to v, [R, 3].
 
         A ramp of |dv| at acceleration a takes tau = |dv| / a; when tau <= T the bar loses
         tau / 2 of the commanded motion (c = tau / 2), else it ramps all period long

@@ -1,0 +1,51 @@
+"""``ShieldedEnv``: a barswarm parallel env whose actions go through the safety filter before the physics.
+
+For training with the filter in the loop: the learner's actions are filtered from the
+observations the env last returned, then stepped. Each agent's info gains
+``shield_intervened`` (bool), ``shield_change`` (|filtered - proposed|) and
+``shield_fallback`` (bool) of that step, so an intervention penalty can be paid from them.
+The observations, rewards and the episode record are the inner env's (it records the
+filtered actions, the ones the physics ran).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from .filter import SafetyFilter
+from .settings import ShieldSettings
+
+
+class ShieldedEnv(BaseParallelWrapper):
+    """``env`` (a barswarm ParallelEnv) with every step's actions filtered by ``SafetyFilter``."""
+
+    def __init__(self, env, settings: ShieldSettings | None = None):
+        super().__init__(env)
+        self.safety_filter = SafetyFilter(env, settings)
+        self.last_observations: dict | None = None
+
+    def reset(self, seed=None, options=None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        self.last_observations = obs
+        return obs, infos
+
+    def step(self, actions):
+        if self.last_observations is None:
+            raise RuntimeError("ShieldedEnv.step() needs an episode: call reset() first")
+        agents = list(self.last_observations)
+        if not isinstance(actions, dict) or set(actions) != set(agents):
+            return self.env.step(actions)  # the inner env names what is wrong with them
+        obs = np.stack([self.last_observations[a] for a in agents])
+        proposed = np.stack([np.asarray(actions[a], dtype=float) for a in agents])
+        filtered, step = self.safety_filter(obs, proposed)
+        act = {a: (filtered[k] if step.intervened[k] else actions[a]) for k, a in enumerate(agents)}
+        obs_next, rewards, terms, truncs, infos = self.env.step(act)
+        for k, a in enumerate(agents):
+            infos[a].update(
+                shield_intervened=bool(step.intervened[k]),
+                shield_change=float(step.change[k]),
+                shield_fallback=bool(step.fallback[k]),
+            )
+        self.last_observations = obs_next
+        return obs_next, rewards, terms, truncs, infos
