@@ -95,9 +95,9 @@ def test_endpoint_candidate_gradients_match_finite_differences():
 
 
 # ----------------------------------------------------------------- rollouts
-def _env(n, cycles):
+def _env(n, cycles, **extra):
     kwargs = {"scenario": "paper_simulation"} if n == 10 else sized_kwargs(n)
-    return barswarm_v0.parallel_env(**{**kwargs, "max_cycles": cycles})
+    return barswarm_v0.parallel_env(**{**kwargs, "max_cycles": cycles, **extra})
 
 
 def _clearances(env):
@@ -125,6 +125,43 @@ def test_filtered_rollouts_never_touch(name, n):
             worst = min(worst, _clearances(env).min())
         assert contacts == 0 and env.unwrapped.swarm_metrics()["collisions"] == 0
     assert worst >= 0.0
+
+
+@pytest.mark.parametrize("name", ["random", "charge", "expert"])
+def test_filtered_unicycle_rollouts_never_touch(name):
+    """Unicycles: the twist is filtered, the robots carry it out; their discs are in contact_radius."""
+    env = _env(10, 60, embodiment="unicycle")
+    worst = np.inf
+    for seed in (1000, 1001):
+        obs, _ = env.reset(seed=seed)
+        policy = shielded(make_policy(name, env, seed), env)
+        while env.agents:
+            obs, *_ = env.step(policy(obs))
+            worst = min(worst, _clearances(env).min())
+        assert env.unwrapped.swarm_metrics()["collisions"] == 0
+    assert worst >= 0.0
+
+
+def test_unicycle_charge_without_the_filter_does_touch():
+    env = _env(10, 60, embodiment="unicycle")
+    obs, _ = env.reset(seed=1000)
+    policy = make_policy("charge", env, 0)
+    while env.agents:
+        obs, *_ = env.step(policy(obs))
+    assert env.unwrapped.swarm_metrics()["collisions"] > 0
+
+
+def test_an_unknown_embodiment_is_refused_in_one_line():
+    from barswarm_env import embodiments
+    from tests import world_frame_bar
+
+    embodiments.register(world_frame_bar.NAME, "tests.world_frame_bar")
+    try:
+        env = barswarm_v0.parallel_env(scenario="paper_simulation", embodiment=world_frame_bar.NAME, max_cycles=5)
+        with pytest.raises(ValueError, match="embodiment='world_frame_bar' is invalid for SafetyFilter"):
+            SafetyFilter(env)
+    finally:
+        embodiments.unregister(world_frame_bar.NAME)
 
 
 def test_charge_without_the_filter_does_touch():
@@ -185,8 +222,6 @@ def test_bad_settings_and_uses_are_refused_naming_the_field():
     env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)
     with pytest.raises(TypeError, match="needs the env"):
         shielded(lambda obs: obs)
-    with pytest.raises(ValueError, match="embodiment='unicycle'"):
-        SafetyFilter(barswarm_v0.parallel_env(scenario="paper_simulation", embodiment="unicycle"))
     with pytest.raises(TypeError, match="settings"):
         SafetyFilter(env, settings={"margin": 0.01})
 

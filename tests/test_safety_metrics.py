@@ -120,12 +120,6 @@ def test_unknown_shielded_policy_is_a_one_line_error(capsys):
     assert "nosuch+shield" in err and "\n" not in err
 
 
-def test_shield_refuses_the_unicycle_embodiment_in_one_line(capsys):
-    assert eval_main(["--policies", "idle", "--shield", "--env", "embodiment=unicycle", "--episodes", "1"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "embodiment='unicycle'" in err and "\n" not in err
-
-
 def test_compare_shield_runs_the_baselines_shielded(tmp_path, capsys):
     pytest.importorskip("stable_baselines3")
     from training.compare import main

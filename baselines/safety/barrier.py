@@ -142,7 +142,7 @@ def linear_constraints(barriers: Barriers, scale, v_prev, lag, dt: float, curvat
     allowance of the barrier (the barrier rate already applied).
     Empty slots get the constraint 0 . a >= -1 (always true).
     """
-    g = barriers.grad * ((dt - lag) * scale)[:, None, :]
+    g = barriers.grad * ((dt - lag) * scale)[:, None, :]  # scale (N, 3): each bar's twist units
     b = -barriers.share * barriers.h + curvature[:, None] - np.einsum("nkc,nc->nk", barriers.grad, lag * v_prev)
     g = np.where(barriers.present[..., None], g, 0.0)
     b = np.where(barriers.present, b, -1.0)

@@ -5,7 +5,7 @@ velocity, half length, observed neighbours, and in the orchard its observed trun
 read through ``obs_layout``, ``NEIGHBOR`` and ``scenario_slices["trunks"]``). Per bar it
 solves the QP
 
-    minimise |a - a_proposed|^2  over a in [-1, 1]^3 (the bar's normalised twist)
+    minimise |a - a_proposed|^2  over a in [-1, 1]^3 (the bar's normalised twist, ``bodies``)
     subject to one barrier condition per observed neighbour and trunk (``barrier``)
 
 with ``qp.min_change`` on the ``ShieldSettings.qp_constraints`` conditions nearest to
@@ -15,8 +15,9 @@ solution (two solves). A bar whose QP has no feasible point, or whose solution b
 condition left out of the QP, is stopped (action 0: the safe stop) and counted as a
 fallback.
 
-Only the bar embodiment (an (N, 3) twist action) is filtered; see docs/safety-filter.md
-for what the filter guarantees and what it does not.
+The bar's action is its twist; the unicycles' robot commands are turned into the carried
+bar's twist and a changed twist back into robot commands (``bodies``). See
+docs/safety-filter.md for what the filter guarantees and what it does not.
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pymunk
 
 from barswarm_env.observations import NEIGHBOR, ObservationLayout
 
-from .barrier import Actuator, Barriers, linear_constraints, neighbour_barriers, trunk_barriers
+from .barrier import Barriers, linear_constraints, neighbour_barriers, trunk_barriers
+from .bodies import body_for
 from .qp import min_change
 from .settings import ShieldSettings
 
@@ -42,12 +43,12 @@ class FilterStep:
     """What the filter did to one step's actions: per bar, whether it changed it, by how much, fallback."""
 
     intervened: np.ndarray  # [N] bool
-    change: np.ndarray  # [N] |a_filtered - a_proposed| (normalised action units)
+    change: np.ndarray  # [N] |a_filtered - a_proposed| (normalised twist units; the bar's action units)
     fallback: np.ndarray  # [N] bool: no feasible action, stopped
 
 
 class SafetyFilter:
-    """``filter(obs [N, size], actions [N, 3]) -> (actions [N, 3], FilterStep)`` for one barswarm env."""
+    """``filter(obs [N, size], actions [N, action size]) -> (actions, FilterStep)`` for one barswarm env."""
 
     def __init__(self, env, settings: ShieldSettings | None = None):
         base = getattr(env, "unwrapped", env)
@@ -55,19 +56,13 @@ class SafetyFilter:
         self.settings = settings if settings is not None else ShieldSettings()
         if not isinstance(self.settings, ShieldSettings):
             raise TypeError(f"settings={self.settings!r} is invalid: must be a ShieldSettings")
-        if cfg.embodiment != "bar":
-            raise ValueError(
-                f"embodiment={cfg.embodiment!r} is invalid for SafetyFilter: only 'bar' (an (N, 3) twist action) "
-                "is filtered"
-            )
         self.layout = base.obs_layout
+        self.body = body_for(cfg, self.layout)
         self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
-        self.scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
-        h = cfg.half_lengths
-        moment = np.array([pymunk.moment_for_segment(cfg.bar_mass, (-x, 0), (x, 0), cfg.bar_radius) for x in h])
-        self.actuator = Actuator(np.full(len(h), cfg.max_force / cfg.bar_mass), cfg.max_torque / moment, cfg.dt)
-        #: e_i: largest distance a point of bar i leaves its linearised path when it turns by max_turn_rate * dt.
-        self.curvature = h * (cfg.max_turn_rate * cfg.dt) ** 2 / 2.0
+        self.scale = self.body.scale  # (N, 3): normalised twist -> (v_forward, v_side, omega)
+        self.actuator = self.body.actuator
+        #: e_i: largest distance a point of bar i leaves its linearised path when it turns at its top rate for dt.
+        self.curvature = cfg.half_lengths * (self.scale[:, 2] * cfg.dt) ** 2 / 2.0
 
     def relevant_slots(self, obs) -> int:
         """How many of the (nearest-first) neighbour slots can bind any bar this step (at least 1).
@@ -79,8 +74,8 @@ class SafetyFilter:
         cfg, s, lay = self.config, self.settings, self.layout
         v_prev = obs[:, lay.own_velocity]
         h_i = obs[:, lay.own_half_length][:, 0]
-        speed = np.maximum(np.sqrt(2.0) * cfg.max_speed, np.hypot(v_prev[:, 0], v_prev[:, 1]))
-        turn = np.maximum(cfg.max_turn_rate, np.abs(v_prev[:, 2]))
+        speed = np.maximum(np.hypot(self.scale[:, 0], self.scale[:, 1]), np.hypot(v_prev[:, 0], v_prev[:, 1]))
+        turn = np.maximum(self.scale[:, 2], np.abs(v_prev[:, 2]))
         reach = cfg.dt * (speed + h_i * turn)
         nb = lay.neighbor_block(obs)
         present = nb[..., NEIGHBOR.present][..., 0] > 0.5
@@ -109,22 +104,29 @@ class SafetyFilter:
         return out
 
     def __call__(self, obs, actions):
+        """Filtered actions (the embodiment's form) and the ``FilterStep`` (changes in normalised twist units)."""
         obs = np.asarray(obs, dtype=float)
-        proposed = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)  # what the env would apply
-        n = len(proposed)
-        if n == 0:
-            return proposed, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
+        actions = np.asarray(actions, dtype=float)
+        if len(actions) == 0:
+            return actions, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
+        x, step = self.filter_twist(obs, self.body.to_twist(actions, obs))
+        return self.body.from_twist(x, obs, actions, step.intervened), step
+
+    def filter_twist(self, obs, proposed):
+        """Filtered normalised twists (N, 3) of proposed ones, and the ``FilterStep``."""
         barriers = self.barriers(obs)
         v_prev = obs[:, self.layout.own_velocity].astype(float)
         # the actuator's lag at the proposal; then, for the bars the filter changed, at the first solution
+        proposed = np.clip(proposed, -1.0, 1.0)
         lag = self.actuator.lag(v_prev, proposed * self.scale)
         g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
         x, ok = self._solve(proposed, g, b)
         again = np.flatnonzero(np.any(x != proposed, axis=1))
         if len(again):
-            lag = self.actuator.lag(v_prev[again], x[again] * self.scale, again)
+            lag = self.actuator.lag(v_prev[again], x[again] * self.scale[again], again)
             sub = barriers.rows(again)
-            g, b = linear_constraints(sub, self.scale, v_prev[again], lag, self.config.dt, self.curvature[again])
+            dt, scale = self.config.dt, self.scale[again]
+            g, b = linear_constraints(sub, scale, v_prev[again], lag, dt, self.curvature[again])
             x[again], ok[again] = self._solve(proposed[again], g, b)
         x = np.where(ok[:, None], np.clip(x, -1.0, 1.0), 0.0)  # the safe stop; clip: the QP's tolerance
         change = np.linalg.norm(x - proposed, axis=1)
