@@ -1,21 +1,21 @@
-"""The filter's linear constraints: one discrete-time barrier condition per observed neighbour and trunk.
+"""The filter's linear constraints: discrete-time barrier conditions per observed neighbour and trunk.
 
-Everything is in the bar's own frame, from its observation row only. For a neighbour k,
-the clearance is s_k = d_k - 2 R (d_k the exact segment distance, R = ``contact_radius``,
-which for unicycles includes the robots' discs) and the barrier h_k = s_k - margin. Over
-one control period T the bar's own displacement is predicted with its actuator's lag
-(``Actuator.displacement``): it starts at its observed velocity v_prev and reaches the
-commanded v at the actuator's acceleration limit. The condition asks that the bar's own
-share of the pair's closing stays within half of the allowed decrease:
+Everything is in the bar's own frame, from its observation row only. For a neighbour, the
+clearance is s = d - 2 R (d the exact segment distance, R = ``contact_radius``, which for
+unicycles includes the robots' discs) and the barrier h = s - margin; the pair must keep
+d_next >= 2 R + margin + (1 - rate) h. The distance of two bars that do not cross is the
+least of four endpoint-to-segment distances d_c (``endpoint_candidates``), each smooth with
+an exact gradient g_c in the own pose, so the condition holds if every piece loses at most
+A_c = (d_c - 2 R - margin) - (1 - rate) h; each bar of the pair takes half (the neighbour,
+running the same filter, the other half):
 
-    g_k . D(v)  >=  - rate / 2 * h_k + e_i,
+    g_c . D(v)  >=  - A_c / 2 + e_i,
 
-g_k the exact gradient of d_k with respect to the bar's own pose (``swarm_law.own_gradient``,
-the closest points of ``geometry``), D(v) the predicted displacement, and e_i = h_i (w_max T)^2 / 2
-the largest second-order error of a rotation by up to w_max T (every point of the bar
-stays within e_i of its linearised path). The neighbour, running the same filter, takes
-the other half, so h_next >= (1 - rate) h to first order. A trunk does not move: the bar
-takes all of the allowed decrease, g_t . D(v) >= - rate * h_t + e_i.
+D(v) the bar's own displacement over the control period T predicted with its actuator's lag
+(``Actuator.lag``: from the observed velocity v_prev to the commanded v at the acceleration
+limits) and e_i = h_i (w_max T)^2 / 2 the largest second-order error of a rotation by up to
+w_max T (every point of the bar stays within e_i of its linearised path). A trunk does not
+move: the bar takes all of A = rate (D_t - R - margin), D_t the exact bar-to-disc distance.
 """
 
 from __future__ import annotations
