@@ -135,3 +135,18 @@ def test_make_policy_plus_shield_is_the_shielded_policy():
     env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)
     policy = make_policy("expert+shield", env)
     assert type(policy).__name__ == "ShieldedPolicy" and type(policy.policy).__name__ == "SwarmLawPolicy"
+
+
+@pytest.mark.parametrize("name", ["pretrained", "pretrained_set"])
+def test_shipped_learned_policies_wear_the_filter(name):
+    pytest.importorskip("stable_baselines3")
+    env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)
+    obs, _ = env.reset(seed=1000)
+    policy = make_policy(name + "+shield", env, 0)
+    while env.agents:
+        obs, *_ = env.step(policy(obs))
+    assert policy.agent_steps == 5 * 10 and set(policy.episode_metrics()) == {
+        "intervention_rate",
+        "intervention_size",
+        "fallback_rate",
+    }
