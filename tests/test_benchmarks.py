@@ -152,3 +152,16 @@ def test_bench_orchard_writes_json(tmp_path):
     rows = json.loads(out.read_text())["rows"]
     assert [(r["n"], r["topology"], r["trunks"]) for r in rows] == [(3, "complete", 12)]
     assert rows[0]["ratio"] > 0
+
+
+def test_bench_filter_writes_json(tmp_path):
+    out = tmp_path / "filter.json"
+    cmd = [sys.executable, "-m", "benchmarks.bench_filter", "--sizes", "3", "--steps", "3", "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(out.read_text())
+    assert json.loads(proc.stdout[proc.stdout.index("{") :]) == result
+    assert {r["policy"] for r in result["rows"]} == {"expert", "random", "charge"}
+    for r in result["rows"]:
+        assert r["filter_us"] > 0 and r["step_us"] > 0
+        assert result["ratios"][f"3/{r['policy']}"] == pytest.approx(r["filter_us"] / r["step_us"])
