@@ -40,7 +40,10 @@ METRICS = {
     "collisions": "contact events (a pair that starts touching) over the episode",
     "steps_in_contact": "steps with at least one pair in contact",
     "safety_rate": "share of the agents that had no contact (with a bar or a static body) in the episode",
-    "min_clearance": "min_distance - 2 contact_radius: the smallest gap between two bars' bodies over the episode [m]",
+    "min_clearance": (
+        "min_distance - 2 contact_radius: the smallest gap between two bars' bodies (unicycles: their envelopes, "
+        "robots included) over the episode [m]"
+    ),
     "safe_success": (
         "1 if the episode succeeded (orchard_transit: success; otherwise: aggregated) with no contact at all"
     ),
