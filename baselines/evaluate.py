@@ -63,7 +63,7 @@ def main(argv=None) -> int:
     if args.sizes is not None:
         return run_from_args(args)
     try:
-        policies = parse_policies(args.policies)
+        policies = parse_policies(args.policies, args.shield)
         check_run_options(args)
         if args.gif and not args.out:
             raise ValueError("--gif needs --out DIR (the animation is written there)")

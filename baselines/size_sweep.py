@@ -53,7 +53,7 @@ def run_from_args(args) -> int:
         if args.n_bars is not None or "n_bars" in overrides:
             raise ValueError("--n-bars and --sizes are exclusive (so is --env n_bars=...): --sizes sets the bar count")
         default = args.policies == ",".join(DEFAULT_POLICIES)
-        policies = parse_policies(",".join(SWEEP_POLICIES) if default else args.policies)
+        policies = parse_policies(",".join(SWEEP_POLICIES) if default else args.policies, args.shield)
         # builds every env and policy once, so a bad override fails here, in one line
         plan, _ = plan_sizes(sizes, [named_entry(p) for p in policies], {}, overrides)
         if args.out:  # last: nothing is removed unless everything else is fine

@@ -1,8 +1,8 @@
 """The evaluation core: one rollout, one set of per-episode metrics, one statistic, one set of writers.
 
 ``barswarm-eval`` (``baselines.evaluate``), its size sweep (``--sizes``,
-``baselines.size_sweep``), its field sweep (``--sweep``, ``baselines.field_sweep``), ``training.compare`` (with or without ``--sizes``) and
-the training callback (``training.callbacks``) all go through it:
+``baselines.size_sweep``), its field sweep (``--sweep``, ``baselines.field_sweep``),
+``training.compare`` (with or without ``--sizes``) and the training callback (``training.callbacks``) all go through it:
 
 * ``rollout``: seeded episodes of named policies -> ``Episode`` (metric record + time series);
 * ``metrics``: the per-episode metric record and the list of metrics;

@@ -1,0 +1,161 @@
+"""SafetyFilter: each bar's proposed action changed as little as possible to keep its clearances.
+
+Decentralised: bar i's filtered action depends on its own observation row only (its
+velocity, half length, observed neighbours, and in the orchard its observed trunks,
+read through ``obs_layout``, ``NEIGHBOR`` and ``scenario_slices["trunks"]``). Per bar it
+solves the QP
+
+    minimise |a - a_proposed|^2  over a in [-1, 1]^3 (the bar's normalised twist, ``bodies``)
+    subject to one barrier condition per observed neighbour and trunk (``barrier``)
+
+with ``qp.min_change`` on the ``ShieldSettings.qp_constraints`` conditions nearest to
+binding, all bars at once; every condition is then checked at the solution. The
+actuator's lag is predicted from the observed velocity and re-evaluated at the first
+solution (two solves). A bar whose QP has no feasible point, or whose solution breaks a
+condition left out of the QP, is stopped (action 0: the safe stop) and counted as a
+fallback.
+
+The bar's action is its twist; the unicycles' robot commands are turned into the carried
+bar's twist and a changed twist back into robot commands (``bodies``). See
+docs/safety-filter.md for what the filter guarantees and what it does not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from barswarm_env.observations import NEIGHBOR, ObservationLayout
+
+from .barrier import Barriers, linear_constraints, neighbour_barriers, trunk_barriers
+from .bodies import body_for
+from .qp import min_change
+from .settings import ShieldSettings
+
+#: Box constraints of the normalised action, as rows of G a >= b: a_c >= -1 and -a_c >= -1.
+_BOX_G = np.concatenate((np.eye(3), -np.eye(3)))
+_BOX_B = -np.ones(6)
+
+
+@dataclass
+class FilterStep:
+    """What the filter did to one step's actions: per bar, whether it changed it, by how much, fallback."""
+
+    intervened: np.ndarray  # [N] bool
+    change: np.ndarray  # [N] |a_filtered - a_proposed| (normalised twist units; the bar's action units)
+    fallback: np.ndarray  # [N] bool: no feasible action, stopped
+
+
+class SafetyFilter:
+    """``filter(obs [N, size], actions [N, action size]) -> (actions, FilterStep)`` for one barswarm env."""
+
+    def __init__(self, env, settings: ShieldSettings | None = None):
+        base = getattr(env, "unwrapped", env)
+        self.config = cfg = base.config
+        self.settings = settings if settings is not None else ShieldSettings()
+        if not isinstance(self.settings, ShieldSettings):
+            raise TypeError(f"settings={self.settings!r} is invalid: must be a ShieldSettings")
+        self.layout = base.obs_layout
+        self.body = body_for(cfg, self.layout)
+        self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
+        self.scale = self.body.scale  # (N, 3): normalised twist -> (v_forward, v_side, omega)
+        self.actuator = self.body.actuator
+        #: e_i: largest distance a point of bar i leaves its linearised path when it turns at its top rate for dt.
+        self.curvature = cfg.half_lengths * (self.scale[:, 2] * cfg.dt) ** 2 / 2.0
+
+    def relevant_slots(self, obs) -> int:
+        """How many of the (nearest-first) neighbour slots can bind any bar this step (at least 1).
+
+        A bar's points move by at most ``reach`` in one period (its speed bound, or its observed
+        speed if higher, at its ends); a neighbour whose every condition allows more than that
+        (rate / 2 * h - e_i > reach) can never bind, nor can any farther slot.
+        """
+        cfg, s, lay = self.config, self.settings, self.layout
+        v_prev = obs[:, lay.own_velocity]
+        h_i = obs[:, lay.own_half_length][:, 0]
+        speed = np.maximum(np.hypot(self.scale[:, 0], self.scale[:, 1]), np.hypot(v_prev[:, 0], v_prev[:, 1]))
+        turn = np.maximum(self.scale[:, 2], np.abs(v_prev[:, 2]))
+        reach = cfg.dt * (speed + h_i * turn)
+        nb = lay.neighbor_block(obs)
+        present = nb[..., NEIGHBOR.present][..., 0] > 0.5
+        h = nb[..., NEIGHBOR.distance][..., 0] - 2.0 * cfg.contact_radius - s.margin
+        binds = present & (0.5 * s.rate * h - self.curvature[:, None] <= reach[:, None])
+        far = ~binds[:, ::-1]  # slots are nearest first: count back from the last slot that can bind
+        last = np.where(binds.any(axis=1), binds.shape[1] - np.argmin(far, axis=1), 0)
+        return max(int(last.max(initial=0)), 1)
+
+    def barriers(self, obs) -> Barriers:
+        s, cfg, lay = self.settings, self.config, self.layout
+        k = self.relevant_slots(obs)
+        near = np.concatenate((obs[:, : lay.own_size], obs[:, lay.neighbors][:, : k * NEIGHBOR.size]), axis=1)
+        out = neighbour_barriers(near, ObservationLayout(k, lay.body_fields), cfg.contact_radius, s.margin, s.rate)
+        if self.trunk_slice is not None:
+            from barswarm_env.scenarios.orchard import TRUNK
+
+            block = obs[:, self.trunk_slice].reshape(len(obs), cfg.observed_trunks, TRUNK.size).astype(float)
+            present = block[..., TRUNK.present][..., 0] > 0.5
+            radius = np.where(present, block[..., TRUNK.radius][..., 0], 1.0)
+            h = obs[:, self.layout.own_half_length][:, 0].astype(float)
+            trunks = trunk_barriers(
+                block[..., TRUNK.rel_position], radius, present, h, cfg.contact_radius, s.margin, s.rate
+            )
+            out = out.concat(trunks)
+        return out
+
+    def __call__(self, obs, actions):
+        """Filtered actions (the embodiment's form) and the ``FilterStep`` (changes in normalised twist units)."""
+        obs = np.asarray(obs, dtype=float)
+        actions = np.asarray(actions, dtype=float)
+        if len(actions) == 0:
+            return actions, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
+        x, step = self.filter_twist(obs, self.body.to_twist(actions, obs))
+        return self.body.from_twist(x, obs, actions, step.intervened), step
+
+    def filter_twist(self, obs, proposed):
+        """Filtered normalised twists (N, 3) of proposed ones, and the ``FilterStep``."""
+        barriers = self.barriers(obs)
+        v_prev = obs[:, self.layout.own_velocity].astype(float)
+        # the actuator's lag at the proposal; then, for the bars the filter changed, at the first solution
+        proposed = np.clip(proposed, -1.0, 1.0)
+        lag = self.actuator.lag(v_prev, proposed * self.scale)
+        g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
+        x, ok = self._solve(proposed, g, b)
+        again = np.flatnonzero(np.any(x != proposed, axis=1))
+        if len(again):
+            lag = self.actuator.lag(v_prev[again], x[again] * self.scale[again], again)
+            sub = barriers.rows(again)
+            dt, scale = self.config.dt, self.scale[again]
+            g, b = linear_constraints(sub, scale, v_prev[again], lag, dt, self.curvature[again])
+            x[again], ok[again] = self._solve(proposed[again], g, b)
+        x = np.where(ok[:, None], np.clip(x, -1.0, 1.0), 0.0)  # the safe stop; clip: the QP's tolerance
+        change = np.linalg.norm(x - proposed, axis=1)
+        return x, FilterStep(np.any(x != proposed, axis=1), change, ~ok)
+
+    def _solve(self, proposed, g, b):
+        """QP on the constraints nearest to binding at the proposal, then every constraint checked.
+
+        Bars whose proposal already satisfies every constraint keep it (the QP's optimum) unsolved.
+        """
+        tol = self.settings.tolerance
+        norm = np.linalg.norm(g, axis=-1)
+        slack = np.einsum("nkc,nc->nk", g, proposed) - b
+        todo = np.flatnonzero(~np.all(slack >= -tol * np.maximum(1.0, norm), axis=1))
+        x, ok = proposed.copy(), np.ones(len(proposed), dtype=bool)
+        if len(todo):
+            x[todo], ok[todo] = self._solve_rows(proposed[todo], g[todo], b[todo], norm[todo], slack[todo])
+        return x, ok
+
+    def _solve_rows(self, proposed, g, b, norm, slack):
+        tol = self.settings.tolerance
+        m = min(self.settings.qp_constraints, g.shape[1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            distance = np.where(norm > 0, slack / norm, np.where(slack >= 0, np.inf, -np.inf))
+        pick = np.argpartition(distance, m - 1, axis=1)[:, :m] if m < g.shape[1] else np.arange(m)[None]
+        pick = np.broadcast_to(pick, (len(g), m))
+        g_qp = np.concatenate((np.take_along_axis(g, pick[..., None], 1), np.broadcast_to(_BOX_G, (len(g), 6, 3))), 1)
+        b_qp = np.concatenate((np.take_along_axis(b, pick, 1), np.broadcast_to(_BOX_B, (len(g), 6))), 1)
+        x, feasible = min_change(proposed, g_qp, b_qp, tol)
+        all_slack = np.einsum("nkc,nc->nk", g, x) - b
+        holds = np.all(all_slack >= -tol * np.maximum(1.0, norm), axis=1)
+        return x, feasible & holds
