@@ -52,8 +52,23 @@ class Demonstrations:
         return Demonstrations(self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds)
 
 
-def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0) -> Demonstrations:
-    """Expert rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``."""
+def dart_behaviour(noise: float):
+    """``collect_demonstrations``' executed-action rule: the expert's label, plus Gaussian noise if ``noise > 0``."""
+
+    def executed(obs: np.ndarray, label: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return label if noise <= 0 else np.clip(label + noise * rng.standard_normal(label.shape), -1, 1)
+
+    return executed
+
+
+def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0, behaviour=None) -> Demonstrations:
+    """Expert-labelled rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``.
+
+    ``behaviour(obs, labels, rng) -> executed`` chooses the executed actions from the stacked
+    observations (agents, obs size), the expert's labels and the rollout's generator; default:
+    ``dart_behaviour(noise)``. ``training.dagger`` passes one that mixes in the learner.
+    """
+    behaviour = dart_behaviour(noise) if behaviour is None else behaviour
     env = barswarm_v0.parallel_env(config=config)
     expert = make_policy("expert", env)  # the scenario's expert (the orchard expert on an orchard)
     agents = list(env.possible_agents)
@@ -65,7 +80,7 @@ def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0)
             stacked = np.stack([obs[a] for a in agents])
             expert_actions = expert(obs)
             label = np.stack([expert_actions[a] for a in agents])
-            executed = label if noise <= 0 else np.clip(label + noise * rng.standard_normal(label.shape), -1, 1)
+            executed = np.asarray(behaviour(stacked, label, rng), dtype=np.float32)
             obs, rewards, *_ = env.step(dict(zip(agents, executed.astype(np.float32))))
             obs_rows.append(stacked)
             act_rows.append(label)

@@ -17,6 +17,7 @@ field; the command line is generated from them, ``--help`` lists them). A run di
   without its statistics is skipped, with a note on stderr);
 * ``eval_history.csv``: swarm metrics of deterministic held-out episodes against timesteps;
 * ``bc.json`` with ``--bc-warmstart``: the behaviour-cloning losses.
+* ``dagger.json`` with ``--dagger-rounds``: the DAgger settings, per-round dataset sizes and losses.
 
 ``--policy set`` trains the permutation-invariant set policy (``training.set_policy``; its
 observations are not normalised, only its rewards) and ``--sizes`` trains it over several
@@ -168,12 +169,16 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
     model.action_space.seed(args.seed)
     record = new_run_record(args, config, venv.observation_space)
     if args.bc_warmstart:
-        warm_start_bc(model, args, config, record, out)
+        groups = warm_start_bc(model, args, config, record, out)
+        if args.dagger_rounds:
+            dagger_rounds(model, args, config, record, out, groups)
     return Segment(model, venv, record, args.total_timesteps, resumed=False)
 
 
-def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> None:
+def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
     """Behaviour cloning on expert demonstrations before RL; its losses go to ``bc.json`` and the record.
+
+    Returns the demonstrations (one ``DemoGroup`` per size): round 0 of ``--dagger-rounds``.
 
     With ``--sizes`` the expert plays ``--bc-warmstart`` episodes at every size, on each size
     group's own env (``training.mixed_sizes.sized_config``), padded to the common slot count.
@@ -200,6 +205,35 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> No
         f"behaviour cloning on {args.bc_warmstart} expert episodes per size {sizes}: validation MSE "
         f"{report.val_loss_before:.4f} -> {report.val_loss_after:.4f}"
     )
+    return groups
+
+
+def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, groups: list) -> None:
+    """``--dagger-rounds`` after the warm start (``training.dagger``); settings and per-round sizes and losses go to
+    ``dagger.json`` and the record (``record["dagger"]``), the learner-rollout seeds to ``training_seeds``."""
+    from .dagger import dagger_seed_base, run_dagger
+    from .train_args import dagger_options
+
+    t0 = time.perf_counter()
+    report, _ = run_dagger(
+        model,
+        groups,
+        demonstration_configs(args, config),
+        dagger_options(args),
+        dagger_seed_base(args.seed),
+        epochs=args.bc_epochs,
+        value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
+        seed=args.seed,
+    )
+    dagger = {**report.as_dict(), "seconds": round(time.perf_counter() - t0, 1)}
+    record["dagger"] = dagger
+    record["training_seeds"]["dagger"] = report.seeds
+    write_json(out / "dagger.json", dagger)
+    for r in report.rounds:
+        print(
+            f"DAgger round {r['round']} (beta {r['beta']:.3g}): {r['new_samples']} new samples, "
+            f"{r['total_samples']} in all; validation MSE {r['val_loss_before']:.4f} -> {r['val_loss_after']:.4f}"
+        )
 
 
 def demonstration_configs(args: TrainArgs, config) -> list:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from . import run_plan
 from .args_cli import arg, dataclass_parser, parse_given
+from .dagger import DaggerOptions, check_seed_span
 from .policy import POLICY_KINDS
 from .seeds import TRAIN_SEED_BLOCK
 
@@ -78,6 +79,21 @@ class TrainArgs:
         0.2, "std of the Gaussian noise on the executed expert action while collecting (labels stay clean)"
     )
     bc_value_epochs: int = arg(5, "PPO only: epochs fitting the critic to the demonstrations' discounted returns")
+    # --- DAgger after the warm start (training.dagger; defaults: training.dagger.DaggerOptions) ---
+    dagger_rounds: int = arg(
+        DaggerOptions.rounds,
+        "DAgger rounds after --bc-warmstart (training.dagger): roll the learner out, label its states with the "
+        "expert, behaviour-clone on all rounds' data (--bc-epochs); 0: none",
+    )
+    dagger_episodes: int = arg(
+        DaggerOptions.episodes, "DAgger: learner episodes per round on every training env and on its crowded copy"
+    )
+    dagger_beta: float = arg(
+        DaggerOptions.beta, "DAgger: round k executes the expert's action with probability beta^k per bar and step"
+    )
+    dagger_crowd: float = arg(
+        DaggerOptions.crowd, "DAgger: spawn_size factor of the crowded copy of every training env (1: none)"
+    )
     learning_rate: float = arg(3e-4, "Adam learning rate (RL)")
     lr_schedule: str = arg(
         "linear",
@@ -150,7 +166,7 @@ RESUME_OVERRIDES = (
 
 #: What a run writes into --out, as patterns of paths relative to it (only these are removed by --overwrite).
 RUN_FILES = (
-    *(r"model\.zip", r"vecnormalize\.pkl", r"eval_history\.csv", r"(config|bc|vecnormalize)\.json(\.tmp)?"),
+    *(r"model\.zip", r"vecnormalize\.pkl", r"eval_history\.csv", r"(config|bc|dagger|vecnormalize)\.json(\.tmp)?"),
     r"checkpoints/model_(vecnormalize_)?\d+_steps\.(zip|pkl|json(\.tmp)?)",
     r"tb/(ppo|sac)_\d+/events\.out\.tfevents\..+",
 )
@@ -204,6 +220,7 @@ def validate(args: TrainArgs):
         raise TrainError(f"--gamma={args.gamma} is invalid: must be in (0, 1]")
     if args.bc_warmstart == 1:
         raise TrainError("--bc-warmstart=1 is invalid: need >= 2 episodes (one is held out for validation)")
+    check_dagger(args)
     if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     return run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
@@ -237,6 +254,22 @@ def check_set_and_sizes(args: TrainArgs) -> None:
         raise TrainError("--sizes needs --vec-env native and --n-workers 0")
     if args.resume:
         raise TrainError("--resume is not supported with --sizes (the varied-size seed streams are not resumed)")
+
+
+def dagger_options(args: TrainArgs) -> DaggerOptions:
+    return DaggerOptions(args.dagger_rounds, args.dagger_episodes, args.dagger_beta, args.dagger_crowd)
+
+
+def check_dagger(args: TrainArgs) -> None:
+    """The --dagger-* options (``DaggerOptions.check``); DAgger needs the warm start's demonstrations."""
+    options = dagger_options(args)
+    try:
+        options.check()
+        check_seed_span(options, max(len(args.sizes), 1))
+    except ValueError as exc:
+        raise TrainError(f"--dagger-{exc}") from None
+    if options.rounds and not args.bc_warmstart:
+        raise TrainError(f"--dagger-rounds={options.rounds} needs --bc-warmstart >= 2 (round 0: the expert's episodes)")
 
 
 def _flag(name: str) -> str:
