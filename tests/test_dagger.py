@@ -198,8 +198,16 @@ def test_bad_dagger_options_are_one_line_errors(args, message, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "field, value", [("rounds", 1.5), ("episodes", True), ("beta", float("nan")), ("crowd", 2.0), ("beta", "0.5")]
+    "field, value, error",
+    [
+        ("rounds", 1.5, TypeError),
+        ("episodes", True, TypeError),
+        ("beta", "0.5", TypeError),
+        ("rounds", -1, ValueError),
+        ("beta", float("nan"), ValueError),
+        ("crowd", 2.0, ValueError),
+    ],
 )
-def test_dagger_options_name_the_bad_field(field, value):
-    with pytest.raises(ValueError, match=f"{field}="):
+def test_dagger_options_name_the_bad_field(field, value, error):
+    with pytest.raises(error, match=f"{field}="):
         DaggerOptions(**{field: value}).check()

@@ -59,20 +59,22 @@ class DaggerOptions:
     crowd: float = 0.5
 
     def check(self) -> None:
-        """Raise ``ValueError`` naming the field, the value and what is allowed."""
+        """Raise ``TypeError`` (wrong type) or ``ValueError`` naming the field, the value and what is allowed."""
         for name, low in (("rounds", 0), ("episodes", 2)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TypeError(f"{name}={value!r} is invalid: must be an int")
+            if value < low:
                 extra = " (one episode of each env is held out for validation)" if name == "episodes" else ""
-                raise ValueError(f"{name}={value!r} is invalid: must be an int >= {low}{extra}")
+                raise ValueError(f"{name}={value!r} is invalid: must be >= {low}{extra}")
         for name, ok, allowed in (
             ("beta", lambda v: 0 <= v <= 1, "in [0, 1]"),
             ("crowd", lambda v: 0 < v <= 1, "in (0, 1]"),
         ):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"{name}={value!r} is invalid: must be a finite number {allowed}")
-            if not ok(value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise TypeError(f"{name}={value!r} is invalid: must be a number {allowed}")
+            if not (math.isfinite(value) and ok(value)):
                 raise ValueError(f"{name}={value!r} is invalid: must be {allowed}")
 
     def envs_per_round(self, n_configs: int) -> int:

@@ -266,7 +266,7 @@ def check_dagger(args: TrainArgs) -> None:
     try:
         options.check()
         check_seed_span(options, max(len(args.sizes), 1))
-    except ValueError as exc:
+    except (TypeError, ValueError) as exc:
         raise TrainError(f"--dagger-{exc}") from None
     if options.rounds and not args.bc_warmstart:
         raise TrainError(f"--dagger-rounds={options.rounds} needs --bc-warmstart >= 2 (round 0: the expert's episodes)")
