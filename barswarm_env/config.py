@@ -104,6 +104,8 @@ EMBODIMENT_PRESETS: Mapping[tuple[str, str], dict[str, Any]] = _PresetView(per_e
 MAX_GAIN = 1e6
 #: Physics steps per control step at most (a loop of more would never end in practice).
 MAX_SUBSTEPS = 1000
+#: Contact solver iterations per physics step at most (each iteration visits every contact).
+MAX_SOLVER_ITERATIONS = 100_000
 
 
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
@@ -175,6 +177,16 @@ class BarSwarmConfig:
     #: Fraction of the overlap beyond the slop that the contact solver removes in each physics
     #: step (sets pymunk's collision_bias = (1 - contact_correction) ** (1 / physics_dt)).
     contact_correction: float = field(default=0.8, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: Contact solver iterations per physics step (pymunk's Space.iterations; 10 is pymunk's default)
+    #: of a swarm up to solver_layers deep (``crowd_layers``); deeper crowds get more (``contact_iterations``).
+    solver_iterations: int = field(default=10, metadata={"int": True, "low": 1, "high": MAX_SOLVER_ITERATIONS})
+    #: Crowd depth (``crowd_layers``) that solver_iterations hold: 10 default bars pressed together
+    #: are 7.27 layers deep and stay below half the thickness with 10 iterations (measured).
+    solver_layers: float = field(default=7.5, metadata={"low": 0.0})
+    #: Further solver iterations per crowd layer beyond solver_layers: a push travels about one layer
+    #: of bars per iteration, so a crowd pressed together needs iterations that grow with its depth
+    #: (at 10 iterations, 100 bars driven into a crowd crossed; docs/physics-guarantees.md).
+    iterations_per_layer: float = field(default=2.0, metadata={"low": 0.0, "high": MAX_SOLVER_ITERATIONS})
     #: Largest depth (as a fraction of the thinnest body's radius, as for contact_slop) by which
     #: an actuator's saturated force could push its body in one physics step:
     #: max_force * physics_dt**2 / (bar_mass * bar_radius), and likewise for the torque and the
@@ -272,6 +284,21 @@ class BarSwarmConfig:
     def collision_bias(self) -> float:
         """pymunk's collision_bias: overlap beyond the slop left after one second of correction."""
         return (1.0 - self.contact_correction) ** (1.0 / self.physics_dt)
+
+    @property
+    def crowd_layers(self) -> float:
+        """Layers of bars from the edge to the centre of the swarm packed into a disc.
+
+        N bars of length 2 h and thickness 2 r pressed together cover N * 4 h r, a disc of radius
+        sqrt(4 N h r / pi), which is sqrt(N h / (pi r)) thicknesses (h: the longest half length).
+        """
+        return math.sqrt(self.n_bars * float(np.max(self.half_lengths)) / (math.pi * self.bar_radius))
+
+    @property
+    def contact_iterations(self) -> int:
+        """pymunk's Space.iterations: solver_iterations, plus iterations_per_layer per layer beyond solver_layers."""
+        extra = math.ceil(self.iterations_per_layer * max(0.0, self.crowd_layers - self.solver_layers))
+        return min(MAX_SOLVER_ITERATIONS, self.solver_iterations + extra)
 
     @property
     def embodiment_model(self):

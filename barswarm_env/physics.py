@@ -138,6 +138,8 @@ class World:
         # pymunk's defaults (0.1 m of uncorrected overlap) exceed a bar's thickness
         self.space.collision_slop = config.collision_slop
         self.space.collision_bias = config.collision_bias
+        # a crowd pressed together passes a push on one layer of bars per solver iteration
+        self.space.iterations = config.contact_iterations
         self.physics_step = physics_stepper(self.space)
         self._shape_agent: dict[pymunk.Shape, int] = {}
         # parked bars (angle 0) a bar length plus a thickness apart do not overlap

@@ -9,12 +9,15 @@ Penetration is ``2 * bar_radius`` minus the exact segment distance of two bars
 * ``crush``: ten bars all driven at full speed towards the origin, turning
   alternately left and right (a pile-up with many simultaneous contacts).
 * ``unicycle_pair`` and ``unicycle_crush``: the same with the two-robot embodiment.
+* ``crowd``: N bars at the paper's density (``sized_kwargs(N)``), every bar at full speed
+  towards the swarm's centroid, alternate bars turning at +1 and -1 of ``max_turn_rate``:
+  a crowd that compresses into a disc many layers deep.
 
 ``largest_accepted(**kw)`` raises every actuator (force and torque, bars and robots)
 to the largest value the config accepts (forces to their bound, torques to the largest
 float). ``tests/test_physics_guarantees.py`` runs a few of these; this script sweeps more seeds and prints JSON:
 
-    python -m benchmarks.contact_drives --seeds 40
+    python -m benchmarks.contact_drives --seeds 40 --crowd-sizes 100 300
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from barswarm_env import barswarm_v0
 from barswarm_env.config import BarSwarmConfig
 from barswarm_env.geometry import bar_distance
 from barswarm_env.graph import complete_edges
+from barswarm_env.sizing import sized_kwargs
 
 from .report import emit_json, machine
 
@@ -145,6 +149,24 @@ def crush(seed: int, steps: int = 250, unicycle: bool = False, n_bars: int = 10,
     return drive(env, env.unwrapped.poses, crush_unicycles if unicycle else crush_bars, steps)
 
 
+def crowd_bars(base) -> np.ndarray:
+    """Every bar at full speed towards the swarm's centroid (in its own frame), turning at +1 and -1."""
+    state = base._world.state()
+    to_centre = state[:, :2].mean(axis=0) - state[:, :2]
+    to_centre /= np.linalg.norm(to_centre, axis=1, keepdims=True) + 1e-12
+    cos, sin = np.cos(state[:, 2]), np.sin(state[:, 2])
+    forward = cos * to_centre[:, 0] + sin * to_centre[:, 1]
+    side = cos * to_centre[:, 1] - sin * to_centre[:, 0]
+    return np.column_stack((forward, side, (-1.0) ** np.arange(len(state))))
+
+
+def crowd(n_bars: int, seed: int, steps: int = 400, **kwargs) -> Drive:
+    """``n_bars`` bars from the seeded spawn of ``sized_kwargs(n_bars)``, pressed into a crowd at their centroid."""
+    env = barswarm_v0.parallel_env(**{**sized_kwargs(n_bars), **kwargs})
+    env.reset(seed=seed)
+    return drive(env, env.unwrapped.poses, crowd_bars, steps)
+
+
 def fastest(embodiment: str = "bar") -> dict:
     """Top speed at which a bar point (a robot) travels max_step_travel of its radius per physics step."""
     cfg = BarSwarmConfig(embodiment=embodiment)
@@ -168,10 +190,16 @@ def settings(embodiment: str = "bar") -> dict[str, dict]:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=40, help="crush seeds per setting (default 40)")
+    p.add_argument("--crowd-sizes", type=int, nargs="*", default=[100, 300], help="crowd drives: swarm sizes")
+    p.add_argument("--crowd-seeds", type=int, default=2, help="crowd drives: spawns per size (default 2)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     if args.seeds < 1:
         print(f"error: --seeds {args.seeds} is invalid: must be >= 1", file=sys.stderr)
+        return 2
+    if args.crowd_seeds < 1 or any(n < 2 for n in args.crowd_sizes):
+        print(f"error: --crowd-sizes {args.crowd_sizes} --crowd-seeds {args.crowd_seeds} are invalid: sizes must be "
+              ">= 2 and seeds >= 1", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
     rows = []
@@ -195,6 +223,21 @@ def main(argv=None) -> int:
             })
             print(f"{name:32s} {rows[-1]['embodiment']:8s} max {worst.max():.3f} p90 "
                   f"{rows[-1]['p90_penetration']:.3f} min d {rows[-1]['min_distance']:.4f}", flush=True)
+    for n in args.crowd_sizes:
+        runs = [crowd(n, seed) for seed in range(args.crowd_seeds)]
+        worst = np.array([r.worst for r in runs])
+        rows.append({
+            "setting": f"crowd N={n}",
+            "embodiment": "bar",
+            "drives": len(runs),
+            "max_penetration": float(worst.max()),
+            "p90_penetration": float(np.percentile(worst, 90)),
+            "median_penetration": float(np.median(worst)),
+            "min_distance": float(min(r.min_distance for r in runs)),
+            "all_finite": all(r.finite for r in runs),
+        })
+        print(f"{rows[-1]['setting']:32s} bar      max {worst.max():.3f} min d {min(r.min_distance for r in runs):.4f}",
+              flush=True)
     emit_json({"machine": machine(), "seconds": time.perf_counter() - t0, "rows": rows}, args.out)
     return 0
 

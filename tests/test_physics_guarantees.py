@@ -20,9 +20,11 @@ from barswarm_env import barswarm_v0
 from barswarm_env.config import BarSwarmConfig
 from barswarm_env.geometry import bar_distance
 from barswarm_env.physics import make_world
+from barswarm_env.sizing import sized_kwargs
 from benchmarks.contact_drives import (
     PAIR_CASES,
     UNICYCLE_PAIR_CASES,
+    crowd,
     crush,
     fastest,
     largest_accepted,
@@ -31,6 +33,8 @@ from benchmarks.contact_drives import (
 
 CFG = BarSwarmConfig()
 BOUND = CFG.max_step_travel  # stated bound on penetration / thickness
+#: Stated bound on penetration / thickness for crowds at the default actuators (any size).
+CROWD_BOUND = 0.5
 
 
 def shapely_distance(poses, half_lengths) -> float:
@@ -42,10 +46,10 @@ def shapely_distance(poses, half_lengths) -> float:
     return float(lines[0].distance(lines[1]))
 
 
-def check(run, what: str) -> None:
+def check(run, what: str, bound: float = BOUND) -> None:
     assert run.finite, f"{what}: NaN or inf in rewards or state"
     assert run.min_distance > 0.0, f"{what}: the bars crossed"
-    assert run.worst < BOUND, f"{what}: penetration {run.worst:.3f} of the thickness, bound {BOUND}"
+    assert run.worst < bound, f"{what}: penetration {run.worst:.3f} of the thickness, bound {bound}"
     if run.worst > 0:  # the measure itself agrees with shapely at the deepest moment
         d = shapely_distance(run.worst_poses, run.worst_half_lengths)
         assert 2 * CFG.bar_radius - d == pytest.approx(run.worst * 2 * CFG.bar_radius, abs=1e-9)
@@ -71,6 +75,40 @@ def test_two_bars_never_cross(case, setting):
 def test_ten_bars_crushed_together_never_cross(setting, seed):
     kwargs = {"default": {}, "strongest": STRONGEST, "strongest_fastest": STRONGEST_FAST}[setting]
     check(crush(seed, **kwargs), f"crush seed {seed} at {setting}")
+
+
+def test_a_hundred_bars_pressed_into_a_crowd_stay_apart():
+    """100 bars spawned at 4 times the paper's density, all at full speed towards their centroid,
+    turning at +1 and -1: a crowd 23 layers deep. With pymunk's 10 solver iterations this reached
+    0.73 of the thickness by step 150 (0.91 by step 200); the iterations grown from the crowd's
+    depth (``contact_iterations``: 42) keep it below half. Few observed neighbours keep it cheap
+    (the observation does not act on the physics)."""
+    kwargs = {"spawn_size": 0.5 * sized_kwargs(100)["spawn_size"], "observed_neighbors": 1}
+    assert BarSwarmConfig(**{**sized_kwargs(100), **kwargs}).contact_iterations == 42
+    check(crowd(100, seed=0, steps=150, **kwargs), "crowd of 100 at 4x density", CROWD_BOUND)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("n_bars", [100, 300])
+def test_crowds_at_the_paper_density_stay_apart(n_bars, seed):
+    """The issue's drive: sized_kwargs(N), 400 steps. With 10 iterations N = 100 crossed (seed 0) and
+    N = 300 crossed (seed 0); now below half the thickness."""
+    check(crowd(n_bars, seed=seed, steps=400, observed_neighbors=1), f"crowd of {n_bars}, seed {seed}", CROWD_BOUND)
+
+
+def test_solver_iterations_grow_with_the_crowd_only_beyond_ten_bars():
+    """Small swarms keep pymunk's 10 iterations (the recorded trajectories replay bit for bit);
+    deeper crowds get 2 more per layer of bars (hand-computed from crowd_layers)."""
+    for n in (2, 4, 6, 10):
+        assert BarSwarmConfig(n_bars=n).contact_iterations == 10
+    cfg = BarSwarmConfig(**sized_kwargs(300))
+    layers = np.sqrt(300 * cfg.half_length / (np.pi * cfg.bar_radius))
+    assert cfg.crowd_layers == pytest.approx(layers)
+    assert cfg.contact_iterations == 10 + int(np.ceil(2.0 * (layers - 7.5))) == 75
+    env = barswarm_v0.parallel_env(**sized_kwargs(300))
+    env.reset(seed=0)
+    assert env.unwrapped._world.space.iterations == 75
 
 
 @pytest.mark.parametrize("setting", sorted(UNICYCLE_SETTINGS))
