@@ -197,6 +197,16 @@ class BarSwarmConfig:
     #: step, as a fraction of bar_radius (robot_radius). Two bars closing head-on overlap by at
     #: most twice that before the contact acts, so they stay well short of crossing.
     max_step_travel: float = field(default=0.75, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: bar embodiment: largest distance a bar's midpoint may travel in one physics step under a
+    #: saturated diagonal command, sqrt(2) * max_speed * dt / substeps, as a fraction of bar_radius.
+    #: Bars driven straight into a pile overlap by up to twice that before their contact acts; at 0.5
+    #: a ten-bar pile reached 0.60 of the thickness and at 0.72 (substeps=50, max_speed=10.25) bars crossed.
+    max_step_translation: float = field(default=0.36, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: bar embodiment: smallest max_torque, as a fraction of max_force * max(half_length) (the torque
+    #: of the saturated pivot force at the longest bar's tip). A weaker gear lets contacts spin bars
+    #: into each other: at 0.25 (max_torque=3.33, max_force=40) a ten-bar pile reached 0.84 of the
+    #: thickness, and the default 5 with max_force=4000 crossed; at 0.5 the worst was 0.45.
+    torque_hold: float = field(default=0.5, metadata={"low": 0.0})
     #: Segment distance beyond 2 * bar_radius that start poses must keep (m): the physics counts a
     #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
     #: float rounding of that test. It also bounds start coordinates (see ``max_position``).

@@ -168,13 +168,16 @@ def crowd(n_bars: int, seed: int, steps: int = 400, **kwargs) -> Drive:
 
 
 def fastest(embodiment: str = "bar") -> dict:
-    """Top speed at which a bar point (a robot) travels max_step_travel of its radius per physics step."""
+    """Top accepted speed: a bar point (a robot) travels max_step_travel of its radius per physics step,
+    or a bar's midpoint max_step_translation of it, whichever binds first."""
     cfg = BarSwarmConfig(embodiment=embodiment)
     limit = cfg.max_step_travel / cfg.physics_dt * (1 - 1e-9)
     if embodiment == "unicycle":
         return {"embodiment": embodiment,
                 "robot_max_speed": limit * cfg.robot_radius - cfg.robot_max_turn_rate * cfg.control_offset}
-    return {"max_speed": (limit * cfg.bar_radius - cfg.max_turn_rate * cfg.half_length) / np.sqrt(2)}
+    travel = (limit * cfg.bar_radius - cfg.max_turn_rate * cfg.half_length) / np.sqrt(2)
+    translation = cfg.max_step_translation * cfg.bar_radius / (np.sqrt(2) * cfg.physics_dt) * (1 - 1e-9)
+    return {"max_speed": min(travel, translation)}
 
 
 def settings(embodiment: str = "bar") -> dict[str, dict]:

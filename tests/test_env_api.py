@@ -695,15 +695,17 @@ def test_config_rejects_bad_values(kwargs, exc, pattern):
 
 def test_anti_tunnelling_rule_boundary():
     """Documented rule: (sqrt(2) max_speed + max_turn_rate max(h)) dt / substeps <= max_step_travel bar_radius."""
-    max_speed, turn, h, dt, r, fraction = 5.0, 1.5, 0.3325, 0.05, 0.02, 0.75
+    # a fast turn: this rule binds before the bars' max_step_translation (sqrt(2) max_speed dt / substeps)
+    max_speed, turn, h, dt, r, fraction = 0.5, 20.0, 0.3325, 0.05, 0.02, 0.75
     needed = math.ceil((math.sqrt(2) * max_speed + turn * h) * dt / (fraction * r))  # smallest legal substeps
-    make(max_speed=max_speed, substeps=needed)
-    with pytest.raises(ValueError, match=r"substeps"):
-        make(max_speed=max_speed, substeps=needed - 1)
+    make(max_speed=max_speed, max_turn_rate=turn, substeps=needed)
+    with pytest.raises(ValueError, match=r"max_step_travel .*substeps"):
+        make(max_speed=max_speed, max_turn_rate=turn, substeps=needed - 1)
     # per-bar half lengths: the longest bar counts
-    make(n_bars=2, half_length=[0.3, 0.6], max_turn_rate=1.5, max_speed=0.5, substeps=7)
-    with pytest.raises(ValueError):
-        make(n_bars=2, half_length=[0.3, 0.6], max_turn_rate=1.5, max_speed=0.5, substeps=3)
+    # (max_torque: a 0.6 m half length needs torque_hold * max_force * 0.6 = 6)
+    make(n_bars=2, half_length=[0.3, 0.6], max_turn_rate=1.5, max_speed=0.5, substeps=7, max_torque=6.0)
+    with pytest.raises(ValueError, match=r"max_step_travel"):
+        make(n_bars=2, half_length=[0.3, 0.6], max_turn_rate=1.5, max_speed=0.5, substeps=3, max_torque=6.0)
 
 
 def test_unknown_keyword_suggests_closest_field():

@@ -171,7 +171,8 @@ def test_proximity_edges_are_exact():
         {"scenario": "paper_simulation"},
         {"n_bars": 30, "spawn_size": 5.0, "spawn_gap": 0.2},  # crowded: many rejected candidates
         # bars up to 0.6 m half length need 6 substeps under the anti-tunnelling rule
-        {"n_bars": 8, "half_length": [0.1, 0.5, 0.2, 0.6, 0.3, 0.4, 0.2, 0.5], "substeps": 6},
+        # and max_torque >= torque_hold * max_force * 0.6 = 6
+        {"n_bars": 8, "half_length": [0.1, 0.5, 0.2, 0.6, 0.3, 0.4, 0.2, 0.5], "substeps": 6, "max_torque": 6.0},
     ],
 )
 def test_spawn_sampler_gives_the_same_poses_with_either_distance_test(kwargs):

@@ -158,8 +158,11 @@ def test_expert_never_touches_200_seeds(n_bars):
 @pytest.mark.parametrize("layout", ["end_to_end", "side_by_side", "crossing_t", "diagonal"])
 def test_no_tunnelling_at_the_fastest_legal_setting(layout):
     """Two bars driven at each other at full speed with the fewest substeps the rule allows."""
-    max_speed, r, fraction = 6.0, 0.02, 0.75  # fraction: max_step_travel
-    substeps = math.ceil((math.sqrt(2) * max_speed + 1.5 * 0.3325) * 0.05 / (fraction * r))
+    max_speed, r, fraction, translation = 6.0, 0.02, 0.75, 0.36  # max_step_travel, max_step_translation
+    substeps = max(
+        math.ceil((math.sqrt(2) * max_speed + 1.5 * 0.3325) * 0.05 / (fraction * r)),
+        math.ceil(math.sqrt(2) * max_speed * 0.05 / (translation * r)),
+    )
     env = barswarm_v0.parallel_env(n_bars=2, max_speed=max_speed, substeps=substeps, max_cycles=40)
     poses, drive = {
         "end_to_end": ([[-0.5, 0, 0], [0.5, 0, 0]], ([1, 0, 0], [-1, 0, 0])),

@@ -10,6 +10,8 @@ Body order for pymunk's batch API: bars (N), then their control bodies (N).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pymunk
 import pymunk.batch as batch
@@ -60,6 +62,26 @@ class Bar(Embodiment):
     action_fields = ("forward", "sideways", "turn")
     world_bytes_per_bar = 8_000
     expert = "baselines.swarm_law:BarExpert"
+
+    def check_config(self, cfg: BarSwarmConfig) -> None:
+        """The bars' own actuator rules (docs/physics-guarantees.md): bounded translation per physics
+        step (``max_step_translation``) and a gear that holds the bar against its pivot (``torque_hold``)."""
+        translation = math.sqrt(2.0) * cfg.max_speed * cfg.physics_dt
+        if translation > cfg.max_step_translation * cfg.bar_radius:
+            raise ValueError(
+                f"max_speed={cfg.max_speed!r}, dt={cfg.dt!r}, substeps={cfg.substeps!r} are invalid together: a "
+                f"bar's midpoint may travel {translation:.4g} m per physics step, more than max_step_translation * "
+                f"bar_radius = {cfg.max_step_translation!r} * {cfg.bar_radius!r}; need sqrt(2) * max_speed * dt / "
+                "substeps <= max_step_translation * bar_radius (raise substeps or lower max_speed)"
+            )
+        hold = cfg.torque_hold * cfg.max_force * float(np.max(cfg.half_lengths))
+        if cfg.max_torque < hold:
+            raise ValueError(
+                f"max_torque={cfg.max_torque!r} is invalid with max_force={cfg.max_force!r}: must be at least "
+                f"torque_hold * max_force * max(half_length) = {cfg.torque_hold!r} * {cfg.max_force!r} * "
+                f"{float(np.max(cfg.half_lengths))!r} = {hold:.4g}, or contacts spin bars into each other "
+                "(raise max_torque or lower max_force)"
+            )
 
     def make_world(self, cfg: BarSwarmConfig) -> BarWorld:
         return BarWorld(cfg)
