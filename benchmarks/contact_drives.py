@@ -73,11 +73,13 @@ def largest_accepted(**kwargs) -> dict:
 
     Forces go to the bound of ``actuator_push``; torques to the largest float.
     """
-    cfg = BarSwarmConfig(**kwargs)
     out = dict(kwargs)
+    for name in BarSwarmConfig(**kwargs).actuator_pushes():
+        if name in TORQUES:  # first: a stronger force needs a stronger torque (torque_hold)
+            out[name] = float(np.finfo(float).max)
+    cfg = BarSwarmConfig(**out)
     for name, push in cfg.actuator_pushes().items():
         if name in TORQUES:
-            out[name] = float(np.finfo(float).max)
             continue
         value = getattr(cfg, name) * cfg.actuator_push / push
         while dataclasses.replace(cfg, **{name: value}).actuator_pushes()[name] > cfg.actuator_push:
@@ -87,8 +89,12 @@ def largest_accepted(**kwargs) -> dict:
     return out
 
 
-def drive(env, poses, policy, steps: int) -> Drive:
-    """Reset ``env`` to ``poses``, apply ``policy(base_env)`` (an action array) for ``steps`` steps."""
+def drive(env, poses, policy, steps: int, physics_steps: bool = False, observe=None) -> Drive:
+    """Reset ``env`` to ``poses``, apply ``policy(base_env)`` (an action array) for ``steps`` steps.
+
+    Depth is read after every control step, or with ``physics_steps`` after every physics step
+    (many substeps move a bar far within one control step); ``observe(state)``, if given, sees each.
+    """
     base = env.unwrapped
     cfg = base.config
     h = cfg.half_lengths
@@ -96,18 +102,36 @@ def drive(env, poses, policy, steps: int) -> Drive:
     env.reset(seed=0, options={"poses": np.asarray(poses, dtype=float)})
     pairs = complete_edges(cfg.n_bars)
     out = Drive(0.0, np.inf, True, np.zeros((2, 3)), h[:2].copy())
+    samples = []
+    if physics_steps:
+        world, step = base._world, base._world.physics_step
+
+        def sampled(dt: float) -> None:
+            step(dt)
+            samples.append(world.state())
+
+        world.physics_step = sampled
     for _ in range(steps):
         _, reward, _, _ = base.step_array(policy(base))
-        state = base._world.state()
-        d = bar_distance(state[pairs[:, 0], :3], state[pairs[:, 1], :3], h[pairs[:, 0]], h[pairs[:, 1]])
-        out.finite &= bool(np.isfinite(reward).all() and np.isfinite(state).all())
-        out.min_distance = min(out.min_distance, float(d.min()))
-        k = int(np.argmin(d))
-        if (thickness - d[k]) / thickness > out.worst:
-            out.worst = float((thickness - d[k]) / thickness)
-            out.worst_poses = state[pairs[k], :3].copy()
-            out.worst_half_lengths = h[pairs[k]].copy()
+        out.finite &= bool(np.isfinite(reward).all())
+        states, samples[:] = (samples[:] or [base._world.state()]), []
+        for state in states:
+            _record(out, state, pairs, h, thickness)
+            if observe is not None:
+                observe(state)
     return out
+
+
+def _record(out: Drive, state: np.ndarray, pairs: np.ndarray, h: np.ndarray, thickness: float) -> None:
+    """Update ``out`` with the depth of every pair of bars in ``state``."""
+    d = bar_distance(state[pairs[:, 0], :3], state[pairs[:, 1], :3], h[pairs[:, 0]], h[pairs[:, 1]])
+    out.finite &= bool(np.isfinite(state).all())
+    out.min_distance = min(out.min_distance, float(d.min()))
+    k = int(np.argmin(d))
+    if (thickness - d[k]) / thickness > out.worst:
+        out.worst = float((thickness - d[k]) / thickness)
+        out.worst_poses = state[pairs[k], :3].copy()
+        out.worst_half_lengths = h[pairs[k]].copy()
 
 
 def pair(case: str, steps: int = 150, unicycle: bool = False, **kwargs) -> Drive:
@@ -140,13 +164,14 @@ def crush_unicycles(base) -> np.ndarray:
     return np.column_stack((np.ones(len(robots)), turn)).reshape(-1, 4)
 
 
-def crush(seed: int, steps: int = 250, unicycle: bool = False, n_bars: int = 10, **kwargs) -> Drive:
+def crush(seed: int, steps: int = 250, unicycle: bool = False, n_bars: int = 10, physics_steps: bool = False,
+          **kwargs) -> Drive:
     """``n_bars`` bars from the seeded default spawn, all driven into a pile at the origin."""
     if unicycle:
         kwargs["embodiment"] = "unicycle"
     env = barswarm_v0.parallel_env(n_bars=n_bars, **kwargs)
     env.reset(seed=seed)
-    return drive(env, env.unwrapped.poses, crush_unicycles if unicycle else crush_bars, steps)
+    return drive(env, env.unwrapped.poses, crush_unicycles if unicycle else crush_bars, steps, physics_steps)
 
 
 def crowd_bars(base) -> np.ndarray:
@@ -160,17 +185,67 @@ def crowd_bars(base) -> np.ndarray:
     return np.column_stack((forward, side, (-1.0) ** np.arange(len(state))))
 
 
-def crowd(n_bars: int, seed: int, steps: int = 400, **kwargs) -> Drive:
+def crowd(n_bars: int, seed: int, steps: int = 400, physics_steps: bool = False, **kwargs) -> Drive:
     """``n_bars`` bars from the seeded spawn of ``sized_kwargs(n_bars)``, pressed into a crowd at their centroid."""
     env = barswarm_v0.parallel_env(**{**sized_kwargs(n_bars), **kwargs})
     env.reset(seed=seed)
-    return drive(env, env.unwrapped.poses, crowd_bars, steps)
+    return drive(env, env.unwrapped.poses, crowd_bars, steps, physics_steps)
+
+
+@dataclasses.dataclass
+class TrunkDrive:
+    """Outcome of a trunk pile-up: bars and trunks, as fractions of the bar's thickness."""
+
+    bars: Drive  # bar-bar contacts, as in ``drive``
+    worst_sink: float  # max of (bar_radius + trunk_radius - d) / (2 bar_radius), d: trunk centre to bar axis
+    min_centre_distance: float  # smallest distance from a trunk's centre to a bar's axis (0: crossed)
+
+
+def trunk_pile(seed: int, steps: int = 150, **kwargs) -> TrunkDrive:
+    """Ten bars of the seeded ``orchard`` spawn, all at full speed onto the trunk nearest their centroid.
+
+    Bars and trunks are read after every physics step.
+    """
+    env = barswarm_v0.parallel_env(scenario="orchard", **kwargs)
+    base = env.unwrapped
+    env.reset(seed=seed)
+    poses = base.poses
+    env.reset(seed=0, options={"poses": poses})  # the trunks ``drive`` will plant (its reset uses seed 0)
+    cfg = base.config
+    trunks = np.array([tuple(shape.offset) for shape in base._world._shape_static])
+    target = trunks[np.argmin(np.linalg.norm(trunks - poses[:, :2].mean(axis=0), axis=1))]
+    h = cfg.half_lengths[:, None]
+    least = [np.inf]
+
+    def axis_distance(state) -> None:  # the distance from every trunk centre to every bar's axis
+        u = np.column_stack((np.cos(state[:, 2]), np.sin(state[:, 2])))[:, None, :]
+        rel = trunks[None, :, :] - state[:, None, :2]
+        along = (rel * u).sum(axis=2)
+        nearest = rel - np.clip(along, -h, h)[..., None] * u
+        least[0] = min(least[0], float(np.linalg.norm(nearest, axis=2).min()))
+
+    def onto_trunk(b):
+        state = b._world.state()
+        to = target - state[:, :2]
+        to /= np.linalg.norm(to, axis=1, keepdims=True) + 1e-12
+        cos, sin = np.cos(state[:, 2]), np.sin(state[:, 2])
+        return np.column_stack((cos * to[:, 0] + sin * to[:, 1], cos * to[:, 1] - sin * to[:, 0],
+                                (-1.0) ** np.arange(len(state))))
+
+    bars = drive(env, poses, onto_trunk, steps, physics_steps=True, observe=axis_distance)
+    sink = (cfg.bar_radius + cfg.trunk_radius - least[0]) / (2.0 * cfg.bar_radius)
+    return TrunkDrive(bars, sink, least[0])
 
 
 def fastest(embodiment: str = "bar") -> dict:
     """Top accepted speed: a bar point (a robot) travels max_step_travel of its radius per physics step,
     or a bar's midpoint max_step_translation of it, whichever binds first."""
-    cfg = BarSwarmConfig(embodiment=embodiment)
+    return fastest_at(BarSwarmConfig(embodiment=embodiment))
+
+
+def fastest_at(cfg: BarSwarmConfig) -> dict:
+    """``fastest`` for the dt and substeps of ``cfg``."""
+    embodiment = cfg.embodiment
     limit = cfg.max_step_travel / cfg.physics_dt * (1 - 1e-9)
     if embodiment == "unicycle":
         return {"embodiment": embodiment,
@@ -178,6 +253,16 @@ def fastest(embodiment: str = "bar") -> dict:
     travel = (limit * cfg.bar_radius - cfg.max_turn_rate * cfg.half_length) / np.sqrt(2)
     translation = cfg.max_step_translation * cfg.bar_radius / (np.sqrt(2) * cfg.physics_dt) * (1 - 1e-9)
     return {"max_speed": min(travel, translation)}
+
+
+def fast_accepted(substeps: int) -> dict:
+    """Bars at ``substeps``: top speed (``fastest``), the largest force and the weakest torque the config accepts."""
+    cfg = BarSwarmConfig(substeps=substeps)
+    out = {"substeps": substeps, **fastest_at(cfg)}
+    out["max_force"] = largest_accepted(**out)["max_force"]  # (with the largest torque)
+    out["max_torque"] = cfg.torque_hold * out["max_force"] * float(np.max(cfg.half_lengths)) * (1 + 1e-9)
+    BarSwarmConfig(**out)
+    return out
 
 
 def settings(embodiment: str = "bar") -> dict[str, dict]:

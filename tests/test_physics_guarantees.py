@@ -26,9 +26,11 @@ from benchmarks.contact_drives import (
     UNICYCLE_PAIR_CASES,
     crowd,
     crush,
+    fast_accepted,
     fastest,
     largest_accepted,
     pair,
+    trunk_pile,
 )
 
 CFG = BarSwarmConfig()
@@ -109,6 +111,42 @@ def test_solver_iterations_grow_with_the_crowd_only_beyond_ten_bars():
     env = barswarm_v0.parallel_env(**sized_kwargs(300))
     env.reset(seed=0)
     assert env.unwrapped._world.space.iterations == 75
+
+
+#: 50 substeps with bars at the fastest speed, strongest force and weakest torque the config accepts.
+FAST = fast_accepted(50)
+
+
+def test_the_issues_fast_settings_are_refused():
+    """substeps=50, max_speed=10.25, max_force=4000 crossed bars in a pile; now refused, naming the
+    rule. FAST sits on both bounds: 0.1 % past either is refused."""
+    with pytest.raises(ValueError, match=r"^max_speed=10.25, dt=0.05, substeps=50 are invalid together: .*"
+                       r"max_step_translation \* bar_radius = 0.36 \* 0.02"):
+        BarSwarmConfig(substeps=50, max_speed=10.25, max_force=4000.0)
+    with pytest.raises(ValueError, match=r"^max_torque=5.0 is invalid with max_force=4000.0: .*torque_hold"):
+        BarSwarmConfig(substeps=50, max_speed=FAST["max_speed"], max_force=4000.0)
+    assert FAST["max_force"] == pytest.approx(4000.0) and FAST["max_torque"] == pytest.approx(665.0)
+    BarSwarmConfig(**FAST)
+    with pytest.raises(ValueError, match="max_step_translation"):
+        BarSwarmConfig(**{**FAST, "max_speed": FAST["max_speed"] * 1.001})
+    with pytest.raises(ValueError, match="torque_hold"):
+        BarSwarmConfig(**{**FAST, "max_torque": FAST["max_torque"] * 0.999})
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_fastest_accepted_pile_at_fifty_substeps_stays_apart(seed):
+    """Ten bars at FAST driven into a pile, depth read after every physics step."""
+    check(crush(seed, steps=120, physics_steps=True, **FAST), f"crush seed {seed} at {FAST}", CROWD_BOUND)
+
+
+@pytest.mark.parametrize("trunk_radius", [0.02, 0.005])
+def test_fastest_accepted_bars_piled_onto_a_trunk(trunk_radius):
+    """Ten bars at FAST driven onto one orchard trunk (0.005 m: a trunk centre crossed a bar's axis 7
+    times before). No bar sinks half its thickness into the trunk, and bars stay within BOUND."""
+    run = trunk_pile(1, trunk_radius=trunk_radius, **FAST)
+    check(run.bars, f"bars on a {trunk_radius} m trunk", BOUND)
+    assert run.worst_sink < 0.5, f"a bar sank {run.worst_sink:.3f} of its thickness into a trunk"
+    assert run.min_centre_distance > trunk_radius
 
 
 @pytest.mark.parametrize("setting", sorted(UNICYCLE_SETTINGS))
