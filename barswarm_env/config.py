@@ -390,12 +390,6 @@ class BarSwarmConfig:
                 f"robot_radius={self.robot_radius!r} is invalid: must be smaller than the shortest "
                 f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
-        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
-        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
-            raise ValueError(
-                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
-                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
-            )
         # Contact solver: the solver's iterations leak part of a saturated actuator's push into
         # the contact each physics step; bounded, the leak stays well inside a body's thickness.
         for name, push in self.actuator_pushes().items():
@@ -409,6 +403,12 @@ class BarSwarmConfig:
                     f"need force * (dt / substeps)**2 / moved mass <= actuator_push * thinnest radius "
                     "(lower it, or raise substeps or the mass; see BarSwarmConfig.actuator_pushes)"
                 )
+        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
+        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
+            raise ValueError(
+                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
+                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
+            )
         if self.bar_radius <= CORE_THICKNESS:
             raise ValueError(
                 f"bar_radius={self.bar_radius!r} is invalid: must be larger than the collision core's "
