@@ -80,14 +80,14 @@ def test_ten_bars_crushed_together_never_cross(setting, seed):
 
 
 def test_a_hundred_bars_pressed_into_a_crowd_stay_apart():
-    """100 bars spawned at 4 times the paper's density, all at full speed towards their centroid,
-    turning at +1 and -1: a crowd 23 layers deep. With pymunk's 10 solver iterations this reached
-    0.73 of the thickness by step 150 (0.91 by step 200); the iterations grown from the crowd's
-    depth (``contact_iterations``: 42) keep it below half. Few observed neighbours keep it cheap
+    """100 bars spawned at 4 times the paper's density (spawn_size 9.5 m), all at full speed towards
+    their centroid, turning at +1 and -1: a crowd 23 layers deep. With pymunk's 10 solver iterations
+    this reached 0.73 of the thickness in 180 steps; the iterations grown from the crowd's depth
+    (``contact_iterations``: 42) keep it below half (0.35). One observed neighbour keeps it cheap
     (the observation does not act on the physics)."""
-    kwargs = {"spawn_size": 0.5 * sized_kwargs(100)["spawn_size"], "observed_neighbors": 1}
+    kwargs = {"spawn_size": 9.5, "observed_neighbors": 1}
     assert BarSwarmConfig(**{**sized_kwargs(100), **kwargs}).contact_iterations == 42
-    check(crowd(100, seed=0, steps=150, **kwargs), "crowd of 100 at 4x density", CROWD_BOUND)
+    check(crowd(100, seed=0, steps=180, **kwargs), "crowd of 100 at 4x density", CROWD_BOUND)
 
 
 @pytest.mark.slow
