@@ -28,7 +28,9 @@ def test_cap_bounds_the_faster_end_and_keeps_direction():
 
 
 def _largest_spacing_error(settings: ExpertSettings) -> float:
-    env = barswarm_v0.parallel_env(**{**sized_kwargs(30), "embodiment": "unicycle"})
+    # STRETCH_SEED was chosen on pymunk's 10 solver iterations (iterations_per_layer=0); at N = 30 the
+    # crowd-grown default is 21, under which the uncapped run of this seed stretches by 1.33 % only
+    env = barswarm_v0.parallel_env(**{**sized_kwargs(30), "embodiment": "unicycle", "iterations_per_layer": 0.0})
     policy = SwarmLawPolicy(env, settings)
     obs, _ = env.reset(seed=STRETCH_SEED)
     two_h = 2.0 * env.unwrapped.config.half_lengths
