@@ -67,7 +67,7 @@ class Embodiment(ABC):
         tip = min(cfg.max_torque / float(np.min(cfg.half_lengths)), cfg.max_force)
         return {"max_force": cfg.max_force * h2 / cfg.bar_mass, "max_torque": tip * h2 / cfg.bar_mass}
 
-    def check_config(self, cfg: BarSwarmConfig) -> None:  # noqa: B027  (optional hook: bars need none)
+    def check_config(self, cfg: BarSwarmConfig) -> None:  # noqa: B027  (optional hook)
         """Raise ``ValueError`` for field combinations this body cannot run (beyond the common checks)."""
 
     # ------------------------------------------------------------------- world
