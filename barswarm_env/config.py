@@ -111,6 +111,8 @@ MAX_DELAY = 1000
 #: that noisy observations (float32) and the distances computed from them stay finite.
 MAX_NOISE = 1e6
 NOISE_RANGE = {"low": 0.0, "high": MAX_NOISE}
+#: Contact solver iterations per physics step at most (each iteration visits every contact).
+MAX_SOLVER_ITERATIONS = 100_000
 
 
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
@@ -182,6 +184,16 @@ class BarSwarmConfig:
     #: Fraction of the overlap beyond the slop that the contact solver removes in each physics
     #: step (sets pymunk's collision_bias = (1 - contact_correction) ** (1 / physics_dt)).
     contact_correction: float = field(default=0.8, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: Contact solver iterations per physics step (pymunk's Space.iterations; 10 is pymunk's default)
+    #: of a swarm up to solver_layers deep (``crowd_layers``); deeper crowds get more (``contact_iterations``).
+    solver_iterations: int = field(default=10, metadata={"int": True, "low": 1, "high": MAX_SOLVER_ITERATIONS})
+    #: Crowd depth (``crowd_layers``) that solver_iterations hold: 10 default bars pressed together
+    #: are 7.27 layers deep and stay below half the thickness with 10 iterations (measured).
+    solver_layers: float = field(default=7.5, metadata={"low": 0.0})
+    #: Further solver iterations per crowd layer beyond solver_layers: a push travels about one layer
+    #: of bars per iteration, so a crowd pressed together needs iterations that grow with its depth
+    #: (at 10 iterations, 100 bars driven into a crowd crossed; docs/physics-guarantees.md).
+    iterations_per_layer: float = field(default=2.0, metadata={"low": 0.0, "high": MAX_SOLVER_ITERATIONS})
     #: Largest depth (as a fraction of the thinnest body's radius, as for contact_slop) by which
     #: an actuator's saturated force could push its body in one physics step:
     #: max_force * physics_dt**2 / (bar_mass * bar_radius), and likewise for the torque and the
@@ -192,6 +204,16 @@ class BarSwarmConfig:
     #: step, as a fraction of bar_radius (robot_radius). Two bars closing head-on overlap by at
     #: most twice that before the contact acts, so they stay well short of crossing.
     max_step_travel: float = field(default=0.75, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: bar embodiment: largest distance a bar's midpoint may travel in one physics step under a
+    #: saturated diagonal command, sqrt(2) * max_speed * dt / substeps, as a fraction of bar_radius.
+    #: Bars driven straight into a pile overlap by up to twice that before their contact acts; at 0.5
+    #: a ten-bar pile reached 0.60 of the thickness and at 0.72 (substeps=50, max_speed=10.25) bars crossed.
+    max_step_translation: float = field(default=0.36, metadata={"low": 0.0, "low_open": True, "high": 1.0})
+    #: bar embodiment: smallest max_torque, as a fraction of max_force * max(half_length) (the torque
+    #: of the saturated pivot force at the longest bar's tip). A weaker gear lets contacts spin bars
+    #: into each other: at 0.25 (max_torque=3.33, max_force=40) a ten-bar pile reached 0.84 of the
+    #: thickness, and the default 5 with max_force=4000 crossed; at 0.5 the worst was 0.45.
+    torque_hold: float = field(default=0.5, metadata={"low": 0.0})
     #: Segment distance beyond 2 * bar_radius that start poses must keep (m): the physics counts a
     #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
     #: float rounding of that test. It also bounds start coordinates (see ``max_position``).
@@ -315,6 +337,21 @@ class BarSwarmConfig:
         return (1.0 - self.contact_correction) ** (1.0 / self.physics_dt)
 
     @property
+    def crowd_layers(self) -> float:
+        """Layers of bars from the edge to the centre of the swarm packed into a disc.
+
+        N bars of length 2 h and thickness 2 r pressed together cover N * 4 h r, a disc of radius
+        sqrt(4 N h r / pi), which is sqrt(N h / (pi r)) thicknesses (h: the longest half length).
+        """
+        return math.sqrt(self.n_bars * float(np.max(self.half_lengths)) / (math.pi * self.bar_radius))
+
+    @property
+    def contact_iterations(self) -> int:
+        """pymunk's Space.iterations: solver_iterations, plus iterations_per_layer per layer beyond solver_layers."""
+        extra = math.ceil(self.iterations_per_layer * max(0.0, self.crowd_layers - self.solver_layers))
+        return min(MAX_SOLVER_ITERATIONS, self.solver_iterations + extra)
+
+    @property
     def embodiment_model(self):
         """The registered ``barswarm_env.embodiments`` plug-in named by ``embodiment``."""
         return embodiments.get(self.embodiment)
@@ -397,7 +434,6 @@ class BarSwarmConfig:
                 f"robot_radius={self.robot_radius!r} is invalid: must be smaller than the shortest "
                 f"half_length ({h_min!r}): the two robots of a bar hold its ends"
             )
-        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
         if self.failure_step > self.max_cycles:
             raise ValueError(
                 f"failure_step={self.failure_step!r} is invalid with max_cycles={self.max_cycles!r}: the episode "
@@ -422,11 +458,6 @@ class BarSwarmConfig:
                 f"wheel_slip={self.wheel_slip!r} is invalid with embodiment={self.embodiment!r}: it has no "
                 "wheeled carriers; use embodiment='unicycle' or wheel_slip=0"
             )
-        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
-            raise ValueError(
-                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
-                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
-            )
         # Contact solver: the solver's iterations leak part of a saturated actuator's push into
         # the contact each physics step; bounded, the leak stays well inside a body's thickness.
         for name, push in self.actuator_pushes().items():
@@ -440,6 +471,12 @@ class BarSwarmConfig:
                     f"need force * (dt / substeps)**2 / moved mass <= actuator_push * thinnest radius "
                     "(lower it, or raise substeps or the mass; see BarSwarmConfig.actuator_pushes)"
                 )
+        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
+        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
+            raise ValueError(
+                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
+                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
+            )
         if self.bar_radius <= CORE_THICKNESS:
             raise ValueError(
                 f"bar_radius={self.bar_radius!r} is invalid: must be larger than the collision core's "
