@@ -111,7 +111,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
     ``fields``: ``ObservationLayout.kernel_fields``. ``law``: (attraction, repulsion, barrier offset,
     barrier floor, consensus gain, consensus code, consensus sign, law gain). ``limits``: (max_speed,
     max_turn_rate, dt, Armijo constant). ``candidates``: step fractions, largest first (empty: no
-    step-size control). ``guard``: (on, contact radius, horizon, fraction).
+    step-size control). ``guard``: (on, contact radius, horizon, fraction, margin).
     """
     attraction, repulsion, offset, floor, gain = law[0], law[1], law[2], law[3], law[4]
     mode, sign, law_gain = int(law[5]), law[6], law[7]
@@ -149,8 +149,11 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
                 d_law[k] = np.inf
                 continue
             d, t, _, wx, wy = kernels.closest(0.0, 0.0, 1.0, 0.0, h, rx[k], ry[k], ux[k], uy[k], hj[k])
-            safe = d if d > 0 else 1.0
-            nx, ny = wx / safe, wy / safe
+            if d > 0:
+                nx, ny = wx / d, wy / d
+            else:  # an observed overlap: back away from the neighbour's midpoint (``swarm_law.overlap_normal``)
+                norm = math.hypot(rx[k], ry[k])
+                nx, ny = (-rx[k] / norm, -ry[k] / norm) if norm > 0 else (0.0, 1.0)
             rate[k, 0], rate[k, 1], rate[k, 2] = nx, ny, h * (2.0 * t - 1.0) * ny
             gap = d - offset
             g = max(gap, floor) if floor > 0 else gap
@@ -195,7 +198,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
             factor = 1.0
             for k in range(n_slots):
                 closing = -(rate[k, 0] * vx + rate[k, 1] * vy + rate[k, 2] * vw)
-                allowed = guard[3] * 0.5 * max(d_law[k] - 2.0 * guard[1], 0.0) / guard[2]
+                allowed = guard[3] * 0.5 * max(d_law[k] - 2.0 * guard[1] - guard[4], 0.0) / guard[2]
                 if closing > allowed:
                     factor = min(factor, allowed / closing)
             vx, vy, vw = vx * factor, vy * factor, vw * factor

@@ -106,6 +106,12 @@ register_policy(
     lambda env, seed: _orchard_expert(env),
 )
 register_policy(
+    "expert_robust",
+    "the expert robust to imperfect sensing (beyond the paper): its clearance guard keeps a margin of the "
+    "configured sensing noise and plans over the observation and command delays; the expert at zero noise",
+    lambda env, seed: SwarmLawPolicy(env, ExpertSettings(robust=True)),
+)
+register_policy(
     "expert_bare",
     "the paper's law (sign-corrected), saturated only",
     lambda env, seed: SwarmLawPolicy(env, ExpertSettings(clearance_guard=False, step_candidates=())),

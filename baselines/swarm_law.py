@@ -100,6 +100,17 @@ class ExpertSettings:
     #: Step-size control: try these fractions of the command, largest first, and keep
     #: the first whose held step lowers the agent's local potential (empty: off).
     step_candidates: tuple = (1.0, 0.5, 0.25, 0.125, 0.0625)
+    #: Barrier floor (m) of the law when the env's barrier has none (the paper's centreline b / d): below
+    #: this observed gap the barrier continues along its tangent, so a noisy pose that touches or overlaps
+    #: its neighbour (observed distance 0) gives a finite push apart, not NaN. Bars without contact are at
+    #: least 2 contact_radius apart, far above it, so perfect-sensing actions are unchanged.
+    distance_floor: float = 1e-3
+    #: Robust to imperfect sensing (off: the paper's law): the clearance guard keeps ``sensing_margin``
+    #: (``noise_sigmas`` standard deviations of the env's sensing noise) on top of the contact distance,
+    #: and plans over the observation and command delays too (``robust_guard_horizon``).
+    robust: bool = False
+    #: Robust guard: how many standard deviations of the observed distance's noise it keeps clear.
+    noise_sigmas: float = 3.0
 
 
 def saturation_scale(velocity, max_speed: float, max_turn_rate: float):
@@ -109,6 +120,12 @@ def saturation_scale(velocity, max_speed: float, max_turn_rate: float):
         np.linalg.norm(velocity[..., :2], axis=-1) / max_speed, np.abs(velocity[..., 2]) / max_turn_rate
     )
     return 1.0 / np.maximum(1.0, excess)
+
+
+def law_barrier(config, settings: ExpertSettings = ExpertSettings()) -> tuple[float, float]:
+    """(offset, floor) of the barrier the expert's law uses: the env's, with ``distance_floor`` if it has none."""
+    offset, floor = barrier_of(config)
+    return offset, (floor if floor > 0 else settings.distance_floor)
 
 
 @dataclass(frozen=True)
@@ -138,17 +155,29 @@ def neighbourhood(obs, layout) -> Neighbourhood:
     return Neighbourhood(rel, u_j, h_i, h_j, np.arctan2(sin, cos), present)
 
 
-def own_gradient(w, d, t, h_i):
+def own_gradient(w, d, t, h_i, rel=None):
     """Gradient of d_ij w.r.t. the agent's own (x, y, theta) in its own frame, ``[..., K, 3]``.
 
     ``distance_gradient`` for the own bar at the origin along (1, 0): the unit normal
-    n = w / d, and d theta: h_i (2 t - 1) n . (0, 1).
+    n = w / d, and d theta: h_i (2 t - 1) n . (0, 1). Where d = 0 (an observed overlap) the
+    normal is undefined; with ``rel`` (the neighbour midpoints) it is then ``overlap_normal``.
     """
     n = w / np.where(d > 0, d, 1.0)[..., None]
+    if rel is not None:
+        n = np.where((d > 0)[..., None], n, overlap_normal(rel))
     grad = np.empty(n.shape[:-1] + (3,))
     grad[..., :2] = n
     grad[..., 2] = h_i * (2.0 * t - 1.0) * n[..., 1]
     return grad
+
+
+def overlap_normal(rel):
+    """Unit direction ``[..., K, 2]`` from the neighbour's midpoint to the own one (the origin), (0, 1) if they coincide:
+    the direction the own bar backs away in when its observed distance is 0."""
+    rel = np.asarray(rel, dtype=float)
+    norm = np.hypot(rel[..., 0], rel[..., 1])
+    away = -rel / np.where(norm > 0, norm, 1.0)[..., None]
+    return np.where((norm > 0)[..., None], away, (0.0, 1.0))
 
 
 def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSettings()):
@@ -160,9 +189,10 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     still = np.zeros(nbh.rel.shape[:-2] + (1, 3))
     d, t, _, w = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
     d, t, w = d[..., 0, :], t[..., 0, :], w[..., 0, :, :]
-    grad_i = own_gradient(w, d, t, nbh.h_i)
+    grad_i = own_gradient(w, d, t, nbh.h_i, nbh.rel)
     d_safe = np.where(nbh.present, d, 1.0)
-    force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier_of(config)), 0.0)
+    barrier = law_barrier(config, settings)
+    force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier), 0.0)
     velocity = -np.einsum("...k,...kc->...c", force, grad_i)
     sign = -1.0 if settings.printed_sign else 1.0
     torque = np.where(nbh.present, consensus_torque(nbh.dtheta, config.consensus_gain, config.consensus), 0.0)
@@ -170,16 +200,16 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     return velocity, np.where(nbh.present, d, np.inf), grad_i
 
 
-def local_potential(nbh: Neighbourhood, config, displacement):
+def local_potential(nbh: Neighbourhood, config, displacement, settings: ExpertSettings = ExpertSettings()):
     """The agent's view of its part of J after moving by ``displacement`` ``[..., T, 3]`` (neighbours fixed)."""
     d = closest_to_slots(displacement, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)[0]
-    return _potential_at(nbh, config, d, displacement[..., :, None, 2])
+    return _potential_at(nbh, config, d, displacement[..., :, None, 2], settings)
 
 
-def _potential_at(nbh: Neighbourhood, config, d, rotation):
+def _potential_at(nbh: Neighbourhood, config, d, rotation, settings: ExpertSettings = ExpertSettings()):
     """Local potential from distances ``d`` ``[..., T, K]`` after the own bar turned by ``rotation``."""
     with np.errstate(divide="ignore"):
-        value = pair_potential(d, config.attraction, config.repulsion, *barrier_of(config))
+        value = pair_potential(d, config.attraction, config.repulsion, *law_barrier(config, settings))
     value = value + consensus_potential(nbh.dtheta[..., None, :] - rotation, config.consensus_gain, config.consensus)
     return np.where(nbh.present[..., None, :], value, 0.0).sum(axis=-1)
 
@@ -197,7 +227,9 @@ def _flat(nbh: Neighbourhood) -> Neighbourhood:
     )  # fmt: skip
 
 
-def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None) -> np.ndarray:
+def step_scale(
+    nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None, settings: ExpertSettings = ExpertSettings()
+) -> np.ndarray:
     """Largest candidate factor whose held step lowers the agent's local potential (Armijo), else 0.
 
     The largest candidate is tried for every agent, then all the others at once for the agents it
@@ -207,16 +239,16 @@ def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_no
     lead = np.shape(velocity)[:-1]
     flat, v = _flat(nbh), np.asarray(velocity, dtype=float).reshape(-1, 3)
     if d_now is None:
-        now = local_potential(flat, config, np.zeros((len(v), 1, 3)))[:, 0]
+        now = local_potential(flat, config, np.zeros((len(v), 1, 3)), settings)[:, 0]
     else:
-        now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0)[:, 0]
+        now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0, settings)[:, 0]
     speed_sq = np.einsum("nc,nc->n", v, v)
     taus = np.asarray(candidates, dtype=float)
     scale, todo = np.zeros(len(v)), np.arange(len(v))
     for group in (taus[:1], taus[1:]):
         if not len(todo) or not len(group):
             break
-        value = local_potential(_rows(flat, todo), config, (group * dt)[:, None] * v[todo, None, :])
+        value = local_potential(_rows(flat, todo), config, (group * dt)[:, None] * v[todo, None, :], settings)
         ok = value <= now[todo, None] - (ARMIJO * group * dt) * speed_sq[todo, None]
         first, hit = np.argmax(ok, axis=1), ok.any(axis=1)
         scale[todo[hit]] = group[first[hit]]
@@ -224,16 +256,36 @@ def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_no
     return scale.reshape(lead)
 
 
-def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float):
-    """Factor in (0, 1] per bar keeping each neighbour's clearance shrink per step within its share."""
+def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float, margin: float = 0.0):
+    """Factor in (0, 1] per bar keeping each neighbour's clearance shrink per step within its share.
+
+    ``margin`` (m) is kept clear on top of the contact distance 2 ``bar_radius`` (the robust expert's)."""
     closing = -np.einsum("...kc,...c->...k", rate, velocity)  # -d_dot_ij, > 0 when approaching
-    allowed = fraction * 0.5 * np.maximum(d - 2.0 * bar_radius, 0.0) / dt
+    allowed = fraction * 0.5 * np.maximum(d - 2.0 * bar_radius - margin, 0.0) / dt
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(closing > allowed, allowed / closing, 1.0)
     return np.min(ratio, axis=-1, initial=1.0)
 
 
 ARMIJO = 0.1  # sufficient-decrease constant of the step-size control
+
+
+def sensing_margin(config, settings: ExpertSettings) -> float:
+    """Clearance (m) the robust guard keeps on top of contact: ``noise_sigmas`` standard deviations of the
+    observed distance's error (the position noise along the normal, plus the orientation noise swinging the
+    neighbour's far end by up to its half length); 0 unless ``settings.robust``."""
+    if not settings.robust:
+        return 0.0
+    h = float(np.max(config.half_lengths))
+    return settings.noise_sigmas * (config.sensing_position_noise + h * config.sensing_orientation_noise)
+
+
+def robust_guard_lag(config, settings: ExpertSettings) -> float:
+    """Seconds the robust guard adds to its horizon: the observation and command delays (a command acts on
+    a world that many steps older than its observation, and keeps acting that much longer); 0 unless robust."""
+    if not settings.robust:
+        return 0.0
+    return (config.observation_delay + config.command_delay) * config.dt
 
 
 class SwarmLawPolicy:
@@ -253,7 +305,9 @@ class SwarmLawPolicy:
         self.adapter = expert_adapter(self.config)
         #: Time over which the guard lets a bar close its share of a clearance: the control period,
         #: plus the robots' tracking lag when robots carry the bar.
-        self.guard_horizon = self.config.dt + self.adapter.guard_lag(settings)
+        self.guard_horizon = self.config.dt + self.adapter.guard_lag(settings) + robust_guard_lag(self.config, settings)
+        #: Clearance (m) the guard keeps on top of contact (``sensing_margin``: 0 unless ``settings.robust``).
+        self.guard_margin = sensing_margin(self.config, settings)
         # Every possible neighbour has a slot: the law on the graph is always fully observed.
         self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
         #: The law in one compiled loop over bars (``baselines.law_kernel``) when the env's backend is
@@ -283,11 +337,14 @@ class SwarmLawPolicy:
         """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring)."""
         cfg, settings = self.config, self.settings
         law = (
-            cfg.attraction, cfg.repulsion, *barrier_of(cfg), cfg.consensus_gain, CONSENSUS_CODES[cfg.consensus],
+            cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain, CONSENSUS_CODES[cfg.consensus],
             -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
         )  # fmt: skip
         limits = (cfg.max_speed, cfg.max_turn_rate, cfg.dt, ARMIJO)
-        guard = (float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction)
+        guard = (
+            float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction,
+            self.guard_margin,
+        )  # fmt: skip
         return (
             self.layout.kernel_fields, self.layout.n_slots, np.array(law, dtype=float), np.array(limits, dtype=float),
             np.asarray(settings.step_candidates, dtype=float), np.array(guard, dtype=float),
@@ -310,15 +367,14 @@ class SwarmLawPolicy:
         velocity = self.adapter.law_gain(self.settings) * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
-            scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, np.where(nbh.present, d, 1.0))
+            d_now = np.where(nbh.present, d, 1.0)
+            scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, d_now, self.settings)
             velocity = velocity * scale[..., None]
         if self.settings.clearance_guard:
-            velocity = (
-                velocity
-                * guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, self.settings.guard_fraction)[
-                    ..., None
-                ]
+            factor = guard_scale(
+                velocity, d, rate, cfg.contact_radius, self.guard_horizon, self.settings.guard_fraction, self.guard_margin
             )
+            velocity = velocity * factor[..., None]
         return velocity
 
     def __call__(self, observations: dict) -> dict:
