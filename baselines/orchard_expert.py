@@ -160,8 +160,8 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         ``common`` translation [N, 3] whole where it can, the aggregation expert's if ``common`` is None."""
         cfg, settings = self.config, self.settings
         if common is None:
-            margin = self.guard_margin
-            factor = guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction, margin)
+            horizon, margin = self.guard_horizon, self.guard_margin
+            factor = guard_scale(velocity, d, rate, cfg.contact_radius, horizon, settings.guard_fraction, margin)
             return velocity * factor[:, None]
         credit = formation_credit(rate, common[:, :2], d - 2.0 * cfg.contact_radius, self.formation.share,
                                   self.formation.margin)  # fmt: skip

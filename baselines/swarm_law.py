@@ -110,7 +110,9 @@ class ExpertSettings:
     #: and plans over the observation and command delays too (``robust_guard_horizon``).
     robust: bool = False
     #: Robust guard: how many standard deviations of the observed distance's noise it keeps clear.
-    noise_sigmas: float = 3.0
+    noise_sigmas: float = 4.0
+    #: Robust guard: control periods added to its horizon per step of observation or command delay.
+    delay_periods: float = 3.0
 
 
 def saturation_scale(velocity, max_speed: float, max_turn_rate: float):
@@ -172,8 +174,8 @@ def own_gradient(w, d, t, h_i, rel=None):
 
 
 def overlap_normal(rel):
-    """Unit direction ``[..., K, 2]`` from the neighbour's midpoint to the own one (the origin), (0, 1) if they coincide:
-    the direction the own bar backs away in when its observed distance is 0."""
+    """Unit direction ``[..., K, 2]`` from the neighbour's midpoint to the own one (the origin), (0, 1) if they
+    coincide: the direction the own bar backs away in when its observed distance is 0."""
     rel = np.asarray(rel, dtype=float)
     norm = np.hypot(rel[..., 0], rel[..., 1])
     away = -rel / np.where(norm > 0, norm, 1.0)[..., None]
@@ -285,7 +287,7 @@ def robust_guard_lag(config, settings: ExpertSettings) -> float:
     a world that many steps older than its observation, and keeps acting that much longer); 0 unless robust."""
     if not settings.robust:
         return 0.0
-    return (config.observation_delay + config.command_delay) * config.dt
+    return settings.delay_periods * (config.observation_delay + config.command_delay) * config.dt
 
 
 class SwarmLawPolicy:
@@ -337,8 +339,8 @@ class SwarmLawPolicy:
         """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring)."""
         cfg, settings = self.config, self.settings
         law = (
-            cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain, CONSENSUS_CODES[cfg.consensus],
-            -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
+            cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
+            CONSENSUS_CODES[cfg.consensus], -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
         )  # fmt: skip
         limits = (cfg.max_speed, cfg.max_turn_rate, cfg.dt, ARMIJO)
         guard = (
@@ -371,9 +373,8 @@ class SwarmLawPolicy:
             scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, d_now, self.settings)
             velocity = velocity * scale[..., None]
         if self.settings.clearance_guard:
-            factor = guard_scale(
-                velocity, d, rate, cfg.contact_radius, self.guard_horizon, self.settings.guard_fraction, self.guard_margin
-            )
+            fraction, margin = self.settings.guard_fraction, self.guard_margin
+            factor = guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, fraction, margin)
             velocity = velocity * factor[..., None]
         return velocity
 
