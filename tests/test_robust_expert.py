@@ -105,3 +105,17 @@ def test_robust_option_keeps_clear_where_the_plain_expert_touches():
     assert plain["collisions"] > 0
     assert robust["collisions"] == 0
     assert robust["j_reduction"] > 0.9  # it still aggregates
+
+
+@pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+def test_robust_compiled_and_numpy_paths_agree(monkeypatch):
+    """Noise and delay on (a margin, a longer horizon): the compiled loop gives the numpy reference's velocities."""
+    env = _env(sensing_position_noise=0.03, observation_delay=1)
+    compiled = _policy(env, "numba", monkeypatch, ExpertSettings(robust=True))
+    reference = _policy(env, "numpy", monkeypatch, ExpertSettings(robust=True))
+    assert compiled.guard_margin == pytest.approx(4 * 0.03) and compiled.guard_horizon == pytest.approx(0.05 + 3 * 0.05)
+    obs, _ = env.reset(seed=9002)
+    for _ in range(40):
+        rows = np.stack([obs[a] for a in env.agents])
+        np.testing.assert_allclose(compiled.body_velocity(rows), reference.body_velocity_numpy(rows), rtol=0, atol=1e-9)
+        obs, *_ = env.step(compiled(obs))
