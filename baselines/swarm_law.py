@@ -25,6 +25,11 @@ its slots carry (it warns once if a bar has more graph neighbours than slots), t
    half of it. The other half belongs to the neighbour, which runs the same
    guard in the same period, so the pair together closes at most that fraction.
    Scaling again keeps J_dot <= 0.
+
+Beyond the paper (docs/imperfections.md, "The expert under imperfect sensing"): below
+``distance_floor`` the law's barrier continues along its tangent, so an observed overlap gives a finite
+push apart; ``ExpertSettings(robust=True)`` makes the guard keep a margin of the env's sensing noise and
+plan over its observation and command delays.
 """
 
 from __future__ import annotations
