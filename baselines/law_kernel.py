@@ -151,7 +151,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
             d, t, _, wx, wy = kernels.closest(0.0, 0.0, 1.0, 0.0, h, rx[k], ry[k], ux[k], uy[k], hj[k])
             if d > 0:
                 nx, ny = wx / d, wy / d
-            else:  # an observed overlap: back away from the neighbour's midpoint (``swarm_law.overlap_normal``)
+            else:  # an observed overlap: back away from the neighbour's midpoint (``robust_sensing.overlap_normal``)
                 norm = math.hypot(rx[k], ry[k])
                 nx, ny = (-rx[k] / norm, -ry[k] / norm) if norm > 0 else (0.0, 1.0)
             rate[k, 0], rate[k, 1], rate[k, 2] = nx, ny, h * (2.0 * t - 1.0) * ny

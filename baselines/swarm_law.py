@@ -26,10 +26,7 @@ its slots carry (it warns once if a bar has more graph neighbours than slots), t
    guard in the same period, so the pair together closes at most that fraction.
    Scaling again keeps J_dot <= 0.
 
-Beyond the paper (docs/imperfections.md, "The expert under imperfect sensing"): below
-``distance_floor`` the law's barrier continues along its tangent, so an observed overlap gives a finite
-push apart; ``ExpertSettings(robust=True)`` makes the guard keep a margin of the env's sensing noise and
-plan over its observation and command delays.
+Beyond the paper, for imperfect sensing: a barrier floor and the robust option (``baselines.robust_sensing``).
 """
 
 from __future__ import annotations
@@ -45,12 +42,13 @@ from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
 from barswarm_env.kernels import CONSENSUS_CODES
-from barswarm_env.metrics import barrier_of, consensus_potential, consensus_torque, pair_force, pair_potential
+from barswarm_env.metrics import consensus_potential, consensus_torque, pair_force, pair_potential
 from barswarm_env.observations import NEIGHBOR
 from barswarm_env.snapshot import backend_name
 
 from .expert_kernels import closest_to_slots
 from .law_kernel import law_velocities
+from .robust_sensing import law_barrier, overlap_normal, robust_guard_lag, sensing_margin
 
 
 def swarm_law(
@@ -105,10 +103,8 @@ class ExpertSettings:
     #: Step-size control: try these fractions of the command, largest first, and keep
     #: the first whose held step lowers the agent's local potential (empty: off).
     step_candidates: tuple = (1.0, 0.5, 0.25, 0.125, 0.0625)
-    #: Barrier floor (m) of the law when the env's barrier has none (the paper's centreline b / d): below
-    #: this observed gap the barrier continues along its tangent, so a noisy pose that touches or overlaps
-    #: its neighbour (observed distance 0) gives a finite push apart, not NaN. Bars without contact are at
-    #: least 2 contact_radius apart, far above it, so perfect-sensing actions are unchanged.
+    #: Barrier floor (m) of the law when the env's has none: below it b / d goes on along its tangent, so an
+    #: observed overlap gives a finite push apart (bars not in contact are 2 contact_radius apart, far above).
     distance_floor: float = 1e-3
     #: Robust to imperfect sensing (off: the paper's law): the clearance guard keeps ``sensing_margin``
     #: (``noise_sigmas`` standard deviations of the env's sensing noise) on top of the contact distance,
@@ -127,12 +123,6 @@ def saturation_scale(velocity, max_speed: float, max_turn_rate: float):
         np.linalg.norm(velocity[..., :2], axis=-1) / max_speed, np.abs(velocity[..., 2]) / max_turn_rate
     )
     return 1.0 / np.maximum(1.0, excess)
-
-
-def law_barrier(config, settings: ExpertSettings = ExpertSettings()) -> tuple[float, float]:
-    """(offset, floor) of the barrier the expert's law uses: the env's, with ``distance_floor`` if it has none."""
-    offset, floor = barrier_of(config)
-    return offset, (floor if floor > 0 else settings.distance_floor)
 
 
 @dataclass(frozen=True)
@@ -176,15 +166,6 @@ def own_gradient(w, d, t, h_i, rel=None):
     grad[..., :2] = n
     grad[..., 2] = h_i * (2.0 * t - 1.0) * n[..., 1]
     return grad
-
-
-def overlap_normal(rel):
-    """Unit direction ``[..., K, 2]`` from the neighbour's midpoint to the own one (the origin), (0, 1) if they
-    coincide: the direction the own bar backs away in when its observed distance is 0."""
-    rel = np.asarray(rel, dtype=float)
-    norm = np.hypot(rel[..., 0], rel[..., 1])
-    away = -rel / np.where(norm > 0, norm, 1.0)[..., None]
-    return np.where((norm > 0)[..., None], away, (0.0, 1.0))
 
 
 def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSettings()):
@@ -275,24 +256,6 @@ def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float
 
 
 ARMIJO = 0.1  # sufficient-decrease constant of the step-size control
-
-
-def sensing_margin(config, settings: ExpertSettings) -> float:
-    """Clearance (m) the robust guard keeps on top of contact: ``noise_sigmas`` standard deviations of the
-    observed distance's error (the position noise along the normal, plus the orientation noise swinging the
-    neighbour's far end by up to its half length); 0 unless ``settings.robust``."""
-    if not settings.robust:
-        return 0.0
-    h = float(np.max(config.half_lengths))
-    return settings.noise_sigmas * (config.sensing_position_noise + h * config.sensing_orientation_noise)
-
-
-def robust_guard_lag(config, settings: ExpertSettings) -> float:
-    """Seconds the robust guard adds to its horizon: the observation and command delays (a command acts on
-    a world that many steps older than its observation, and keeps acting that much longer); 0 unless robust."""
-    if not settings.robust:
-        return 0.0
-    return settings.delay_periods * (config.observation_delay + config.command_delay) * config.dt
 
 
 class SwarmLawPolicy:
