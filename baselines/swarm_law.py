@@ -25,6 +25,8 @@ its slots carry (it warns once if a bar has more graph neighbours than slots), t
    half of it. The other half belongs to the neighbour, which runs the same
    guard in the same period, so the pair together closes at most that fraction.
    Scaling again keeps J_dot <= 0.
+
+Beyond the paper, for imperfect sensing: a barrier floor and the robust option (``baselines.robust_sensing``).
 """
 
 from __future__ import annotations
@@ -40,12 +42,13 @@ from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
 from barswarm_env.kernels import CONSENSUS_CODES
-from barswarm_env.metrics import barrier_of, consensus_potential, consensus_torque, pair_force, pair_potential
+from barswarm_env.metrics import consensus_potential, consensus_torque, pair_force, pair_potential
 from barswarm_env.observations import NEIGHBOR
 from barswarm_env.snapshot import backend_name
 
 from .expert_kernels import closest_to_slots
 from .law_kernel import law_velocities
+from .robust_sensing import law_barrier, overlap_normal, robust_guard_lag, sensing_margin
 
 
 def swarm_law(
@@ -100,6 +103,17 @@ class ExpertSettings:
     #: Step-size control: try these fractions of the command, largest first, and keep
     #: the first whose held step lowers the agent's local potential (empty: off).
     step_candidates: tuple = (1.0, 0.5, 0.25, 0.125, 0.0625)
+    #: Barrier floor (m) of the law when the env's has none: below it b / d goes on along its tangent, so an
+    #: observed overlap gives a finite push apart (bars not in contact are 2 contact_radius apart, far above).
+    distance_floor: float = 1e-3
+    #: Robust to imperfect sensing (off: the paper's law): the clearance guard keeps ``sensing_margin``
+    #: (``noise_sigmas`` standard deviations of the env's sensing noise) on top of the contact distance,
+    #: and plans over the observation and command delays too (``robust_guard_horizon``).
+    robust: bool = False
+    #: Robust guard: how many standard deviations of the observed distance's noise it keeps clear.
+    noise_sigmas: float = 4.0
+    #: Robust guard: control periods added to its horizon per step of observation or command delay.
+    delay_periods: float = 3.0
 
 
 def saturation_scale(velocity, max_speed: float, max_turn_rate: float):
@@ -138,13 +152,16 @@ def neighbourhood(obs, layout) -> Neighbourhood:
     return Neighbourhood(rel, u_j, h_i, h_j, np.arctan2(sin, cos), present)
 
 
-def own_gradient(w, d, t, h_i):
+def own_gradient(w, d, t, h_i, rel=None):
     """Gradient of d_ij w.r.t. the agent's own (x, y, theta) in its own frame, ``[..., K, 3]``.
 
     ``distance_gradient`` for the own bar at the origin along (1, 0): the unit normal
-    n = w / d, and d theta: h_i (2 t - 1) n . (0, 1).
+    n = w / d, and d theta: h_i (2 t - 1) n . (0, 1). Where d = 0 (an observed overlap) the
+    normal is undefined; with ``rel`` (the neighbour midpoints) it is then ``overlap_normal``.
     """
     n = w / np.where(d > 0, d, 1.0)[..., None]
+    if rel is not None:
+        n = np.where((d > 0)[..., None], n, overlap_normal(rel))
     grad = np.empty(n.shape[:-1] + (3,))
     grad[..., :2] = n
     grad[..., 2] = h_i * (2.0 * t - 1.0) * n[..., 1]
@@ -160,9 +177,10 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     still = np.zeros(nbh.rel.shape[:-2] + (1, 3))
     d, t, _, w = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
     d, t, w = d[..., 0, :], t[..., 0, :], w[..., 0, :, :]
-    grad_i = own_gradient(w, d, t, nbh.h_i)
+    grad_i = own_gradient(w, d, t, nbh.h_i, nbh.rel)
     d_safe = np.where(nbh.present, d, 1.0)
-    force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier_of(config)), 0.0)
+    barrier = law_barrier(config, settings)
+    force = np.where(nbh.present, pair_force(d_safe, config.attraction, config.repulsion, *barrier), 0.0)
     velocity = -np.einsum("...k,...kc->...c", force, grad_i)
     sign = -1.0 if settings.printed_sign else 1.0
     torque = np.where(nbh.present, consensus_torque(nbh.dtheta, config.consensus_gain, config.consensus), 0.0)
@@ -170,16 +188,16 @@ def local_law(nbh: Neighbourhood, config, settings: ExpertSettings = ExpertSetti
     return velocity, np.where(nbh.present, d, np.inf), grad_i
 
 
-def local_potential(nbh: Neighbourhood, config, displacement):
+def local_potential(nbh: Neighbourhood, config, displacement, settings: ExpertSettings = ExpertSettings()):
     """The agent's view of its part of J after moving by ``displacement`` ``[..., T, 3]`` (neighbours fixed)."""
     d = closest_to_slots(displacement, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)[0]
-    return _potential_at(nbh, config, d, displacement[..., :, None, 2])
+    return _potential_at(nbh, config, d, displacement[..., :, None, 2], settings)
 
 
-def _potential_at(nbh: Neighbourhood, config, d, rotation):
+def _potential_at(nbh: Neighbourhood, config, d, rotation, settings: ExpertSettings = ExpertSettings()):
     """Local potential from distances ``d`` ``[..., T, K]`` after the own bar turned by ``rotation``."""
     with np.errstate(divide="ignore"):
-        value = pair_potential(d, config.attraction, config.repulsion, *barrier_of(config))
+        value = pair_potential(d, config.attraction, config.repulsion, *law_barrier(config, settings))
     value = value + consensus_potential(nbh.dtheta[..., None, :] - rotation, config.consensus_gain, config.consensus)
     return np.where(nbh.present[..., None, :], value, 0.0).sum(axis=-1)
 
@@ -197,7 +215,9 @@ def _flat(nbh: Neighbourhood) -> Neighbourhood:
     )  # fmt: skip
 
 
-def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None) -> np.ndarray:
+def step_scale(
+    nbh: Neighbourhood, config, velocity, dt: float, candidates, d_now=None, settings: ExpertSettings = ExpertSettings()
+) -> np.ndarray:
     """Largest candidate factor whose held step lowers the agent's local potential (Armijo), else 0.
 
     The largest candidate is tried for every agent, then all the others at once for the agents it
@@ -207,16 +227,16 @@ def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_no
     lead = np.shape(velocity)[:-1]
     flat, v = _flat(nbh), np.asarray(velocity, dtype=float).reshape(-1, 3)
     if d_now is None:
-        now = local_potential(flat, config, np.zeros((len(v), 1, 3)))[:, 0]
+        now = local_potential(flat, config, np.zeros((len(v), 1, 3)), settings)[:, 0]
     else:
-        now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0)[:, 0]
+        now = _potential_at(flat, config, np.reshape(d_now, (len(v), 1, -1)), 0.0, settings)[:, 0]
     speed_sq = np.einsum("nc,nc->n", v, v)
     taus = np.asarray(candidates, dtype=float)
     scale, todo = np.zeros(len(v)), np.arange(len(v))
     for group in (taus[:1], taus[1:]):
         if not len(todo) or not len(group):
             break
-        value = local_potential(_rows(flat, todo), config, (group * dt)[:, None] * v[todo, None, :])
+        value = local_potential(_rows(flat, todo), config, (group * dt)[:, None] * v[todo, None, :], settings)
         ok = value <= now[todo, None] - (ARMIJO * group * dt) * speed_sq[todo, None]
         first, hit = np.argmax(ok, axis=1), ok.any(axis=1)
         scale[todo[hit]] = group[first[hit]]
@@ -224,10 +244,12 @@ def step_scale(nbh: Neighbourhood, config, velocity, dt: float, candidates, d_no
     return scale.reshape(lead)
 
 
-def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float):
-    """Factor in (0, 1] per bar keeping each neighbour's clearance shrink per step within its share."""
+def guard_scale(velocity, d, rate, bar_radius: float, dt: float, fraction: float, margin: float = 0.0):
+    """Factor in (0, 1] per bar keeping each neighbour's clearance shrink per step within its share.
+
+    ``margin`` (m) is kept clear on top of the contact distance 2 ``bar_radius`` (the robust expert's)."""
     closing = -np.einsum("...kc,...c->...k", rate, velocity)  # -d_dot_ij, > 0 when approaching
-    allowed = fraction * 0.5 * np.maximum(d - 2.0 * bar_radius, 0.0) / dt
+    allowed = fraction * 0.5 * np.maximum(d - 2.0 * bar_radius - margin, 0.0) / dt
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(closing > allowed, allowed / closing, 1.0)
     return np.min(ratio, axis=-1, initial=1.0)
@@ -253,7 +275,9 @@ class SwarmLawPolicy:
         self.adapter = expert_adapter(self.config)
         #: Time over which the guard lets a bar close its share of a clearance: the control period,
         #: plus the robots' tracking lag when robots carry the bar.
-        self.guard_horizon = self.config.dt + self.adapter.guard_lag(settings)
+        self.guard_horizon = self.config.dt + self.adapter.guard_lag(settings) + robust_guard_lag(self.config, settings)
+        #: Clearance (m) the guard keeps on top of contact (``sensing_margin``: 0 unless ``settings.robust``).
+        self.guard_margin = sensing_margin(self.config, settings)
         # Every possible neighbour has a slot: the law on the graph is always fully observed.
         self._slots_checked = self.config.n_slots >= self.config.n_bars - 1
         #: The law in one compiled loop over bars (``baselines.law_kernel``) when the env's backend is
@@ -283,11 +307,14 @@ class SwarmLawPolicy:
         """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring)."""
         cfg, settings = self.config, self.settings
         law = (
-            cfg.attraction, cfg.repulsion, *barrier_of(cfg), cfg.consensus_gain, CONSENSUS_CODES[cfg.consensus],
-            -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
+            cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
+            CONSENSUS_CODES[cfg.consensus], -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
         )  # fmt: skip
         limits = (cfg.max_speed, cfg.max_turn_rate, cfg.dt, ARMIJO)
-        guard = (float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction)
+        guard = (
+            float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction,
+            self.guard_margin,
+        )  # fmt: skip
         return (
             self.layout.kernel_fields, self.layout.n_slots, np.array(law, dtype=float), np.array(limits, dtype=float),
             np.asarray(settings.step_candidates, dtype=float), np.array(guard, dtype=float),
@@ -310,15 +337,13 @@ class SwarmLawPolicy:
         velocity = self.adapter.law_gain(self.settings) * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
-            scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, np.where(nbh.present, d, 1.0))
+            d_now = np.where(nbh.present, d, 1.0)
+            scale = step_scale(nbh, cfg, velocity, cfg.dt, self.settings.step_candidates, d_now, self.settings)
             velocity = velocity * scale[..., None]
         if self.settings.clearance_guard:
-            velocity = (
-                velocity
-                * guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, self.settings.guard_fraction)[
-                    ..., None
-                ]
-            )
+            fraction, margin = self.settings.guard_fraction, self.guard_margin
+            factor = guard_scale(velocity, d, rate, cfg.contact_radius, self.guard_horizon, fraction, margin)
+            velocity = velocity * factor[..., None]
         return velocity
 
     def __call__(self, observations: dict) -> dict:
