@@ -1,6 +1,6 @@
 """Record a policy's actions once, with the time the policy took, so the env can be timed replaying them.
 
-Both ``bench_step`` and ``bench_expert`` time ``env.step`` on a replay of actions made
+``bench_step``, ``bench_expert`` and ``bench_filter`` time ``env.step`` on a replay of actions made
 beforehand: generating them inside the timed loop would charge the env with the policy's
 cache pollution.
 """
@@ -27,3 +27,13 @@ def record_plan(env, policy, more: Callable[[int, float], bool], clock: Callable
         obs, *_ = env.step(act)
     env.reset(seed=0)
     return plan, policy_time
+
+
+def replay_seconds(env, plan, clock: Callable[[], float]) -> float:
+    """Seconds ``env.step`` takes over ``plan`` (the env already reset where the plan starts), by ``clock``."""
+    spent = 0.0
+    for act in plan:
+        t0 = clock()
+        env.step(act)
+        spent += clock() - t0
+    return spent

@@ -33,7 +33,7 @@ from barswarm_env.sizing import sized_kwargs
 from barswarm_env.snapshot import BACKEND_ENV_VAR
 from baselines.policies import make_policy
 
-from .action_plan import record_plan
+from .action_plan import record_plan, replay_seconds
 from .report import emit_json, machine
 
 FULL_SIZES = (10, 30, 100)
@@ -71,11 +71,7 @@ def bench_size(
         env = barswarm_v0.parallel_env(**env_kwargs(n, scenario))
         policy = make_policy(policy_name, env, seed=0)
         plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
-        env_time = 0.0
-        for act in plan:
-            t0 = time.process_time()
-            env.step(act)
-            env_time += time.process_time() - t0
+        env_time = replay_seconds(env, plan, time.process_time)
         env.close()
     return {
         "n_bars": n,

@@ -28,6 +28,7 @@ from barswarm_env.sizing import sized_kwargs
 from baselines.policies import make_policy
 from baselines.safety import SafetyFilter
 
+from .action_plan import replay_seconds
 from .report import emit_json, machine
 
 FULL_SIZES = (10, 100)
@@ -60,11 +61,7 @@ def bench(n: int, policy_name: str, steps: int, warmup: int = 3) -> dict:
     run(warmup, time.process_time)  # compile kernels, warm caches
     plan, filter_time, changed = run(steps, time.process_time)
     env.reset(seed=0)
-    env_time = 0.0
-    for act in plan:
-        t0 = time.process_time()
-        env.step(act)
-        env_time += time.process_time() - t0
+    env_time = replay_seconds(env, plan, time.process_time)
     env.close()
     return {
         "n_bars": n,
