@@ -59,7 +59,7 @@ from .sb3_setup import (
     rollout_seed_range,
     set_policy_records,
 )
-from .seeds import demo_seed_base, train_seed_base
+from .seeds import train_seed_base
 from .train_args import (  # noqa: F401  (the command line's names, importable from here as before)
     ALGOS,
     LOG_STD_BOUND,
@@ -75,6 +75,7 @@ from .train_args import (  # noqa: F401  (the command line's names, importable f
     validate,
 )
 from .versions import package_versions
+from .warm_start import dagger_rounds, demonstration_configs, warm_start_bc  # noqa: F401  (importable from here)
 
 __all__ = ["LinearSchedule", "Plan", "TrainArgs", "TrainError", "TrainInterrupted", "main", "prepare", "run"]
 
@@ -197,77 +198,6 @@ def warm_start_or_checkpoint(seg: Segment, args: TrainArgs, config, out: Path) -
             args, f"interrupted during the behaviour-cloning warm start, before any RL step; checkpoint {path} "
             "holds the policy as far as it was cloned"
         ) from None
-
-
-def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
-    """Behaviour cloning on expert demonstrations before RL; its losses go to ``bc.json`` and the record.
-
-    Returns the demonstrations (one ``DemoGroup`` per size): round 0 of ``--dagger-rounds``.
-
-    With ``--sizes`` the expert plays ``--bc-warmstart`` episodes at every size, on each size
-    group's own env (``training.mixed_sizes.sized_config``), padded to the common slot count.
-    """
-    from .imitation import collect_sized_demonstrations, warm_start_groups
-
-    t0 = time.perf_counter()
-    configs = demonstration_configs(args, config)
-    groups = collect_sized_demonstrations(configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise)
-    record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
-    report = warm_start_groups(
-        model,
-        groups,
-        epochs=args.bc_epochs,
-        value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
-        seed=args.seed,
-    )
-    sizes = [c.n_bars for c in configs]
-    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
-          "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
-    record["bc"] = bc
-    write_json(out / "bc.json", bc)
-    print(
-        f"behaviour cloning on {args.bc_warmstart} expert episodes per size {sizes}: validation MSE "
-        f"{report.val_loss_before:.4f} -> {report.val_loss_after:.4f}"
-    )
-    return groups
-
-
-def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, groups: list) -> None:
-    """``--dagger-rounds`` after the warm start (``training.dagger``); settings and per-round sizes and losses go to
-    ``dagger.json`` and the record (``record["dagger"]``), the learner-rollout seeds to ``training_seeds``."""
-    from .dagger import dagger_seed_base, run_dagger
-    from .train_args import dagger_options
-
-    t0 = time.perf_counter()
-    report, _ = run_dagger(
-        model,
-        groups,
-        demonstration_configs(args, config),
-        dagger_options(args),
-        dagger_seed_base(args.seed),
-        epochs=args.bc_epochs,
-        value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
-        seed=args.seed,
-    )
-    dagger = {**report.as_dict(), "seconds": round(time.perf_counter() - t0, 1)}
-    record["dagger"] = dagger
-    record["training_seeds"]["dagger"] = report.seeds
-    write_json(out / "dagger.json", dagger)
-    for r in report.rounds:
-        print(
-            f"DAgger round {r['round']} (beta {r['beta']:.3g}): {r['new_samples']} new samples, "
-            f"{r['total_samples']} in all; validation MSE {r['val_loss_before']:.4f} -> {r['val_loss_after']:.4f}"
-        )
-
-
-def demonstration_configs(args: TrainArgs, config) -> list:
-    """The envs the expert demonstrates on: the training env, or with ``--sizes`` each size group's env."""
-    if not args.sizes:
-        return [config]
-    from .mixed_sizes import sized_config
-
-    n_slots = max(args.sizes) - 1  # MixedSizeVecEnv's common slot count
-    return [sized_config(config, n, n_slots, args.size_reward) for n in args.sizes]
 
 
 def transitions_per_episode_round(args: TrainArgs, config) -> int:
