@@ -275,6 +275,22 @@ def settings(embodiment: str = "bar") -> dict[str, dict]:
     }
 
 
+
+def penetration_row(setting: str, embodiment: str, runs) -> dict:
+    """The JSON row of one setting: its drives' worst, 90th-percentile and median penetration, least distance."""
+    worst = np.array([r.worst for r in runs])
+    return {
+        "setting": setting,
+        "embodiment": embodiment,
+        "drives": len(runs),
+        "max_penetration": float(worst.max()),
+        "p90_penetration": float(np.percentile(worst, 90)),
+        "median_penetration": float(np.median(worst)),
+        "min_distance": float(min(r.min_distance for r in runs)),
+        "all_finite": all(r.finite for r in runs),
+    }
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=40, help="crush seeds per setting (default 40)")
@@ -298,34 +314,14 @@ def main(argv=None) -> int:
             cases = UNICYCLE_PAIR_CASES if unicycle else PAIR_CASES
             runs = [pair(c, unicycle=unicycle, **kw) for c in cases]
             runs += [crush(s, unicycle=unicycle, **kw) for s in range(args.seeds)]
-            worst = np.array([r.worst for r in runs])
-            rows.append({
-                "setting": name,
-                "embodiment": "unicycle" if unicycle else "bar",
-                "drives": len(runs),
-                "max_penetration": float(worst.max()),
-                "p90_penetration": float(np.percentile(worst, 90)),
-                "median_penetration": float(np.median(worst)),
-                "min_distance": float(min(r.min_distance for r in runs)),
-                "all_finite": all(r.finite for r in runs),
-            })
-            print(f"{name:32s} {rows[-1]['embodiment']:8s} max {worst.max():.3f} p90 "
+            rows.append(penetration_row(name, "unicycle" if unicycle else "bar", runs))
+            print(f"{name:32s} {rows[-1]['embodiment']:8s} max {rows[-1]['max_penetration']:.3f} p90 "
                   f"{rows[-1]['p90_penetration']:.3f} min d {rows[-1]['min_distance']:.4f}", flush=True)
     for n in args.crowd_sizes:
         runs = [crowd(n, seed) for seed in range(args.crowd_seeds)]
-        worst = np.array([r.worst for r in runs])
-        rows.append({
-            "setting": f"crowd N={n}",
-            "embodiment": "bar",
-            "drives": len(runs),
-            "max_penetration": float(worst.max()),
-            "p90_penetration": float(np.percentile(worst, 90)),
-            "median_penetration": float(np.median(worst)),
-            "min_distance": float(min(r.min_distance for r in runs)),
-            "all_finite": all(r.finite for r in runs),
-        })
-        print(f"{rows[-1]['setting']:32s} bar      max {worst.max():.3f} min d {min(r.min_distance for r in runs):.4f}",
-              flush=True)
+        rows.append(penetration_row(f"crowd N={n}", "bar", runs))
+        print(f"{rows[-1]['setting']:32s} bar      max {rows[-1]['max_penetration']:.3f} "
+              f"min d {rows[-1]['min_distance']:.4f}", flush=True)
     emit_json({"machine": machine(), "seconds": time.perf_counter() - t0, "rows": rows}, args.out)
     return 0
 
