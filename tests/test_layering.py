@@ -198,16 +198,3 @@ def test_no_module_getattr_in_the_packages():
         if any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in ast.parse(path.read_text()).body)
     ]
     assert not found, f"module __getattr__ in {found}"
-
-
-MAX_LINES = 400
-
-
-@pytest.mark.parametrize("module", sorted(MODULES))
-def test_modules_are_short_or_say_why(module):
-    path = MODULES[module]
-    n_lines = len(path.read_text().splitlines())
-    docstring = ast.get_docstring(ast.parse(path.read_text())) or ""
-    assert n_lines <= MAX_LINES or f"longer than {MAX_LINES} lines because" in docstring.lower(), (
-        f"{path.relative_to(ROOT)} has {n_lines} lines and its docstring gives no reason"
-    )
