@@ -50,7 +50,7 @@ class FormationGuard:
     """Settings of the formation-aware neighbour guard (orchard transit only)."""
 
     #: Use it (False: the aggregation expert's guard, neighbours assumed still, and the whole pull
-    #: unslowed; the expert before this guard existed).
+    #: unslowed: the expert without this guard).
     enabled: bool = True
     #: Share of the common drift's closing rate credited (0: the plain guard).
     share: float = 1.0

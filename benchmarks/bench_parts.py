@@ -73,7 +73,7 @@ def _signalled(step_signal, conn, rounds: int) -> None:
     As ``training.copy_group._serve`` does, a ``False`` from ``wait_go`` is a message (here
     only ever a wake-up: one that woke the worker from its sleep on the pipe stays unread
     while the worker takes the step it announced): read it and wait again, without counting
-    a round. Counting it (under load, when workers fall asleep) made the worker exit before
+    a round. Counting it (under load, when workers fall asleep) would make the worker exit before
     the last step, and the training side report it dead with exit code 0.
     """
     last = done = 0

@@ -56,7 +56,7 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, sce
     """Time env.step for one configuration; actions are generated first, then replayed in the timed loop.
 
     Generating them in the timed loop would charge the env with the policy's cache
-    pollution: interleaving the numpy-heavy expert slows env.step about 2x at N = 10.
+    pollution: interleaving the numpy-heavy expert slows env.step (docs/results/2026-12-20-performance.md).
     ``scenario="orchard_aggregate"`` is the orchard of ``ORCHARD`` (its own spawn area).
     """
     kwargs = dict(n_bars=n, topology=topology, max_cycles=10**9)

@@ -193,8 +193,8 @@ GO, DONE, ASLEEP, MESSAGE = range(4)
 class StepSignal:
     """Step handshake between the training process and one worker, in shared memory.
 
-    A pipe's round trip costs about 75 us on this 2-core VM, more than stepping a
-    10-bar copy, so steps are signalled through shared counters instead: the
+    A pipe's round trip can cost more than stepping a 10-bar copy (``benchmarks/bench_parts.py``
+    times both), so steps are signalled through shared counters instead: the
     training process raises ``GO``, the worker steps and sets ``DONE``. Both read
     and write the counters under one lock, which orders the memory accesses (the
     shared arrays are written before ``DONE`` on any CPU) and makes the sleep

@@ -208,7 +208,7 @@ def rebuilt_policy_kwargs(run_config: dict) -> dict:
     record = run_config["policy"]
     hyper = run_config.get("hyperparameters", {}).get("policy_kwargs", {})
     kwargs = {k: hyper[k] for k in ("net_arch", "log_std_init") if k in hyper}
-    pooling = record.get("pooling", DEFAULT_POOLING)  # runs written before --set-pool pooled mean and max
+    pooling = record.get("pooling", DEFAULT_POOLING)  # a record that names no pooling pooled mean and max
     return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling)}
 
 
