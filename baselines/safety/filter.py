@@ -27,7 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from barswarm_env.observations import NEIGHBOR, ObservationLayout
+from barswarm_env.snapshot import backend_name
 
+from . import kernel
 from .barrier import Barriers, linear_constraints, neighbour_barriers, trunk_barriers
 from .bodies import body_for
 from .qp import min_change
@@ -63,6 +65,27 @@ class SafetyFilter:
         self.actuator = self.body.actuator
         #: e_i: largest distance a point of bar i leaves its linearised path when it turns at its top rate for dt.
         self.curvature = cfg.half_lengths * (self.scale[:, 2] * cfg.dt) ** 2 / 2.0
+        #: The twist step in one compiled loop over bars (``kernel.filter_twists``) when the env's backend
+        #: is numba (``snapshot.backend_name``: unless BARSWARM_BACKEND=numpy), else the numpy reference.
+        self.compiled = backend_name() == "numba"
+        self._kernel_args = self._make_kernel_args()
+
+    def _make_kernel_args(self) -> tuple:
+        """The arguments of ``kernel.filter_twists`` other than the observations, proposals and output."""
+        cfg, s = self.config, self.settings
+        trunks = np.zeros(6, dtype=np.int64)
+        if self.trunk_slice is not None:
+            from barswarm_env.scenarios.orchard import TRUNK
+
+            start, count = self.trunk_slice.start, cfg.observed_trunks
+            trunks[:] = (start, count, TRUNK.size, TRUNK.rel_position.start, TRUNK.radius.start, TRUNK.present.start)
+        params = np.array((cfg.dt, cfg.contact_radius, s.margin, s.rate, s.qp_constraints, s.tolerance), dtype=float)
+        return (
+            self.layout.kernel_fields, self.layout.n_slots, trunks,
+            np.ascontiguousarray(self.scale, dtype=float), np.ascontiguousarray(self.actuator.linear, dtype=float),
+            np.ascontiguousarray(self.actuator.angular, dtype=float), np.ascontiguousarray(self.curvature, dtype=float),
+            params,
+        )  # fmt: skip
 
     def relevant_slots(self, obs) -> int:
         """How many of the (nearest-first) neighbour slots can bind any bar this step (at least 1).
@@ -114,6 +137,19 @@ class SafetyFilter:
 
     def filter_twist(self, obs, proposed):
         """Filtered normalised twists (N, 3) of proposed ones, and the ``FilterStep``."""
+        if not self.compiled:
+            return self.filter_twist_numpy(obs, proposed)
+        fields, n_slots, trunks, scale, linear, angular, curvature, params = self._kernel_args
+        out = np.empty((len(obs), kernel.OUT_SIZE))
+        obs = np.ascontiguousarray(obs, dtype=float)
+        proposed = np.ascontiguousarray(proposed, dtype=float)
+        kernel.filter_twists(obs, fields, n_slots, trunks, proposed, scale, linear, angular, curvature, params, out)
+        k = kernel
+        step = FilterStep(out[:, k.OUT_INTERVENED] > 0.5, out[:, k.OUT_CHANGE], out[:, k.OUT_FALLBACK] > 0.5)
+        return out[:, k.OUT_TWIST], step
+
+    def filter_twist_numpy(self, obs, proposed):
+        """``filter_twist`` in vectorised numpy (the reference the compiled filter is checked against)."""
         barriers = self.barriers(obs)
         v_prev = obs[:, self.layout.own_velocity].astype(float)
         # the actuator's lag at the proposal; then, for the bars the filter changed, at the first solution
