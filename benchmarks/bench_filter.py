@@ -7,10 +7,13 @@ filtered actions; then replays those actions from the same reset, timing ``env.s
 alone. The ratio filter / step is the number to watch: issue target at most 1 at N = 10
 and 100. ``charge`` (every bar at full speed into its nearest neighbour) is the worst
 case: nearly every bar's QP is solved every step. Times are CPU time of this process
-(``time.process_time``).
+(``time.process_time``). The filter runs its compiled path (``baselines.safety.kernel``) when
+the env's backend is numba; ``BARSWARM_BACKEND=numpy`` measures the numpy reference (the JSON's
+``backend`` says which ran).
 
     python -m benchmarks.bench_filter                 # N = 10, 100; expert, random, charge
     python -m benchmarks.bench_filter --quick --out filter.json
+    BARSWARM_BACKEND=numpy python -m benchmarks.bench_filter
 
 Prints one line per row, then the JSON (also written to --out). Never asserts.
 """
@@ -23,8 +26,9 @@ import time
 
 import numpy as np
 
-from barswarm_env import barswarm_v0, kernels
+from barswarm_env import barswarm_v0
 from barswarm_env.sizing import sized_kwargs
+from barswarm_env.snapshot import backend_name
 from baselines.policies import make_policy
 from baselines.safety import SafetyFilter
 
@@ -103,7 +107,8 @@ def main(argv=None) -> int:
             )
     result = {
         "machine": machine(),
-        "compiled": kernels.AVAILABLE,
+        "backend": backend_name(),
+        "compiled": backend_name() == "numba",
         "rows": rows,
         "ratios": {f"{r['n_bars']}/{r['policy']}": r["filter_over_step"] for r in rows},
     }
