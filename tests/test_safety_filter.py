@@ -17,7 +17,7 @@ from barswarm_env import barswarm_v0
 from barswarm_env.sizing import sized_kwargs
 from baselines.policies import make_policy
 from baselines.safety import SafetyFilter, ShieldSettings, shielded
-from baselines.safety.barrier import endpoint_candidates
+from baselines.safety.barrier import endpoint_candidates, segment_distance
 from baselines.safety.qp import min_change
 
 
@@ -76,6 +76,18 @@ def test_least_endpoint_candidate_is_the_shapely_segment_distance():
         if own.intersects(other):
             continue  # crossing bars: distance 0, the candidates are not (that is contact already)
         assert d[k, 0].min() == pytest.approx(own.distance(other), abs=1e-12)
+
+
+def test_segment_distance_is_the_shapely_distance_crossing_or_not():
+    rel, u_j, h_i, h_j, phi = _own_frame(np.random.default_rng(9), 300)
+    d = segment_distance(endpoint_candidates(rel, u_j, h_i, h_j)[0], rel, u_j, h_i, h_j)
+    crossing = 0
+    for k in range(len(rel)):
+        own = bar_segment(np.zeros(3), h_i[k, 0])
+        other = bar_segment(np.array([*rel[k, 0], phi[k, 0]]), h_j[k, 0])
+        crossing += own.intersects(other)
+        assert d[k, 0] == pytest.approx(own.distance(other), abs=1e-12)
+    assert 10 < crossing < 290  # both kinds drawn
 
 
 def test_endpoint_candidate_gradients_match_finite_differences():

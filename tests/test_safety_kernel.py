@@ -26,7 +26,9 @@ BACKENDS = [
     "numpy",
     pytest.param("numba", marks=pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")),
 ]
-ATOL = 1e-9
+#: The QP accepts points within ``ShieldSettings.tolerance`` (1e-9) of its constraints, so two roundings of the
+#: same conditions may settle a few tolerances apart.
+ATOL = 1e-8
 needs_numba = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
 

@@ -26,7 +26,6 @@ import numpy as np
 
 from barswarm_env.disc_distance import segment_disc_distance_grad
 
-from ..expert_kernels import closest_to_slots
 from ..swarm_law import neighbourhood
 
 
@@ -47,15 +46,13 @@ class Actuator:
         """
         t = self.dt
         dv = np.asarray(v, dtype=float) - v_prev
-        lin = np.hypot(dv[:, 0], dv[:, 1])
-        ang = np.abs(dv[:, 2])
-        out = np.empty_like(dv)
-        for axis, speed, acc in ((slice(0, 2), lin, self.linear[rows]), (slice(2, 3), ang, self.angular[rows])):
-            tau = speed / acc
-            with np.errstate(divide="ignore"):
-                long = t - acc * t * t / (2.0 * np.where(speed > 0, speed, 1.0))
-            out[:, axis] = np.where(tau <= t, 0.5 * tau, long)[:, None]
-        return out
+        speed = np.column_stack((np.hypot(dv[:, 0], dv[:, 1]), np.abs(dv[:, 2])))  # [R, 2]: linear, angular
+        acc = np.column_stack((self.linear[rows], self.angular[rows]))
+        tau = speed / acc
+        with np.errstate(divide="ignore"):
+            long = t - acc * t * t / (2.0 * np.where(speed > 0, speed, 1.0))
+        c = np.where(tau <= t, 0.5 * tau, long)
+        return c[:, (0, 0, 1)]
 
 
 @dataclass(frozen=True)
@@ -89,12 +86,13 @@ def endpoint_candidates(rel, u_j, h_i, h_j):
     sign = np.array((-1.0, 1.0))
     # own ends E = (s h_i, 0) against the neighbour's segment
     end = np.stack((sign * h_i, np.zeros(2) * h_i), axis=-1)[:, None, :, :]  # [N, 1, 2, 2]
-    along = np.clip(np.einsum("nksc,nkc->nks", end - rel[:, :, None, :], u_j), -h_j[..., None], h_j[..., None])
+    along = np.einsum("nksc,nkc->nks", end - rel[:, :, None, :], u_j)
+    along = np.minimum(np.maximum(along, -h_j[..., None]), h_j[..., None])  # np.clip, without its overhead
     w_own = end - (rel[:, :, None, :] + along[..., None] * u_j[:, :, None, :])  # own point - neighbour point
     lever_own = np.broadcast_to((sign * h_i)[:, None, :], w_own.shape[:-1])  # the own point's position along the bar
     # neighbour ends F = rel + s h_j u_j against the own segment
     far = rel[:, :, None, :] + (sign * h_j[..., None])[..., None] * u_j[:, :, None, :]  # [N, K, 2, 2]
-    lever_far = np.clip(far[..., 0], -h_i[..., None], h_i[..., None])
+    lever_far = np.minimum(np.maximum(far[..., 0], -h_i[..., None]), h_i[..., None])
     w_far = np.stack((lever_far, np.zeros_like(lever_far)), axis=-1) - far
     w = np.concatenate((w_own, w_far), axis=2)  # [N, K, 4, 2]
     lever = np.concatenate((lever_own, lever_far), axis=2)
@@ -102,6 +100,20 @@ def endpoint_candidates(rel, u_j, h_i, h_j):
     n = w / np.where(d > 0, d, 1.0)[..., None]
     grad = np.concatenate((n, (lever * n[..., 1])[..., None]), axis=-1)
     return d, grad
+
+
+def segment_distance(d_c, rel, u_j, h_i, h_j):
+    """The exact segment distance [N, K] from the four candidates ``d_c``: their least, or 0 where the bars cross.
+
+    They cross when the neighbour's ends lie strictly on either side of the own bar's line and the own
+    ends strictly on either side of the neighbour's line (``kernels.closest``'s test).
+    """
+    sign = np.array((-1.0, 1.0))  # end A, end B
+    ends_y = rel[..., 1, None] + sign * (h_j * u_j[..., 1])[..., None]  # the neighbour's ends' y
+    # cross(u_j, E - rel) for the own ends E = (-h_i, 0), (h_i, 0)
+    own = -u_j[..., 0, None] * rel[..., 1, None] - u_j[..., 1, None] * (sign * h_i[..., None] - rel[..., 0, None])
+    cross = (ends_y[..., 0] * ends_y[..., 1] < 0) & (own[..., 0] * own[..., 1] < 0)
+    return np.where(cross, 0.0, d_c.min(axis=-1))
 
 
 def neighbour_barriers(obs, layout, contact_radius: float, margin: float, rate: float) -> Barriers:
@@ -114,9 +126,7 @@ def neighbour_barriers(obs, layout, contact_radius: float, margin: float, rate: 
     """
     nbh = neighbourhood(obs, layout)
     d_c, grad = endpoint_candidates(nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)
-    still = np.zeros(nbh.rel.shape[:-2] + (1, 3))
-    d = closest_to_slots(still, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j)[0][..., 0, :]  # exact (0 where they cross)
-    h = d - 2.0 * contact_radius - margin
+    h = segment_distance(d_c, nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j) - 2.0 * contact_radius - margin
     allowance = (d_c - 2.0 * contact_radius - margin) - (1.0 - rate) * h[..., None]
     present = np.broadcast_to(nbh.present[..., None], d_c.shape)
     allowance = np.where(present, allowance, np.inf)

@@ -35,7 +35,7 @@ class BarBody:
         self.actuator = Actuator(np.full(len(h), cfg.max_force / cfg.bar_mass), cfg.max_torque / moment, cfg.dt)
 
     def to_twist(self, actions, obs):
-        return np.clip(actions, -1.0, 1.0)
+        return np.minimum(np.maximum(actions, -1.0), 1.0)  # np.clip, without its overhead
 
     def from_twist(self, twist, obs, actions, changed):
         return twist

@@ -153,7 +153,7 @@ class SafetyFilter:
         barriers = self.barriers(obs)
         v_prev = obs[:, self.layout.own_velocity].astype(float)
         # the actuator's lag at the proposal; then, for the bars the filter changed, at the first solution
-        proposed = np.clip(proposed, -1.0, 1.0)
+        proposed = np.minimum(np.maximum(proposed, -1.0), 1.0)  # np.clip, without its overhead
         lag = self.actuator.lag(v_prev, proposed * self.scale)
         g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
         x, ok = self._solve(proposed, g, b)
@@ -164,7 +164,7 @@ class SafetyFilter:
             dt, scale = self.config.dt, self.scale[again]
             g, b = linear_constraints(sub, scale, v_prev[again], lag, dt, self.curvature[again])
             x[again], ok[again] = self._solve(proposed[again], g, b)
-        x = np.where(ok[:, None], np.clip(x, -1.0, 1.0), 0.0)  # the safe stop; clip: the QP's tolerance
+        x = np.where(ok[:, None], np.minimum(np.maximum(x, -1.0), 1.0), 0.0)  # the safe stop; clip: QP tolerance
         change = np.linalg.norm(x - proposed, axis=1)
         return x, FilterStep(np.any(x != proposed, axis=1), change, ~ok)
 
