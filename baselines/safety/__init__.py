@@ -3,6 +3,7 @@
 * ``settings.ShieldSettings``: the filter's tunables (margin, barrier rate, QP size);
 * ``barrier``: one discrete-time barrier condition per observed neighbour and trunk;
 * ``qp``: the per-bar minimal-change QP over 3 variables, exact, vectorised over all bars;
+* ``kernel``: the conditions and the QP of every bar in one compiled (numba) loop;
 * ``bodies``: each embodiment's action to and from the bar's twist (bar, unicycle);
 * ``filter.SafetyFilter``: observations and proposed actions -> filtered actions;
 * ``shield.shielded``: the policy wrapper and its intervention metrics;

@@ -15,6 +15,9 @@ solution (two solves). A bar whose QP has no feasible point, or whose solution b
 condition left out of the QP, is stopped (action 0: the safe stop) and counted as a
 fallback.
 
+When the env's backend is numba the whole twist step runs in one compiled loop over bars
+(``kernel.filter_twists``, the same formulas); ``filter_twist_numpy`` is the numpy reference.
+
 The bar's action is its twist; the unicycles' robot commands are turned into the carried
 bar's twist and a changed twist back into robot commands (``bodies``). See
 docs/safety-filter.md for what the filter guarantees and what it does not.
