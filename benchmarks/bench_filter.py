@@ -13,6 +13,7 @@ the env's backend is numba; ``BARSWARM_BACKEND=numpy`` measures the numpy refere
 
     python -m benchmarks.bench_filter                 # N = 10, 100; expert, random, charge
     python -m benchmarks.bench_filter --quick --out filter.json
+    python -m benchmarks.bench_filter --embodiment unicycle
     BARSWARM_BACKEND=numpy python -m benchmarks.bench_filter
 
 Prints one line per row, then the JSON (also written to --out). Never asserts.
@@ -31,6 +32,7 @@ from barswarm_env.sizing import sized_kwargs
 from barswarm_env.snapshot import backend_name
 from baselines.policies import make_policy
 from baselines.safety import SafetyFilter
+from baselines.safety.bodies import BODIES
 
 from .action_plan import replay_seconds
 from .report import emit_json, machine
@@ -40,8 +42,8 @@ QUICK_SIZES = (3, 10)
 POLICIES = ("expert", "random", "charge")
 
 
-def bench(n: int, policy_name: str, steps: int, warmup: int = 3) -> dict:
-    env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9})
+def bench(n: int, policy_name: str, steps: int, warmup: int = 3, embodiment: str = "bar") -> dict:
+    env = barswarm_v0.parallel_env(**{**sized_kwargs(n), "max_cycles": 10**9, "embodiment": embodiment})
     policy = make_policy(policy_name, env, seed=0)
     flt = SafetyFilter(env)
 
@@ -69,6 +71,7 @@ def bench(n: int, policy_name: str, steps: int, warmup: int = 3) -> dict:
     env.close()
     return {
         "n_bars": n,
+        "embodiment": embodiment,
         "policy": policy_name,
         "steps": steps,
         "intervention_rate": changed / (steps * n),
@@ -83,6 +86,7 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help=f"sizes {QUICK_SIZES}, few steps (a smoke test)")
     p.add_argument("--sizes", default=None, help=f"comma-separated N (default: {','.join(map(str, FULL_SIZES))})")
     p.add_argument("--steps", type=int, default=None, help="timed steps per row (default 100, quick 5)")
+    p.add_argument("--embodiment", default="bar", choices=sorted(BODIES), help="the bars' embodiment (default bar)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     try:
@@ -97,7 +101,7 @@ def main(argv=None) -> int:
     rows = []
     for n in sizes:
         for name in POLICIES:
-            row = bench(n, name, steps)
+            row = bench(n, name, steps, embodiment=args.embodiment)
             rows.append(row)
             print(
                 f"N={n:4d} {name:7s} interventions {row['intervention_rate']:5.3f}  filter "
