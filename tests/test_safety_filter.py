@@ -6,19 +6,23 @@
 * rollouts with the filter (random, idle, the adversarial ``charge``, the expert; N = 10 and 30):
   after every step the bars' shapely distances keep a clearance >= 0 and the env counts no contact;
 * minimal change (a safe action is returned unchanged, bit for bit), decentralisation (a bar's
-  filtered action depends on its own observation row only), and one-line errors.
+  filtered action depends on its own observation row only), on both paths (numpy and compiled),
+  and one-line errors.
 """
 
 import numpy as np
 import pytest
 from shapely_oracle import bar_segment
 
-from barswarm_env import barswarm_v0
+from barswarm_env import barswarm_v0, kernels
 from barswarm_env.sizing import sized_kwargs
 from baselines.policies import make_policy
 from baselines.safety import SafetyFilter, ShieldSettings, shielded
 from baselines.safety.barrier import endpoint_candidates, segment_distance
 from baselines.safety.qp import min_change
+
+#: The filter's two paths (``BARSWARM_BACKEND``): the numpy reference and the compiled kernel.
+BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not kernels.AVAILABLE, reason="no numba"))]
 
 
 # ---------------------------------------------------------------------------- the QP
@@ -187,7 +191,9 @@ def test_charge_without_the_filter_does_touch():
 
 
 # ------------------------------------------------------------ minimal change
-def test_a_safe_action_is_returned_unchanged():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_safe_action_is_returned_unchanged(backend, monkeypatch):
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
     env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)
     obs, _ = env.reset(seed=1000, options={"poses": [[3.0 * k, 0.0, 0.0] for k in range(10)]})  # 2.3 m gaps
     flt = SafetyFilter(env)
@@ -197,7 +203,9 @@ def test_a_safe_action_is_returned_unchanged():
     assert np.array_equal(out, proposed) and not step.intervened.any() and not step.change.any()
 
 
-def test_an_unsafe_action_changes_little_and_only_where_needed():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_unsafe_action_changes_little_and_only_where_needed(backend, monkeypatch):
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
     env = barswarm_v0.parallel_env(scenario="paper_simulation", n_bars=2, max_cycles=5)
     # two parallel bars 0.1 m apart (clearance 0.06 m), side by side along y
     obs, _ = env.reset(seed=0, options={"poses": [[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]]})
@@ -209,7 +217,9 @@ def test_an_unsafe_action_changes_little_and_only_where_needed():
     assert 0.0 < out[0, 1] < 1.0  # the closing part is cut, not reversed
 
 
-def test_each_bar_is_filtered_from_its_own_observation_row():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_each_bar_is_filtered_from_its_own_observation_row(backend, monkeypatch):
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
     env = _env(10, 5)
     obs, _ = env.reset(seed=1001)
     stacked = np.stack(list(obs.values()))
