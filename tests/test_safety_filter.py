@@ -246,6 +246,11 @@ def test_bad_settings_and_uses_are_refused_naming_the_field():
         shielded(lambda obs: obs)
     with pytest.raises(TypeError, match="settings"):
         SafetyFilter(env, settings={"margin": 0.01})
+    obs, _ = env.reset(seed=0)
+    stacked, actions = np.stack(list(obs.values())), np.zeros((10, 3))
+    for bad_obs, bad_actions in ((stacked[1:], actions[1:]), (stacked[:, :-1], actions), (stacked, actions[:, :2])):
+        with pytest.raises(ValueError, match=r"needs \(10, \d+\) and \(10, 3\), one row per bar"):
+            SafetyFilter(env)(bad_obs, bad_actions)
 
 
 def test_orchard_trunks_are_kept_clear():

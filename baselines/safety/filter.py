@@ -62,6 +62,7 @@ class SafetyFilter:
         if not isinstance(self.settings, ShieldSettings):
             raise TypeError(f"settings={self.settings!r} is invalid: must be a ShieldSettings")
         self.layout = base.obs_layout
+        self.action_size = int(base.action_space(base.possible_agents[0]).shape[0])
         self.body = body_for(cfg, self.layout)
         self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
         self.scale = self.body.scale  # (N, 3): normalised twist -> (v_forward, v_side, omega)
@@ -133,10 +134,26 @@ class SafetyFilter:
         """Filtered actions (the embodiment's form) and the ``FilterStep`` (changes in normalised twist units)."""
         obs = np.asarray(obs, dtype=float)
         actions = np.asarray(actions, dtype=float)
-        if len(actions) == 0:
+        if len(actions) == 0 and len(obs) == 0:
             return actions, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
+        self._check_shapes(obs, actions)
         x, step = self.filter_twist(obs, self.body.to_twist(actions, obs))
         return self.body.from_twist(x, obs, actions, step.intervened), step
+
+    def _check_shapes(self, obs, actions) -> None:
+        """ValueError unless obs is (n_bars, obs size) and actions (n_bars, action size): every bar, in order.
+
+        The per-bar constants (speed box, actuator, e_i) are indexed by row, so a swarm that lost
+        agents (``failures``) or a wrong width would be filtered with another bar's numbers.
+        """
+        want_obs = (self.config.n_bars, self.layout.size)
+        want_act = (self.config.n_bars, self.action_size)
+        if obs.shape != want_obs or actions.shape != want_act:
+            raise ValueError(
+                f"SafetyFilter got observations of shape {obs.shape} and actions of shape {actions.shape}: it "
+                f"needs {want_obs} and {want_act}, one row per bar of the env in order (a swarm whose agents "
+                "left the episode, e.g. with failures, is not supported)"
+            )
 
     def filter_twist(self, obs, proposed):
         """Filtered normalised twists (N, 3) of proposed ones, and the ``FilterStep``."""
