@@ -62,7 +62,10 @@ class SafetyFilter:
         if not isinstance(self.settings, ShieldSettings):
             raise TypeError(f"settings={self.settings!r} is invalid: must be a ShieldSettings")
         self.layout = base.obs_layout
-        self.action_size = int(base.action_space(base.possible_agents[0]).shape[0])
+        agent = base.possible_agents[0]
+        #: Widths of one bar's observation (the scenario's blocks included) and action.
+        self.obs_size = int(base.observation_space(agent).shape[0])
+        self.action_size = int(base.action_space(agent).shape[0])
         self.body = body_for(cfg, self.layout)
         self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
         self.scale = self.body.scale  # (N, 3): normalised twist -> (v_forward, v_side, omega)
@@ -136,18 +139,18 @@ class SafetyFilter:
         actions = np.asarray(actions, dtype=float)
         if len(actions) == 0 and len(obs) == 0:
             return actions, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
-        self._check_shapes(obs, actions)
+        self._check_shapes(obs, actions, self.action_size)
         x, step = self.filter_twist(obs, self.body.to_twist(actions, obs))
         return self.body.from_twist(x, obs, actions, step.intervened), step
 
-    def _check_shapes(self, obs, actions) -> None:
-        """ValueError unless obs is (n_bars, obs size) and actions (n_bars, action size): every bar, in order.
+    def _check_shapes(self, obs, actions, width: int) -> None:
+        """ValueError unless obs is (n_bars, obs size) and actions (n_bars, ``width``): every bar, in order.
 
         The per-bar constants (speed box, actuator, e_i) are indexed by row, so a swarm that lost
         agents (``failures``) or a wrong width would be filtered with another bar's numbers.
         """
-        want_obs = (self.config.n_bars, self.layout.size)
-        want_act = (self.config.n_bars, self.action_size)
+        want_obs = (self.config.n_bars, self.obs_size)
+        want_act = (self.config.n_bars, width)
         if obs.shape != want_obs or actions.shape != want_act:
             raise ValueError(
                 f"SafetyFilter got observations of shape {obs.shape} and actions of shape {actions.shape}: it "
@@ -160,9 +163,10 @@ class SafetyFilter:
         if not self.compiled:
             return self.filter_twist_numpy(obs, proposed)
         fields, n_slots, trunks, scale, linear, angular, curvature, params = self._kernel_args
-        out = np.empty((len(obs), kernel.OUT_SIZE))
         obs = np.ascontiguousarray(obs, dtype=float)
         proposed = np.ascontiguousarray(proposed, dtype=float)
+        self._check_shapes(obs, proposed, 3)  # the kernel reads both by row and column, unchecked
+        out = np.empty((len(obs), kernel.OUT_SIZE))
         kernel.filter_twists(obs, fields, n_slots, trunks, proposed, scale, linear, angular, curvature, params, out)
         k = kernel
         step = FilterStep(out[:, k.OUT_INTERVENED] > 0.5, out[:, k.OUT_CHANGE], out[:, k.OUT_FALLBACK] > 0.5)
