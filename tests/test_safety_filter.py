@@ -6,19 +6,23 @@
 * rollouts with the filter (random, idle, the adversarial ``charge``, the expert; N = 10 and 30):
   after every step the bars' shapely distances keep a clearance >= 0 and the env counts no contact;
 * minimal change (a safe action is returned unchanged, bit for bit), decentralisation (a bar's
-  filtered action depends on its own observation row only), and one-line errors.
+  filtered action depends on its own observation row only), on both paths (numpy and compiled),
+  and one-line errors.
 """
 
 import numpy as np
 import pytest
 from shapely_oracle import bar_segment
 
-from barswarm_env import barswarm_v0
+from barswarm_env import barswarm_v0, kernels
 from barswarm_env.sizing import sized_kwargs
 from baselines.policies import make_policy
 from baselines.safety import SafetyFilter, ShieldSettings, shielded
-from baselines.safety.barrier import endpoint_candidates
+from baselines.safety.barrier import endpoint_candidates, segment_distance
 from baselines.safety.qp import min_change
+
+#: The filter's two paths (``BARSWARM_BACKEND``): the numpy reference and the compiled kernel.
+BACKENDS = ["numpy", pytest.param("numba", marks=pytest.mark.skipif(not kernels.AVAILABLE, reason="no numba"))]
 
 
 # ---------------------------------------------------------------------------- the QP
@@ -76,6 +80,18 @@ def test_least_endpoint_candidate_is_the_shapely_segment_distance():
         if own.intersects(other):
             continue  # crossing bars: distance 0, the candidates are not (that is contact already)
         assert d[k, 0].min() == pytest.approx(own.distance(other), abs=1e-12)
+
+
+def test_segment_distance_is_the_shapely_distance_crossing_or_not():
+    rel, u_j, h_i, h_j, phi = _own_frame(np.random.default_rng(9), 300)
+    d = segment_distance(endpoint_candidates(rel, u_j, h_i, h_j)[0], rel, u_j, h_i, h_j)
+    crossing = 0
+    for k in range(len(rel)):
+        own = bar_segment(np.zeros(3), h_i[k, 0])
+        other = bar_segment(np.array([*rel[k, 0], phi[k, 0]]), h_j[k, 0])
+        crossing += own.intersects(other)
+        assert d[k, 0] == pytest.approx(own.distance(other), abs=1e-12)
+    assert 10 < crossing < 290  # both kinds drawn
 
 
 def test_endpoint_candidate_gradients_match_finite_differences():
@@ -175,7 +191,9 @@ def test_charge_without_the_filter_does_touch():
 
 
 # ------------------------------------------------------------ minimal change
-def test_a_safe_action_is_returned_unchanged():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_safe_action_is_returned_unchanged(backend, monkeypatch):
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
     env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)
     obs, _ = env.reset(seed=1000, options={"poses": [[3.0 * k, 0.0, 0.0] for k in range(10)]})  # 2.3 m gaps
     flt = SafetyFilter(env)
@@ -185,7 +203,9 @@ def test_a_safe_action_is_returned_unchanged():
     assert np.array_equal(out, proposed) and not step.intervened.any() and not step.change.any()
 
 
-def test_an_unsafe_action_changes_little_and_only_where_needed():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_unsafe_action_changes_little_and_only_where_needed(backend, monkeypatch):
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
     env = barswarm_v0.parallel_env(scenario="paper_simulation", n_bars=2, max_cycles=5)
     # two parallel bars 0.1 m apart (clearance 0.06 m), side by side along y
     obs, _ = env.reset(seed=0, options={"poses": [[0.0, 0.0, 0.0], [0.0, 0.1, 0.0]]})
@@ -197,7 +217,9 @@ def test_an_unsafe_action_changes_little_and_only_where_needed():
     assert 0.0 < out[0, 1] < 1.0  # the closing part is cut, not reversed
 
 
-def test_each_bar_is_filtered_from_its_own_observation_row():
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_each_bar_is_filtered_from_its_own_observation_row(backend, monkeypatch):
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
     env = _env(10, 5)
     obs, _ = env.reset(seed=1001)
     stacked = np.stack(list(obs.values()))
@@ -224,6 +246,11 @@ def test_bad_settings_and_uses_are_refused_naming_the_field():
         shielded(lambda obs: obs)
     with pytest.raises(TypeError, match="settings"):
         SafetyFilter(env, settings={"margin": 0.01})
+    obs, _ = env.reset(seed=0)
+    stacked, actions = np.stack(list(obs.values())), np.zeros((10, 3))
+    for bad_obs, bad_actions in ((stacked[1:], actions[1:]), (stacked[:, :-1], actions), (stacked, actions[:, :2])):
+        with pytest.raises(ValueError, match=r"needs \(10, \d+\) and \(10, 3\), one row per bar"):
+            SafetyFilter(env)(bad_obs, bad_actions)
 
 
 def test_orchard_trunks_are_kept_clear():

@@ -15,6 +15,9 @@ solution (two solves). A bar whose QP has no feasible point, or whose solution b
 condition left out of the QP, is stopped (action 0: the safe stop) and counted as a
 fallback.
 
+When the env's backend is numba the whole twist step runs in one compiled loop over bars
+(``kernel.filter_twists``, the same formulas); ``filter_twist_numpy`` is the numpy reference.
+
 The bar's action is its twist; the unicycles' robot commands are turned into the carried
 bar's twist and a changed twist back into robot commands (``bodies``). See
 docs/safety-filter.md for what the filter guarantees and what it does not.
@@ -27,7 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from barswarm_env.observations import NEIGHBOR, ObservationLayout
+from barswarm_env.snapshot import backend_name
 
+from . import kernel
 from .barrier import Barriers, linear_constraints, neighbour_barriers, trunk_barriers
 from .bodies import body_for
 from .qp import min_change
@@ -57,12 +62,37 @@ class SafetyFilter:
         if not isinstance(self.settings, ShieldSettings):
             raise TypeError(f"settings={self.settings!r} is invalid: must be a ShieldSettings")
         self.layout = base.obs_layout
+        agent = base.possible_agents[0]
+        #: Widths of one bar's observation (the scenario's blocks included) and action.
+        self.obs_size = int(base.observation_space(agent).shape[0])
+        self.action_size = int(base.action_space(agent).shape[0])
         self.body = body_for(cfg, self.layout)
         self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
         self.scale = self.body.scale  # (N, 3): normalised twist -> (v_forward, v_side, omega)
         self.actuator = self.body.actuator
         #: e_i: largest distance a point of bar i leaves its linearised path when it turns at its top rate for dt.
         self.curvature = cfg.half_lengths * (self.scale[:, 2] * cfg.dt) ** 2 / 2.0
+        #: The twist step in one compiled loop over bars (``kernel.filter_twists``) when the env's backend
+        #: is numba (``snapshot.backend_name``: unless BARSWARM_BACKEND=numpy), else the numpy reference.
+        self.compiled = backend_name() == "numba"
+        self._kernel_args = self._make_kernel_args()
+
+    def _make_kernel_args(self) -> tuple:
+        """The arguments of ``kernel.filter_twists`` other than the observations, proposals and output."""
+        cfg, s = self.config, self.settings
+        trunks = np.zeros(6, dtype=np.int64)
+        if self.trunk_slice is not None:
+            from barswarm_env.scenarios.orchard import TRUNK
+
+            start, count = self.trunk_slice.start, cfg.observed_trunks
+            trunks[:] = (start, count, TRUNK.size, TRUNK.rel_position.start, TRUNK.radius.start, TRUNK.present.start)
+        params = np.array((cfg.dt, cfg.contact_radius, s.margin, s.rate, s.qp_constraints, s.tolerance), dtype=float)
+        return (
+            self.layout.kernel_fields, self.layout.n_slots, trunks,
+            np.ascontiguousarray(self.scale, dtype=float), np.ascontiguousarray(self.actuator.linear, dtype=float),
+            np.ascontiguousarray(self.actuator.angular, dtype=float), np.ascontiguousarray(self.curvature, dtype=float),
+            params,
+        )  # fmt: skip
 
     def relevant_slots(self, obs) -> int:
         """How many of the (nearest-first) neighbour slots can bind any bar this step (at least 1).
@@ -107,17 +137,47 @@ class SafetyFilter:
         """Filtered actions (the embodiment's form) and the ``FilterStep`` (changes in normalised twist units)."""
         obs = np.asarray(obs, dtype=float)
         actions = np.asarray(actions, dtype=float)
-        if len(actions) == 0:
+        if len(actions) == 0 and len(obs) == 0:
             return actions, FilterStep(np.zeros(0, bool), np.zeros(0), np.zeros(0, bool))
+        self._check_shapes(obs, actions, self.action_size)
         x, step = self.filter_twist(obs, self.body.to_twist(actions, obs))
         return self.body.from_twist(x, obs, actions, step.intervened), step
 
+    def _check_shapes(self, obs, actions, width: int) -> None:
+        """ValueError unless obs is (n_bars, obs size) and actions (n_bars, ``width``): every bar, in order.
+
+        The per-bar constants (speed box, actuator, e_i) are indexed by row, so a swarm that lost
+        agents (``failures``) or a wrong width would be filtered with another bar's numbers.
+        """
+        want_obs = (self.config.n_bars, self.obs_size)
+        want_act = (self.config.n_bars, width)
+        if obs.shape != want_obs or actions.shape != want_act:
+            raise ValueError(
+                f"SafetyFilter got observations of shape {obs.shape} and actions of shape {actions.shape}: it "
+                f"needs {want_obs} and {want_act}, one row per bar of the env in order (a swarm whose agents "
+                "left the episode, e.g. with failures, is not supported)"
+            )
+
     def filter_twist(self, obs, proposed):
         """Filtered normalised twists (N, 3) of proposed ones, and the ``FilterStep``."""
+        if not self.compiled:
+            return self.filter_twist_numpy(obs, proposed)
+        fields, n_slots, trunks, scale, linear, angular, curvature, params = self._kernel_args
+        obs = np.ascontiguousarray(obs, dtype=float)
+        proposed = np.ascontiguousarray(proposed, dtype=float)
+        self._check_shapes(obs, proposed, 3)  # the kernel reads both by row and column, unchecked
+        out = np.empty((len(obs), kernel.OUT_SIZE))
+        kernel.filter_twists(obs, fields, n_slots, trunks, proposed, scale, linear, angular, curvature, params, out)
+        k = kernel
+        step = FilterStep(out[:, k.OUT_INTERVENED] > 0.5, out[:, k.OUT_CHANGE], out[:, k.OUT_FALLBACK] > 0.5)
+        return out[:, k.OUT_TWIST], step
+
+    def filter_twist_numpy(self, obs, proposed):
+        """``filter_twist`` in vectorised numpy (the reference the compiled filter is checked against)."""
         barriers = self.barriers(obs)
         v_prev = obs[:, self.layout.own_velocity].astype(float)
         # the actuator's lag at the proposal; then, for the bars the filter changed, at the first solution
-        proposed = np.clip(proposed, -1.0, 1.0)
+        proposed = np.minimum(np.maximum(proposed, -1.0), 1.0)  # np.clip, without its overhead
         lag = self.actuator.lag(v_prev, proposed * self.scale)
         g, b = linear_constraints(barriers, self.scale, v_prev, lag, self.config.dt, self.curvature)
         x, ok = self._solve(proposed, g, b)
@@ -128,7 +188,7 @@ class SafetyFilter:
             dt, scale = self.config.dt, self.scale[again]
             g, b = linear_constraints(sub, scale, v_prev[again], lag, dt, self.curvature[again])
             x[again], ok[again] = self._solve(proposed[again], g, b)
-        x = np.where(ok[:, None], np.clip(x, -1.0, 1.0), 0.0)  # the safe stop; clip: the QP's tolerance
+        x = np.where(ok[:, None], np.minimum(np.maximum(x, -1.0), 1.0), 0.0)  # the safe stop; clip: QP tolerance
         change = np.linalg.norm(x - proposed, axis=1)
         return x, FilterStep(np.any(x != proposed, axis=1), change, ~ok)
 
