@@ -1,8 +1,11 @@
-"""BarSwarmParallelEnv: glue between config, physics, geometry, graph, observations and metrics.
+"""BarSwarmParallelEnv: the PettingZoo env, glue between config, physics, derived quantities and the scenario.
 
-This file is longer than 400 lines because the env class docstring is the environment's
-spec (spaces, observation table, reward, episode end, arguments, version: about 100 lines,
-parsed by the tests); the read-only views live in ``swarm_views``.
+A step reads: commands (actuation, failures, the embodiment's command buffer) -> physics
+(``World.advance``) -> derived quantities (``snapshot``: graph, distances, J shares, the
+layout's observations; contacts and episode counters, in a ``SwarmRecord``) -> scenario
+(``Scenario.update``, ``observation_block``, ``reward``, given the read-only ``SwarmView``).
+The class docstring is the environment's spec (spaces, observation table, reward, episode
+end, arguments, version), parsed by the tests.
 """
 
 from __future__ import annotations
@@ -18,19 +21,31 @@ from pettingzoo import ParallelEnv
 from . import embodiments, graph
 from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_bounds
 from .actuation import ActuationModel
+from .columns import OMEGA, VX
 from .config import BarSwarmConfig, make_config
 from .errors import ResetNeeded
-from .failures import FailureModel
-from .observations import state_space
+from .failures import FailureModel, failure_metrics
+from .observations import build_state, state_space
 from .scenarios.base import make_scenario
 from .sensing import SensingModel
 from .snapshot import make_backend
-from .swarm_views import SwarmViews
+from .swarm_view import SwarmRecord, SwarmView
 
 VERSION = 0
 
 
-class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
+def _viewed(name: str, copy: bool = False) -> property:
+    """An env property reading ``SwarmView.<name>`` of the current step (``ResetNeeded`` before the first reset)."""
+
+    def get(env):
+        env._require_reset(name)
+        value = getattr(env.swarm, name)
+        return value.copy() if copy else value
+
+    return property(get, doc=getattr(SwarmView, name).__doc__)
+
+
+class BarSwarmParallelEnv(ParallelEnv, EzPickle):
     """Swarm of bar-shaped agents that should aggregate without colliding (barswarm_v0).
 
     Each agent ``bar_k`` is a rigid bar (a segment of half length h_k and
@@ -92,8 +107,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
     term it is in; shares sum to J), times ``reward_scale``, minus
     ``collision_penalty`` per new contact it took part in (with another agent or,
     counted apart, with a static body of the scenario). An episode's return
-    therefore telescopes to the drop of its share of J. ``reward="global"``
-    pays every agent the mean of those rewards.
+    therefore telescopes to the drop of its share of J. This is the base
+    scenario's ``Scenario.reward``; a scenario may add terms (the orchard's trunk
+    barrier and goal). ``reward="global"`` pays every agent the mean of those rewards.
 
     J = sum over graph edges [a d^2/2 + b/d + k_c phi(theta_i - theta_j)],
     phi = 1 - cos (consensus "paper"), (1 - cos 2x)/4 ("nematic"), 0 ("none").
@@ -124,7 +140,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
 
     **Extras**: ``poses`` (N, 3) with theta in (-pi/2, pi/2], ``body_angles``,
     ``velocities``, ``adjacency``, ``edges``, ``distance_matrix``, ``touching``,
-    ``swarm_metrics()``, ``config``, ``step_array(actions)`` (``step`` on an
+    ``swarm_metrics()`` (the scenario's ``metrics``, then the embodiment's and the failed
+    bars'), ``swarm`` (the read-only ``SwarmView`` of the current step that scenarios are
+    handed), ``config``, ``step_array(actions)`` (``step`` on an
     (N, action size) array, returning arrays: for batched adapters), ``embodiment``
     (the ``barswarm_env.embodiments`` plug-in) and ``body_state``, plus the
     embodiment's extras; unicycle: ``robot_positions`` (N, 2, 2), ``robot_poses``
@@ -166,28 +184,23 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (self._action_size,), dtype=np.float32)
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
-        self._world = None  # built by every reset, so no pymunk state outlives its episode
         self._episode = None
         self._backend = make_backend(cfg, self.obs_layout)
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._static_edges = None
-        # ---- scenario plug-in (barswarm_env/scenarios): per-step hooks only when it has any
-        self._scenario = make_scenario(cfg)
+        self._scenario = make_scenario(cfg)  # the task: observation block, reward, metrics (barswarm_env/scenarios)
         self.scenario_slices = self._scenario.observation_slices(self.obs_layout.size)
-        self._scenario_obs = self._scenario.observation_size > 0
-        self._scenario_reward = self._scenario.has_reward_terms
-        self._has_statics = False
-        self._no_static = np.zeros(cfg.n_bars, dtype=np.int64)
-        self._new_static = self._no_static
-        self._no_static_list = self._no_static.tolist()
-        if self._scenario_obs:
+        if self._scenario.observation_size > 0:
             low, high = self._scenario.observation_bounds()
             base = self._observation_space
             self._observation_space = gymnasium.spaces.Box(
                 np.concatenate((base.low, low)), np.concatenate((base.high, high)), dtype=np.float32
             )
-        # ---- end scenario plug-in
+        self._no_contacts = np.zeros(cfg.n_bars, dtype=np.int64)
+        self._no_contacts_list = self._no_contacts.tolist()
+        self._swarm = SwarmRecord(cfg.n_bars)
+        self.swarm = SwarmView(cfg, self._swarm)
         # ---- imperfect sensing and actuation: None when perfect (the default), so nothing is drawn
         sensing = SensingModel(cfg, self.obs_layout, self.scenario_slices)
         self._sensing = sensing if sensing.active else None
@@ -195,7 +208,7 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         self._actuation = actuation if actuation.active else None
         failures = FailureModel(cfg)  # failed bars (barswarm_env/failures.py): None when off
         self._failures = failures if failures.active else None
-        self._failed = self._newly_failed = np.zeros(cfg.n_bars, dtype=bool)
+        self._newly_failed = np.zeros(cfg.n_bars, dtype=bool)
 
     # ------------------------------------------------------------------ spaces
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
@@ -233,7 +246,7 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
             "actions": [],
         }
         unknown = sorted(set(options) - {"poses"})
-        statics = self._scenario.static_bodies(rng)  # scenario plug-in: none for the plain scenarios
+        statics = self._scenario.static_bodies(rng)  # none for the plain scenarios
         if "poses" in options:
             poses = self._scenario.validate_poses(options["poses"], statics)
         else:
@@ -247,23 +260,15 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
             gymnasium.logger.warn(f"reset options {unknown} are ignored: the only option is 'poses'")
         # accepted: from here on nothing raises
         self.np_random, self.np_random_seed = rng, rng_seed
-        self._episode, self._world, self._static_edges = episode, world, static_edges
+        self._episode, self._static_edges = episode, static_edges
         self._scenario.begin_episode(statics, poses)
-        self._has_statics = bool(len(statics))
-        self._static_collisions = 0
-        self._new_static = self._no_static
+        self._swarm.begin(world, statics, self._no_contacts, np.zeros(self.config.n_bars, dtype=bool))
         self.agents = list(self.possible_agents)
-        self._cycle = 0
-        self._collisions = 0
-        self._steps_in_contact = 0
-        self._last_spread_cycle = None
-        self._prev_j = None
         self._clip_warned = False  # ActionOutOfBoundsWarning: once per episode
         if self._actuation is not None:
             self._actuation.begin()
-        self._failed = self._newly_failed = np.zeros(self.config.n_bars, dtype=bool)
+        self._newly_failed = self._swarm.failed
         self._refresh(begin=True)
-        self._record_spread()
         if self.render_mode == "human":  # open the window now, not after the first step's physics
             self.render()
         obs = self._observations()
@@ -272,26 +277,27 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
 
     def step(self, actions):
         self._require_reset("step()")
-        agents = self.agents
+        agents, failed = self.agents, self._swarm.failed
         if agents and len(agents) < self.config.n_bars and isinstance(actions, dict):
             # failed bars: their actions are ignored (TorchRL's wrapper sends one for every agent of its group)
-            actions = {a: v for a, v in actions.items() if not (a in self._index and self._failed[self._index[a]])}
+            actions = {a: v for a, v in actions.items() if not (a in self._index and failed[self._index[a]])}
         act = stack_actions(actions, agents, self._action_size)
         self._clip_warned = self._clip_warned or warn_out_of_bounds(act, agents)
         rows = None
         if len(agents) < self.config.n_bars:  # failed bars: only the live ones act, the others' rows are 0
-            rows = np.flatnonzero(~self._failed)
+            rows = np.flatnonzero(~failed)
             act, live = np.zeros((self.config.n_bars, self._action_size)), act
             act[rows] = live
         obs, reward, new_contacts, truncated = self._advance(act)
-        new_static = self._new_static
+        new_static = self._swarm.new_static_contacts
+        shared_zeros = new_static is self._no_contacts
         if rows is not None:
             obs, reward, new_contacts, new_static = obs[rows], reward[rows], new_contacts[rows], new_static[rows]
         rewards = dict(zip(agents, reward.tolist()))
         newly = self._newly_failed if rows is None else self._newly_failed[rows]
         terminations = dict(zip(agents, newly.tolist())) if newly.any() else dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        statics = self._no_static_list if new_static is self._no_static else new_static.tolist()
+        statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
         infos = {
             a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)
         }
@@ -312,8 +318,9 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
         """
         self._require_reset("step_array()")
         act = action_array(actions, self.possible_agents if self.agents else [], self._action_size)
-        if self._failed.any():  # a failed bar's row is ignored
-            act[self._failed] = 0.0
+        failed = self._swarm.failed
+        if failed.any():  # a failed bar's row is ignored
+            act[failed] = 0.0
         self._clip_warned = self._clip_warned or warn_out_of_bounds(act, self.possible_agents)
         return self._advance(act)
 
@@ -322,91 +329,186 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
             raise ResetNeeded(f"{what} needs an episode: call reset() first")
 
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """One control step from validated (N, action size) actions; what ``step_array`` returns."""
-        cfg = self.config
+        """One control step from validated (N, action size) actions; what ``step_array`` returns.
+
+        Commands -> physics -> derived quantities -> scenario (reward), then the reward mode
+        and the failed bars' zeros, the episode's end.
+        """
+        cfg, record = self.config, self._swarm
+        # ---- commands
         failing = self._failures is not None
         if failing or self._actuation is not None:  # failures, delay and noise draw only for finite actions
             if not np.isfinite(act).all():
                 raise_not_finite(act, self.possible_agents)
         if failing:  # who fails at the start of this step: from now on held still
-            self._newly_failed = self._failures.draw(self._cycle, self._failed, self.np_random)
-            self._failed = self._failed | self._newly_failed
+            self._newly_failed = self._failures.draw(record.cycle, record.failed, self.np_random)
+            record.failed = record.failed | self._newly_failed
         applied = act
         if self._actuation is not None:
             applied = self._actuation.apply(act, self.np_random)
-        if failing and self._failed.any():
-            applied = np.where(self._failed[:, None], 0.0, applied)
-        if not self._embodiment.commands(applied, self._state, self._world, self._backend):
+        if failing and record.failed.any():
+            applied = np.where(record.failed[:, None], 0.0, applied)
+        world = record.world
+        if not self._embodiment.commands(applied, record.state, world, self._backend):
             raise_not_finite(act, self.possible_agents)
         self._episode["actions"].append(act)  # only actions that were applied: pickle replays them
-        self._world.advance()
-        events = self._world.step_events
-        self._collisions += len(events)
-        self._steps_in_contact += bool(events) or bool(self._world.touching)
-        before = self._snap
+        # ---- physics
+        world.advance()
+        # ---- derived quantities: contacts, then the new state's graph, distances, shares, observations
+        self._count_contacts(world)
+        record.previous = record.snap
+        record.cycle += 1
         self._refresh()
-        self._prev_j = before.lyapunov
-        reward = before.shares - self._snap.shares
-        if cfg.reward_scale != 1.0:
-            reward *= cfg.reward_scale
-        if events:
-            new_contacts = np.bincount(np.array(events).ravel(), minlength=cfg.n_bars)
-            reward -= cfg.collision_penalty * new_contacts
-        else:
-            new_contacts = np.zeros(cfg.n_bars, dtype=np.int64)
-        if self._has_statics or self._scenario_reward:
-            reward = self._scenario_step(reward)
+        # ---- scenario: the task's reward
+        reward = self._scenario.reward(self.swarm)
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
-        if failing and self._failed.any():  # bars failed in an earlier step earn nothing
-            reward = np.where(self._failed & ~self._newly_failed, 0.0, reward)
-        self._cycle += 1
-        self._record_spread()
-        truncated = self._cycle >= cfg.max_cycles
+        if failing and record.failed.any():  # bars failed in an earlier step earn nothing
+            reward = np.where(record.failed & ~self._newly_failed, 0.0, reward)
+        truncated = record.cycle >= cfg.max_cycles
         if truncated:
             self.agents = []
         elif failing and self._newly_failed.any():  # terminated: they leave the agent list
-            self.agents = [a for a, dead in zip(self.possible_agents, self._failed.tolist()) if not dead]
+            self.agents = [a for a, dead in zip(self.possible_agents, record.failed.tolist()) if not dead]
         if self.render_mode == "human":
             self.render()
-        return self._snap.obs, reward, new_contacts, truncated
+        new_contacts = record.new_contacts if record.contact_events else np.zeros(cfg.n_bars, dtype=np.int64)
+        return record.snap.obs, reward, new_contacts, truncated
 
-    # ---- scenario plug-in hooks (barswarm_env/scenarios) ----
-    def _scenario_step(self, reward: np.ndarray) -> np.ndarray:
-        """Static-body contacts of this step (counted and penalised apart) and the scenario's reward terms."""
-        events = self._world.static_events
-        if events:
-            self._new_static = np.bincount(np.array(events)[:, 0], minlength=self.config.n_bars)
-            self._static_collisions += len(events)
-            events.clear()
-            reward = reward - self.config.collision_penalty * self._new_static
+    def _count_contacts(self, world) -> None:
+        """The step's new contacts between agents and, apart, with static bodies; the episode's counts."""
+        record, n = self._swarm, self.config.n_bars
+        events = world.step_events
+        record.contact_events = len(events)
+        record.collisions += len(events)
+        record.steps_in_contact += bool(events) or bool(world.touching)
+        record.new_contacts = np.bincount(np.array(events).ravel(), minlength=n) if events else self._no_contacts
+        statics = world.static_events
+        record.static_events = len(statics)
+        if statics:
+            record.new_static_contacts = np.bincount(np.array(statics)[:, 0], minlength=n)
+            record.static_collisions += len(statics)
+            statics.clear()
         else:
-            self._new_static = self._no_static
-        if self._scenario_reward:
-            terms = self._scenario.reward_terms(self._state, self._snap.theta, self._new_static)
-            if terms is not None:
-                reward = reward + terms
-        return reward
-
-    # ---- end scenario plug-in hooks ----
+            record.new_static_contacts = self._no_contacts
 
     def _refresh(self, begin: bool = False) -> None:
-        """Read the world; recompute graph, edge distances, J shares and observations (``begin``: at reset)."""
-        self._state = self._world.state()
-        self._snap = self._backend.snapshot(self._state, self._static_edges)
-        self._all_pairs = None
-        self._extremes = None
-        body = self._embodiment
-        self._body_state = body.observe(self._world, self._state, self._snap.obs, self.obs_layout, self.config)
-        if self._scenario_obs:  # scenario plug-in: its block after the embodiment's layout
-            extra = self._scenario.observe(self._state, self._snap.theta)
-            self._snap.obs = np.concatenate((self._snap.obs, np.asarray(extra, dtype=np.float32)), axis=1)
+        """Read the world, derive graph, distances, J shares and observations, then the scenario's (at reset: begin)."""
+        record, cfg = self._swarm, self.config
+        record.state = record.world.state()
+        snap = record.snap = self._backend.snapshot(record.state, self._static_edges)
+        record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
+        self._record_spread()
+        scenario = self._scenario
+        scenario.update(self.swarm)
+        block = scenario.observation_block(self.swarm)
+        if block is not None:  # the scenario's block after the embodiment's layout
+            snap.obs = np.concatenate((snap.obs, np.asarray(block, dtype=np.float32)), axis=1)
         if self._sensing is not None:  # what the bars' sensors make of it (barswarm_env/sensing.py)
             sense = self._sensing.begin if begin else self._sensing.observe
-            self._snap.obs = sense(self._snap.obs, self.np_random)
+            snap.obs = sense(snap.obs, self.np_random)
+
+    def _record_spread(self) -> None:
+        """Note the cycle if the swarm's diameter now exceeds ``aggregation_diameter`` (for time_to_aggregate)."""
+        cfg, record = self.config, self._swarm
+        snap = record.snap
+        edge_d = snap.edge_d if cfg.topology == "complete" else None
+        widest = lambda: self.swarm.pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
+        if self._backend.diameter_exceeds(
+            record.state[:, :2], snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest
+        ):
+            record.last_spread_cycle = record.cycle
 
     def _observations(self) -> dict[str, np.ndarray]:
-        return dict(zip(self.possible_agents, self._snap.obs))
+        return dict(zip(self.possible_agents, self._swarm.snap.obs))
+
+    # ---------------------------------------------------------------- views
+    @property
+    def _world(self):
+        """The episode's physics world, built by every reset so that no pymunk state outlives its episode."""
+        return self._swarm.world
+
+    def state(self) -> np.ndarray:
+        self._require_reset("state()")
+        record = self._swarm
+        return build_state(record.state[:, :2], record.snap.theta, record.state[:, VX : OMEGA + 1], self._h)
+
+    poses = _viewed("poses")
+    distance_matrix = _viewed("distance_matrix")
+    edges = _viewed("edges", copy=True)
+    adjacency = _viewed("adjacency")
+    touching = _viewed("touching")
+    touching_static = _viewed("touching_static")
+    body_state = _viewed("body_state")
+
+    @property
+    def body_angles(self) -> np.ndarray:
+        """(N,) physical (unwrapped) angle of every bar: the frame of its actions and observations."""
+        self._require_reset("body_angles")
+        return self.swarm.body_angle.copy()
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """(N, 3) world-frame (vx, vy, omega) of every bar."""
+        self._require_reset("velocities")
+        return self.swarm.velocity.copy()
+
+    @property
+    def new_static_contacts(self) -> np.ndarray:
+        """(N,) new contacts of each agent with a static body in the last step (0 after reset)."""
+        self._require_reset("new_static_contacts")
+        return self._swarm.new_static_contacts.copy()
+
+    @property
+    def failed(self) -> np.ndarray:
+        """(N,) bool: the bar has failed (``failure_step``, ``failure_rate``): held still, out of ``agents``."""
+        self._require_reset("failed")
+        return self._swarm.failed.copy()
+
+    @property
+    def failed_bars_possible(self) -> bool:
+        """True if bars can fail in this env's episodes (``failure_step`` or ``failure_rate`` set)."""
+        return self._failures is not None
+
+    @property
+    def embodiment(self):
+        """The ``barswarm_env.embodiments`` plug-in of this env's body (``config.embodiment``)."""
+        return self._embodiment
+
+    @property
+    def scenario(self):
+        """The scenario object (``barswarm_env.scenarios.Scenario``): its static bodies are ``scenario.statics``."""
+        return self._scenario
+
+    def swarm_metrics(self) -> dict[str, float]:
+        """Metrics of the current state: the scenario's ``metrics``, the embodiment's, the failed bars'; a pure read.
+
+        ``time_to_aggregate`` is the first time from which the diameter has stayed at
+        or below ``aggregation_diameter`` (inf while it is above): every step records
+        whether the swarm was spread wider, so the value does not depend on how often
+        this method is called.
+        """
+        self._require_reset("swarm_metrics()")
+        record, cfg = self._swarm, self.config
+        metrics = self._scenario.metrics(self.swarm)
+        metrics.update(self._embodiment.metrics(record.body_state, cfg))
+        if self._failures is not None:  # failed bars: how many, and whether the live ones aggregate
+            metrics.update(failure_metrics(record.failed, record.state, record.snap.theta, cfg))
+        return metrics
+
+    def __getattr__(self, name: str):
+        """The embodiment's extras (``Embodiment.extras``), e.g. ``robot_poses`` of unicycles."""
+        if hasattr(type(self), name):  # a property that raised AttributeError (ResetNeeded): raise that again
+            return object.__getattribute__(self, name)
+        emb = self.__dict__.get("_embodiment")
+        extra = None if emb is None or name.startswith("_") else emb.extras.get(name)
+        if extra is None:
+            owners = [] if name.startswith("_") else embodiments.providing(name)
+            if owners and emb is not None:
+                raise AttributeError(f"{name} exists only with embodiment={owners[0]!r} (this env: {emb.name!r})")
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        self._require_reset(name)
+        return extra(self._swarm.body_state, self.config)
 
     # --------------------------------------------------------------- render
     def render(self):
@@ -420,12 +522,14 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
             self._renderer = SwarmRenderer(
                 self.render_mode, self.config.render_size, self._scenario.view()[1], self.metadata["render_fps"]
             )
-        extras = self._embodiment.render_extras(self._body_state, self.config)
-        if self._scenario.has_render_extras:  # scenario plug-in
+        swarm = self.swarm
+        extras = self._embodiment.render_extras(swarm.body_state, self.config)
+        if self._scenario.has_render_extras:
             extras["extras"] = self._scenario.render_extras
-        snap, radius = self._snap, self.config.bar_radius
-        centre = self._scenario.view()[0]  # scenario plug-in: None follows the swarm
-        return self._renderer.render(self.poses, self._h, radius, snap.edges, self.touching, centre=centre, **extras)
+        centre = self._scenario.view()[0]  # None follows the swarm
+        return self._renderer.render(
+            swarm.poses, self._h, self.config.bar_radius, swarm.edges, swarm.touching, centre=centre, **extras
+        )
 
     # --------------------------------------------------------------- pickle
     def __getstate__(self) -> dict:

@@ -1,5 +1,8 @@
 """Swarm metrics computed from poses: Lyapunov J, cohesion, order, contacts.
 
+``aggregation_metrics`` is the paper's task's entries of ``swarm_metrics()`` (what the base
+``Scenario.metrics`` returns); the functions below it are their parts.
+
 J is the paper's eq. 14 with the consensus sign corrected (docs/paper-departures.md, point 3):
 
     J = sum over edges [ a d_ij^2 / 2 + b / d_ij + k_c phi(theta_i - theta_j) ]
@@ -27,6 +30,38 @@ from .geometry import segment_closest, unit
 
 if TYPE_CHECKING:  # annotations only: config imports the modules that import this one
     from .config import BarSwarmConfig
+    from .swarm_view import SwarmView
+
+
+def aggregation_metrics(swarm: SwarmView) -> dict[str, float]:
+    """The aggregation task's metrics of the swarm's current step (a ``SwarmView``).
+
+    ``lyapunov_rate`` is nan after reset; ``time_to_aggregate`` is the first time from which
+    the diameter has stayed at or below ``aggregation_diameter`` (inf while it is above).
+    """
+    cfg = swarm.config
+    min_distance, diameter = swarm.pair_extremes()
+    bound = cohesion_bound(cfg.n_bars, cfg)
+    lyapunov, previous = swarm.lyapunov, swarm.previous_lyapunov
+    rate = np.nan if previous is None else (lyapunov - previous) / cfg.dt
+    edge_d, theta = swarm.edge_distances, swarm.theta
+    return {
+        "time": swarm.time,
+        "lyapunov": lyapunov,
+        "lyapunov_rate": float(rate),
+        "diameter": diameter,
+        "min_distance": min_distance,
+        "mean_neighbor_distance": float(edge_d.mean()) if len(edge_d) else np.nan,
+        "collisions": int(swarm.collisions),
+        "static_collisions": int(swarm.static_collisions),
+        "steps_in_contact": int(swarm.steps_in_contact),
+        "in_contact": swarm.in_contact,
+        "polar_order": polar_order(theta),
+        "nematic_order": nematic_order(theta),
+        "cohesion_bound": bound,
+        "cohesion_holds": diameter <= bound,
+        "time_to_aggregate": swarm.time_to_aggregate,
+    }
 
 
 def barrier_terms(d, repulsion: float, offset: float = 0.0, floor: float = 0.0):

@@ -254,10 +254,10 @@ def test_pickle_continues_a_walled_episode(walled):
     assert a[4] == b[4] and env.unwrapped.swarm_metrics() == copy.unwrapped.swarm_metrics()
 
 
-def test_reward_terms_hook_adds_to_the_reward(walled):
+def test_a_reward_override_adds_to_the_reward(walled):
     class Paid(WalledSquare):
-        def reward_terms(self, state, theta, new_static_contacts):
-            return np.full(len(state), 0.125)
+        def reward(self, swarm):
+            return super().reward(swarm) + np.full(swarm.n_bars, 0.125)
 
     register("walled_paid", Paid)
     try:

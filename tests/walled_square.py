@@ -32,17 +32,16 @@ class WalledSquare(Scenario):
         corners = np.array([(-c, -c), (c, -c), (c, c), (-c, c)])
         return StaticBodies(corners, np.roll(corners, -1, axis=0), WALL_RADIUS)
 
-    def clearance(self, state, theta) -> np.ndarray:
+    def clearance(self, swarm) -> np.ndarray:
         """(N,) gap (m) between each bar's surface and the nearest wall's."""
-        poses = np.column_stack((state[:, :2], theta))
-        d = self.statics.axis_distances(poses, self.config.half_lengths) - self.statics.radius
+        d = self.statics.axis_distances(swarm.poses, self.config.half_lengths) - self.statics.radius
         return d.min(axis=1) - self.config.bar_radius
 
-    def observe(self, state, theta):
-        return self.clearance(state, theta)[:, None]
+    def observation_block(self, swarm):
+        return self.clearance(swarm)[:, None]
 
-    def metrics(self, state, theta):
-        return {"min_wall_clearance": float(self.clearance(state, theta).min())}
+    def metrics(self, swarm):
+        return {**super().metrics(swarm), "min_wall_clearance": float(self.clearance(swarm).min())}
 
 
 SCENARIO = WalledSquare

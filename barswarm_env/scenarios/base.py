@@ -1,40 +1,48 @@
 """The scenario protocol: one small class per scenario, resolved from the config by name.
 
-A scenario decides what surrounds the swarm; the embodiment decides what the agents
-are. ``Scenario`` is the base class and the behaviour of the plain aggregation
-scenarios; a new scenario overrides only what it changes:
+A scenario decides what surrounds the swarm and what the task is; the embodiment decides
+what the agents are. ``Scenario`` is the base class and the plain aggregation task (the
+paper's reward and metrics); a new scenario overrides only what it changes:
 
-=====================  ======================================================
-class attribute/hook   meaning (default)
-=====================  ======================================================
-``preset``             config overrides applied before the caller's keywords ({})
-``check_config``       classmethod: refuse configs the scenario cannot run (nothing);
-                       called by the config's validation, so a bad one never builds
-``uses_spawn_size``    whether the spawn reads ``spawn_size`` (True); the sizing rules
-                       scale it only then
-``embodiment_presets`` {embodiment: overrides} on top of ``preset`` ({})
-``observation_fields`` {name: width} of an extra observation block appended
-                       after the embodiment's layout ({}: no block, layout unchanged)
-``static_bodies(rng)`` the episode's ``StaticBodies`` (none); called at reset,
-                       before the spawn, with the episode's generator
-``sample_poses``       the spawn (``spawn.sample_poses``, then checked clear of
-                       the static bodies)
-``validate_poses``     user poses (``spawn.validate_poses`` plus static clearance)
-``begin_episode``      called once a reset is accepted (stores the static bodies)
-``observe``            the extra block (N, size), only if ``observation_fields``
-``reward_terms``       (N,) added to the reward, or None (the default: nothing)
-``metrics``            extra entries of ``swarm_metrics()`` ({})
-``render_extras``      draw on the frame before the bars (the static bodies)
-``view``               (centre or None, side in m) of the rendered view (None,
-                       ``spawn_size``: follow the swarm's centroid)
-``summary_metrics``    names of ``metrics`` entries whose final value an evaluation
-                       puts in its episode summary (())
-=====================  ======================================================
+=========================  ======================================================
+class attribute/hook       meaning (default)
+=========================  ======================================================
+``preset``                 config overrides applied before the caller's keywords ({})
+``check_config``           classmethod: refuse configs the scenario cannot run (nothing);
+                           called by the config's validation, so a bad one never builds
+``uses_spawn_size``        whether the spawn reads ``spawn_size`` (True); the sizing rules
+                           scale it only then
+``embodiment_presets``     {embodiment: overrides} on top of ``preset`` ({})
+``observation_fields``     {name: width} of an extra observation block appended
+                           after the embodiment's layout ({}: no block, layout unchanged)
+``observation_bounds``     (low, high) of that block (unbounded)
+``static_bodies(rng)``     the episode's ``StaticBodies`` (none); called at reset,
+                           before the spawn, with the episode's generator
+``sample_poses``           the spawn (``spawn.sample_poses``, then checked clear of
+                           the static bodies)
+``validate_poses``         user poses (``spawn.validate_poses`` plus static clearance)
+``begin_episode``          called once a reset is accepted (stores the static bodies)
+``update(swarm)``          after every reset and step, before the two below: the
+                           scenario's own per-step quantities (nothing)
+``observation_block``      (swarm) -> the extra block (N, size), or None without
+                           ``observation_fields``
+``reward(swarm)``          (N,) rewards of the step: the drop of each bar's share of J
+                           times ``reward_scale``, minus ``collision_penalty`` per new
+                           contact with an agent and per new contact with a static body
+``metrics(swarm)``         the ``swarm_metrics()`` entries of the task
+                           (``metrics.aggregation_metrics``)
+``render_extras``          draw on the frame before the bars (the static bodies)
+``view``                   (centre or None, side in m) of the rendered view (None,
+                           ``spawn_size``: follow the swarm's centroid)
+``summary_metrics``        names of ``metrics`` entries whose final value an evaluation
+                           puts in its episode summary (())
+=========================  ======================================================
 
-The env calls the per-step hooks (``observe``, ``reward_terms``) only when the scenario
-has an observation block or overrides ``reward_terms``, so the plain scenarios add no
-per-step work. Contacts of agents with static bodies are counted by the physics and
-penalised by the env (``collision_penalty`` each), separately from agent-agent contacts.
+``swarm`` is the env's ``SwarmView`` of the current step (read-only arrays, contacts and
+episode counters). The env applies ``reward="global"`` (the mean of these rewards) and the
+failed bars' zeros after ``reward``. A scenario that adds reward terms overrides ``reward``
+and adds them to ``super().reward(swarm)``; one that adds metrics extends
+``super().metrics(swarm)``.
 """
 
 from __future__ import annotations
@@ -43,16 +51,18 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from .. import metrics
 from . import spawn
 from .registry import scenario_class
 from .statics import NO_STATIC_BODIES, StaticBodies, check_clear_of_statics
 
 if TYPE_CHECKING:
     from ..config import BarSwarmConfig
+    from ..swarm_view import SwarmView
 
 
 class Scenario:
-    """Base scenario: the plain aggregation task (no static bodies, no extra observations or rewards)."""
+    """Base scenario: the plain aggregation task (no static bodies, no extra observations; the paper's reward)."""
 
     preset: ClassVar[dict[str, Any]] = {}
     embodiment_presets: ClassVar[dict[str, dict[str, Any]]] = {}
@@ -94,10 +104,6 @@ class Scenario:
         size = self.observation_size
         return np.full(size, -np.inf, dtype=np.float32), np.full(size, np.inf, dtype=np.float32)
 
-    def observe(self, state: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """The extra block (N, observation_size) from the world state (N, 6) and wrapped orientations (N,)."""
-        raise NotImplementedError(f"{type(self).__name__} declares observation_fields but does not define observe")
-
     # ------------------------------------------------------------- episode
     def static_bodies(self, rng: np.random.Generator) -> StaticBodies:
         """The episode's static bodies (drawn with ``rng`` if they are random); none by default."""
@@ -120,17 +126,36 @@ class Scenario:
         self.statics = statics
 
     # -------------------------------------------------------------- per step
-    def reward_terms(self, state: np.ndarray, theta: np.ndarray, new_static_contacts: np.ndarray):
-        """(N,) added to the step's rewards, or None for nothing (the default)."""
+    def update(self, swarm: SwarmView) -> None:
+        """The scenario's own quantities of the step, after every reset and step (nothing by default)."""
+
+    def observation_block(self, swarm: SwarmView) -> np.ndarray | None:
+        """The extra block (N, observation_size) of the step, or None when there is none (the default)."""
+        if self.observation_fields:
+            raise NotImplementedError(
+                f"{type(self).__name__} declares observation_fields but does not define observation_block"
+            )
         return None
 
-    @property
-    def has_reward_terms(self) -> bool:
-        return type(self).reward_terms is not Scenario.reward_terms
+    def reward(self, swarm: SwarmView) -> np.ndarray:
+        """(N,) the step's rewards: the drop of each bar's share of J, minus the contact penalty.
 
-    def metrics(self, state: np.ndarray, theta: np.ndarray) -> dict[str, float]:
-        """Extra entries of ``swarm_metrics()`` (none by default)."""
-        return {}
+        The drop is times ``reward_scale``; ``collision_penalty`` is taken per new contact
+        with another agent and, counted apart, per new contact with a static body.
+        """
+        cfg = self.config
+        reward = swarm.previous_shares - swarm.shares
+        if cfg.reward_scale != 1.0:
+            reward *= cfg.reward_scale
+        if swarm.contact_events:
+            reward -= cfg.collision_penalty * swarm.new_contacts
+        if swarm.static_events:
+            reward = reward - cfg.collision_penalty * swarm.new_static_contacts
+        return reward
+
+    def metrics(self, swarm: SwarmView) -> dict[str, float]:
+        """The task's entries of ``swarm_metrics()``: the aggregation metrics (``metrics.aggregation_metrics``)."""
+        return metrics.aggregation_metrics(swarm)
 
     # --------------------------------------------------------------- render
     @property

@@ -21,10 +21,12 @@ segment-to-disc distance, within ``trunk_sensing_radius``; empty slots all zeros
 transit ``goal``, the goal centre minus the midpoint in the agent's frame (2), and
 ``row_direction``, the rows' direction (+x of the world) in the agent's frame (2, a unit vector).
 
-Reward terms: the decrease since the last step of the agent's trunk barrier (its observed
-trunks) and goal attraction (``barswarm_env.orchard_potential``), times ``reward_scale``;
-the env adds them to the potential-share reward, which already subtracts
-``collision_penalty`` per new bar-bar and bar-trunk contact.
+Reward (``Orchard.reward``): the base scenario's (the drop of the agent's share of J, minus
+``collision_penalty`` per new bar-bar and, apart, bar-trunk contact) plus the decrease since
+the last step of the agent's trunk barrier (its observed trunks) and goal attraction
+(``barswarm_env.orchard_potential``), times ``reward_scale``. Metrics: the base scenario's,
+then ``trunk_clearance`` and ``min_trunk_clearance`` (and for transit ``goal_reached``,
+``success``, ``time_to_goal``).
 """
 
 from __future__ import annotations
@@ -46,8 +48,8 @@ from .statics import StaticBodies, check_clear_of_statics
 
 #: Candidate poses drawn at once by the orchard's spawn.
 _BATCH = 64
-#: Most trunks (orchard_rows * trees_per_row) an orchard may plant: 10 000 reset in about 0.4 s
-#: (pymunk's insertion of the static shapes dominates); far more make every reset slow.
+#: Most trunks (orchard_rows * trees_per_row) an orchard may plant: every reset inserts each trunk
+#: into the physics as a static shape, so far more make every reset slow.
 MAX_TRUNKS = 10_000
 #: Free space (m) around the orchard (headlands included) in the rendered view.
 VIEW_MARGIN = 0.5
@@ -177,6 +179,7 @@ class Orchard(Scenario):
         self._min_clearance = np.inf
         self._goal_reached = False
         self._success_cycle = None
+        self._block = None
 
     # --------------------------------------------------------------- episode
     def static_bodies(self, rng):
@@ -267,9 +270,11 @@ class Orchard(Scenario):
         phi = trunk_barrier(dist - cfg.contact_radius, *barrier)[0].sum(axis=1)
         return ids, dist, block, phi
 
-    def observe(self, state, theta):
+    def update(self, swarm):
+        """The observed trunks (and goal) of the step, the clearance record and the potential phi now."""
         cfg = self.config
         n = cfg.n_bars
+        state, theta = swarm.state, swarm.theta
         pos, angle = state[:, :2], state[:, ANGLE]
         _, dist, block, phi = self.trunk_view(pos, angle)
         self._clearance = float(dist[:, 0].min()) - cfg.contact_radius
@@ -285,13 +290,21 @@ class Orchard(Scenario):
             self._check_goal(state, theta)
         self._phi_prev = phi if self._phi_now is None else self._phi_now
         self._phi_now = phi
-        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+        self._block = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
-    def reward_terms(self, state, theta, new_static_contacts):
-        return self.config.reward_scale * (self._phi_prev - self._phi_now)
+    def observation_block(self, swarm):
+        """``trunks`` (and for transit ``goal``, ``row_direction``) of the step, from ``update``."""
+        return self._block
 
-    def metrics(self, state, theta):
-        return {"trunk_clearance": self._clearance, "min_trunk_clearance": self._min_clearance}
+    def reward(self, swarm):
+        """The paper's reward plus the drop of the agent's trunk barrier (and goal attraction), times reward_scale."""
+        return super().reward(swarm) + self.config.reward_scale * (self._phi_prev - self._phi_now)
+
+    def metrics(self, swarm):
+        out = super().metrics(swarm)
+        out["trunk_clearance"] = self._clearance
+        out["min_trunk_clearance"] = self._min_clearance
+        return out
 
     # ---------------------------------------------------------------- render
     def view(self):
@@ -350,8 +363,8 @@ class OrchardTransit(Orchard):
         if reached and self._success_cycle is None:
             self._success_cycle = self._cycle
 
-    def metrics(self, state, theta):
-        out = super().metrics(state, theta)
+    def metrics(self, swarm):
+        out = super().metrics(swarm)
         done = self._success_cycle is not None
         out["goal_reached"] = self._goal_reached
         out["success"] = float(done)
