@@ -1,11 +1,13 @@
 """BarSwarmParallelEnv: the PettingZoo env, glue between config, physics, derived quantities and the scenario.
 
+This file is longer than 400 lines because the env class docstring is the environment's
+spec (spaces, observation table, reward, episode end, arguments, version: about 120 lines,
+parsed by the tests).
+
 A step reads: commands (actuation, failures, the embodiment's command buffer) -> physics
 (``World.advance``) -> derived quantities (``snapshot``: graph, distances, J shares, the
 layout's observations; contacts and episode counters, in a ``SwarmRecord``) -> scenario
 (``Scenario.update``, ``observation_block``, ``reward``, given the read-only ``SwarmView``).
-The class docstring is the environment's spec (spaces, observation table, reward, episode
-end, arguments, version), parsed by the tests.
 """
 
 from __future__ import annotations
@@ -34,15 +36,19 @@ from .swarm_view import SwarmRecord, SwarmView
 VERSION = 0
 
 
-def _viewed(name: str, copy: bool = False) -> property:
-    """An env property reading ``SwarmView.<name>`` of the current step (``ResetNeeded`` before the first reset)."""
+def _viewed(name: str, source: str | None = None, copy: bool = False) -> property:
+    """An env property reading ``SwarmView.<source>`` (default ``name``) of the current step, a copy if asked.
+
+    Before the first reset it raises ``ResetNeeded``.
+    """
+    source = source or name
 
     def get(env):
         env._require_reset(name)
-        value = getattr(env.swarm, name)
+        value = getattr(env.swarm, source)
         return value.copy() if copy else value
 
-    return property(get, doc=getattr(SwarmView, name).__doc__)
+    return property(get, doc=getattr(SwarmView, source).__doc__)
 
 
 class BarSwarmParallelEnv(ParallelEnv, EzPickle):
@@ -355,7 +361,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         # ---- physics
         world.advance()
         # ---- derived quantities: contacts, then the new state's graph, distances, shares, observations
-        self._count_contacts(world)
+        record.count_contacts(world, self._no_contacts)
         record.previous = record.snap
         record.cycle += 1
         self._refresh()
@@ -374,23 +380,6 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self.render()
         new_contacts = record.new_contacts if record.contact_events else np.zeros(cfg.n_bars, dtype=np.int64)
         return record.snap.obs, reward, new_contacts, truncated
-
-    def _count_contacts(self, world) -> None:
-        """The step's new contacts between agents and, apart, with static bodies; the episode's counts."""
-        record, n = self._swarm, self.config.n_bars
-        events = world.step_events
-        record.contact_events = len(events)
-        record.collisions += len(events)
-        record.steps_in_contact += bool(events) or bool(world.touching)
-        record.new_contacts = np.bincount(np.array(events).ravel(), minlength=n) if events else self._no_contacts
-        statics = world.static_events
-        record.static_events = len(statics)
-        if statics:
-            record.new_static_contacts = np.bincount(np.array(statics)[:, 0], minlength=n)
-            record.static_collisions += len(statics)
-            statics.clear()
-        else:
-            record.new_static_contacts = self._no_contacts
 
     def _refresh(self, begin: bool = False) -> None:
         """Read the world, derive graph, distances, J shares and observations, then the scenario's (at reset: begin)."""
@@ -434,36 +423,16 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return build_state(record.state[:, :2], record.snap.theta, record.state[:, VX : OMEGA + 1], self._h)
 
     poses = _viewed("poses")
+    body_angles = _viewed("body_angles", "body_angle", copy=True)
+    velocities = _viewed("velocities", "velocity", copy=True)
     distance_matrix = _viewed("distance_matrix")
     edges = _viewed("edges", copy=True)
     adjacency = _viewed("adjacency")
     touching = _viewed("touching")
     touching_static = _viewed("touching_static")
+    new_static_contacts = _viewed("new_static_contacts", copy=True)
+    failed = _viewed("failed", copy=True)
     body_state = _viewed("body_state")
-
-    @property
-    def body_angles(self) -> np.ndarray:
-        """(N,) physical (unwrapped) angle of every bar: the frame of its actions and observations."""
-        self._require_reset("body_angles")
-        return self.swarm.body_angle.copy()
-
-    @property
-    def velocities(self) -> np.ndarray:
-        """(N, 3) world-frame (vx, vy, omega) of every bar."""
-        self._require_reset("velocities")
-        return self.swarm.velocity.copy()
-
-    @property
-    def new_static_contacts(self) -> np.ndarray:
-        """(N,) new contacts of each agent with a static body in the last step (0 after reset)."""
-        self._require_reset("new_static_contacts")
-        return self._swarm.new_static_contacts.copy()
-
-    @property
-    def failed(self) -> np.ndarray:
-        """(N,) bool: the bar has failed (``failure_step``, ``failure_rate``): held still, out of ``agents``."""
-        self._require_reset("failed")
-        return self._swarm.failed.copy()
 
     @property
     def failed_bars_possible(self) -> bool:

@@ -66,6 +66,23 @@ class SwarmRecord:
         self.last_spread_cycle: int | None = None
         self.failed = failed
 
+    def count_contacts(self, world: World, no_contacts: np.ndarray) -> None:
+        """The step's new contacts between agents and, apart, with static bodies (``no_contacts``: none)."""
+        n = len(no_contacts)
+        events = world.step_events
+        self.contact_events = len(events)
+        self.collisions += len(events)
+        self.steps_in_contact += bool(events) or bool(world.touching)
+        self.new_contacts = np.bincount(np.array(events).ravel(), minlength=n) if events else no_contacts
+        statics = world.static_events
+        self.static_events = len(statics)
+        if statics:
+            self.new_static_contacts = np.bincount(np.array(statics)[:, 0], minlength=n)
+            self.static_collisions += len(statics)
+            statics.clear()
+        else:
+            self.new_static_contacts = no_contacts
+
 
 class SwarmView:
     """Read-only view of a swarm's current step (``SwarmRecord``): arrays, contacts, episode counters.
