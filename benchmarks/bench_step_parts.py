@@ -44,7 +44,7 @@ def parts(topology: str, n: int, reps: int) -> dict:
             fn(k)
         return round((time.process_time() - t0) / reps * 1e6, 1)
 
-    act64, obs, rew, agents = acts[0].astype(float), base._snap.obs, np.zeros(n), base.agents
+    act64, obs, rew, agents = acts[0].astype(float), base._swarm.snap.obs, np.zeros(n), base.agents
     return {
         "topology": topology,
         "n_bars": n,
