@@ -27,7 +27,7 @@ if TYPE_CHECKING:
 def read_only(array: np.ndarray) -> np.ndarray:
     """A view of ``array`` that cannot be written through."""
     view = array.view()
-    view.flags.writeable = False
+    view.setflags(write=False)
     return view
 
 
@@ -178,6 +178,11 @@ class SwarmView:
         """J before this step (None after reset)."""
         previous = self._record.previous
         return None if previous is None else previous.lyapunov
+
+    def share_drop(self) -> np.ndarray:
+        """(N,) the decrease of each bar's share of J over the last step (a new array; needs a step)."""
+        record = self._record
+        return record.previous.shares - record.snap.shares
 
     def pair_distances(self) -> tuple[np.ndarray, np.ndarray]:
         """(pairs (P, 2), d (P,)) over every pair of bars, once per step (memory O(N^2))."""

@@ -144,7 +144,7 @@ class Scenario:
         with another agent and, counted apart, per new contact with a static body.
         """
         cfg = self.config
-        reward = swarm.previous_shares - swarm.shares
+        reward = swarm.share_drop()
         if cfg.reward_scale != 1.0:
             reward *= cfg.reward_scale
         if swarm.contact_events:
