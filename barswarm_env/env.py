@@ -506,8 +506,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
         pymunk's own copy loses its solver's warm-start state, so a copied space does
         not continue bit for bit; replaying the episode from its reset does, because
-        the env is deterministic. Unpickling costs one replay (about 25 ms per 500 steps
-        at N = 10).
+        the env is deterministic. Unpickling costs one replay of the episode's steps.
         """
         state = EzPickle.__getstate__(self)
         if self._episode is not None:

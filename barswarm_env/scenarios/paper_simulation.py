@@ -1,9 +1,8 @@
 """Scenario ``paper_simulation``: the paper's simulation runs (section V), ten bars in a 6 m square.
 
 Both paper runs use 2h = 0.665 m, the default half length. With the unicycle
-embodiment, ten aggregated bars rest 0.07-0.08 m apart at b = 0.02, closer than the
-robots under their ends can pass (hundreds of robot-robot contacts per episode,
-measured); b = 0.1 keeps them clear.
+embodiment the preset raises the repulsion to b = 0.1, so that aggregated bars rest far
+enough apart for the robots under their ends to pass each other (docs/environment.md).
 """
 
 from __future__ import annotations
