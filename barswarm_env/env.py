@@ -45,7 +45,7 @@ def _viewed(name: str, source: str | None = None, copy: bool = False) -> propert
 
     def get(env):
         env._require_reset(name)
-        value = getattr(env.swarm, source)
+        value = getattr(env._view, source)
         return value.copy() if copy else value
 
     return property(get, doc=getattr(SwarmView, source).__doc__)
@@ -206,7 +206,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._no_contacts = np.zeros(cfg.n_bars, dtype=np.int64)
         self._no_contacts_list = self._no_contacts.tolist()
         self._swarm = SwarmRecord(cfg.n_bars)
-        self.swarm = SwarmView(cfg, self._swarm)
+        self._view = SwarmView(cfg, self._swarm)
         # ---- imperfect sensing and actuation: None when perfect (the default), so nothing is drawn
         sensing = SensingModel(cfg, self.obs_layout, self.scenario_slices)
         self._sensing = sensing if sensing.active else None
@@ -366,7 +366,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         record.cycle += 1
         self._refresh()
         # ---- scenario: the task's reward
-        reward = self._scenario.reward(self.swarm)
+        reward = self._scenario.reward(self._view)
         if cfg.reward == "global":
             reward = np.full(cfg.n_bars, reward.mean())
         if failing and record.failed.any():  # bars failed in an earlier step earn nothing
@@ -389,8 +389,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
         self._record_spread()
         scenario = self._scenario
-        scenario.update(self.swarm)
-        block = scenario.observation_block(self.swarm)
+        scenario.update(self._view)
+        block = scenario.observation_block(self._view)
         if block is not None:  # the scenario's block after the embodiment's layout
             snap.obs = np.concatenate((snap.obs, np.asarray(block, dtype=np.float32)), axis=1)
         if self._sensing is not None:  # what the bars' sensors make of it (barswarm_env/sensing.py)
@@ -402,7 +402,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg, record = self.config, self._swarm
         snap = record.snap
         edge_d = snap.edge_d if cfg.topology == "complete" else None
-        widest = lambda: self.swarm.pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
+        widest = lambda: self._view.pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
         if self._backend.diameter_exceeds(
             record.state[:, :2], snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest
         ):
@@ -440,6 +440,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return self._failures is not None
 
     @property
+    def swarm(self) -> SwarmView:
+        """The read-only ``SwarmView`` of the current step, the one scenarios are handed (kept across resets)."""
+        self._require_reset("swarm")
+        return self._view
+
+    @property
     def embodiment(self):
         """The ``barswarm_env.embodiments`` plug-in of this env's body (``config.embodiment``)."""
         return self._embodiment
@@ -459,7 +465,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         """
         self._require_reset("swarm_metrics()")
         record, cfg = self._swarm, self.config
-        metrics = self._scenario.metrics(self.swarm)
+        metrics = self._scenario.metrics(self._view)
         metrics.update(self._embodiment.metrics(record.body_state, cfg))
         if self._failures is not None:  # failed bars: how many, and whether the live ones aggregate
             metrics.update(failure_metrics(record.failed, record.state, record.snap.theta, cfg))
@@ -491,7 +497,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._renderer = SwarmRenderer(
                 self.render_mode, self.config.render_size, self._scenario.view()[1], self.metadata["render_fps"]
             )
-        swarm = self.swarm
+        swarm = self._view
         extras = self._embodiment.render_extras(swarm.body_state, self.config)
         if self._scenario.has_render_extras:
             extras["extras"] = self._scenario.render_extras

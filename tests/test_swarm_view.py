@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from shapely_oracle import bar_segment
 
-from barswarm_env import barswarm_v0
+from barswarm_env import ResetNeeded, barswarm_v0
 from barswarm_env.scenarios import Scenario, register, unregister
 
 ARRAYS = ("state", "position", "body_angle", "theta", "velocity", "edges", "edge_distances", "shares",
@@ -140,3 +140,9 @@ def test_the_view_is_kept_across_resets():
     assert env.unwrapped.swarm is swarm
     assert swarm.cycle == 0 and swarm.previous_shares is None and swarm.collisions == 0
     np.testing.assert_array_equal(swarm.poses, env.unwrapped.poses)
+
+
+def test_the_view_needs_a_reset():
+    env = barswarm_v0.parallel_env()
+    with pytest.raises(ResetNeeded, match="swarm needs an episode"):
+        _ = env.unwrapped.swarm
