@@ -1,15 +1,18 @@
-"""The aggregation expert's whole observation-form law in one compiled loop over bars (numba).
+"""The aggregation expert's whole observation-form law in one compiled call for all bars (numba).
 
 ``SwarmLawPolicy.body_velocity`` in numpy (``baselines.swarm_law``: ``neighbourhood``,
 ``local_law``, ``saturation_scale``, ``step_scale``, ``guard_scale``) runs some hundred small
 array operations per call whatever N is; at the paper's 10 bars their overhead made the expert
-cost several env steps. ``law_velocities`` computes the same for every bar in one fused loop:
-each bar reads its own observation row only (decentralised), decodes its slots, runs the law
-on them through the env's scalar ``kernels.closest``, saturates, picks the Armijo step and
-applies the clearance guard, with the same formulas and the same order of operations as the
-numpy reference (``tests/test_expert_actions.py`` checks both against recorded actions).
-Without numba ``kernels.njit`` leaves it plain Python (correct, slow); the policy then uses numpy.
-"""
+cost several env steps. ``law_velocities`` computes the same for every bar in one call: each
+bar reads its own observation row only (decentralised), decodes its slots, runs the law on
+them, saturates, picks the Armijo step and applies the clearance guard, with the same formulas
+and the same order of operations as the numpy reference (``tests/test_expert_actions.py``
+checks both against recorded actions). Per bar, the slots go through loops without calls,
+which the compiler vectorises (``_closest_many``: ``kernels.closest`` for all slots at once;
+``_slot_potentials``), apart from loops that make the library calls (``atan2``, ``hypot``,
+``sin``, ``cos``); vectorising keeps every operation and its order, so the results are the
+scalar kernel's bit for bit. The sums run in numpy's pairwise order (``pairwise_sum``).
+Without numba ``kernels.njit`` leaves it plain Python (correct, slow); the policy then uses numpy."""
 
 from __future__ import annotations
 
@@ -46,6 +49,24 @@ def _potential(d, dtheta, attraction, repulsion, offset, floor, gain, mode):
     if floor > 0 and gap < floor:  # the tangent continuation (numpy adds slope * 0 above the floor)
         barrier = barrier + (-repulsion / (g * g)) * (gap - floor)
     return 0.5 * attraction * d * d + barrier + kernels._phi(dtheta, gain, mode)
+
+
+@kernels.njit(cache=True, error_model="numpy")
+def _slot_potentials(d, dth, rot, present, n_slots, law, phi, terms):
+    """``terms[k]`` = ``_potential(d[k], dth[k] - rot, ...)`` in present slots, 0 in empty ones (the same bits):
+    the consensus terms (library cosines) in one loop, the rest in a loop without calls, which the compiler
+    vectorises. ``law`` as in ``law_velocities``."""
+    attraction, repulsion, offset, floor, gain, mode = law[0], law[1], law[2], law[3], law[4], int(law[5])
+    for k in range(n_slots):
+        phi[k] = kernels._phi(dth[k] - rot, gain, mode) if present[k] else 0.0
+    for k in range(n_slots):
+        dk = d[k]
+        gap = dk - offset
+        g = max(gap, floor) if floor > 0 else gap
+        barrier = repulsion / g
+        barrier = barrier + (-repulsion / (g * g)) * (gap - floor) if (floor > 0 and gap < floor) else barrier
+        value = 0.5 * attraction * dk * dk + barrier + phi[k]
+        terms[k] = value if present[k] else 0.0
 
 
 @kernels.njit(cache=True, error_model="numpy")
@@ -104,6 +125,61 @@ def pairwise_sum(a, n):
 
 
 @kernels.njit(cache=True, error_model="numpy")
+def _closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy):
+    """``kernels.closest`` of the own bar (midpoint (px, py), direction (cx, cy)) against every slot, with the
+    same operations in the same order (so the same bits), split so that the compiler vectorises the arithmetic.
+
+    A slot is given by its end A (``ax``, ``ay``: ``p_j - h_j u_j``), its span ``dj`` = ``2 h_j u_j`` and
+    ``l_jj`` = dj . dj. The first loop has no calls and no early exit (selects instead of the scalar
+    kernel's branches); the second takes the distances (``math.hypot``, a library call) where bars do not cross.
+    """
+    dix, diy = 2.0 * h * cx, 2.0 * h * cy
+    aix, aiy = px - h * cx, py - h * cy
+    l_ii = dix * dix + diy * diy
+    for k in range(n_slots):
+        rx = aix - ax[k]
+        ry = aiy - ay[k]
+        l_ij = dix * djx[k] + diy * djy[k]
+        r_i = rx * dix + ry * diy
+        r_j = rx * djx[k] + ry * djy[k]
+        r_r = rx * rx + ry * ry
+        ljj = l_jj[k]
+        u0 = min(max(r_j / ljj, 0.0), 1.0)
+        u1 = min(max((r_j + l_ij) / ljj, 0.0), 1.0)
+        t2 = min(max(-r_i / l_ii, 0.0), 1.0)
+        t3 = min(max((l_ij - r_i) / l_ii, 0.0), 1.0)
+        # the four candidates of ``kernels.closest`` (t, u) = (0, u0), (1, u1), (t2, 0), (t3, 1), first least wins
+        sq0 = r_r + 0.0 * 0.0 * l_ii + u0 * u0 * ljj + 2 * 0.0 * r_i - 2 * u0 * r_j - 2 * 0.0 * u0 * l_ij
+        sq1 = r_r + 1.0 * 1.0 * l_ii + u1 * u1 * ljj + 2 * 1.0 * r_i - 2 * u1 * r_j - 2 * 1.0 * u1 * l_ij
+        sq2 = r_r + t2 * t2 * l_ii + 0.0 * 0.0 * ljj + 2 * t2 * r_i - 2 * 0.0 * r_j - 2 * t2 * 0.0 * l_ij
+        sq3 = r_r + t3 * t3 * l_ii + 1.0 * 1.0 * ljj + 2 * t3 * r_i - 2 * 1.0 * r_j - 2 * t3 * 1.0 * l_ij
+        best = np.inf
+        tb, ub = 0.0, 0.0
+        take = sq0 < best
+        best, tb, ub = (sq0 if take else best), (0.0 if take else tb), (u0 if take else ub)
+        take = sq1 < best
+        best, tb, ub = (sq1 if take else best), (1.0 if take else tb), (u1 if take else ub)
+        take = sq2 < best
+        best, tb, ub = (sq2 if take else best), (t2 if take else tb), (0.0 if take else ub)
+        take = sq3 < best
+        tb, ub = (t3 if take else tb), (1.0 if take else ub)
+        o_1 = -(dix * ry - diy * rx)
+        o_2 = dix * (djy[k] - ry) - diy * (djx[k] - rx)
+        o_3 = djx[k] * ry - djy[k] * rx
+        o_4 = djx[k] * (ry + diy) - djy[k] * (rx + dix)
+        cross = o_1 * o_2 < 0 and o_3 * o_4 < 0
+        den = o_3 - o_4 if cross else 1.0
+        ex = rx + tb * dix - ub * djx[k]
+        ey = ry + tb * diy - ub * djy[k]
+        t[k] = o_3 / den if cross else tb
+        wx[k] = 0.0 if cross else ex
+        wy[k] = 0.0 if cross else ey
+        d[k] = -1.0 if cross else 1.0  # a flag for the second loop
+    for k in range(n_slots):
+        d[k] = math.hypot(wx[k], wy[k]) if d[k] > 0 else 0.0
+
+
+@kernels.njit(cache=True, error_model="numpy")
 def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
     """Fill ``out`` (N, 3) with every bar's saturated, step-controlled, guarded body-frame velocity.
 
@@ -120,9 +196,14 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
     f_rel, f_sin, f_cos, f_half_j, f_present = fields[F_REL], fields[F_SIN], fields[F_COS], fields[F_HALF_J], fields[
         F_PRESENT
     ]
-    rx, ry, ux, uy = np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots)
-    hj, dth, d_law = np.empty(n_slots), np.empty(n_slots), np.empty(n_slots)
-    rate = np.empty((n_slots, 3))
+    # per slot: the neighbour as the closest-point loop reads it (end A, span, span squared) and its angle
+    ax, ay, djx, djy, l_jj = np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(
+        n_slots
+    )
+    rx, ry, dth, d_law = np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots)
+    d, t, wx, wy = np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots)
+    rate, force = np.empty((3, n_slots)), np.empty(n_slots)  # rate[:, k]: d_dot_k per own (x, y, theta) velocity
+    phi = np.empty(n_slots)
     terms = np.empty(n_slots)  # the slots' potentials (0 in empty slots), summed as numpy sums them
     present = np.empty(n_slots, np.bool_)
     for n in range(obs.shape[0]):
@@ -135,34 +216,40 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
             if present[k]:
                 norm = math.hypot(cos, sin)
                 rx[k], ry[k] = obs[n, base + f_rel], obs[n, base + f_rel + 1]
-                ux[k], uy[k] = cos / norm, sin / norm
-                hj[k] = obs[n, base + f_half_j]
+                ux, uy = cos / norm, sin / norm
+                hj = obs[n, base + f_half_j]
             else:
-                rx[k], ry[k], ux[k], uy[k], hj[k] = 0.0, 2.0 * (1.0 + h), 1.0, 0.0, 1.0
+                rx[k], ry[k], ux, uy, hj = 0.0, 2.0 * (1.0 + h), 1.0, 0.0, 1.0
+            djx[k], djy[k] = 2.0 * hj * ux, 2.0 * hj * uy
+            ax[k], ay[k] = rx[k] - hj * ux, ry[k] - hj * uy
+            l_jj[k] = djx[k] * djx[k] + djy[k] * djy[k]
             dth[k] = math.atan2(sin, cos)
         # ---- the law (``local_law``): distances, own-pose gradients, pair forces, consensus
-        vx, vy, vw = 0.0, 0.0, 0.0
-        for k in range(n_slots):
-            terms[k] = 0.0
-            if not present[k]:  # its clearance is unbounded (d = inf): the guard ignores its rate
-                rate[k, 0], rate[k, 1], rate[k, 2] = 0.0, 0.0, 0.0
-                d_law[k] = np.inf
-                continue
-            d, t, _, wx, wy = kernels.closest(0.0, 0.0, 1.0, 0.0, h, rx[k], ry[k], ux[k], uy[k], hj[k])
-            if d > 0:
-                nx, ny = wx / d, wy / d
-            else:  # an observed overlap: back away from the neighbour's midpoint (``robust_sensing.overlap_normal``)
+        _closest_many(0.0, 0.0, 1.0, 0.0, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy)
+        for k in range(n_slots):  # the consensus torques (library sines)
+            terms[k] = _torque(dth[k], gain, mode) if present[k] else 0.0
+        for k in range(n_slots):  # normals, own-pose rates and pair forces, without calls (vectorised)
+            dk = d[k]
+            nx = wx[k] / dk if dk > 0 else 0.0
+            ny = wy[k] / dk if dk > 0 else 1.0
+            gap = dk - offset
+            g = max(gap, floor) if floor > 0 else gap
+            force[k] = attraction * dk + (-repulsion / (g * g))
+            rate[0, k] = nx if present[k] else 0.0
+            rate[1, k] = ny if present[k] else 0.0
+            rate[2, k] = h * (2.0 * t[k] - 1.0) * ny if present[k] else 0.0
+            d_law[k] = dk if present[k] else np.inf  # an empty slot's clearance is unbounded: the guard ignores it
+        for k in range(n_slots):  # an observed overlap: back away from the neighbour's midpoint (``overlap_normal``)
+            if present[k] and not d[k] > 0:
                 norm = math.hypot(rx[k], ry[k])
                 nx, ny = (-rx[k] / norm, -ry[k] / norm) if norm > 0 else (0.0, 1.0)
-            rate[k, 0], rate[k, 1], rate[k, 2] = nx, ny, h * (2.0 * t - 1.0) * ny
-            gap = d - offset
-            g = max(gap, floor) if floor > 0 else gap
-            force = attraction * d + (-repulsion / (g * g))
-            vx += force * rate[k, 0]
-            vy += force * rate[k, 1]
-            vw += force * rate[k, 2]
-            terms[k] = _torque(dth[k], gain, mode)
-            d_law[k] = d
+                rate[0, k], rate[1, k], rate[2, k] = nx, ny, h * (2.0 * t[k] - 1.0) * ny
+        vx, vy, vw = 0.0, 0.0, 0.0
+        for k in range(n_slots):  # summed in slot order, as before
+            if present[k]:
+                vx += force[k] * rate[0, k]
+                vy += force[k] * rate[1, k]
+                vw += force[k] * rate[2, k]
         vx, vy, vw = -vx, -vy, -vw + sign * pairwise_sum(terms, n_slots)
         vx, vy, vw = law_gain * vx, law_gain * vy, law_gain * vw
         # ---- saturation (``saturation_scale``)
@@ -171,10 +258,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
         vx, vy, vw = vx * s, vy * s, vw * s
         # ---- step-size control (``step_scale``): the largest candidate with sufficient decrease
         if len(candidates):
-            for k in range(n_slots):
-                terms[k] = 0.0
-                if present[k]:
-                    terms[k] = _potential(d_law[k], dth[k], attraction, repulsion, offset, floor, gain, mode)
+            _slot_potentials(d_law, dth, 0.0, present, n_slots, law, phi, terms)
             now = pairwise_sum(terms, n_slots)
             speed_sq = vx * vx + vy * vy + vw * vw
             scale = 0.0
@@ -182,12 +266,8 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
                 tau = candidates[c]
                 step = tau * dt
                 px, py, rot = step * vx, step * vy, step * vw
-                cx, cy = math.cos(rot), math.sin(rot)
-                for k in range(n_slots):
-                    terms[k] = 0.0
-                    if present[k]:
-                        d = kernels.closest(px, py, cx, cy, h, rx[k], ry[k], ux[k], uy[k], hj[k])[0]
-                        terms[k] = _potential(d, dth[k] - rot, attraction, repulsion, offset, floor, gain, mode)
+                _closest_many(px, py, math.cos(rot), math.sin(rot), h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy)
+                _slot_potentials(d, dth, rot, present, n_slots, law, phi, terms)
                 value = pairwise_sum(terms, n_slots)
                 if value <= now - armijo * tau * dt * speed_sq:
                     scale = tau
@@ -197,7 +277,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
         if guard[0] > 0:
             factor = 1.0
             for k in range(n_slots):
-                closing = -(rate[k, 0] * vx + rate[k, 1] * vy + rate[k, 2] * vw)
+                closing = -(rate[0, k] * vx + rate[1, k] * vy + rate[2, k] * vw)
                 allowed = guard[3] * 0.5 * max(d_law[k] - 2.0 * guard[1] - guard[4], 0.0) / guard[2]
                 if closing > allowed:
                     factor = min(factor, allowed / closing)

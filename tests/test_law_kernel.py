@@ -1,0 +1,61 @@
+"""The vectorised pieces of the compiled expert (``baselines.law_kernel``) equal the scalar kernels bit for bit."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from barswarm_env import kernels
+from baselines import law_kernel
+
+pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+
+
+def _slots(rng, k):
+    """k neighbour bars around the own one: random, crossing, parallel, colinear, touching and identical ones."""
+    rel = rng.normal(0.0, 1.0, (k, 2))
+    theta = rng.uniform(-np.pi, np.pi, k)
+    h = rng.uniform(0.1, 1.0, k)
+    rel[:4] = ((0.0, 0.0), (0.3, 0.0), (0.0, 0.5), (2.0, 0.0))  # crossing/identical, colinear, parallel, end to end
+    theta[:4] = (np.pi / 2, 0.0, 0.0, 0.0)
+    h[:4] = (0.5, 0.5, 0.5, 1.0)
+    return rel, np.cos(theta), np.sin(theta), h
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_closest_many_is_the_scalar_closest(seed):
+    rng = np.random.default_rng(seed)
+    k = 37
+    rel, ux, uy, hj = _slots(rng, k)
+    djx, djy = 2.0 * hj * ux, 2.0 * hj * uy
+    ax, ay = rel[:, 0] - hj * ux, rel[:, 1] - hj * uy
+    l_jj = djx * djx + djy * djy
+    for px, py, rot, h in [(0.0, 0.0, 0.0, 1.0), (*rng.normal(0, 0.1, 2), rng.normal(0, 0.3), 0.5)]:
+        cx, cy = math.cos(rot), math.sin(rot)
+        d, t, wx, wy = (np.full(k, np.nan) for _ in range(4))
+        law_kernel._closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, k, d, t, wx, wy)
+        want = np.array([kernels.closest(px, py, cx, cy, h, *rel[j], ux[j], uy[j], hj[j]) for j in range(k)])
+        np.testing.assert_array_equal(np.stack((d, t), axis=1), want[:, [kernels.CLOSEST_D, kernels.CLOSEST_T]])
+        np.testing.assert_array_equal(np.stack((wx, wy), axis=1), want[:, kernels.CLOSEST_W])
+        assert np.any(d == 0.0) and np.any(d > 0.0)  # both branches (crossing and not) are covered
+
+
+@pytest.mark.parametrize("floor", [0.0, 0.05])
+@pytest.mark.parametrize("mode", sorted(kernels.CONSENSUS_CODES.values()))
+def test_slot_potentials_are_the_scalar_potential(floor, mode):
+    rng = np.random.default_rng(1)
+    k = 41
+    d = np.concatenate(([0.0, 0.01, 0.02, np.inf], rng.uniform(0.0, 3.0, k - 4)))
+    dth = rng.uniform(-np.pi, np.pi, k)
+    present = rng.random(k) < 0.8
+    present[3] = False  # an empty slot's d is inf
+    law = np.array([0.4, 0.01, 0.02, floor, 0.3, mode, 1.0, 1.0])
+    phi, terms = np.empty(k), np.full(k, np.nan)
+    rot = 0.2
+    law_kernel._slot_potentials(d, dth, rot, present, k, law, phi, terms)
+    want = [
+        law_kernel._potential(d[j], dth[j] - rot, *law[:5], mode) if present[j] else 0.0 for j in range(k)
+    ]
+    np.testing.assert_array_equal(terms, want)
