@@ -304,7 +304,13 @@ class SwarmLawPolicy:
         return True
 
     def _law_kernel_args(self) -> tuple:
-        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring)."""
+        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring), built on
+        the first call (config and settings are frozen)."""
+        if getattr(self, "_kernel_args", None) is None:
+            self._kernel_args = self._build_law_kernel_args()
+        return self._kernel_args
+
+    def _build_law_kernel_args(self) -> tuple:
         cfg, settings = self.config, self.settings
         law = (
             cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
@@ -351,7 +357,7 @@ class SwarmLawPolicy:
         if not agents:
             return {}
         self.check_slots()
-        obs = np.stack([observations[a] for a in agents])
+        obs = np.array([observations[a] for a in agents])  # (np.stack checks more, at twice the cost)
         act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
         return dict(zip(agents, act.astype(np.float32)))
 
