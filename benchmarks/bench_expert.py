@@ -15,8 +15,12 @@ not enter the ratio (both parts are single-threaded).
     python -m benchmarks.bench_expert                 # N = 10, 30, 100, both backends
     python -m benchmarks.bench_expert --sizes 10,100 --backends numpy --out expert.json
 
-Prints one line per size and backend, then the JSON (also written to --out), whose
-``ratios`` maps ``"<backend>/n<N>"`` to policy / step. ``--scenario orchard_aggregate`` (or
+Prints one line per size and backend, then the JSON (also written to --out): ``ratios`` maps
+``"<backend>/n<N>"`` to policy / step, ``numpy_over_numba`` maps ``"n<N>"`` to the numpy path's
+policy and step times over the compiled path's (both backends run), and ``targets`` lists issue 25's
+ratios this run measured, each with its bound and whether it is met. The compiled rows of the
+sized scenario also carry ``floor_us``: the library calls the compiled law cannot avoid, alone
+(``benchmarks.library_floor``), and ``floor_over_step``. ``--scenario orchard_aggregate`` (or
 ``orchard_transit``) times the orchard expert on that preset with N bars instead. Never asserts.
 """
 
@@ -28,12 +32,15 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from barswarm_env import barswarm_v0, kernels
 from barswarm_env.sizing import sized_kwargs
 from barswarm_env.snapshot import BACKEND_ENV_VAR
 from baselines.policies import make_policy
 
 from .action_plan import record_plan, replay_seconds
+from .library_floor import library_calls
 from .report import emit_json, machine
 
 FULL_SIZES = (10, 30, 100)
@@ -42,6 +49,12 @@ BACKENDS = ("numba", "numpy")
 #: ``--scenario`` choices: the sized paper simulation (the default), or an orchard preset at N bars
 #: (its own layout and observed slots; the expert is then ``OrchardExpertPolicy``).
 SCENARIOS = ("sized", "orchard_aggregate", "orchard_transit")
+#: Issue 25's bounds on the ratios this script measures: (name, key in ``ratios`` or ``numpy_over_numba``, bound).
+TARGETS = (
+    ("expert / step, N = 10 complete, compiled", "numba/n10", 1.0),
+    ("expert / step, N = 100 complete (99 slots), compiled", "numba/n100", 0.5),
+    ("expert numpy / compiled, N = 10", "n10", 3.0),
+)
 
 
 def env_kwargs(n: int, scenario: str) -> dict:
@@ -72,7 +85,9 @@ def bench_size(
         policy = make_policy(policy_name, env, seed=0)
         plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
         env_time = replay_seconds(env, plan, time.process_time)
+        floor = library_floor_seconds(env, plan) if backend_name == "numba" and scenario == "sized" else None
         env.close()
+    extra = {} if floor is None else {"floor_us": 1e6 * floor / steps, "floor_over_step": floor / env_time}
     return {
         "n_bars": n,
         "scenario": scenario,
@@ -83,7 +98,43 @@ def bench_size(
         "policy_us": 1e6 * policy_time / steps,
         "step_us": 1e6 * env_time / steps,
         "policy_over_step": policy_time / env_time,
+        **extra,
     }
+
+
+def library_floor_seconds(env, plan) -> float:
+    """CPU seconds of ``library_calls`` on the observations the expert saw along ``plan`` (the env reset to its
+    start), each observation once (the policy's time covers each once too)."""
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    seen = []
+    for act in plan:
+        seen.append(np.array([obs[a] for a in base.agents], dtype=float))
+        obs, *_ = env.step(act)
+    fields, n_slots = base.obs_layout.kernel_fields, base.obs_layout.n_slots
+    library_calls(seen[0], fields, n_slots)  # compiled (or loaded from the cache) outside the timing
+    t0 = time.process_time()
+    for o in seen:
+        library_calls(o, fields, n_slots)
+    return time.process_time() - t0
+
+
+def summary(rows) -> dict:
+    """``ratios``, ``numpy_over_numba`` and ``targets`` of the JSON (see the module docstring)."""
+    ratios = {f"{r['backend']}/n{r['n_bars']}": r["policy_over_step"] for r in rows}
+    by = {(r["backend"], r["n_bars"]): r for r in rows}
+    paths = {
+        f"n{n}": {part: by["numpy", n][f"{part}_us"] / r[f"{part}_us"] for part in ("policy", "step")}
+        for (b, n), r in by.items()
+        if b == "numba" and ("numpy", n) in by
+    }
+    measured = {**ratios, **{key: value["policy"] for key, value in paths.items()}}
+    targets = [
+        {"ratio": name, "value": measured[key], "target": bound, "met": measured[key] <= bound}
+        for name, key, bound in TARGETS
+        if key in measured and rows[0]["scenario"] == "sized"
+    ]
+    return {"ratios": ratios, "numpy_over_numba": paths, "targets": targets}
 
 
 def main(argv=None) -> int:
@@ -117,17 +168,16 @@ def main(argv=None) -> int:
         for name in backends:
             row = bench_size(n, steps, backend_name=name, scenario=args.scenario)
             rows.append(row)
+            floor = f"  floor/step {row['floor_over_step']:5.2f}" if "floor_us" in row else ""
             print(
                 f"N={n:4d} slots={row['slots']:3d} {name:>5}  policy {row['policy_us'] / 1e3:8.2f} ms  "
-                f"step {row['step_us'] / 1e3:7.2f} ms  policy/step {row['policy_over_step']:5.2f}",
+                f"step {row['step_us'] / 1e3:7.2f} ms  policy/step {row['policy_over_step']:5.2f}{floor}",
                 file=sys.stderr,
             )
-    result = {
-        "machine": machine(),
-        "compiled": kernels.AVAILABLE,
-        "rows": rows,
-        "ratios": {f"{r['backend']}/n{r['n_bars']}": r["policy_over_step"] for r in rows},
-    }
+    result = {"machine": machine(), "compiled": kernels.AVAILABLE, "rows": rows, **summary(rows)}
+    for t in result["targets"]:
+        print(f"{t['ratio']}: {t['value']:.2f} (target <= {t['target']}): {'met' if t['met'] else 'NOT met'}",
+              file=sys.stderr)  # fmt: skip
     emit_json(result, args.out)
     return 0
 

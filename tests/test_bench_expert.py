@@ -66,3 +66,19 @@ def test_bench_expert_ab_compares_two_checkouts(tmp_path):
         assert row[f"{side}_policy_us"] > 0 and row[f"{side}_step_us"] > 0
         assert row[f"{side}_policy_over_step"] == pytest.approx(row[f"{side}_policy_us"] / row[f"{side}_step_us"], 1e-2)
     assert row["median_policy_ratio_b_over_a"] > 0
+
+
+def test_bench_expert_summary_ratios_and_targets():
+    """``summary`` on hand-made rows: the numpy / compiled ratios and the issue's targets, met or not."""
+    from benchmarks.bench_expert import summary
+
+    def row(backend, n, policy, step):
+        return {"scenario": "sized", "backend": backend, "n_bars": n, "policy_us": policy, "step_us": step,
+                "policy_over_step": policy / step}  # fmt: skip
+
+    rows = [row("numba", 10, 50.0, 100.0), row("numpy", 10, 400.0, 300.0), row("numba", 100, 900.0, 1500.0)]
+    out = summary(rows)
+    assert out["ratios"] == {"numba/n10": 0.5, "numpy/n10": 400.0 / 300.0, "numba/n100": 0.6}
+    assert out["numpy_over_numba"] == {"n10": {"policy": 8.0, "step": 3.0}}
+    assert [(t["value"], t["target"], t["met"]) for t in out["targets"]] == [(0.5, 1.0, True), (0.6, 0.5, False),
+                                                                             (8.0, 3.0, False)]  # fmt: skip
