@@ -53,40 +53,49 @@ def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
     d_i = 2.0 * h_i * u_i
     d_j = 2.0 * h_j * u_j
     r = (p_i - h_i * u_i) - (p_j - h_j * u_j)  # A_i - A_j
-    l_ii = np.einsum("...k,...k->...", d_i, d_i)
-    l_jj = np.einsum("...k,...k->...", d_j, d_j)
-    l_ij = np.einsum("...k,...k->...", d_i, d_j)
-    r_i = np.einsum("...k,...k->...", r, d_i)
-    r_j = np.einsum("...k,...k->...", r, d_j)
-    r_r = np.einsum("...k,...k->...", r, r)
+    # the dot products on the last axis, as einsum sums two terms: first times first plus second times second
+    dix, diy, djx, djy, rx, ry = d_i[..., 0], d_i[..., 1], d_j[..., 0], d_j[..., 1], r[..., 0], r[..., 1]
+    l_ii = dix * dix + diy * diy
+    l_jj = djx * djx + djy * djy
+    l_ij = dix * djx + diy * djy
+    r_i = rx * dix + ry * diy
+    r_j = rx * djx + ry * djy
+    r_r = rx * rx + ry * ry
 
-    # Four endpoint-to-segment candidates: an end of i (t = 0, 1) projected
-    # onto j, and an end of j (u = 0, 1) projected onto i.
-    shape = r_r.shape
-    l_ii, l_jj, l_ij = (np.broadcast_to(x, shape) for x in (l_ii, l_jj, l_ij))
-    zero, one = np.zeros(shape), np.ones(shape)
-    t_c = np.stack((zero, one, np.clip(-r_i / l_ii, 0, 1), np.clip((l_ij - r_i) / l_ii, 0, 1)))
-    u_c = np.stack((np.clip(r_j / l_jj, 0, 1), np.clip((r_j + l_ij) / l_jj, 0, 1), zero, one))
-    sq = r_r + t_c * t_c * l_ii + u_c * u_c * l_jj + 2 * t_c * r_i - 2 * u_c * r_j - 2 * t_c * u_c * l_ij
-    best = np.argmin(sq, axis=0)[None]
-    t = np.take_along_axis(t_c, best, axis=0)[0]
-    u = np.take_along_axis(u_c, best, axis=0)[0]
+    # Four endpoint-to-segment candidates: an end of i (t = 0, 1) projected onto j, and an end of j
+    # (u = 0, 1) projected onto i; the first of the least squared distances wins (as argmin picks).
+    t_2, t_3 = np.clip(-r_i / l_ii, 0, 1), np.clip((l_ij - r_i) / l_ii, 0, 1)
+    u_0, u_1 = np.clip(r_j / l_jj, 0, 1), np.clip((r_j + l_ij) / l_jj, 0, 1)
+    best = _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, 0.0, u_0)
+    t, u = np.zeros(best.shape), u_0
+    for t_c, u_c in ((1.0, u_1), (t_2, 0.0), (t_3, 1.0)):
+        sq = _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, t_c, u_c)
+        better = sq < best
+        best, t, u = np.where(better, sq, best), np.where(better, t_c, t), np.where(better, u_c, u)
 
     # Crossing bars (orientation test: each segment's ends lie strictly on both
     # sides of the other's line): d = 0 at the crossing point. Touching without
     # crossing is already d = 0 through the candidates above.
-    o_1 = _cross(d_i, -r)  # A_j relative to A_i
-    o_2 = _cross(d_i, d_j - r)  # B_j relative to A_i
-    o_3 = _cross(d_j, r)  # A_i relative to A_j
-    o_4 = _cross(d_j, r + d_i)  # B_i relative to A_j
+    o_1 = -(dix * ry - diy * rx)  # A_j relative to A_i
+    o_2 = dix * (djy - ry) - diy * (djx - rx)  # B_j relative to A_i
+    o_3 = djx * ry - djy * rx  # A_i relative to A_j
+    o_4 = djx * (ry + diy) - djy * (rx + dix)  # B_i relative to A_j
     crossing = (o_1 * o_2 < 0) & (o_3 * o_4 < 0)
-    t = np.where(crossing, o_3 / np.where(crossing, o_3 - o_4, 1.0), t)
-    u = np.where(crossing, o_1 / np.where(crossing, o_1 - o_2, 1.0), u)
+    if crossing.any():
+        t = np.where(crossing, o_3 / np.where(crossing, o_3 - o_4, 1.0), t)
+        u = np.where(crossing, o_1 / np.where(crossing, o_1 - o_2, 1.0), u)
 
     w = r + t[..., None] * d_i - u[..., None] * d_j
-    d = np.where(crossing, 0.0, np.hypot(w[..., 0], w[..., 1]))
-    w = np.where(crossing[..., None], 0.0, w)
+    d = np.asarray(np.hypot(w[..., 0], w[..., 1]))  # an array even for single pairs, as np.where gives
+    if crossing.any():
+        d = np.where(crossing, 0.0, d)
+        w = np.where(crossing[..., None], 0.0, w)
     return d, t, u, w
+
+
+def _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, t, u):
+    """Squared distance |A_i + t d_i - A_j - u d_j|^2 from the dot products (``kernels.closest``'s expression)."""
+    return r_r + t * t * l_ii + u * u * l_jj + 2 * t * r_i - 2 * u * r_j - 2 * t * u * l_ij
 
 
 def _cross(a, b):

@@ -5,7 +5,7 @@ import pytest
 import shapely
 
 from barswarm_env import barswarm_v0, graph, kernels, make_config
-from barswarm_env.geometry import bar_distance
+from barswarm_env.geometry import bar_distance, segment_closest
 from barswarm_env.observations import NEIGHBOR, ObservationLayout
 from barswarm_env.snapshot import NumbaBackend, NumpyBackend
 
@@ -64,6 +64,25 @@ def test_scalar_distance_matches_shapely():
     got = np.array([kernels.closest(*p[k, 0], *u[k, 0], h[k, 0], *p[k, 1], *u[k, 1], h[k, 1])[0] for k in range(n)])
     np.testing.assert_allclose(got, expected, atol=1e-12)
 
+
+
+def test_numpy_segment_closest_is_the_scalar_kernel_bit_for_bit():
+    """``geometry.segment_closest`` (numpy, vectorised) and ``kernels.closest`` (compiled, scalar) give the same
+    (d, t, u, w) to the last bit, on random pairs and on crossing, identical, parallel, colinear and touching ones."""
+    rng = np.random.default_rng(6)
+    n = 2000
+    p = rng.uniform(-1, 1, (n, 2, 2))
+    th = rng.uniform(-np.pi, np.pi, (n, 2))
+    h = rng.uniform(0.05, 0.8, (n, 2))
+    p[:5, 0], th[:5, 0], h[:5] = 0.0, 0.0, 0.5
+    p[:5, 1] = ((0.0, 0.0), (0.0, 0.0), (0.3, 0.0), (0.0, 0.4), (1.0, 0.0))
+    th[:5, 1] = (np.pi / 2, 0.0, 0.0, 0.0, 0.0)  # crossing, identical, colinear, parallel, end to end
+    u = np.stack((np.cos(th), np.sin(th)), -1)
+    d, t, s, w = segment_closest(p[:, 0], u[:, 0], h[:, 0], p[:, 1], u[:, 1], h[:, 1])
+    want = np.array([kernels.closest(*p[k, 0], *u[k, 0], h[k, 0], *p[k, 1], *u[k, 1], h[k, 1]) for k in range(n)])
+    got = np.concatenate((np.stack((d, t, s), axis=1), w), axis=1)
+    np.testing.assert_array_equal(got, want)
+    assert np.sum(d == 0.0) >= 2 and np.sum(d > 0.0) > n / 2
 
 def _proximity_layout(rng, n, layout):
     """Midpoints (n, 2): the paper's density, clusters with empty cells between, or exact ties."""
