@@ -25,7 +25,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from barswarm_env.snapshot import backend_name
+
 from .swarm_law import ExpertAdapter, ExpertSettings
+from .unicycle_kernel import robot_actions
+
+#: Fixed-point iterations of the held I/O linearisation (``held_io_linearisation``).
+HELD_ITERATIONS = 3
 
 
 def io_linearisation(p_dot_des, heading, offset: float):
@@ -37,7 +43,7 @@ def io_linearisation(p_dot_des, heading, offset: float):
     return q, w
 
 
-def held_io_linearisation(p_dot_des, heading, offset: float, dt: float, iterations: int = 3):
+def held_io_linearisation(p_dot_des, heading, offset: float, dt: float, iterations: int = HELD_ITERATIONS):
     """(q, w) which, held for ``dt``, move the control point by ``p_dot_des * dt`` on average.
 
     The env holds each command for a control period, during which the heading turns
@@ -78,7 +84,28 @@ def capped_feedforward(endpoint_velocity, max_speed: float):
 
 
 def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float, speed_share: float) -> np.ndarray:
-    """Normalised (N, 4) robot actions (q_A, w_A, q_B, w_B) that carry out body-frame ``bar_velocity``."""
+    """Normalised (N, 4) robot actions (q_A, w_A, q_B, w_B) that carry out body-frame ``bar_velocity``:
+    in one compiled call (``baselines.unicycle_kernel``) on the numba backend, else ``unicycle_actions_numpy``."""
+    if backend_name() != "numba":
+        return unicycle_actions_numpy(bar_velocity, obs, layout, config, k1, k2, speed_share)
+    n = len(obs)
+    params = (
+        k1, k2, speed_share * config.robot_max_speed, config.control_offset, config.dt, config.robot_max_speed,
+        config.robot_max_turn_rate,
+    )  # fmt: skip
+    out = np.empty((n, 4))
+    robot_actions(
+        np.ascontiguousarray(bar_velocity, dtype=float),
+        np.ascontiguousarray(obs[:, layout.own_half_length][:, 0], dtype=float),
+        np.ascontiguousarray(obs[:, layout.robot_offset], dtype=float).reshape(n, 2, 2),
+        np.ascontiguousarray(obs[:, layout.robot_heading], dtype=float).reshape(n, 2, 2),
+        np.array(params, dtype=float), HELD_ITERATIONS, out,
+    )  # fmt: skip
+    return out
+
+
+def unicycle_actions_numpy(bar_velocity, obs, layout, config, k1: float, k2: float, speed_share: float):
+    """``unicycle_actions`` in vectorised numpy (the reference the compiled one is checked against)."""
     h = obs[:, layout.own_half_length][:, 0].astype(float)
     offset = obs[:, layout.robot_offset].astype(float).reshape(-1, 2, 2)
     heading_sc = obs[:, layout.robot_heading].astype(float).reshape(-1, 2, 2)
