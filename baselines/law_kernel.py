@@ -180,8 +180,13 @@ def _closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, 
 
 
 @kernels.njit(cache=True, error_model="numpy")
-def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
+def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, law_only, d_out, rate_out):
     """Fill ``out`` (N, 3) with every bar's saturated, step-controlled, guarded body-frame velocity.
+
+    ``law_only``: stop after the law (``swarm_law.local_law``): ``out`` gets its velocity (before the law
+    gain, the saturation, the step-size control and the guard), ``d_out`` (N, K) its distances (inf in
+    empty slots) and ``rate_out`` (N, K, 3) the distances' gradients in the own pose (0 in empty slots);
+    otherwise they are not touched (pass empty arrays).
 
     ``obs`` (N, size) float64 (the numpy path's float64 reading of the env's float32 observations).
     ``fields``: ``ObservationLayout.kernel_fields``. ``law``: (attraction, repulsion, barrier offset,
@@ -251,6 +256,12 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out):
                 vy += force[k] * rate[1, k]
                 vw += force[k] * rate[2, k]
         vx, vy, vw = -vx, -vy, -vw + sign * pairwise_sum(terms, n_slots)
+        if law_only:
+            out[n, 0], out[n, 1], out[n, 2] = vx, vy, vw
+            for k in range(n_slots):
+                d_out[n, k] = d_law[k]
+                rate_out[n, k, 0], rate_out[n, k, 1], rate_out[n, k, 2] = rate[0, k], rate[1, k], rate[2, k]
+            continue
         vx, vy, vw = law_gain * vx, law_gain * vy, law_gain * vw
         # ---- saturation (``saturation_scale``)
         excess = max(math.sqrt(vx * vx + vy * vy) / max_speed, abs(vw) / max_turn)

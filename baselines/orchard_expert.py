@@ -40,7 +40,6 @@ from .swarm_law import (
     ExpertSettings,
     SwarmLawPolicy,
     guard_scale,
-    local_law,
     local_potential,
     neighbourhood,
     saturation_scale,
@@ -133,7 +132,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         h = nbh.h_i[..., 0]
         centres, radius, present = self.trunk_view(obs)
         goal = self.goal_offset(obs)
-        v_law, d, rate = local_law(nbh, cfg, settings)
+        v_law, d, rate = self.law_terms(obs)
         v_trunk, g, trunk_rate = self.trunk_terms(h[:, None], centres, radius, present)
         gain = self.adapter.law_gain(settings)
         velocity = gain * (v_law + v_trunk)  # the unicycle's slower law, as the expert's

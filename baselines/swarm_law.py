@@ -283,6 +283,8 @@ class SwarmLawPolicy:
         #: The law in one compiled loop over bars (``baselines.law_kernel``) when the env's backend is
         #: numba (``snapshot.backend_name``: unless BARSWARM_BACKEND=numpy), else the numpy reference.
         self.compiled = backend_name() == "numba"
+        #: ``law_velocities``' outputs of its law-only mode, which the whole expert does not use.
+        self._no_law_terms = (np.empty((0, self.config.n_slots)), np.empty((0, self.config.n_slots, 3)))
 
     def check_slots(self) -> bool:
         """Warn (once per policy) if a bar has more graph neighbours than observation slots; True if it did."""
@@ -331,9 +333,20 @@ class SwarmLawPolicy:
         if self.compiled:
             obs = np.asarray(obs, dtype=float)  # as the numpy path reads them (numba's float32 reads differ)
             out = np.empty((len(obs), 3))
-            law_velocities(obs, *self._law_kernel_args(), out)
+            law_velocities(obs, *self._law_kernel_args(), out, False, *self._no_law_terms)
             return out
         return self.body_velocity_numpy(obs)
+
+    def law_terms(self, obs: np.ndarray):
+        """``local_law`` on stacked observations (N, size): (velocity (N, 3), d (N, K), rate (N, K, 3)), in one
+        compiled call (``law_velocities``' law-only mode) when ``compiled``; empty slots' rates are then 0."""
+        if not self.compiled:
+            return local_law(neighbourhood(obs, self.layout), self.config, self.settings)
+        obs = np.asarray(obs, dtype=float)
+        n, k = len(obs), self.layout.n_slots
+        velocity, d, rate = np.empty((n, 3)), np.empty((n, k)), np.empty((n, k, 3))
+        law_velocities(obs, *self._law_kernel_args(), velocity, True, d, rate)
+        return velocity, d, rate
 
     def body_velocity_numpy(self, obs: np.ndarray) -> np.ndarray:
         """``body_velocity`` in vectorised numpy (the reference the compiled law is checked against)."""

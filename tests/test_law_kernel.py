@@ -59,3 +59,26 @@ def test_slot_potentials_are_the_scalar_potential(floor, mode):
         law_kernel._potential(d[j], dth[j] - rot, *law[:5], mode) if present[j] else 0.0 for j in range(k)
     ]
     np.testing.assert_array_equal(terms, want)
+
+
+@pytest.mark.parametrize("name", ["bar_n10_proximity_centreline", "orchard_aggregate_n10_proximity", "bar_n10_nematic"])
+def test_law_terms_are_local_law(name, monkeypatch):
+    """The law-only mode (what the orchard expert uses) gives ``swarm_law.local_law``'s velocity, distances
+    and, in present slots, rates, on recorded observations with empty slots among them."""
+    from baselines.swarm_law import local_law, neighbourhood
+    from tests.data import record_expert_actions as record
+
+    monkeypatch.setenv("BARSWARM_BACKEND", "numba")
+    env, policy = record.make_case(name)
+    empty = 0
+    for obs in np.load(record.OUT)[f"{name}/obs"]:
+        nbh = neighbourhood(obs, policy.layout)
+        want = local_law(nbh, policy.config, policy.settings)
+        got = policy.law_terms(obs)
+        np.testing.assert_allclose(got[0], want[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(got[1], want[1])
+        np.testing.assert_array_equal(got[2][nbh.present], want[2][nbh.present])
+        assert np.all(got[2][~nbh.present] == 0.0)
+        empty += int(np.sum(~nbh.present))
+    assert empty > 0 or "proximity" not in name  # the proximity cases have empty slots
+    env.close()
