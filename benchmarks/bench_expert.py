@@ -21,7 +21,8 @@ policy and step times over the compiled path's (both backends run), and ``target
 ratios this run measured, each with its bound and whether it is met. The compiled rows of the
 sized scenario also carry ``floor_us``: the library calls the compiled law cannot avoid, alone
 (``benchmarks.library_floor``), and ``floor_over_step``. ``--scenario orchard_aggregate`` (or
-``orchard_transit``) times the orchard expert on that preset with N bars instead. Never asserts.
+``orchard_transit``) times the orchard expert on that preset with N bars instead; ``--embodiment unicycle``
+the unicycle expert (the bar law and its conversion to robot actions). Never asserts.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ BACKENDS = ("numba", "numpy")
 #: ``--scenario`` choices: the sized paper simulation (the default), or an orchard preset at N bars
 #: (its own layout and observed slots; the expert is then ``OrchardExpertPolicy``).
 SCENARIOS = ("sized", "orchard_aggregate", "orchard_transit")
+EMBODIMENTS = ("bar", "unicycle")
 #: Issue 25's bounds on the ratios this script measures: (name, key in ``ratios`` or ``numpy_over_numba``, bound).
 TARGETS = (
     ("expert / step, N = 10 complete, compiled", "numba/n10", 1.0),
@@ -57,10 +59,10 @@ TARGETS = (
 )
 
 
-def env_kwargs(n: int, scenario: str) -> dict:
+def env_kwargs(n: int, scenario: str, embodiment: str = "bar") -> dict:
     """The env keywords of one row: ``sized_kwargs(n)``, or the orchard preset ``scenario`` with n bars."""
     base = sized_kwargs(n) if scenario == "sized" else {"scenario": scenario, "n_bars": n}
-    return {**base, "max_cycles": 10**9}
+    return {**base, "embodiment": embodiment, "max_cycles": 10**9}
 
 
 @contextlib.contextmanager
@@ -78,19 +80,27 @@ def backend(name: str):
 
 
 def bench_size(
-    n: int, steps: int, warmup: int = 5, policy_name: str = "expert", backend_name: str = "numba", scenario="sized"
+    n: int,
+    steps: int,
+    warmup: int = 5,
+    policy_name: str = "expert",
+    backend_name: str = "numba",
+    scenario="sized",
+    embodiment="bar",
 ) -> dict:
     with backend(backend_name):
-        env = barswarm_v0.parallel_env(**env_kwargs(n, scenario))
+        env = barswarm_v0.parallel_env(**env_kwargs(n, scenario, embodiment))
         policy = make_policy(policy_name, env, seed=0)
         plan, policy_time = record_plan(env, policy, lambda k, _: k < steps, time.process_time, warmup)
         env_time = replay_seconds(env, plan, time.process_time)
-        floor = library_floor_seconds(env, plan) if backend_name == "numba" and scenario == "sized" else None
+        floored = backend_name == "numba" and scenario == "sized" and embodiment == "bar"
+        floor = library_floor_seconds(env, plan) if floored else None
         env.close()
     extra = {} if floor is None else {"floor_us": 1e6 * floor / steps, "floor_over_step": floor / env_time}
     return {
         "n_bars": n,
         "scenario": scenario,
+        "embodiment": embodiment,
         "backend": backend_name,
         "slots": env.unwrapped.config.n_slots,
         "policy": policy_name,
@@ -132,7 +142,7 @@ def summary(rows) -> dict:
     targets = [
         {"ratio": name, "value": measured[key], "target": bound, "met": measured[key] <= bound}
         for name, key, bound in TARGETS
-        if key in measured and rows[0]["scenario"] == "sized"
+        if key in measured and (rows[0]["scenario"], rows[0]["embodiment"]) == ("sized", "bar")
     ]
     return {"ratios": ratios, "numpy_over_numba": paths, "targets": targets}
 
@@ -146,6 +156,7 @@ def main(argv=None) -> int:
         "--backends", default=None, help=f"comma-separated, from {','.join(BACKENDS)} (default: those installed)"
     )
     p.add_argument("--scenario", default="sized", help=f"one of {', '.join(SCENARIOS)} (default sized)")
+    p.add_argument("--embodiment", default="bar", help=f"one of {', '.join(EMBODIMENTS)} (default bar)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     try:
@@ -156,6 +167,8 @@ def main(argv=None) -> int:
             raise ValueError(f"--sizes {text!r} / --steps {steps} are invalid: need N >= 2 and steps >= 1")
         installed = BACKENDS if kernels.AVAILABLE else BACKENDS[1:]
         backends = installed if args.backends is None else tuple(args.backends.split(","))
+        if args.embodiment not in EMBODIMENTS:
+            raise ValueError(f"--embodiment {args.embodiment!r} is invalid: choose from {', '.join(EMBODIMENTS)}")
         if args.scenario not in SCENARIOS:
             raise ValueError(f"--scenario {args.scenario!r} is invalid: choose from {', '.join(SCENARIOS)}")
         if not backends or any(b not in installed for b in backends):
@@ -166,7 +179,7 @@ def main(argv=None) -> int:
     rows = []
     for n in sizes:
         for name in backends:
-            row = bench_size(n, steps, backend_name=name, scenario=args.scenario)
+            row = bench_size(n, steps, backend_name=name, scenario=args.scenario, embodiment=args.embodiment)
             rows.append(row)
             floor = f"  floor/step {row['floor_over_step']:5.2f}" if "floor_us" in row else ""
             print(

@@ -27,7 +27,9 @@ def test_bench_expert_writes_json(tmp_path):
     assert result["ratios"] == {f"numpy/n{r['n_bars']}": r["policy_over_step"] for r in result["rows"]}
 
 
-@pytest.mark.parametrize("bad", [["--sizes", "1"], ["--backends", "fortran"], ["--scenario", "moon"]])
+@pytest.mark.parametrize(
+    "bad", [["--sizes", "1"], ["--backends", "fortran"], ["--scenario", "moon"], ["--embodiment", "wheel"]]
+)
 def test_bench_expert_bad_arguments_are_one_line(bad):
     proc = subprocess.run(
         [sys.executable, "-m", "benchmarks.bench_expert", *bad],
@@ -73,8 +75,8 @@ def test_bench_expert_summary_ratios_and_targets():
     from benchmarks.bench_expert import summary
 
     def row(backend, n, policy, step):
-        return {"scenario": "sized", "backend": backend, "n_bars": n, "policy_us": policy, "step_us": step,
-                "policy_over_step": policy / step}  # fmt: skip
+        return {"scenario": "sized", "embodiment": "bar", "backend": backend, "n_bars": n, "policy_us": policy,
+                "step_us": step, "policy_over_step": policy / step}  # fmt: skip
 
     rows = [row("numba", 10, 50.0, 100.0), row("numpy", 10, 400.0, 300.0), row("numba", 100, 900.0, 1500.0)]
     out = summary(rows)
