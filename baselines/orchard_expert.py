@@ -35,6 +35,7 @@ from barswarm_env.scenarios.orchard import TRUNK
 
 from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
 from .orchard_kernel import orchard_step_scale
+from .orchard_kernel import trunk_terms as kernel_trunk_terms
 from .swarm_law import (
     ARMIJO,
     ExpertSettings,
@@ -103,8 +104,18 @@ class OrchardExpertPolicy(SwarmLawPolicy):
 
     # ------------------------------------------------------------ terms
     def trunk_terms(self, h, centres, radius, present):
-        """(velocity [N, 3], clearance [N, M] (inf in empty slots), rate [N, M, 3]) of the trunk barrier."""
+        """(velocity [N, 3], clearance [N, M] (inf in empty slots), rate [N, M, 3]) of the trunk barrier: in one
+        compiled call (``orchard_kernel.trunk_terms``) when ``compiled``."""
         cfg = self.config
+        if self.compiled:
+            n, m = present.shape
+            velocity, g, rate = np.empty((n, 3)), np.empty((n, m)), np.empty((n, m, 3))
+            kernel_trunk_terms(
+                np.ascontiguousarray(h[:, 0], dtype=float), np.ascontiguousarray(centres, dtype=float),
+                np.ascontiguousarray(radius, dtype=float), np.ascontiguousarray(present), self._orchard_args(None),
+                velocity, g, rate,
+            )  # fmt: skip
+            return velocity, g, rate
         pose = np.zeros(centres.shape[:-1] + (3,))
         d, grad = segment_disc_distance_grad(pose, h, centres, radius)
         g = np.where(present, d - cfg.contact_radius, np.inf)
@@ -218,6 +229,18 @@ class OrchardExpertPolicy(SwarmLawPolicy):
             todo = todo[~hit]
         return scale
 
+    def _orchard_args(self, goal) -> np.ndarray:
+        """``orchard`` of ``orchard_kernel.orchard_step_scale`` (and ``trunk_terms``); ``goal`` None: no goal."""
+        cfg = self.config
+        return np.array(
+            (
+                cfg.contact_radius, cfg.trunk_repulsion, self.reach, self.reach**2, cfg.clearance_floor,
+                float(goal is not None), cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_smoothing**2,
+                cfg.goal_lateral_weight,
+            ),
+            dtype=float,
+        )  # fmt: skip
+
     def _compiled_step_scale(self, nbh, velocity, centres, radius, present, goal):
         """``step_scale`` through ``orchard_kernel.orchard_step_scale`` (the same factors)."""
         cfg = self.config
@@ -225,14 +248,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         law = self._law_kernel_args()[2]
         has_goal = goal is not None
         offset, along = goal if has_goal else (np.zeros((n, 2)), np.zeros((n, 2)))
-        orchard = np.array(
-            (
-                cfg.contact_radius, cfg.trunk_repulsion, self.reach, self.reach**2, cfg.clearance_floor,
-                float(has_goal), cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_smoothing**2,
-                cfg.goal_lateral_weight,
-            ),
-            dtype=float,
-        )  # fmt: skip
+        orchard = self._orchard_args(goal)
         fields = (nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j, nbh.dtheta, nbh.present)
         out = np.empty(n)
         orchard_step_scale(

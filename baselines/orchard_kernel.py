@@ -90,3 +90,32 @@ def orchard_step_scale(velocity, nbh, trunks, goal, law, orchard, candidates, dt
             if value <= now - armijo * tau * dt * speed_sq:
                 out[n] = tau
                 break
+
+
+@kernels.njit(cache=True, error_model="numpy")
+def trunk_terms(h, centres, radius, present, orchard, velocity, clearance, rate):
+    """``OrchardExpertPolicy.trunk_terms`` for all bars in one call: fill ``velocity`` (N, 3) with the trunk
+    barrier's descent direction, ``clearance`` (N, M) with g (inf in empty slots) and ``rate`` (N, M, 3) with
+    the gradient of the distance in the own pose (``disc_distance.segment_disc_distance_grad`` of the bar
+    at rest, at the origin along (1, 0), in numpy's order of operations). ``orchard`` as in ``orchard_step_scale``.
+    """
+    contact, t_gain, reach, reach_sq, t_floor = orchard[0], orchard[1], orchard[2], orchard[3], orchard[4]
+    for n in range(present.shape[0]):
+        vx, vy, vw = 0.0, 0.0, 0.0
+        for m in range(present.shape[1]):
+            cx, cy = centres[n, m, 0], centres[n, m, 1]
+            t = min(max(cx * 1.0 + cy * 0.0, -h[n]), h[n])
+            ax, ay = (0.0 + t * 1.0) - cx, (0.0 + t * 0.0) - cy
+            gap = math.sqrt(ax * ax + ay * ay)
+            nx, ny = (ax / gap, ay / gap) if gap > 0.0 else (0.0, 0.0)
+            rate[n, m, 0], rate[n, m, 1], rate[n, m, 2] = nx, ny, t * (nx * -0.0 + ny * 1.0)
+            g = (gap - radius[n, m]) - contact if present[n, m] else np.inf
+            clearance[n, m] = g
+            slope = 0.0
+            if present[n, m] and g < reach:  # ``trunk_barrier``'s phi'(g), 0 from the reach on
+                gc = min(max(g, t_floor), reach)
+                slope = t_gain * (1.0 / reach_sq - 1.0 / (gc * gc))
+            vx += slope * rate[n, m, 0]
+            vy += slope * rate[n, m, 1]
+            vw += slope * rate[n, m, 2]
+        velocity[n, 0], velocity[n, 1], velocity[n, 2] = -vx, -vy, -vw
