@@ -34,6 +34,7 @@ from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard import TRUNK
 
 from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
+from .guard_kernel import formation_guarded, trunk_guard_scale
 from .orchard_kernel import orchard_step_scale
 from .orchard_kernel import trunk_terms as kernel_trunk_terms
 from .swarm_law import (
@@ -173,11 +174,18 @@ class OrchardExpertPolicy(SwarmLawPolicy):
             horizon, margin = self.guard_horizon, self.guard_margin
             factor = guard_scale(velocity, d, rate, cfg.contact_radius, horizon, settings.guard_fraction, margin)
             return velocity * factor[:, None]
-        credit = formation_credit(rate, common[:, :2], d - 2.0 * cfg.contact_radius, self.formation.share,
-                                  self.formation.margin)  # fmt: skip
-        guarded = formation_guard(
-            velocity, common, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction, credit
-        )  # keeping the common part whole can exceed the limits: scale down again (closes nothing faster)
+        if self.compiled:  # one call for all bars (``guard_kernel``)
+            guarded = np.empty(velocity.shape)
+            params = np.array((cfg.contact_radius, self.guard_horizon, settings.guard_fraction, self.formation.share,
+                               self.formation.margin))  # fmt: skip
+            formation_guarded(velocity, common, d, np.ascontiguousarray(rate), params, guarded)
+        else:
+            credit = formation_credit(rate, common[:, :2], d - 2.0 * cfg.contact_radius, self.formation.share,
+                                      self.formation.margin)  # fmt: skip
+            guarded = formation_guard(
+                velocity, common, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction, credit
+            )
+        # keeping the common part whole can exceed the limits: scale down again (closes nothing faster)
         return guarded * saturation_scale(guarded, cfg.max_speed, cfg.max_turn_rate)[:, None]
 
     def goal_split(self, nbh, goal):
@@ -191,6 +199,10 @@ class OrchardExpertPolicy(SwarmLawPolicy):
 
     def trunk_guard(self, velocity, g, rate):
         """Factor in (0, 1] per bar: no trunk clearance shrinks by more than guard_fraction of it over the horizon."""
+        if self.compiled:
+            out = np.empty(len(velocity))
+            trunk_guard_scale(velocity, g, rate, self.settings.guard_fraction, self.guard_horizon, out)
+            return out
         closing = -np.einsum("nmc,nc->nm", rate, velocity)
         allowed = self.settings.guard_fraction * np.maximum(g, 0.0) / self.guard_horizon
         with np.errstate(divide="ignore", invalid="ignore"):
