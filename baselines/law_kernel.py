@@ -294,3 +294,22 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
                     factor = min(factor, allowed / closing)
             vx, vy, vw = vx * factor, vy * factor, vw * factor
         out[n, 0], out[n, 1], out[n, 2] = vx, vy, vw
+
+
+def expert_velocities(obs, kernel_args) -> np.ndarray:
+    """``law_velocities`` for stacked observations (N, size): the whole expert's (N, 3) body-frame velocities.
+    ``kernel_args``: the arguments after the observations (``SwarmLawPolicy._law_kernel_args``)."""
+    obs = np.asarray(obs, dtype=float)  # as the numpy path reads them (numba's float32 reads differ)
+    out = np.empty((len(obs), 3))
+    law_velocities(obs, *kernel_args, out, False, np.empty((0, 0)), np.empty((0, 0, 3)))
+    return out
+
+
+def law_terms(obs, kernel_args):
+    """``law_velocities``' law-only mode for stacked observations (N, size): ``swarm_law.local_law``'s
+    (velocity (N, 3), d (N, K), rate (N, K, 3)), with 0 rates in empty slots."""
+    obs = np.asarray(obs, dtype=float)
+    n, k = len(obs), kernel_args[1]
+    out = (np.empty((n, 3)), np.empty((n, k)), np.empty((n, k, 3)))
+    law_velocities(obs, *kernel_args, out[0], True, out[1], out[2])
+    return out

@@ -257,7 +257,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         """``step_scale`` through ``orchard_kernel.orchard_step_scale`` (the same factors)."""
         cfg = self.config
         n = len(velocity)
-        law = self._law_kernel_args()[2]
+        law = self._law_kernel_args[2]
         has_goal = goal is not None
         offset, along = goal if has_goal else (np.zeros((n, 2)), np.zeros((n, 2)))
         orchard = self._orchard_args(goal)

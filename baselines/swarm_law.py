@@ -32,6 +32,7 @@ Beyond the paper, for imperfect sensing: a barrier floor and the robust option (
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import warnings
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ from barswarm_env.observations import NEIGHBOR
 from barswarm_env.snapshot import backend_name
 
 from .expert_kernels import closest_to_slots
-from .law_kernel import law_velocities
+from .law_kernel import expert_velocities, law_terms
 from .robust_sensing import law_barrier, overlap_normal, robust_guard_lag, sensing_margin
 
 
@@ -283,8 +284,6 @@ class SwarmLawPolicy:
         #: The law in one compiled loop over bars (``baselines.law_kernel``) when the env's backend is
         #: numba (``snapshot.backend_name``: unless BARSWARM_BACKEND=numpy), else the numpy reference.
         self.compiled = backend_name() == "numba"
-        #: ``law_velocities``' outputs of its law-only mode, which the whole expert does not use.
-        self._no_law_terms = (np.empty((0, self.config.n_slots)), np.empty((0, self.config.n_slots, 3)))
 
     def check_slots(self) -> bool:
         """Warn (once per policy) if a bar has more graph neighbours than observation slots; True if it did."""
@@ -305,48 +304,29 @@ class SwarmLawPolicy:
         )
         return True
 
+    @functools.cached_property
     def _law_kernel_args(self) -> tuple:
-        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring), built on
-        the first call (config and settings are frozen)."""
-        if getattr(self, "_kernel_args", None) is None:
-            self._kernel_args = self._build_law_kernel_args()
-        return self._kernel_args
-
-    def _build_law_kernel_args(self) -> tuple:
+        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring), built once."""
         cfg, settings = self.config, self.settings
-        law = (
-            cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
-            CONSENSUS_CODES[cfg.consensus], -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
-        )  # fmt: skip
+        law = (cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
+               CONSENSUS_CODES[cfg.consensus], -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings))
         limits = (cfg.max_speed, cfg.max_turn_rate, cfg.dt, ARMIJO)
-        guard = (
-            float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction,
-            self.guard_margin,
-        )  # fmt: skip
-        return (
-            self.layout.kernel_fields, self.layout.n_slots, np.array(law, dtype=float), np.array(limits, dtype=float),
-            np.asarray(settings.step_candidates, dtype=float), np.array(guard, dtype=float),
-        )  # fmt: skip
+        guard = (float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction,
+                 self.guard_margin)  # fmt: skip
+        arrays = (np.array(x, dtype=float) for x in (law, limits, settings.step_candidates, guard))
+        return (self.layout.kernel_fields, self.layout.n_slots, *arrays)
 
     def body_velocity(self, obs: np.ndarray) -> np.ndarray:
         """Saturated, guarded body-frame velocity (N, 3) for stacked observations (N, size)."""
         if self.compiled:
-            obs = np.asarray(obs, dtype=float)  # as the numpy path reads them (numba's float32 reads differ)
-            out = np.empty((len(obs), 3))
-            law_velocities(obs, *self._law_kernel_args(), out, False, *self._no_law_terms)
-            return out
+            return expert_velocities(obs, self._law_kernel_args)
         return self.body_velocity_numpy(obs)
 
     def law_terms(self, obs: np.ndarray):
-        """``local_law`` on stacked observations (N, size): (velocity (N, 3), d (N, K), rate (N, K, 3)), in one
-        compiled call (``law_velocities``' law-only mode) when ``compiled``; empty slots' rates are then 0."""
-        if not self.compiled:
-            return local_law(neighbourhood(obs, self.layout), self.config, self.settings)
-        obs = np.asarray(obs, dtype=float)
-        n, k = len(obs), self.layout.n_slots
-        velocity, d, rate = np.empty((n, 3)), np.empty((n, k)), np.empty((n, k, 3))
-        law_velocities(obs, *self._law_kernel_args(), velocity, True, d, rate)
-        return velocity, d, rate
+        """``local_law`` on stacked observations (N, size); compiled: ``law_kernel.law_terms`` (0 empty rates)."""
+        if self.compiled:
+            return law_terms(obs, self._law_kernel_args)
+        return local_law(neighbourhood(obs, self.layout), self.config, self.settings)
 
     def body_velocity_numpy(self, obs: np.ndarray) -> np.ndarray:
         """``body_velocity`` in vectorised numpy (the reference the compiled law is checked against)."""
