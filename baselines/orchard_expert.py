@@ -34,13 +34,14 @@ from barswarm_env.orchard_potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard import TRUNK
 
 from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
+from .guard_kernel import formation_guarded, trunk_guard_scale
 from .orchard_kernel import orchard_step_scale
+from .orchard_kernel import trunk_terms as kernel_trunk_terms
 from .swarm_law import (
     ARMIJO,
     ExpertSettings,
     SwarmLawPolicy,
     guard_scale,
-    local_law,
     local_potential,
     neighbourhood,
     saturation_scale,
@@ -104,8 +105,18 @@ class OrchardExpertPolicy(SwarmLawPolicy):
 
     # ------------------------------------------------------------ terms
     def trunk_terms(self, h, centres, radius, present):
-        """(velocity [N, 3], clearance [N, M] (inf in empty slots), rate [N, M, 3]) of the trunk barrier."""
+        """(velocity [N, 3], clearance [N, M] (inf in empty slots), rate [N, M, 3]) of the trunk barrier: in one
+        compiled call (``orchard_kernel.trunk_terms``) when ``compiled``."""
         cfg = self.config
+        if self.compiled:
+            n, m = present.shape
+            velocity, g, rate = np.empty((n, 3)), np.empty((n, m)), np.empty((n, m, 3))
+            kernel_trunk_terms(
+                np.ascontiguousarray(h[:, 0], dtype=float), np.ascontiguousarray(centres, dtype=float),
+                np.ascontiguousarray(radius, dtype=float), np.ascontiguousarray(present), self._orchard_args(None),
+                velocity, g, rate,
+            )  # fmt: skip
+            return velocity, g, rate
         pose = np.zeros(centres.shape[:-1] + (3,))
         d, grad = segment_disc_distance_grad(pose, h, centres, radius)
         g = np.where(present, d - cfg.contact_radius, np.inf)
@@ -133,7 +144,7 @@ class OrchardExpertPolicy(SwarmLawPolicy):
         h = nbh.h_i[..., 0]
         centres, radius, present = self.trunk_view(obs)
         goal = self.goal_offset(obs)
-        v_law, d, rate = local_law(nbh, cfg, settings)
+        v_law, d, rate = self.law_terms(obs)
         v_trunk, g, trunk_rate = self.trunk_terms(h[:, None], centres, radius, present)
         gain = self.adapter.law_gain(settings)
         velocity = gain * (v_law + v_trunk)  # the unicycle's slower law, as the expert's
@@ -163,11 +174,18 @@ class OrchardExpertPolicy(SwarmLawPolicy):
             horizon, margin = self.guard_horizon, self.guard_margin
             factor = guard_scale(velocity, d, rate, cfg.contact_radius, horizon, settings.guard_fraction, margin)
             return velocity * factor[:, None]
-        credit = formation_credit(rate, common[:, :2], d - 2.0 * cfg.contact_radius, self.formation.share,
-                                  self.formation.margin)  # fmt: skip
-        guarded = formation_guard(
-            velocity, common, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction, credit
-        )  # keeping the common part whole can exceed the limits: scale down again (closes nothing faster)
+        if self.compiled:  # one call for all bars (``guard_kernel``)
+            guarded = np.empty(velocity.shape)
+            params = np.array((cfg.contact_radius, self.guard_horizon, settings.guard_fraction, self.formation.share,
+                               self.formation.margin))  # fmt: skip
+            formation_guarded(velocity, common, d, np.ascontiguousarray(rate), params, guarded)
+        else:
+            credit = formation_credit(rate, common[:, :2], d - 2.0 * cfg.contact_radius, self.formation.share,
+                                      self.formation.margin)  # fmt: skip
+            guarded = formation_guard(
+                velocity, common, d, rate, cfg.contact_radius, self.guard_horizon, settings.guard_fraction, credit
+            )
+        # keeping the common part whole can exceed the limits: scale down again (closes nothing faster)
         return guarded * saturation_scale(guarded, cfg.max_speed, cfg.max_turn_rate)[:, None]
 
     def goal_split(self, nbh, goal):
@@ -181,6 +199,10 @@ class OrchardExpertPolicy(SwarmLawPolicy):
 
     def trunk_guard(self, velocity, g, rate):
         """Factor in (0, 1] per bar: no trunk clearance shrinks by more than guard_fraction of it over the horizon."""
+        if self.compiled:
+            out = np.empty(len(velocity))
+            trunk_guard_scale(velocity, g, rate, self.settings.guard_fraction, self.guard_horizon, out)
+            return out
         closing = -np.einsum("nmc,nc->nm", rate, velocity)
         allowed = self.settings.guard_fraction * np.maximum(g, 0.0) / self.guard_horizon
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -219,21 +241,26 @@ class OrchardExpertPolicy(SwarmLawPolicy):
             todo = todo[~hit]
         return scale
 
-    def _compiled_step_scale(self, nbh, velocity, centres, radius, present, goal):
-        """``step_scale`` through ``orchard_kernel.orchard_step_scale`` (the same factors)."""
+    def _orchard_args(self, goal) -> np.ndarray:
+        """``orchard`` of ``orchard_kernel.orchard_step_scale`` (and ``trunk_terms``); ``goal`` None: no goal."""
         cfg = self.config
-        n = len(velocity)
-        law = self._law_kernel_args()[2]
-        has_goal = goal is not None
-        offset, along = goal if has_goal else (np.zeros((n, 2)), np.zeros((n, 2)))
-        orchard = np.array(
+        return np.array(
             (
                 cfg.contact_radius, cfg.trunk_repulsion, self.reach, self.reach**2, cfg.clearance_floor,
-                float(has_goal), cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_smoothing**2,
+                float(goal is not None), cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_smoothing**2,
                 cfg.goal_lateral_weight,
             ),
             dtype=float,
         )  # fmt: skip
+
+    def _compiled_step_scale(self, nbh, velocity, centres, radius, present, goal):
+        """``step_scale`` through ``orchard_kernel.orchard_step_scale`` (the same factors)."""
+        cfg = self.config
+        n = len(velocity)
+        law = self._law_kernel_args[2]
+        has_goal = goal is not None
+        offset, along = goal if has_goal else (np.zeros((n, 2)), np.zeros((n, 2)))
+        orchard = self._orchard_args(goal)
         fields = (nbh.rel, nbh.u_j, nbh.h_i, nbh.h_j, nbh.dtheta, nbh.present)
         out = np.empty(n)
         orchard_step_scale(

@@ -32,6 +32,7 @@ Beyond the paper, for imperfect sensing: a barrier floor and the robust option (
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import warnings
 from dataclasses import dataclass
@@ -47,7 +48,7 @@ from barswarm_env.observations import NEIGHBOR
 from barswarm_env.snapshot import backend_name
 
 from .expert_kernels import closest_to_slots
-from .law_kernel import law_velocities
+from .law_kernel import expert_velocities, law_terms
 from .robust_sensing import law_barrier, overlap_normal, robust_guard_lag, sensing_margin
 
 
@@ -303,31 +304,29 @@ class SwarmLawPolicy:
         )
         return True
 
+    @functools.cached_property
     def _law_kernel_args(self) -> tuple:
-        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring)."""
+        """The arguments of ``law_kernel.law_velocities`` after the observations (see its docstring), built once."""
         cfg, settings = self.config, self.settings
-        law = (
-            cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
-            CONSENSUS_CODES[cfg.consensus], -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings),
-        )  # fmt: skip
+        law = (cfg.attraction, cfg.repulsion, *law_barrier(cfg, settings), cfg.consensus_gain,
+               CONSENSUS_CODES[cfg.consensus], -1.0 if settings.printed_sign else 1.0, self.adapter.law_gain(settings))
         limits = (cfg.max_speed, cfg.max_turn_rate, cfg.dt, ARMIJO)
-        guard = (
-            float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction,
-            self.guard_margin,
-        )  # fmt: skip
-        return (
-            self.layout.kernel_fields, self.layout.n_slots, np.array(law, dtype=float), np.array(limits, dtype=float),
-            np.asarray(settings.step_candidates, dtype=float), np.array(guard, dtype=float),
-        )  # fmt: skip
+        guard = (float(settings.clearance_guard), cfg.contact_radius, self.guard_horizon, settings.guard_fraction,
+                 self.guard_margin)  # fmt: skip
+        arrays = (np.array(x, dtype=float) for x in (law, limits, settings.step_candidates, guard))
+        return (self.layout.kernel_fields, self.layout.n_slots, *arrays)
 
     def body_velocity(self, obs: np.ndarray) -> np.ndarray:
         """Saturated, guarded body-frame velocity (N, 3) for stacked observations (N, size)."""
         if self.compiled:
-            obs = np.asarray(obs, dtype=float)  # as the numpy path reads them (numba's float32 reads differ)
-            out = np.empty((len(obs), 3))
-            law_velocities(obs, *self._law_kernel_args(), out)
-            return out
+            return expert_velocities(obs, self._law_kernel_args)
         return self.body_velocity_numpy(obs)
+
+    def law_terms(self, obs: np.ndarray):
+        """``local_law`` on stacked observations (N, size); compiled: ``law_kernel.law_terms`` (0 empty rates)."""
+        if self.compiled:
+            return law_terms(obs, self._law_kernel_args)
+        return local_law(neighbourhood(obs, self.layout), self.config, self.settings)
 
     def body_velocity_numpy(self, obs: np.ndarray) -> np.ndarray:
         """``body_velocity`` in vectorised numpy (the reference the compiled law is checked against)."""
@@ -351,7 +350,7 @@ class SwarmLawPolicy:
         if not agents:
             return {}
         self.check_slots()
-        obs = np.stack([observations[a] for a in agents])
+        obs = np.array([observations[a] for a in agents])  # (np.stack checks more, at twice the cost)
         act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
         return dict(zip(agents, act.astype(np.float32)))
 
