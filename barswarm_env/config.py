@@ -224,7 +224,7 @@ class BarSwarmConfig:
     robot_friction: float = field(default=0.7, metadata={"low": 0.0, "high": MAX_GAIN})
     #: unicycle: heading (rad) both robots of a bar start with, relative to the bar (pi/2: across it).
     robot_start_heading: float = field(default=0.5 * math.pi, metadata={"low": -math.pi, "high": math.pi})
-    # ---- orchard scenarios (barswarm_env/scenarios/orchard.py; docs/orchard.md) -----------------
+    # ---- orchard scenarios (barswarm_env/scenarios/orchard/scenario.py; docs/orchard.md) -----------------
     #: Tree rows (>= 2: at least one corridor), along x, row_spacing apart (m).
     orchard_rows: int = field(default=4, metadata={"int": True, "low": 2})
     trees_per_row: int = field(default=8, metadata={"int": True, "low": 1})

@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .disc_distance import segment_disc_distance
+from .scenarios.orchard.disc_distance import segment_disc_distance
 from .geometry import segment_closest
 from .observations import NEIGHBOR, ObservationLayout
 
@@ -130,7 +130,7 @@ class SensingModel:
 
     def _trunk_noise(self, out: np.ndarray, h_i: np.ndarray, rng: np.random.Generator) -> None:
         """Noise on every trunk slot's relative position; its distance recomputed from the noisy centre."""
-        from .scenarios.orchard import TRUNK  # the trunk slot's fields, defined with the orchard scenario
+        from .scenarios.orchard.scenario import TRUNK  # the trunk slot's fields, defined with the orchard scenario
 
         n = len(out)
         block = out[:, self.trunks].astype(float).reshape(n, -1, TRUNK.size)

@@ -7,8 +7,8 @@ its own observation only (decentralised), its local share of
 
 where J is the env's aggregation potential (the swarm law's part, ``baselines.swarm_law``),
 g_it = D_it - contact_radius the clearance from its body to trunk t, D_it the exact
-segment-to-disc distance (``barswarm_env.disc_distance``, whose gradient in the own pose is
-exact), phi the trunk barrier and psi the goal attraction of ``barswarm_env.orchard_potential``
+segment-to-disc distance (``barswarm_env.scenarios.orchard.disc_distance``, whose gradient in the own pose is
+exact), phi the trunk barrier and psi the goal attraction of ``barswarm_env.scenarios.orchard.potential``
 (the same terms the orchard reward pays). The trunks and the goal are read through the
 scenario's named observation slices (``scenario_slices["trunks"]``, ``["goal"]``).
 
@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from barswarm_env.disc_distance import segment_disc_distance, segment_disc_distance_grad
-from barswarm_env.orchard_potential import goal_potential, trunk_barrier
-from barswarm_env.scenarios.orchard import TRUNK
+from barswarm_env.scenarios.orchard.disc_distance import segment_disc_distance, segment_disc_distance_grad
+from barswarm_env.scenarios.orchard.potential import goal_potential, trunk_barrier
+from barswarm_env.scenarios.orchard.scenario import TRUNK
 
 from .formation_guard import FormationGuard, common_drift, formation_credit, formation_guard, saturate_drift
 from .orchard_kernel import orchard_step_scale

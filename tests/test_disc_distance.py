@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import shapely
 
-from barswarm_env.disc_distance import segment_disc_distance, segment_disc_distance_grad
+from barswarm_env.scenarios.orchard.disc_distance import segment_disc_distance, segment_disc_distance_grad
 from tests.shapely_oracle import bar_segment
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from barswarm_env import barswarm_v0, make_config
-from barswarm_env.scenarios.orchard import MAX_TRUNKS
+from barswarm_env.scenarios.orchard.scenario import MAX_TRUNKS
 
 
 def test_aggregation_with_one_tree_per_row_is_refused_and_two_trees_reset():

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import shapely
 
-from barswarm_env.orchard_layout import plant
+from barswarm_env.scenarios.orchard.layout import plant
 
 BASE = dict(n_rows=4, trees_per_row=8, row_spacing=3.0, tree_spacing=1.5, trunk_radius=0.1)
 

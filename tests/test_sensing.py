@@ -12,8 +12,8 @@ import pytest
 import shapely
 
 from barswarm_env import NEIGHBOR, BarSwarmConfig, barswarm_v0
-from barswarm_env.disc_distance import segment_disc_distance
-from barswarm_env.scenarios.orchard import TRUNK
+from barswarm_env.scenarios.orchard.disc_distance import segment_disc_distance
+from barswarm_env.scenarios.orchard.scenario import TRUNK
 from barswarm_env.sensing import OWN_LINEAR, OWN_OMEGA, SensingModel
 
 N = 10

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import shapely
 
-from barswarm_env.orchard_layout import plant
-from barswarm_env.trunk_sensing import TrunkIndex, nearest_trunks
+from barswarm_env.scenarios.orchard.layout import plant
+from barswarm_env.scenarios.orchard.trunk_sensing import TrunkIndex, nearest_trunks
 from tests.shapely_oracle import bar_segment
 
 TRUNK_RADIUS = 0.1

@@ -20,9 +20,9 @@ BUILTIN: dict[str, str] = {
     "random": "barswarm_env.scenarios.random",
     "paper_simulation": "barswarm_env.scenarios.paper_simulation",
     "paper_experiment": "barswarm_env.scenarios.paper_experiment",
-    "orchard": "barswarm_env.scenarios.orchard",
-    "orchard_aggregate": "barswarm_env.scenarios.orchard:OrchardAggregate",
-    "orchard_transit": "barswarm_env.scenarios.orchard:OrchardTransit",
+    "orchard": "barswarm_env.scenarios.orchard.scenario",
+    "orchard_aggregate": "barswarm_env.scenarios.orchard.scenario:OrchardAggregate",
+    "orchard_transit": "barswarm_env.scenarios.orchard.scenario:OrchardTransit",
 }
 
 _REGISTRY: dict[str, Any] = dict(BUILTIN)

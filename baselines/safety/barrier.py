@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from barswarm_env.disc_distance import segment_disc_distance_grad
+from barswarm_env.scenarios.orchard.disc_distance import segment_disc_distance_grad
 
 from ..expert_kernels import closest_to_slots
 from ..swarm_law import neighbourhood

@@ -91,7 +91,7 @@ class SafetyFilter:
         near = np.concatenate((obs[:, : lay.own_size], obs[:, lay.neighbors][:, : k * NEIGHBOR.size]), axis=1)
         out = neighbour_barriers(near, ObservationLayout(k, lay.body_fields), cfg.contact_radius, s.margin, s.rate)
         if self.trunk_slice is not None:
-            from barswarm_env.scenarios.orchard import TRUNK
+            from barswarm_env.scenarios.orchard.scenario import TRUNK
 
             block = obs[:, self.trunk_slice].reshape(len(obs), cfg.observed_trunks, TRUNK.size).astype(float)
             present = block[..., TRUNK.present][..., 0] > 0.5

@@ -1,6 +1,6 @@
 """Scenarios ``orchard``, ``orchard_aggregate`` and ``orchard_transit``: bars among rows of tree trunks.
 
-The trunks are discs of ``trunk_radius`` planted by ``barswarm_env.orchard_layout.plant``
+The trunks are discs of ``trunk_radius`` planted by ``barswarm_env.scenarios.orchard.layout.plant``
 (``orchard_rows`` rows along x, ``row_spacing`` apart, ``trees_per_row`` trees
 ``tree_spacing`` apart, jittered by ``trunk_jitter``, missing with ``gap_probability``, a
 ``headland`` of free space beyond both ends), drawn anew from the episode's generator at
@@ -22,7 +22,7 @@ transit ``goal``, the goal centre minus the midpoint in the agent's frame (2), a
 ``row_direction``, the rows' direction (+x of the world) in the agent's frame (2, a unit vector).
 
 Reward terms: the decrease since the last step of the agent's trunk barrier (its observed
-trunks) and goal attraction (``barswarm_env.orchard_potential``), times ``reward_scale``;
+trunks) and goal attraction (``barswarm_env.scenarios.orchard.potential``), times ``reward_scale``;
 the env adds them to the potential-share reward, which already subtracts
 ``collision_penalty`` per new bar-bar and bar-trunk contact.
 """
@@ -33,16 +33,16 @@ from typing import ClassVar
 
 import numpy as np
 
-from ..geometry import HALF_PI
-from ..orchard_layout import OrchardLayout, plant
-from ..orchard_potential import goal_potential, trunk_barrier
-from ..physics import ANGLE
-from ..snapshot import backend_name, pair_distance_extremes
-from ..trunk_kernel import trunk_slots
-from ..trunk_sensing import TrunkIndex, nearest_trunks
-from .base import Scenario
-from .spawn import place_one_by_one
-from .statics import StaticBodies, check_clear_of_statics
+from ...geometry import HALF_PI
+from ...physics import ANGLE
+from ...snapshot import backend_name, pair_distance_extremes
+from ..base import Scenario
+from ..spawn import place_one_by_one
+from ..statics import StaticBodies, check_clear_of_statics
+from .layout import OrchardLayout, plant
+from .potential import goal_potential, trunk_barrier
+from .trunk_kernel import trunk_slots
+from .trunk_sensing import TrunkIndex, nearest_trunks
 
 #: Candidate poses drawn at once by the orchard's spawn.
 _BATCH = 64

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from .kernels import njit
+from ...kernels import njit
 
 # Fields of a trunk slot, in scenarios.orchard.TRUNK order.
 _REL_X, _REL_Y, _RADIUS, _DIST, _PRESENT = range(5)
