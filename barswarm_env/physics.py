@@ -25,7 +25,7 @@ Bodies are added in a fixed order (all bars first), so pymunk's batch API
 returns bar k at row k. ``World`` holds what every embodiment shares: the space,
 contact bookkeeping, batch state I/O, and the one builder of a bar (``add_bar``) and of
 a velocity actuator (``add_actuator``). The embodiments' worlds (``embodiments.bar.BarWorld``,
-``unicycle_world.UnicycleWorld``) build on it; ``make_world`` picks the configured one
+``embodiments.unicycle.world.UnicycleWorld``) build on it; ``make_world`` picks the configured one
 from the embodiment registry.
 """
 
@@ -41,10 +41,13 @@ from .config import CORE_THICKNESS, BarSwarmConfig
 #: Not a setting: the contact guarantees (docs/physics-guarantees.md) assume contacts that do not
 #: bounce; a restitution above 0 would throw touching bars apart faster than they were driven.
 BAR_ELASTICITY = 0.0
-#: Collision categories: bars touch bars; robots (unicycle embodiment) touch robots.
-BAR_CATEGORY, ROBOT_CATEGORY = 0b01, 0b10
-#: A scenario's static bodies touch bars and robots (``World.add_static_bodies``).
+#: Collision category of the bars: bars touch bars. An embodiment's other bodies take another bit
+#: (the unicycle's robots: ``embodiments.unicycle.world.ROBOT_CATEGORY``).
+BAR_CATEGORY = 0b01
+#: A scenario's static bodies touch every agent body, whatever its category (``World.add_static_bodies``).
 STATIC_CATEGORY = 0b100
+#: What a static body's shape touches: every category but its own.
+STATIC_MASK = pymunk.ShapeFilter.ALL_MASKS() & ~STATIC_CATEGORY
 _FIELDS = batch.BodyFields
 _READ = _FIELDS.POSITION | _FIELDS.ANGLE | _FIELDS.VELOCITY | _FIELDS.ANGULAR_VELOCITY
 #: What a world's command buffer writes to every body (``batch.set_space_bodies``): (vx, vy, omega).
@@ -207,7 +210,7 @@ class World:
                 shape = pymunk.Segment(body, tuple(map(float, a)), tuple(map(float, b)), float(radius))
             shape.friction = self.config.bar_friction
             shape.elasticity = BAR_ELASTICITY
-            shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY, mask=BAR_CATEGORY | ROBOT_CATEGORY)
+            shape.filter = pymunk.ShapeFilter(categories=STATIC_CATEGORY, mask=STATIC_MASK)
             self.space.add(shape)
             self._shape_static[shape] = s
 

@@ -124,7 +124,7 @@ def _imports(path):
 def test_physics_and_unicycle_world_do_not_import_each_other_or_private_names():
     physics = _imports(ROOT / "barswarm_env" / "physics.py")
     assert not [m for m, _ in physics if "unicycle" in m]
-    for module, names in _imports(ROOT / "barswarm_env" / "unicycle_world.py"):
+    for module, names in _imports(ROOT / "barswarm_env" / "embodiments" / "unicycle" / "world.py"):
         assert not [n for n in names if n.startswith("_")], (module, names)
 
 
@@ -134,7 +134,7 @@ def test_config_lists_embodiments_without_importing_them():
 
     code = (
         "import sys; import barswarm_env.embodiments as e; import barswarm_env.config; "
-        "print(tuple(e.NAMES), 'barswarm_env.embodiments.unicycle' in sys.modules)"
+        "print(tuple(e.NAMES), 'barswarm_env.embodiments.unicycle.embodiment' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.split("(", 1)[1].strip() == "'bar', 'unicycle') False"

@@ -9,7 +9,7 @@ import pytest
 from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, render_test, seed_test
 
 from barswarm_env import barswarm_v0
-from barswarm_env.robots import spacing_error
+from barswarm_env.embodiments.unicycle.robots import spacing_error
 from baselines.policies import make_policy
 from baselines.unicycle import control_point_velocity, held_io_linearisation, io_linearisation
 

@@ -20,7 +20,7 @@ if TYPE_CHECKING:
 #: name -> module path (whose ``EMBODIMENT`` is the instance) or an ``Embodiment`` instance.
 _REGISTRY: dict[str, object] = {
     "bar": "barswarm_env.embodiments.bar",
-    "unicycle": "barswarm_env.embodiments.unicycle",
+    "unicycle": "barswarm_env.embodiments.unicycle.embodiment",
 }
 _LOADED: dict[str, Embodiment] = {}
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .observations import rotate_into
+from ...observations import rotate_into
 
 END_SIGNS = np.array([-1.0, 1.0])
 

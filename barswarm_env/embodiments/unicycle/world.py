@@ -22,8 +22,12 @@ import numpy as np
 import pymunk
 import pymunk.batch as batch
 
-from .config import BarSwarmConfig
-from .physics import ROBOT_CATEGORY, World
+from ...config import BarSwarmConfig
+from ...physics import World
+
+#: Collision category of the robots' discs (robots touch robots and static bodies, never bars): a bit
+#: the physics' own categories (``BAR_CATEGORY``, ``STATIC_CATEGORY``) do not use.
+ROBOT_CATEGORY = 0b10
 
 #: Robot A at end -1 (p - h u), robot B at end +1 (p + h u).
 END_SIGNS = (-1.0, 1.0)

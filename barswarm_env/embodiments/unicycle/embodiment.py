@@ -2,7 +2,7 @@
 
 Action ``(q_A, w_A, q_B, w_B)`` in [-1, 1]^4: linear and angular speed of the robot at
 end A, then of the robot at end B, scaled by ``robot_max_speed`` and
-``robot_max_turn_rate`` (the world: ``unicycle_world.UnicycleWorld``). Each agent also
+``robot_max_turn_rate`` (the world: ``world.UnicycleWorld``). Each agent also
 observes its robots (``robot_heading``, ``robot_offset``; ``robots.robot_observation``).
 Extras: ``robot_positions`` (N, 2, 2) control points and ``robot_poses`` (N, 2, 3) axle
 poses; metric ``pair_spacing_error``; the renderer draws the robots at ``robot_radius``.
@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import BarSwarmConfig
-from ..observations import INF, ObsField
-from ..robots import control_points, robot_observation, spacing_error
-from ..unicycle_world import UnicycleWorld
-from .base import Embodiment
+from ...config import BarSwarmConfig
+from ...observations import INF, ObsField
+from ..base import Embodiment
+from .robots import control_points, robot_observation, spacing_error
+from .world import UnicycleWorld
 
 
 def drive_commands(act: np.ndarray, config: BarSwarmConfig, drive: np.ndarray) -> bool:
