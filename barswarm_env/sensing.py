@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scenarios.orchard.disc_distance import segment_disc_distance
 from .geometry import segment_closest
 from .observations import NEIGHBOR, ObservationLayout
+from .scenarios.orchard.disc_distance import segment_disc_distance
 
 #: Config fields of the sensing models (each "perfect" at its default).
 SENSING_FIELDS = (
