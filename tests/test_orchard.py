@@ -7,8 +7,8 @@ import shapely
 
 from barswarm_env import barswarm_v0, kernels
 from barswarm_env.config import BarSwarmConfig
-from barswarm_env.scenarios.orchard.potential import goal_potential, trunk_barrier
 from barswarm_env.render import STATIC_BODY_COLOUR
+from barswarm_env.scenarios.orchard.potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard.scenario import GOAL_COLOUR, TRUNK
 from tests.optional import require
 from tests.pettingzoo_suites import run_pettingzoo_suites
