@@ -6,7 +6,8 @@ observation slices and the geometry are re-exported here.
 
 from . import barswarm_v0  # noqa: E402  (after the classes it wraps)
 from .actions import ActionOutOfBoundsWarning
-from .config import BarSwarmConfig, make_config
+from .config import BarSwarmConfig
+from .construction import make_config
 from .env import BarSwarmParallelEnv
 from .errors import ResetNeeded
 from .observations import NEIGHBOR, ObservationLayout

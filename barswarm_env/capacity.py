@@ -12,7 +12,8 @@ aggregate the swarm is driven to: parallel bars touching side by side, one per
 the estimate is meant to be an upper bound within a small factor.
 
 ``check_fits(config)`` raises ``ValueError`` when the estimate exceeds
-``MEMORY_FRACTION`` of the machine's physical memory.
+``MEMORY_FRACTION`` of the machine's physical memory. It is a property of the machine, not of
+the config: the env's constructor calls it, before it allocates anything per bar.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # no runtime import: config validation may call check_fits
+if TYPE_CHECKING:
     from .config import BarSwarmConfig
 
 #: check_fits refuses a config whose estimate exceeds this fraction of physical memory

@@ -1,22 +1,17 @@
 """BarSwarmConfig: every tunable number of the environment, with its default, once.
 
-This file is longer than 400 lines because every field is here with its default and the
-comment that says what it means (the one place of every default); field validation lives
-in ``field_checks`` and the scenario presets with their scenarios.
+A leaf of data and field checks: this module imports nothing of the package but
+``field_checks`` and ``consensus``'s table of mode names, so any module may import it.
 
-The dataclass is frozen and validated at construction: a bad value raises
-``ValueError`` (or ``TypeError`` for a wrong type) naming the field, the value
-and what is allowed.
-
-There is one construction path, whatever the entry point (``BarSwarmConfig(...)``,
-``make_config(...)``, ``parallel_env(**kwargs)``, ``parallel_env(config=cfg, **kwargs)``,
-``cfg.replace(...)``): the fields the caller gives win, the others come from the
-scenario preset (the scenario's ``preset`` and ``embodiment_presets``, see
-``barswarm_env.scenarios``; viewed here as ``SCENARIO_PRESETS`` and ``EMBODIMENT_PRESETS``), then from the
-field defaults; unknown names are refused with the closest field name. A config
-remembers which fields were given, so ``cfg.replace(scenario=...)`` re-applies the
-new preset to every field the caller never set. (``dataclasses.replace`` copies
-every value verbatim, as it does for any dataclass: use ``cfg.replace``.)
+The dataclass is frozen. ``BarSwarmConfig(...)`` itself checks every field (``field_checks``)
+and the relations between fields that need nothing but the config: a bad value raises
+``ValueError`` (or ``TypeError`` for a wrong type) naming the field, the value and what is
+allowed. The scenario presets, the scenario's own parameters (``scenario_params``) and the
+checks that need the scenario and embodiment plug-ins are the construction layer's
+(``barswarm_env.construction``): every public path builds through it (``make_config(...)``,
+``parallel_env(**kwargs)``, ``parallel_env(config=cfg, **kwargs)``, ``cfg.replace(...)``,
+``make_config(**saved_config_json)``), and only a config built there knows its embodiment
+(``embodiment_model`` and what derives from it). See ``BarSwarmConfig``.
 """
 
 from __future__ import annotations
@@ -24,79 +19,23 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from . import embodiments
-from .capacity import check_fits
 from .consensus import NAMES as CONSENSUS_MODES
 from .field_checks import check_field as _check_field
 from .field_checks import positive as _positive
-from .scenarios.registry import scenario_class, scenario_names
 
 TOPOLOGIES = ("complete", "ring", "random", "proximity")
-#: The registered embodiments (``barswarm_env.embodiments``), a live view: one registered later is a choice too.
-EMBODIMENTS = embodiments.NAMES
 REWARD_MODES = ("potential", "global")
 #: What the potential's barrier b / (.) acts on: the centreline segment distance d
 #: (the paper's printed J, for infinitely thin bars) or the clearance d - 2 contact_radius.
 BARRIERS = ("centreline", "clearance")
-
-
-# ---- scenario presets (the scenario plug-in, barswarm_env/scenarios) -------------------------
-class _ScenarioChoices:
-    """The registered scenario names, read at every check (a scenario registered later is accepted)."""
-
-    def __iter__(self):
-        return iter(scenario_names())
-
-    def __contains__(self, name) -> bool:
-        return name in scenario_names()
-
-    def __len__(self) -> int:
-        return len(scenario_names())
-
-    def __repr__(self) -> str:
-        return repr(scenario_names())
-
-
-class _PresetView(Mapping):
-    """Read-only view of the scenarios' presets, loaded from the registry on access.
-
-    ``SCENARIO_PRESETS[name]``: the scenario's config overrides; ``EMBODIMENT_PRESETS[(name,
-    embodiment)]``: its further overrides for one embodiment. Both live in the scenario's module.
-    """
-
-    def __init__(self, per_embodiment: bool):
-        self._per_embodiment = per_embodiment
-
-    def _items(self) -> dict:
-        if not self._per_embodiment:
-            return {name: dict(scenario_class(name).preset) for name in scenario_names()}
-        return {
-            (name, embodiment): dict(overrides)
-            for name in scenario_names()
-            for embodiment, overrides in scenario_class(name).embodiment_presets.items()
-        }
-
-    def __getitem__(self, key):
-        return self._items()[key]
-
-    def __iter__(self):
-        return iter(scenario_names()) if not self._per_embodiment else iter(self._items())
-
-    def __len__(self) -> int:
-        return len(self._items())
-
-
-#: Scenario presets: overrides applied before the caller's keywords (defined by each scenario).
-SCENARIO_PRESETS: Mapping[str, dict[str, Any]] = _PresetView(per_embodiment=False)
-#: Further overrides of a scenario's preset for one embodiment, keyed (scenario, embodiment).
-EMBODIMENT_PRESETS: Mapping[tuple[str, str], dict[str, Any]] = _PresetView(per_embodiment=True)
-# ---- end of scenario presets --------------------------------------------------------------
+#: Metadata of the two fields that name a plug-in: a registered name (a str here; the
+#: construction layer checks it against its registry).
+PLUGIN_NAME = {"name": True}
 
 
 #: Upper bound of the potential's gains (and of the reward's scale and penalty): far above any
@@ -129,11 +68,30 @@ ROUNDING_ULPS = 64
 CORE_THICKNESS = 1e-6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class BarSwarmConfig:
-    """Resolved configuration of one barswarm environment (units: m, s, rad, kg, N)."""
+    """Configuration of one barswarm environment (units: m, s, rad, kg, N).
 
-    scenario: str = field(default="random", metadata={"choices": _ScenarioChoices()})
+    Build one with ``make_config(**fields)`` (or let ``parallel_env(**fields)`` do it): the
+    fields the caller gives win, the others come from the scenario's preset (its ``preset`` and
+    ``embodiment_presets``, ``barswarm_env.scenarios``), then from the field defaults; the
+    scenario's own parameters (the orchard's rows and trunks, ``scenario_params``) are given as
+    keywords like the fields; unknown names are refused with the closest name; the plug-ins'
+    checks run (``barswarm_env.construction``). Such a config remembers which fields were
+    given, so ``cfg.replace(scenario=...)`` re-applies the new preset to every field the caller
+    never set. ``dataclasses.replace`` copies every value verbatim, as it does for any dataclass.
+
+    ``BarSwarmConfig(**fields)`` called directly is the bare dataclass: the given fields, the
+    defaults for the others, every field checked and the relations that need nothing but these
+    fields (thickness against length, travel per physics step, spawn gap, failures, delays); no
+    preset is applied, no scenario parameter accepted and no plug-in consulted, and its
+    ``embodiment_model`` (with what derives from it: ``thinnest_radius``, ``contact_radius``,
+    ``actuator_pushes``, ``collision_slop``, ``barrier_offset``) raises ``TypeError``. It
+    remembers its given fields too: ``parallel_env(config=bare, **kwargs)`` builds the full
+    config from them (presets filling the rest), and ``bare.replace(...)`` is bare again.
+    """
+
+    scenario: str = field(default="random", metadata=PLUGIN_NAME)
     n_bars: int = field(default=10, metadata={"int": True, "low": 2})
     half_length: float | tuple[float, ...] = field(default=0.3325, metadata={"per_bar": True})
     bar_radius: float = field(default=0.02, metadata=_positive())
@@ -149,7 +107,7 @@ class BarSwarmConfig:
     topology: str = field(default="complete", metadata={"choices": TOPOLOGIES})
     interaction_radius: float = field(default=1.0, metadata=_positive())
     edge_probability: float = field(default=0.3, metadata={"low": 0.0, "high": 1.0})
-    embodiment: str = field(default="bar", metadata={"choices": EMBODIMENTS})
+    embodiment: str = field(default="bar", metadata=PLUGIN_NAME)
     max_speed: float = field(default=0.5, metadata=_positive())
     max_turn_rate: float = field(default=1.5, metadata=_positive())
     max_force: float = field(default=20.0, metadata=_positive())
@@ -224,33 +182,6 @@ class BarSwarmConfig:
     robot_friction: float = field(default=0.7, metadata={"low": 0.0, "high": MAX_GAIN})
     #: unicycle: heading (rad) both robots of a bar start with, relative to the bar (pi/2: across it).
     robot_start_heading: float = field(default=0.5 * math.pi, metadata={"low": -math.pi, "high": math.pi})
-    # ---- orchard scenarios (barswarm_env/scenarios/orchard/scenario.py; docs/orchard.md) -----------------
-    #: Tree rows (>= 2: at least one corridor), along x, row_spacing apart (m).
-    orchard_rows: int = field(default=4, metadata={"int": True, "low": 2})
-    trees_per_row: int = field(default=8, metadata={"int": True, "low": 1})
-    row_spacing: float = field(default=3.0, metadata=_positive())
-    tree_spacing: float = field(default=1.5, metadata=_positive())
-    trunk_radius: float = field(default=0.1, metadata=_positive())
-    #: Uniform jitter of every trunk's x and y (m), drawn per episode.
-    trunk_jitter: float = field(default=0.05, metadata={"low": 0.0})
-    #: Probability that a tree is missing, drawn per episode.
-    gap_probability: float = field(default=0.0, metadata={"low": 0.0, "high": 0.9})
-    #: Length (m) of the free strip beyond both ends of the rows.
-    headland: float = field(default=3.0, metadata=_positive())
-    #: Trunk slots in each observation (nearest first) and how far (m) from its segment a bar senses trunks.
-    observed_trunks: int = field(default=4, metadata={"int": True, "low": 1})
-    trunk_sensing_radius: float = field(default=1.0, metadata=_positive())
-    #: Gain of the trunk barrier in the reward and the orchard expert (0: no trunk term).
-    trunk_repulsion: float = field(default=0.05, metadata={"low": 0.0, "high": MAX_GAIN})
-    #: orchard_transit: radius (m) of the goal disc at the centre of the east headland.
-    goal_radius: float = field(default=1.5, metadata=_positive())
-    #: orchard_transit: gain (m/s at most) and smoothing length (m) of the goal attraction.
-    goal_attraction: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
-    goal_smoothing: float = field(default=0.5, metadata=_positive())
-    #: orchard_transit: weight of the offset across the rows in the goal attraction (lines the swarm up
-    #: with the goal's corridor before it enters the rows).
-    goal_lateral_weight: float = field(default=3.0, metadata=_positive(high=MAX_GAIN))
-    # ---- end of orchard scenarios ---------------------------------------------------------------
     # ---- imperfect sensing and actuation (barswarm_env/sensing.py, actuation.py; docs/imperfections.md) --
     # Every default is "perfect": 0 (or False) turns the model off and draws no random number.
     #: Std (m) of additive Gaussian noise on each observed neighbour's (and trunk's) relative
@@ -285,17 +216,54 @@ class BarSwarmConfig:
     #: Probability that each live bar fails at the start of each step.
     failure_rate: float = field(default=0.0, metadata={"low": 0.0, "high": 1.0})
     # ---- end of imperfect sensing and actuation -------------------------------------------------
+    #: The scenario's own parameters (a frozen dataclass declared by the scenario, ``Scenario.params``,
+    #: e.g. ``OrchardParams``), or None for a scenario without any. Each of its fields reads as an
+    #: attribute of the config (``cfg.trunk_radius``) and is given and saved flat, like a field.
+    scenario_params: Any = field(default=None, metadata={"params": True})
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """The bare config: the given fields (positional in field order, or by keyword), the defaults for the rest."""
+        fields = dataclasses.fields(self)
+        if len(args) > len(fields):
+            raise TypeError(f"BarSwarmConfig takes at most {len(fields)} positional fields, got {len(args)}")
+        positional = {f.name: value for f, value in zip(fields, args)}
+        twice = sorted(set(positional) & set(kwargs))
+        if twice:
+            raise TypeError(f"config field {twice[0]!r} given twice (positionally and by keyword)")
+        given = {**positional, **kwargs}
+        check_names(given, tuple(f.name for f in fields))
+        for f in fields:
+            object.__setattr__(self, f.name, given[f.name] if f.name in given else f.default)
+        object.__setattr__(self, "_given", frozenset(given))
+        self.__post_init__()
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             object.__setattr__(self, f.name, _check_field(f, getattr(self, f.name), self))
         self._check_relations()
 
+    def __getattr__(self, name: str) -> Any:
+        """The scenario's parameters read as the config's own attributes (only called when no field matches)."""
+        params = self.__dict__.get("scenario_params")
+        if not name.startswith("__") and params is not None and name in params.__dataclass_fields__:
+            return getattr(params, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
     # ------------------------------------------------------------------ derived
     @property
     def half_lengths(self) -> np.ndarray:
         """Half length of every bar, shape (n_bars,)."""
         return np.broadcast_to(np.asarray(self.half_length, dtype=float), (self.n_bars,)).copy()
+
+    @property
+    def shortest_half_length(self) -> float:
+        """min(half_length) over the bars, without a per-bar copy (a huge n_bars is refused by the memory check)."""
+        return float(np.min(np.asarray(self.half_length, dtype=float)))
+
+    @property
+    def longest_half_length(self) -> float:
+        """max(half_length) over the bars, without a per-bar copy."""
+        return float(np.max(np.asarray(self.half_length, dtype=float)))
 
     @property
     def n_slots(self) -> int:
@@ -314,17 +282,22 @@ class BarSwarmConfig:
         Forward and sideways actions are clipped one by one, so a diagonal command
         moves the midpoint at sqrt(2) * max_speed.
         """
-        return math.sqrt(2.0) * self.max_speed + self.max_turn_rate * float(np.max(self.half_lengths))
+        return math.sqrt(2.0) * self.max_speed + self.max_turn_rate * self.longest_half_length
 
     def replace(self, **changes: Any) -> BarSwarmConfig:
-        """A new config with ``changes`` applied to the fields this one was given; presets fill the rest."""
-        given = {name: getattr(self, name) for name in getattr(self, "_given", FIELD_NAMES)}
-        return BarSwarmConfig(**{**given, **changes})
+        """A new config with ``changes`` applied to the fields this one was given; presets fill the rest.
+
+        Built the way this one was: through the construction layer (``make_config``), or bare.
+        """
+        given = {name: getattr(self, name) for name in self.given_fields}
+        build = self.__dict__.get("_build", BarSwarmConfig)
+        return build(**{**given, **changes})
 
     @property
     def given_fields(self) -> frozenset[str]:
-        """Names of the fields the caller set (the others come from the scenario preset or the defaults)."""
-        return getattr(self, "_given", frozenset(FIELD_NAMES))
+        """Names of the fields (and scenario parameters) the caller set; the others come from the
+        scenario preset or the defaults. A bare config was given all its fields."""
+        return self.__dict__.get("_given", frozenset(FIELD_NAMES))
 
     @property
     def collision_slop(self) -> float:
@@ -343,7 +316,7 @@ class BarSwarmConfig:
         N bars of length 2 h and thickness 2 r pressed together cover N * 4 h r, a disc of radius
         sqrt(4 N h r / pi), which is sqrt(N h / (pi r)) thicknesses (h: the longest half length).
         """
-        return math.sqrt(self.n_bars * float(np.max(self.half_lengths)) / (math.pi * self.bar_radius))
+        return math.sqrt(self.n_bars * self.longest_half_length / (math.pi * self.bar_radius))
 
     @property
     def contact_iterations(self) -> int:
@@ -353,8 +326,15 @@ class BarSwarmConfig:
 
     @property
     def embodiment_model(self):
-        """The registered ``barswarm_env.embodiments`` plug-in named by ``embodiment``."""
-        return embodiments.get(self.embodiment)
+        """The registered ``barswarm_env.embodiments`` plug-in named by ``embodiment`` (set by ``make_config``)."""
+        found = self.__dict__.get("_embodiment")
+        if found is None:
+            raise TypeError(
+                f"this config of embodiment={self.embodiment!r} was built by BarSwarmConfig(...) directly, which "
+                "checks the fields only: build it with make_config(...) (or parallel_env(config=...)) to use its "
+                "embodiment"
+            )
+        return found
 
     @property
     def thinnest_radius(self) -> float:
@@ -401,18 +381,20 @@ class BarSwarmConfig:
         return 2.0 * self.contact_radius if self.barrier == "clearance" else 0.0
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON form (round-trips through ``make_config(**d)``)."""
-        d = dataclasses.asdict(self)
+        """Plain-JSON form (round-trips through ``make_config(**d)``): every field, and the scenario's
+        parameters flat beside them (a saved run's ``config.json``). Runs saved before the orchard
+        owned its parameters hold every orchard parameter flat whatever the scenario; they load too."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "scenario_params"}
+        if self.scenario_params is not None:
+            d.update(dataclasses.asdict(self.scenario_params))
         if isinstance(d["half_length"], tuple):
             d["half_length"] = list(d["half_length"])
         return d
 
     # --------------------------------------------------------------- relations
     def _check_relations(self) -> None:
-        # first, before anything allocates per bar: the topology's memory (N^2 pairs for complete
-        # and random graphs, O(N) otherwise) must fit, so a huge n_bars is one clear ValueError
-        check_fits(self)
-        h_min = float(np.min(self.half_lengths))
+        """The relations between fields that need nothing but the fields (``construction`` checks the rest)."""
+        h_min = self.shortest_half_length
         if self.bar_radius >= h_min:
             raise ValueError(
                 f"bar_radius={self.bar_radius!r} is invalid: must be smaller than the shortest half_length ({h_min!r})"
@@ -453,30 +435,6 @@ class BarSwarmConfig:
             raise ValueError(
                 f"failure_count={self.failure_count!r} is invalid with n_bars={self.n_bars!r}: must be at most n_bars"
             )
-        if self.wheel_slip > 0 and not self.embodiment_model.slip_groups:
-            raise ValueError(
-                f"wheel_slip={self.wheel_slip!r} is invalid with embodiment={self.embodiment!r}: it has no "
-                "wheeled carriers; use embodiment='unicycle' or wheel_slip=0"
-            )
-        # Contact solver: the solver's iterations leak part of a saturated actuator's push into
-        # the contact each physics step; bounded, the leak stays well inside a body's thickness.
-        for name, push in self.actuator_pushes().items():
-            if push > self.actuator_push:
-                mass = "robot_mass, bar_mass" if name.startswith("robot") else "bar_mass"
-                raise ValueError(
-                    f"{name}={getattr(self, name)!r} is invalid with {mass}, dt={self.dt!r}, "
-                    f"substeps={self.substeps!r}: saturated, it could push its body {push:.4g} times "
-                    f"the thinnest radius {self.thinnest_radius!r} m per physics step, more than "
-                    f"actuator_push={self.actuator_push!r}, and would push bars through each other; "
-                    f"need force * (dt / substeps)**2 / moved mass <= actuator_push * thinnest radius "
-                    "(lower it, or raise substeps or the mass; see BarSwarmConfig.actuator_pushes)"
-                )
-        self.embodiment_model.check_config(self)  # the body's own rules (unicycle: the robots' travel)
-        if self.barrier == "clearance" and self.spawn_gap <= self.barrier_offset + self.clearance_floor:
-            raise ValueError(
-                f"spawn_gap={self.spawn_gap!r} is invalid with barrier='clearance': must exceed "
-                f"2 * contact_radius + clearance_floor = {self.barrier_offset + self.clearance_floor!r}"
-            )
         if self.bar_radius <= CORE_THICKNESS:
             raise ValueError(
                 f"bar_radius={self.bar_radius!r} is invalid: must be larger than the collision core's "
@@ -493,7 +451,6 @@ class BarSwarmConfig:
                 f"max_position = {self.max_position:.6g} m (where float64 still resolves start_margin and "
                 "one physics step), so spawn_size must be <= 2 * max_position"
             )
-        scenario_class(self.scenario).check_config(self)  # the scenario's own rules (the orchard's layout)
         if self.spawn_connected and self.topology == "proximity" and self.spawn_gap >= self.interaction_radius:
             raise ValueError(
                 f"spawn_connected=True needs spawn_gap={self.spawn_gap!r} < interaction_radius="
@@ -503,43 +460,13 @@ class BarSwarmConfig:
 
 
 FIELD_NAMES = tuple(f.name for f in dataclasses.fields(BarSwarmConfig))
-_FIELDS = {f.name: f for f in dataclasses.fields(BarSwarmConfig)}
-_dataclass_init = BarSwarmConfig.__init__
 
 
-def _init(self: BarSwarmConfig, *args: Any, **kwargs: Any) -> None:
-    """Every construction: the caller's fields, then the scenario preset, then the defaults."""
-    if len(args) > len(FIELD_NAMES):
-        raise TypeError(f"BarSwarmConfig takes at most {len(FIELD_NAMES)} positional fields, got {len(args)}")
-    positional = dict(zip(FIELD_NAMES, args))
-    twice = sorted(set(positional) & set(kwargs))
-    if twice:
-        raise TypeError(f"config field {twice[0]!r} given twice (positionally and by keyword)")
-    given = {**positional, **kwargs}
-    _check_names(given)
-    preset = {}
-    for name in ("scenario", "embodiment"):  # the two fields that select presets are checked first
-        if name in given:
-            _check_field(_FIELDS[name], given[name], None)
-    scenario = given.get("scenario", _FIELDS["scenario"].default)
-    embodiment = given.get("embodiment", _FIELDS["embodiment"].default)
-    preset = scenario_class(scenario).presets_for(embodiment)  # the scenario plug-in's overrides
-    _dataclass_init(self, **{**preset, **given})
-    object.__setattr__(self, "_given", frozenset(given))
-
-
-BarSwarmConfig.__init__ = _init
-
-
-def _check_names(given: dict[str, Any]) -> None:
-    unknown = [k for k in given if k not in FIELD_NAMES]
+def check_names(given: dict[str, Any], known: tuple[str, ...]) -> None:
+    """``TypeError`` for the first name of ``given`` not in ``known``, with the closest known name."""
+    unknown = [k for k in given if k not in known]
     if unknown:
         key = unknown[0]
-        close = difflib.get_close_matches(str(key), FIELD_NAMES, n=1)
+        close = difflib.get_close_matches(str(key), known, n=1)
         hint = f"; did you mean {close[0]!r}?" if close else ""
-        raise TypeError(f"unknown config field {key!r}{hint} Known fields: {', '.join(FIELD_NAMES)}")
-
-
-def make_config(**kwargs: Any) -> BarSwarmConfig:
-    """Build a config from keywords (the same as ``BarSwarmConfig(**kwargs)``)."""
-    return BarSwarmConfig(**kwargs)
+        raise TypeError(f"unknown config field {key!r}{hint} Known fields: {', '.join(known)}")

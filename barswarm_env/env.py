@@ -18,7 +18,9 @@ from pettingzoo import ParallelEnv
 from . import embodiments, graph
 from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_bounds
 from .actuation import ActuationModel
-from .config import BarSwarmConfig, make_config
+from .capacity import check_fits
+from .config import BarSwarmConfig
+from .construction import build_config
 from .errors import ResetNeeded
 from .failures import FailureModel
 from .observations import state_space
@@ -147,9 +149,8 @@ class BarSwarmParallelEnv(SwarmViews, ParallelEnv, EzPickle):
 
     def __init__(self, render_mode: str | None = None, config: BarSwarmConfig | None = None, **kwargs):
         EzPickle.__init__(self, render_mode=render_mode, config=config, **kwargs)
-        if config is not None and not isinstance(config, BarSwarmConfig):
-            raise TypeError(f"config must be a BarSwarmConfig, got {type(config).__name__}")
-        self.config = config.replace(**kwargs) if config is not None else make_config(**kwargs)
+        self.config = build_config(config, **kwargs)
+        check_fits(self.config)  # the memory one step needs must fit, before anything is allocated per bar
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode={render_mode!r} is invalid: must be None or one of {self.metadata['render_modes']}"

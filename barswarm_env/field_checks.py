@@ -1,6 +1,8 @@
 """Validation of one config field from its ``dataclasses.field`` metadata.
 
-A field's metadata says what it accepts: ``choices`` (a str among them), ``bool``,
+A field's metadata says what it accepts: ``choices`` (a str among them), ``name`` (a str:
+a plug-in's registered name, checked against its registry by ``check_choice`` where the
+registry is known), ``params`` (None or a dataclass instance: a scenario's parameters), ``bool``,
 ``int``, ``per_bar`` (``half_length``: one positive number or one per bar), or a real
 number, each with an optional range ``low`` / ``low_open`` / ``high`` and a ``why``
 appended to the error. ``check_field`` returns the value as stored (float, int, bool,
@@ -28,10 +30,17 @@ def check_field(f: dataclasses.Field, value: Any, cfg: Any) -> Any:
     meta = f.metadata
     name = f.name
     if "choices" in meta:
+        return check_choice(name, value, meta["choices"])
+    if meta.get("name"):
         if not isinstance(value, str):
-            raise TypeError(f"{name}={value!r} is invalid: must be a str, one of {meta['choices']}")
-        if value not in meta["choices"]:
-            raise ValueError(f"{name}={value!r} is invalid: must be one of {meta['choices']}")
+            raise TypeError(f"{name}={value!r} is invalid: must be a str, a registered {name} name")
+        return value
+    if meta.get("params"):
+        if value is not None and (isinstance(value, type) or not dataclasses.is_dataclass(value)):
+            raise TypeError(
+                f"{name}={value!r} is invalid: must be None or an instance of the scenario's parameter dataclass "
+                "(Scenario.params)"
+            )
         return value
     if meta.get("bool"):
         if not isinstance(value, (bool, np.bool_)):
@@ -46,6 +55,15 @@ def check_field(f: dataclasses.Field, value: Any, cfg: Any) -> Any:
     else:
         value = _as_float(name, value)
     _check_range(name, value, meta)
+    return value
+
+
+def check_choice(name: str, value: Any, choices) -> str:
+    """``value`` if it is a str among ``choices``; else ``TypeError`` / ``ValueError`` naming ``name``."""
+    if not isinstance(value, str):
+        raise TypeError(f"{name}={value!r} is invalid: must be a str, one of {choices}")
+    if value not in choices:
+        raise ValueError(f"{name}={value!r} is invalid: must be one of {choices}")
     return value
 
 

@@ -32,7 +32,6 @@ import numpy as np
 
 from .geometry import segment_closest
 from .observations import NEIGHBOR, ObservationLayout
-from .scenarios.orchard.disc_distance import segment_disc_distance
 
 #: Config fields of the sensing models (each "perfect" at its default).
 SENSING_FIELDS = (
@@ -130,6 +129,7 @@ class SensingModel:
 
     def _trunk_noise(self, out: np.ndarray, h_i: np.ndarray, rng: np.random.Generator) -> None:
         """Noise on every trunk slot's relative position; its distance recomputed from the noisy centre."""
+        from .scenarios.orchard.disc_distance import segment_disc_distance
         from .scenarios.orchard.scenario import TRUNK  # the trunk slot's fields, defined with the orchard scenario
 
         n = len(out)

@@ -29,7 +29,8 @@ import math
 import numbers
 from typing import Any
 
-from .config import SCENARIO_PRESETS, BarSwarmConfig
+from .config import BarSwarmConfig
+from .construction import SCENARIO_PRESETS
 from .scenarios.registry import scenario_class
 
 #: The paper's simulation that the rule scales: its bars and spawn square (m), and the

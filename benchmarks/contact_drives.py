@@ -29,7 +29,7 @@ import time
 
 import numpy as np
 
-from barswarm_env import barswarm_v0
+from barswarm_env import barswarm_v0, make_config
 from barswarm_env.config import BarSwarmConfig
 from barswarm_env.geometry import bar_distance
 from barswarm_env.graph import complete_edges
@@ -74,18 +74,18 @@ def largest_accepted(**kwargs) -> dict:
     Forces go to the bound of ``actuator_push``; torques to the largest float.
     """
     out = dict(kwargs)
-    for name in BarSwarmConfig(**kwargs).actuator_pushes():
+    for name in make_config(**kwargs).actuator_pushes():
         if name in TORQUES:  # first: a stronger force needs a stronger torque (torque_hold)
             out[name] = float(np.finfo(float).max)
-    cfg = BarSwarmConfig(**out)
+    cfg = make_config(**out)
     for name, push in cfg.actuator_pushes().items():
         if name in TORQUES:
             continue
         value = getattr(cfg, name) * cfg.actuator_push / push
-        while dataclasses.replace(cfg, **{name: value}).actuator_pushes()[name] > cfg.actuator_push:
+        while cfg.replace(**{name: value}).actuator_pushes()[name] > cfg.actuator_push:
             value = float(np.nextafter(value, 0.0))  # rounding put it over its bound
         out[name] = value
-    BarSwarmConfig(**out)  # all together accepted
+    make_config(**out)  # all together accepted
     return out
 
 
@@ -240,7 +240,7 @@ def trunk_pile(seed: int, steps: int = 150, **kwargs) -> TrunkDrive:
 def fastest(embodiment: str = "bar") -> dict:
     """Top accepted speed: a bar point (a robot) travels max_step_travel of its radius per physics step,
     or a bar's midpoint max_step_translation of it, whichever binds first."""
-    return fastest_at(BarSwarmConfig(embodiment=embodiment))
+    return fastest_at(make_config(embodiment=embodiment))
 
 
 def fastest_at(cfg: BarSwarmConfig) -> dict:
@@ -257,11 +257,11 @@ def fastest_at(cfg: BarSwarmConfig) -> dict:
 
 def fast_accepted(substeps: int) -> dict:
     """Bars at ``substeps``: top speed (``fastest``), the largest force and the weakest torque the config accepts."""
-    cfg = BarSwarmConfig(substeps=substeps)
+    cfg = make_config(substeps=substeps)
     out = {"substeps": substeps, **fastest_at(cfg)}
     out["max_force"] = largest_accepted(**out)["max_force"]  # (with the largest torque)
     out["max_torque"] = cfg.torque_hold * out["max_force"] * float(np.max(cfg.half_lengths)) * (1 + 1e-9)
-    BarSwarmConfig(**out)
+    make_config(**out)
     return out
 
 

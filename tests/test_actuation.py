@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 import pytest
 
-from barswarm_env import ActionOutOfBoundsWarning, BarSwarmConfig, barswarm_v0
+from barswarm_env import ActionOutOfBoundsWarning, barswarm_v0, make_config
 
 N, STEPS = 6, 15
 
@@ -99,8 +99,8 @@ def test_actuation_fields_are_validated():
         ("wheel_slip", 1.5),
     ]:
         with pytest.raises(ValueError, match=name):
-            BarSwarmConfig(**{name: bad})
+            make_config(**{name: bad})
     with pytest.raises(TypeError, match="command_delay"):
-        BarSwarmConfig(command_delay=2.0)
+        make_config(command_delay=2.0)
     with pytest.raises(ValueError, match="wheel_slip=0.1 is invalid with embodiment='bar'"):
-        BarSwarmConfig(wheel_slip=0.1)
+        make_config(wheel_slip=0.1)

@@ -32,7 +32,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type  # noqa: E4
 
 import training  # noqa: E402
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
-from barswarm_env.config import SCENARIO_PRESETS  # noqa: E402
+from barswarm_env.construction import SCENARIO_PRESETS  # noqa: E402
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare  # noqa: E402
 from training.benchmarl_policy import (  # noqa: E402

@@ -16,15 +16,6 @@ GIB = 2**30
 BACKENDS = ["numpy", "numba"] if kernels.AVAILABLE else ["numpy"]
 
 
-@pytest.fixture(autouse=True)
-def estimate_any_size(monkeypatch, request):
-    """The estimate is studied on configs of any size: construction's own check_fits is off here,
-    except in the test of the construction path itself."""
-    if request.node.get_closest_marker("construction") is None:
-        monkeypatch.setattr("barswarm_env.config.check_fits", lambda config: None)
-
-
-@pytest.mark.construction
 @pytest.mark.parametrize("kwargs", [{"n_bars": 100_000}, {"n_bars": 10**6, "topology": "random"}])
 def test_construction_refuses_what_cannot_fit_on_this_machine(kwargs):
     physical = capacity.physical_memory_bytes()
@@ -117,7 +108,6 @@ def test_bench_memory_writes_json(tmp_path):
     assert [w["embodiment"] for w in result["world"]] == ["bar", "unicycle"]
 
 
-@pytest.mark.construction
 @pytest.mark.parametrize("n", [2**27, 2**40, 2**63, 10**20])
 def test_sized_kwargs_of_a_huge_swarm_is_refused_by_the_capacity_check_before_any_allocation(n):
     import tracemalloc
@@ -126,8 +116,10 @@ def test_sized_kwargs_of_a_huge_swarm_is_refused_by_the_capacity_check_before_an
 
     tracemalloc.start()
     try:
-        with pytest.raises(ValueError, match=rf"n_bars={n} with topology='complete' is too large for this machine"):
-            make_config(**sized_kwargs(n))
+        # refused by the memory check, or first by the spawn square's float resolution (the sized spawn_size)
+        refusal = rf"n_bars={n} with topology='complete' is too large for this machine|spawn_size=.* is invalid"
+        with pytest.raises(ValueError, match=refusal):
+            barswarm_env.barswarm_v0.parallel_env(**sized_kwargs(n))
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()

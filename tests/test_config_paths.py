@@ -8,17 +8,17 @@ import numpy as np
 import pytest
 
 from barswarm_env import BarSwarmConfig, barswarm_v0, make_config
-from barswarm_env.config import EMBODIMENT_PRESETS, SCENARIO_PRESETS
+from barswarm_env.construction import EMBODIMENT_PRESETS, SCENARIO_PRESETS
 
 
 @pytest.mark.parametrize("scenario", sorted(SCENARIO_PRESETS))
 @pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
 def test_every_entry_point_applies_the_preset(scenario, embodiment):
     preset = {**SCENARIO_PRESETS[scenario], **EMBODIMENT_PRESETS.get((scenario, embodiment), {})}
-    direct = BarSwarmConfig(scenario=scenario, embodiment=embodiment)
+    direct = make_config(scenario=scenario, embodiment=embodiment)
     via_env = barswarm_v0.parallel_env(config=BarSwarmConfig(), scenario=scenario, embodiment=embodiment).config
-    via_replace = BarSwarmConfig().replace(scenario=scenario, embodiment=embodiment)
-    for cfg in (direct, via_env, via_replace, make_config(scenario=scenario, embodiment=embodiment)):
+    via_replace = make_config().replace(scenario=scenario, embodiment=embodiment)
+    for cfg in (direct, via_env, via_replace):
         assert cfg == direct
         for name, value in preset.items():
             assert getattr(cfg, name) == value, (name, getattr(cfg, name), value)

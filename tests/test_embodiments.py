@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from barswarm_env import BarSwarmConfig, barswarm_v0, embodiments
+from barswarm_env import barswarm_v0, embodiments, make_config
 from barswarm_env.physics import make_world
 from baselines.swarm_law import SwarmLawPolicy
 from tests import world_frame_bar
@@ -35,11 +35,11 @@ def world_frame():
 
 def test_registry_lists_bar_and_unicycle_and_config_choices_follow_it(world_frame):
     assert tuple(embodiments.NAMES)[:2] == ("bar", "unicycle")
-    assert BarSwarmConfig(embodiment=world_frame).embodiment == world_frame
+    assert make_config(embodiment=world_frame).embodiment == world_frame
     embodiments.unregister(world_frame)
     refused = r"embodiment='world_frame_bar' is invalid: must be one of \('bar', 'unicycle'\)"
     with pytest.raises(ValueError, match=refused):
-        BarSwarmConfig(embodiment=world_frame)
+        make_config(embodiment=world_frame)
 
 
 def test_register_refuses_bad_names_and_duplicates():
@@ -142,9 +142,9 @@ def test_config_lists_embodiments_without_importing_them():
 
 # ------------------------------------------------------------ config fields
 def test_frictions_come_from_the_config():
-    world = make_world(BarSwarmConfig(n_bars=2, bar_friction=0.25))
+    world = make_world(make_config(n_bars=2, bar_friction=0.25))
     assert {s.friction for s in world.space.shapes} == {0.25}
-    world = make_world(BarSwarmConfig(n_bars=2, embodiment="unicycle", bar_friction=0.25, robot_friction=0.125))
+    world = make_world(make_config(n_bars=2, embodiment="unicycle", bar_friction=0.25, robot_friction=0.125))
     assert {s.friction for s in world.space.shapes} == {0.25, 0.125}
 
 
@@ -160,7 +160,7 @@ def test_robot_start_heading_comes_from_the_config():
 )
 def test_new_config_fields_are_validated(field, value):
     with pytest.raises(ValueError, match=field):
-        BarSwarmConfig(**{field: value})
+        make_config(**{field: value})
 
 
 # ------------------------------------------------------------------- render

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
 
-from barswarm_env import BarSwarmConfig, barswarm_v0
+from barswarm_env import barswarm_v0, make_config
 from tests.pettingzoo_suites import run_pettingzoo_suites
 
 
@@ -159,15 +159,15 @@ def test_every_bar_failing_ends_the_episode():
 
 def test_failure_fields_are_validated():
     with pytest.raises(ValueError, match="failure_step=600 is invalid with max_cycles=500"):
-        BarSwarmConfig(failure_step=600)
+        make_config(failure_step=600)
     with pytest.raises(ValueError, match="failure_count=11 is invalid with n_bars=10"):
-        BarSwarmConfig(failure_count=11, failure_step=5)
+        make_config(failure_count=11, failure_step=5)
     with pytest.raises(ValueError, match="failure_rate"):
-        BarSwarmConfig(failure_rate=1.5)
+        make_config(failure_rate=1.5)
     with pytest.raises(ValueError, match="failure_count"):
-        BarSwarmConfig(failure_count=0)
+        make_config(failure_count=0)
     with pytest.raises(TypeError, match="failure_step"):
-        BarSwarmConfig(failure_step=2.5)
+        make_config(failure_step=2.5)
 
 
 def test_actions_for_failed_bars_are_ignored_unknown_names_still_refused():
@@ -184,6 +184,6 @@ def test_actions_for_failed_bars_are_ignored_unknown_names_still_refused():
 
 def test_fields_that_would_do_nothing_are_refused():
     with pytest.raises(ValueError, match="failure_count=2 is invalid with failure_step=0"):
-        BarSwarmConfig(failure_count=2)
+        make_config(failure_count=2)
     with pytest.raises(ValueError, match="observation_delay_random=True is invalid with observation_delay=0"):
-        BarSwarmConfig(observation_delay_random=True)
+        make_config(observation_delay_random=True)

@@ -9,7 +9,7 @@ dicts after the step it terminated in.
 import numpy as np
 import pytest
 
-from barswarm_env import BarSwarmConfig
+from barswarm_env import make_config
 from training.mixed_sizes import MixedSizeVecEnv
 from training.vec_env import BarSwarmVecEnv
 
@@ -32,7 +32,7 @@ def test_sb3_vec_env_runs_an_episode_with_failed_bars():
 
 
 def test_mixed_size_vec_env_runs_an_episode_with_failed_bars():
-    vec = MixedSizeVecEnv(BarSwarmConfig(**FAILING), sizes=[3, 5], n_envs=1, seed=0)
+    vec = MixedSizeVecEnv(make_config(**FAILING), sizes=[3, 5], n_envs=1, seed=0)
     vec.reset()
     for _ in range(10):
         _, _, dones, _ = vec.step(np.zeros((vec.num_envs, 3), dtype=np.float32))

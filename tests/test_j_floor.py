@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 
 from barswarm_env import barswarm_v0, make_config
-from barswarm_env.config import BarSwarmConfig
 from barswarm_env.metrics import barrier_of, edge_potential_floor, pair_potential
 
 
 @pytest.mark.parametrize("barrier", ["centreline", "clearance"])
 def test_floor_is_the_minimum_of_the_pair_potential_on_a_dense_grid(barrier):
-    cfg = BarSwarmConfig(barrier=barrier)
+    cfg = make_config(barrier=barrier)
     offset, _ = barrier_of(cfg)
     d = np.linspace(offset + 1e-6, 5.0, 2_000_001)
     grid_min = pair_potential(d, cfg.attraction, cfg.repulsion, *barrier_of(cfg)).min()
@@ -22,7 +21,7 @@ def test_floor_is_the_minimum_of_the_pair_potential_on_a_dense_grid(barrier):
 @pytest.mark.parametrize("barrier", ["centreline", "clearance"])
 def test_no_spawn_has_j_below_the_floor(barrier):
     n = 4
-    floor = edge_potential_floor(BarSwarmConfig(barrier=barrier))
+    floor = edge_potential_floor(make_config(barrier=barrier))
     for seed in range(50):
         env = barswarm_v0.parallel_env(n_bars=n, spawn_size=1.5, spawn_gap=0.05, barrier=barrier)
         env.reset(seed=seed)

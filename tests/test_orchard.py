@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 import shapely
 
-from barswarm_env import barswarm_v0, kernels
-from barswarm_env.config import BarSwarmConfig
+from barswarm_env import barswarm_v0, kernels, make_config
 from barswarm_env.render import STATIC_BODY_COLOUR
 from barswarm_env.scenarios.orchard.potential import goal_potential, trunk_barrier
 from barswarm_env.scenarios.orchard.scenario import GOAL_COLOUR, TRUNK
@@ -224,9 +223,9 @@ def test_layout_that_lets_trunks_touch_is_refused_at_construction():
     with pytest.raises(ValueError, match="tree_spacing=0.4 is invalid"):
         barswarm_v0.parallel_env(scenario="orchard_aggregate", tree_spacing=0.4, trunk_jitter=0.1)
     with pytest.raises(ValueError, match="trunk_radius=0.0 is invalid"):
-        BarSwarmConfig(trunk_radius=0.0)
+        make_config(trunk_radius=0.0)
     with pytest.raises(TypeError, match="observed_trunks=2.5 is invalid"):
-        BarSwarmConfig(observed_trunks=2.5)
+        make_config(observed_trunks=2.5)
 
 
 @pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed: only the numpy path exists")

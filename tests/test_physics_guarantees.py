@@ -16,8 +16,7 @@ import numpy as np
 import pytest
 import shapely
 
-from barswarm_env import barswarm_v0
-from barswarm_env.config import BarSwarmConfig
+from barswarm_env import barswarm_v0, make_config
 from barswarm_env.geometry import bar_distance
 from barswarm_env.physics import make_world
 from barswarm_env.sizing import sized_kwargs
@@ -33,7 +32,7 @@ from benchmarks.contact_drives import (
     trunk_pile,
 )
 
-CFG = BarSwarmConfig()
+CFG = make_config()
 BOUND = CFG.max_step_travel  # stated bound on penetration / thickness
 #: Stated bound on penetration / thickness for crowds at the default actuators (any size).
 CROWD_BOUND = 0.5
@@ -86,7 +85,7 @@ def test_a_hundred_bars_pressed_into_a_crowd_stay_apart():
     (``contact_iterations``: 42) keep it below half (0.35). One observed neighbour keeps it cheap
     (the observation does not act on the physics)."""
     kwargs = {"spawn_size": 9.5, "observed_neighbors": 1}
-    assert BarSwarmConfig(**{**sized_kwargs(100), **kwargs}).contact_iterations == 42
+    assert make_config(**{**sized_kwargs(100), **kwargs}).contact_iterations == 42
     check(crowd(100, seed=0, steps=180, **kwargs), "crowd of 100 at 4x density", CROWD_BOUND)
 
 
@@ -103,8 +102,8 @@ def test_solver_iterations_grow_with_the_crowd_only_beyond_ten_bars():
     """Small swarms keep pymunk's 10 iterations (the recorded trajectories replay bit for bit);
     deeper crowds get 2 more per layer of bars (hand-computed from crowd_layers)."""
     for n in (2, 4, 6, 10):
-        assert BarSwarmConfig(n_bars=n).contact_iterations == 10
-    cfg = BarSwarmConfig(**sized_kwargs(300))
+        assert make_config(n_bars=n).contact_iterations == 10
+    cfg = make_config(**sized_kwargs(300))
     layers = np.sqrt(300 * cfg.half_length / (np.pi * cfg.bar_radius))
     assert cfg.crowd_layers == pytest.approx(layers)
     assert cfg.contact_iterations == 10 + int(np.ceil(2.0 * (layers - 7.5))) == 75
@@ -122,15 +121,15 @@ def test_the_issues_fast_settings_are_refused():
     rule. FAST sits on both bounds: 0.1 % past either is refused."""
     with pytest.raises(ValueError, match=r"^max_speed=10.25, dt=0.05, substeps=50 are invalid together: .*"
                        r"max_step_translation \* bar_radius = 0.36 \* 0.02"):
-        BarSwarmConfig(substeps=50, max_speed=10.25, max_force=4000.0)
+        make_config(substeps=50, max_speed=10.25, max_force=4000.0)
     with pytest.raises(ValueError, match=r"^max_torque=5.0 is invalid with max_force=4000.0: .*torque_hold"):
-        BarSwarmConfig(substeps=50, max_speed=FAST["max_speed"], max_force=4000.0)
+        make_config(substeps=50, max_speed=FAST["max_speed"], max_force=4000.0)
     assert FAST["max_force"] == pytest.approx(4000.0) and FAST["max_torque"] == pytest.approx(665.0)
-    BarSwarmConfig(**FAST)
+    make_config(**FAST)
     with pytest.raises(ValueError, match="max_step_translation"):
-        BarSwarmConfig(**{**FAST, "max_speed": FAST["max_speed"] * 1.001})
+        make_config(**{**FAST, "max_speed": FAST["max_speed"] * 1.001})
     with pytest.raises(ValueError, match="torque_hold"):
-        BarSwarmConfig(**{**FAST, "max_torque": FAST["max_torque"] * 0.999})
+        make_config(**{**FAST, "max_torque": FAST["max_torque"] * 0.999})
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -167,7 +166,7 @@ def test_largest_accepted_really_is_the_largest():
     """The strongest settings above sit on the bound: one percent more force is refused, naming
     the field; torques are accepted up to the largest float (the drives above use it)."""
     for kwargs in (STRONGEST, {**STRONGEST_UNICYCLE, "embodiment": "unicycle"}):
-        cfg = BarSwarmConfig(**kwargs)
+        cfg = make_config(**kwargs)
         force, torque = (
             ("robot_max_force", "robot_max_torque") if cfg.embodiment == "unicycle" else ("max_force", "max_torque")
         )
@@ -175,7 +174,7 @@ def test_largest_accepted_really_is_the_largest():
         for name in (force,):
             assert cfg.actuator_pushes()[name] == pytest.approx(cfg.actuator_push, rel=1e-9)
             with pytest.raises(ValueError, match=rf"^{name}=.*actuator_push=0.2"):
-                BarSwarmConfig(**{**kwargs, name: getattr(cfg, name) * 1.01})
+                make_config(**{**kwargs, name: getattr(cfg, name) * 1.01})
         assert getattr(cfg, torque) == np.finfo(float).max
 
 
@@ -217,7 +216,7 @@ def test_masses_that_overflow_the_solver_are_refused(name, value):
         ValueError,
         match=rf"^{name}={re.escape(repr(value))} is invalid: must be >= 1e-06 and <= 1000000.0 \(outside, pymunk",
     ):
-        BarSwarmConfig(embodiment="unicycle", **{name: value})
+        make_config(embodiment="unicycle", **{name: value})
 
 
 @pytest.mark.parametrize(

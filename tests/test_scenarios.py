@@ -17,8 +17,8 @@ from shapely_oracle import bar_segment
 from walled_square import WALL_RADIUS, WalledSquare
 
 import barswarm_env
-from barswarm_env import BarSwarmConfig, barswarm_v0
-from barswarm_env.config import EMBODIMENT_PRESETS, SCENARIO_PRESETS
+from barswarm_env import barswarm_v0, make_config
+from barswarm_env.construction import EMBODIMENT_PRESETS, SCENARIO_PRESETS
 from barswarm_env.render import STATIC_BODY_COLOUR
 from barswarm_env.scenarios import Scenario, StaticBodies, register, scenario_names, unregister
 from barswarm_env.snapshot import backend_name
@@ -44,13 +44,13 @@ def walls_of(env) -> list[shapely.LineString]:
 # ------------------------------------------------------------------ registry and config
 def test_config_lists_registered_scenarios_and_refuses_others(walled):
     assert scenario_names()[:3] == ("random", "paper_simulation", "paper_experiment")
-    cfg = BarSwarmConfig(scenario=walled)
+    cfg = make_config(scenario=walled)
     assert (cfg.n_bars, cfg.spawn_size) == (4, 2.0)  # the scenario's preset
-    assert BarSwarmConfig(scenario=walled, n_bars=6).n_bars == 6  # the caller's keyword wins
+    assert make_config(scenario=walled, n_bars=6).n_bars == 6  # the caller's keyword wins
     assert SCENARIO_PRESETS[walled] == {"n_bars": 4, "spawn_size": 2.0}
     unregister(walled)
     with pytest.raises(ValueError, match="scenario='walled_square' is invalid: must be one of"):
-        BarSwarmConfig(scenario=walled)
+        make_config(scenario=walled)
     register(walled, WalledSquare)  # for the fixture's teardown
 
 
@@ -59,11 +59,11 @@ def test_a_scenario_registers_by_module_path():
     register("walled_by_path", "walled_square")
     register("walled_by_class_path", "walled_square:WalledSquare")
     try:
-        assert BarSwarmConfig(scenario="walled_by_path").n_bars == WalledSquare.preset["n_bars"]
+        assert make_config(scenario="walled_by_path").n_bars == WalledSquare.preset["n_bars"]
         env = barswarm_v0.parallel_env(scenario="walled_by_path")
         env.reset(seed=0)
         assert isinstance(env.unwrapped.scenario, WalledSquare) and len(env.unwrapped.scenario.statics) == 4
-        assert BarSwarmConfig(scenario="walled_by_class_path").spawn_size == WalledSquare.preset["spawn_size"]
+        assert make_config(scenario="walled_by_class_path").spawn_size == WalledSquare.preset["spawn_size"]
     finally:
         unregister("walled_by_path")
         unregister("walled_by_class_path")
@@ -106,8 +106,8 @@ def test_config_lists_names_without_importing_scenario_modules():
     }
     assert imported <= {"__future__", "importlib", "typing"}, imported
     code = (
-        "import sys; import barswarm_env.config as c; names = tuple(c.BarSwarmConfig.__dataclass_fields__"
-        "['scenario'].metadata['choices']); print(names, sorted(m for m in sys.modules if m.startswith("
+        "import sys; import barswarm_env.construction as c; names = tuple(c.SCENARIOS); "
+        "print(names, sorted(m for m in sys.modules if m.startswith("
         "('barswarm_env.scenarios.random', 'barswarm_env.scenarios.paper_', 'barswarm_env.scenarios.orchard'))))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

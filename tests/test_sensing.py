@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import shapely
 
-from barswarm_env import NEIGHBOR, BarSwarmConfig, barswarm_v0
+from barswarm_env import NEIGHBOR, barswarm_v0, make_config
 from barswarm_env.scenarios.orchard.disc_distance import segment_disc_distance
 from barswarm_env.scenarios.orchard.scenario import TRUNK
 from barswarm_env.sensing import OWN_LINEAR, OWN_OMEGA, SensingModel
@@ -222,8 +222,8 @@ def test_sensing_fields_are_validated():
         ("observation_delay", 1001),
     ]:
         with pytest.raises(ValueError, match=name):
-            BarSwarmConfig(**{name: bad})
+            make_config(**{name: bad})
     with pytest.raises(TypeError, match="observation_delay"):
-        BarSwarmConfig(observation_delay=1.5)
+        make_config(observation_delay=1.5)
     with pytest.raises(TypeError, match="observation_delay_random"):
-        BarSwarmConfig(observation_delay_random=1)
+        make_config(observation_delay_random=1)

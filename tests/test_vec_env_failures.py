@@ -7,7 +7,7 @@ bar ``terminated`` in the step it fails in, with that step's observation and rew
 import numpy as np
 import pytest
 
-from barswarm_env import BarSwarmConfig, barswarm_v0
+from barswarm_env import barswarm_v0, make_config
 from training.mixed_sizes import MixedSizeVecEnv
 from training.vec_env import BarSwarmVecEnv
 
@@ -91,7 +91,7 @@ def test_copy_whose_bars_all_fail_resets():
 
 
 def test_mixed_sizes_terminate_and_pad_failed_slots():
-    vec = MixedSizeVecEnv(BarSwarmConfig(**{k: v for k, v in FAILING.items() if k != "n_bars"}), sizes=[3, 5], seed=0)
+    vec = MixedSizeVecEnv(make_config(**{k: v for k, v in FAILING.items() if k != "n_bars"}), sizes=[3, 5], seed=0)
     vec.reset()
     actions = np.zeros((vec.num_envs, 3), dtype=np.float32)
     for _ in range(FAIL):

@@ -1,7 +1,7 @@
 """barswarm as a BenchMARL task family ``barswarm`` (needs the ``benchmarl`` extra).
 
 ``BarSwarmTask`` is BenchMARL's task enum, one member per scenario of
-``barswarm_env.config.SCENARIO_PRESETS`` (``PAPER_SIMULATION``: the paper's 10
+``barswarm_env.construction.SCENARIO_PRESETS`` (``PAPER_SIMULATION``: the paper's 10
 bars; ``PAPER_EXPERIMENT``: its 3-bar robot experiment; ``RANDOM``: the env's
 default); each has a YAML config in ``training/benchmarl_conf/task/barswarm/``
 whose keys are ``BarSwarmConfig`` fields (``null`` keeps the scenario's value) and

@@ -77,9 +77,12 @@ def env_kwargs(args, **extra) -> dict:
 def env_config(args, error: type[Exception], **extra):
     """``make_config(**env_kwargs(args, **extra))``; a bad value is ``error`` with the config's own message."""
     from barswarm_env import make_config
+    from barswarm_env.capacity import check_fits
 
     try:
-        return make_config(**env_kwargs(args, **extra))
+        config = make_config(**env_kwargs(args, **extra))
+        check_fits(config)  # the envs built from it must fit this machine (refused before anything is written)
+        return config
     except (ValueError, TypeError) as exc:
         raise error(str(exc)) from None
 

@@ -74,12 +74,12 @@ class Bar(Embodiment):
                 f"bar_radius = {cfg.max_step_translation!r} * {cfg.bar_radius!r}; need sqrt(2) * max_speed * dt / "
                 "substeps <= max_step_translation * bar_radius (raise substeps or lower max_speed)"
             )
-        hold = cfg.torque_hold * cfg.max_force * float(np.max(cfg.half_lengths))
+        hold = cfg.torque_hold * cfg.max_force * cfg.longest_half_length
         if cfg.max_torque < hold:
             raise ValueError(
                 f"max_torque={cfg.max_torque!r} is invalid with max_force={cfg.max_force!r}: must be at least "
                 f"torque_hold * max_force * max(half_length) = {cfg.torque_hold!r} * {cfg.max_force!r} * "
-                f"{float(np.max(cfg.half_lengths))!r} = {hold:.4g}, or contacts spin bars into each other "
+                f"{cfg.longest_half_length!r} = {hold:.4g}, or contacts spin bars into each other "
                 "(raise max_torque or lower max_force)"
             )
 

@@ -67,7 +67,7 @@ class Embodiment(ABC):
         """Per actuator bound field: how far its saturated force could push its body in one physics step,
         in units of ``thinnest_radius`` (see ``BarSwarmConfig.actuator_pushes``)."""
         h2 = cfg.physics_dt**2 / cfg.thinnest_radius
-        tip = min(cfg.max_torque / float(np.min(cfg.half_lengths)), cfg.max_force)
+        tip = min(cfg.max_torque / cfg.shortest_half_length, cfg.max_force)
         return {"max_force": cfg.max_force * h2 / cfg.bar_mass, "max_torque": tip * h2 / cfg.bar_mass}
 
     def check_config(self, cfg: BarSwarmConfig) -> None:  # noqa: B027  (optional hook)

@@ -8,6 +8,9 @@ scenarios; a new scenario overrides only what it changes:
 class attribute/hook   meaning (default)
 =====================  ======================================================
 ``preset``             config overrides applied before the caller's keywords ({})
+``params``             the scenario's own parameter dataclass (None: no parameters); its
+                       fields are keywords of ``make_config`` / ``parallel_env`` and read
+                       as attributes of the config (``BarSwarmConfig.scenario_params``)
 ``check_config``       classmethod: refuse configs the scenario cannot run (nothing);
                        called by the config's validation, so a bad one never builds
 ``uses_spawn_size``    whether the spawn reads ``spawn_size`` (True); the sizing rules
@@ -55,6 +58,8 @@ class Scenario:
     """Base scenario: the plain aggregation task (no static bodies, no extra observations or rewards)."""
 
     preset: ClassVar[dict[str, Any]] = {}
+    #: The scenario's own parameters: a frozen dataclass whose fields check themselves (None: none).
+    params: ClassVar[type | None] = None
     embodiment_presets: ClassVar[dict[str, dict[str, Any]]] = {}
     observation_fields: ClassVar[dict[str, int]] = {}
     #: Metric names whose final value an evaluation adds to its episode summary.

@@ -40,6 +40,7 @@ from ..base import Scenario
 from ..spawn import place_one_by_one
 from ..statics import StaticBodies, check_clear_of_statics
 from .layout import OrchardLayout, plant
+from .params import OrchardParams
 from .potential import goal_potential, trunk_barrier
 from .trunk_kernel import trunk_slots
 from .trunk_sensing import TrunkIndex, nearest_trunks
@@ -84,6 +85,7 @@ class Orchard(Scenario):
 
     uses_spawn_size: ClassVar[bool] = False
     preset: ClassVar[dict] = {"n_bars": 10, "max_cycles": 1000}
+    params: ClassVar[type] = OrchardParams
     embodiment_presets: ClassVar[dict] = {"unicycle": {"repulsion": 0.1}}
     #: Metrics whose final value an evaluation puts in its episode summary.
     summary_metrics: ClassVar[tuple[str, ...]] = ("static_collisions", "min_trunk_clearance")
