@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping
 from importlib import metadata
 
+from .experts import make_expert
 from .simple import IdlePolicy, PointMassPolicy, RandomPolicy
 from .swarm_law import ExpertSettings, SwarmLawPolicy
 
@@ -97,13 +98,6 @@ def make_policy(name: str, env, seed: int = 0):
     return policy
 
 
-def _expert(env):
-    """The paper's law, or on an orchard scenario (a 'trunks' observation block) the orchard expert."""
-    if "trunks" in getattr(env.unwrapped, "scenario_slices", {}):
-        return _orchard_expert(env)
-    return SwarmLawPolicy(env)
-
-
 def _orchard_expert(env):
     from .orchard_expert import OrchardExpertPolicy
 
@@ -113,8 +107,8 @@ def _orchard_expert(env):
 register_policy(
     "expert",
     "the paper's law (sign-corrected, env's barrier), saturated, with step-size control and clearance guard "
-    "(on an orchard scenario: orchard_expert)",
-    lambda env, seed: _expert(env),
+    "(the scenario's own expert where it registers one, baselines.experts: on an orchard, orchard_expert)",
+    lambda env, seed: make_expert(env),
 )
 register_policy(
     "orchard_expert",

@@ -15,7 +15,8 @@ import numpy as np
 from barswarm_env.metrics import consensus_torque, pair_force
 from barswarm_env.observations import NEIGHBOR
 
-from .swarm_law import ExpertSettings, carry_out, expert_adapter, saturation_scale
+from .adapters import expert_adapter
+from .swarm_law import ExpertSettings, carry_out, saturation_scale
 
 
 class RandomPolicy:

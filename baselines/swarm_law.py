@@ -32,13 +32,11 @@ Beyond the paper, for imperfect sensing: a barrier floor and the robust option (
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from barswarm_env.actions import body_velocity_to_action
 from barswarm_env.geometry import distance_gradient, segment_closest, unit
 from barswarm_env.graph import edges_from_adjacency
 from barswarm_env.kernels import CONSENSUS_CODES
@@ -46,6 +44,7 @@ from barswarm_env.metrics import consensus_potential, consensus_torque, pair_for
 from barswarm_env.observations import NEIGHBOR
 from barswarm_env.snapshot import backend_name
 
+from .adapters import expert_adapter
 from .expert_kernels import closest_to_slots
 from .law_kernel import law_velocities
 from .robust_sensing import law_barrier, overlap_normal, robust_guard_lag, sensing_margin
@@ -354,43 +353,6 @@ class SwarmLawPolicy:
         obs = np.stack([observations[a] for a in agents])
         act = carry_out(self.body_velocity(obs), obs, self.layout, self.config, self.settings)
         return dict(zip(agents, act.astype(np.float32)))
-
-
-class ExpertAdapter:
-    """How the law's body-frame bar velocity becomes one embodiment's action (``Embodiment.expert`` names it)."""
-
-    def law_gain(self, settings: ExpertSettings) -> float:
-        """Factor the bar-level law is slowed by for this body (any positive gain is still descent on J)."""
-        return 1.0
-
-    def guard_lag(self, settings: ExpertSettings) -> float:
-        """Seconds the body lags behind a command, added to the clearance guard's horizon."""
-        return 0.0
-
-    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
-        """Normalised (N, action size) actions executing body-frame velocities (N, 3)."""
-        raise NotImplementedError
-
-
-class BarExpert(ExpertAdapter):
-    """Bars: the velocity is the action, normalised by max_speed and max_turn_rate."""
-
-    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
-        return body_velocity_to_action(velocity, config)
-
-
-_ADAPTERS: dict[str, ExpertAdapter] = {}
-
-
-def expert_adapter(config) -> ExpertAdapter:
-    """The expert adapter of ``config.embodiment``: ``Embodiment.expert`` ("module:name"), imported once."""
-    path = config.embodiment_model.expert
-    if path is None:
-        raise ValueError(f"embodiment={config.embodiment!r} has no expert adapter (Embodiment.expert is None)")
-    if path not in _ADAPTERS:
-        module, name = path.split(":")
-        _ADAPTERS[path] = getattr(importlib.import_module(module), name)()
-    return _ADAPTERS[path]
 
 
 def carry_out(velocity, obs, layout, config, settings: ExpertSettings = ExpertSettings()) -> np.ndarray:

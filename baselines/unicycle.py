@@ -23,9 +23,14 @@ All vectors are in the bar's frame: q and w are invariant under that common rota
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from .swarm_law import ExpertAdapter, ExpertSettings
+from .adapters import ExpertAdapter
+
+if TYPE_CHECKING:
+    from .swarm_law import ExpertSettings
 
 
 def io_linearisation(p_dot_des, heading, offset: float):
@@ -93,7 +98,7 @@ def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float, sp
 
 
 class UnicycleExpert(ExpertAdapter):
-    """Unicycles (``Embodiment.expert`` of ``embodiment="unicycle"``): the law slowed and planned over the
+    """Unicycles (the adapter of ``embodiment="unicycle"``, ``baselines.adapters``): the law slowed and planned over the
     robots' lag (``ExpertSettings.unicycle_law_gain``, ``unicycle_guard_lag``), carried out by
     ``unicycle_actions`` with the endpoint gains k1, k2 and the feed-forward's speed share."""
 

@@ -1,7 +1,8 @@
 """A test-only embodiment: a bar whose action is a world-frame velocity (docs/extending-embodiments.md).
 
-The whole of a new body: this module plus one ``embodiments.register`` line
-(``tests/test_embodiments.py``). Its bars and actuators are the bar embodiment's
+The whole of a new body: this module plus one ``embodiments.register`` line and, for its
+expert, one ``baselines.adapters.register_adapter`` line (``tests/test_embodiments.py``).
+Its bars and actuators are the bar embodiment's
 (``BarWorld``, built by the shared ``World.add_bar`` / ``add_actuator``); what changes is
 the meaning of an action, ``(vx, vy, omega)`` in the world frame scaled by ``max_speed``
 and ``max_turn_rate``, and an own observation block ``heading`` = (sin, cos) of the bar's
@@ -17,7 +18,7 @@ from barswarm_env.columns import ANGLE, OMEGA, VX
 from barswarm_env.embodiments.bar import BarWorld
 from barswarm_env.embodiments.base import Embodiment
 from barswarm_env.observations import ObsField
-from baselines.swarm_law import ExpertAdapter
+from baselines.adapters import ExpertAdapter
 
 NAME = "world_frame_bar"
 
@@ -26,7 +27,6 @@ class WorldFrameBar(Embodiment):
     name = NAME
     action_fields = ("vx", "vy", "omega")
     observation_fields = (ObsField("heading", 2, -1.0, 1.0, "(sin, cos) of the bar's physical angle"),)
-    expert = "tests.world_frame_bar:WorldFrameExpert"
     extras = {"headings": lambda body_state, cfg: body_state.copy()}
 
     def make_world(self, cfg):

@@ -61,7 +61,6 @@ class Bar(Embodiment):
     name = "bar"
     action_fields = ("forward", "sideways", "turn")
     world_bytes_per_bar = 8_000
-    expert = "baselines.swarm_law:BarExpert"
 
     def check_config(self, cfg: BarSwarmConfig) -> None:
         """The bars' own actuator rules (docs/physics-guarantees.md): bounded translation per physics

@@ -1,4 +1,7 @@
-"""The embodiment protocol: everything the env, the config and the expert need to know about a body.
+"""The embodiment protocol: everything the env and the config need to know about a body.
+
+The expert's adapter for a body is registered on the baselines side by the embodiment's name
+(``baselines.adapters``): the env layer names nothing above it.
 
 An embodiment is a stateless object (one per registered name): per-episode data live
 in its world (``make_world``) and in the per-step ``body_state`` that ``observe``
@@ -24,7 +27,7 @@ if TYPE_CHECKING:
 
 
 class Embodiment(ABC):
-    """One robot body: world construction, actions, observations, metrics, rendering, expert."""
+    """One robot body: world construction, actions, observations, metrics, rendering."""
 
     #: Registry name (``BarSwarmConfig.embodiment``).
     name: str = ""
@@ -35,9 +38,6 @@ class Embodiment(ABC):
     # Per-scenario overrides for one body live with the scenario (``Scenario.embodiment_presets``).
     #: Resident bytes per bar of its pymunk world (``capacity``; measured by ``benchmarks.bench_memory``).
     world_bytes_per_bar: int = 8_000
-    #: ``"module:name"`` of the expert adapter carrying out the aggregation law with this body
-    #: (resolved by ``baselines.swarm_law.expert_adapter``; the env never imports it). None: no expert.
-    expert: str | None = None
     #: Env attributes this body adds: name -> ``f(body_state, config)`` (e.g. ``robot_poses``).
     extras: Mapping[str, Callable[[Any, BarSwarmConfig], Any]] = MappingProxyType({})
     #: Action columns driven by each wheeled carrier, one tuple per carrier (``wheel_slip`` scales

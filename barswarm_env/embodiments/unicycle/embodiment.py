@@ -48,7 +48,6 @@ class Unicycle(Embodiment):
     #: Ten aggregated bars rest 0.07-0.08 m apart at b = 0.02, closer than the robots under their
     #: ends can pass (hundreds of robot-robot contacts per episode, measured); b = 0.1 keeps them clear.
     world_bytes_per_bar = 24_000
-    expert = "baselines.unicycle:UnicycleExpert"
     extras = {"robot_positions": robot_positions, "robot_poses": robot_poses}
     slip_groups = ((0, 1), (2, 3))  # robot A drives (q_A, w_A), robot B (q_B, w_B)
 
