@@ -44,7 +44,7 @@ MAX_GAIN = 1e6
 #: Physics steps per control step at most (a loop of more would never end in practice).
 MAX_SUBSTEPS = 1000
 #: Longest observation_delay and command_delay (steps): the delay lines hold that many
-#: observations or actions per bar (1000 steps of 10 bars' 67 floats: 2.7 MB).
+#: observations or actions per bar.
 MAX_DELAY = 1000
 #: Upper bound of the noise fields' standard deviations: far beyond any useful value, low enough
 #: that noisy observations (float32) and the distances computed from them stay finite.
@@ -55,7 +55,7 @@ MAX_SOLVER_ITERATIONS = 100_000
 
 
 #: Accepted masses (kg) of bars and robots: outside, pymunk's moments and impulses overflow or
-#: underflow (bar_mass 1e200 or 1e-310 gave NaN state).
+#: underflow into a NaN state.
 MASS_RANGE = {"low": 1e-6, "high": 1e6, "why": " (outside, pymunk's moments and impulses overflow)"}
 #: Start coordinates are bounded where float64 spacing is 1/ROUNDING_ULPS of the finer of
 #: start_margin and one physics step's travel: rounding in the contact test and in a step
@@ -132,9 +132,8 @@ class BarSwarmConfig:
     collision_penalty: float = field(default=1.0, metadata={"low": 0.0, "high": MAX_GAIN})
     reward_scale: float = field(default=1.0, metadata=_positive(high=MAX_GAIN))
     aggregation_diameter: float = field(default=1.0, metadata=_positive())
-    # Upper bound: render_size=30000 crashed the process inside pygame (segfault, pygame-ce 2.5.8, measured);
-    # 16384 took 18 s per rgb_array frame and needs 1.9 GB (32-bit canvas plus the returned uint8 array);
-    # 8192 took 3.4 s and 0.5 GB: a poster-sized frame, far inside what pygame handles.
+    #: Side (px) of a rendered frame. The upper bound is a poster-sized frame, far inside what pygame
+    #: handles (docs/env-inputs.md says why).
     render_size: int = field(default=600, metadata={"int": True, "low": 64, "high": 8192})
     #: Overlap the contact solver leaves uncorrected, as a fraction of the thinnest body's
     #: radius (bar_radius, and robot_radius with embodiment="unicycle"): pymunk's collision_slop.
@@ -146,11 +145,11 @@ class BarSwarmConfig:
     #: of a swarm up to solver_layers deep (``crowd_layers``); deeper crowds get more (``contact_iterations``).
     solver_iterations: int = field(default=10, metadata={"int": True, "low": 1, "high": MAX_SOLVER_ITERATIONS})
     #: Crowd depth (``crowd_layers``) that solver_iterations hold: 10 default bars pressed together
-    #: are 7.27 layers deep and stay below half the thickness with 10 iterations (measured).
+    #: stay below half the thickness with 10 iterations (docs/physics-guarantees.md).
     solver_layers: float = field(default=7.5, metadata={"low": 0.0})
     #: Further solver iterations per crowd layer beyond solver_layers: a push travels about one layer
     #: of bars per iteration, so a crowd pressed together needs iterations that grow with its depth
-    #: (at 10 iterations, 100 bars driven into a crowd crossed; docs/physics-guarantees.md).
+    #: (docs/physics-guarantees.md).
     iterations_per_layer: float = field(default=2.0, metadata={"low": 0.0, "high": MAX_SOLVER_ITERATIONS})
     #: Largest depth (as a fraction of the thinnest body's radius, as for contact_slop) by which
     #: an actuator's saturated force could push its body in one physics step:
@@ -164,13 +163,12 @@ class BarSwarmConfig:
     max_step_travel: float = field(default=0.75, metadata={"low": 0.0, "low_open": True, "high": 1.0})
     #: bar embodiment: largest distance a bar's midpoint may travel in one physics step under a
     #: saturated diagonal command, sqrt(2) * max_speed * dt / substeps, as a fraction of bar_radius.
-    #: Bars driven straight into a pile overlap by up to twice that before their contact acts; at 0.5
-    #: a ten-bar pile reached 0.60 of the thickness and at 0.72 (substeps=50, max_speed=10.25) bars crossed.
+    #: Bars driven straight into a pile overlap by up to twice that before their contact acts
+    #: (docs/physics-guarantees.md).
     max_step_translation: float = field(default=0.36, metadata={"low": 0.0, "low_open": True, "high": 1.0})
     #: bar embodiment: smallest max_torque, as a fraction of max_force * max(half_length) (the torque
     #: of the saturated pivot force at the longest bar's tip). A weaker gear lets contacts spin bars
-    #: into each other: at 0.25 (max_torque=3.33, max_force=40) a ten-bar pile reached 0.84 of the
-    #: thickness, and the default 5 with max_force=4000 crossed; at 0.5 the worst was 0.45.
+    #: into each other (docs/physics-guarantees.md).
     torque_hold: float = field(default=0.5, metadata={"low": 0.0})
     #: Segment distance beyond 2 * bar_radius that start poses must keep (m): the physics counts a
     #: contact when two bars' capsules touch (distance <= 2 * bar_radius), and the margin covers the
