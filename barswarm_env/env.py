@@ -24,7 +24,7 @@ from .construction import build_config
 from .errors import ResetNeeded
 from .failures import FailureModel
 from .observations import state_space
-from .scenarios.base import make_scenario
+from .scenarios.registry import make_scenario
 from .sensing import SensingModel
 from .snapshot import make_backend
 from .swarm_views import SwarmViews

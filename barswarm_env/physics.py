@@ -25,8 +25,8 @@ Bodies are added in a fixed order (all bars first), so pymunk's batch API
 returns bar k at row k. ``World`` holds what every embodiment shares: the space,
 contact bookkeeping, batch state I/O, and the one builder of a bar (``add_bar``) and of
 a velocity actuator (``add_actuator``). The embodiments' worlds (``embodiments.bar.BarWorld``,
-``embodiments.unicycle.world.UnicycleWorld``) build on it; ``make_world`` picks the configured one
-from the embodiment registry.
+``embodiments.unicycle.world.UnicycleWorld``) build on it; ``make_world`` builds the configured one
+(the config's ``embodiment_model``).
 """
 
 from __future__ import annotations
@@ -311,7 +311,5 @@ class World:
 
 
 def make_world(config: BarSwarmConfig) -> World:
-    """The world of the configured embodiment (``embodiments.get(config.embodiment).make_world``)."""
-    from .embodiments import get  # the registry imports the embodiment's module on first use
-
-    return get(config.embodiment).make_world(config)
+    """The world of the configured embodiment (``config.embodiment_model.make_world``; ``make_config`` resolves it)."""
+    return config.embodiment_model.make_world(config)

@@ -23,9 +23,9 @@ from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
-from .scenarios import first_clear_numpy
+from .scenarios.spawn import first_clear_numpy
 
-if TYPE_CHECKING:  # annotations only: config imports the modules that import this one
+if TYPE_CHECKING:
     from .config import BarSwarmConfig
 
 #: Set BARSWARM_BACKEND=numpy to force the numpy reference path.

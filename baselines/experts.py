@@ -6,7 +6,7 @@ gets the paper's law, ``swarm_law.SwarmLawPolicy``. The env layer never names it
 below ``baselines``), so a new scenario adds one line beside its ``barswarm_env.scenarios.register``
 line: ``register_expert("walled_square", "my_package.walled:WalledExpert")``. A target is a
 ``"module:Class"`` path (imported on first use) or a callable ``(env) -> policy``. How the
-expert's bar velocities become one embodiment's actions is ``adapters``' registry.
+expert's bar velocities become one embodiment's actions is ``adapter_registry``'s.
 """
 
 from __future__ import annotations

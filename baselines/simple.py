@@ -15,7 +15,7 @@ import numpy as np
 from barswarm_env.metrics import consensus_torque, pair_force
 from barswarm_env.observations import NEIGHBOR
 
-from .adapters import expert_adapter
+from .adapter_registry import expert_adapter
 from .swarm_law import ExpertSettings, carry_out, saturation_scale
 
 

@@ -44,7 +44,7 @@ from barswarm_env.metrics import consensus_potential, consensus_torque, pair_for
 from barswarm_env.observations import NEIGHBOR
 from barswarm_env.snapshot import backend_name
 
-from .adapters import expert_adapter
+from .adapter_registry import expert_adapter
 from .expert_kernels import closest_to_slots
 from .law_kernel import law_velocities
 from .robust_sensing import law_barrier, overlap_normal, robust_guard_lag, sensing_margin

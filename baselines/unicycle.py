@@ -23,14 +23,9 @@ All vectors are in the bar's frame: q and w are invariant under that common rota
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
 from .adapters import ExpertAdapter
-
-if TYPE_CHECKING:
-    from .swarm_law import ExpertSettings
 
 
 def io_linearisation(p_dot_des, heading, offset: float):
@@ -98,17 +93,17 @@ def unicycle_actions(bar_velocity, obs, layout, config, k1: float, k2: float, sp
 
 
 class UnicycleExpert(ExpertAdapter):
-    """Unicycles (the adapter of ``embodiment="unicycle"``, ``baselines.adapters``): the law slowed and planned over the
-    robots' lag (``ExpertSettings.unicycle_law_gain``, ``unicycle_guard_lag``), carried out by
-    ``unicycle_actions`` with the endpoint gains k1, k2 and the feed-forward's speed share."""
+    """Unicycles (the adapter of ``embodiment="unicycle"``, ``baselines.adapter_registry``): the law
+    slowed and planned over the robots' lag (``ExpertSettings.unicycle_law_gain``, ``unicycle_guard_lag``),
+    carried out by ``unicycle_actions`` with the endpoint gains k1, k2 and the feed-forward's speed share."""
 
-    def law_gain(self, settings: ExpertSettings) -> float:
+    def law_gain(self, settings) -> float:
         return settings.unicycle_law_gain
 
-    def guard_lag(self, settings: ExpertSettings) -> float:
+    def guard_lag(self, settings) -> float:
         return settings.unicycle_guard_lag
 
-    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
+    def actions(self, velocity, obs, layout, config, settings) -> np.ndarray:
         return unicycle_actions(
             velocity,
             obs,

@@ -18,7 +18,7 @@ from pettingzoo.test import parallel_api_test
 
 from barswarm_env import barswarm_v0, embodiments, make_config
 from barswarm_env.physics import make_world
-from baselines import adapters
+from baselines import adapter_registry
 from baselines.swarm_law import SwarmLawPolicy
 from tests import world_frame_bar
 from tests.optional import require
@@ -30,10 +30,10 @@ KW = {"n_bars": 4, "spawn_size": 3.0}
 @pytest.fixture
 def world_frame():
     embodiments.register(world_frame_bar.NAME, "tests.world_frame_bar")  # the body's registry line
-    adapters.register_adapter(world_frame_bar.NAME, "tests.world_frame_bar:WorldFrameExpert")  # its expert's
+    adapter_registry.register_adapter(world_frame_bar.NAME, "tests.world_frame_bar:WorldFrameExpert")  # its expert's
     yield world_frame_bar.NAME
     embodiments.unregister(world_frame_bar.NAME)
-    adapters.unregister_adapter(world_frame_bar.NAME)
+    adapter_registry.unregister_adapter(world_frame_bar.NAME)
 
 
 def test_registry_lists_bar_and_unicycle_and_config_choices_follow_it(world_frame):

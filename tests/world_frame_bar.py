@@ -1,7 +1,7 @@
 """A test-only embodiment: a bar whose action is a world-frame velocity (docs/extending-embodiments.md).
 
 The whole of a new body: this module plus one ``embodiments.register`` line and, for its
-expert, one ``baselines.adapters.register_adapter`` line (``tests/test_embodiments.py``).
+expert, one ``baselines.adapter_registry.register_adapter`` line (``tests/test_embodiments.py``).
 Its bars and actuators are the bar embodiment's
 (``BarWorld``, built by the shared ``World.add_bar`` / ``add_actuator``); what changes is
 the meaning of an action, ``(vx, vy, omega)`` in the world frame scaled by ``max_speed``

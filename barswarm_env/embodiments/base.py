@@ -1,7 +1,7 @@
 """The embodiment protocol: everything the env and the config need to know about a body.
 
 The expert's adapter for a body is registered on the baselines side by the embodiment's name
-(``baselines.adapters``): the env layer names nothing above it.
+(``baselines.adapter_registry``): the env layer names nothing above it.
 
 An embodiment is a stateless object (one per registered name): per-episode data live
 in its world (``make_world``) and in the per-step ``body_state`` that ``observe``

@@ -6,15 +6,13 @@ reward terms, metrics and drawing), one small module per scenario behind one pro
 spawn sampler and pose validation, ``statics`` the static bodies (walls, trunks).
 docs/extending-scenarios.md shows how to add one.
 
-None of these modules imports ``config`` at run time (only for annotations), so
-``config`` can import the registry, which loads this package, without a cycle; the
-scenario modules themselves are imported by the registry on first use.
+The registry imports nothing of barswarm; the scenario modules are imported by it on first use.
 """
 
 from __future__ import annotations
 
-from .base import Scenario, make_scenario
-from .registry import register, scenario_class, scenario_names, unregister
+from .base import Scenario
+from .registry import make_scenario, register, scenario_class, scenario_names, unregister
 from .spawn import (
     LINK_MARGIN,
     SPAWN_ATTEMPTS,

@@ -47,7 +47,6 @@ from typing import TYPE_CHECKING, Any, ClassVar
 import numpy as np
 
 from . import spawn
-from .registry import scenario_class
 from .statics import NO_STATIC_BODIES, StaticBodies, check_clear_of_statics
 
 if TYPE_CHECKING:
@@ -151,8 +150,3 @@ class Scenario:
         from ..render import draw_static_bodies
 
         draw_static_bodies(pg, canvas, to_px, self.statics)
-
-
-def make_scenario(config: BarSwarmConfig) -> Scenario:
-    """The configured scenario's object."""
-    return scenario_class(config.scenario)(config)

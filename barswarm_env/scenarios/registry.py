@@ -53,6 +53,11 @@ def unregister(name: str) -> None:
     del _REGISTRY[name]
 
 
+def make_scenario(config: Any) -> Any:
+    """The configured scenario's object: ``scenario_class(config.scenario)(config)``."""
+    return scenario_class(config.scenario)(config)
+
+
 def scenario_class(name: str) -> type:
     """The ``Scenario`` subclass registered as ``name`` (importing its module on first use)."""
     if name not in _REGISTRY:
