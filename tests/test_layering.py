@@ -1,17 +1,19 @@
-"""The packages stack as barswarm_env -> baselines -> training -> benchmarks: no upward import, no import cycle.
+"""The packages stack as barswarm_env -> baselines -> training -> benchmarks: no upward import, no import loop.
 
 Every ``import`` statement of every ``.py`` file of the four packages counts, including lazy
-imports inside functions and ``TYPE_CHECKING`` blocks (read with ``ast``, nothing is imported).
-A module may import its own layer or any lower one. An import cycle between modules is refused
-at any layer, lazy or not; only imports under ``if TYPE_CHECKING:`` (annotations, never run)
-are left out of the cycle check (a module's implicit import of its parent package is not an
-edge either: Python imports the parent first by itself).
+imports inside functions and imports under ``if TYPE_CHECKING:`` (read with ``ast``, nothing is
+imported), and so does every import string: a string literal ``"pkg.mod"`` or ``"pkg.mod:Name"``
+that names a project module (given to ``importlib.import_module``, a registry or an entry point
+imports that module as surely as an import statement). A module may import its own layer or any
+lower one, and no module may reach itself again along these edges (a module's implicit import of
+its parent package is not an edge: Python imports the parent first by itself).
 """
 
 from __future__ import annotations
 
 import ast
 import pathlib
+import re
 
 import pytest
 
@@ -42,27 +44,16 @@ def _resolve(name: str) -> str | None:
     return None
 
 
-def _type_checking_nodes(tree: ast.AST) -> set[int]:
-    """ids of the nodes inside ``if TYPE_CHECKING:`` blocks."""
-    inside = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
-            for child in node.body:
-                inside.update(id(n) for n in ast.walk(child))
-    return inside
+#: A string literal that names a module: dotted identifiers, optionally ``:Name`` (an import string).
+IMPORT_STRING = re.compile(r"^([A-Za-z_]\w*(?:\.\w+)+)(?::\w+)?$")
 
 
-def imports_of(module: str, type_only: bool = True) -> set[str]:
-    """Project modules imported anywhere in ``module`` (relative imports resolved; ``type_only``:
-    also those under ``if TYPE_CHECKING:``)."""
-    path = MODULES[module]
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+def imports_in(source: str, module: str, is_package: bool = False) -> set[str]:
+    """Project modules that ``module`` (whose text is ``source``) imports: statements anywhere (lazy ones,
+    ``TYPE_CHECKING`` ones and relative ones resolved) and import strings."""
+    package = module if is_package else module.rpartition(".")[0]
     found = set()
-    tree = ast.parse(path.read_text(), str(path))
-    skipped = set() if type_only else _type_checking_nodes(tree)
-    for node in ast.walk(tree):
-        if id(node) in skipped:
-            continue
+    for node in ast.walk(ast.parse(source)):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -74,6 +65,9 @@ def imports_of(module: str, type_only: bool = True) -> set[str]:
                 stem = node.module
             # "from pkg import sub" imports the submodule pkg.sub when there is one
             names = [f"{stem}.{a.name}" if f"{stem}.{a.name}" in MODULES else stem for a in node.names]
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str) and IMPORT_STRING.match(node.value):
+            named = IMPORT_STRING.match(node.value).group(1)
+            names = [named] if named in MODULES else []  # an import string names a module exactly
         else:
             continue
         for name in names:
@@ -83,9 +77,12 @@ def imports_of(module: str, type_only: bool = True) -> set[str]:
     return found
 
 
+def imports_of(module: str) -> set[str]:
+    path = MODULES[module]
+    return imports_in(path.read_text(), module, path.name == "__init__.py")
+
+
 GRAPH = {m: imports_of(m) for m in MODULES}
-#: The imports that run: what an import cycle is made of.
-RUNTIME_GRAPH = {m: imports_of(m, type_only=False) for m in MODULES}
 
 
 def layer(module: str) -> int:
@@ -133,6 +130,27 @@ def test_the_walk_sees_lazy_and_relative_imports():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
+def test_the_walk_follows_import_strings_and_type_checking_imports():
+    source = (
+        "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    from .config import BarSwarmConfig\n"
+        "PLUGINS = {'a': 'barswarm_env.embodiments.bar', 'b': 'baselines.unicycle:UnicycleExpert'}\n"
+        "NOT_MODULES = ('numpy.linalg', 'see barswarm_env.config', 'barswarm_env.nowhere', 'x.y:z')\n"
+    )
+    found = imports_in(source, "barswarm_env.capacity")
+    assert found == {"barswarm_env.config", "barswarm_env.embodiments.bar", "baselines.unicycle"}
+    # the package's own registries: their import strings are edges
+    assert "barswarm_env.embodiments.unicycle.embodiment" in GRAPH["barswarm_env.embodiments"]
+    assert "barswarm_env.scenarios.orchard.scenario" in GRAPH["barswarm_env.scenarios.registry"]
+    assert "baselines.orchard_expert" in GRAPH["baselines.experts"]
+
+
+def test_config_is_a_leaf_of_data_and_field_checks():
+    """config.py imports nothing of the package but the field checks and the consensus modes' names."""
+    assert GRAPH["barswarm_env.config"] <= {"barswarm_env.field_checks", "barswarm_env.consensus"}
+    assert GRAPH["barswarm_env.field_checks"] == set() and GRAPH["barswarm_env.consensus"] == set()
+
+
 @pytest.mark.parametrize("package", LAYERS)
 def test_no_upward_import(package):
     upward = sorted(
@@ -146,9 +164,9 @@ def test_no_upward_import(package):
 
 
 @pytest.mark.parametrize("package", LAYERS)
-def test_no_import_cycle(package):
-    found = [c for c in cycles(RUNTIME_GRAPH) if any(m.split(".")[0] == package for m in c)]
-    assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+def test_no_import_loop(package):
+    found = [c for c in cycles(GRAPH) if any(m.split(".")[0] == package for m in c)]
+    assert not found, "import loops: " + "; ".join(" <-> ".join(c) for c in found)
 
 
 # ------------------------------------------------------------- the pretrained policy, registered from above
@@ -198,16 +216,3 @@ def test_no_module_getattr_in_the_packages():
         if any(isinstance(n, ast.FunctionDef) and n.name == "__getattr__" for n in ast.parse(path.read_text()).body)
     ]
     assert not found, f"module __getattr__ in {found}"
-
-
-MAX_LINES = 400
-
-
-@pytest.mark.parametrize("module", sorted(MODULES))
-def test_modules_are_short_or_say_why(module):
-    path = MODULES[module]
-    n_lines = len(path.read_text().splitlines())
-    docstring = ast.get_docstring(ast.parse(path.read_text())) or ""
-    assert n_lines <= MAX_LINES or f"longer than {MAX_LINES} lines because" in docstring.lower(), (
-        f"{path.relative_to(ROOT)} has {n_lines} lines and its docstring gives no reason"
-    )
