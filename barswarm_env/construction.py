@@ -125,6 +125,14 @@ def parameter_names(scenario: str) -> tuple[str, ...]:
     return () if params is None else tuple(f.name for f in dataclasses.fields(params))
 
 
+def keyword_names() -> tuple[str, ...]:
+    """Every name ``make_config`` may take: the config's fields, then each registered scenario's parameters."""
+    names = list(FIELD_NAMES)
+    for scenario in scenario_names():
+        names += [name for name in parameter_names(scenario) if name not in names]
+    return tuple(names)
+
+
 def _check_names(given: dict[str, Any], params: type | None) -> None:
     own = () if params is None else tuple(f.name for f in dataclasses.fields(params))
     check_names({k: v for k, v in given.items() if _owner(k) is None or k in own}, FIELD_NAMES + own)

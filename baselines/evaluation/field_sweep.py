@@ -22,11 +22,10 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import fields
 from pathlib import Path
 
 from barswarm_env import make_config
-from barswarm_env.config import BarSwarmConfig
+from barswarm_env.construction import keyword_names
 
 from .aggregate import aggregate
 from .metrics import KEYS, metric_keys
@@ -41,7 +40,7 @@ PLOTTED = ("collisions", "j_reduction", "time_to_aggregate", "safety_rate")
 
 
 def config_fields() -> tuple[str, ...]:
-    return tuple(f.name for f in fields(BarSwarmConfig))
+    return keyword_names()  # the config's fields and the scenarios' parameters
 
 
 def parse_sweep(text: str) -> tuple[str, list]:
