@@ -2,10 +2,10 @@
 
 An embodiment is one ``Embodiment`` (``embodiments.base``): how its world is built, what
 an action means and how it becomes drive commands, the block it adds to each agent's
-observation, its extra metrics, render extras and the expert adapter that carries out the
-aggregation law with it. ``bar`` and ``unicycle`` are registered here; ``register`` adds
-another (docs/extending-embodiments.md). Listing the names imports nothing, so
-``config`` can validate ``embodiment=`` without loading pymunk.
+observation, its extra metrics and render extras (its expert adapter is registered on the
+baselines side, ``baselines.adapter_registry``). ``bar`` and ``unicycle`` are registered here;
+``register`` adds another (docs/extending-embodiments.md). Listing the names imports nothing, so
+the construction layer validates ``embodiment=`` without loading pymunk.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The scenario registry: scenario name -> the module (or class) that implements it.
 
-Light on purpose: it imports nothing of barswarm, so ``config`` lists the names
+Light on purpose: it imports nothing of barswarm, so the construction layer lists the names
 (the choices of ``BarSwarmConfig.scenario``) without loading any scenario; a
 scenario's module is imported the first time its class is asked for.
 
