@@ -103,7 +103,9 @@ def make_config(**kwargs: Any) -> BarSwarmConfig:
     _check_names(given, cls.params)
     fields, params = _route({**cls.presets_for(embodiment), **given}, scenario, cls.params)
     cfg = BarSwarmConfig(**fields, scenario_params=params)
-    object.__setattr__(cfg, "_given", frozenset(given))
+    # what the config holds of the caller's names (another scenario's parameters, at their defaults, are dropped)
+    own = () if cls.params is None else cls.params.__dataclass_fields__
+    object.__setattr__(cfg, "_given", frozenset(k for k in given if k in _FIELDS or k in own))
     object.__setattr__(cfg, "_embodiment", embodiments.get(embodiment))
     object.__setattr__(cfg, "_build", make_config)
     check_plugins(cfg)

@@ -83,6 +83,8 @@ def test_runs_saved_with_every_orchard_field_flat_still_load():
     orchard_defaults = {f.name: f.default for f in dataclasses.fields(OrchardParams)}
     old_random = {**make_config().to_dict(), **orchard_defaults}
     assert make_config(**old_random) == make_config()
+    assert "trunk_radius" not in make_config(**old_random).given_fields  # not a parameter this config holds
+    assert barswarm_v0.parallel_env(config=make_config(**old_random)).unwrapped.config == make_config()
     old_orchard = {**make_config(scenario="orchard_transit").to_dict(), **orchard_defaults, "trunk_radius": 0.15}
     loaded = make_config(**old_orchard)
     assert loaded.scenario_params == OrchardParams(trunk_radius=0.15) and loaded.trunk_radius == 0.15
