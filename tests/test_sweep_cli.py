@@ -68,9 +68,18 @@ def test_repeated_or_empty_sizes_are_refused(tool, sizes, needle, tmp_path, caps
 
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))
-def test_a_size_too_large_for_the_machine_is_one_line(tool, tmp_path, capsys):
-    assert _run(tool, "--sizes", "3,99999999999999999999", "--out", str(tmp_path / "o")) == 2
-    _one_line(capsys, "n_bars=99999999999999999999 with topology='complete' is too large for this machine")
+@pytest.mark.parametrize(
+    "size, needle",
+    [
+        ("10000000", "n_bars=10000000 with topology='complete' is too large for this machine"),
+        # so large that its sized spawn square is refused first (float64 no longer resolves it)
+        ("99999999999999999999", "spawn_size="),
+    ],
+)
+def test_a_size_too_large_for_the_machine_is_one_line(tool, size, needle, tmp_path, capsys):
+    assert _run(tool, "--sizes", f"3,{size}", "--out", str(tmp_path / "o")) == 2
+    _one_line(capsys, needle)
+    assert not (tmp_path / "o").exists()  # refused before anything is written
 
 
 @pytest.mark.parametrize("tool", sorted(TOOLS))

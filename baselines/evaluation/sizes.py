@@ -20,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from barswarm_env import make_config
+from barswarm_env.capacity import check_fits
 from barswarm_env.sizing import SIZED_SCENARIO, sized_kwargs
 
 from .aggregate import aggregate
@@ -57,7 +58,9 @@ def size_config(n: int, base: dict, overrides: dict):
     ``paper_simulation`` by default): an orchard keeps its own spawn region (``sized_kwargs``).
     """
     scenario = overrides.get("scenario", base.get("scenario", SIZED_SCENARIO))
-    return make_config(**{**base, **sized_kwargs(n, scenario=scenario), **overrides})
+    config = make_config(**{**base, **sized_kwargs(n, scenario=scenario), **overrides})
+    check_fits(config)  # the envs of this size must fit this machine: refused before anything is written
+    return config
 
 
 def plan_sizes(sizes, entries, base: dict, overrides: dict, does_not_fit=()):
