@@ -27,7 +27,7 @@ import numpy as np
 
 from barswarm_env.snapshot import backend_name
 
-from .swarm_law import ExpertAdapter, ExpertSettings
+from .adapters import ExpertAdapter
 from .unicycle_kernel import robot_actions
 
 #: Fixed-point iterations of the held I/O linearisation (``held_io_linearisation``).
@@ -120,17 +120,17 @@ def unicycle_actions_numpy(bar_velocity, obs, layout, config, k1: float, k2: flo
 
 
 class UnicycleExpert(ExpertAdapter):
-    """Unicycles (``Embodiment.expert`` of ``embodiment="unicycle"``): the law slowed and planned over the
-    robots' lag (``ExpertSettings.unicycle_law_gain``, ``unicycle_guard_lag``), carried out by
-    ``unicycle_actions`` with the endpoint gains k1, k2 and the feed-forward's speed share."""
+    """Unicycles (the adapter of ``embodiment="unicycle"``, ``baselines.adapter_registry``): the law
+    slowed and planned over the robots' lag (``ExpertSettings.unicycle_law_gain``, ``unicycle_guard_lag``),
+    carried out by ``unicycle_actions`` with the endpoint gains k1, k2 and the feed-forward's speed share."""
 
-    def law_gain(self, settings: ExpertSettings) -> float:
+    def law_gain(self, settings) -> float:
         return settings.unicycle_law_gain
 
-    def guard_lag(self, settings: ExpertSettings) -> float:
+    def guard_lag(self, settings) -> float:
         return settings.unicycle_guard_lag
 
-    def actions(self, velocity, obs, layout, config, settings: ExpertSettings) -> np.ndarray:
+    def actions(self, velocity, obs, layout, config, settings) -> np.ndarray:
         return unicycle_actions(
             velocity,
             obs,

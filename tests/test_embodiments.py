@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
 
-from barswarm_env import BarSwarmConfig, barswarm_v0, embodiments
+from barswarm_env import barswarm_v0, embodiments, make_config
 from barswarm_env.physics import make_world
+from baselines import adapter_registry
 from baselines.swarm_law import SwarmLawPolicy
 from tests import world_frame_bar
 from tests.optional import require
@@ -28,18 +29,20 @@ KW = {"n_bars": 4, "spawn_size": 3.0}
 
 @pytest.fixture
 def world_frame():
-    embodiments.register(world_frame_bar.NAME, "tests.world_frame_bar")  # the one registry line
+    embodiments.register(world_frame_bar.NAME, "tests.world_frame_bar")  # the body's registry line
+    adapter_registry.register_adapter(world_frame_bar.NAME, "tests.world_frame_bar:WorldFrameExpert")  # its expert's
     yield world_frame_bar.NAME
     embodiments.unregister(world_frame_bar.NAME)
+    adapter_registry.unregister_adapter(world_frame_bar.NAME)
 
 
 def test_registry_lists_bar_and_unicycle_and_config_choices_follow_it(world_frame):
     assert tuple(embodiments.NAMES)[:2] == ("bar", "unicycle")
-    assert BarSwarmConfig(embodiment=world_frame).embodiment == world_frame
+    assert make_config(embodiment=world_frame).embodiment == world_frame
     embodiments.unregister(world_frame)
     refused = r"embodiment='world_frame_bar' is invalid: must be one of \('bar', 'unicycle'\)"
     with pytest.raises(ValueError, match=refused):
-        BarSwarmConfig(embodiment=world_frame)
+        make_config(embodiment=world_frame)
 
 
 def test_register_refuses_bad_names_and_duplicates():
@@ -124,7 +127,7 @@ def _imports(path):
 def test_physics_and_unicycle_world_do_not_import_each_other_or_private_names():
     physics = _imports(ROOT / "barswarm_env" / "physics.py")
     assert not [m for m, _ in physics if "unicycle" in m]
-    for module, names in _imports(ROOT / "barswarm_env" / "unicycle_world.py"):
+    for module, names in _imports(ROOT / "barswarm_env" / "embodiments" / "unicycle" / "world.py"):
         assert not [n for n in names if n.startswith("_")], (module, names)
 
 
@@ -134,7 +137,7 @@ def test_config_lists_embodiments_without_importing_them():
 
     code = (
         "import sys; import barswarm_env.embodiments as e; import barswarm_env.config; "
-        "print(tuple(e.NAMES), 'barswarm_env.embodiments.unicycle' in sys.modules)"
+        "print(tuple(e.NAMES), 'barswarm_env.embodiments.unicycle.embodiment' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.split("(", 1)[1].strip() == "'bar', 'unicycle') False"
@@ -142,9 +145,9 @@ def test_config_lists_embodiments_without_importing_them():
 
 # ------------------------------------------------------------ config fields
 def test_frictions_come_from_the_config():
-    world = make_world(BarSwarmConfig(n_bars=2, bar_friction=0.25))
+    world = make_world(make_config(n_bars=2, bar_friction=0.25))
     assert {s.friction for s in world.space.shapes} == {0.25}
-    world = make_world(BarSwarmConfig(n_bars=2, embodiment="unicycle", bar_friction=0.25, robot_friction=0.125))
+    world = make_world(make_config(n_bars=2, embodiment="unicycle", bar_friction=0.25, robot_friction=0.125))
     assert {s.friction for s in world.space.shapes} == {0.25, 0.125}
 
 
@@ -160,7 +163,7 @@ def test_robot_start_heading_comes_from_the_config():
 )
 def test_new_config_fields_are_validated(field, value):
     with pytest.raises(ValueError, match=field):
-        BarSwarmConfig(**{field: value})
+        make_config(**{field: value})
 
 
 # ------------------------------------------------------------------- render

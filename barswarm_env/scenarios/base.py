@@ -8,6 +8,9 @@ paper's reward and metrics); a new scenario overrides only what it changes:
 class attribute/hook       meaning (default)
 =========================  ======================================================
 ``preset``                 config overrides applied before the caller's keywords ({})
+``params``                 the scenario's own parameter dataclass (None: no parameters); its
+                           fields are keywords of ``make_config`` / ``parallel_env`` and read
+                           as attributes of the config (``BarSwarmConfig.scenario_params``)
 ``check_config``           classmethod: refuse configs the scenario cannot run (nothing);
                            called by the config's validation, so a bad one never builds
 ``uses_spawn_size``        whether the spawn reads ``spawn_size`` (True); the sizing rules
@@ -53,7 +56,6 @@ import numpy as np
 
 from .. import metrics
 from . import spawn
-from .registry import scenario_class
 from .statics import NO_STATIC_BODIES, StaticBodies, check_clear_of_statics
 
 if TYPE_CHECKING:
@@ -65,6 +67,8 @@ class Scenario:
     """Base scenario: the plain aggregation task (no static bodies, no extra observations; the paper's reward)."""
 
     preset: ClassVar[dict[str, Any]] = {}
+    #: The scenario's own parameters: a frozen dataclass whose fields check themselves (None: none).
+    params: ClassVar[type | None] = None
     embodiment_presets: ClassVar[dict[str, dict[str, Any]]] = {}
     observation_fields: ClassVar[dict[str, int]] = {}
     #: Metric names whose final value an evaluation adds to its episode summary.
@@ -171,8 +175,3 @@ class Scenario:
         from ..render import draw_static_bodies
 
         draw_static_bodies(pg, canvas, to_px, self.statics)
-
-
-def make_scenario(config: BarSwarmConfig) -> Scenario:
-    """The configured scenario's object."""
-    return scenario_class(config.scenario)(config)

@@ -1,6 +1,6 @@
 """The scenario registry: scenario name -> the module (or class) that implements it.
 
-Light on purpose: it imports nothing of barswarm, so ``config`` lists the names
+Light on purpose: it imports nothing of barswarm, so the construction layer lists the names
 (the choices of ``BarSwarmConfig.scenario``) without loading any scenario; a
 scenario's module is imported the first time its class is asked for.
 
@@ -20,9 +20,9 @@ BUILTIN: dict[str, str] = {
     "random": "barswarm_env.scenarios.random",
     "paper_simulation": "barswarm_env.scenarios.paper_simulation",
     "paper_experiment": "barswarm_env.scenarios.paper_experiment",
-    "orchard": "barswarm_env.scenarios.orchard",
-    "orchard_aggregate": "barswarm_env.scenarios.orchard:OrchardAggregate",
-    "orchard_transit": "barswarm_env.scenarios.orchard:OrchardTransit",
+    "orchard": "barswarm_env.scenarios.orchard.scenario",
+    "orchard_aggregate": "barswarm_env.scenarios.orchard.scenario:OrchardAggregate",
+    "orchard_transit": "barswarm_env.scenarios.orchard.scenario:OrchardTransit",
 }
 
 _REGISTRY: dict[str, Any] = dict(BUILTIN)
@@ -51,6 +51,11 @@ def unregister(name: str) -> None:
     if name not in _REGISTRY:
         raise ValueError(f"scenario {name!r} is not registered: registered are {scenario_names()}")
     del _REGISTRY[name]
+
+
+def make_scenario(config: Any) -> Any:
+    """The configured scenario's object: ``scenario_class(config.scenario)(config)``."""
+    return scenario_class(config.scenario)(config)
 
 
 def scenario_class(name: str) -> type:
