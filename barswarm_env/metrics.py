@@ -28,13 +28,13 @@ import numpy as np
 from .consensus import consensus_mode
 from .geometry import segment_closest, unit
 
-if TYPE_CHECKING:  # annotations only: config imports the modules that import this one
+if TYPE_CHECKING:  # annotations only
     from .config import BarSwarmConfig
-    from .swarm_view import SwarmView
 
 
-def aggregation_metrics(swarm: SwarmView) -> dict[str, float]:
-    """The aggregation task's metrics of the swarm's current step (a ``SwarmView``).
+def aggregation_metrics(swarm) -> dict[str, float]:
+    """The aggregation task's metrics of the swarm's current step (a ``swarm_view.SwarmView``, which imports
+    this module through ``snapshot``: not annotated, so that no import loop exists even for type checkers).
 
     ``lyapunov_rate`` is nan after reset; ``time_to_aggregate`` is the first time from which
     the diameter has stayed at or below ``aggregation_diameter`` (inf while it is above).
