@@ -84,11 +84,13 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
     frames = []
     step = 0
     touched = np.zeros(base.config.n_bars, dtype=bool)  # agents with a contact (bar or static) so far
+    index = {name: k for k, name in enumerate(base.possible_agents)}  # failed bars leave the step's dicts
     while env.agents:
         if render_every and step % render_every == 0:
             frames.append(env.render())
         obs, _, _, _, infos = env.step(policy(obs))
-        touched |= np.fromiter((i["new_contacts"] + i["new_static_contacts"] > 0 for i in infos.values()), bool)
+        for name, info in infos.items():
+            touched[index[name]] |= info["new_contacts"] + info["new_static_contacts"] > 0
         metrics = record()
         step += 1
     series = {k: np.array(col, dtype=float) for k, col in zip(SERIES, zip(*rows))}

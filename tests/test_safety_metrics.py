@@ -62,6 +62,30 @@ def test_safety_rate_min_clearance_and_safe_success_of_a_hand_made_collision():
     assert row["safe_success"] == 0.0
 
 
+def test_safety_rate_counts_by_agent_name_when_bars_fail():
+    """Failed bars leave the step's dicts: the rate still counts each bar under its own name (a replay oracle)."""
+    cfg = dict(scenario="paper_simulation", n_bars=4, max_cycles=12, failure_step=2, failure_count=1)
+    poses = [*POSES[:2], [0.0, 0.4, 0.0], [5.0, 5.0, 0.0]]
+
+    def squeeze(observations):  # bars 0, 1, 2 crowd together sideways; whichever fails, the others touch
+        push = {"bar_0": 1.0, "bar_1": 0.0, "bar_2": -1.0, "bar_3": 0.0}
+        return {a: np.array([0.0, push[a], 0.0], dtype=np.float32) for a in observations}
+
+    env = barswarm_v0.parallel_env(**cfg)
+    orig = env.reset
+    env.reset = lambda seed=None, options=None: orig(seed=seed, options={"poses": poses})
+    record = run_episode(env, squeeze, 3)
+    assert env.unwrapped.failed.sum() == 1
+    replay = barswarm_v0.parallel_env(**cfg)
+    obs, _ = replay.reset(seed=3, options={"poses": poses})
+    touched = set()
+    while replay.agents:
+        obs, _, _, _, infos = replay.step(squeeze(obs))
+        touched |= {a for a, i in infos.items() if i["new_contacts"] + i["new_static_contacts"] > 0}
+    assert touched  # the squeeze made contacts after the failure too
+    assert record.summary["safety_rate"] == pytest.approx(1.0 - len(touched) / 4)
+
+
 def test_the_same_squeeze_shielded_keeps_every_bar_safe_and_counts_its_interventions():
     steps = []
 
