@@ -62,8 +62,11 @@ def sum_run(tmp_path_factory):
     return out
 
 
-def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")) -> np.ndarray:
-    """The deterministic PPO action written out in numpy from the weights: the DeepSets oracle."""
+def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max"), pair=None) -> np.ndarray:
+    """The deterministic PPO action written out in numpy from the weights: the DeepSets oracle.
+
+    ``pair``: a function of the slots' distances (rows, slots, 1) -> pair features appended to the encoder input.
+    """
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in model.policy.state_dict().items()}
     obs = np.asarray(obs, dtype=np.float64)
     k = (obs.shape[1] - own_size) // NEIGHBOR.size
@@ -75,7 +78,7 @@ def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")
         ],
         axis=-1,
     )
-    h = fields
+    h = fields if pair is None else np.concatenate((fields, pair(slots[..., NEIGHBOR.distance])), axis=-1)
     n_layers = len([key for key in sd if key.startswith("features_extractor.phi.") and key.endswith(".weight")])
     for i in range(n_layers):
         h = np.maximum(

@@ -209,14 +209,15 @@ def rebuilt_policy_kwargs(run_config: dict) -> dict:
     hyper = run_config.get("hyperparameters", {}).get("policy_kwargs", {})
     kwargs = {k: hyper[k] for k in ("net_arch", "log_std_init") if k in hyper}
     pooling = record.get("pooling", DEFAULT_POOLING)  # a record that names no pooling pooled mean and max
-    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling)}
+    pair = (record.get("pair_features", []), record.get("contact_radius"))  # a record without: no pair features
+    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair)}
 
 
 def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> None:
     """The set extractor config.json rebuilds must be the one ``model.zip`` records (read as JSON, never unpickled).
 
     SB3 writes a readable copy of ``policy_kwargs`` beside its pickle: the extractor's
-    ``own_size``, ``embed`` and ``pooling`` there must equal config.json's ``policy`` (a
+    ``own_size``, ``embed``, ``pooling`` and pair features there must equal config.json's ``policy`` (a
     reordered pooling loads the same weights into other meanings).
     """
     rebuilt = rebuilt_policy_kwargs(run_config)["features_extractor_kwargs"]
@@ -228,11 +229,12 @@ def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> 
 
     defaults = {"embed": list(DEFAULT_EMBED), "pooling": list(DEFAULT_POOLING)}  # what an older extractor used
     stored = {**defaults, **stored}
-    differ = [k for k in rebuilt if stored.get(k) != rebuilt[k]]
+    keys = [*rebuilt, *(k for k in ("pair_features", "contact_radius") if k in stored and k not in rebuilt)]
+    differ = [k for k in keys if stored.get(k) != rebuilt.get(k)]
     if differ:
         raise ValueError(
             f"{model_path.parent / CONFIG_NAME} does not match {model_path}: "
-            + "; ".join(f"policy {k} {rebuilt[k]!r} in config.json, {stored.get(k)!r} in the model" for k in differ)
+            + "; ".join(f"policy {k} {rebuilt.get(k)!r} in config.json, {stored.get(k)!r} in the model" for k in differ)
         )
 
 

@@ -33,7 +33,7 @@ def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
     if args.policy == "set":
         from .set_policy import set_policy_kwargs
 
-        extra = set_policy_kwargs(own_block_size(args), args.set_embed, args.set_pool)
+        extra = set_policy_kwargs(own_block_size(args), args.set_embed, args.set_pool, *pair_settings(args))
         if for_json:
             extra["features_extractor_class"] = extra["features_extractor_class"].__name__
         policy_kwargs.update(extra)
@@ -90,6 +90,15 @@ def own_block_size(args: TrainArgs) -> int:
     return int(barswarm_v0.parallel_env(config=make_config(**env_kwargs(args))).unwrapped.obs_layout.own_size)
 
 
+def pair_settings(args: TrainArgs) -> tuple[list[str], float | None]:
+    """``--set-pair`` and the env's ``contact_radius`` the features subtract (None without pair features)."""
+    if not args.set_pair:
+        return [], None
+    from barswarm_env import make_config
+
+    return list(args.set_pair), float(make_config(**env_kwargs(args)).contact_radius)
+
+
 def observation_record(space, config, policy: str = "mlp") -> dict:
     """What ``load_policy`` checks an env against (``training.run_plan.observation_record``).
 
@@ -118,6 +127,8 @@ def set_policy_records(args: TrainArgs) -> dict:
         "embed": list(args.set_embed),
         "pooling": list(args.set_pool),
     }
+    if args.set_pair:
+        record["pair_features"], record["contact_radius"] = pair_settings(args)
     return {"policy": record, "sizes": list(args.sizes)}
 
 

@@ -5,7 +5,10 @@
 neighbour slot (its fields except ``present``) goes through one shared small MLP
 ``phi``; the slot embeddings are pooled over the slots whose ``present`` flag is set by
 each of ``pooling`` (``POOLINGS``: a mean and a max by default, or a sum; every pool is
-zero when no slot is present); the features are ``[own, pool_1, pool_2, ...]``. SB3's
+zero when no slot is present); the features are ``[own, pool_1, pool_2, ...]``. With
+``pair_features`` (``training.pair_features``: the slot's clearance and its inverse) the
+encoder reads those too, computed from the slot's ``distance`` and the recorded
+``contact_radius``. SB3's
 actor and critic heads (``net_arch``) sit on top. A sum grows with the number of
 neighbours, as the expert's velocity (a sum of pair terms) does; a mean and a max do not.
 
@@ -27,6 +30,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from barswarm_env.observations import NEIGHBOR
+
+from .pair_features import check_contact_radius, check_pair_features, pair_feature_values
 
 #: Hidden sizes of the per-slot encoder ``phi`` (its last entry is the embedding width).
 DEFAULT_EMBED = (64, 64)
@@ -62,9 +67,19 @@ def check_pooling(pooling) -> tuple[str, ...]:
 class SetFeaturesExtractor(BaseFeaturesExtractor):
     """``[own block, pool(phi(slot)) for each pool in pooling]`` over the present slots, for any number of slots."""
 
-    def __init__(self, observation_space: spaces.Box, own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING):
+    def __init__(
+        self,
+        observation_space: spaces.Box,
+        own_size: int,
+        embed=DEFAULT_EMBED,
+        pooling=DEFAULT_POOLING,
+        pair_features=(),
+        contact_radius: float | None = None,
+    ):
         embed = [int(u) for u in embed]
         pooling = check_pooling(pooling)
+        pair_features = check_pair_features(pair_features)
+        contact_radius = check_contact_radius(contact_radius, pair_features)
         if isinstance(own_size, bool) or not isinstance(own_size, int) or own_size < 0:
             raise ValueError(f"own_size={own_size!r} is invalid: must be an int >= 0")
         if not embed or any(u < 1 for u in embed):
@@ -77,9 +92,11 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1])
         self.own_size = own_size
         self.pooling = pooling
+        self.pair_features, self.contact_radius = pair_features, contact_radius
         self.register_buffer("encoded", torch.tensor(_field_columns(ENCODED_FIELDS)), persistent=False)
         self.present_column = NEIGHBOR.present.start
-        layers, n_in = [], len(self.encoded)
+        self.distance_columns = slice(NEIGHBOR.distance.start, NEIGHBOR.distance.stop)
+        layers, n_in = [], len(self.encoded) + len(pair_features)
         for units in embed:
             layers += [nn.Linear(n_in, units), nn.ReLU()]
             n_in = units
@@ -95,7 +112,11 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         own = observations[:, : self.own_size]
         slots = observations[:, self.own_size :].reshape(batch, n_slots, NEIGHBOR.size)
         present = (slots[..., self.present_column] > 0.5).unsqueeze(-1)  # (B, K, 1)
-        h = self.phi(slots.index_select(-1, self.encoded))  # (B, K, E)
+        inputs = slots.index_select(-1, self.encoded)
+        if self.pair_features:
+            distance = slots[..., self.distance_columns]
+            inputs = torch.cat((inputs, pair_feature_values(distance, self.pair_features, self.contact_radius)), -1)
+        h = self.phi(inputs)  # (B, K, E)
         count = present.sum(dim=1)  # (B, 1)
         total = (h * present).sum(dim=1)
         pools = {"sum": total, "mean": total / count.clamp(min=1)}
@@ -105,16 +126,20 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         return torch.cat((own, *(pools[name] for name in self.pooling)), dim=1)
 
 
-def set_policy_kwargs(own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING) -> dict:
-    """The ``policy_kwargs`` entries that make an SB3 policy use ``SetFeaturesExtractor``."""
-    return {
-        "features_extractor_class": SetFeaturesExtractor,
-        "features_extractor_kwargs": {
-            "own_size": int(own_size),
-            "embed": [int(u) for u in embed],
-            "pooling": list(check_pooling(pooling)),
-        },
-    }
+def set_policy_kwargs(
+    own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING, pair_features=(), contact_radius=None
+) -> dict:
+    """The ``policy_kwargs`` entries that make an SB3 policy use ``SetFeaturesExtractor``.
+
+    ``pair_features`` and ``contact_radius`` appear only when pair features are used, so a run
+    without them records (and is rebuilt with) the same keywords as before they existed.
+    """
+    pair_features = check_pair_features(pair_features)
+    kwargs = {"own_size": int(own_size), "embed": [int(u) for u in embed], "pooling": list(check_pooling(pooling))}
+    if pair_features:
+        radius = check_contact_radius(contact_radius, pair_features)
+        kwargs.update(pair_features=list(pair_features), contact_radius=radius)
+    return {"features_extractor_class": SetFeaturesExtractor, "features_extractor_kwargs": kwargs}
 
 
 def uses_set_extractor(model) -> bool:

@@ -144,6 +144,12 @@ class TrainArgs:
         "sum); repeat for several: --set-pool mean --set-pool sum",
         metavar="POOL",
     )
+    set_pair: list[str] = arg(
+        factory=list,
+        help="--policy set: a pair feature added to each slot's encoder input (training.pair_features.PAIR_FEATURES: "
+        "clearance, inverse_clearance); repeat for several; none: the slot's fields only",
+        metavar="FEATURE",
+    )
     sizes: list[int] = arg(
         factory=list,
         help="train over several swarm sizes at once (training.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs copies "
@@ -280,6 +286,15 @@ def check_set_and_sizes(args: TrainArgs) -> None:
         check_pooling(args.set_pool)
     except ValueError as exc:
         raise TrainError(f"--set-pool {' '.join(args.set_pool)} is invalid: {exc}") from None
+
+    from .pair_features import check_pair_features
+
+    try:
+        check_pair_features(args.set_pair)
+    except ValueError as exc:
+        raise TrainError(f"--set-pair {' '.join(args.set_pair)} is invalid: {exc}") from None
+    if args.set_pair and args.policy != "set":
+        raise TrainError(f"--set-pair {' '.join(args.set_pair)} needs --policy set (pair features of its slot encoder)")
 
     if args.size_reward not in SIZE_REWARDS:
         raise TrainError(f"--size-reward {args.size_reward!r} is invalid: choose from {', '.join(SIZE_REWARDS)}")
