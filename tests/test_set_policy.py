@@ -515,4 +515,5 @@ def test_the_shipped_set_policy_is_made_by_the_documented_command():
     assert command.startswith("python -m training.train --policy set")
     docs = (Path(__file__).resolve().parents[1] / "docs" / "set-policy.md").read_text()
     assert command in " ".join(docs.replace("\\\n", " ").split())
-    assert cfg["wall_time_s"] + cfg["bc"]["seconds"] <= 30 * 60  # the budget: at most 30 minutes of training
+    dagger = sum(r["seconds"] for r in cfg.get("dagger", {}).get("rounds", []))
+    assert cfg["wall_time_s"] + cfg["bc"]["seconds"] + dagger <= 30 * 60  # the budget: at most 30 minutes of training
