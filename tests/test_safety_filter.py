@@ -233,6 +233,44 @@ def test_each_bar_is_filtered_from_its_own_observation_row(backend, monkeypatch)
     assert np.array_equal(out[0], out2[0])
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_swarm_with_failed_bars_is_filtered_row_by_row(backend, monkeypatch):
+    """Failed bars leave the dicts: each live bar gets the action it gets in the full swarm (decentralised)."""
+    monkeypatch.setenv("BARSWARM_BACKEND", backend)
+    env = _env(10, 60)
+    obs, _ = env.reset(seed=1001)
+    charge = make_policy("charge", env, 0)
+    for _ in range(60):  # charge unfiltered until the filter has something to change
+        proposed = charge(obs)
+        full, full_step = SafetyFilter(env).filter_agents(obs, proposed)
+        if full_step.intervened.any():
+            break
+        obs, *_ = env.step(proposed)
+    assert full_step.intervened.any()  # the comparison is not vacuous
+    live = {a: o for a, o in obs.items() if a not in ("bar_2", "bar_7")}
+    part, step = SafetyFilter(env).filter_agents(live, {a: proposed[a] for a in live})
+    assert list(part) == list(live) and len(step.intervened) == len(live)
+    for k, a in enumerate(live):
+        assert np.array_equal(part[a], full[a]), a
+        assert step.intervened[k] == full_step.intervened[list(obs).index(a)]
+    with pytest.raises(ValueError, match="bar_99"):
+        SafetyFilter(env).filter_agents({"bar_99": obs["bar_0"]}, {"bar_99": proposed["bar_0"]})
+
+
+def test_shielded_rollouts_with_failing_bars_never_touch():
+    """Bars fail mid-episode and stay as still bodies; the filtered live bars keep clear of them too."""
+    env = _env(10, 60, failure_step=5, failure_count=3)
+    for seed in (1000, 1001):
+        obs, _ = env.reset(seed=seed)
+        policy = shielded(make_policy("charge", env, seed), env)
+        worst = np.inf
+        while env.agents:
+            obs, *_ = env.step(policy(obs))
+            worst = min(worst, _clearances(env).min())
+        assert env.unwrapped.failed.sum() == 3
+        assert env.unwrapped.swarm_metrics()["collisions"] == 0 and worst >= 0.0
+
+
 # ------------------------------------------------------------------ errors
 def test_bad_settings_and_uses_are_refused_naming_the_field():
     with pytest.raises(ValueError, match="margin"):

@@ -10,7 +10,6 @@ filtered actions, the ones the physics ran).
 
 from __future__ import annotations
 
-import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from .filter import SafetyFilter
@@ -36,10 +35,7 @@ class ShieldedEnv(BaseParallelWrapper):
         agents = list(self.last_observations)
         if not isinstance(actions, dict) or set(actions) != set(agents):
             return self.env.step(actions)  # the inner env names what is wrong with them
-        obs = np.stack([self.last_observations[a] for a in agents])
-        proposed = np.stack([np.asarray(actions[a], dtype=float) for a in agents])
-        filtered, step = self.safety_filter(obs, proposed)
-        act = {a: (filtered[k] if step.intervened[k] else actions[a]) for k, a in enumerate(agents)}
+        act, step = self.safety_filter.filter_agents(self.last_observations, actions)
         obs_next, rewards, terms, truncs, infos = self.env.step(act)
         for k, a in enumerate(agents):
             infos[a].update(

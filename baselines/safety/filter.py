@@ -66,6 +66,8 @@ class SafetyFilter:
         #: Widths of one bar's observation (the scenario's blocks included) and action.
         self.obs_size = int(base.observation_space(agent).shape[0])
         self.action_size = int(base.action_space(agent).shape[0])
+        #: Row of each agent in the per-bar arrays (failed agents leave the step's dicts, not the rows).
+        self.rows = {name: k for k, name in enumerate(base.possible_agents)}
         self.body = body_for(cfg, self.layout)
         self.trunk_slice = getattr(base, "scenario_slices", {}).get("trunks")
         self.scale = self.body.scale  # (N, 3): normalised twist -> (v_forward, v_side, omega)
@@ -82,7 +84,7 @@ class SafetyFilter:
         cfg, s = self.config, self.settings
         trunks = np.zeros(6, dtype=np.int64)
         if self.trunk_slice is not None:
-            from barswarm_env.scenarios.orchard import TRUNK
+            from barswarm_env.scenarios.orchard.scenario import TRUNK
 
             start, count = self.trunk_slice.start, cfg.observed_trunks
             trunks[:] = (start, count, TRUNK.size, TRUNK.rel_position.start, TRUNK.radius.start, TRUNK.present.start)
@@ -142,6 +144,31 @@ class SafetyFilter:
         self._check_shapes(obs, actions, self.action_size)
         x, step = self.filter_twist(obs, self.body.to_twist(actions, obs))
         return self.body.from_twist(x, obs, actions, step.intervened), step
+
+    def filter_agents(self, observations: dict, actions: dict) -> tuple[dict, FilterStep]:
+        """The filter on the PettingZoo dicts: ``(actions of the agents in observations, FilterStep)``.
+
+        The step's rows are in the order of ``observations``. Agents absent from it (failed bars,
+        which have left the episode) get a zero observation and a zero action in their row, so each
+        live bar is filtered with its own per-bar constants; a zero observation has no neighbour
+        present, so the padded rows constrain nobody and are dropped from the result. A live bar
+        still observes a failed one as a neighbour and takes its half of the pair's margin; the
+        failed bar stands still, so the pair closes at most at half the allowed rate.
+        """
+        agents = list(observations)
+        unknown = [a for a in agents if a not in self.rows]
+        if unknown:
+            raise ValueError(f"observations name agent {unknown[0]!r}, which is not an agent of this env")
+        rows = np.array([self.rows[a] for a in agents], dtype=int)
+        obs = np.zeros((self.config.n_bars, self.obs_size))
+        proposed = np.zeros((self.config.n_bars, self.action_size))
+        if agents:
+            obs[rows] = np.stack([observations[a] for a in agents])
+            proposed[rows] = np.stack([np.asarray(actions[a], dtype=float) for a in agents])
+        filtered, step = self(obs, proposed)
+        live = FilterStep(step.intervened[rows], step.change[rows], step.fallback[rows])
+        out = {a: (filtered[r] if live.intervened[k] else actions[a]) for k, (a, r) in enumerate(zip(agents, rows))}
+        return out, live
 
     def _check_shapes(self, obs, actions, width: int) -> None:
         """ValueError unless obs is (n_bars, obs size) and actions (n_bars, ``width``): every bar, in order.

@@ -42,19 +42,16 @@ class ShieldedPolicy:
 
     def __call__(self, observations: dict) -> dict:
         actions = self.policy(observations)
-        agents = list(observations)
-        if not agents:
+        if not observations:
             return actions
-        obs = np.stack([observations[a] for a in agents])
-        proposed = np.stack([np.asarray(actions[a], dtype=float) for a in agents])
-        filtered, step = self.filter(obs, proposed)
+        filtered, step = self.filter.filter_agents(observations, actions)
         self.last = step
-        self.agent_steps += len(agents)
+        self.agent_steps += len(observations)
         self.interventions += int(step.intervened.sum())
         self.fallbacks += int(step.fallback.sum())
         self.total_change += float(step.change.sum())
         changed = step.intervened
-        return {a: (filtered[k].astype(np.float32) if changed[k] else actions[a]) for k, a in enumerate(agents)}
+        return {a: (np.asarray(x, dtype=np.float32) if changed[k] else x) for k, (a, x) in enumerate(filtered.items())}
 
     def episode_metrics(self) -> dict[str, float]:
         steps = max(self.agent_steps, 1)
