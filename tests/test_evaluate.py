@@ -10,7 +10,7 @@ import pytest
 
 from barswarm_env.metrics import time_to_aggregate
 from baselines.evaluate import main
-from baselines.rollout import SUMMARY, wrap_crossings
+from baselines.evaluation.episode import SUMMARY, wrap_crossings
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 
 

@@ -1,7 +1,7 @@
 """The evaluation core (baselines.evaluation): statistic against scipy, writers round-trip, rollout, --sizes.
 
 Oracles: scipy.stats (Student t quantiles and intervals) and numpy on hand-built
-records; ``baselines.rollout.run_episode`` called directly for the rollout.
+records; ``baselines.evaluation.episode.run_episode`` called directly for the rollout.
 """
 
 import json
@@ -140,8 +140,8 @@ def test_size_table_has_a_row_per_size_and_policy_and_marks_skipped_ones():
 # -------------------------------------------------------------------- rollout
 def test_rollout_records_are_run_episode_summaries_on_the_same_seeds():
     from barswarm_env import barswarm_v0
+    from baselines.evaluation.episode import run_episode
     from baselines.policies import make_policy
-    from baselines.rollout import run_episode
 
     config = make_config(scenario="paper_simulation", n_bars=4, max_cycles=12)
     episodes = evaluate([(config, [named_entry("expert"), named_entry("random")])], [5, 6])

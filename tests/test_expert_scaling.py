@@ -14,10 +14,10 @@ import pytest
 
 from barswarm_env import barswarm_v0
 from barswarm_env.sizing import sized_kwargs
+from baselines.evaluation.episode import run_episode
+from baselines.evaluation.size_cli import components, final_clusters
 from baselines.expert_kernels import closest_to_slots
 from baselines.policies import make_policy
-from baselines.rollout import run_episode
-from baselines.size_sweep import components, final_clusters
 from baselines.swarm_law import SwarmLawPolicy
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 
@@ -190,8 +190,8 @@ def test_size_sweep_errors_are_one_line(argv, message, capsys):
 
 
 def test_merge_joins_chunks_of_the_same_sweep(tmp_path):
-    from baselines.size_sweep import main as sweep_main
-    from baselines.size_sweep import merge, sweep, write_outputs
+    from baselines.evaluation.size_cli import main as sweep_main
+    from baselines.evaluation.size_cli import merge, sweep, write_outputs
 
     small = {"max_cycles": 10}
     for k, seeds in enumerate(((9301,), (9302,))):
@@ -213,7 +213,7 @@ HELD_OUT = range(1000, 1020)
 @pytest.mark.parametrize("n", [3, 10, 30, 100])
 def test_documented_sweep_complete_graph(n):
     """docs/expert-at-scale.md, complete graph: no contact and aggregated in every episode (long: N = 100)."""
-    from baselines.size_sweep import sweep
+    from baselines.evaluation.size_cli import sweep
 
     rows = sweep([n], ["expert"], HELD_OUT, {}, progress=False)
     cfg = barswarm_v0.parallel_env(**sized_kwargs(n)).unwrapped.config
@@ -226,7 +226,7 @@ def test_documented_sweep_complete_graph(n):
 @pytest.mark.slow
 @pytest.mark.parametrize("n", [10, 30])
 def test_documented_sweep_unicycle(n):
-    from baselines.size_sweep import sweep
+    from baselines.evaluation.size_cli import sweep
 
     rows = sweep([n], ["expert"], HELD_OUT, {"embodiment": "unicycle"}, progress=False)
     assert [r["collisions"] for r in rows] == [0] * len(rows)
@@ -236,7 +236,7 @@ def test_documented_sweep_unicycle(n):
 def test_contact_log_reports_contacts_and_rest_clearance():
     import io
 
-    from baselines.contact_log import contact_log, main
+    from baselines.evaluation.contact_log import contact_log, main
 
     out = io.StringIO()
     contacts, closest, clearance = contact_log(4, 9301, "clearance", {"max_cycles": 10}, "point_mass", out)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from barswarm_env import barswarm_v0
+from baselines.evaluation.episode import run_episode
 from baselines.policies import make_policy
-from baselines.rollout import run_episode
 
 SEEDS = range(20)
 JITTER = 1e-3

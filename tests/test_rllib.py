@@ -21,7 +21,7 @@ ray = require("ray")
 
 import training  # noqa: E402
 from barswarm_env import barswarm_v0  # noqa: E402
-from baselines.rollout import run_episode  # noqa: E402
+from baselines.evaluation.episode import run_episode  # noqa: E402
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare, rllib_train  # noqa: E402
 from training.rllib_policy import (  # noqa: E402

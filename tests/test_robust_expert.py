@@ -15,7 +15,7 @@ import pytest
 
 from barswarm_env import barswarm_v0, kernels
 from barswarm_env.observations import NEIGHBOR
-from baselines.rollout import run_episode
+from baselines.evaluation.episode import run_episode
 from baselines.swarm_law import ExpertSettings, SwarmLawPolicy
 
 BACKENDS = [

@@ -1,6 +1,6 @@
 """The safety metrics of every evaluation table, against hand-computed episodes, and the --shield commands.
 
-safety_rate, min_clearance and safe_success (``baselines.evaluation.metrics``, ``baselines.rollout``),
+safety_rate, min_clearance and safe_success (``baselines.evaluation.metrics``, ``baselines.evaluation.episode``),
 the shielded policies' intervention metrics (``baselines.safety.shield``), and ``--shield`` /
 ``<policy>+shield`` in ``barswarm-eval`` and ``training.compare``.
 """
@@ -14,10 +14,10 @@ import pytest
 from barswarm_env import barswarm_v0, make_config
 from baselines.evaluate import main as eval_main
 from baselines.evaluation import episode_row, evaluate, named_entry
+from baselines.evaluation.episode import run_episode
 from baselines.evaluation.metrics import safe_success
 from baselines.evaluation.writers import metric_table
 from baselines.policies import make_policy
-from baselines.rollout import run_episode
 from baselines.safety import shielded
 
 #: Three bars: 0 and 1 parallel, 0.2 m apart (clearance 0.16 m), bar 2 five metres away.

@@ -14,7 +14,7 @@ require("stable_baselines3")
 require("torch")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
-from baselines.rollout import run_episode  # noqa: E402
+from baselines.evaluation.episode import run_episode  # noqa: E402
 from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import PRETRAINED_DIR, load_policy  # noqa: E402
 from training.vec_env import BarSwarmVecEnv  # noqa: E402

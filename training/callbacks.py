@@ -26,8 +26,8 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
 from baselines.evaluation import Entry, aggregate, evaluate
+from baselines.evaluation.episode import SUMMARY
 from baselines.evaluation.writers import append_csv
-from baselines.rollout import SUMMARY
 
 HISTORY_NAME = "eval_history.csv"
 HISTORY_FIELDS = ("timesteps", "wall_time_s", *SUMMARY, "aggregated_fraction")

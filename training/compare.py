@@ -43,9 +43,9 @@ from pathlib import Path
 import numpy as np
 
 from barswarm_env import barswarm_v0, make_config
-from baselines.cli import OneLineParser, fail, parse_env_overrides, results_dir
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
 from baselines.evaluation.aggregate import mean_ci, t_quantile_975  # noqa: F401  (their home before the core)
+from baselines.evaluation.command_line import OneLineParser, fail, parse_env_overrides, results_dir
 from baselines.evaluation.options import add_run_options, check_run_options
 from baselines.evaluation.rollout import by_policy, shielded_entry
 from baselines.evaluation.sizes import SWEEP_FILES, plan_sizes, write_sweep

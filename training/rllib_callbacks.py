@@ -25,7 +25,7 @@ def barswarm_base(env, env_index: int = 0):
 
 
 def episode_swarm_metrics(base, j0: float) -> dict[str, float]:
-    """The swarm metrics of a finished episode, as in ``baselines.rollout`` (from ``swarm_metrics()``)."""
+    """The swarm metrics of a finished episode, as in ``baselines.evaluation.episode`` (from ``swarm_metrics()``)."""
     m = base.swarm_metrics()
     return {
         "j_reduction": float(1.0 - m["lyapunov"] / j0),

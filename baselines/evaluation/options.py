@@ -18,7 +18,7 @@ HELD_OUT_SEED = 1000
 
 def check_run_options(args) -> list[int] | None:
     """Refuse bad ``--episodes``, ``--seed``, ``--sizes`` (``ValueError``, one line); the sizes, or None."""
-    from ..cli import check_seed
+    from .command_line import check_seed
     from .sizes import parse_sizes
 
     if args.episodes < 1:

@@ -2,7 +2,7 @@
 
 ``evaluate(plan, seeds)`` runs, for every ``(config, entries)`` of the plan, every
 entry on a fresh env of that config from each seed (``reset(seed=s)``, the same
-seeds for every policy), with ``baselines.rollout.run_episode``. Each finished
+seeds for every policy), with ``baselines.evaluation.episode.run_episode``. Each finished
 episode is an ``Episode``: its metric record (``metrics.episode_row``) and, unless
 ``keep_records=False``, the ``EpisodeRecord`` with its time series for the plots.
 
@@ -17,8 +17,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from barswarm_env import barswarm_v0
-from baselines.rollout import EpisodeRecord, run_episode
 
+from .episode import EpisodeRecord, run_episode
 from .metrics import episode_row
 
 #: Frames of an animated episode: one every RENDER_EVERY steps.

@@ -9,12 +9,12 @@ line on stderr, exit status 2.
 
 from __future__ import annotations
 
-from .cli import check_seed, fail, parse_env_overrides, results_dir
-from .evaluate_args import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
-from .evaluation import Episode, EpisodeError, evaluate, named_entry
-from .evaluation.field_sweep import field_table, parse_sweep, plan_field, tag_rows, value_key, write_field_sweep
-from .evaluation.sizes import parse_sizes
-from .evaluation.writers import episode_logger
+from .command_line import check_seed, fail, parse_env_overrides, results_dir
+from .eval_args import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
+from .field_sweep import field_table, parse_sweep, plan_field, tag_rows, value_key, write_field_sweep
+from .rollout import Episode, EpisodeError, evaluate, named_entry
+from .sizes import parse_sizes
+from .writers import episode_logger
 
 PROG = "barswarm-eval"
 #: Fields set by a flag of their own (``--n-bars``, ``--topology``, ``--consensus``).

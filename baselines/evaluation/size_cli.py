@@ -20,14 +20,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .cli import fail, results_dir
-from .evaluate_args import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
-from .evaluation import EpisodeError, evaluate, named_entry
-from .evaluation.metrics import components, final_clusters  # noqa: F401  (their home before the core)
-from .evaluation.options import check_run_options
-from .evaluation.sizes import merge, plan_sizes, write_sweep
-from .evaluation.writers import episode_logger, read_json, size_table
-from .policies import DEFAULT_POLICIES
+from baselines.policies import DEFAULT_POLICIES
+
+from .command_line import fail, results_dir
+from .eval_args import EPISODES_NAME, RESULT_FILES, env_kwargs, parse_policies
+from .metrics import components, final_clusters  # noqa: F401  (their home before the core)
+from .options import check_run_options
+from .rollout import EpisodeError, evaluate, named_entry
+from .sizes import merge, plan_sizes, write_sweep
+from .writers import episode_logger, read_json, size_table
 
 PROG = "barswarm-eval"
 #: Policies of the sweep when ``--policies`` is left at the evaluation's default.

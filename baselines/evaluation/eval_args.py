@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import argparse
 
-from .cli import OneLineParser, parse_env_overrides
-from .evaluation.field_sweep import FIELD_SWEEP_FILES
-from .evaluation.options import add_run_options
-from .evaluation.sizes import SWEEP_FILES
-from .policies import DEFAULT_POLICIES, POLICIES, SHIELD_SUFFIX, base_name
+from baselines.policies import DEFAULT_POLICIES, POLICIES, SHIELD_SUFFIX, base_name
+
+from .command_line import OneLineParser, parse_env_overrides
+from .field_sweep import FIELD_SWEEP_FILES
+from .options import add_run_options
+from .sizes import SWEEP_FILES
 
 PROG = "barswarm-eval"
 DESCRIPTION = "Scripted evaluation: the project's main job (``python -m baselines.evaluate``, ``barswarm-eval``)."

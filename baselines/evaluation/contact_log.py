@@ -19,9 +19,9 @@ import numpy as np
 
 from barswarm_env import barswarm_v0
 from barswarm_env.sizing import sized_kwargs
+from baselines.policies import POLICIES, make_policy
 
-from .cli import parse_env_overrides
-from .policies import POLICIES, make_policy
+from .command_line import parse_env_overrides
 
 
 def contact_log(n_bars: int, seed: int, barrier: str, overrides: dict, policy_name: str = "expert", out=sys.stdout):
