@@ -5,7 +5,7 @@ network, torch on one thread) collects the same number of rollout steps through
 each, timed on ``collect_rollouts`` alone (no gradient steps). Routes: the native
 ``BarSwarmVecEnv`` with each ``--n-workers`` (0: all copies in this process) and
 SuperSuit's ``concat_vec_envs_v1`` with each ``--supersuit-cpus`` (0: in process), and with
-``--sizes`` the varied-size route (``training.mixed_sizes.MixedSizeVecEnv``: M copies of each
+``--sizes`` the varied-size route (``training.sb3.mixed_sizes.MixedSizeVecEnv``: M copies of each
 size, all padded to the largest N - 1 slots).
 Two reference routes: "physics only" steps the same bare pymunk worlds with the
 actions and returns zeros (no observations, rewards or dicts), the most any
@@ -127,7 +127,7 @@ def comma_separated_ints(text: str) -> list[int]:
 
 
 def main(argv=None) -> int:
-    from training.train import TrainArgs
+    from training.sb3.train import TrainArgs
 
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n-envs", type=int, default=TrainArgs.n_envs, help="copies M of the env (the training recipe's)")
@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     import torch
     from tqdm import tqdm
 
-    from training.vec_env import BarSwarmVecEnv, make_supersuit_vec_env
+    from training.sb3.vec_env import BarSwarmVecEnv, make_supersuit_vec_env
 
     torch.set_num_threads(1)  # torch on one core; the env routes decide how many processes they use
     kwargs = {"n_bars": args.n_bars, "max_cycles": 500}
@@ -161,7 +161,7 @@ def main(argv=None) -> int:
     routes.append(Route("no env (reference)", 1, make, args.n_steps))
     if args.sizes:
         from barswarm_env import make_config
-        from training.mixed_sizes import MixedSizeVecEnv
+        from training.sb3.mixed_sizes import MixedSizeVecEnv
 
         make = lambda: MixedSizeVecEnv(make_config(**kwargs), args.sizes, n_envs=args.n_envs, seed=0)  # noqa: E731
         routes.append(Route(f"varied sizes {','.join(map(str, args.sizes))}", 1, make, args.n_steps))

@@ -70,7 +70,7 @@ def _echo(conn) -> None:
 def _signalled(step_signal, conn, rounds: int) -> None:
     """Worker of the counter handshake: finish each of ``rounds`` posted steps at once.
 
-    As ``training.copy_group._serve`` does, a ``False`` from ``wait_go`` is a message (here
+    As ``training.sb3.copy_group._serve`` does, a ``False`` from ``wait_go`` is a message (here
     only ever a wake-up: one that woke the worker from its sleep on the pipe stays unread
     while the worker takes the step it announced): read it and wait again, without counting
     a round. Counting it (under load, when workers fall asleep) made the worker exit before
@@ -87,7 +87,7 @@ def _signalled(step_signal, conn, rounds: int) -> None:
 
 
 def handshake_costs(rounds: int) -> dict:
-    from training.copy_group import StepSignal, worker_context
+    from training.sb3.copy_group import StepSignal, worker_context
 
     ctx = worker_context()
     here, there = ctx.Pipe()
@@ -119,7 +119,7 @@ def handshake_costs(rounds: int) -> dict:
 
 
 def worker_start_costs() -> dict:
-    from training.vec_env import BarSwarmVecEnv
+    from training.sb3.vec_env import BarSwarmVecEnv
 
     out = {}
     for workers in (0, 1):

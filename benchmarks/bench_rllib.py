@@ -1,9 +1,9 @@
 """RLlib throughput: env steps/s of the trainer's PPO for each number of env runners (prints JSON).
 
 ``python -m benchmarks.bench_rllib --benchmark-runners 1,2 --benchmark-iterations 5`` trains
-nothing: for each count it builds the trainer's algorithm (``training.rllib_algorithm``), runs
+nothing: for each count it builds the trainer's algorithm (``training.rllib.algorithm``), runs
 one warm-up iteration and ``--benchmark-iterations`` timed ones, in the same process and Ray
-session. Every other option is the trainer's (``training.rllib_args.RLlibArgs``).
+session. Every other option is the trainer's (``training.rllib.args.RLlibArgs``).
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import sys
 import time
 from dataclasses import dataclass
 
-from training.args_cli import arg, dataclass_parser, parse_given
-from training.rllib_algorithm import build_algorithm
-from training.rllib_args import RLlibArgs, RLlibTrainError, validate
-from training.rllib_session import RaySession
-from training.versions import package_versions
+from training.core.args_cli import arg, dataclass_parser, parse_given
+from training.core.versions import package_versions
+from training.rllib.algorithm import build_algorithm
+from training.rllib.args import RLlibArgs, RLlibTrainError, validate
+from training.rllib.session import RaySession
 
 PROG = "bench_rllib"
 

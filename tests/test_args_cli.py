@@ -1,4 +1,4 @@
-"""training.args_cli: command lines from dataclass fields (metadata help, real annotations), not from source text."""
+"""training.core.args_cli: command lines from dataclass fields (metadata help, real annotations), not source text."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import dataclasses
 
 import pytest
 
-from training.args_cli import arg, dataclass_parser, field_docs, parse_given, value_fits
+from training.core.args_cli import arg, dataclass_parser, field_docs, parse_given, value_fits
 
 
 @dataclasses.dataclass

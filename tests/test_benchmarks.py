@@ -86,7 +86,7 @@ def test_signalled_worker_reads_a_pending_wake_up_without_counting_a_round():
     # next wait_go returns False for it. Counting that as a round made bench_parts' worker exit one step early
     # ("the worker process ForkServerProcess-3 died (exit code 0)" under load). Run in a thread, in order:
     from benchmarks.bench_parts import _signalled
-    from training.copy_group import ASLEEP, DONE, StepSignal, worker_context
+    from training.sb3.copy_group import ASLEEP, DONE, StepSignal, worker_context
 
     ctx = worker_context()
     step_signal = StepSignal(ctx)

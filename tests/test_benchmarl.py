@@ -35,22 +35,22 @@ from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from barswarm_env.config import SCENARIO_PRESETS  # noqa: E402
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare  # noqa: E402
-from training.benchmarl_policy import (  # noqa: E402
+from training.benchmarl.policy import (  # noqa: E402
     BenchMARLPolicy,
     export_policy,
     is_benchmarl_run,
     load_benchmarl_policy,
     read_run_config,
 )
-from training.benchmarl_task import (  # noqa: E402
+from training.benchmarl.task import (  # noqa: E402
     TASK_CONF_DIR,
     BarSwarmClass,
     BarSwarmTask,
     SwarmMetricsCallback,
     training_seeds,
 )
-from training.policy import LayoutMismatchError  # noqa: E402
-from training.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS  # noqa: E402
+from training.benchmarl.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS  # noqa: E402
+from training.sb3.policy import LayoutMismatchError  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -314,7 +314,7 @@ def test_asking_for_the_gnn_without_torch_geometric_names_the_missing_library(mo
     """The GNN is optional (the gnn extra): without torch_geometric, asking for it is one clear error."""
     import importlib.util
 
-    from training.benchmarl_run import check_model_libraries
+    from training.benchmarl.run import check_model_libraries
 
     real_find_spec = importlib.util.find_spec
     monkeypatch.setattr(

@@ -1,4 +1,4 @@
-"""DAgger (training.dagger): expert labels on the learner's own states, aggregated over rounds.
+"""DAgger (training.sb3.dagger): expert labels on the learner's own states, aggregated over rounds.
 
 Oracles: the expert recomputed on each stored observation alone (one row, one agent: the
 expert is decentralised), a replay of the env from the same seed executing the learner's
@@ -19,7 +19,8 @@ from barswarm_env import barswarm_v0  # noqa: E402
 from baselines.policies import make_policy  # noqa: E402
 from tests.hang import run_module  # noqa: E402
 from training import load_policy  # noqa: E402
-from training.dagger import (  # noqa: E402
+from training.core.seeds import TRAIN_SEED_BLOCK, demo_seed_base, train_seed_base  # noqa: E402
+from training.sb3.dagger import (  # noqa: E402
     DaggerOptions,
     collect_round,
     dagger_seed_base,
@@ -27,10 +28,9 @@ from training.dagger import (  # noqa: E402
     rollout_configs,
     run_dagger,
 )
-from training.imitation import collect_sized_demonstrations, warm_start_groups  # noqa: E402
-from training.seeds import TRAIN_SEED_BLOCK, demo_seed_base, train_seed_base  # noqa: E402
-from training.train import demonstration_configs  # noqa: E402
-from training.train_args import TrainArgs, validate  # noqa: E402
+from training.sb3.imitation import collect_sized_demonstrations, warm_start_groups  # noqa: E402
+from training.sb3.train import demonstration_configs  # noqa: E402
+from training.sb3.train_args import TrainArgs, validate  # noqa: E402
 
 SIZES = [3, 4]
 BC = {"epochs": 2, "batch_size": 64, "value_epochs": 1, "seed": 0}
@@ -47,7 +47,7 @@ def tiny_model(args: TrainArgs):
     from stable_baselines3 import PPO
     from stable_baselines3.common.utils import set_random_seed
 
-    from training.sb3_setup import algo_kwargs, make_vec_env
+    from training.sb3.setup import algo_kwargs, make_vec_env
 
     config = validate(args)
     set_random_seed(0)

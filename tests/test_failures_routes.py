@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from barswarm_env import BarSwarmConfig
-from training.mixed_sizes import MixedSizeVecEnv
-from training.vec_env import BarSwarmVecEnv
+from training.sb3.mixed_sizes import MixedSizeVecEnv
+from training.sb3.vec_env import BarSwarmVecEnv
 
 FAILING = {"failure_step": 3, "failure_count": 2, "max_cycles": 10}
 
@@ -41,7 +41,7 @@ def test_mixed_size_vec_env_runs_an_episode_with_failed_bars():
 
 def test_rllib_wrapper_drops_failed_agents():
     pytest.importorskip("ray")
-    from training.rllib_env import make_env
+    from training.rllib.env import make_env
 
     env = make_env({"n_bars": 4, **FAILING})
     obs, _ = env.reset(seed=0)

@@ -126,7 +126,7 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
 
 def test_the_walk_sees_lazy_and_relative_imports():
     # the checker itself: a lazy relative import inside a function is an edge
-    assert "training.policy" in GRAPH["training.loading"]  # load_policy imports it inside the function
+    assert "training.sb3.policy" in GRAPH["training.loading"]  # load_policy imports it inside the function
     assert "barswarm_env" in GRAPH["baselines.swarm_law"] or any(
         m.startswith("barswarm_env") for m in GRAPH["baselines.swarm_law"]
     )

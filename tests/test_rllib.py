@@ -1,4 +1,4 @@
-"""Ray RLlib scale-out: training.rllib_train (PPO, one shared policy), training.rllib_policy, compare.
+"""Ray RLlib scale-out: training.rllib_train (PPO, one shared policy), training.rllib.policy, compare.
 
 Skipped only when the ``rllib`` extra (Ray) is not installed. One module fixture starts
 a local Ray with 2 CPUs, trains 2 iterations with 1 env runner on 3 bars, checkpoints
@@ -24,7 +24,7 @@ from barswarm_env import barswarm_v0  # noqa: E402
 from baselines.evaluation.episode import run_episode  # noqa: E402
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare, rllib_train  # noqa: E402
-from training.rllib_policy import (  # noqa: E402
+from training.rllib.policy import (  # noqa: E402
     RLlibPolicy,
     is_rllib_checkpoint,
     load_rllib_policy,
@@ -121,7 +121,7 @@ def test_swarm_metrics_are_read_from_the_final_state(rllib_run):
 
 
 def test_run_records_the_seed_range_of_its_episodes(rllib_run):
-    # one env runner, one sub-env: its episodes start from 1e6, 1e6 + 1, ... (training.seeds)
+    # one env runner, one sub-env: its episodes start from 1e6, 1e6 + 1, ... (training.core.seeds)
     cfg = json.loads((rllib_run.out / "config.json").read_text())
     ((lo, hi),) = cfg["training_seeds"]["rollouts"]
     finished = sum(int(r["episodes"]) for r in _rows(rllib_run.out))
@@ -138,7 +138,7 @@ def test_every_episode_of_every_runner_and_sub_env_starts_from_its_own_seed():
     runner 2 replay the same episodes."""
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-    from training.seeds import episode_seed
+    from training.core.seeds import episode_seed
 
     argv = ["--n-bars", "3", "--env", "max_cycles=5", "--num-env-runners", "2", "--num-envs-per-env-runner", "2"]
     args = rllib_train.parse_args([*argv, "--train-batch-size", "20", "--minibatch-size", "20", "--seed", "4"])

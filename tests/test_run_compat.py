@@ -1,7 +1,7 @@
 """Run directories written before the trainer refactor still resume and load; a newer format is refused clearly.
 
 ``tests/fixtures/sb3_run_format1`` is a run written by the trainer as it was before
-``training.run_plan`` existed (commit 6074225), with the command recorded in its
+``training.core.run_plan`` existed (commit 6074225), with the command recorded in its
 ``config.json`` (``--net-arch 8 8 --total-timesteps 96 --checkpoint-freq 48``, 3 bars,
 16-step episodes); only its last checkpoint (96 timesteps) and the record are kept. ``tests/fixtures/rllib_run_format1``
 is an RLlib run of the same commit (one iteration, ``--hiddens 8 8``; its command is in its

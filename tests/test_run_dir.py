@@ -76,8 +76,8 @@ def test_overwrite_deletes_only_the_files_a_run_writes(tmp_path):
 
 
 def test_overwrite_of_a_foreign_folder_keeps_files_that_only_look_alike(tmp_path):
-    from training.run_dir import clear_run
-    from training.train import RUN_FILES
+    from training.core.run_dir import clear_run
+    from training.sb3.train import RUN_FILES
 
     out = tmp_path / "out"
     _foreign_folder(out)
@@ -93,7 +93,7 @@ def test_overwrite_of_a_foreign_folder_keeps_files_that_only_look_alike(tmp_path
 
 def test_rllib_overwrite_deletes_only_its_checkpoints_and_records(tmp_path):
     from training import rllib_train
-    from training.run_dir import clear_run
+    from training.core.run_dir import clear_run
 
     out = tmp_path / "run"
     ckpt = out / "checkpoints" / "iter_000002"

@@ -1,11 +1,11 @@
-"""training.seeds: one seed per (copy, episode) for SB3's VecEnv and RLlib's env runners (no Ray needed)."""
+"""training.core.seeds: one seed per (copy, episode) for SB3's VecEnv and RLlib's env runners (no Ray needed)."""
 
 import itertools
 
 import numpy as np
 import pytest
 
-from training.seeds import (
+from training.core.seeds import (
     TRAIN_SEED_BLOCK,
     EpisodeSeeds,
     demo_seed_base,
@@ -65,7 +65,7 @@ def test_local_runner_samples_only_without_remote_runners():
 
 def test_the_sb3_vec_env_seeds_follow_the_same_scheme():
     # training.train's seeds must not change: BarSwarmVecEnv's copy m, episode e uses seed + m + e * M
-    from training.vec_env import BarSwarmVecEnv
+    from training.sb3.vec_env import BarSwarmVecEnv
 
     venv = BarSwarmVecEnv(n_envs=3, seed=500, n_workers=0, n_bars=3)
     try:
@@ -103,7 +103,7 @@ def test_numpy_integers_are_accepted():
 
 
 def test_a_resumed_segment_starts_after_every_seed_recorded_before():
-    from training.seeds import first_episode_range, segment_base
+    from training.core.seeds import first_episode_range, segment_base
 
     base = train_seed_base(2)
     assert segment_base(2) == segment_base(2, []) == base

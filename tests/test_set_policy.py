@@ -1,4 +1,4 @@
-"""The set policy (training.set_policy) and varied-size training (training.mixed_sizes).
+"""The set policy (training.sb3.set_policy) and varied-size training (training.sb3.mixed_sizes).
 
 Oracles: an independent numpy forward pass of the saved weights (the DeepSets formula
 written out), permutations and padding of the observation, standalone
@@ -23,10 +23,10 @@ from barswarm_env.observations import NEIGHBOR, ObservationLayout  # noqa: E402
 from barswarm_env.sizing import sized_kwargs  # noqa: E402
 from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import load_policy  # noqa: E402
-from training.mixed_sizes import GROUP_SEED_STRIDE, MixedSizeVecEnv, sized_config  # noqa: E402
-from training.policy import LayoutMismatchError  # noqa: E402
-from training.set_policy import SetFeaturesExtractor  # noqa: E402
-from training.vec_env import BarSwarmVecEnv  # noqa: E402
+from training.sb3.mixed_sizes import GROUP_SEED_STRIDE, MixedSizeVecEnv, sized_config  # noqa: E402
+from training.sb3.policy import LayoutMismatchError  # noqa: E402
+from training.sb3.set_policy import SetFeaturesExtractor  # noqa: E402
+from training.sb3.vec_env import BarSwarmVecEnv  # noqa: E402
 
 TINY = [
     *("--policy", "set", "--sizes", "3", "5", "--n-bars", "5", "--env", "max_cycles=30"),
@@ -155,8 +155,8 @@ def test_pooling_must_name_known_pools():
 
 
 def test_a_sized_warm_start_clones_the_expert_at_every_size(sum_run):
-    from training.imitation import collect_sized_demonstrations, pad_slots
-    from training.seeds import demo_seed_base
+    from training.core.seeds import demo_seed_base
+    from training.sb3.imitation import collect_sized_demonstrations, pad_slots
 
     bc = json.loads((sum_run / "bc.json").read_text())
     assert bc["sizes"] == [3, 5] and bc["episodes"] == 2
@@ -372,7 +372,7 @@ def test_set_run_records_what_load_policy_rebuilds(set_run):
 
 def test_observation_record_is_the_vec_envs_for_set_and_unchanged_for_mlp():
     from training import run_plan
-    from training.sb3_setup import observation_record
+    from training.sb3.setup import observation_record
 
     config = make_config(**SMALL)
     venv = MixedSizeVecEnv(config, [3, 5, 7], n_envs=1, seed=0)
@@ -384,7 +384,7 @@ def test_observation_record_is_the_vec_envs_for_set_and_unchanged_for_mlp():
 
 
 def test_the_command_line_has_the_set_options_with_help():
-    from training.train_args import build_parser, parse_args
+    from training.sb3.train_args import build_parser, parse_args
 
     args, given = parse_args(["--policy", "set", "--set-embed", "8", "4", "--sizes", "3", "5"])
     assert (args.policy, args.set_embed, args.sizes) == ("set", [8, 4], [3, 5])
@@ -474,7 +474,7 @@ def test_a_set_run_resumes_from_its_checkpoint(tmp_path):
 
 
 def test_a_run_recorded_before_set_pool_rebuilds_mean_and_max():
-    from training.policy import rebuilt_policy_kwargs
+    from training.sb3.policy import rebuilt_policy_kwargs
 
     old = {"policy": {"kind": "set", "own_size": 4, "embed": [8, 8]}, "hyperparameters": {"policy_kwargs": {}}}
     assert rebuilt_policy_kwargs(old)["features_extractor_kwargs"]["pooling"] == ["mean", "max"]

@@ -2,7 +2,7 @@
 
 A physics, observation or loading change that degrades ``pretrained`` or ``pretrained_set``
 fails here, in CI, instead of in a footnote of the docs. The guard seeds 5000-5002 are used
-by no training (training seeds start at ``training.seeds.TRAIN_SEED_BLOCK / 2``), no tuning
+by no training (training seeds start at ``training.core.seeds.TRAIN_SEED_BLOCK / 2``), no tuning
 and no reported comparison (those start at 1000 and report 20 seeds or fewer). The bounds
 are the values measured on 2026-12-20 with
 ``python -m baselines.evaluate --policies pretrained,pretrained_set --episodes 3 --seed 5000``

@@ -13,7 +13,7 @@ pytest.importorskip("stable_baselines3")
 
 from training import PRETRAINED_DIR  # noqa: E402
 from training.compare import main as compare_main  # noqa: E402
-from training.policy import load_policy  # noqa: E402
+from training.sb3.policy import load_policy  # noqa: E402
 
 SET_DIR = PRETRAINED_DIR.parent / "pretrained_set"
 

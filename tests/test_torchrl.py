@@ -1,4 +1,4 @@
-"""The TorchRL route: training.torchrl_env.make_torchrl_env (PettingZooWrapper, group "bar", state, swarm metrics).
+"""The TorchRL route: training.benchmarl.torchrl_env.make_torchrl_env (PettingZooWrapper, group "bar", state, metrics).
 
 Skipped only when torchrl (the ``benchmarl`` extra) is not installed. Oracles: TorchRL's
 own ``check_env_specs``, and the barswarm PettingZoo env itself stepped with the same
@@ -16,7 +16,7 @@ import torch  # noqa: E402
 from torchrl.envs.utils import check_env_specs, step_mdp  # noqa: E402
 
 from barswarm_env import barswarm_v0  # noqa: E402
-from training.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS, make_torchrl_env  # noqa: E402
+from training.benchmarl.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS, make_torchrl_env  # noqa: E402
 
 torch.set_num_threads(1)
 

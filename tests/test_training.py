@@ -17,7 +17,7 @@ from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from baselines.evaluation.episode import run_episode  # noqa: E402
 from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import PRETRAINED_DIR, load_policy  # noqa: E402
-from training.vec_env import BarSwarmVecEnv  # noqa: E402
+from training.sb3.vec_env import BarSwarmVecEnv  # noqa: E402
 
 SMALL = {"scenario": "paper_simulation", "n_bars": 4, "max_cycles": 6}
 
@@ -131,7 +131,7 @@ def test_adapter_renders_one_tile_per_copy():
 
 
 def test_action_cost_subtracts_squared_clipped_action():
-    from training.vec_env import ActionCost
+    from training.sb3.vec_env import ActionCost
 
     plain, costly = (
         BarSwarmVecEnv(n_envs=1, seed=0, **SMALL),
@@ -148,7 +148,7 @@ def test_supersuit_route_trains_ppo():
     require("supersuit")
     from stable_baselines3 import PPO
 
-    from training.vec_env import make_supersuit_vec_env
+    from training.sb3.vec_env import make_supersuit_vec_env
 
     venv = make_supersuit_vec_env(2, seed=0, scenario="paper_simulation", n_bars=3, max_cycles=20)
     assert venv.num_envs == 6
@@ -240,7 +240,7 @@ def test_json_statistics_restore_what_the_pickle_restores(smoke_run):
     """Resuming from vecnormalize JSON gives SB3's VecNormalize.load state (oracle: the pickle), bit for bit."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from training.sb3_files import load_vec_normalize
+    from training.sb3.files import load_vec_normalize
 
     cfg = json.loads((smoke_run / "config.json").read_text())
     ckpt = smoke_run / "checkpoints"
@@ -324,7 +324,7 @@ def test_load_policy_refuses_an_unknown_pickled_entry(tmp_path):
 
 
 def test_layout_mismatch_is_refused_in_one_line(smoke_run, tmp_path):
-    from training.policy import LayoutMismatchError
+    from training.sb3.policy import LayoutMismatchError
 
     with pytest.raises(LayoutMismatchError) as err:
         load_policy(smoke_run, env=barswarm_v0.parallel_env(n_bars=6))
@@ -376,7 +376,7 @@ def test_resume_continues_from_the_latest_checkpoint(smoke_run, tmp_path):
     ],
 )
 def test_cli_misuse_is_one_line(args, message, tmp_path, capsys):
-    from training.train import main
+    from training.sb3.train import main
 
     assert main([*args, "--out", str(tmp_path / "empty"), "--no-progress-bar"]) == 2
     err = capsys.readouterr().err.strip()
@@ -422,7 +422,7 @@ def test_resume_falls_back_to_the_newest_complete_checkpoint(smoke_run, tmp_path
 def test_resume_without_checkpoint_is_one_line(smoke_run, tmp_path, capsys):
     import shutil
 
-    from training.train import main
+    from training.sb3.train import main
 
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run, ignore=shutil.ignore_patterns("checkpoints"))
@@ -439,7 +439,7 @@ def test_resume_without_checkpoint_is_one_line(smoke_run, tmp_path, capsys):
 def test_overwrite_starts_afresh(smoke_run, tmp_path):
     import shutil
 
-    from training.train import main
+    from training.sb3.train import main
 
     run = tmp_path / "run"
     shutil.copytree(smoke_run, run)
@@ -458,7 +458,7 @@ def test_overwrite_starts_afresh(smoke_run, tmp_path):
 
 
 def test_sac_trains_and_loads(tmp_path):
-    from training.train import main
+    from training.sb3.train import main
 
     out = tmp_path / "sac"
     args = [*SMOKE_ENV, "--algo", "sac", "--n-envs", "1", "--total-timesteps", "400", "--learning-starts", "100"]
@@ -477,7 +477,7 @@ def test_every_argument_is_documented(module):
     import dataclasses
     import importlib
 
-    from training.args_cli import field_docs
+    from training.core.args_cli import field_docs
 
     mod = importlib.import_module(f"training.{module}")
     cls = mod.TrainArgs if module == "train" else mod.RLlibArgs
@@ -539,8 +539,8 @@ def test_behaviour_cloning_beats_an_untrained_network():
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from training.callbacks import ModelPolicy
-    from training.imitation import collect_demonstrations, warm_start
+    from training.sb3.callbacks import ModelPolicy
+    from training.sb3.imitation import collect_demonstrations, warm_start
 
     config = make_config(scenario="paper_simulation", max_cycles=80)
     demos = collect_demonstrations(config, episodes=6, seed=500_000, noise=0.2)
@@ -579,7 +579,7 @@ def test_pretrained_actions_match_sb3s_own_loading():
 
     from stable_baselines3 import PPO
 
-    from training.sb3_files import ObsNormalizer
+    from training.sb3.files import ObsNormalizer
 
     cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
     env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
@@ -675,8 +675,8 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, i
 def test_sigint_during_the_warm_start_keeps_a_run_that_resume_continues(stage, tmp_path, monkeypatch, capsys):
     """Issue 26 item 14: SIGINT (KeyboardInterrupt) while the expert demonstrates or while the policy is
     cloned exits 130 in one line, records ``interrupted`` and keeps the policy as a checkpoint."""
-    import training.imitation as imitation
-    from training.train import main
+    import training.sb3.imitation as imitation
+    from training.sb3.train import main
 
     def interrupt(*args, **kwargs):
         raise KeyboardInterrupt
@@ -704,7 +704,7 @@ def test_sigint_of_a_sizes_run_does_not_offer_resume(tmp_path, monkeypatch, caps
     """Issue 26 item 15: --resume is refused with --sizes, so an interrupted --sizes run does not suggest it."""
     from stable_baselines3 import PPO
 
-    from training.train import main
+    from training.sb3.train import main
 
     def interrupt(self, *args, **kwargs):
         raise KeyboardInterrupt

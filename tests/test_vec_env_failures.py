@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from barswarm_env import BarSwarmConfig, barswarm_v0
-from training.mixed_sizes import MixedSizeVecEnv
-from training.vec_env import BarSwarmVecEnv
+from training.sb3.mixed_sizes import MixedSizeVecEnv
+from training.sb3.vec_env import BarSwarmVecEnv
 
 N, STEPS, FAIL = 4, 10, 3
 FAILING = {"n_bars": N, "max_cycles": STEPS, "failure_step": FAIL, "failure_count": 2}

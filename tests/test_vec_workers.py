@@ -11,8 +11,8 @@ from tests.optional import require
 
 require("stable_baselines3")
 
-from training.copy_group import split_copies  # noqa: E402
-from training.vec_env import BarSwarmVecEnv  # noqa: E402
+from training.sb3.copy_group import split_copies  # noqa: E402
+from training.sb3.vec_env import BarSwarmVecEnv  # noqa: E402
 
 SMALL = {"n_bars": 3, "max_cycles": 5}
 
@@ -145,7 +145,7 @@ def test_a_worker_whose_training_process_closed_the_pipe_stops_quietly():
     """On Ctrl-C the training process may close its end before reading a reply (BrokenPipeError once)."""
     import multiprocessing
 
-    from training.copy_group import _reply
+    from training.sb3.copy_group import _reply
 
     parent, child = multiprocessing.Pipe()
     assert _reply(child, ("ok", 1)) and parent.recv() == ("ok", 1)

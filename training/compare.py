@@ -72,14 +72,14 @@ class CompareError(Exception):
 # ------------------------------------------------------------------ policies
 def model_entry(path, name: str | None = None) -> Entry:
     """A trained model (SB3, RLlib or BenchMARL); loaded once per env (deterministic: the seed does not matter)."""
-    from . import policy as loader
-    from .benchmarl_policy import is_benchmarl_run
-    from .rllib_policy import is_rllib_checkpoint
+    from .benchmarl.policy import is_benchmarl_run
+    from .rllib.policy import is_rllib_checkpoint
+    from .sb3 import policy as loader
 
     if is_rllib_checkpoint(path):
-        from . import rllib_policy as loader  # same functions; Ray loads only for an RLlib checkpoint
+        from .rllib import policy as loader  # same functions; Ray loads only for an RLlib checkpoint
     elif is_benchmarl_run(path):
-        from . import benchmarl_policy as loader  # a BenchMARL export (training.benchmarl_policy)
+        from .benchmarl import policy as loader  # a BenchMARL export (training.benchmarl.policy)
     try:
         run_dir, model = loader.resolve_model(path)
         run_config = loader.read_run_config(run_dir)
@@ -131,7 +131,7 @@ def check_held_out(seeds: range, entries) -> None:
 def plot_training_curves(entries, path: Path) -> Path | None:
     from baselines.evaluation.plots import plot_history
 
-    from .callbacks import HISTORY_NAME
+    from .sb3.callbacks import HISTORY_NAME
 
     histories = {}
     for e in entries:
@@ -237,7 +237,7 @@ def env_overrides(args) -> dict:
 
 def plan_by_size(args, sizes, models, entries, overrides):
     """``--sizes``: the plan per size and the (size, model) pairs that do not fit; a model fitting none is an error."""
-    from .policy import LayoutMismatchError
+    from .sb3.policy import LayoutMismatchError
 
     base = dict(models[0].run_config["env"]) if models else {}
     plan, skipped = _user_errors(plan_sizes, sizes, entries, base, overrides, (LayoutMismatchError,))

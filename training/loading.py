@@ -11,28 +11,28 @@ def load_policy(path, env=None, device: str = "cpu"):
     """A trained model (run directory or model.zip) as ``policy(observations) -> actions``.
 
     Deterministic, applies the run's saved observation normalisation; with ``env``,
-    refuses an env whose observation layout does not fit. See ``training.policy``;
-    an RLlib run or checkpoint goes to ``training.rllib_policy``, a BenchMARL export to
-    ``training.benchmarl_policy``.
+    refuses an env whose observation layout does not fit. See ``training.sb3.policy``;
+    an RLlib run or checkpoint goes to ``training.rllib.policy``, a BenchMARL export to
+    ``training.benchmarl.policy``.
 
     Load only files you trust: SB3's model files are pickle-based, and unpickling runs
     any code a crafted file carries. For SB3 runs this function unpickles nothing it can
     avoid (``model.zip``'s pickled entries are rebuilt from ``config.json``, statistics
-    come from ``vecnormalize.json``; see ``training.policy.load_policy``); RLlib
+    come from ``vecnormalize.json``; see ``training.sb3.policy.load_policy``); RLlib
     checkpoints are read by Ray's own loaders; a BenchMARL export's ``policy.pt`` is a
-    pickled torch module (``training.benchmarl_policy``).
+    pickled torch module (``training.benchmarl.policy``).
     """
-    from .benchmarl_policy import is_benchmarl_run
-    from .rllib_policy import is_rllib_checkpoint
+    from .benchmarl.policy import is_benchmarl_run
+    from .rllib.policy import is_rllib_checkpoint
 
     if is_rllib_checkpoint(path):
-        from .rllib_policy import load_rllib_policy
+        from .rllib.policy import load_rllib_policy
 
         return load_rllib_policy(path, env=env)
     if is_benchmarl_run(path):
-        from .benchmarl_policy import load_benchmarl_policy
+        from .benchmarl.policy import load_benchmarl_policy
 
         return load_benchmarl_policy(path, env=env, device=device)
-    from .policy import load_policy as _load
+    from .sb3.policy import load_policy as _load
 
     return _load(path, env=env, device=device)

@@ -1,7 +1,7 @@
 """Registers the shipped policies with ``baselines.policies``.
 
 * ``pretrained``: the small PPO MLP in ``training/pretrained`` (10 bars, 9 neighbour slots);
-* ``pretrained_set``: the set policy in ``training/pretrained_set`` (``training.set_policy``),
+* ``pretrained_set``: the set policy in ``training/pretrained_set`` (``training.sb3.set_policy``),
   which acts with any number of neighbour slots, so at any swarm size (docs/set-policy.md).
 
 Imported by ``import training`` and named by the ``barswarm.policies`` entry point, so that

@@ -2,7 +2,8 @@
 
 ``barswarm-eval`` (``baselines.evaluate``), its size sweep (``--sizes``,
 ``baselines.size_sweep``), its field sweep (``--sweep``, ``baselines.field_sweep``),
-``training.compare`` (with or without ``--sizes``) and the training callback (``training.callbacks``) all go through it:
+``training.compare`` (with or without ``--sizes``) and the training callback
+(``training.sb3.callbacks``) all go through it:
 
 * ``rollout``: seeded episodes of named policies -> ``Episode`` (metric record + time series);
 * ``metrics``: the per-episode metric record and the list of metrics;

@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-#: First evaluation seed of every command: held out, below the training seeds (``training.seeds``).
+#: First evaluation seed of every command: held out, below the training seeds (``training.core.seeds``).
 HELD_OUT_SEED = 1000
 
 

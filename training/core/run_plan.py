@@ -6,7 +6,7 @@ may change, the files a run writes, how to find the newest checkpoint); ``prepar
 checks the arguments and the run directory the same way for both, writing nothing:
 
 * a fresh run: the arguments (``Trainer.validate``, which returns the env config), then
-  ``--out`` (``training.run_dir.check_fresh``);
+  ``--out`` (``training.core.run_dir.check_fresh``);
 * ``--resume``: the saved ``config.json`` (``read_saved``; its ``format`` must be one this
   code reads, its ``library`` the trainer's), every setting taken from it except the allowed
   overrides (``resumed_args``), the arguments, then the newest usable checkpoint, which must
@@ -135,11 +135,11 @@ def observation_record(config) -> dict:
 
     The size is the env's whole observation: the embodiment's layout plus the scenario's blocks
     (the orchard's trunks, goal and rows' direction), which the layout alone does not count;
-    ``scenario_blocks`` names each of them with its width (``training.policy.scenario_blocks``).
+    ``scenario_blocks`` names each of them with its width (``training.sb3.policy.scenario_blocks``).
     """
     from barswarm_env import barswarm_v0
 
-    from .policy import scenario_blocks
+    from ..sb3.policy import scenario_blocks
 
     env = barswarm_v0.parallel_env(config=config)
     layout, space = env.unwrapped.obs_layout, env.observation_space(env.possible_agents[0])

@@ -76,7 +76,7 @@ def sized_config(config, n_bars: int, n_slots: int, size_reward: str = "same"):
 def pad_slots(obs: np.ndarray, width: int) -> np.ndarray:
     """Observations of a smaller swarm widened to ``width`` by appended absent (all-zero) neighbour slots.
 
-    ``MixedSizeVecEnv`` pads each group's rows so; ``training.imitation`` pads the
+    ``MixedSizeVecEnv`` pads each group's rows so; ``training.sb3.imitation`` pads the
     demonstrations of smaller swarms the same way.
     """
     if obs.shape[-1] == width:

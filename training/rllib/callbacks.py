@@ -1,7 +1,7 @@
 """The RLlib callback of the trainer: per-episode seeds and the swarm metrics of every training episode.
 
 ``SwarmMetricsCallback`` is a plain subclass of RLlib's ``RLlibCallback``; this module imports
-Ray, so only code that builds an algorithm imports it (``training.rllib_algorithm``). Ray
+Ray, so only code that builds an algorithm imports it (``training.rllib.algorithm``). Ray
 pickles the class by reference and finds it here again in the env runners.
 """
 
@@ -48,10 +48,10 @@ class SwarmMetricsCallback(RLlibCallback):
     """
 
     def on_environment_created(self, *, env_runner=None, env=None, **kwargs) -> None:
-        from .rllib_env import assign_seeds
+        from .env import assign_seeds
 
         if env_runner is not None and env is not None:
-            assign_seeds(env_runner, env)  # every episode of every sub-env on its own seed (training.seeds)
+            assign_seeds(env_runner, env)  # every episode of every sub-env on its own seed (training.core.seeds)
         # Seed the runner's random, numpy and torch again once its env exists: with Ray 2.40 the
         # exploration noise of two runs of the same seed differed without this (tested).
         seed = getattr(getattr(env_runner, "config", None), "seed", None)

@@ -10,8 +10,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from .run_dir import write_json
-from .seeds import demo_seed_base
+from ..core.run_dir import write_json
+from ..core.seeds import demo_seed_base
 from .train_args import TrainArgs
 
 
@@ -21,7 +21,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
     Returns the demonstrations (one ``DemoGroup`` per size): round 0 of ``--dagger-rounds``.
 
     With ``--sizes`` the expert plays ``--bc-warmstart`` episodes at every size, on each size
-    group's own env (``training.mixed_sizes.sized_config``), padded to the common slot count.
+    group's own env (``training.sb3.mixed_sizes.sized_config``), padded to the common slot count.
     """
     from .imitation import collect_sized_demonstrations, warm_start_groups
 
@@ -49,7 +49,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
 
 
 def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, groups: list) -> None:
-    """``--dagger-rounds`` after the warm start (``training.dagger``); settings and per-round sizes and losses go to
+    """``--dagger-rounds`` after the warm start (``training.sb3.dagger``); settings and per-round sizes and losses go to
     ``dagger.json`` and the record (``record["dagger"]``), the learner-rollout seeds to ``training_seeds``."""
     from .dagger import dagger_seed_base, run_dagger
     from .train_args import dagger_options

@@ -17,7 +17,7 @@ line (``ValueError``), an env whose observations or number of bars do not fit.
 ``is_benchmarl_run(path)`` tells, without importing torch, whether a path is such
 a directory (``training.load_policy`` and ``training.compare`` dispatch on it);
 ``resolve_model``, ``read_run_config`` and ``load_policy`` have the signatures of
-their namesakes in ``training.policy``.
+their namesakes in ``training.sb3.policy``.
 """
 
 from __future__ import annotations
@@ -30,8 +30,8 @@ import numpy as np
 
 from barswarm_env import embodiments
 
-from .policy import LayoutChecked, LayoutMismatchError
-from .run_dir import CONFIG_NAME, write_json
+from ..core.run_dir import CONFIG_NAME, write_json
+from ..sb3.policy import LayoutChecked, LayoutMismatchError
 
 LIBRARY = "benchmarl"
 POLICY_NAME = "policy.pt"
@@ -153,7 +153,7 @@ def load_benchmarl_policy(path, env=None, device: str = "cpu") -> BenchMARLPolic
     return policy
 
 
-#: ``training.policy``'s name, for callers that pick a loader module (``training.compare``).
+#: ``training.sb3.policy``'s name, for callers that pick a loader module (``training.compare``).
 load_policy = load_benchmarl_policy
 
 
@@ -163,8 +163,8 @@ def export_policy(experiment, out, group: str | None = None) -> Path:
 
     from barswarm_env import barswarm_v0
 
-    from .benchmarl_task import BarSwarmClass, training_seeds
-    from .versions import package_versions
+    from ..core.versions import package_versions
+    from .task import BarSwarmClass, training_seeds
 
     task = experiment.task
     if not isinstance(task, BarSwarmClass):

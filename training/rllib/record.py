@@ -1,6 +1,6 @@
 """The run record (``config.json``) and the checkpoints of an RLlib run directory.
 
-``run_config`` is the record of a new run (the common part from ``training.run_plan``);
+``run_config`` is the record of a new run (the common part from ``training.core.run_plan``);
 ``save_checkpoint`` writes ``checkpoints/iter_<K>/`` with a copy of the record and extends the
 segment's seed range to the last seed used; ``latest_checkpoint`` is what ``--resume``
 continues from.
@@ -10,15 +10,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from . import run_plan
-from .rllib_algorithm import POLICY_ID, first_seeds, hyperparameters, segment_seed
-from .rllib_args import RLlibArgs, RLlibTrainError
-from .run_dir import CONFIG_NAME, write_json
-from .versions import package_versions
+from ..core import run_plan
+from ..core.run_dir import CONFIG_NAME, write_json
+from ..core.versions import package_versions
+from .algorithm import POLICY_ID, first_seeds, hyperparameters, segment_seed
+from .args import RLlibArgs, RLlibTrainError
 
 CHECKPOINT_DIR = "checkpoints"
 
-#: ``config.json["library"]`` of an RLlib run (``training.rllib_policy`` dispatches on it).
+#: ``config.json["library"]`` of an RLlib run (``training.rllib.policy`` dispatches on it).
 LIBRARY = "rllib"
 
 
@@ -33,7 +33,7 @@ def run_config(args: RLlibArgs, config, trainer: run_plan.Trainer) -> dict:
         versions=package_versions("ray"),
         policy_id=POLICY_ID,
         command=run_plan.command_line(trainer.prog),
-        # one [first, last] range of env seeds per segment (training.seeds), updated at every checkpoint
+        # one [first, last] range of env seeds per segment (training.core.seeds), updated at every checkpoint
         training_seeds={"rollouts": [first_seeds(args, segment_seed(args))], "demonstrations": None},
         checkpoints=[],
         segments=[],
@@ -56,7 +56,7 @@ def latest_checkpoint(out: Path, args: RLlibArgs, saved: dict) -> tuple[Path, in
 
 def record_seeds_used(algo, record: dict) -> None:
     """Extend the segment's seed range in ``record`` to the last env seed its episodes have started from."""
-    from .rllib_env import last_seed_used
+    from .env import last_seed_used
 
     last = last_seed_used(algo)
     current = record["training_seeds"]["rollouts"][-1]

@@ -144,7 +144,7 @@ def normalizer_record(vec_normalize) -> dict:
 
 def save_normalizer(vec_normalize, path: Path) -> Path:
     """Write ``vec_normalize``'s statistics to ``path`` (JSON, through a temporary file)."""
-    from .run_dir import write_json
+    from ..core.run_dir import write_json
 
     write_json(Path(path), normalizer_record(vec_normalize))
     return Path(path)

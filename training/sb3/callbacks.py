@@ -13,7 +13,7 @@ core's ``aggregated``).
 
 ``StatsCheckpointCallback`` is SB3's ``CheckpointCallback`` that also writes each
 checkpoint's VecNormalize statistics as JSON (``model_vecnormalize_<T>_steps.json``,
-``training.sb3_files``), which ``--resume`` and ``load_policy`` read instead of the pickle.
+``training.sb3.files``), which ``--resume`` and ``load_policy`` read instead of the pickle.
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ class StatsCheckpointCallback(CheckpointCallback):
     """``CheckpointCallback`` (model zip + VecNormalize pickle) plus the statistics as JSON."""
 
     def _on_step(self) -> bool:
-        from .sb3_files import save_normalizer
+        from .files import save_normalizer
 
         result = super()._on_step()
         normalizer = self.model.get_vec_normalize_env()

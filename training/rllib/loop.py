@@ -1,4 +1,4 @@
-"""The RLlib training loop: plan a run (shared with SB3, ``training.run_plan``), train, checkpoint, record.
+"""The RLlib training loop: plan a run (shared with SB3, ``training.core.run_plan``), train, checkpoint, record.
 
 ``prepare`` checks the arguments and the run directory without starting Ray; ``train`` runs
 an algorithm up to ``--iterations``, writing ``metrics.csv``, checkpoints and ``config.json``;
@@ -13,14 +13,14 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from . import run_plan
-from .rllib_algorithm import first_seeds
-from .rllib_args import PROG, RESUME_OVERRIDES, RUN_FILES, RLlibArgs, RLlibInterrupted, RLlibTrainError, validate
-from .rllib_metrics import METRICS_FIELDS, format_row, iteration_row, metrics_file
-from .rllib_record import LIBRARY, latest_checkpoint, record_seeds_used, run_config, save_checkpoint
-from .rllib_session import StopRequest
-from .run_dir import CONFIG_NAME, write_json
-from .run_plan import Plan
+from ..core import run_plan
+from ..core.run_dir import CONFIG_NAME, write_json
+from ..core.run_plan import Plan
+from .algorithm import first_seeds
+from .args import PROG, RESUME_OVERRIDES, RUN_FILES, RLlibArgs, RLlibInterrupted, RLlibTrainError, validate
+from .metrics import METRICS_FIELDS, format_row, iteration_row, metrics_file
+from .record import LIBRARY, latest_checkpoint, record_seeds_used, run_config, save_checkpoint
+from .session import StopRequest
 
 TRAINER = run_plan.Trainer(
     prog=PROG,

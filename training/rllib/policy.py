@@ -12,7 +12,7 @@ observations do not fit the checkpoint.
 ``is_rllib_checkpoint(path)`` tells, without importing Ray, whether a path is such a
 run or checkpoint (``training.load_policy`` and ``training.compare`` dispatch on it).
 ``resolve_model``, ``read_run_config`` and ``load_policy`` have the signatures of their
-namesakes in ``training.policy`` (the SB3 loader).
+namesakes in ``training.sb3.policy`` (the SB3 loader).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .policy import LayoutChecked, LayoutMismatchError
-from .run_dir import CONFIG_NAME
+from ..core.run_dir import CONFIG_NAME
+from ..sb3.policy import LayoutChecked, LayoutMismatchError
 
 CHECKPOINT_DIR = "checkpoints"
 #: File that ``Algorithm.save_to_path`` writes at the top of every checkpoint.
@@ -141,5 +141,5 @@ def load_rllib_policy(checkpoint_dir, env=None) -> RLlibPolicy:
     return policy
 
 
-#: ``training.policy``'s name, for callers that pick a loader module (``training.compare``).
+#: ``training.sb3.policy``'s name, for callers that pick a loader module (``training.compare``).
 load_policy = load_rllib_policy

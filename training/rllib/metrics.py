@@ -1,7 +1,7 @@
 """``metrics.csv`` of an RLlib run: one row per iteration from ``Algorithm.train()``'s result.
 
 Columns: env steps sampled, seconds, env steps/s, mean episode return, and the swarm metrics
-of the training episodes that ended in the iteration (``training.rllib_callbacks``). On
+of the training episodes that ended in the iteration (``training.rllib.callbacks``). On
 ``--resume`` the file is cut back to the restored checkpoint's iteration and continued.
 """
 

@@ -1,6 +1,6 @@
 """The arguments of ``training.train`` (SB3): ``TrainArgs``, its command line and its checks.
 
-Every option is one field of ``TrainArgs`` (``training.args_cli.arg``: default and help);
+Every option is one field of ``TrainArgs`` (``training.core.args_cli.arg``: default and help);
 the command line is generated from the fields. ``validate`` checks every value before anything
 is written and returns the env config; errors are ``TrainError`` (one line, exit status 2).
 """
@@ -11,17 +11,17 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from . import run_plan
-from .args_cli import arg, dataclass_parser, parse_given
+from ..core import run_plan
+from ..core.args_cli import arg, dataclass_parser, parse_given
+from ..core.seeds import TRAIN_SEED_BLOCK
 from .dagger import DaggerOptions, check_seed_span
 from .policy import POLICY_KINDS
-from .seeds import TRAIN_SEED_BLOCK
 
 PROG = "barswarm-train"
 DESCRIPTION = "Train one parameter-shared policy for every bar with Stable-Baselines3 (python -m training.train)."
 
 ALGOS = ("ppo", "sac")
-#: --policy choices: the kinds ``load_policy`` rebuilds (``training.policy.POLICY_KINDS``).
+#: --policy choices: the kinds ``load_policy`` rebuilds (``training.sb3.policy.POLICY_KINDS``).
 POLICIES = POLICY_KINDS
 
 LOG_STD_BOUND = 20.0
@@ -47,7 +47,7 @@ class TrainArgs:
     )
     action_cost: float = arg(
         0.01,
-        "training reward: minus this times ||action||^2 per agent and step (training.vec_env.ActionCost); "
+        "training reward: minus this times ||action||^2 per agent and step (training.sb3.vec_env.ActionCost); "
         "makes resting still pay, which the potential reward alone does not",
     )
     env: list[str] = arg(
@@ -66,7 +66,9 @@ class TrainArgs:
         False,
         "start afresh in an --out that already holds a run, deleting its model, checkpoints, logs and history",
     )
-    vec_env: str = arg("native", "native (training.vec_env.BarSwarmVecEnv) or supersuit (PettingZoo tutorial route)")
+    vec_env: str = arg(
+        "native", "native (training.sb3.vec_env.BarSwarmVecEnv) or supersuit (PettingZoo tutorial route)"
+    )
     normalize: bool = arg(
         True, "VecNormalize observations (statistics saved beside the model and applied at load time)"
     )
@@ -79,10 +81,10 @@ class TrainArgs:
         0.2, "std of the Gaussian noise on the executed expert action while collecting (labels stay clean)"
     )
     bc_value_epochs: int = arg(5, "PPO only: epochs fitting the critic to the demonstrations' discounted returns")
-    # --- DAgger after the warm start (training.dagger; defaults: training.dagger.DaggerOptions) ---
+    # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
         DaggerOptions.rounds,
-        "DAgger rounds after --bc-warmstart (training.dagger): roll the learner out, label its states with the "
+        "DAgger rounds after --bc-warmstart (training.sb3.dagger): roll the learner out, label its states with the "
         "expert, behaviour-clone on all rounds' data (--bc-epochs); 0: none",
     )
     dagger_episodes: int = arg(
@@ -127,10 +129,10 @@ class TrainArgs:
     progress_bar: bool = arg(True, "SB3's progress bar (tqdm + rich)")
     torch_threads: int = arg(1, "torch intra-op threads (1 leaves the other core to the env and to others)")
     verbose: int = arg(0, "SB3 verbosity (0, 1, 2)")
-    # --- set policy and varied sizes (training.set_policy, training.mixed_sizes) ---
+    # --- set policy and varied sizes (training.sb3.set_policy, training.sb3.mixed_sizes) ---
     policy: str = arg(
         "mlp",
-        "mlp (SB3's MlpPolicy over the whole observation) or set (training.set_policy: one encoder per neighbour "
+        "mlp (SB3's MlpPolicy over the whole observation) or set (training.sb3.set_policy: one encoder per neighbour "
         "slot, pooled over present slots (--set-pool); runs on any slot count; observations are not normalised)",
     )
     set_embed: list[int] = arg(
@@ -140,21 +142,21 @@ class TrainArgs:
     )
     set_pool: list[str] = arg(
         ["mean", "max"],
-        "--policy set: a pool over the present slots' embeddings (training.set_policy.POOLINGS: mean, max, "
+        "--policy set: a pool over the present slots' embeddings (training.sb3.set_policy.POOLINGS: mean, max, "
         "sum); repeat for several: --set-pool mean --set-pool sum",
         metavar="POOL",
     )
     sizes: list[int] = arg(
         factory=list,
-        help="train over several swarm sizes at once (training.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs copies "
-        "of each, spawn and episode length scaled to the --n-bars env's density, all observing the largest N - 1 "
-        "neighbour slots; empty: only the --n-bars env",
+        help="train over several swarm sizes at once (training.sb3.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs "
+        "copies of each, spawn and episode length scaled to the --n-bars env's density, all observing the largest "
+        "N - 1 neighbour slots; empty: only the --n-bars env",
         metavar="N",
     )
     size_reward: str = arg(
         "same",
-        "--sizes: each size's reward_scale (training.mixed_sizes.SIZE_REWARDS): same (the --n-bars env's for all) or "
-        "pairs (times n(n-1)/(N(N-1)), n = --n-bars: potential rewards on one scale for every size)",
+        "--sizes: each size's reward_scale (training.sb3.mixed_sizes.SIZE_REWARDS): same (the --n-bars env's for all) "
+        "or pairs (times n(n-1)/(N(N-1)), n = --n-bars: potential rewards on one scale for every size)",
     )
 
 

@@ -17,7 +17,7 @@ swarm's metrics after every reset and step, one float each, under
 end), ``lyapunov`` (J), ``diameter``, ``min_distance`` (m), ``collisions``
 (contact events so far in the episode), ``steps_in_contact`` and
 ``polar_order``; they are the values of the env's ``swarm_metrics()``. Loggers
-read them from the collected tensordicts (``training.benchmarl_task`` logs
+read them from the collected tensordicts (``training.benchmarl.task`` logs
 them per evaluation next to the return).
 
 With ``neighbor_sets=True`` the ``NeighborSets`` transform also splits each

@@ -10,7 +10,7 @@ sub-env ``i`` the seed ``config.seed + worker_index + i``; later resets pass no 
 ``seed + 2`` and played the same episodes. The sub-envs are all built from one
 ``EnvContext`` (``vector_index`` stays 0), so the env creator cannot tell them apart;
 ``assign_seeds`` (called from the ``on_environment_created`` callback, which sees the
-vector env) gives sub-env ``i`` of runner ``k`` its copy number ``training.seeds.rllib_slot``
+vector env) gives sub-env ``i`` of runner ``k`` its copy number ``training.core.seeds.rllib_slot``
 and an ``EpisodeSeeds`` stream: from then on every reset, whatever seed RLlib passes,
 starts episode ``e`` from ``config.seed + slot + e * n_slots``.
 """
@@ -21,7 +21,7 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 
 from barswarm_env import barswarm_v0
 
-from .seeds import EpisodeSeeds, rllib_n_slots, rllib_slot
+from ..core.seeds import EpisodeSeeds, rllib_n_slots, rllib_slot
 
 
 class SeededPettingZooEnv(ParallelPettingZooEnv):

@@ -66,7 +66,7 @@ def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0,
 
     ``behaviour(obs, labels, rng) -> executed`` chooses the executed actions from the stacked
     observations (agents, obs size), the expert's labels and the rollout's generator; default:
-    ``dart_behaviour(noise)``. ``training.dagger`` passes one that mixes in the learner.
+    ``dart_behaviour(noise)``. ``training.sb3.dagger`` passes one that mixes in the learner.
     """
     behaviour = dart_behaviour(noise) if behaviour is None else behaviour
     env = barswarm_v0.parallel_env(config=config)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .rllib_args import PROG, RLlibTrainError
+from .args import PROG, RLlibTrainError
 
 
 def probe_address(address: str, timeout: float = 5.0) -> None:

@@ -3,7 +3,7 @@
 ``BarSwarmTask`` is BenchMARL's task enum, one member per scenario of
 ``barswarm_env.config.SCENARIO_PRESETS`` (``PAPER_SIMULATION``: the paper's 10
 bars; ``PAPER_EXPERIMENT``: its 3-bar robot experiment; ``RANDOM``: the env's
-default); each has a YAML config in ``training/benchmarl_conf/task/barswarm/``
+default); each has a YAML config in ``training/benchmarl/conf/task/barswarm/``
 whose keys are ``BarSwarmConfig`` fields (``null`` keeps the scenario's value) and
 the task option ``neighbor_sets`` (``TASK_OPTIONS``). Use it like BenchMARL's own tasks::
 
@@ -17,7 +17,7 @@ Importing this module also registers ``barswarm/<scenario>`` in BenchMARL's
 ``python -m training.benchmarl_run`` (``training.benchmarl_run``).
 
 Each env BenchMARL asks for is ``num_envs`` barswarm TorchRL envs
-(``training.torchrl_env.make_torchrl_env``, group ``"bar"``, with the state and the
+(``training.benchmarl.torchrl_env.make_torchrl_env``, group ``"bar"``, with the state and the
 swarm metrics) in a ``SerialEnv``; sub-env ``k`` is seeded with ``seed + k`` once
 (BenchMARL's own PettingZoo tasks give every sub-env the same seed) and its later
 episodes continue that env's random stream. ``training_seeds(seed, n)`` is that
@@ -27,7 +27,7 @@ Swarm metrics are logged next to the return: every collected batch through the
 task's ``log_info`` (``collection/barswarm/<metric>``, the mean over the episodes
 that ended in the batch), and every evaluation by ``SwarmMetricsCallback``
 (``eval/barswarm/<metric>``, the mean over the evaluation episodes of their last
-step). The metrics are ``training.torchrl_env.SWARM_KEYS``.
+step). The metrics are ``training.benchmarl.torchrl_env.SWARM_KEYS``.
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from barswarm_env import make_config
 from .torchrl_env import GROUP, METRICS_KEY, NEIGHBORS_KEY, OWN_KEY, SWARM_KEYS, make_torchrl_env
 
 ENV_NAME = "barswarm"
-CONF_DIR = Path(__file__).resolve().parent / "benchmarl_conf"
+CONF_DIR = Path(__file__).resolve().parent / "conf"
 TASK_CONF_DIR = CONF_DIR / "task" / ENV_NAME
 LOG_PREFIX = ENV_NAME
 #: Task config keys that are not ``BarSwarmConfig`` fields: ``neighbor_sets`` (bool) gives the models
@@ -166,7 +166,7 @@ class BarSwarmClass(TaskClass):
 
 
 class BarSwarmTask(Task):
-    """BenchMARL's enum of barswarm tasks: one per scenario, config in ``benchmarl_conf/task/barswarm``."""
+    """BenchMARL's enum of barswarm tasks: one per scenario, config in ``conf/task/barswarm``."""
 
     RANDOM = None
     PAPER_SIMULATION = None

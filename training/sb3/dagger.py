@@ -1,7 +1,7 @@
 """DAgger: interactive imitation of the expert on the states the learner itself visits.
 
 Round 0 is the behaviour-cloning warm start on the expert's demonstrations
-(``training.imitation.collect_sized_demonstrations``). Each round ``k = 1 ... rounds`` then
+(``training.sb3.imitation.collect_sized_demonstrations``). Each round ``k = 1 ... rounds`` then
 
 1. rolls the current learner out (``collect_round``) on every training env (one per ``--sizes``
    size) and, unless ``crowd == 1``, on a crowded copy of each (``spawn_size * crowd``: the
@@ -17,7 +17,7 @@ Round 0 is the behaviour-cloning warm start on the expert's demonstrations
    count), continuing from the current weights.
 
 Learner rollouts use training env seeds: ``dagger_seed_base(seed)`` upward, in the
-demonstrations' half-block of ``training.seeds`` (above the held-out seeds, below the PPO
+demonstrations' half-block of ``training.core.seeds`` (above the held-out seeds, below the PPO
 rollouts' block), consecutive over rounds, envs and episodes.
 
 ``training.train --dagger-rounds K`` runs it after ``--bc-warmstart`` and before PPO and writes
@@ -32,7 +32,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .seeds import TRAIN_SEED_BLOCK, demo_seed_base
+from ..core.seeds import TRAIN_SEED_BLOCK, demo_seed_base
 
 #: Learner-rollout seeds of ``--seed s`` start this far above ``demo_seed_base(s)`` (the demonstrations' start).
 DAGGER_SEED_OFFSET = TRAIN_SEED_BLOCK // 4
@@ -152,7 +152,7 @@ class MixedBehaviour:
 class Visits:
     """The expert-labelled states of one env's learner rollouts, and what was executed in them."""
 
-    group: object  # ``training.imitation.DemoGroup``: observations and the expert's labels, rows (episode, step, agent)
+    group: object  # ``imitation.DemoGroup``: observations and the expert's labels, rows (episode, step, agent)
     executed: np.ndarray  # (rows, action size) float32: the action executed in each row's state
     by_expert: np.ndarray  # (rows,) bool: the executed action was the expert's
 

@@ -10,7 +10,7 @@ observation layout does not fit the model.
 
 Trust: SB3's own ``PPO.load`` and ``VecNormalize.load`` unpickle parts of ``model.zip``
 and all of ``vecnormalize.pkl``, and unpickling runs any code a crafted file carries.
-``load_policy`` avoids that where the formats allow (``training.sb3_files``): it
+``load_policy`` avoids that where the formats allow (``training.sb3.files``): it
 replaces every pickled entry of ``model.zip`` by objects rebuilt from ``config.json``
 (the weights are tensors, loaded with ``weights_only``) and reads the observation
 statistics from ``vecnormalize.json``. Only a run without ``vecnormalize.json``
@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .run_dir import CONFIG_NAME, read_json_object, require_keys
+from ..core.run_dir import CONFIG_NAME, read_json_object, require_keys
 
 MODEL_NAME = "model.zip"
 NORMALIZE_NAME = "vecnormalize.pkl"
-#: The same statistics as JSON (``training.sb3_files``): what ``load_policy`` reads.
+#: The same statistics as JSON (``training.sb3.files``): what ``load_policy`` reads.
 NORMALIZE_JSON = "vecnormalize.json"
 #: What ``load_policy`` needs from a run's config.json.
 RUN_CONFIG_KEYS = ("algo", "env", "observation.size", "observation.n_slots")
@@ -87,7 +87,7 @@ class LayoutChecked:
     ``n_slots``, ``own_size`` and ``run_config`` (the training run's config.json), and
     define ``act(obs (N, size)) -> actions (N, action size)``; calling the policy on an
     observation dict acts for every agent in it. A policy with ``any_slots`` (the set
-    policy, ``training.set_policy``) fits every env with the same block layout (own
+    policy, ``training.sb3.set_policy``) fits every env with the same block layout (own
     block size, slot size and slot fields), whatever its number of slots; any other
     fits only the exact observation size and slot count it was trained on.
     """
@@ -298,7 +298,7 @@ def _zero(_progress_remaining: float) -> float:
 
 def load_normalizer(model_path: Path, run_dir: Path, obs_size: int):
     """The observation statistics of ``model_path``: from the JSON when present, else SB3's pickle (trusted only)."""
-    from .sb3_files import ObsNormalizer, load_pickled_normalizer, read_normalizer
+    from .files import ObsNormalizer, load_pickled_normalizer, read_normalizer
 
     json_path = normalization_path(model_path, run_dir, ".json")
     if json_path.is_file():
@@ -345,7 +345,7 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
     A damaged or incomplete ``model.zip``, ``config.json`` or statistics file raises a
     one-line ``ValueError``; a missing one ``FileNotFoundError``.
     """
-    from .sb3_files import load_model, read_model_data
+    from .files import load_model, read_model_data
 
     run_dir, model_path = resolve_model(path)
     run_config = read_run_config(run_dir / CONFIG_NAME)

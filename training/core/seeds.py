@@ -6,14 +6,14 @@
 * A run steps ``n_slots`` env copies at once. Episode ``e`` of copy ``slot`` starts from
   ``reset(seed=episode_seed(base, slot, e, n_slots)) = base + slot + e * n_slots``: every
   (copy, episode) pair has its own seed, and a run's seeds form one range from ``base``.
-  ``training.vec_env.BarSwarmVecEnv`` numbers its copies 0..M-1.
+  ``training.sb3.vec_env.BarSwarmVecEnv`` numbers its copies 0..M-1.
 * A resumed segment starts from ``segment_base(seed, rollouts)``: the seed after every
   training seed of the segments before (their [first, last] ranges from ``config.json``).
 * RLlib: the copies are the sub-envs of the sampling env runners (``rllib_slot``).
   RLlib itself would seed sub-env ``i`` of env runner ``k`` once, with ``seed + k + i``
   (and let later episodes continue that env's generator), so with several runners and
   several sub-envs per runner two sub-envs got the same seed and replayed the same
-  episodes; ``training.rllib_env`` resets every episode from ``EpisodeSeeds`` instead.
+  episodes; ``training.rllib.env`` resets every episode from ``EpisodeSeeds`` instead.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The arguments of ``training.rllib_train``: ``RLlibArgs``, its command line and its checks (no Ray import).
 
-Every option is one field of ``RLlibArgs`` (``training.args_cli.arg``: default and help).
+Every option is one field of ``RLlibArgs`` (``training.core.args_cli.arg``: default and help).
 ``validate`` checks every value before Ray starts and returns the env config; errors are
 ``RLlibTrainError`` (one line on stderr, exit status 2).
 """
@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import run_plan
-from .args_cli import arg, dataclass_parser, parse_given
+from ..core import run_plan
+from ..core.args_cli import arg, dataclass_parser, parse_given
 
 PROG = "barswarm-rllib"
 DESCRIPTION = "Scale-out training on Ray RLlib: one PPO policy shared by every bar"
@@ -80,7 +80,7 @@ RESUME_OVERRIDES = (
     *("iterations", "out", "resume", "overwrite", "address", "num_cpus", "torch_threads", "checkpoint_freq"),
 )
 
-#: What a run writes into --out, as patterns of paths relative to it (training.run_dir; only these are removed by
+#: What a run writes into --out, as patterns of paths relative to it (training.core.run_dir; only these are removed by
 #: --overwrite). A checkpoint iter_<K>/ is RLlib's own directory tree, removed whole.
 RUN_FILES = (r"config\.json(\.tmp)?", r"metrics\.csv", r"checkpoints/iter_\d+/")
 

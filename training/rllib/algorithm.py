@@ -7,8 +7,8 @@ that the command line and its errors do not load it.
 
 from __future__ import annotations
 
-from .rllib_args import RLlibArgs, RLlibTrainError
-from .seeds import first_episode_range, rllib_n_slots, segment_base
+from ..core.seeds import first_episode_range, rllib_n_slots, segment_base
+from .args import RLlibArgs, RLlibTrainError
 
 #: Name of the env in Ray's registry, and the id of the RLModule every bar maps to.
 ENV_NAME = "barswarm_v0"
@@ -20,7 +20,7 @@ def register() -> None:
     """Register ``barswarm_v0`` with Ray (idempotent; env runners resolve it by name)."""
     from ray.tune.registry import register_env
 
-    from .rllib_env import make_env
+    from .env import make_env
 
     register_env(ENV_NAME, make_env)
 
@@ -46,7 +46,7 @@ def hyperparameters(args: RLlibArgs) -> dict:
 
 
 def segment_seed(args: RLlibArgs, saved: dict | None = None) -> int:
-    """First env seed of a run segment (RLlib's ``config.seed``), ``training.seeds.segment_base``.
+    """First env seed of a run segment (RLlib's ``config.seed``), ``training.core.seeds.segment_base``.
 
     ``saved``: for a resume, the run's config.json, whose ``training_seeds["rollouts"]`` are the ranges used.
     """
@@ -64,7 +64,7 @@ def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, seed
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
-    from .rllib_callbacks import SwarmMetricsCallback
+    from .callbacks import SwarmMetricsCallback
 
     hp = hyperparameters(args)
     model = hp.pop("model")

@@ -4,21 +4,21 @@ A checkpoint is ``checkpoints/model_<T>_steps.zip`` plus, when the run normalise
 observations, its VecNormalize statistics (``vecnormalize.json``; SB3's pickle for older
 runs). A truncated zip or one without its statistics is skipped, with a note. Loading
 unpickles nothing it can avoid: the model's pickled entries are rebuilt from the arguments
-(``training.sb3_files.load_model``).
+(``training.sb3.files.load_model``).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from .sb3_setup import algo_kwargs
+from .setup import algo_kwargs
 from .train_args import TrainArgs, TrainError
 
 
 def save_statistics(model, path_zip: Path, run_dir: Path) -> None:
     """The VecNormalize statistics that belong to ``path_zip``: SB3's pickle and the JSON ``load_policy`` reads."""
+    from .files import save_normalizer
     from .policy import normalization_path
-    from .sb3_files import save_normalizer
 
     normalizer = model.get_vec_normalize_env()
     if normalizer is not None:
@@ -41,8 +41,8 @@ def save_interrupt_checkpoint(model, out: Path, normalize: bool) -> Path:
 
 def checkpoint_problem(path: Path, out: Path, normalize: bool) -> str | None:
     """Why checkpoint ``path`` cannot be resumed (truncated zip, missing or damaged statistics), or None."""
+    from .files import RunFileError, pickle_complete, read_normalizer, zip_complete
     from .policy import normalization_path
-    from .sb3_files import RunFileError, pickle_complete, read_normalizer, zip_complete
 
     reason = zip_complete(path)
     if reason or not normalize:
@@ -81,7 +81,7 @@ def latest_checkpoint(out: Path, normalize: bool = False) -> tuple[Path, int, li
 
 def load_checkpoint(algo_cls, args: TrainArgs, checkpoint: Path, venv, out: Path):
     """The model of ``checkpoint`` around ``venv``, its pickled entries rebuilt from ``args`` (none unpickled)."""
-    from .sb3_files import RunFileError, load_model
+    from .files import RunFileError, load_model
 
     kwargs = algo_kwargs(args)
     replacements = {
@@ -105,8 +105,8 @@ def load_statistics(checkpoint: Path, out: Path, venv):
     """VecNormalize around ``venv`` with the checkpoint's statistics (the JSON; SB3's pickle for older runs)."""
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from .files import RunFileError, load_vec_normalize
     from .policy import normalization_path
-    from .sb3_files import RunFileError, load_vec_normalize
 
     json_path = normalization_path(checkpoint, out, ".json")
     try:

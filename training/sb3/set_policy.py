@@ -1,0 +1,142 @@
+"""A permutation-invariant features extractor for SB3: one encoder per neighbour slot, pooled over present slots.
+
+``SetFeaturesExtractor`` reads an observation through its named blocks
+(``barswarm_env.observations``): the own block is passed through unchanged; every
+neighbour slot (its fields except ``present``) goes through one shared small MLP
+``phi``; the slot embeddings are pooled over the slots whose ``present`` flag is set by
+each of ``pooling`` (``POOLINGS``: a mean and a max by default, or a sum; every pool is
+zero when no slot is present); the features are ``[own, pool_1, pool_2, ...]``. SB3's
+actor and critic heads (``net_arch``) sit on top. A sum grows with the number of
+neighbours, as the expert's velocity (a sum of pair terms) does; a mean and a max do not.
+
+The output does not depend on the order of the present slots, nor on how many
+absent (all-zero, ``present = 0``) slots pad the block, nor on the number of slots
+at all: the slot count is read from the width of each batch, so weights trained with
+K slots act on observations with any K. SB3's ``predict`` checks the width against
+the training space; ``predict_any_slots`` calls the policy without that check.
+
+Use it with ``policy_kwargs=set_policy_kwargs(own_size)`` (``training.train --policy set``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+from barswarm_env.observations import NEIGHBOR
+
+#: Hidden sizes of the per-slot encoder ``phi`` (its last entry is the embedding width).
+DEFAULT_EMBED = (64, 64)
+#: The pools a set policy may concatenate (each over the present slots), and the default choice.
+POOLINGS = ("mean", "max", "sum")
+DEFAULT_POOLING = ("mean", "max")
+#: The slot fields the encoder reads: every named field except the presence flag.
+ENCODED_FIELDS = ("rel_position", "rel_orientation", "distance", "half_length")
+#: What the layout check compares between a trained set policy and an env (not the slot count).
+SLOT_FIELDS = (*ENCODED_FIELDS, "present")
+
+
+def slot_record() -> dict:
+    """The per-slot layout a set policy depends on: slot size and each field's ``[start, stop)``."""
+    fields = {name: [getattr(NEIGHBOR, name).start, getattr(NEIGHBOR, name).stop] for name in SLOT_FIELDS}
+    return {"slot_size": int(NEIGHBOR.size), "slot_fields": fields}
+
+
+def _field_columns(names) -> list[int]:
+    return [c for name in names for c in range(getattr(NEIGHBOR, name).start, getattr(NEIGHBOR, name).stop)]
+
+
+def check_pooling(pooling) -> tuple[str, ...]:
+    """``pooling`` as a tuple of distinct names from ``POOLINGS``; ``ValueError`` naming the value otherwise."""
+    if isinstance(pooling, str) or not all(isinstance(p, str) for p in pooling):
+        raise ValueError(f"pooling={pooling!r} is invalid: a list of names from {', '.join(POOLINGS)}")
+    names = tuple(pooling)
+    if not names or len(set(names)) != len(names) or not set(names) <= set(POOLINGS):
+        raise ValueError(f"pooling={list(names)!r} is invalid: one or more distinct names from {', '.join(POOLINGS)}")
+    return names
+
+
+class SetFeaturesExtractor(BaseFeaturesExtractor):
+    """``[own block, pool(phi(slot)) for each pool in pooling]`` over the present slots, for any number of slots."""
+
+    def __init__(self, observation_space: spaces.Box, own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING):
+        embed = [int(u) for u in embed]
+        pooling = check_pooling(pooling)
+        if isinstance(own_size, bool) or not isinstance(own_size, int) or own_size < 0:
+            raise ValueError(f"own_size={own_size!r} is invalid: must be an int >= 0")
+        if not embed or any(u < 1 for u in embed):
+            raise ValueError(f"embed={embed!r} is invalid: need at least one layer, every layer >= 1 unit")
+        width = int(observation_space.shape[0])
+        if width < own_size or (width - own_size) % NEIGHBOR.size:
+            raise ValueError(
+                f"observation size {width} does not fit own_size={own_size} plus whole slots of {NEIGHBOR.size}"
+            )
+        super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1])
+        self.own_size = own_size
+        self.pooling = pooling
+        self.register_buffer("encoded", torch.tensor(_field_columns(ENCODED_FIELDS)), persistent=False)
+        self.present_column = NEIGHBOR.present.start
+        layers, n_in = [], len(self.encoded)
+        for units in embed:
+            layers += [nn.Linear(n_in, units), nn.ReLU()]
+            n_in = units
+        self.phi = nn.Sequential(*layers)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        batch, width = observations.shape
+        n_slots, rest = divmod(width - self.own_size, NEIGHBOR.size)
+        if rest or n_slots < 0:
+            raise ValueError(
+                f"observation width {width} is not own_size={self.own_size} plus whole slots of {NEIGHBOR.size}"
+            )
+        own = observations[:, : self.own_size]
+        slots = observations[:, self.own_size :].reshape(batch, n_slots, NEIGHBOR.size)
+        present = (slots[..., self.present_column] > 0.5).unsqueeze(-1)  # (B, K, 1)
+        h = self.phi(slots.index_select(-1, self.encoded))  # (B, K, E)
+        count = present.sum(dim=1)  # (B, 1)
+        total = (h * present).sum(dim=1)
+        pools = {"sum": total, "mean": total / count.clamp(min=1)}
+        if "max" in self.pooling:
+            top = h.masked_fill(~present, float("-inf")).amax(dim=1) if n_slots else total
+            pools["max"] = torch.where(count > 0, top, torch.zeros_like(top))
+        return torch.cat((own, *(pools[name] for name in self.pooling)), dim=1)
+
+
+def set_policy_kwargs(own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING) -> dict:
+    """The ``policy_kwargs`` entries that make an SB3 policy use ``SetFeaturesExtractor``."""
+    return {
+        "features_extractor_class": SetFeaturesExtractor,
+        "features_extractor_kwargs": {
+            "own_size": int(own_size),
+            "embed": [int(u) for u in embed],
+            "pooling": list(check_pooling(pooling)),
+        },
+    }
+
+
+def uses_set_extractor(model) -> bool:
+    """Whether an SB3 model's policy reads its observations through ``SetFeaturesExtractor``."""
+    return isinstance(getattr(model.policy, "features_extractor", None), SetFeaturesExtractor)
+
+
+def predict_any_slots(model, obs: np.ndarray) -> np.ndarray:
+    """Deterministic actions ``(n, action size)`` of a set-policy model for observations with any slot count.
+
+    Does what SB3's ``policy.predict(obs, deterministic=True)`` does (squashed actions
+    unscaled, Gaussian means clipped to the action box) without its check of the
+    observation width against the training space.
+    """
+    policy = model.policy
+    policy.set_training_mode(False)
+    with torch.no_grad():
+        tensor = torch.as_tensor(np.asarray(obs, dtype=np.float32), device=policy.device)
+        actions = policy._predict(tensor, deterministic=True).cpu().numpy()
+    box = policy.action_space
+    if policy.squash_output:
+        actions = policy.unscale_action(actions)
+    else:
+        actions = np.clip(actions, box.low, box.high)
+    return actions.astype(np.float32)

@@ -1,0 +1,126 @@
+"""What an SB3 training job is built from: the algorithm's keyword arguments and the vectorised env.
+
+``algo_kwargs`` maps ``TrainArgs`` to PPO/SAC settings (and their ``config.json`` record;
+``--policy set`` adds the set extractor, ``training.sb3.set_policy``); ``make_vec_env`` builds the
+parameter-sharing VecEnv (native, SuperSuit, or with ``--sizes`` one group per swarm size,
+``training.sb3.mixed_sizes``) with the action cost; ``rollout_seed_range`` reads back the env
+seeds a native VecEnv used. ``observation_record`` and ``set_policy_records`` are the
+``config.json`` entries ``load_policy`` rebuilds a set-policy run from.
+"""
+
+from __future__ import annotations
+
+from ..core import run_plan
+from .train_args import TrainArgs, env_kwargs
+
+
+class LinearSchedule:
+    """SB3 learning-rate schedule ``initial * progress_remaining`` (picklable, unlike a lambda)."""
+
+    def __init__(self, initial: float):
+        self.initial = float(initial)
+
+    def __call__(self, progress_remaining: float) -> float:
+        return self.initial * progress_remaining
+
+    def __repr__(self) -> str:
+        return f"linear({self.initial})"
+
+
+def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
+    """The keyword arguments handed to the SB3 algorithm (``for_json``: as recorded in config.json)."""
+    policy_kwargs = {"net_arch": list(args.net_arch), "log_std_init": args.log_std_init}
+    if args.policy == "set":
+        from .set_policy import set_policy_kwargs
+
+        extra = set_policy_kwargs(own_block_size(args), args.set_embed, args.set_pool)
+        if for_json:
+            extra["features_extractor_class"] = extra["features_extractor_class"].__name__
+        policy_kwargs.update(extra)
+    lr = args.learning_rate
+    if args.lr_schedule == "linear":
+        lr = repr(LinearSchedule(lr)) if for_json else LinearSchedule(lr)
+    if args.algo == "ppo":
+        return {
+            "learning_rate": lr,
+            "n_steps": args.n_steps,
+            "batch_size": args.batch_size,
+            "n_epochs": args.n_epochs,
+            "gamma": args.gamma,
+            "gae_lambda": args.gae_lambda,
+            "clip_range": args.clip_range,
+            "ent_coef": args.ent_coef,
+            "vf_coef": args.vf_coef,
+            "max_grad_norm": args.max_grad_norm,
+            "target_kl": args.target_kl,
+            "policy_kwargs": policy_kwargs,
+        }
+    return {
+        "learning_rate": lr,
+        "buffer_size": args.buffer_size,
+        "learning_starts": args.learning_starts,
+        "batch_size": args.batch_size,
+        "tau": args.tau,
+        "gamma": args.gamma,
+        "train_freq": args.train_freq,
+        "gradient_steps": args.gradient_steps,
+        "policy_kwargs": policy_kwargs,
+    }
+
+
+def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
+    from .vec_env import ActionCost, BarSwarmVecEnv, make_supersuit_vec_env
+
+    if args.vec_env == "supersuit":
+        venv = make_supersuit_vec_env(args.n_envs, seed=seed, config=config)
+    elif args.sizes:
+        from .mixed_sizes import MixedSizeVecEnv
+
+        venv = MixedSizeVecEnv(config, args.sizes, n_envs=args.n_envs, seed=seed, size_reward=args.size_reward)
+    else:
+        venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, n_workers=args.n_workers, config=config)
+        venv.seed(seed, first_episode=first_episode)
+    return ActionCost(venv, args.action_cost) if args.action_cost > 0 else venv
+
+
+def own_block_size(args: TrainArgs) -> int:
+    """Entries of the own block (velocity, half length; more for the unicycle) in the env of ``args``."""
+    from barswarm_env import barswarm_v0, make_config
+
+    return int(barswarm_v0.parallel_env(config=make_config(**env_kwargs(args))).unwrapped.obs_layout.own_size)
+
+
+def observation_record(space, config, policy: str = "mlp") -> dict:
+    """What ``load_policy`` checks an env against (``training.core.run_plan.observation_record``).
+
+    For ``policy="set"`` the size and slot count are the VecEnv's (with --sizes: padded to the
+    largest swarm) and the record adds the slot size and slot fields (``training.sb3.set_policy.slot_record``).
+    """
+    record = run_plan.observation_record(config)
+    if policy != "set":
+        return record
+    from barswarm_env.observations import NEIGHBOR
+
+    from .set_policy import slot_record
+
+    size = int(space.shape[0])
+    record.update(size=size, n_slots=(size - record["own_size"]) // NEIGHBOR.size, **slot_record())
+    return record
+
+
+def set_policy_records(args: TrainArgs) -> dict:
+    """config.json entries of --policy: ``policy`` (what load_policy rebuilds) and, for set, the trained sizes."""
+    if args.policy != "set":
+        return {"policy": {"kind": "mlp"}}
+    record = {
+        "kind": "set",
+        "own_size": own_block_size(args),
+        "embed": list(args.set_embed),
+        "pooling": list(args.set_pool),
+    }
+    return {"policy": record, "sizes": list(args.sizes)}
+
+
+def rollout_seed_range(venv) -> list[int] | None:
+    used = getattr(venv.unwrapped, "seeds_used", None)
+    return list(used) if used else None
