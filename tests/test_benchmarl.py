@@ -50,7 +50,7 @@ from training.benchmarl.task import (  # noqa: E402
     training_seeds,
 )
 from training.benchmarl.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS  # noqa: E402
-from training.sb3.policy import LayoutMismatchError  # noqa: E402
+from training.core.layout import LayoutMismatchError  # noqa: E402
 
 torch.set_num_threads(1)
 

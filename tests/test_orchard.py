@@ -265,7 +265,7 @@ def test_pickle_continues_an_orchard_episode_bit_for_bit():
 
 
 def test_a_learned_policy_fits_the_orchard_observation_with_its_block():
-    from training.sb3.policy import LayoutChecked, LayoutMismatchError
+    from training.core.layout import LayoutChecked, LayoutMismatchError
 
     env = barswarm_v0.parallel_env(scenario="orchard_transit")
     size = env.observation_space("bar_0").shape[0]

@@ -23,8 +23,8 @@ from barswarm_env.observations import NEIGHBOR, ObservationLayout  # noqa: E402
 from barswarm_env.sizing import sized_kwargs  # noqa: E402
 from tests.hang import HANG_TIMEOUT, run_module  # noqa: E402
 from training import load_policy  # noqa: E402
+from training.core.layout import LayoutMismatchError  # noqa: E402
 from training.sb3.mixed_sizes import GROUP_SEED_STRIDE, MixedSizeVecEnv, sized_config  # noqa: E402
-from training.sb3.policy import LayoutMismatchError  # noqa: E402
 from training.sb3.set_policy import SetFeaturesExtractor  # noqa: E402
 from training.sb3.vec_env import BarSwarmVecEnv  # noqa: E402
 

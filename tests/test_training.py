@@ -324,7 +324,7 @@ def test_load_policy_refuses_an_unknown_pickled_entry(tmp_path):
 
 
 def test_layout_mismatch_is_refused_in_one_line(smoke_run, tmp_path):
-    from training.sb3.policy import LayoutMismatchError
+    from training.core.layout import LayoutMismatchError
 
     with pytest.raises(LayoutMismatchError) as err:
         load_policy(smoke_run, env=barswarm_v0.parallel_env(n_bars=6))

@@ -237,7 +237,7 @@ def env_overrides(args) -> dict:
 
 def plan_by_size(args, sizes, models, entries, overrides):
     """``--sizes``: the plan per size and the (size, model) pairs that do not fit; a model fitting none is an error."""
-    from .sb3.policy import LayoutMismatchError
+    from .core.layout import LayoutMismatchError
 
     base = dict(models[0].run_config["env"]) if models else {}
     plan, skipped = _user_errors(plan_sizes, sizes, entries, base, overrides, (LayoutMismatchError,))

@@ -5,7 +5,7 @@ episode length and aggregation threshold scaled with N, every graph neighbour
 observed, the clearance barrier) on top of a base env and under the caller's
 overrides (``size_config``). ``plan_sizes`` builds every policy once at every size:
 a policy that cannot act there (a trained model whose observation layout does not
-fit N, ``training.sb3.policy.LayoutMismatchError``) is left out at that size with the
+fit N, ``training.core.layout.LayoutMismatchError``) is left out at that size with the
 reason, and the outputs carry a row that says so.
 
 ``write_sweep`` writes ``sweep.json`` (metadata, every episode's record, the

@@ -30,8 +30,8 @@ import numpy as np
 
 from barswarm_env import embodiments
 
+from ..core.layout import LayoutChecked, LayoutMismatchError
 from ..core.run_dir import CONFIG_NAME, write_json
-from ..sb3.policy import LayoutChecked, LayoutMismatchError
 
 LIBRARY = "benchmarl"
 POLICY_NAME = "policy.pt"

@@ -135,11 +135,11 @@ def observation_record(config) -> dict:
 
     The size is the env's whole observation: the embodiment's layout plus the scenario's blocks
     (the orchard's trunks, goal and rows' direction), which the layout alone does not count;
-    ``scenario_blocks`` names each of them with its width (``training.sb3.policy.scenario_blocks``).
+    ``scenario_blocks`` names each of them with its width (``training.core.layout.scenario_blocks``).
     """
     from barswarm_env import barswarm_v0
 
-    from ..sb3.policy import scenario_blocks
+    from .layout import scenario_blocks
 
     env = barswarm_v0.parallel_env(config=config)
     layout, space = env.unwrapped.obs_layout, env.observation_space(env.possible_agents[0])

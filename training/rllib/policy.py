@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.run_dir import CONFIG_NAME
-from ..sb3.policy import LayoutChecked, LayoutMismatchError
+from ..core.layout import LayoutChecked, LayoutMismatchError
 
 CHECKPOINT_DIR = "checkpoints"
 #: File that ``Algorithm.save_to_path`` writes at the top of every checkpoint.

@@ -28,21 +28,15 @@ from torch import nn
 
 from barswarm_env.observations import NEIGHBOR
 
+from ..core.layout import SLOT_FIELDS
+
 #: Hidden sizes of the per-slot encoder ``phi`` (its last entry is the embedding width).
 DEFAULT_EMBED = (64, 64)
 #: The pools a set policy may concatenate (each over the present slots), and the default choice.
 POOLINGS = ("mean", "max", "sum")
 DEFAULT_POOLING = ("mean", "max")
-#: The slot fields the encoder reads: every named field except the presence flag.
-ENCODED_FIELDS = ("rel_position", "rel_orientation", "distance", "half_length")
-#: What the layout check compares between a trained set policy and an env (not the slot count).
-SLOT_FIELDS = (*ENCODED_FIELDS, "present")
-
-
-def slot_record() -> dict:
-    """The per-slot layout a set policy depends on: slot size and each field's ``[start, stop)``."""
-    fields = {name: [getattr(NEIGHBOR, name).start, getattr(NEIGHBOR, name).stop] for name in SLOT_FIELDS}
-    return {"slot_size": int(NEIGHBOR.size), "slot_fields": fields}
+#: The slot fields the encoder reads: every field of the layout check's record except the presence flag.
+ENCODED_FIELDS = tuple(name for name in SLOT_FIELDS if name != "present")
 
 
 def _field_columns(names) -> list[int]:

@@ -94,14 +94,14 @@ def observation_record(space, config, policy: str = "mlp") -> dict:
     """What ``load_policy`` checks an env against (``training.core.run_plan.observation_record``).
 
     For ``policy="set"`` the size and slot count are the VecEnv's (with --sizes: padded to the
-    largest swarm) and the record adds the slot size and slot fields (``training.sb3.set_policy.slot_record``).
+    largest swarm) and the record adds the slot size and slot fields (``training.core.layout.slot_record``).
     """
     record = run_plan.observation_record(config)
     if policy != "set":
         return record
     from barswarm_env.observations import NEIGHBOR
 
-    from .set_policy import slot_record
+    from ..core.layout import slot_record
 
     size = int(space.shape[0])
     record.update(size=size, n_slots=(size - record["own_size"]) // NEIGHBOR.size, **slot_record())

@@ -243,7 +243,7 @@ def check_set_env(args: TrainArgs, config) -> None:
         return
     from barswarm_env import barswarm_v0
 
-    from .policy import scenario_blocks
+    from ..core.layout import scenario_blocks
 
     blocks = scenario_blocks(barswarm_v0.parallel_env(config=config))
     if blocks:
