@@ -15,7 +15,7 @@ import pytest
 from barswarm_env import barswarm_v0
 from barswarm_env.sizing import sized_kwargs
 from baselines.evaluation.episode import run_episode
-from baselines.evaluation.size_cli import components, final_clusters
+from baselines.evaluation.metrics import components, final_clusters
 from baselines.expert_kernels import closest_to_slots
 from baselines.policies import make_policy
 from baselines.swarm_law import SwarmLawPolicy
@@ -190,18 +190,18 @@ def test_size_sweep_errors_are_one_line(argv, message, capsys):
 
 
 def test_merge_joins_chunks_of_the_same_sweep(tmp_path):
-    from baselines.evaluation.size_cli import main as sweep_main
-    from baselines.evaluation.size_cli import merge, sweep, write_outputs
+    from baselines.evaluation.sizes import main as sweep_main
+    from baselines.evaluation.sizes import merge, sweep, write_sweep
 
     small = {"max_cycles": 10}
     for k, seeds in enumerate(((9301,), (9302,))):
-        write_outputs(sweep([3], ["idle"], seeds, small, progress=False), tmp_path / f"c{k}", {"overrides": small})
+        write_sweep(sweep([3], ["idle"], seeds, small, progress=False), tmp_path / f"c{k}", {"overrides": small})
     written = merge([tmp_path / "c0", tmp_path / "c1"], tmp_path / "all")
     data = json.loads(written[0].read_text())
     assert [e["seed"] for e in data["episodes"]] == [9301, 9302]
     assert "| 3 | idle | 2 |" in (tmp_path / "all" / "sweep.md").read_text()
     other = sweep([3], ["idle"], (9303,), {"max_cycles": 5}, progress=False)
-    write_outputs(other, tmp_path / "other", {"overrides": {}})
+    write_sweep(other, tmp_path / "other", {"overrides": {}})
     assert sweep_main(["--merge", str(tmp_path / "c0"), str(tmp_path / "other"), "--out", str(tmp_path / "x")]) == 2
 
 
@@ -213,7 +213,7 @@ HELD_OUT = range(1000, 1020)
 @pytest.mark.parametrize("n", [3, 10, 30, 100])
 def test_documented_sweep_complete_graph(n):
     """docs/expert-at-scale.md, complete graph: no contact and aggregated in every episode (long: N = 100)."""
-    from baselines.evaluation.size_cli import sweep
+    from baselines.evaluation.sizes import sweep
 
     rows = sweep([n], ["expert"], HELD_OUT, {}, progress=False)
     cfg = barswarm_v0.parallel_env(**sized_kwargs(n)).unwrapped.config
@@ -226,7 +226,7 @@ def test_documented_sweep_complete_graph(n):
 @pytest.mark.slow
 @pytest.mark.parametrize("n", [10, 30])
 def test_documented_sweep_unicycle(n):
-    from baselines.evaluation.size_cli import sweep
+    from baselines.evaluation.sizes import sweep
 
     rows = sweep([n], ["expert"], HELD_OUT, {"embodiment": "unicycle"}, progress=False)
     assert [r["collisions"] for r in rows] == [0] * len(rows)

@@ -523,7 +523,7 @@ def test_compare_refuses_training_seeds(smoke_run, tmp_path, capsys):
 
 
 def test_confidence_interval():
-    from training.compare import mean_ci, t_quantile_975
+    from baselines.evaluation.aggregate import mean_ci, t_quantile_975
 
     assert t_quantile_975(1) == pytest.approx(12.706, abs=1e-3)
     assert t_quantile_975(60) == pytest.approx(2.0003, abs=1e-3)

@@ -43,13 +43,14 @@ from pathlib import Path
 import numpy as np
 
 from barswarm_env import barswarm_v0, make_config
+from barswarm_env.overrides import parse_env_overrides
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
-from baselines.evaluation.aggregate import mean_ci, t_quantile_975  # noqa: F401  (their home before the core)
-from baselines.evaluation.command_line import OneLineParser, fail, parse_env_overrides, results_dir
+from baselines.evaluation.command_line import OneLineParser, fail
 from baselines.evaluation.options import add_run_options, check_run_options
-from baselines.evaluation.rollout import by_policy, shielded_entry
+from baselines.evaluation.out_dirs import results_dir
+from baselines.evaluation.rollout import shielded_entry
 from baselines.evaluation.sizes import SWEEP_FILES, plan_sizes, write_sweep
-from baselines.evaluation.writers import episode_logger, read_csv, write_summary
+from baselines.evaluation.writers import episode_logger, read_csv, write_outputs, write_summary
 from baselines.policies import POLICIES, SHIELD_SUFFIX, base_name
 
 DEFAULT_BASELINES = "expert,point_mass,random,idle"
@@ -147,18 +148,6 @@ def plot_training_curves(entries, path: Path) -> Path | None:
 def meta(entries, config, seeds) -> dict:
     models = {e.name: str(e.run_dir) for e in entries if e.run_dir is not None}
     return {"env": config.to_dict(), "seeds": [seeds[0], seeds[-1]], "models": models}
-
-
-def write_outputs(episodes, entries, config, seeds, out: Path) -> list[Path]:
-    from baselines.evaluation.plots import plot_over_time
-
-    written = write_summary(out, [e.row for e in episodes], meta(entries, config, seeds))
-    records = {name: [e.record for e in eps] for name, eps in by_policy(episodes).items()}
-    written.append(plot_over_time(records, out / "metrics_over_time.png"))
-    curves = plot_training_curves(entries, out / "training_curves.png")
-    if curves:
-        written.append(curves)
-    return written
 
 
 # ---------------------------------------------------------------------- CLI
@@ -293,7 +282,9 @@ def main(argv=None) -> int:
         write_summary(args.out, [e.row for e in exc.episodes], meta(entries, config, seeds), error=str(exc))
         where = f"the {done} finished episodes are in {args.out / EPISODES_NAME} and {args.out / 'summary.json'}"
         return fail(PROG, f"{exc}; {where if done else 'no episode finished'}")
-    written = write_outputs(episodes, entries, config, seeds, args.out)
+    written = write_outputs(episodes, args.out, meta(entries, config, seeds), "metrics_over_time.png")
+    curves = plot_training_curves(entries, args.out / "training_curves.png")
+    written += [curves] if curves else []
     print(
         f"{config.n_bars} bars, scenario {config.scenario}, {len(seeds)} held-out episodes x "
         f"{config.max_cycles} steps, seeds {seeds[0]}..{seeds[-1]}"

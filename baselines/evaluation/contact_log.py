@@ -1,7 +1,7 @@
 """Log every contact of one expert episode: which pair, when, after which commands, and the rest clearance.
 
-    python -m baselines.contact_log --n-bars 30 --seed 9301 --barrier centreline
-    python -m baselines.contact_log --n-bars 30 --seed 9301 --barrier clearance
+    python -m baselines.evaluation.contact_log --n-bars 30 --seed 9301 --barrier centreline
+    python -m baselines.evaluation.contact_log --n-bars 30 --seed 9301 --barrier clearance
 
 Runs the policy on ``barswarm_env.sizing.sized_kwargs(N)`` (every neighbour
 observed) with the chosen barrier and ``--env KEY=VALUE`` overrides. For each new
@@ -18,10 +18,9 @@ import sys
 import numpy as np
 
 from barswarm_env import barswarm_v0
+from barswarm_env.overrides import parse_env_overrides
 from barswarm_env.sizing import sized_kwargs
 from baselines.policies import POLICIES, make_policy
-
-from .command_line import parse_env_overrides
 
 
 def contact_log(n_bars: int, seed: int, barrier: str, overrides: dict, policy_name: str = "expert", out=sys.stdout):
@@ -61,7 +60,7 @@ def contact_log(n_bars: int, seed: int, barrier: str, overrides: dict, policy_na
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m baselines.contact_log", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m baselines.evaluation.contact_log", description=__doc__.splitlines()[0])
     p.add_argument("--n-bars", type=int, default=30)
     p.add_argument("--seed", type=int, default=9301)
     p.add_argument("--barrier", default="centreline", help="centreline (the paper's) | clearance")

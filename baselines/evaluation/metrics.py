@@ -2,7 +2,7 @@
 
 One finished episode becomes one flat record (``episode_row``): ``n_bars``,
 ``policy``, ``seed`` (the ``KEYS``), then every metric. The metrics are the
-episode summary of ``baselines.evaluation.episode.run_episode`` (whatever keys it carries,
+episode summary of ``episode.run_episode`` (whatever keys it carries,
 including an embodiment's extras such as ``max_spacing_error``) followed by the
 ``DERIVED`` metrics computed here from the record and the env's final state.
 

@@ -2,7 +2,7 @@
 
 ``evaluate(plan, seeds)`` runs, for every ``(config, entries)`` of the plan, every
 entry on a fresh env of that config from each seed (``reset(seed=s)``, the same
-seeds for every policy), with ``baselines.evaluation.episode.run_episode``. Each finished
+seeds for every policy), with ``episode.run_episode``. Each finished
 episode is an ``Episode``: its metric record (``metrics.episode_row``) and, unless
 ``keep_records=False``, the ``EpisodeRecord`` with its time series for the plots.
 

@@ -12,11 +12,18 @@ reason, and the outputs carry a row that says so.
 aggregate of every (N, policy) and the skipped pairs), ``sweep.csv`` (one row per
 size, policy and seed), ``sweep.md`` (``writers.size_table``: a ``not run`` row and
 its reason for each skipped pair) and ``sweep_<metric>.png`` (``plots.plot_against_n``). ``merge`` joins the records of
-several sweeps with the same overrides (e.g. seeds run in chunks).
+several sweeps with the same overrides (e.g. seeds run in chunks), also from the command line::
+
+    python -m baselines.evaluation.sizes --merge DIR ... --out DIR
+
+``sweep`` is the records of named policies at several sizes, without files (``barswarm-eval
+--sizes``, ``cli.run_sizes``, is the command).
 """
 
 from __future__ import annotations
 
+import argparse
+import sys
 from pathlib import Path
 
 from barswarm_env import make_config
@@ -25,6 +32,7 @@ from barswarm_env.sizing import SIZED_SCENARIO, sized_kwargs
 from .aggregate import aggregate
 from .metrics import complete, metric_keys
 from .plots import plot_against_n
+from .rollout import evaluate, named_entry
 from .writers import read_json, size_table, write_csv, write_json
 
 #: What a sweep writes (patterns, for ``--overwrite``).
@@ -114,3 +122,33 @@ def merge(dirs, out: Path) -> list[Path]:
         meta.setdefault("env", {}).update(data.get("env", {}))
     rows.sort(key=lambda r: (r["n_bars"], r["policy"], r["seed"]))
     return write_sweep(rows, out, meta, skipped)
+
+
+def sweep(sizes, policies, seeds, overrides: dict, progress: bool = True) -> list[dict]:
+    """One metric record per (size, policy, seed) of the named ``policies`` (``baselines.policies`` names)."""
+    plan, _ = plan_sizes(sizes, [named_entry(p) for p in policies], {}, overrides)
+    return [e.row for e in evaluate(plan, seeds, progress, keep_records=False)]
+
+
+def main(argv=None) -> int:
+    """``python -m baselines.evaluation.sizes --merge DIR ... --out DIR``: one set of outputs from several sweeps."""
+    p = argparse.ArgumentParser(prog="python -m baselines.evaluation.sizes", description="merge size sweeps")
+    p.add_argument("--merge", nargs="+", type=Path, required=True, help="sweep output directories")
+    p.add_argument("--out", type=Path, required=True)
+    args = p.parse_args(argv)
+    missing = [str(d) for d in args.merge if not (d / "sweep.json").is_file()]
+    if missing:
+        print(f"sizes: error: no sweep.json in {', '.join(missing)}", file=sys.stderr)
+        return 2
+    try:
+        written = merge(args.merge, args.out)
+    except ValueError as exc:
+        print(f"sizes: error: {exc}", file=sys.stderr)
+        return 2
+    data = read_json(written[0])
+    print(size_table(data["episodes"], data["skipped"], data.get("policies")))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

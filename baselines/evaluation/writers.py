@@ -7,7 +7,9 @@
 * ``episode_logger``: appends each finished episode's record to a JSON-lines file;
 * ``metric_table``: metric x policy, and ``size_table``: one row per (N, policy),
   every cell ``format_stat`` of ``aggregate.mean_ci``: ``mean [ci_low, ci_high]``,
-  followed by ``(n=k)`` when only k of the group's episodes had a finite value.
+  followed by ``(n=k)`` when only k of the group's episodes had a finite value;
+* ``write_summary``: ``summary.json``, ``.csv`` and ``.md`` of one setting, and
+  ``write_outputs``: those and the plots of one setting (``barswarm-eval``, ``training.compare``).
 """
 
 from __future__ import annotations
@@ -154,3 +156,29 @@ def write_summary(out: Path, rows, meta: dict, error: str | None = None) -> list
     written = [write_json(out / "summary.json", summary), write_csv(out / "summary.csv", rows)]
     (out / "summary.md").write_text((metric_table(rows) if rows else "no episode finished") + "\n")
     return [*written, out / "summary.md"]
+
+
+def write_outputs(episodes, out: Path, meta: dict, over_time: str, fig1_config=None) -> list[Path]:
+    """The files of one setting's ``episodes`` (``rollout.Episode``, records kept) in ``out``.
+
+    ``write_summary`` (with ``meta``), the metrics over an episode (``plots.plot_over_time``, a
+    line per policy) as ``out / over_time`` and, with ``fig1_config`` (the episodes' config), a
+    Fig. 1 plot of each policy's first episode, ``fig1_<policy>.png``. ``barswarm-eval`` and
+    ``training.compare`` both write through it.
+    """
+    from barswarm_env.metrics import cohesion_bound
+
+    from .plots import plot_episode, plot_over_time
+    from .rollout import by_policy
+
+    written = write_summary(out, [e.row for e in episodes], meta)
+    records = {name: [e.record for e in eps] for name, eps in by_policy(episodes).items()}
+    if fig1_config is not None:
+        config = fig1_config
+        bound = cohesion_bound(config.n_bars, config)
+        for name, recs in records.items():
+            title = f"{name}, {config.n_bars} bars ({config.embodiment}), seed {recs[0].seed}"
+            path = out / f"fig1_{name}.png"
+            written.append(plot_episode(recs[0], bound, title, path, 2.0 * config.half_lengths))
+    written.append(plot_over_time(records, out / over_time))
+    return written

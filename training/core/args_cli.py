@@ -8,7 +8,8 @@ parser from ``dataclasses.fields`` and the real annotations (``typing.get_type_h
 ``list[int]`` several, ``list[str]`` is repeatable (``--env KEY=VALUE``). Its namespace holds
 only the options given on the command line, so ``--resume`` can tell them from the defaults.
 Float options take finite numbers only (``nan`` and ``inf`` are refused by the parser), and a
-parse error is one line on stderr with exit status 2 (``baselines.evaluation.command_line.OneLineParser``).
+parse error is one line on stderr with exit status 2
+(``baselines.evaluation.command_line.OneLineParser``).
 
 Adding an option is one field: ``new_option: int = arg(3, "what it does")``.
 

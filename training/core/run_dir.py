@@ -18,7 +18,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from baselines.evaluation.command_line import check_writable_dir, matching_files, remove_matching
+from baselines.evaluation.out_dirs import check_writable_dir, matching_files, remove_matching
 
 from .args_cli import field_types, type_name, value_fits
 

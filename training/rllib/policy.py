@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.run_dir import CONFIG_NAME
 from ..core.layout import LayoutChecked, LayoutMismatchError
+from ..core.run_dir import CONFIG_NAME
 
 CHECKPOINT_DIR = "checkpoints"
 #: File that ``Algorithm.save_to_path`` writes at the top of every checkpoint.
