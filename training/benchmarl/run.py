@@ -32,7 +32,7 @@ import hydra  # noqa: E402
 from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
-from .task import ENV_NAME  # noqa: E402
+from .task import CONF_DIR, ENV_NAME  # noqa: E402
 
 PROG = "barswarm-benchmarl"
 
@@ -109,7 +109,8 @@ def run(cfg: DictConfig, task):
     return experiment, export_policy(experiment, out)
 
 
-@hydra.main(version_base=None, config_path="conf", config_name="config")
+# an absolute path: the same folder whether run as `python -m training.benchmarl_run` or as the console script
+@hydra.main(version_base=None, config_path=str(CONF_DIR), config_name="config")
 def hydra_experiment(cfg: DictConfig) -> None:
     """Hydra entry point (see the module docstring)."""
     task_name = HydraConfig.get().runtime.choices.task
