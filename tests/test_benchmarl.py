@@ -281,6 +281,23 @@ def _cli(*args, cwd):
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=HANG_TIMEOUT)
 
 
+def test_the_console_script_finds_the_config_as_python_m_does(tmp_path):
+    # barswarm-benchmarl calls training.benchmarl.run:main from an import (its module is not __main__):
+    # Hydra must find training/benchmarl/conf that way too, and compose the same job
+    code = (
+        "import sys; from training.benchmarl.run import main; "
+        "sys.argv = ['barswarm-benchmarl', 'algorithm=ippo', 'task=barswarm/paper_experiment', '--cfg', 'job']; main()"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    script = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=HANG_TIMEOUT
+    )
+    assert script.returncode == 0, script.stderr[-2000:]
+    module = _cli("algorithm=ippo", "task=barswarm/paper_experiment", "--cfg", "job", cwd=tmp_path)
+    assert module.returncode == 0, module.stderr[-2000:]
+    assert "export_dir: null" in script.stdout and script.stdout == module.stdout
+
+
 def test_cli_runs_ippo_and_exports(tmp_path):
     overrides = [f"experiment.{k}={v}" for k, v in TINY.items() if k not in ("loggers", "render")]
     overrides[0] = "experiment.max_n_frames=100"
