@@ -23,7 +23,8 @@ import training  # noqa: E402
 from barswarm_env import barswarm_v0  # noqa: E402
 from baselines.evaluation.episode import run_episode  # noqa: E402
 from tests.hang import HANG_TIMEOUT  # noqa: E402
-from training import compare, rllib_train  # noqa: E402
+from training import compare  # noqa: E402
+from training.rllib import train as rllib_train  # noqa: E402
 from training.rllib.policy import (  # noqa: E402
     RLlibPolicy,
     is_rllib_checkpoint,

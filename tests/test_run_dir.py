@@ -92,8 +92,8 @@ def test_overwrite_of_a_foreign_folder_keeps_files_that_only_look_alike(tmp_path
 
 
 def test_rllib_overwrite_deletes_only_its_checkpoints_and_records(tmp_path):
-    from training import rllib_train
     from training.core.run_dir import clear_run
+    from training.rllib import train as rllib_train
 
     out = tmp_path / "run"
     ckpt = out / "checkpoints" / "iter_000002"
@@ -143,7 +143,7 @@ def test_a_crash_in_training_is_recorded_as_failed(tmp_path, monkeypatch):
     """Whatever still breaks during learn (here: an injected error), config.json does not stay at "training"."""
     from stable_baselines3 import PPO
 
-    from training import train
+    from training.sb3 import train
 
     def broken_learn(self, *args, **kwargs):
         raise RuntimeError("injected failure")

@@ -371,7 +371,7 @@ def test_set_run_records_what_load_policy_rebuilds(set_run):
 
 
 def test_observation_record_is_the_vec_envs_for_set_and_unchanged_for_mlp():
-    from training import run_plan
+    from training.core import run_plan
     from training.sb3.setup import observation_record
 
     config = make_config(**SMALL)
@@ -435,7 +435,7 @@ def test_a_set_policy_refuses_an_env_with_a_scenario_block(observed_trunks, tmp_
 
 
 def test_the_run_record_names_the_scenario_blocks():
-    from training import run_plan
+    from training.core import run_plan
 
     assert run_plan.observation_record(make_config(scenario="orchard_transit"))["scenario_blocks"] == {
         "trunks": 20,

@@ -472,7 +472,7 @@ def test_sac_trains_and_loads(tmp_path):
     assert np.isfinite(actions).all() and np.abs(actions).max() <= 1.0
 
 
-@pytest.mark.parametrize("module", ["train", "rllib_train"])
+@pytest.mark.parametrize("module", ["sb3.train", "rllib.train"])
 def test_every_argument_is_documented(module):
     import dataclasses
     import importlib
@@ -480,7 +480,7 @@ def test_every_argument_is_documented(module):
     from training.core.args_cli import field_docs
 
     mod = importlib.import_module(f"training.{module}")
-    cls = mod.TrainArgs if module == "train" else mod.RLlibArgs
+    cls = mod.TrainArgs if module == "sb3.train" else mod.RLlibArgs
     docs = field_docs(cls)
     assert set(docs) == {f.name for f in dataclasses.fields(cls)} and all(docs.values())
     help_text = " ".join(mod.build_parser().format_help().split())
