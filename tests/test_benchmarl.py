@@ -35,22 +35,22 @@ from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from barswarm_env.construction import SCENARIO_PRESETS  # noqa: E402
 from tests.hang import HANG_TIMEOUT  # noqa: E402
 from training import compare  # noqa: E402
-from training.benchmarl_policy import (  # noqa: E402
+from training.benchmarl.policy import (  # noqa: E402
     BenchMARLPolicy,
     export_policy,
     is_benchmarl_run,
     load_benchmarl_policy,
     read_run_config,
 )
-from training.benchmarl_task import (  # noqa: E402
+from training.benchmarl.task import (  # noqa: E402
     TASK_CONF_DIR,
     BarSwarmClass,
     BarSwarmTask,
     SwarmMetricsCallback,
     training_seeds,
 )
-from training.policy import LayoutMismatchError  # noqa: E402
-from training.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS  # noqa: E402
+from training.benchmarl.torchrl_env import GROUP, METRICS_KEY, SWARM_KEYS  # noqa: E402
+from training.core.layout import LayoutMismatchError  # noqa: E402
 
 torch.set_num_threads(1)
 
@@ -281,6 +281,23 @@ def _cli(*args, cwd):
     return subprocess.run(cmd, capture_output=True, text=True, cwd=cwd, env=env, timeout=HANG_TIMEOUT)
 
 
+def test_the_console_script_finds_the_config_as_python_m_does(tmp_path):
+    # barswarm-benchmarl calls training.benchmarl.run:main from an import (its module is not __main__):
+    # Hydra must find training/benchmarl/conf that way too, and compose the same job
+    code = (
+        "import sys; from training.benchmarl.run import main; "
+        "sys.argv = ['barswarm-benchmarl', 'algorithm=ippo', 'task=barswarm/paper_experiment', '--cfg', 'job']; main()"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    script = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env, timeout=HANG_TIMEOUT
+    )
+    assert script.returncode == 0, script.stderr[-2000:]
+    module = _cli("algorithm=ippo", "task=barswarm/paper_experiment", "--cfg", "job", cwd=tmp_path)
+    assert module.returncode == 0, module.stderr[-2000:]
+    assert "export_dir: null" in script.stdout and script.stdout == module.stdout
+
+
 def test_cli_runs_ippo_and_exports(tmp_path):
     overrides = [f"experiment.{k}={v}" for k, v in TINY.items() if k not in ("loggers", "render")]
     overrides[0] = "experiment.max_n_frames=100"
@@ -314,7 +331,7 @@ def test_asking_for_the_gnn_without_torch_geometric_names_the_missing_library(mo
     """The GNN is optional (the gnn extra): without torch_geometric, asking for it is one clear error."""
     import importlib.util
 
-    from training.benchmarl_run import check_model_libraries
+    from training.benchmarl.run import check_model_libraries
 
     real_find_spec = importlib.util.find_spec
     monkeypatch.setattr(

@@ -1,4 +1,4 @@
-"""Pair features of the set policy (training.pair_features): the clearance and its inverse per neighbour slot.
+"""Pair features of the set policy (training.sb3.pair_features): the clearance and its inverse per neighbour slot.
 
 Oracles: shapely's segment distances for the clearance of a real observation, the formula
 written out in numpy on the saved weights for the actions (``numpy_actions``), and the
@@ -21,9 +21,9 @@ from barswarm_env.sizing import sized_kwargs  # noqa: E402
 from tests.shapely_oracle import bar_segment  # noqa: E402
 from tests.test_set_policy import TINY, _stack, _train, numpy_actions  # noqa: E402
 from training import load_policy  # noqa: E402
-from training.pair_features import INVERSE_CLEARANCE_FLOOR, pair_feature_values  # noqa: E402
-from training.policy import rebuilt_policy_kwargs  # noqa: E402
 from training.pretrained_policy import PRETRAINED_SET_DIR  # noqa: E402
+from training.sb3.pair_features import INVERSE_CLEARANCE_FLOOR, pair_feature_values  # noqa: E402
+from training.sb3.policy import rebuilt_policy_kwargs  # noqa: E402
 
 PAIR = ("--set-pair", "clearance", "--set-pair", "inverse_clearance")
 

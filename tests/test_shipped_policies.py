@@ -2,7 +2,7 @@
 
 A physics, observation, filter or loading change that degrades ``pretrained`` or
 ``pretrained_set`` fails here, in CI, instead of in a footnote of the docs. The guard seeds
-5000-5002 are used by no training (training seeds start at ``training.seeds.TRAIN_SEED_BLOCK / 2``),
+5000-5002 are used by no training (training seeds start at ``training.core.seeds.TRAIN_SEED_BLOCK / 2``),
 no tuning (200-219) and no reported comparison (1000 onwards, the held-out 7000-7019).
 
 Each case runs a policy on one env for a few guard seeds: the MLP on ``paper_simulation``
