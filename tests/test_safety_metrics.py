@@ -19,6 +19,7 @@ from baselines.evaluation.metrics import safe_success
 from baselines.evaluation.writers import metric_table
 from baselines.policies import make_policy
 from baselines.safety import shielded
+from tests.shapely_oracle import bar_segment
 
 #: Three bars: 0 and 1 parallel, 0.2 m apart (clearance 0.16 m), bar 2 five metres away.
 POSES = [[0.0, 0.0, 0.0], [0.0, 0.2, 0.0], [5.0, 0.0, 0.0]]
@@ -84,6 +85,18 @@ def test_safety_rate_counts_by_agent_name_when_bars_fail():
         touched |= {a for a, i in infos.items() if i["new_contacts"] + i["new_static_contacts"] > 0}
     assert touched  # the squeeze made contacts after the failure too
     assert record.summary["safety_rate"] == pytest.approx(1.0 - len(touched) / 4)
+    assert record.summary["failed"] == 1.0
+    live = ~replay.unwrapped.failed
+    assert record.summary["live_aggregated"] == float(
+        max(live_pair_distances(replay, live)) <= replay.unwrapped.config.aggregation_diameter
+    )
+
+
+def live_pair_distances(env, live):
+    """Every live pair's shapely segment distance (the oracle of the live diameter)."""
+    base = env.unwrapped
+    segments = [bar_segment(p, h) for p, h, keep in zip(base.poses, base.config.half_lengths, live) if keep]
+    return [a.distance(b) for k, a in enumerate(segments) for b in segments[k + 1 :]]
 
 
 def test_the_same_squeeze_shielded_keeps_every_bar_safe_and_counts_its_interventions():

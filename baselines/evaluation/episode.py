@@ -36,6 +36,10 @@ SUMMARY = (
 SPACING_SUMMARY = "max_spacing_error"
 SPACING_TRANSIENT = 2.0
 
+#: Extra summary metrics with failures on (``failures.failure_metrics`` at the episode's end): bars
+#: that failed, and whether the live ones ended within ``aggregation_diameter``.
+FAILURE_SUMMARY = ("failed", "live_aggregated")
+
 
 def summary_keys(records) -> tuple[str, ...]:
     """SUMMARY plus the extra keys these records carry (unicycle spacing)."""
@@ -112,6 +116,9 @@ def run_episode(env, policy, seed: int, render_every: int = 0) -> EpisodeRecord:
     }
     for key in getattr(base.scenario, "summary_metrics", ()):  # the scenario's own (e.g. the orchard's trunk contacts)
         summary[key] = float(metrics[key])
+    for key in FAILURE_SUMMARY:  # with failures on: how many bars failed, whether the live ones aggregated
+        if key in metrics:
+            summary[key] = float(metrics[key])
     robot_spacing = None
     if spacing:
         robot_spacing = np.array(spacing)
