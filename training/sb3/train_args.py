@@ -267,11 +267,13 @@ def check_set_env(args: TrainArgs, config) -> None:
             f"--env observed_neighbors=... and --sizes are exclusive: every size group observes max(sizes) - 1 = "
             f"{max(args.sizes) - 1} neighbour slots (padded), the set policy's common slot count"
         )
+    from barswarm_env.capacity import check_fits
+
     from .mixed_sizes import sized_config
 
     for n in args.sizes:
         try:
-            sized_config(config, n, max(args.sizes) - 1, args.size_reward)
+            check_fits(sized_config(config, n, max(args.sizes) - 1, args.size_reward))  # before anything is written
         except (ValueError, TypeError) as exc:
             raise TrainError(f"--sizes {' '.join(map(str, args.sizes))}: size {n}: {exc}") from None
 
