@@ -2,7 +2,7 @@
 
 These compute exactly what ``geometry.segment_closest``, ``graph``,
 ``observations.build_observations`` and ``metrics.edge_potential`` /
-``agent_shares`` compute with numpy (the reference; ``tests/test_kernels.py``
+``agent_shares`` compute with numpy (the reference; ``tests/barswarm_env/test_kernels.py``
 checks that the two agree), but fused into a few loops with no temporaries, so
 that an env step costs little more than its physics. Compiled on first use
 and cached on disk (``cache=True``), so later imports are fast.

@@ -3,7 +3,7 @@
 Two interchangeable backends turn actions into the world's commands and compute
 the same ``Snapshot``: ``NumpyBackend`` (the readable reference, built from
 geometry / graph / observations / metrics) and ``NumbaBackend`` (the fused
-kernels of ``kernels``, used when numba is installed). ``tests/test_kernels.py`` checks that they agree.
+kernels of ``kernels``, used when numba is installed). ``tests/barswarm_env/test_kernels.py`` checks that they agree.
 Neither holds an N x N array for the proximity topology (memory O(N) at fixed density);
 ``pair_distance_extremes`` gives the all-pairs min and max in O(N) memory.
 """

@@ -5,7 +5,7 @@ the law and once per step-size candidate. With every neighbour of a large swarm
 observed (N = 100 bars, 99 slots) that is most of its cost, so when numba is
 installed (and the env's backend is numba) the pairs go through the env's compiled scalar
 ``kernels.closest`` (one fused loop, no temporaries); otherwise ``geometry.segment_closest`` in
-vectorised numpy computes the same (``tests/test_expert_scaling.py`` checks that they agree).
+vectorised numpy computes the same (``tests/baselines/test_expert_scaling.py`` checks that they agree).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 ``formation_guarded`` is ``formation_guard.formation_credit`` followed by ``formation_guard.formation_guard``
 (the formation-aware neighbour guard in transit), ``trunk_guard_scale`` is
 ``OrchardExpertPolicy.trunk_guard``: the numpy versions' formulas in their order of operations, per
-bar and slot, without the dozens of small array operations (``tests/test_guard_kernel.py`` compares them).
+bar and slot, without the dozens of small array operations (``tests/baselines/test_guard_kernel.py`` compares them).
 """
 
 from __future__ import annotations

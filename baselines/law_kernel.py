@@ -6,7 +6,7 @@ array operations per call whatever N is; at the paper's 10 bars their overhead m
 cost several env steps. ``law_velocities`` computes the same for every bar in one call: each
 bar reads its own observation row only (decentralised), decodes its slots, runs the law on
 them, saturates, picks the Armijo step and applies the clearance guard, with the same formulas
-and the same order of operations as the numpy reference (``tests/test_expert_actions.py``
+and the same order of operations as the numpy reference (``tests/baselines/test_expert_actions.py``
 checks both against recorded actions). Per bar, the slots go through loops without calls,
 which the compiler vectorises (``_closest_many``: ``kernels.closest`` for all slots at once;
 ``_slot_potentials``), apart from loops that make the library calls (``atan2``, ``hypot``,

@@ -6,7 +6,7 @@ attraction, in some hundred small array operations per call: most of the orchard
 ``orchard_step_scale`` computes the same per bar in one loop, with the formulas and the order
 of operations of the numpy reference (``swarm_law.local_potential``, ``disc_distance``,
 ``orchard_potential``; sums in numpy's pairwise order, ``law_kernel.pairwise_sum``), so that
-the actions stay those of the numpy path (``tests/test_expert_actions.py``).
+the actions stay those of the numpy path (``tests/baselines/test_expert_actions.py``).
 """
 
 from __future__ import annotations

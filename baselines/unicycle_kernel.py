@@ -6,7 +6,7 @@ bar in one loop: endpoint velocities (eq. 7), the capped feed-forward plus the e
 feedback (eq. 29), the held I/O linearisation at the midpoint heading with numpy's ``sinc``
 written out, and the common scaling to the robots' limits, with numpy's operations in numpy's
 order. The headings come from the C library's ``atan2`` where numpy may use its own vectorised
-one, so results agree to the last few bits, not always to the last one (``tests/test_unicycle_kernel.py``).
+one, so results agree to the last few bits, not always to the last one (``tests/baselines/test_unicycle_kernel.py``).
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The compiled expert's floor: the math-library calls its law makes, alone, on the same observations.
 
-``baselines.law_kernel.law_velocities`` keeps the numpy reference's results (``tests/test_expert_actions.py``,
+``baselines.law_kernel.law_velocities`` keeps the numpy reference's results (``tests/baselines/test_expert_actions.py``,
 1e-9, and the recorded trajectories bit for bit), so it makes the reference's library calls: per bar
 and observed neighbour ``atan2`` (relative orientation), ``hypot`` (the direction's norm), ``hypot``
 (the distance), ``sin`` (the consensus torque) and ``cos`` (the consensus potential), and per step

@@ -1,7 +1,7 @@
 """Shared test setup: make the package importable, keep pygame off-screen, start interruptible children.
 
 A test module whose import fails (an optional library that is installed but broken, see
-``tests/optional.py``) is collected as one failing test instead of an error that would
+``tests/support/optional.py``) is collected as one failing test instead of an error that would
 interrupt the collection of the whole suite: every other module still runs.
 """
 
@@ -21,7 +21,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from tests.optional import BrokenOptionalLibrary  # noqa: E402
+from tests.support.optional import BrokenOptionalLibrary  # noqa: E402
 
 
 class ImportFailed(pytest.Item):

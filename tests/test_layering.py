@@ -17,7 +17,7 @@ import re
 
 import pytest
 
-from tests.hang import HANG_TIMEOUT  # noqa: E402
+from tests.support.hang import HANG_TIMEOUT  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 LAYERS = ("barswarm_env", "baselines", "training", "benchmarks")

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.hang import HANG_TIMEOUT
-from tests.optional import BrokenOptionalLibrary, installed_version, require
+from tests.support.hang import HANG_TIMEOUT
+from tests.support.optional import BrokenOptionalLibrary, installed_version, require
 
 ROOT = Path(__file__).resolve().parents[1]
 SIMULATED = "module 'torch.jit' has no attribute 'script' (simulated)"
@@ -34,7 +34,7 @@ def _pytest_with_stub(stub_dir: Path, *args: str) -> subprocess.CompletedProcess
 
 def test_a_broken_benchmarl_fails_its_tests_naming_it_and_the_others_still_run(tmp_path):
     stub = _broken_stub(tmp_path, "benchmarl")
-    result = _pytest_with_stub(stub, "tests/test_benchmarl.py", "tests/test_readme.py")
+    result = _pytest_with_stub(stub, "tests/training/benchmarl/test_benchmarl.py", "tests/test_readme.py")
     out = result.stdout
     assert result.returncode == 1, out + result.stderr
     assert "Interrupted" not in out and "error" not in out.splitlines()[-1]
@@ -50,9 +50,9 @@ def test_a_broken_benchmarl_leaves_every_other_module_collected(tmp_path):
     out = result.stdout
     assert result.returncode == 0, out + result.stderr
     stand_ins = [line for line in out.splitlines() if line.endswith("::import benchmarl")]
-    assert stand_ins == ["tests/test_benchmarl.py::import benchmarl"]
+    assert stand_ins == ["tests/training/benchmarl/test_benchmarl.py::import benchmarl"]
     assert "error" not in out.splitlines()[-1]
-    assert "tests/test_geometry.py::" in out and "tests/test_training.py::" in out
+    assert "tests/barswarm_env/test_geometry.py::" in out and "tests/training/sb3/test_training.py::" in out
 
 
 def test_require_skips_a_library_that_is_not_installed():

@@ -9,7 +9,7 @@ import pytest
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from barswarm_env import barswarm_v0
-from tests.optional import require
+from tests.support.optional import require
 
 N_BARS, CYCLES = 3, 20
 

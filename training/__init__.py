@@ -10,7 +10,7 @@ imports a trainer's loader when called. The layout:
 * ``rllib``: Ray RLlib (one shared PPO policy), command ``python -m training.rllib_train``;
 * ``benchmarl``: BenchMARL and TorchRL's env adapter, command ``python -m training.benchmarl_run``.
 
-Each trainer imports only the core (``tests/test_training_layers.py``). Above them:
+Each trainer imports only the core (``tests/training/test_training_layers.py``). Above them:
 ``loading`` (``load_policy``: any trainer's run), ``compare`` (``python -m training.compare``),
 ``pretrained_policy`` (the shipped models, registered as the ``pretrained`` and
 ``pretrained_set`` policies); ``train``, ``rllib_train`` and ``benchmarl_run`` are the

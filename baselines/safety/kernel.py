@@ -10,7 +10,7 @@ turns them into linear constraints at the actuator's lag (``linear_constraints``
 proposal that satisfies them, else solves the minimal-change QP on the ``qp_constraints``
 nearest to binding plus the box (``qp.min_change``: active sets of size 1, 2, 3 in turn, the
 cheapest feasible KKT point), checks every condition, and re-solves once at the lag of the
-first solution, with the same formulas as the numpy reference (``tests/test_safety_kernel.py``
+first solution, with the same formulas as the numpy reference (``tests/baselines/safety/test_safety_kernel.py``
 checks both against recorded actions). Without numba ``kernels.njit`` leaves it plain Python
 (correct, slow); the filter then uses numpy.
 """

@@ -1,4 +1,4 @@
-"""Record the expert's actions on fixed observations, the oracle of ``tests/test_expert_actions.py``.
+"""Record the expert's actions on fixed observations, the oracle of ``tests/baselines/test_expert_actions.py``.
 
 Run once on the expert before its vectorised rewrite (issue 25), from the repository root:
 ``python -m tests.data.record_expert_actions``. For every case of ``CASES`` it rolls the env

@@ -1,4 +1,4 @@
-"""Record the safety filter's actions on fixed states, the oracle of ``tests/test_safety_kernel.py``.
+"""Record the safety filter's actions on fixed states, the oracle of ``tests/baselines/safety/test_safety_kernel.py``.
 
 Run once on the numpy filter before its compiled path (issue 22), from the repository root:
 ``python -m tests.data.record_filter_actions``. For every case of ``CASES`` it rolls the env out

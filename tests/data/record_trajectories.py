@@ -1,4 +1,4 @@
-"""Record the seeded trajectories that ``tests/test_embodiment_oracle.py`` compares against.
+"""Record the seeded trajectories that ``tests/barswarm_env/test_embodiment_oracle.py`` compares against.
 
 Run once on the code before the embodiment plug-in refactor (commit 6074225), from the
 repository root: ``python -m tests.data.record_trajectories``. It writes

@@ -1,0 +1,1 @@
+"""The test suite: a folder per package folder, shared helpers in support/."""

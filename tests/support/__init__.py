@@ -1,0 +1,1 @@
+"""Shared test helpers: oracles, suites, hang guards, test-only plug-ins."""

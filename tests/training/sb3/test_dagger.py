@@ -1,0 +1,213 @@
+"""DAgger (training.sb3.dagger): expert labels on the learner's own states, aggregated over rounds.
+
+Oracles: the expert recomputed on each stored observation alone (one row, one agent: the
+expert is decentralised), a replay of the env from the same seed executing the learner's
+actions, a second model trained one round fewer, and sizes counted from the rollouts' shapes.
+"""
+
+import json
+
+import numpy as np
+import pytest
+
+from tests.support.optional import require
+
+require("stable_baselines3")
+torch = require("torch")
+
+from barswarm_env import barswarm_v0  # noqa: E402
+from baselines.policies import make_policy  # noqa: E402
+from tests.support.hang import run_module  # noqa: E402
+from training import load_policy  # noqa: E402
+from training.core.seeds import TRAIN_SEED_BLOCK, demo_seed_base, train_seed_base  # noqa: E402
+from training.sb3.dagger import (  # noqa: E402
+    DaggerOptions,
+    collect_round,
+    dagger_seed_base,
+    learner_actor,
+    rollout_configs,
+    run_dagger,
+)
+from training.sb3.imitation import collect_sized_demonstrations, warm_start_groups  # noqa: E402
+from training.sb3.train import demonstration_configs  # noqa: E402
+from training.sb3.train_args import TrainArgs, validate  # noqa: E402
+
+SIZES = [3, 4]
+BC = {"epochs": 2, "batch_size": 64, "value_epochs": 1, "seed": 0}
+
+
+def tiny_args(**extra) -> TrainArgs:
+    return TrainArgs(
+        policy="set", sizes=SIZES, n_bars=4, env=["max_cycles=20"], n_envs=1, n_steps=16, batch_size=64,
+        set_embed=[8], net_arch=[8], progress_bar=False, **extra,
+    )  # fmt: skip
+
+
+def tiny_model(args: TrainArgs):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.utils import set_random_seed
+
+    from training.sb3.setup import algo_kwargs, make_vec_env
+
+    config = validate(args)
+    set_random_seed(0)
+    model = PPO("MlpPolicy", make_vec_env(args, config, train_seed_base(0)), device="cpu", **algo_kwargs(args))
+    return model, demonstration_configs(args, config)
+
+
+@pytest.fixture(scope="module")
+def model_and_configs():
+    torch.set_num_threads(1)
+    return tiny_model(tiny_args())
+
+
+def expert_of(config):
+    return make_policy("expert", barswarm_v0.parallel_env(config=config))
+
+
+def test_every_label_is_the_experts_action_on_its_stored_observation(model_and_configs):
+    model, configs = model_and_configs
+    options = DaggerOptions(rounds=1, episodes=2, beta=0.5, crowd=0.5)
+    visits = collect_round(model, configs, options, 1, dagger_seed_base(0))
+    envs = rollout_configs(configs, options)
+    assert [c.n_bars for c in envs] == SIZES * 2
+    assert [c.spawn_size for c in envs[2:]] == pytest.approx([0.5 * c.spawn_size for c in configs])
+    for config, v in zip(envs, visits):
+        expert = expert_of(config)
+        recomputed = np.stack([expert({"any": row})["any"] for row in v.group.demos.obs])  # one row alone
+        np.testing.assert_allclose(v.group.demos.actions, recomputed, rtol=0, atol=1e-6)
+        assert len(v.group.demos) == options.episodes * config.max_cycles * config.n_bars
+    by_expert = np.concatenate([v.by_expert for v in visits])
+    assert 0.3 < by_expert.mean() < 0.7  # beta_1 = 0.5: both the expert's and the learner's actions ran
+
+
+def replay(config, actor, seed: int, steps: int):
+    """Observations (rows: step, agent) of the env from ``reset(seed)`` executing ``actor`` on them."""
+    env = barswarm_v0.parallel_env(config=config)
+    obs, _ = env.reset(seed=seed)
+    agents, rows = list(env.possible_agents), []
+    for _ in range(steps):
+        stacked = np.stack([obs[a] for a in agents])
+        rows.append(stacked)
+        obs, *_ = env.step(dict(zip(agents, actor(stacked).astype(np.float32))))
+    return np.concatenate(rows)
+
+
+def test_with_beta_zero_the_learner_acts_and_its_states_are_the_data(model_and_configs):
+    model, configs = model_and_configs
+    options = DaggerOptions(rounds=1, episodes=2, beta=0.0, crowd=1.0)
+    seed = dagger_seed_base(0)
+    visits = collect_round(model, configs, options, 1, seed)
+    actor = learner_actor(model)
+    for config, v in zip(configs, visits):
+        demos = v.group.demos
+        assert not v.by_expert.any()
+        first = demos.episode == 0
+        np.testing.assert_array_equal(demos.obs[first], replay(config, actor, demos.seeds[0], config.max_cycles))
+        np.testing.assert_allclose(v.executed[first], actor(demos.obs[first]), rtol=0, atol=1e-6)  # batch rounding
+        assert not np.allclose(v.executed, demos.actions, atol=1e-3)  # the learner is not the expert
+
+
+def warm_started(args: TrainArgs, demos):
+    """A tiny model (the same initial weights every call) behaviour-cloned on ``demos``: DAgger's round 0."""
+    model, configs = tiny_model(args)
+    warm_start_groups(model, demos, **BC)
+    return model, configs
+
+
+def test_round_two_rolls_out_the_policy_retrained_in_round_one_and_the_aggregate_grows():
+    torch.set_num_threads(1)
+    args = tiny_args()
+    configs = tiny_model(args)[1]
+    demos = collect_sized_demonstrations(configs, 2, demo_seed_base(0))
+    options = DaggerOptions(rounds=2, episodes=2, beta=0.0, crowd=0.5)
+    model, _ = warm_started(args, demos)
+    report, aggregate = run_dagger(model, demos, configs, options, dagger_seed_base(0), **BC)
+
+    # the same warm start and one round on a twin: the policy round 2 rolled out; the warm start alone: round 1's
+    twin, _ = warm_started(args, demos)
+    one_round = DaggerOptions(rounds=1, episodes=2, beta=0.0, crowd=0.5)
+    run_dagger(twin, demos, configs, one_round, dagger_seed_base(0), **BC)
+    round_zero, _ = warm_started(args, demos)
+    envs = rollout_configs(configs, options)
+    round_two = aggregate[len(demos) + len(envs) :]
+    assert len(round_two) == len(envs)
+    assert report.rounds[1]["seeds"][0] == round_two[0].demos.seeds[0]
+    for config, group in zip(envs, round_two):
+        first, seed, steps = group.demos.episode == 0, group.demos.seeds[0], config.max_cycles
+        np.testing.assert_array_equal(group.demos.obs[first], replay(config, learner_actor(twin), seed, steps))
+        assert not np.array_equal(group.demos.obs[first], replay(config, learner_actor(round_zero), seed, steps))
+
+    total = sum(len(g.demos) for g in demos)
+    per_round = sum(options.episodes * c.max_cycles * c.n_bars for c in envs)
+    for r in report.rounds:
+        assert r["new_samples"] == per_round
+        total += per_round
+        upto = aggregate[: len(demos) + r["round"] * len(envs)]
+        assert r["total_samples"] == total == sum(len(g.demos) for g in upto)
+        assert r["val_loss_after"] >= 0 and r["val_samples"] > 0
+    seeds = [s for g in aggregate[len(demos) :] for s in g.demos.seeds]
+    assert len(set(seeds)) == len(seeds) and report.seeds == [min(seeds), max(seeds)]
+    assert TRAIN_SEED_BLOCK // 2 <= min(seeds) and max(seeds) < train_seed_base(0)  # training seeds, not held out
+
+
+TINY_CLI = [
+    *("--policy", "set", "--sizes", "3", "4", "--n-bars", "4", "--env", "max_cycles=20"),
+    *("--n-envs", "1", "--n-steps", "16", "--batch-size", "64", "--n-epochs", "1", "--set-embed", "8"),
+    *("--net-arch", "8", "--checkpoint-freq", "100000", "--eval-freq", "0", "--eval-episodes", "1"),
+    *("--bc-warmstart", "2", "--bc-epochs", "2", "--no-progress-bar"),
+]
+
+
+def test_a_dagger_run_writes_dagger_json_then_trains_ppo_and_loads(tmp_path):
+    out = tmp_path / "run"
+    dagger = ("--dagger-rounds", "2", "--dagger-episodes", "2", "--dagger-beta", "0.3")
+    proc = run_module("training.train", *TINY_CLI, *dagger, "--total-timesteps", "200", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads((out / "dagger.json").read_text())
+    record = json.loads((out / "config.json").read_text())
+    assert report["options"] == {"rounds": 2, "episodes": 2, "beta": 0.3, "crowd": DaggerOptions.crowd}
+    assert [r["beta"] for r in report["rounds"]] == pytest.approx([0.3, 0.09])
+    first, second = report["rounds"]
+    assert second["total_samples"] == first["total_samples"] + second["new_samples"]
+    assert record["dagger"]["rounds"] == report["rounds"]
+    assert record["training_seeds"]["dagger"] == report["seeds"]
+    assert record["timesteps"] >= 200 and record["status"] == "done"
+    env = barswarm_v0.parallel_env(n_bars=3, max_cycles=5)
+    obs, _ = env.reset(seed=1000)
+    actions = load_policy(out, env=env)(obs)
+    assert set(actions) == set(env.agents)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--bc-warmstart", "2", "--dagger-rounds", "-1"], "--dagger-rounds=-1 is invalid"),
+        (["--dagger-rounds", "1"], "--dagger-rounds=1 needs --bc-warmstart"),
+        (["--bc-warmstart", "2", "--dagger-rounds", "1", "--dagger-episodes", "1"], "--dagger-episodes=1 is invalid"),
+        (["--bc-warmstart", "2", "--dagger-rounds", "1", "--dagger-beta", "1.5"], "--dagger-beta=1.5 is invalid"),
+        (["--bc-warmstart", "2", "--dagger-rounds", "1", "--dagger-crowd", "0"], "--dagger-crowd=0.0 is invalid"),
+        (["--bc-warmstart", "2", "--dagger-rounds", "100000", "--dagger-episodes", "2"], "seeds of the run's block"),
+    ],
+)
+def test_bad_dagger_options_are_one_line_errors(args, message, tmp_path):
+    proc = run_module("training.train", *args, "--out", str(tmp_path / "run"))
+    assert proc.returncode == 2
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "field, value, error",
+    [
+        ("rounds", 1.5, TypeError),
+        ("episodes", True, TypeError),
+        ("beta", "0.5", TypeError),
+        ("rounds", -1, ValueError),
+        ("beta", float("nan"), ValueError),
+        ("crowd", 2.0, ValueError),
+    ],
+)
+def test_dagger_options_name_the_bad_field(field, value, error):
+    with pytest.raises(error, match=f"{field}="):
+        DaggerOptions(**{field: value}).check()
