@@ -194,6 +194,30 @@ def test_tiny_mappo_run_logs_swarm_metrics_next_to_the_return(trained):
     assert [float(r[1]) for r in rows] == pytest.approx([h["j_reduction"] for h in callback.history], rel=1e-6)
 
 
+def test_a_tiny_mappo_run_goes_on_through_a_failed_bar(tmp_path):
+    """A bar fails at step 10 of every episode: the run collects and evaluates all its frames (issue 27's route)."""
+    task = tiny_task()
+    task.config.update(failure_step=10, failure_count=1)
+    callback = SwarmMetricsCallback()
+    experiment = Experiment(
+        task=task,
+        algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=MlpConfig.get_from_yaml(),
+        critic_model_config=MlpConfig.get_from_yaml(),
+        seed=0,
+        config=tiny_config(tmp_path),
+        callbacks=[callback],
+    )
+    env = task.get_env_fun(num_envs=1, continuous_actions=True, seed=0, device="cpu")()
+    rollout = env.rollout(MAX_CYCLES, break_when_any_done=False)
+    mask = rollout["next", "bar", "mask"].reshape(MAX_CYCLES, -1)  # (step, bar)
+    assert mask[:9].all()  # every bar live through step 9
+    assert (~mask[9:-1]).sum(-1).eq(1).all()  # from step 10 on one slot is masked, until the time limit
+    experiment.run()
+    assert experiment.total_frames == TINY["max_n_frames"]
+    assert [h["frames"] for h in callback.history] == [100, 200]
+
+
 def test_exported_policy_acts_like_benchmarl_s_policy(trained):
     experiment, _, export = trained
     assert is_benchmarl_run(export) and not is_benchmarl_run(export.parent)
