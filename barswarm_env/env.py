@@ -209,7 +209,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._swarm = SwarmRecord(cfg.n_bars)
         self._view = SwarmView(cfg, self._swarm)
         # ---- imperfect sensing and actuation: None when perfect (the default), so nothing is drawn
-        sensing = SensingModel(cfg, self.obs_layout, self.scenario_slices)
+        sensing = SensingModel(cfg, self.obs_layout, self._scenario)
         self._sensing = sensing if sensing.active else None
         actuation = ActuationModel(cfg, self._action_size, self._embodiment.slip_groups)
         self._actuation = actuation if actuation.active else None

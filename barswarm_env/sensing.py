@@ -5,10 +5,11 @@ what the bars see, after, in this order:
 
 1. additive Gaussian noise on every neighbour slot's relative position (``sensing_position_noise``
    m per axis) and relative orientation (``sensing_orientation_noise`` rad, on theta_j - theta_i,
-   whose sin and cos are rewritten), and on every trunk slot's relative position (orchard
-   scenarios); each slot's distance is then recomputed exactly from its noisy relative pose
-   (``geometry.segment_closest`` for bars, ``disc_distance.segment_disc_distance`` for trunks), so
-   the distance field always agrees with the pose the bar sees;
+   whose sin and cos are rewritten), and on the scenario's own block through its
+   ``add_position_noise`` hook (the orchard: every trunk slot's relative position); each slot's
+   distance is then recomputed exactly from its noisy relative pose (``geometry.segment_closest``
+   for bars, the orchard's ``segment_disc_distance`` for trunks), so the distance field always
+   agrees with the pose the bar sees;
 2. additive Gaussian noise on the own velocity reading (``sensing_velocity_noise`` m/s on
    v_forward and v_side, ``sensing_turn_rate_noise`` rad/s on omega);
 3. dropped neighbours: every neighbour slot is missing with probability ``sensing_drop_probability``,
@@ -52,8 +53,8 @@ OWN_LINEAR, OWN_OMEGA = slice(0, 2), 2
 class SensingModel:
     """The config's sensing models for one env; ``begin`` at every reset, ``observe`` at every step."""
 
-    def __init__(self, cfg, layout: ObservationLayout, scenario_slices: dict[str, slice]):
-        self.cfg, self.layout = cfg, layout
+    def __init__(self, cfg, layout: ObservationLayout, scenario):
+        self.cfg, self.layout, self.scenario = cfg, layout, scenario
         self.pos_sigma = cfg.sensing_position_noise
         self.angle_sigma = cfg.sensing_orientation_noise
         self.vel_sigma = cfg.sensing_velocity_noise
@@ -62,8 +63,6 @@ class SensingModel:
         self.range = cfg.sensing_range
         self.delay = cfg.observation_delay
         self.delay_random = cfg.observation_delay_random and self.delay > 0
-        # orchard scenarios: the trunk slots (their layout lives with the scenario)
-        self.trunks = scenario_slices.get("trunks") if self.pos_sigma > 0 else None
         self.active = (
             max(self.pos_sigma, self.angle_sigma, self.vel_sigma, self.turn_sigma, self.drop, self.range) > 0
             or self.delay > 0
@@ -112,8 +111,8 @@ class SensingModel:
             block[..., NEIGHBOR.rel_position] = rel
             block[..., NEIGHBOR.rel_orientation] = np.stack((np.sin(dtheta), np.cos(dtheta)), axis=-1)
             block[..., NEIGHBOR.distance] = d[..., None]
-        if self.trunks is not None:
-            self._trunk_noise(out, h_i, rng)
+        if self.pos_sigma > 0:  # the scenario's own block (the orchard's trunks; nothing by default)
+            self.scenario.add_position_noise(out, h_i, self.pos_sigma, rng)
         velocity = out[:, layout.own_velocity]  # a view: (v_forward, v_side, omega)
         if self.vel_sigma > 0:
             velocity[:, OWN_LINEAR] += self.vel_sigma * rng.standard_normal((n, 2))
@@ -126,21 +125,6 @@ class SensingModel:
         block[~present] = 0.0
         out[:, layout.neighbors] = block.reshape(n, -1)
         return out
-
-    def _trunk_noise(self, out: np.ndarray, h_i: np.ndarray, rng: np.random.Generator) -> None:
-        """Noise on every trunk slot's relative position; its distance recomputed from the noisy centre."""
-        from .scenarios.orchard.disc_distance import segment_disc_distance
-        from .scenarios.orchard.scenario import TRUNK  # the trunk slot's fields, defined with the orchard scenario
-
-        n = len(out)
-        block = out[:, self.trunks].astype(float).reshape(n, -1, TRUNK.size)
-        present = block[..., TRUNK.present] > 0.5  # (N, M, 1)
-        rel = block[..., TRUNK.rel_position] + self.pos_sigma * rng.standard_normal(block.shape[:2] + (2,))
-        own = np.zeros(block.shape[:2] + (3,))  # own pose in its own frame: midpoint 0, along x
-        d = segment_disc_distance(own, h_i, rel, block[..., TRUNK.radius][..., 0])
-        block[..., TRUNK.rel_position] = np.where(present, rel, 0.0)
-        block[..., TRUNK.distance] = np.where(present, d[..., None], 0.0)
-        out[:, self.trunks] = block.reshape(n, -1)
 
     def _delayed(self, rng: np.random.Generator) -> np.ndarray:
         """Step 4: every bar's row from the measurement ``L`` steps back (not before the reset's)."""

@@ -29,6 +29,8 @@ class attribute/hook       meaning (default)
                            scenario's own per-step quantities (nothing)
 ``observation_block``      (swarm) -> the extra block (N, size), or None without
                            ``observation_fields``
+``add_position_noise``     (obs, own half lengths, sigma, rng): sensing noise on the extra
+                           block's measured positions, in place (nothing)
 ``reward(swarm)``          (N,) rewards of the step: the drop of each bar's share of J
                            times ``reward_scale``, minus ``collision_penalty`` per new
                            contact with an agent and per new contact with a static body
@@ -140,6 +142,15 @@ class Scenario:
                 f"{type(self).__name__} declares observation_fields but does not define observation_block"
             )
         return None
+
+    def add_position_noise(self, obs: np.ndarray, own_half_length: np.ndarray, sigma: float, rng) -> None:
+        """Sensing noise on the scenario's own observation block, in place (nothing by default).
+
+        ``sensing.SensingModel`` calls it on each measured observation (N, size) when
+        ``sensing_position_noise`` = ``sigma`` > 0, after the neighbours' noise, with the bars'
+        half lengths (N, 1) and the env's generator; a block of measured positions adds
+        ``sigma`` noise to them and keeps its derived fields (distances) consistent.
+        """
 
     def reward(self, swarm: SwarmView) -> np.ndarray:
         """(N,) the step's rewards: the drop of each bar's share of J, minus the contact penalty.

@@ -28,7 +28,7 @@ def _perfect(**kwargs):
 
 def _model(env, **fields):
     cfg = env.config.replace(**fields)
-    return SensingModel(cfg, env.obs_layout, env.scenario_slices)
+    return SensingModel(cfg, env.obs_layout, env._scenario)
 
 
 def _draws(model, obs, seed=0):

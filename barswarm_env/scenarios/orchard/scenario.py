@@ -41,6 +41,7 @@ from ...snapshot import backend_name, pair_distance_extremes
 from ..base import Scenario
 from ..spawn import place_one_by_one
 from ..statics import StaticBodies, check_clear_of_statics
+from .disc_distance import segment_disc_distance
 from .layout import OrchardLayout, plant
 from .params import OrchardParams
 from .potential import goal_potential, trunk_barrier
@@ -293,6 +294,18 @@ class Orchard(Scenario):
         self._phi_prev = phi if self._phi_now is None else self._phi_now
         self._phi_now = phi
         self._block = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+    def add_position_noise(self, obs, own_half_length, sigma, rng) -> None:
+        """Noise on every trunk slot's relative position; its distance recomputed from the noisy centre."""
+        n, cols = len(obs), self.observation_slices(obs.shape[1] - self.observation_size)["trunks"]
+        block = obs[:, cols].astype(float).reshape(n, -1, TRUNK.size)
+        present = block[..., TRUNK.present] > 0.5  # (N, M, 1)
+        rel = block[..., TRUNK.rel_position] + sigma * rng.standard_normal(block.shape[:2] + (2,))
+        own = np.zeros(block.shape[:2] + (3,))  # own pose in its own frame: midpoint 0, along x
+        d = segment_disc_distance(own, own_half_length, rel, block[..., TRUNK.radius][..., 0])
+        block[..., TRUNK.rel_position] = np.where(present, rel, 0.0)
+        block[..., TRUNK.distance] = np.where(present, d[..., None], 0.0)
+        obs[:, cols] = block.reshape(n, -1)
 
     def observation_block(self, swarm):
         """``trunks`` (and for transit ``goal``, ``row_direction``) of the step, from ``update``."""
