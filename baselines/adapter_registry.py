@@ -8,34 +8,28 @@ imported on first use, or an ``adapters.ExpertAdapter`` instance).
 
 from __future__ import annotations
 
-import importlib
-
 from .adapters import ExpertAdapter
+from .lazy_registry import LazyRegistry
 
 #: Built-in adapters: embodiment name -> ``"module:Class"``.
 BUILTIN: dict[str, str] = {
     "bar": "baselines.adapters:BarExpert",
     "unicycle": "baselines.unicycle:UnicycleExpert",
 }
-_REGISTRY: dict[str, str | ExpertAdapter] = dict(BUILTIN)
+_REGISTRY = LazyRegistry(
+    "embodiment", "adapter", "towed_bar", BUILTIN,
+    lambda target: isinstance(target, ExpertAdapter), "an ExpertAdapter", resolve=lambda cls: cls(),
+)
 
 
 def register_adapter(embodiment: str, adapter: str | ExpertAdapter) -> None:
     """Register the expert adapter of ``embodiment``: a ``"module:Class"`` path or an ``ExpertAdapter``."""
-    if not isinstance(embodiment, str) or not embodiment.isidentifier():
-        raise ValueError(f"embodiment name {embodiment!r} is invalid: must be an identifier such as 'towed_bar'")
-    if not isinstance(adapter, (str, ExpertAdapter)):
-        raise TypeError(f"adapter of {embodiment!r} must be a 'module:Class' path or an ExpertAdapter, got {adapter!r}")
-    if isinstance(adapter, str) and adapter.count(":") != 1:
-        raise ValueError(f"adapter path {adapter!r} is invalid: must be 'module:Class'")
-    _REGISTRY[embodiment] = adapter
+    _REGISTRY.register(embodiment, adapter)
 
 
 def unregister_adapter(embodiment: str) -> None:
     """Remove an adapter added with ``register_adapter`` (the built-ins stay)."""
-    if embodiment in BUILTIN:
-        raise ValueError(f"the adapter of {embodiment!r} is built in and cannot be unregistered")
-    _REGISTRY.pop(embodiment, None)
+    _REGISTRY.unregister(embodiment)
 
 
 def expert_adapter(config) -> ExpertAdapter:
@@ -44,11 +38,6 @@ def expert_adapter(config) -> ExpertAdapter:
     if name not in _REGISTRY:
         raise ValueError(
             f"embodiment={name!r} has no expert adapter: register one with "
-            f"baselines.adapter_registry.register_adapter; registered: {tuple(_REGISTRY)}"
+            f"baselines.adapter_registry.register_adapter; registered: {_REGISTRY.names()}"
         )
-    found = _REGISTRY[name]
-    if isinstance(found, str):
-        module, _, attribute = found.partition(":")
-        found = getattr(importlib.import_module(module), attribute)()
-        _REGISTRY[name] = found
-    return found
+    return _REGISTRY.get(name)

@@ -11,9 +11,9 @@ expert's bar velocities become one embodiment's actions is ``adapter_registry``'
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 
+from .lazy_registry import LazyRegistry
 from .swarm_law import SwarmLawPolicy
 
 _ORCHARD_EXPERT = "baselines.orchard_expert:OrchardExpertPolicy"
@@ -23,36 +23,22 @@ BUILTIN: dict[str, str] = {
     "orchard_aggregate": _ORCHARD_EXPERT,
     "orchard_transit": _ORCHARD_EXPERT,
 }
-_REGISTRY: dict[str, str | Callable] = dict(BUILTIN)
+_REGISTRY = LazyRegistry("scenario", "expert", "walled_square", BUILTIN, callable, "a callable")
 
 
 def register_expert(scenario: str, expert: str | Callable) -> None:
     """Register the expert policy of ``scenario``: a ``"module:Class"`` path or a callable ``(env) -> policy``."""
-    if not isinstance(scenario, str) or not scenario.isidentifier():
-        raise ValueError(f"scenario name {scenario!r} is invalid: must be an identifier such as 'walled_square'")
-    if isinstance(expert, str):
-        if expert.count(":") != 1:
-            raise ValueError(f"expert path {expert!r} is invalid: must be 'module:Class'")
-    elif not callable(expert):
-        raise TypeError(f"expert of {scenario!r} must be a 'module:Class' path or a callable, got {expert!r}")
-    _REGISTRY[scenario] = expert
+    _REGISTRY.register(scenario, expert)
 
 
 def unregister_expert(scenario: str) -> None:
     """Remove an expert added with ``register_expert`` (the built-ins stay)."""
-    if scenario in BUILTIN:
-        raise ValueError(f"the expert of scenario {scenario!r} is built in and cannot be unregistered")
-    _REGISTRY.pop(scenario, None)
+    _REGISTRY.unregister(scenario)
 
 
 def expert_for(scenario: str) -> Callable:
     """The factory ``(env) -> policy`` of ``scenario``'s expert: the registered one, else ``SwarmLawPolicy``."""
-    found = _REGISTRY.get(scenario, SwarmLawPolicy)
-    if isinstance(found, str):
-        module, _, attribute = found.partition(":")
-        found = getattr(importlib.import_module(module), attribute)
-        _REGISTRY[scenario] = found
-    return found
+    return _REGISTRY.get(scenario) if scenario in _REGISTRY else SwarmLawPolicy
 
 
 def make_expert(env):

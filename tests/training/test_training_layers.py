@@ -11,52 +11,22 @@ constant that is a dotted ``training...`` module path, optionally ``:name``), re
 
 from __future__ import annotations
 
-import ast
-import pathlib
-import re
-
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+from tests.support.import_graph import GRAPH, IMPORT_STRING, ROOT
+from tests.support.import_graph import MODULES as ALL_MODULES
+
 TRAINING = ROOT / "training"
 TRAINERS = ("sb3", "rllib", "benchmarl")
 CORE = "core"
-#: A string constant that names a module of training by its import path (``pkg.mod`` or ``pkg.mod:attr``).
-IMPORT_STRING = re.compile(r"^(training(?:\.\w+)+)(?::\w+)?$")
 
 
-def module_name(path: pathlib.Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
-
-
-MODULES = {module_name(p): p for p in sorted(TRAINING.rglob("*.py"))}
+MODULES = {m: p for m, p in ALL_MODULES.items() if m == "training" or m.startswith("training.")}
 
 
 def imported(module: str) -> set[str]:
-    """Dotted names that ``module`` imports (relative ones resolved, ``from a import b`` also as ``a.b``) or names."""
-    path = MODULES[module]
-    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - (node.level - 1)]
-                stem = ".".join(base + ([node.module] if node.module else []))
-            else:
-                stem = node.module or ""
-            found.add(stem)
-            found.update(f"{stem}.{alias.name}" for alias in node.names)
-        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
-            match = IMPORT_STRING.match(node.value)
-            if match:
-                found.add(match.group(1))
-    return {name for name in found if name == "training" or name.startswith("training.")}
+    """The ``training`` modules that ``module`` imports (``import_graph.GRAPH``: statements and import strings)."""
+    return {name for name in GRAPH[module] if name == "training" or name.startswith("training.")}
 
 
 def part_of(name: str) -> str | None:
@@ -84,10 +54,11 @@ def offending(package: str) -> list[str]:
 
 def test_the_walk_sees_relative_lazy_and_string_imports():
     # the checker itself, on modules whose imports are known
-    assert "training.core.layout.LayoutChecked" in imported("training.rllib.policy")  # from ..core.layout import
+    assert "training.core.layout" in imported("training.rllib.policy")  # from ..core.layout import LayoutChecked
     assert "training.sb3.policy" in imported("training.loading")  # a lazy relative import inside a function
     assert part_of("training.sb3.policy.LayoutChecked") == "sb3" and part_of("training.loading") is None
     assert IMPORT_STRING.match("training.sb3.train:main") and not IMPORT_STRING.match("training.sb3 is the trainer")
+    assert "training.sb3.train" in GRAPH["training.train"]  # the thin entry's import
 
 
 def test_every_trainer_and_the_core_is_a_package():
