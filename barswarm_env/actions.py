@@ -108,10 +108,9 @@ def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
     The caller keeps the flag, so the warning is given at most once per episode; its text
     names the agent only, so Python's default filter shows it once per call site and agent.
     """
-    outside = (act < ACTION_LOW) | (act > ACTION_HIGH)  # NaN compares False
-    if not outside.any() or not np.isfinite(act).all():
+    if not clipped(act, ACTION_LOW, ACTION_HIGH):
         return False
-    k = int(np.argmax(outside.any(axis=1)))
+    k = int(np.argmax(((act < ACTION_LOW) | (act > ACTION_HIGH)).any(axis=1)))
     # No values in the text: Python's default filter then shows it once per call site and agent, not per episode.
     warnings.warn(
         f"an action of {agents[k]} was outside the action space [{ACTION_LOW}, {ACTION_HIGH}] and was clipped: "
@@ -121,6 +120,15 @@ def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
         stacklevel=3,
     )
     return True
+
+
+def clipped(act: np.ndarray, low: float, high: float) -> bool:
+    """True if every action is finite and one is outside [low, high] (what ``warn_out_of_bounds`` warns about).
+
+    The numpy reference of ``kernels.clipped``, which the numba backend's step calls instead.
+    """
+    outside = (act < low) | (act > high)  # NaN compares False
+    return bool(outside.any() and np.isfinite(act).all())
 
 
 def raise_not_finite(act: np.ndarray, agents: list[str]) -> None:

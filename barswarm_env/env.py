@@ -21,7 +21,7 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import embodiments, graph
-from .actions import action_array, raise_not_finite, stack_actions, warn_out_of_bounds
+from .actions import ACTION_HIGH, ACTION_LOW, action_array, raise_not_finite, stack_actions, warn_out_of_bounds
 from .actuation import ActuationModel
 from .capacity import check_fits
 from .columns import OMEGA, VX
@@ -30,6 +30,7 @@ from .construction import build_config
 from .errors import ResetNeeded
 from .failures import FailureModel, failure_metrics
 from .observations import build_state, state_space
+from .scenarios.base import Scenario
 from .scenarios.registry import make_scenario
 from .sensing import SensingModel
 from .snapshot import make_backend
@@ -198,6 +199,13 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._static_edges = None
         self._scenario = make_scenario(cfg)  # the task: observation block, reward, metrics (barswarm_env/scenarios)
         self.scenario_slices = self._scenario.observation_slices(self.obs_layout.size)
+        # the scenario's per-step hooks, skipped when it keeps the base class's (no state, no block)
+        kind = type(self._scenario)
+        self._scenario_updates = kind.update is not Scenario.update
+        self._scenario_block = kind.observation_block is not Scenario.observation_block or bool(
+            self._scenario.observation_fields
+        )
+        self._complete = cfg.topology == "complete"
         if self._scenario.observation_size > 0:
             low, high = self._scenario.observation_bounds()
             base = self._observation_space
@@ -289,7 +297,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             # failed bars: their actions are ignored (TorchRL's wrapper sends one for every agent of its group)
             actions = {a: v for a, v in actions.items() if not (a in self._index and failed[self._index[a]])}
         act = stack_actions(actions, agents, self._action_size)
-        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, agents)
+        if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
+            self._clip_warned = warn_out_of_bounds(act, agents)
         rows = None
         if len(agents) < self.config.n_bars:  # failed bars: only the live ones act, the others' rows are 0
             rows = np.flatnonzero(~failed)
@@ -326,9 +335,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self._require_reset("step_array()")
         act = action_array(actions, self.possible_agents if self.agents else [], self._action_size)
         failed = self._swarm.failed
-        if failed.any():  # a failed bar's row is ignored
+        if self._failures is not None and failed.any():  # a failed bar's row is ignored
             act[failed] = 0.0
-        self._clip_warned = self._clip_warned or warn_out_of_bounds(act, self.possible_agents)
+        if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
+            self._clip_warned = warn_out_of_bounds(act, self.possible_agents)
         return self._advance(act)
 
     def _require_reset(self, what: str) -> None:
@@ -390,8 +400,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
         self._record_spread()
         scenario = self._scenario
-        scenario.update(self._view)
-        block = scenario.observation_block(self._view)
+        if self._scenario_updates:
+            scenario.update(self._view)
+        block = scenario.observation_block(self._view) if self._scenario_block else None
         if block is not None:  # the scenario's block after the embodiment's layout
             snap.obs = np.concatenate((snap.obs, np.asarray(block, dtype=np.float32)), axis=1)
         if self._sensing is not None:  # what the bars' sensors make of it (barswarm_env/sensing.py)
@@ -402,10 +413,14 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         """Note the cycle if the swarm's diameter now exceeds ``aggregation_diameter`` (for time_to_aggregate)."""
         cfg, record = self.config, self._swarm
         snap = record.snap
-        edge_d = snap.edge_d if cfg.topology == "complete" else None
+        if self._complete:  # every pair is an edge: the widest edge is the diameter
+            edge_d = snap.edge_d
+            if len(edge_d) and edge_d.max() > cfg.aggregation_diameter:
+                record.last_spread_cycle = record.cycle
+            return
         widest = lambda: self._view.pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
         if self._backend.diameter_exceeds(
-            record.state[:, :2], snap.theta, self._h, cfg.aggregation_diameter, edge_d, widest
+            record.state[:, :2], snap.theta, self._h, cfg.aggregation_diameter, None, widest
         ):
             record.last_spread_cycle = record.cycle
 

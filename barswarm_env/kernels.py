@@ -283,6 +283,18 @@ def world_commands(act, state, cols, max_speed, max_turn_rate, write):
 
 
 @njit(cache=True, error_model="numpy")
+def clipped(act, low, high):
+    """True if every action is finite and one is outside [low, high]: ``actions.warn_out_of_bounds``'s test."""
+    outside = False
+    for v in act.flat:
+        if not math.isfinite(v):
+            return False
+        if v < low or v > high:
+            outside = True
+    return outside
+
+
+@njit(cache=True, error_model="numpy")
 def wrap(angle):
     """Scalar geometry.wrap_angle: into (-pi/2, pi/2]."""
     w = (angle + 0.5 * math.pi) % math.pi - 0.5 * math.pi

@@ -107,6 +107,34 @@ def physics_stepper(space: pymunk.Space):
     return step
 
 
+def body_reader(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buffer):
+    """A function that refills ``buffer`` with ``fields`` of every body: ``batch.get_space_bodies`` after a clear.
+
+    ``get_space_bodies`` allocates its iteration record on every call; the record here is
+    allocated once. Through ``get_space_bodies`` itself when this pymunk does not expose the
+    pieces (its cffi ``ffi``/``lib`` and the space's handle).
+    """
+    ffi, lib, handle = getattr(batch, "ffi", None), getattr(batch, "lib", None), getattr(space, "_space", None)
+    if ffi is None or handle is None or not hasattr(lib, "pmSpaceBodyGetIteratorFuncBatched"):
+
+        def read_batch() -> None:
+            buffer.clear()
+            batch.get_space_bodies(space, fields, buffer)
+
+        return read_batch
+    data = ffi.new("pmBatchedData *")
+    data.fields = fields.value
+    data.floatArray, data.intArray = floats, ints = buffer._float_arr, buffer._int_arr
+    each, visit = lib.cpSpaceEachBody, ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+
+    def read() -> None:
+        floats.num = ints.num = 0  # Buffer.clear
+        each(handle, visit, data)
+
+    read.record = data  # the iteration record lives as long as the function
+    return read
+
+
 def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int, friction: float) -> pymunk.Shape:
     """The collision shape of a bar: a capsule of half length h and radius ``radius``.
 
@@ -150,6 +178,7 @@ class World:
         self._contacts: dict[tuple[int, int], int] = {}
         self.space.on_collision(begin=self._begin, separate=self._separate)
         self._read_buffer = batch.Buffer()
+        self._fill_read_buffer = body_reader(self.space, _READ, self._read_buffer)
         self.step_events: list[tuple[int, int]] = []
         # static bodies (scenario plug-in): (agent, static body) pairs, apart from agent pairs
         self._shape_static: dict[pymunk.Shape, int] = {}
@@ -301,13 +330,17 @@ class World:
     # -------------------------------------------------------------- state I/O
     def read(self) -> np.ndarray:
         """(x, y, angle, vx, vy, omega) of every body, in the order they were added."""
-        self._read_buffer.clear()
-        batch.get_space_bodies(self.space, _READ, self._read_buffer)
+        self._fill_read_buffer()
         return np.frombuffer(self._read_buffer.float_buf()).reshape(-1, 6)[:, _READ_COLUMNS]
 
     def state(self) -> np.ndarray:
-        """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped."""
-        return self.read()[: self.n]  # rows of the fresh array ``read`` returns
+        """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped (a new array).
+
+        The first N rows of ``read`` (bars are added first), without copying the other bodies' rows.
+        """
+        self._fill_read_buffer()
+        n = self.n
+        return np.frombuffer(self._read_buffer.float_buf(), count=6 * n).reshape(n, 6)[:, _READ_COLUMNS]
 
 
 def make_world(config: BarSwarmConfig) -> World:

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import kernels
-from .actions import body_to_world
+from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
@@ -49,9 +49,12 @@ class NumpyBackend:
     first_clear = staticmethod(first_clear_numpy)
     #: the aggregation record's test: is the swarm's diameter above a threshold
     diameter_exceeds = staticmethod(diameter_exceeds)
+    #: the step's test for ``ActionOutOfBoundsWarning``: all finite, one outside [low, high]
+    clipped = staticmethod(clipped)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
         self.cfg, self.layout = cfg, layout
+        self.h = cfg.half_lengths  # once: the config's property builds a new array per call
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
         """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite."""
@@ -63,7 +66,7 @@ class NumpyBackend:
         return True
 
     def snapshot(self, state, static_edges) -> Snapshot:
-        cfg, h = self.cfg, self.cfg.half_lengths
+        cfg, h = self.cfg, self.h
         theta = wrap_angle(state[:, ANGLE])
         pos = state[:, :2]
         u = unit(theta)
@@ -87,6 +90,7 @@ class NumbaBackend:
     """Fused-kernel backend (``kernels``): the same results in two compiled calls per step."""
 
     first_clear = staticmethod(kernels.first_clear)
+    clipped = staticmethod(kernels.clipped)
 
     @staticmethod
     def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, max_pair_distance) -> bool:

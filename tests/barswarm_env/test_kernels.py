@@ -229,3 +229,20 @@ def test_first_clear_against_shapely():
         assert kernels.first_clear(cand, placed, h_new, h_placed, gap) == expected
         outcomes.add(min(expected, 1))
     assert outcomes == {-1, 0, 1}  # no candidate clear, the first one, a later one
+
+
+def test_clipped_kernel_is_the_numpy_test():
+    """``kernels.clipped`` (the numba step's out-of-bounds test) against ``actions.clipped`` and the definition."""
+    from barswarm_env.actions import clipped
+
+    rng = np.random.default_rng(0)
+    cases = [np.zeros((3, 3)), np.full((2, 4), 1.0), np.full((2, 4), -1.0), np.array([[1.0 + 1e-12, 0.0, 0.0]])]
+    for _ in range(200):
+        act = rng.uniform(-1.2, 1.2, (int(rng.integers(1, 6)), 3))
+        if rng.random() < 0.3:
+            act[tuple(rng.integers(0, s) for s in act.shape)] = rng.choice([np.nan, np.inf, -np.inf])
+        cases.append(act)
+    for act in cases:
+        expected = bool(np.all(np.isfinite(act)) and np.any(np.abs(act) > 1.0))  # the definition
+        assert kernels.clipped(act, -1.0, 1.0) is expected
+        assert clipped(act, -1.0, 1.0) is expected

@@ -51,3 +51,26 @@ def test_pending_pymunk_work_goes_through_space_step():
     space.add(bad, pymunk.Circle(bad, 0.1))
     with pytest.raises(AssertionError, match=r"mass"):
         step(0.1)
+
+
+@pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
+def test_body_reader_reads_what_get_space_bodies_reads(embodiment):
+    """Oracle: pymunk's ``batch.get_space_bodies`` into a fresh buffer, after steps with contacts and many reads."""
+    import pymunk.batch as batch
+
+    from barswarm_env.physics import _READ, body_reader
+
+    env = barswarm_v0.parallel_env(n_bars=3, embodiment=embodiment).unwrapped
+    env.reset(seed=0, options={"poses": POSES})
+    size = env.action_space("bar_0").shape[0]
+    world = env._world
+    mine = batch.Buffer()
+    read = body_reader(world.space, _READ, mine)
+    for _ in range(20):
+        env.step_array(PUSH[:, :size] if size == 3 else np.full((3, size), 0.5))
+        read()
+        read()  # a second read replaces the first, as Buffer.clear + get_space_bodies does
+        fresh = batch.Buffer()
+        batch.get_space_bodies(world.space, _READ, fresh)
+        np.testing.assert_array_equal(np.frombuffer(mine.float_buf()), np.frombuffer(fresh.float_buf()))
+        np.testing.assert_array_equal(world.state(), world.read()[: world.n])
