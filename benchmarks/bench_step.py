@@ -2,15 +2,21 @@
 
 For every N, topology, embodiment and action source it rolls the policy out to
 record its actions (policy time reported separately), replays them timing
-``env.step`` alone, then replays the very same world commands on a bare
+``env.step`` alone (process CPU time: ``CLOCK``), then replays the very same world commands on a bare
 world of the same embodiment from the same start (same bodies, joints, substeps; nothing else):
 the physics floor.
 At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
 The orchard rows (``--orchard-sizes``, default N = 10 and 100, bar embodiment, both
 topologies) run the same measurement on ``orchard_aggregate`` with 11 rows x 20 trees
 (220 trunks); the ratios give their step time over the plain row's at the same N,
-topology, embodiment and actions (target <= 1.5). ``benchmarks.bench_orchard`` measures
+topology, embodiment and actions (target <= 1.3). ``benchmarks.bench_orchard`` measures
 the same ratio with alternated replays, which a changing machine load disturbs less.
+The numpy rows (``--numpy-sizes``, default N = 10; complete graph, random actions) run the
+same measurement with ``BARSWARM_BACKEND=numpy`` (what an install without numba runs): their
+ratio to the compiled row is the numpy path's cost. The expert rows (``--expert-sizes``,
+default N = 10 and 100) are ``benchmarks.bench_expert``'s (``sized_kwargs(N)``: complete
+graph, N - 1 slots; CPU time of the expert's call over the env step's). ``targets`` in the
+JSON lists issue 25's ratios this run measured, each with its bound and whether it is met.
 
     python -m benchmarks.bench_step                 # full table, JSON to stdout's end
     python -m benchmarks.bench_step --quick --out bench.json
@@ -33,9 +39,11 @@ import numpy as np
 
 from barswarm_env import barswarm_v0
 from barswarm_env.physics import make_world
+from barswarm_env.snapshot import backend_name as active_backend
 from baselines.policies import make_policy
 
 from .action_plan import record_plan
+from .bench_expert import backend, bench_size
 from .report import emit_json, machine
 
 #: mpe2's names of the simple_spread reference, newest first (mpe2 1.2 renamed simple_spread_v3 to v4).
@@ -46,19 +54,39 @@ PAPER_SPAWN, PAPER_N = 6.0, 10
 #: The orchard rows: sizes, and rows x trees of the orchard (220 trunks).
 ORCHARD_SIZES = (10, 100)
 ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row": 20}
+#: The clock of barswarm's rows: this process's CPU time, so that other programs on a busy machine do not
+#: enter the ratios (the env and pymunk are single-threaded); mpe2's reference is timed by the wall clock.
+CLOCK = time.process_time
+#: Sizes of the numpy-backend rows and of the expert rows (``--numpy-sizes``, ``--expert-sizes``).
+NUMPY_SIZES, EXPERT_SIZES = (10,), (10, 100)
+#: Issue 25's bounds on this script's ratios: (what, key in ``ratios``, bound); the orchard's bound applies
+#: to every ``orchard_..._step_over_plain`` key.
+TARGETS = (
+    ("env step / physics floor, N = 10 complete, random", "n10_complete_step_over_floor", 2.0),
+    ("env step / physics floor, N = 10 proximity, random", "n10_proximity_step_over_floor", 2.5),
+    ("numpy path / compiled path, env step N = 10", "n10_complete_numpy_over_compiled_step", 3.0),
+    ("expert policy / env step, N = 10 complete", "expert_over_step_n10_complete", 1.0),
+    ("expert policy / env step, N = 100 complete (99 slots)", "expert_over_step_n100_complete", 0.5),
+)
+ORCHARD_BOUND = 1.3
 
 
 def spawn_size(n: int) -> float:
     return PAPER_SPAWN * math.sqrt(n / PAPER_N)
 
 
-def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random"):
+def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random", backend_name=None):
     """Time env.step for one configuration; actions are generated first, then replayed in the timed loop.
 
     Generating them in the timed loop would charge the env with the policy's cache
     pollution: interleaving the numpy-heavy expert slows env.step (docs/results/2026-12-20-performance.md).
-    ``scenario="orchard_aggregate"`` is the orchard of ``ORCHARD`` (its own spawn area).
+    ``scenario="orchard_aggregate"`` is the orchard of ``ORCHARD`` (its own spawn area);
+    ``backend_name="numpy"`` runs the env (and the expert) on the numpy path.
     """
+    if backend_name is not None:
+        with backend(backend_name):
+            return bench_env(n, topology, embodiment, actions, budget, min_steps, warmup, scenario)
+    path = active_backend()  # what the env built below runs on
     kwargs = dict(n_bars=n, topology=topology, max_cycles=10**9)
     if scenario == "random":
         kwargs["spawn_size"] = spawn_size(n)
@@ -73,13 +101,16 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, sce
     def more(k: int, policy_time: float) -> bool:
         return policy_time < budget and k < 100 * min_steps or k < min_steps
 
-    plan, policy_time = record_plan(env, policy, more, time.perf_counter, warmup)
+    plan, policy_time = record_plan(env, policy, more, CLOCK, warmup)
     start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
-    commands, env_time = [], 0.0
+    t0 = CLOCK()
     for act in plan:
-        t0 = time.perf_counter()
         env.step(act)
-        env_time += time.perf_counter() - t0
+    env_time = CLOCK() - t0
+    env.reset(seed=0)  # the same episode again, untimed, for the world commands the floor replays
+    commands = []
+    for act in plan:
+        env.step(act)
         commands.append(base._world.command_buffer.copy())
     steps = len(commands)
     floor = floor_time(base.config, start_poses, commands)
@@ -87,6 +118,7 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, sce
     return {
         "n_bars": n,
         "scenario": scenario,
+        "backend": path,
         "trunks": len(base.scenario.statics) if scenario != "random" else 0,
         "topology": topology,
         "embodiment": embodiment,
@@ -106,11 +138,11 @@ def floor_time(config, poses, commands) -> float:
     world = make_world(config)
     world.set_poses(poses)
     buffer = world.command_buffer
-    t0 = time.perf_counter()
+    t0 = CLOCK()
     for cmd in commands:
         buffer[:] = cmd
         world.advance()
-    return time.perf_counter() - t0
+    return CLOCK() - t0
 
 
 def load_simple_spread():
@@ -163,10 +195,12 @@ def mpe2_line(mpe: dict) -> str:
 
 
 def ratios(rows, mpe):
-    def find(n, topology="complete", actions="random", scenario="random"):
+    compiled = "numba" if any(r["backend"] == "numba" for r in rows) else "numpy"
+
+    def find(n, topology="complete", actions="random", scenario="random", path=compiled):
         for r in rows:
-            key = (r["n_bars"], r["topology"], r["embodiment"], r["actions"], r.get("scenario", "random"))
-            if key == (n, topology, "bar", actions, scenario):
+            key = (r["n_bars"], r["topology"], r["embodiment"], r["actions"], r["scenario"], r["backend"])
+            if key == (n, topology, "bar", actions, scenario, path):
                 return r
         return None
 
@@ -176,6 +210,14 @@ def ratios(rows, mpe):
         out["n10_complete_step_over_floor"] = r10["step_over_floor"]
         if "agent_steps_per_s" in mpe:
             out["n10_agent_steps_over_mpe2"] = r10["agent_steps_per_s"] / mpe["agent_steps_per_s"]
+    p10 = find(10, "proximity")
+    if p10:
+        out["n10_proximity_step_over_floor"] = p10["step_over_floor"]
+    for r in rows:
+        fast = find(r["n_bars"], r["topology"], r["actions"]) if r["backend"] != compiled else None
+        if fast and r["scenario"] == "random" and r["embodiment"] == "bar":
+            key = f"n{r['n_bars']}_{r['topology']}_{r['backend']}_over_compiled_step"
+            out[key] = r["step_us"] / fast["step_us"]
     p100, p1000 = find(100, "proximity"), find(1000, "proximity")
     if p100 and p1000:
         out["proximity_n1000_over_n100_step_time"] = p1000["step_us"] / p100["step_us"]
@@ -183,11 +225,28 @@ def ratios(rows, mpe):
     if c1000:
         out["complete_n1000_step_ms"] = c1000["step_us"] / 1000
     for r in rows:
-        plain = find(r["n_bars"], r["topology"], r["actions"]) if r.get("scenario", "random") != "random" else None
+        plain = find(r["n_bars"], r["topology"], r["actions"]) if r["scenario"] != "random" else None
         if plain and r["embodiment"] == "bar":
             key = f"orchard_n{r['n_bars']}_{r['topology']}_{r['actions']}_step_over_plain"
             out[key] = r["step_us"] / plain["step_us"]
     return out
+
+
+def expert_ratios(expert_rows) -> dict:
+    """``expert_over_step_n<N>_complete``: the expert's CPU time over the env step's (``bench_expert`` rows)."""
+    return {f"expert_over_step_n{r['n_bars']}_complete": r["policy_over_step"] for r in expert_rows}
+
+
+def targets(ratios_: dict) -> list[dict]:
+    """Issue 25's targets this run measured: each ratio with its bound and whether it is met."""
+    found = [(name, key, bound) for name, key, bound in TARGETS if key in ratios_]
+    found += [
+        (f"orchard step / plain step, {key.split('_')[1][1:]} bars, {key.split('_')[2]}", key, ORCHARD_BOUND)
+        for key in ratios_
+        if key.startswith("orchard_") and key.endswith("_random_step_over_plain")
+    ]
+    return [{"ratio": name, "key": key, "value": ratios_[key], "target": bound, "met": ratios_[key] <= bound}
+            for name, key, bound in found]  # fmt: skip
 
 
 #: Short names of the scenarios in the table.
@@ -195,17 +254,28 @@ SCENARIO_LABEL = {"random": "plain", "orchard_aggregate": "orchard"}
 
 
 def format_table(rows) -> str:
-    head = f"{'N':>5} {'scenario':>9} {'topology':>9} {'embod.':>8} {'actions':>7} {'step us':>9} {'floor us':>9} "
+    head = f"{'N':>5} {'scenario':>9} {'topology':>9} {'embod.':>8} {'actions':>7} {'path':>6} {'step us':>9} "
+    head += f"{'floor us':>9} "
     head += f"{'x floor':>8} {'agent-steps/s':>14} {'policy us':>10}"
     lines = [head]
     for r in rows:
         lines.append(
             f"{r['n_bars']:>5} {SCENARIO_LABEL.get(r['scenario'], r['scenario']):>9} {r['topology']:>9} "
-            f"{r['embodiment']:>8} {r['actions']:>7} {r['step_us']:>9.1f} "
+            f"{r['embodiment']:>8} {r['actions']:>7} {r['backend']:>6} {r['step_us']:>9.1f} "
             f"{r['floor_us']:>9.1f} {r['step_over_floor']:>8.2f} {r['agent_steps_per_s']:>14,.0f} "
             f"{r['policy_us']:>10.1f}"
         )
     return "\n".join(lines)
+
+
+def size_list(text: str | None, default: tuple, option: str) -> tuple:
+    """The sizes of a comma-separated option (empty: none), or ``default``; ValueError naming the option."""
+    if text is None:
+        return tuple(default)
+    parts = [s.strip() for s in text.split(",") if s.strip()]
+    if not all(s.isdigit() and int(s) >= 2 for s in parts):
+        raise ValueError(f"{option} {text!r} is invalid: need comma-separated N >= 2 (or empty for none)")
+    return tuple(int(s) for s in parts)
 
 
 def main(argv=None) -> int:
@@ -219,8 +289,25 @@ def main(argv=None) -> int:
         default=None,
         help="comma-separated N of the orchard rows (bar embodiment; empty: none; default: 10,100, with --quick: 3)",
     )
+    p.add_argument(
+        "--numpy-sizes", default=None,
+        help="comma-separated N of the numpy rows (complete, random actions; empty: none; default: 10, quick: 3)",
+    )
+    p.add_argument(
+        "--expert-sizes", default=None,
+        help="comma-separated N of the expert / step rows (sized_kwargs(N); empty: none; default: 10,100, quick: 3)",
+    )
+    p.add_argument("--expert-steps", type=int, default=100, help="timed steps per expert row (default 100)")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
+    try:
+        numpy_sizes = size_list(args.numpy_sizes, QUICK_SIZES[:1] if args.quick else NUMPY_SIZES, "--numpy-sizes")
+        expert_sizes = size_list(args.expert_sizes, QUICK_SIZES[:1] if args.quick else EXPERT_SIZES, "--expert-sizes")
+        if args.expert_steps < 1:
+            raise ValueError(f"--expert-steps {args.expert_steps} is invalid: need at least 1")
+    except ValueError as exc:
+        print(f"bench_step: error: {exc}", file=sys.stderr)
+        return 2
     sizes = QUICK_SIZES if args.quick else FULL_SIZES
     if args.sizes:
         sizes = tuple(int(s) for s in args.sizes.split(","))
@@ -243,17 +330,33 @@ def main(argv=None) -> int:
                     continue
                 rows.append(bench_env(n, topology, "bar", "random", budget, min_steps, scenario=scenario))
                 print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+    for n in numpy_sizes:  # the numpy path (an install without numba), complete graph, random actions
+        if active_backend() == "numpy":
+            break  # every row above already ran on it
+        rows.append(bench_env(n, "complete", "bar", "random", budget, min_steps, backend_name="numpy"))
+        print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+    expert_rows = []
+    for n in expert_sizes:  # bench_expert's rows: the expert's CPU time over the step's, sized_kwargs(n)
+        expert_rows.append(bench_size(n, 10 if args.quick else args.expert_steps, backend_name=active_backend()))
+        r = expert_rows[-1]
+        print(f"expert N={n} slots={r['slots']}: policy {r['policy_us']:.1f} us, step {r['step_us']:.1f} us, "
+              f"policy/step {r['policy_over_step']:.2f}", file=sys.stderr, flush=True)  # fmt: skip
     mpe = bench_mpe2(steps=20 if args.quick else 300)
+    all_ratios = {**ratios(rows, mpe), **expert_ratios(expert_rows)}
     result = {
         "machine": machine(),
         "rows": rows,
+        "expert_rows": expert_rows,
         "mpe2_simple_spread": mpe,
-        "ratios": ratios(rows, mpe),
+        "ratios": all_ratios,
+        "targets": targets(all_ratios),
     }
     print(format_table(rows))
     print(mpe2_line(mpe))
     for key, value in result["ratios"].items():
         print(f"{key}: {value:.2f}")
+    for t in result["targets"]:
+        print(f"target: {t['ratio']}: {t['value']:.2f} (<= {t['target']}): {'met' if t['met'] else 'NOT met'}")
     emit_json(result, args.out)
     return 0
 

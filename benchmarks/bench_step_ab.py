@@ -8,6 +8,7 @@ of steps between them (order reversed every round) and times each burst in proce
 time. It reports the fastest burst of each and the median of the per-round ratios b / a.
 
     python -m benchmarks.bench_step_ab --a /path/to/main --b /path/to/branch [--c /path/to/base]
+    python -m benchmarks.bench_step_ab --a A --b B --cases bar/complete/10 --rounds 200   # one case, long
 
 Prints one JSON line per case, then the whole JSON. Never asserts.
 """
@@ -53,10 +54,22 @@ def worker(embodiment: str, topology: str, n: int) -> None:
         print((time.process_time() - t0) / steps * 1e6, flush=True)
 
 
-def compare(dirs: dict[str, str], rounds: int) -> list[dict]:
+def parse_cases(text: str | None) -> list[tuple[str, str, int]]:
+    """``--cases`` (comma-separated embodiment/topology/N, each one of ``CASES``), or every case; ValueError."""
+    if text is None:
+        return list(CASES)
+    known = {f"{e}/{t}/{n}": (e, t, n) for e, t, n in CASES}
+    chosen = [c.strip() for c in text.split(",") if c.strip()]
+    unknown = [c for c in chosen if c not in known]
+    if unknown or not chosen:
+        raise ValueError(f"--cases {text!r} is invalid: {unknown or 'empty'}; choose from {', '.join(known)}")
+    return [known[c] for c in chosen]
+
+
+def compare(dirs: dict[str, str], rounds: int, cases=CASES) -> list[dict]:
     rows = []
     names = list(dirs)
-    for embodiment, topology, n in CASES:
+    for embodiment, topology, n in cases:
         # this file runs the worker in every checkout (which need not have it): PYTHONPATH picks its barswarm_env
         cmd = [sys.executable, __file__, "--worker", embodiment, topology, str(n)]
         procs = {
@@ -94,6 +107,7 @@ def main(argv=None) -> int:
     p.add_argument("--b", help="checkout B")
     p.add_argument("--c", default=None, help="optional checkout C")
     p.add_argument("--rounds", type=int, default=15, help="bursts per checkout and case")
+    p.add_argument("--cases", default=None, help="comma-separated embodiment/topology/N (default: all 8)")
     p.add_argument("--worker", nargs=3, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
@@ -101,8 +115,15 @@ def main(argv=None) -> int:
         return 0
     if not (args.a and args.b):
         p.error("--a and --b are required")
+    try:
+        cases = parse_cases(args.cases)
+        if args.rounds < 1:
+            raise ValueError(f"--rounds {args.rounds} is invalid: need at least 1")
+    except ValueError as exc:
+        print(f"bench_step_ab: error: {exc}", file=sys.stderr)
+        return 2
     dirs = {"a": args.a, "b": args.b, **({"c": args.c} if args.c else {})}
-    print(json.dumps({"checkouts": dirs, "rows": compare(dirs, args.rounds)}))
+    print(json.dumps({"checkouts": dirs, "rows": compare(dirs, args.rounds, cases)}))
     return 0
 
 
