@@ -21,6 +21,10 @@ from __future__ import annotations
 import numpy as np
 
 HALF_PI = 0.5 * np.pi
+try:  # clip: the ufunc np.clip ends in (numpy >= 2), called without np.clip's Python wrappers: the same values
+    from numpy._core.umath import clip
+except ImportError:  # pragma: no cover - numpy 1.x
+    clip = np.clip
 
 
 def wrap_angle(theta):
@@ -64,8 +68,8 @@ def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
 
     # Four endpoint-to-segment candidates: an end of i (t = 0, 1) projected onto j, and an end of j
     # (u = 0, 1) projected onto i; the first of the least squared distances wins (as argmin picks).
-    t_2, t_3 = np.clip(-r_i / l_ii, 0, 1), np.clip((l_ij - r_i) / l_ii, 0, 1)
-    u_0, u_1 = np.clip(r_j / l_jj, 0, 1), np.clip((r_j + l_ij) / l_jj, 0, 1)
+    t_2, t_3 = clip(-r_i / l_ii, 0.0, 1.0), clip((l_ij - r_i) / l_ii, 0.0, 1.0)
+    u_0, u_1 = clip(r_j / l_jj, 0.0, 1.0), clip((r_j + l_ij) / l_jj, 0.0, 1.0)
     best = _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, 0.0, u_0)
     t, u = np.zeros(best.shape), u_0
     for t_c, u_c in ((1.0, u_1), (t_2, 0.0), (t_3, 1.0)):

@@ -221,17 +221,22 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     idx, dist = nearest_neighbors(n, edges, edge_d, k)
     present = np.isfinite(dist)
     obs = np.zeros((n, layout.size), dtype=np.float32)
-    obs[:, layout.own_velocity] = np.column_stack((rotate_into(velocity[:, :2], cos, sin), velocity[:, 2]))
+    # every field written in place (float64 values cast to float32 once, as a float64 block copied in would be)
+    vel = obs[:, layout.own_velocity]
+    vx, vy = velocity[:, 0], velocity[:, 1]
+    vel[:, 0], vel[:, 1], vel[:, 2] = cos * vx + sin * vy, cos * vy - sin * vx, velocity[:, 2]
     obs[:, layout.own_half_length] = half_lengths[:, None]
-    block = np.zeros((n, k, NEIGHBOR.size))
-    block[..., NEIGHBOR.rel_position] = rotate_into(position[idx] - position[:, None], cos[:, None], sin[:, None])
+    block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs
+    rx, ry = position[idx, 0] - position[:, None, 0], position[idx, 1] - position[:, None, 1]
+    c, s_ = cos[:, None], sin[:, None]
+    rel, orient = NEIGHBOR.rel_position.start, NEIGHBOR.rel_orientation.start
+    block[..., rel], block[..., rel + 1] = c * rx + s_ * ry, c * ry - s_ * rx
     dtheta = theta[idx] - theta[:, None]
-    block[..., NEIGHBOR.rel_orientation] = np.stack((np.sin(dtheta), np.cos(dtheta)), axis=-1)
-    block[..., NEIGHBOR.distance] = np.where(present, dist, 0.0)[..., None]
-    block[..., NEIGHBOR.half_length] = half_lengths[idx][..., None]
-    block[..., NEIGHBOR.present] = present[..., None]
+    block[..., orient], block[..., orient + 1] = np.sin(dtheta), np.cos(dtheta)
+    block[..., NEIGHBOR.distance.start] = dist
+    block[..., NEIGHBOR.half_length.start] = half_lengths[idx]
+    block[..., NEIGHBOR.present.start] = 1.0
     block[~present] = 0.0
-    obs[:, layout.neighbors] = block.reshape(n, -1)
     return obs
 
 

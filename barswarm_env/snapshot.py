@@ -19,7 +19,7 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .geometry import segment_closest, unit, wrap_angle
+from .geometry import clip, segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
@@ -62,7 +62,7 @@ class NumpyBackend:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
-        write[n:] = body_to_world(np.clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
+        write[n:] = body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
         return True
 
     def snapshot(self, state, static_edges) -> Snapshot:

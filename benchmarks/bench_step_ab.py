@@ -66,16 +66,16 @@ def parse_cases(text: str | None) -> list[tuple[str, str, int]]:
     return [known[c] for c in chosen]
 
 
-def compare(dirs: dict[str, str], rounds: int, cases=CASES) -> list[dict]:
+def compare(dirs: dict[str, str], rounds: int, cases=CASES, backend: str = "auto") -> list[dict]:
     rows = []
     names = list(dirs)
     for embodiment, topology, n in cases:
         # this file runs the worker in every checkout (which need not have it): PYTHONPATH picks its barswarm_env
         cmd = [sys.executable, __file__, "--worker", embodiment, topology, str(n)]
+        env = {"PATH": "/usr/bin:/bin", "BARSWARM_BACKEND": backend}
         procs = {
             k: subprocess.Popen(
-                cmd, cwd=d, env={"PYTHONPATH": d, "PATH": "/usr/bin:/bin"}, stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE, text=True,
+                cmd, cwd=d, env={**env, "PYTHONPATH": d}, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
             )
             for k, d in dirs.items()
         }  # fmt: skip
@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     p.add_argument("--c", default=None, help="optional checkout C")
     p.add_argument("--rounds", type=int, default=15, help="bursts per checkout and case")
     p.add_argument("--cases", default=None, help="comma-separated embodiment/topology/N (default: all 8)")
+    p.add_argument("--backend", default="auto", help="BARSWARM_BACKEND of the workers: auto, numpy or numba")
     p.add_argument("--worker", nargs=3, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
@@ -117,13 +118,16 @@ def main(argv=None) -> int:
         p.error("--a and --b are required")
     try:
         cases = parse_cases(args.cases)
+        if args.backend not in ("auto", "numpy", "numba"):
+            raise ValueError(f"--backend {args.backend!r} is invalid: choose from auto, numpy, numba")
         if args.rounds < 1:
             raise ValueError(f"--rounds {args.rounds} is invalid: need at least 1")
     except ValueError as exc:
         print(f"bench_step_ab: error: {exc}", file=sys.stderr)
         return 2
     dirs = {"a": args.a, "b": args.b, **({"c": args.c} if args.c else {})}
-    print(json.dumps({"checkouts": dirs, "rows": compare(dirs, args.rounds, cases)}))
+    rows = compare(dirs, args.rounds, cases, args.backend)
+    print(json.dumps({"checkouts": dirs, "backend": args.backend, "rows": rows}))
     return 0
 
 
