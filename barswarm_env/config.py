@@ -241,10 +241,16 @@ class BarSwarmConfig:
         self._check_relations()
 
     def __getattr__(self, name: str) -> Any:
-        """The scenario's parameters read as the config's own attributes (only called when no field matches)."""
+        """The scenario's parameters read as the config's own attributes (only called when no field matches).
+
+        The value is kept in the instance's ``__dict__`` on its first read, so later reads (every step of a
+        scenario reading its parameters) are plain attribute reads; both are frozen, so it never goes stale.
+        """
         params = self.__dict__.get("scenario_params")
         if not name.startswith("__") and params is not None and name in params.__dataclass_fields__:
-            return getattr(params, name)
+            value = getattr(params, name)
+            object.__setattr__(self, name, value)
+            return value
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     # ------------------------------------------------------------------ derived

@@ -100,3 +100,20 @@ def test_a_bare_config_takes_no_scenario_parameter():
     built = barswarm_v0.parallel_env(config=bare).unwrapped.config
     assert built.scenario_params == OrchardParams() and built.n_bars == 4
     assert built.max_cycles == 1000  # the orchard's preset fills what the bare config was not given
+
+
+def test_a_parameter_read_twice_is_the_same_and_the_config_still_compares_copies_and_pickles():
+    """The config keeps a parameter read through its attribute fallback: nothing else about it may change."""
+    import copy
+    import pickle
+
+    cfg, fresh = make_config(scenario="orchard_aggregate"), make_config(scenario="orchard_aggregate")
+    first = cfg.trunk_radius
+    assert cfg.trunk_radius == first == cfg.scenario_params.trunk_radius  # the kept value is the parameter's
+    assert cfg == fresh and hash(cfg) == hash(fresh) and repr(cfg) == repr(fresh)
+    for other in (copy.deepcopy(cfg), pickle.loads(pickle.dumps(cfg))):
+        assert other == fresh and other.trunk_radius == first
+    changed = dataclasses.replace(cfg, scenario_params=dataclasses.replace(cfg.scenario_params, trunk_radius=0.2))
+    assert changed.trunk_radius == 0.2  # a new config reads its own parameters, not the kept one
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.trunk_radius = 0.3
