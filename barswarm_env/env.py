@@ -414,8 +414,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg, record = self.config, self._swarm
         snap = record.snap
         if self._complete:  # every pair is an edge: the widest edge is the diameter
-            edge_d = snap.edge_d
-            if len(edge_d) and edge_d.max() > cfg.aggregation_diameter:
+            widest = snap.widest_edge
+            if widest is None:
+                widest = snap.edge_d.max() if len(snap.edge_d) else -np.inf
+            if widest > cfg.aggregation_diameter:
                 record.last_spread_cycle = record.cycle
             return
         widest = lambda: self._view.pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)

@@ -305,9 +305,10 @@ def wrap(angle):
 def refresh(
     state, cols, h, ei, ej, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, theta, d, shares, obs
 ):
-    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J.
+    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns (J, widest).
 
-    ``cols`` is ``columns.KERNEL_COLUMNS`` (where x, y, angle, vx, vy, omega are in ``state``).
+    ``cols`` is ``columns.KERNEL_COLUMNS`` (where x, y, angle, vx, vy, omega are in ``state``); ``widest``
+    is the largest edge distance as ``d.max()`` gives it (NaN if one is NaN), -inf without edges.
     """
     c_x, c_y, c_angle, c_vx, c_vy, c_omega = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
     n = len(state)
@@ -322,10 +323,15 @@ def refresh(
         pos[i, 0], pos[i, 1], phi[i] = state[i, c_x], state[i, c_y], state[i, c_angle]
         vel[i, 0], vel[i, 1], vel[i, 2] = state[i, c_vx], state[i, c_vy], state[i, c_omega]
     edge_distances(pos, ux, uy, h, ei, ej, d)
-    return shares_and_observations(
+    widest = -np.inf
+    for k in range(len(d)):
+        if d[k] > widest or d[k] != d[k]:  # once NaN, nothing compares greater: NaN stays, as in max()
+            widest = d[k]
+    total = shares_and_observations(
         pos, phi, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares,
         obs,
     )  # fmt: skip
+    return total, widest
 
 
 @njit(cache=True, error_model="numpy")

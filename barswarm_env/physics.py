@@ -340,7 +340,7 @@ class World:
         """
         self._fill_read_buffer()
         n = self.n
-        return np.frombuffer(self._read_buffer.float_buf(), count=6 * n).reshape(n, 6)[:, _READ_COLUMNS]
+        return np.frombuffer(self._read_buffer.float_buf(), count=6 * n).reshape(n, 6).take(_READ_COLUMNS, axis=1)
 
 
 def make_world(config: BarSwarmConfig) -> World:

@@ -40,6 +40,7 @@ class Snapshot:
     shares: np.ndarray  # (N,) each agent's share of J
     lyapunov: float
     obs: np.ndarray  # (N, layout.size) float32
+    widest_edge: float | None = None  # edge_d.max() (-inf without edges) when the backend computed it, else None
 
 
 class NumpyBackend:
@@ -132,12 +133,12 @@ class NumbaBackend:
         d = np.empty(len(ei))
         shares = np.empty(cfg.n_bars)
         obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
-        total = kernels.refresh(
+        total, widest = kernels.refresh(
             state, KERNEL_COLUMNS, h, ei, ej, self.layout.n_slots, self._fields, cfg.attraction, cfg.repulsion,
             *self.barrier, cfg.consensus_gain, self.mode,
             theta, d, shares, obs,
         )  # fmt: skip
-        return Snapshot(theta, edges, d, shares, float(total), obs)
+        return Snapshot(theta, edges, d, shares, float(total), obs, widest)
 
 
 def backend_name() -> str:

@@ -246,3 +246,18 @@ def test_clipped_kernel_is_the_numpy_test():
         expected = bool(np.all(np.isfinite(act)) and np.any(np.abs(act) > 1.0))  # the definition
         assert kernels.clipped(act, -1.0, 1.0) is expected
         assert clipped(act, -1.0, 1.0) is expected
+
+
+def test_widest_edge_is_the_largest_edge_distance_as_max_gives_it():
+    """The aggregation record's bound on the complete graph: ``Snapshot.widest_edge`` against ``edge_d.max()``."""
+    cfg = make_config(n_bars=8)
+    layout = ObservationLayout(cfg.n_slots)
+    fast = NumbaBackend(cfg, layout)
+    rng = np.random.default_rng(3)
+    static = graph.static_edges(cfg, rng)
+    for spread in (0.2, 1.0, 5.0):
+        snap = fast.snapshot(_state(rng, cfg.n_bars, spread), static)
+        assert snap.widest_edge == snap.edge_d.max()
+    st = _state(rng, cfg.n_bars, 1.0)
+    st[2, 0] = np.nan  # a NaN distance: max() is NaN, and so is the kernel's widest edge
+    assert np.isnan(fast.snapshot(st, static).widest_edge)
