@@ -59,7 +59,7 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
         raw is None
         or raw.dtype.kind not in REAL_KINDS
         or raw.shape != (len(agents), size)
-        or not all(map(_is_real, values))  # stacking promotes bool to float and drops masks: check each
+        or not _all_real(values)  # stacking promotes bool to float and drops masks: check each
     ):
         # slow path: name the offending agent (raises); rows that all pass are stacked
         return np.array([check_action(agent, v, size, finite=False) for agent, v in zip(agents, values)])
@@ -144,6 +144,14 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
         raise ValueError(f"actions given for unknown or finished agent(s) {unknown}; live agents are {agents}")
     missing = [a for a in agents if a not in actions]
     raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
+
+
+def _all_real(values) -> bool:
+    """True if every value passes ``_is_real``; plain arrays (the usual case) are checked inline."""
+    for value in values:
+        if type(value) is not np.ndarray or value.dtype.kind not in REAL_KINDS:
+            return all(map(_is_real, values))
+    return True
 
 
 def _is_real(value) -> bool:

@@ -311,7 +311,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             obs, reward, new_contacts, new_static = obs[rows], reward[rows], new_contacts[rows], new_static[rows]
         rewards = dict(zip(agents, reward.tolist()))
         newly = self._newly_failed if rows is None else self._newly_failed[rows]
-        terminations = dict(zip(agents, newly.tolist())) if newly.any() else dict.fromkeys(agents, False)
+        dying = self._failures is not None and newly.any()  # bars fail only with the failure model on
+        terminations = dict(zip(agents, newly.tolist())) if dying else dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
         statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
         infos = {
