@@ -15,7 +15,9 @@ The numpy rows (``--numpy-sizes``, default N = 10; complete graph, random action
 same measurement with ``BARSWARM_BACKEND=numpy`` (what an install without numba runs): their
 ratio to the compiled row is the numpy path's cost. The expert rows (``--expert-sizes``,
 default N = 10 and 100) are ``benchmarks.bench_expert``'s (``sized_kwargs(N)``: complete
-graph, N - 1 slots; CPU time of the expert's call over the env step's). ``targets`` in the
+graph, N - 1 slots; CPU time of the expert's call over the env step's; the median of three runs).
+Every row alternates ``--rounds`` replays of the env and of its floor and keeps the fastest of
+each, so that a busy machine disturbs the ratios less. ``targets`` in the
 JSON lists issue 25's ratios this run measured, each with its bound and whether it is met.
 
     python -m benchmarks.bench_step                 # full table, JSON to stdout's end
@@ -57,6 +59,8 @@ ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row":
 #: The clock of barswarm's rows: this process's CPU time, so that other programs on a busy machine do not
 #: enter the ratios (the env and pymunk are single-threaded); mpe2's reference is timed by the wall clock.
 CLOCK = time.process_time
+#: Alternated replays of the env and of the floor per row, the fastest of each kept (``--rounds``).
+ROUNDS = 5
 #: Sizes of the numpy-backend rows and of the expert rows (``--numpy-sizes``, ``--expert-sizes``).
 NUMPY_SIZES, EXPERT_SIZES = (10,), (10, 100)
 #: Issue 25's bounds on this script's ratios: (what, key in ``ratios``, bound); the orchard's bound applies
@@ -75,8 +79,13 @@ def spawn_size(n: int) -> float:
     return PAPER_SPAWN * math.sqrt(n / PAPER_N)
 
 
-def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random", backend_name=None):
+def bench_env(
+    n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random", backend_name=None, rounds=ROUNDS
+):
     """Time env.step for one configuration; actions are generated first, then replayed in the timed loop.
+
+    The replay of ``env.step`` and the floor's replay alternate ``rounds`` times; each keeps its
+    fastest replay (a busy machine only ever adds time), and the ratio is of those.
 
     Generating them in the timed loop would charge the env with the policy's cache
     pollution: interleaving the numpy-heavy expert slows env.step (docs/results/2026-12-20-performance.md).
@@ -85,7 +94,7 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, sce
     """
     if backend_name is not None:
         with backend(backend_name):
-            return bench_env(n, topology, embodiment, actions, budget, min_steps, warmup, scenario)
+            return bench_env(n, topology, embodiment, actions, budget, min_steps, warmup, scenario, None, rounds)
     path = active_backend()  # what the env built below runs on
     kwargs = dict(n_bars=n, topology=topology, max_cycles=10**9)
     if scenario == "random":
@@ -103,17 +112,19 @@ def bench_env(n, topology, embodiment, actions, budget, min_steps, warmup=5, sce
 
     plan, policy_time = record_plan(env, policy, more, CLOCK, warmup)
     start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
-    t0 = CLOCK()
-    for act in plan:
-        env.step(act)
-    env_time = CLOCK() - t0
-    env.reset(seed=0)  # the same episode again, untimed, for the world commands the floor replays
-    commands = []
+    commands = []  # the episode once, untimed, for the world commands the floor replays
     for act in plan:
         env.step(act)
         commands.append(base._world.command_buffer.copy())
     steps = len(commands)
-    floor = floor_time(base.config, start_poses, commands)
+    env_time = floor = np.inf
+    for _ in range(rounds):  # alternated, so that a change of the machine's load hits both
+        env.reset(seed=0)
+        t0 = CLOCK()
+        for act in plan:
+            env.step(act)
+        env_time = min(env_time, CLOCK() - t0)
+        floor = min(floor, floor_time(base.config, start_poses, commands))
     env.close()
     return {
         "n_bars": n,
@@ -298,13 +309,14 @@ def main(argv=None) -> int:
         help="comma-separated N of the expert / step rows (sized_kwargs(N); empty: none; default: 10,100, quick: 3)",
     )
     p.add_argument("--expert-steps", type=int, default=100, help="timed steps per expert row (default 100)")
+    p.add_argument("--rounds", type=int, default=ROUNDS, help=f"alternated replays per row (default {ROUNDS})")
     p.add_argument("--out", default=None, help="also write the JSON here")
     args = p.parse_args(argv)
     try:
         numpy_sizes = size_list(args.numpy_sizes, QUICK_SIZES[:1] if args.quick else NUMPY_SIZES, "--numpy-sizes")
         expert_sizes = size_list(args.expert_sizes, QUICK_SIZES[:1] if args.quick else EXPERT_SIZES, "--expert-sizes")
-        if args.expert_steps < 1:
-            raise ValueError(f"--expert-steps {args.expert_steps} is invalid: need at least 1")
+        if args.expert_steps < 1 or args.rounds < 1:
+            raise ValueError(f"--expert-steps {args.expert_steps} / --rounds {args.rounds} are invalid: need >= 1")
     except ValueError as exc:
         print(f"bench_step: error: {exc}", file=sys.stderr)
         return 2
@@ -312,12 +324,13 @@ def main(argv=None) -> int:
     if args.sizes:
         sizes = tuple(int(s) for s in args.sizes.split(","))
     budget, min_steps = (0.05, 5) if args.quick else (args.budget, 20)
+    rounds = 1 if args.quick else args.rounds
     rows = []
     for embodiment in args.embodiments.split(","):
         for topology in ("complete", "proximity"):
             for actions in ("random", "expert"):
                 for n in sizes:
-                    rows.append(bench_env(n, topology, embodiment, actions, budget, min_steps))
+                    rows.append(bench_env(n, topology, embodiment, actions, budget, min_steps, rounds=rounds))
                     print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
     if args.orchard_sizes is None:
         orchard_sizes = QUICK_SIZES[:1] if args.quick else ORCHARD_SIZES
@@ -328,17 +341,20 @@ def main(argv=None) -> int:
             for scenario in ("random", ORCHARD["scenario"]):  # the plain row at this N, if not measured above
                 if scenario == "random" and n in sizes and "bar" in args.embodiments.split(","):
                     continue
-                rows.append(bench_env(n, topology, "bar", "random", budget, min_steps, scenario=scenario))
+                row = bench_env(n, topology, "bar", "random", budget, min_steps, scenario=scenario, rounds=rounds)
+                rows.append(row)
                 print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
     for n in numpy_sizes:  # the numpy path (an install without numba), complete graph, random actions
         if active_backend() == "numpy":
             break  # every row above already ran on it
-        rows.append(bench_env(n, "complete", "bar", "random", budget, min_steps, backend_name="numpy"))
+        rows.append(bench_env(n, "complete", "bar", "random", budget, min_steps, backend_name="numpy", rounds=rounds))
         print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
     expert_rows = []
     for n in expert_sizes:  # bench_expert's rows: the expert's CPU time over the step's, sized_kwargs(n)
-        expert_rows.append(bench_size(n, 10 if args.quick else args.expert_steps, backend_name=active_backend()))
-        r = expert_rows[-1]
+        trials = [bench_size(n, 10 if args.quick else args.expert_steps, backend_name=active_backend())
+                  for _ in range(rounds if rounds < 3 else 3)]  # fmt: skip
+        r = sorted(trials, key=lambda t: t["policy_over_step"])[len(trials) // 2]  # the median of (up to) 3 runs
+        expert_rows.append(r)
         print(f"expert N={n} slots={r['slots']}: policy {r['policy_us']:.1f} us, step {r['step_us']:.1f} us, "
               f"policy/step {r['policy_over_step']:.2f}", file=sys.stderr, flush=True)  # fmt: skip
     mpe = bench_mpe2(steps=20 if args.quick else 300)

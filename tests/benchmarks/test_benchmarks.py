@@ -35,6 +35,22 @@ def test_bench_step_writes_json(tmp_path):
         assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
     assert "machine" in result and "ratios" in result
+    # the numpy path's row beside the compiled one, the expert's rows, and issue 25's targets with their bounds
+    from barswarm_env import kernels
+
+    if kernels.AVAILABLE:
+        numpy_row = next(r for r in result["rows"] if r["backend"] == "numpy")
+        key = ("complete", "random", "numba")
+        compiled = next(r for r in rows if (r["topology"], r["actions"], r["backend"]) == key)
+        assert result["ratios"]["n3_complete_numpy_over_compiled_step"] == pytest.approx(
+            numpy_row["step_us"] / compiled["step_us"]
+        )
+    (expert,) = result["expert_rows"]
+    assert expert["n_bars"] == 3 and result["ratios"]["expert_over_step_n3_complete"] == expert["policy_over_step"]
+    targets = {t["key"]: t for t in result["targets"]}
+    assert set(targets) == {f"orchard_n3_{t}_random_step_over_plain" for t in ("complete", "proximity")}
+    for t in targets.values():
+        assert t["target"] == 1.3 and t["met"] == (t["value"] <= 1.3)
     if importlib.util.find_spec("mpe2") is not None:  # the reference that pip install -e ".[bench]" brings
         mpe = result["mpe2_simple_spread"]
         assert "error" not in mpe and mpe["agent_steps_per_s"] > 0, mpe
