@@ -144,6 +144,29 @@ def grid_candidates(pos, h, radius):
 
 
 @njit(cache=True, error_model="numpy")
+def proximity_edges(pos, ux, uy, h, radius):
+    """(ei, ej, edges (E, 2)) of the pairs of ``grid_candidates`` whose segment distance is at most ``radius``.
+
+    In the candidates' order; the distance test is ``edge_distances``' (a NaN distance is no edge).
+    """
+    ci, cj = grid_candidates(pos, h, radius)
+    ei = np.empty(len(ci), np.int64)
+    ej = np.empty(len(ci), np.int64)
+    m = 0
+    for k in range(len(ci)):
+        i, j = ci[k], cj[k]
+        if closest(pos[i, 0], pos[i, 1], ux[i], uy[i], h[i], pos[j, 0], pos[j, 1], ux[j], uy[j], h[j])[0] <= radius:
+            ei[m] = i
+            ej[m] = j
+            m += 1
+    edges = np.empty((m, 2), np.int64)
+    for k in range(m):
+        edges[k, 0] = ei[k]
+        edges[k, 1] = ej[k]
+    return ei[:m].copy(), ej[:m].copy(), edges
+
+
+@njit(cache=True, error_model="numpy")
 def _lower_bound(arr, value):
     """First index of sorted ``arr`` whose entry is >= value (scalar binary search, no allocation)."""
     lo, hi = 0, len(arr)

@@ -117,12 +117,7 @@ class NumbaBackend:
         if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
             theta = wrap_angle(state[:, ANGLE])
             pos = np.ascontiguousarray(state[:, :2])
-            ci, cj = kernels.grid_candidates(pos, h, cfg.interaction_radius)
-            dc = np.empty(len(ci))
-            kernels.edge_distances(pos, np.cos(theta), np.sin(theta), h, ci, cj, dc)
-            keep = dc <= cfg.interaction_radius
-            ei, ej = ci[keep], cj[keep]
-            edges = np.stack((ei, ej), axis=1)
+            ei, ej, edges = kernels.proximity_edges(pos, np.cos(theta), np.sin(theta), h, cfg.interaction_radius)
         else:
             if self._static is not static_edges:
                 self._static = static_edges

@@ -261,3 +261,23 @@ def test_widest_edge_is_the_largest_edge_distance_as_max_gives_it():
     st = _state(rng, cfg.n_bars, 1.0)
     st[2, 0] = np.nan  # a NaN distance: max() is NaN, and so is the kernel's widest edge
     assert np.isnan(fast.snapshot(st, static).widest_edge)
+
+
+@pytest.mark.parametrize("spread", [0.5, 2.0, 6.0])
+def test_proximity_edges_are_the_candidates_within_range(spread):
+    """``kernels.proximity_edges`` against its definition: ``grid_candidates`` filtered by ``edge_distances``."""
+    rng = np.random.default_rng(7)
+    n, radius = 40, 0.6
+    pos = rng.uniform(-spread, spread, (n, 2))
+    theta = rng.uniform(-np.pi / 2, np.pi / 2, n)
+    h = rng.uniform(0.1, 0.4, n)
+    ux, uy = np.cos(theta), np.sin(theta)
+    ci, cj = kernels.grid_candidates(pos, h, radius)
+    d = np.empty(len(ci))
+    kernels.edge_distances(pos, ux, uy, h, ci, cj, d)
+    keep = d <= radius
+    ei, ej, edges = kernels.proximity_edges(pos, ux, uy, h, radius)
+    np.testing.assert_array_equal(ei, ci[keep])
+    np.testing.assert_array_equal(ej, cj[keep])
+    np.testing.assert_array_equal(edges, np.stack((ci[keep], cj[keep]), axis=1))
+    assert edges.dtype == np.int64 and ei.flags.c_contiguous and ej.flags.c_contiguous

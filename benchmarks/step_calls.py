@@ -1,0 +1,68 @@
+"""Python function calls per ``step_array``, by function: the step's Python work, which machine load cannot move.
+
+On a live episode (random actions in [-1, 1], spawn square 6 m * sqrt(N / 10)), ``--reps`` steps
+run under ``cProfile``; each function's call count is divided by the steps. Imports nothing but
+``barswarm_env``, so it runs on another checkout too (its ``barswarm_env`` first on the path):
+
+    python -m benchmarks.step_calls --topology complete --n 10
+    (cd OTHER_CHECKOUT && PYTHONPATH=. python /path/to/benchmarks/step_calls.py)
+
+Prints the JSON (``calls_per_step`` and ``by_function``). Never asserts; counts, not times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import pstats
+import sys
+import warnings
+
+import numpy as np
+
+
+def calls_per_step(topology: str, n: int, reps: int) -> dict:
+    from barswarm_env import barswarm_v0
+
+    warnings.simplefilter("ignore")
+    env = barswarm_v0.parallel_env(n_bars=n, spawn_size=6.0 * (n / 10) ** 0.5, topology=topology, max_cycles=10**9)
+    base = env.unwrapped
+    base.reset(seed=0)
+    size = base.action_space(base.agents[0]).shape[0]
+    acts = np.random.default_rng(0).uniform(-1, 1, (reps, n, size))
+    for a in acts[:50]:  # warm-up (compilation, caches)
+        base.step_array(a)
+    profile = cProfile.Profile()
+    profile.enable()
+    for a in acts:
+        base.step_array(a)
+    profile.disable()
+    counts: dict[str, float] = {}
+    for (path, _, name), (_, calls, *_) in pstats.Stats(profile).stats.items():
+        key = f"{path.split('/')[-1]}:{name}"
+        counts[key] = counts.get(key, 0.0) + calls / reps
+    return {
+        "topology": topology,
+        "n_bars": n,
+        "calls_per_step": round(sum(counts.values()), 2),
+        "by_function": {k: round(v, 2) for k, v in sorted(counts.items())},
+    }
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--topology", default="complete", help="complete or proximity (default complete)")
+    p.add_argument("--n", type=int, default=10, help="bars (default 10)")
+    p.add_argument("--reps", type=int, default=2000, help="profiled steps (default 2000)")
+    args = p.parse_args(argv)
+    if args.n < 2 or args.reps < 1 or args.topology not in ("complete", "proximity"):
+        print(f"step_calls: error: --n {args.n} / --reps {args.reps} / --topology {args.topology!r} are invalid: "
+              "need n >= 2, reps >= 1, topology complete or proximity", file=sys.stderr)  # fmt: skip
+        return 2
+    print(json.dumps(calls_per_step(args.topology, args.n, args.reps)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
