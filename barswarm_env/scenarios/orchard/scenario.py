@@ -106,6 +106,7 @@ class Orchard(Scenario):
         self.observation_fields = fields
         self.cell = cfg.trunk_sensing_radius + float(np.max(cfg.half_lengths)) + cfg.trunk_radius
         self.reach = cfg.trunk_sensing_radius - cfg.contact_radius
+        self._contact_radius = cfg.contact_radius  # a config property computed per read: once, for every step
         corridors = self.frame.corridors_y  # the goal faces the middle corridor (the northern of two middle ones)
         self.goal = np.array(
             [self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, corridors[len(corridors) // 2]]
@@ -260,7 +261,7 @@ class Orchard(Scenario):
         if self.compiled:
             ids, dist, block = np.empty((n, m), np.int64), np.empty((n, m)), np.empty((n, m, TRUNK.size))
             phi = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
-                              *args, cfg.contact_radius, *barrier, ids, dist, block)  # fmt: skip
+                              *args, self._contact_radius, *barrier, ids, dist, block)  # fmt: skip
             return ids, dist, block, phi
         ids, dist = nearest_trunks(np.column_stack((pos, angle)), self._h, index, *args, m)
         present = ids >= 0
@@ -270,7 +271,7 @@ class Orchard(Scenario):
         block[..., TRUNK.radius] = np.where(present, cfg.trunk_radius, 0.0)[..., None]
         block[..., TRUNK.distance] = np.where(present, dist, 0.0)[..., None]
         block[..., TRUNK.present] = present[..., None]
-        phi = trunk_barrier(dist - cfg.contact_radius, *barrier)[0].sum(axis=1)
+        phi = trunk_barrier(dist - self._contact_radius, *barrier)[0].sum(axis=1)
         return ids, dist, block, phi
 
     def update(self, swarm):
@@ -280,7 +281,7 @@ class Orchard(Scenario):
         state, theta = swarm.state, swarm.theta
         pos, angle = state[:, :2], state[:, ANGLE]
         _, dist, block, phi = self.trunk_view(pos, angle)
-        self._clearance = float(dist[:, 0].min()) - cfg.contact_radius
+        self._clearance = float(dist[:, 0].min()) - self._contact_radius
         self._min_clearance = min(self._min_clearance, self._clearance)
         parts = [block.reshape(n, -1)]
         if self.transit:
