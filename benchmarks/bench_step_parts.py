@@ -3,8 +3,9 @@
 On a live episode (random actions in [-1, 1], spawn square 6 m * sqrt(N / 10)), each part is
 called ``--reps`` times in a loop and timed in process CPU time: the whole ``env.step`` (dict
 API) and ``step_array``, then the pymunk world's ``advance``, the state read and snapshot
-(``_refresh``), the aggregation record (``_record_spread``), the action checks and the dicts
-``step`` returns. The parts are private methods of the env: this is a profiling aid, and its
+(``_refresh``), the aggregation record (``_record_spread``), the action checks (and, where the
+backend has it, the step's compiled out-of-bounds test ``backend.clipped``) and the dicts ``step``
+returns. The parts are private methods of the env: this is a profiling aid, and its
 numbers do not add up exactly (each part runs hot in its own loop).
 
     python -m benchmarks.bench_step_parts --topology proximity --n 10
@@ -42,9 +43,11 @@ def parts(topology: str, n: int, reps: int) -> dict:
         t0 = time.process_time()
         for k in range(reps):
             fn(k)
-        return round((time.process_time() - t0) / reps * 1e6, 1)
+        return round((time.process_time() - t0) / reps * 1e6, 2)
 
     act64, obs, rew, agents = acts[0].astype(float), base._swarm.snap.obs, np.zeros(n), base.agents
+    clipped = getattr(base._backend, "clipped", None)  # the step's out-of-bounds test (older checkouts: none)
+    extra = {} if clipped is None else {"backend.clipped": timed(lambda k: clipped(act64, -1.0, 1.0))}
     return {
         "topology": topology,
         "n_bars": n,
@@ -57,6 +60,7 @@ def parts(topology: str, n: int, reps: int) -> dict:
         "stack_actions": timed(lambda k: stack_actions(dicts[k], agents, size)),
         "action_array": timed(lambda k: action_array(acts[k], agents, size)),
         "warn_out_of_bounds": timed(lambda k: warn_out_of_bounds(act64, agents)),
+        **extra,
         "step_dicts": timed(
             lambda k: (
                 dict(zip(agents, obs)), dict(zip(agents, rew.tolist())), dict.fromkeys(agents, False),

@@ -193,3 +193,31 @@ def test_bench_filter_writes_json(tmp_path):
     for r in result["rows"]:
         assert r["filter_us"] > 0 and r["step_us"] > 0
         assert result["ratios"][f"3/{r['policy']}"] == pytest.approx(r["filter_us"] / r["step_us"])
+
+
+def test_step_calls_writes_json_and_refuses_bad_arguments():
+    cmd = [sys.executable, "-m", "benchmarks.step_calls", "--n", "3", "--reps", "5"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["n_bars"] == 3 and result["topology"] == "complete"
+    assert result["by_function"]["env.py:step_array"] == 1.0  # one call per profiled step
+    assert result["calls_per_step"] == pytest.approx(sum(result["by_function"].values()), abs=0.05)
+    bad = subprocess.run(cmd[:3] + ["--topology", "ring"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'ring'" in bad.stderr
+
+
+def test_bench_step_ab_cases_are_checked(capsys):
+    from benchmarks import bench_step_ab
+
+    assert bench_step_ab.parse_cases(None) == bench_step_ab.CASES
+    assert bench_step_ab.parse_cases("bar/complete/10, unicycle/proximity/100") == [
+        ("bar", "complete", 10), ("unicycle", "proximity", 100)
+    ]  # fmt: skip
+    for bad in ("bar/complete/11", "", "bar/ring/10"):
+        with pytest.raises(ValueError, match="--cases"):
+            bench_step_ab.parse_cases(bad)
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--cases", "bar/ring/10"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--backend", "gpu"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith("bench_step_ab: error: --cases 'bar/ring/10'") and "--backend 'gpu'" in err[1]
