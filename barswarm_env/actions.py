@@ -59,7 +59,7 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
         raw is None
         or raw.dtype.kind not in REAL_KINDS
         or raw.shape != (len(agents), size)
-        or not all(map(_is_real, values))  # stacking promotes bool to float and drops masks: check each
+        or not _all_real(values)  # stacking promotes bool to float and drops masks: check each
     ):
         # slow path: name the offending agent (raises); rows that all pass are stacked
         return np.array([check_action(agent, v, size, finite=False) for agent, v in zip(agents, values)])
@@ -108,10 +108,9 @@ def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
     The caller keeps the flag, so the warning is given at most once per episode; its text
     names the agent only, so Python's default filter shows it once per call site and agent.
     """
-    outside = (act < ACTION_LOW) | (act > ACTION_HIGH)  # NaN compares False
-    if not outside.any() or not np.isfinite(act).all():
+    if not clipped(act, ACTION_LOW, ACTION_HIGH):
         return False
-    k = int(np.argmax(outside.any(axis=1)))
+    k = int(np.argmax(((act < ACTION_LOW) | (act > ACTION_HIGH)).any(axis=1)))
     # No values in the text: Python's default filter then shows it once per call site and agent, not per episode.
     warnings.warn(
         f"an action of {agents[k]} was outside the action space [{ACTION_LOW}, {ACTION_HIGH}] and was clipped: "
@@ -121,6 +120,15 @@ def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
         stacklevel=3,
     )
     return True
+
+
+def clipped(act: np.ndarray, low: float, high: float) -> bool:
+    """True if every action is finite and one is outside [low, high] (what ``warn_out_of_bounds`` warns about).
+
+    The numpy reference of ``kernels.clipped``, which the numba backend's step calls instead.
+    """
+    outside = (act < low) | (act > high)  # NaN compares False
+    return bool(outside.any() and np.isfinite(act).all())
 
 
 def raise_not_finite(act: np.ndarray, agents: list[str]) -> None:
@@ -136,6 +144,14 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
         raise ValueError(f"actions given for unknown or finished agent(s) {unknown}; live agents are {agents}")
     missing = [a for a in agents if a not in actions]
     raise ValueError(f"actions missing for agent(s) {missing}: every live agent must act each step")
+
+
+def _all_real(values) -> bool:
+    """True if every value passes ``_is_real``; plain arrays (the usual case) are checked inline."""
+    for value in values:
+        if type(value) is not np.ndarray or value.dtype.kind not in REAL_KINDS:
+            return all(map(_is_real, values))
+    return True
 
 
 def _is_real(value) -> bool:

@@ -144,6 +144,29 @@ def grid_candidates(pos, h, radius):
 
 
 @njit(cache=True, error_model="numpy")
+def proximity_edges(pos, ux, uy, h, radius):
+    """(ei, ej, edges (E, 2)) of the pairs of ``grid_candidates`` whose segment distance is at most ``radius``.
+
+    In the candidates' order; the distance test is ``edge_distances``' (a NaN distance is no edge).
+    """
+    ci, cj = grid_candidates(pos, h, radius)
+    ei = np.empty(len(ci), np.int64)
+    ej = np.empty(len(ci), np.int64)
+    m = 0
+    for k in range(len(ci)):
+        i, j = ci[k], cj[k]
+        if closest(pos[i, 0], pos[i, 1], ux[i], uy[i], h[i], pos[j, 0], pos[j, 1], ux[j], uy[j], h[j])[0] <= radius:
+            ei[m] = i
+            ej[m] = j
+            m += 1
+    edges = np.empty((m, 2), np.int64)
+    for k in range(m):
+        edges[k, 0] = ei[k]
+        edges[k, 1] = ej[k]
+    return ei[:m].copy(), ej[:m].copy(), edges
+
+
+@njit(cache=True, error_model="numpy")
 def _lower_bound(arr, value):
     """First index of sorted ``arr`` whose entry is >= value (scalar binary search, no allocation)."""
     lo, hi = 0, len(arr)
@@ -283,6 +306,18 @@ def world_commands(act, state, cols, max_speed, max_turn_rate, write):
 
 
 @njit(cache=True, error_model="numpy")
+def clipped(act, low, high):
+    """True if every action is finite and one is outside [low, high]: ``actions.warn_out_of_bounds``'s test."""
+    outside = False
+    for v in act.flat:
+        if not math.isfinite(v):
+            return False
+        if v < low or v > high:
+            outside = True
+    return outside
+
+
+@njit(cache=True, error_model="numpy")
 def wrap(angle):
     """Scalar geometry.wrap_angle: into (-pi/2, pi/2]."""
     w = (angle + 0.5 * math.pi) % math.pi - 0.5 * math.pi
@@ -293,9 +328,10 @@ def wrap(angle):
 def refresh(
     state, cols, h, ei, ej, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, theta, d, shares, obs
 ):
-    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns J.
+    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns (J, widest).
 
-    ``cols`` is ``columns.KERNEL_COLUMNS`` (where x, y, angle, vx, vy, omega are in ``state``).
+    ``cols`` is ``columns.KERNEL_COLUMNS`` (where x, y, angle, vx, vy, omega are in ``state``); ``widest``
+    is the largest edge distance as ``d.max()`` gives it (NaN if one is NaN), -inf without edges.
     """
     c_x, c_y, c_angle, c_vx, c_vy, c_omega = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
     n = len(state)
@@ -310,10 +346,15 @@ def refresh(
         pos[i, 0], pos[i, 1], phi[i] = state[i, c_x], state[i, c_y], state[i, c_angle]
         vel[i, 0], vel[i, 1], vel[i, 2] = state[i, c_vx], state[i, c_vy], state[i, c_omega]
     edge_distances(pos, ux, uy, h, ei, ej, d)
-    return shares_and_observations(
+    widest = -np.inf
+    for k in range(len(d)):
+        if d[k] > widest or d[k] != d[k]:  # once NaN, nothing compares greater: NaN stays, as in max()
+            widest = d[k]
+    total = shares_and_observations(
         pos, phi, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares,
         obs,
     )  # fmt: skip
+    return total, widest
 
 
 @njit(cache=True, error_model="numpy")

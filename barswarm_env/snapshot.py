@@ -17,9 +17,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from . import kernels
-from .actions import body_to_world
+from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .geometry import segment_closest, unit, wrap_angle
+from .geometry import clip, segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
@@ -40,6 +40,7 @@ class Snapshot:
     shares: np.ndarray  # (N,) each agent's share of J
     lyapunov: float
     obs: np.ndarray  # (N, layout.size) float32
+    widest_edge: float | None = None  # edge_d.max() (-inf without edges) when the backend computed it, else None
 
 
 class NumpyBackend:
@@ -49,9 +50,12 @@ class NumpyBackend:
     first_clear = staticmethod(first_clear_numpy)
     #: the aggregation record's test: is the swarm's diameter above a threshold
     diameter_exceeds = staticmethod(diameter_exceeds)
+    #: the step's test for ``ActionOutOfBoundsWarning``: all finite, one outside [low, high]
+    clipped = staticmethod(clipped)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
         self.cfg, self.layout = cfg, layout
+        self.h = cfg.half_lengths  # once: the config's property builds a new array per call
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
         """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite."""
@@ -59,11 +63,11 @@ class NumpyBackend:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
-        write[n:] = body_to_world(np.clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
+        write[n:] = body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
         return True
 
     def snapshot(self, state, static_edges) -> Snapshot:
-        cfg, h = self.cfg, self.cfg.half_lengths
+        cfg, h = self.cfg, self.h
         theta = wrap_angle(state[:, ANGLE])
         pos = state[:, :2]
         u = unit(theta)
@@ -87,6 +91,7 @@ class NumbaBackend:
     """Fused-kernel backend (``kernels``): the same results in two compiled calls per step."""
 
     first_clear = staticmethod(kernels.first_clear)
+    clipped = staticmethod(kernels.clipped)
 
     @staticmethod
     def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, max_pair_distance) -> bool:
@@ -112,12 +117,7 @@ class NumbaBackend:
         if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
             theta = wrap_angle(state[:, ANGLE])
             pos = np.ascontiguousarray(state[:, :2])
-            ci, cj = kernels.grid_candidates(pos, h, cfg.interaction_radius)
-            dc = np.empty(len(ci))
-            kernels.edge_distances(pos, np.cos(theta), np.sin(theta), h, ci, cj, dc)
-            keep = dc <= cfg.interaction_radius
-            ei, ej = ci[keep], cj[keep]
-            edges = np.stack((ei, ej), axis=1)
+            ei, ej, edges = kernels.proximity_edges(pos, np.cos(theta), np.sin(theta), h, cfg.interaction_radius)
         else:
             if self._static is not static_edges:
                 self._static = static_edges
@@ -128,12 +128,12 @@ class NumbaBackend:
         d = np.empty(len(ei))
         shares = np.empty(cfg.n_bars)
         obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
-        total = kernels.refresh(
+        total, widest = kernels.refresh(
             state, KERNEL_COLUMNS, h, ei, ej, self.layout.n_slots, self._fields, cfg.attraction, cfg.repulsion,
             *self.barrier, cfg.consensus_gain, self.mode,
             theta, d, shares, obs,
         )  # fmt: skip
-        return Snapshot(theta, edges, d, shares, float(total), obs)
+        return Snapshot(theta, edges, d, shares, float(total), obs, widest)
 
 
 def backend_name() -> str:

@@ -229,3 +229,55 @@ def test_first_clear_against_shapely():
         assert kernels.first_clear(cand, placed, h_new, h_placed, gap) == expected
         outcomes.add(min(expected, 1))
     assert outcomes == {-1, 0, 1}  # no candidate clear, the first one, a later one
+
+
+def test_clipped_kernel_is_the_numpy_test():
+    """``kernels.clipped`` (the numba step's out-of-bounds test) against ``actions.clipped`` and the definition."""
+    from barswarm_env.actions import clipped
+
+    rng = np.random.default_rng(0)
+    cases = [np.zeros((3, 3)), np.full((2, 4), 1.0), np.full((2, 4), -1.0), np.array([[1.0 + 1e-12, 0.0, 0.0]])]
+    for _ in range(200):
+        act = rng.uniform(-1.2, 1.2, (int(rng.integers(1, 6)), 3))
+        if rng.random() < 0.3:
+            act[tuple(rng.integers(0, s) for s in act.shape)] = rng.choice([np.nan, np.inf, -np.inf])
+        cases.append(act)
+    for act in cases:
+        expected = bool(np.all(np.isfinite(act)) and np.any(np.abs(act) > 1.0))  # the definition
+        assert kernels.clipped(act, -1.0, 1.0) is expected
+        assert clipped(act, -1.0, 1.0) is expected
+
+
+def test_widest_edge_is_the_largest_edge_distance_as_max_gives_it():
+    """The aggregation record's bound on the complete graph: ``Snapshot.widest_edge`` against ``edge_d.max()``."""
+    cfg = make_config(n_bars=8)
+    layout = ObservationLayout(cfg.n_slots)
+    fast = NumbaBackend(cfg, layout)
+    rng = np.random.default_rng(3)
+    static = graph.static_edges(cfg, rng)
+    for spread in (0.2, 1.0, 5.0):
+        snap = fast.snapshot(_state(rng, cfg.n_bars, spread), static)
+        assert snap.widest_edge == snap.edge_d.max()
+    st = _state(rng, cfg.n_bars, 1.0)
+    st[2, 0] = np.nan  # a NaN distance: max() is NaN, and so is the kernel's widest edge
+    assert np.isnan(fast.snapshot(st, static).widest_edge)
+
+
+@pytest.mark.parametrize("spread", [0.5, 2.0, 6.0])
+def test_proximity_edges_are_the_candidates_within_range(spread):
+    """``kernels.proximity_edges`` against its definition: ``grid_candidates`` filtered by ``edge_distances``."""
+    rng = np.random.default_rng(7)
+    n, radius = 40, 0.6
+    pos = rng.uniform(-spread, spread, (n, 2))
+    theta = rng.uniform(-np.pi / 2, np.pi / 2, n)
+    h = rng.uniform(0.1, 0.4, n)
+    ux, uy = np.cos(theta), np.sin(theta)
+    ci, cj = kernels.grid_candidates(pos, h, radius)
+    d = np.empty(len(ci))
+    kernels.edge_distances(pos, ux, uy, h, ci, cj, d)
+    keep = d <= radius
+    ei, ej, edges = kernels.proximity_edges(pos, ux, uy, h, radius)
+    np.testing.assert_array_equal(ei, ci[keep])
+    np.testing.assert_array_equal(ej, cj[keep])
+    np.testing.assert_array_equal(edges, np.stack((ci[keep], cj[keep]), axis=1))
+    assert edges.dtype == np.int64 and ei.flags.c_contiguous and ej.flags.c_contiguous
