@@ -5,8 +5,8 @@ A physics, observation, filter or loading change that degrades ``pretrained`` or
 5000-5002 are used by no training (training seeds start at ``training.core.seeds.TRAIN_SEED_BLOCK / 2``),
 no tuning (200-219) and no reported comparison (1000 onwards, the held-out 7000-7019).
 
-Each case runs a policy on one env for a few guard seeds: the MLP on ``paper_simulation``
-(10 bars, the 9 slots it was trained with), the set policy through ``sized_kwargs(N)`` at
+Each case runs a policy on one env for a few guard seeds: the MLP through ``sized_kwargs(10)``
+(10 bars, the 9 slots and the env it was trained with), the set policy through ``sized_kwargs(N)`` at
 N = 10 and 30, and at N = 30 also wearing the safety filter (``+shield``). The bounds are the
 values measured on 2026-12-20 with the commands in ``MEASURED`` (the study
 docs/results/2026-12-20-safe-learning.md), loosened by ``CONTACT_TOLERANCE`` contact events
@@ -37,14 +37,14 @@ J_TOLERANCE = 0.01
 
 #: case -> (env keywords, policy, guard episodes, measured contact events, measured mean J reduction)
 CASES = {
-    "pretrained N=10": ({"scenario": "paper_simulation"}, "pretrained", 3, 0, 0.965),
+    "pretrained N=10": (sized_kwargs(10), "pretrained", 3, 0, 0.972),
     "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 2, 0.973),
     "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 123, 0.960),
     "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.984),
 }
 #: The commands that measured the bounds (seeds from GUARD_SEED, the case's number of episodes).
 MEASURED = (
-    "python -m baselines.evaluate --policies pretrained --episodes 3 --seed 5000",
+    "python -m baselines.evaluate --policies pretrained --sizes 10 --episodes 3 --seed 5000",
     "python -m baselines.evaluate --policies pretrained_set --sizes 10 --episodes 3 --seed 5000",
     "python -m baselines.evaluate --policies pretrained_set --sizes 30 --episodes 2 --seed 5000 [--shield]",
 )
