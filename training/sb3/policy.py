@@ -117,7 +117,8 @@ def rebuilt_policy_kwargs(run_config: dict) -> dict:
     kwargs = {k: hyper[k] for k in ("net_arch", "log_std_init") if k in hyper}
     pooling = record.get("pooling", DEFAULT_POOLING)  # a record that names no pooling pooled mean and max
     pair = (record.get("pair_features", []), record.get("contact_radius"))  # a record without: no pair features
-    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair)}
+    blocks = list(run_config.get("observation", {}).get("scenario_blocks", {}).items())  # the orchard's, in order
+    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair, blocks)}
 
 
 def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> None:
@@ -136,7 +137,8 @@ def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> 
 
     defaults = {"embed": list(DEFAULT_EMBED), "pooling": list(DEFAULT_POOLING)}  # what an older extractor used
     stored = {**defaults, **stored}
-    keys = [*rebuilt, *(k for k in ("pair_features", "contact_radius") if k in stored and k not in rebuilt)]
+    optional = ("pair_features", "contact_radius", "scenario_blocks")
+    keys = [*rebuilt, *(k for k in optional if k in stored and k not in rebuilt)]
     differ = [k for k in keys if stored.get(k) != rebuilt.get(k)]
     if differ:
         raise ValueError(
@@ -182,14 +184,22 @@ def set_policy_spaces(run_config: dict, path: Path):
         raise ValueError(f"run config: {path} has an invalid env: {exc}") from None
     base = env.unwrapped
     layout = ObservationLayout(n_slots, base.obs_layout.body_fields)
-    act_space = env.action_space(env.possible_agents[0])
+    act_space, full = env.action_space(env.possible_agents[0]), env.observation_space(env.possible_agents[0])
     env.close()
-    if layout.size != run_config["observation"]["size"]:
+    tail = full.shape[0] - base.obs_layout.size  # the scenario's blocks after the slots (the orchard's)
+    if layout.size + tail != run_config["observation"]["size"]:
         raise LayoutMismatchError(
-            f"{path}: {layout.n_slots} slots give observations of size {layout.size} "
-            f"but it records size {run_config['observation']['size']}"
+            f"{path}: {layout.n_slots} slots and {tail} of scenario blocks give observations of size "
+            f"{layout.size + tail} but it records size {run_config['observation']['size']}"
         )
-    return layout.space(), act_space
+    slots = layout.space()
+    if not tail:
+        return slots, act_space
+    from gymnasium import spaces
+
+    start = full.shape[0] - tail
+    low, high = (np.concatenate((a, b[start:])) for a, b in ((slots.low, full.low), (slots.high, full.high)))
+    return spaces.Box(low, high, dtype=slots.dtype), act_space
 
 
 def _algo_class(name: str):

@@ -8,7 +8,10 @@ each of ``pooling`` (``POOLINGS``: a mean and a max by default, or a sum; every 
 zero when no slot is present); the features are ``[own, pool_1, pool_2, ...]``. With
 ``pair_features`` (``training.sb3.pair_features``: the slot's clearance and its inverse) the
 encoder reads those too, computed from the slot's ``distance`` and the recorded
-``contact_radius``. SB3's
+``contact_radius``. A scenario's blocks after the slots (``scenario_blocks``, the orchard's
+trunks, goal and rows' direction) are read by ``training.sb3.trunk_block.ScenarioBlocks``: the
+trunk slots through a second shared encoder pooled the same way, the rest passed through; the
+features are then ``[own, pools of the neighbours, flat blocks, pools of the trunks]``. SB3's
 actor and critic heads (``net_arch``) sit on top. A sum grows with the number of
 neighbours, as the expert's velocity (a sum of pair terms) does; a mean and a max do not.
 
@@ -33,6 +36,7 @@ from barswarm_env.observations import NEIGHBOR
 
 from ..core.layout import SLOT_FIELDS
 from .pair_features import check_contact_radius, check_pair_features, pair_feature_values
+from .trunk_block import ScenarioBlocks, check_blocks
 
 #: Hidden sizes of the per-slot encoder ``phi`` (its last entry is the embedding width).
 DEFAULT_EMBED = (64, 64)
@@ -68,8 +72,10 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         pooling=DEFAULT_POOLING,
         pair_features=(),
         contact_radius: float | None = None,
+        scenario_blocks=(),
     ):
         embed = [int(u) for u in embed]
+        scenario_blocks = check_blocks(scenario_blocks)
         pooling = check_pooling(pooling)
         pair_features = check_pair_features(pair_features)
         contact_radius = check_contact_radius(contact_radius, pair_features)
@@ -77,12 +83,14 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
             raise ValueError(f"own_size={own_size!r} is invalid: must be an int >= 0")
         if not embed or any(u < 1 for u in embed):
             raise ValueError(f"embed={embed!r} is invalid: need at least one layer, every layer >= 1 unit")
+        tail = ScenarioBlocks(scenario_blocks, embed, pooling, pair_features, contact_radius)
         width = int(observation_space.shape[0])
-        if width < own_size or (width - own_size) % NEIGHBOR.size:
+        if width < own_size + tail.width or (width - own_size - tail.width) % NEIGHBOR.size:
             raise ValueError(
-                f"observation size {width} does not fit own_size={own_size} plus whole slots of {NEIGHBOR.size}"
+                f"observation size {width} does not fit own_size={own_size} plus whole slots of {NEIGHBOR.size} "
+                f"plus the scenario blocks {scenario_blocks} ({tail.width})"
             )
-        super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1])
+        super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1] + tail.features_dim)
         self.own_size = own_size
         self.pooling = pooling
         self.pair_features, self.contact_radius = pair_features, contact_radius
@@ -94,44 +102,62 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
             layers += [nn.Linear(n_in, units), nn.ReLU()]
             n_in = units
         self.phi = nn.Sequential(*layers)
+        self.tail = tail if tail.width else None  # no module (and no state-dict entry) without scenario blocks
+
+    def pools(self, h: torch.Tensor, present: torch.Tensor) -> list[torch.Tensor]:
+        """Each of ``pooling`` of the embeddings ``h`` (B, K, E) over the slots where ``present`` (B, K, 1)."""
+        count = present.sum(dim=1)  # (B, 1)
+        total = (h * present).sum(dim=1)
+        pools = {"sum": total, "mean": total / count.clamp(min=1)}
+        if "max" in self.pooling:
+            top = h.masked_fill(~present, float("-inf")).amax(dim=1) if h.shape[1] else total
+            pools["max"] = torch.where(count > 0, top, torch.zeros_like(top))
+        return [pools[name] for name in self.pooling]
 
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         batch, width = observations.shape
-        n_slots, rest = divmod(width - self.own_size, NEIGHBOR.size)
+        tail = self.tail.width if self.tail is not None else 0
+        n_slots, rest = divmod(width - self.own_size - tail, NEIGHBOR.size)
         if rest or n_slots < 0:
             raise ValueError(
                 f"observation width {width} is not own_size={self.own_size} plus whole slots of {NEIGHBOR.size}"
+                f" plus {tail} of scenario blocks"
             )
         own = observations[:, : self.own_size]
-        slots = observations[:, self.own_size :].reshape(batch, n_slots, NEIGHBOR.size)
+        slots = observations[:, self.own_size : width - tail].reshape(batch, n_slots, NEIGHBOR.size)
         present = (slots[..., self.present_column] > 0.5).unsqueeze(-1)  # (B, K, 1)
         inputs = slots.index_select(-1, self.encoded)
         if self.pair_features:
             distance = slots[..., self.distance_columns]
             inputs = torch.cat((inputs, pair_feature_values(distance, self.pair_features, self.contact_radius)), -1)
-        h = self.phi(inputs)  # (B, K, E)
-        count = present.sum(dim=1)  # (B, 1)
-        total = (h * present).sum(dim=1)
-        pools = {"sum": total, "mean": total / count.clamp(min=1)}
-        if "max" in self.pooling:
-            top = h.masked_fill(~present, float("-inf")).amax(dim=1) if n_slots else total
-            pools["max"] = torch.where(count > 0, top, torch.zeros_like(top))
-        return torch.cat((own, *(pools[name] for name in self.pooling)), dim=1)
+        features = [own, *self.pools(self.phi(inputs), present)]  # phi(inputs): (B, K, E)
+        if self.tail is not None:
+            features.append(self.tail(observations[:, width - tail :], self.pools))
+        return torch.cat(features, dim=1)
 
 
 def set_policy_kwargs(
-    own_size: int, embed=DEFAULT_EMBED, pooling=DEFAULT_POOLING, pair_features=(), contact_radius=None
+    own_size: int,
+    embed=DEFAULT_EMBED,
+    pooling=DEFAULT_POOLING,
+    pair_features=(),
+    contact_radius=None,
+    scenario_blocks=(),
 ) -> dict:
     """The ``policy_kwargs`` entries that make an SB3 policy use ``SetFeaturesExtractor``.
 
-    ``pair_features`` and ``contact_radius`` appear only when pair features are used, so a run
-    without them records (and is rebuilt with) the same keywords as before they existed.
+    ``pair_features`` and ``contact_radius`` appear only when pair features are used, and
+    ``scenario_blocks`` only when the env has some (the orchard), so a run without them records
+    (and is rebuilt with) the same keywords as before they existed.
     """
     pair_features = check_pair_features(pair_features)
     kwargs = {"own_size": int(own_size), "embed": [int(u) for u in embed], "pooling": list(check_pooling(pooling))}
     if pair_features:
         radius = check_contact_radius(contact_radius, pair_features)
         kwargs.update(pair_features=list(pair_features), contact_radius=radius)
+    scenario_blocks = check_blocks(scenario_blocks)
+    if scenario_blocks:
+        kwargs["scenario_blocks"] = scenario_blocks
     return {"features_extractor_class": SetFeaturesExtractor, "features_extractor_kwargs": kwargs}
 
 

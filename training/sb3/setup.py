@@ -33,7 +33,9 @@ def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
     if args.policy == "set":
         from .set_policy import set_policy_kwargs
 
-        extra = set_policy_kwargs(own_block_size(args), args.set_embed, args.set_pool, *pair_settings(args))
+        extra = set_policy_kwargs(
+            own_block_size(args), args.set_embed, args.set_pool, *pair_settings(args), env_scenario_blocks(args)
+        )
         if for_json:
             extra["features_extractor_class"] = extra["features_extractor_class"].__name__
         policy_kwargs.update(extra)
@@ -90,6 +92,16 @@ def own_block_size(args: TrainArgs) -> int:
     return int(barswarm_v0.parallel_env(config=make_config(**env_kwargs(args))).unwrapped.obs_layout.own_size)
 
 
+def env_scenario_blocks(args: TrainArgs) -> list[list]:
+    """``[[name, width], ...]`` of the scenario's blocks after the neighbour slots in the env of ``args`` (orchard)."""
+    from barswarm_env import barswarm_v0, make_config
+
+    from ..core.layout import scenario_blocks
+
+    env = barswarm_v0.parallel_env(config=make_config(**env_kwargs(args)))
+    return [[name, width] for name, width in scenario_blocks(env).items()]
+
+
 def pair_settings(args: TrainArgs) -> tuple[list[str], float | None]:
     """``--set-pair`` and the env's ``contact_radius`` the features subtract (None without pair features)."""
     if not args.set_pair:
@@ -113,7 +125,8 @@ def observation_record(space, config, policy: str = "mlp") -> dict:
     from ..core.layout import slot_record
 
     size = int(space.shape[0])
-    record.update(size=size, n_slots=(size - record["own_size"]) // NEIGHBOR.size, **slot_record())
+    tail = sum(record.get("scenario_blocks", {}).values())  # the orchard's blocks after the slots
+    record.update(size=size, n_slots=(size - record["own_size"] - tail) // NEIGHBOR.size, **slot_record())
     return record
 
 

@@ -238,25 +238,33 @@ def validate(args: TrainArgs):
 
 
 def check_set_env(args: TrainArgs, config) -> None:
-    """--policy set and --sizes against the env: no scenario blocks, every size group buildable; ``TrainError``.
+    """--policy set and --sizes against the env: scenario blocks, every size group buildable; ``TrainError``.
 
-    The set extractor reads everything after the own block as neighbour slots, so an env whose
-    scenario appends a block (the orchard's trunks) is refused rather than misread. With
-    ``--sizes`` every group observes ``max(sizes) - 1`` slots, so an ``--env observed_neighbors``
-    is refused rather than replaced; each group's config is built here (the capacity check
-    included), before anything is written.
+    The set extractor reads a scenario's blocks after the neighbour slots (the orchard's trunks,
+    goal, ...) at the end of the observation (``training.sb3.trunk_block``), so such an env is
+    refused with ``--sizes``, whose smaller groups are padded by appending absent slots at the
+    end, and with a crowded DAgger copy when the scenario keeps its own spawn region (the
+    orchard: ``--dagger-crowd 1``). With ``--sizes`` every group observes ``max(sizes) - 1``
+    slots, so an ``--env observed_neighbors`` is refused rather than replaced; each group's
+    config is built here (the capacity check included), before anything is written.
     """
     if args.policy != "set":
         return
     from barswarm_env import barswarm_v0
+    from barswarm_env.scenarios.registry import scenario_class
 
     from ..core.layout import scenario_blocks
 
     blocks = scenario_blocks(barswarm_v0.parallel_env(config=config))
-    if blocks:
+    if blocks and args.sizes:
         raise TrainError(
-            f"--policy set is invalid with scenario {config.scenario!r}: its observation block(s) {blocks} follow the "
-            "neighbour slots and the set extractor would read them as slots; use --policy mlp there"
+            f"--sizes is invalid with --policy set and scenario {config.scenario!r}: its observation block(s) "
+            f"{blocks} follow the neighbour slots, which the sizes' padding would shift; train at one size there"
+        )
+    if args.dagger_rounds and args.dagger_crowd != 1 and not scenario_class(config.scenario).uses_spawn_size:
+        raise TrainError(
+            f"--dagger-crowd={args.dagger_crowd} is invalid with scenario {config.scenario!r}: it keeps its own spawn "
+            "region (no spawn_size to shrink); use --dagger-crowd 1"
         )
     if not args.sizes:
         return

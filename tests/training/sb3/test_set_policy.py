@@ -408,7 +408,10 @@ def test_the_command_line_has_the_set_options_with_help():
         (["--policy", "set", "--size-reward", "pairs"], "--size-reward pairs needs --sizes"),
         (["--policy", "set", "--set-pool", "median"], "--set-pool median is invalid"),
         (["--policy", "set", "--set-pool", "sum", "--set-pool", "sum"], "--set-pool sum sum is invalid"),
-        (["--policy", "set", "--scenario", "orchard_aggregate"], "--policy set is invalid with scenario"),
+        (
+            ["--policy", "set", "--scenario", "orchard_aggregate", "--bc-warmstart", "2", "--dagger-rounds", "1"],
+            "--dagger-crowd=0.5 is invalid with scenario 'orchard_aggregate'",
+        ),
         (["--policy", "set", "--scenario", "orchard_aggregate", "--sizes", "3", "5"], "its observation block(s)"),
         (["--policy", "set", "--sizes", "3", "100000"], "size 100000: n_bars=100000 with topology='complete' is too"),
         (["--policy", "set", "--sizes", "3", "5", "--env", "observed_neighbors=1"], "observed_neighbors=... and --s"),
