@@ -1,8 +1,7 @@
 """BarSwarmParallelEnv: the PettingZoo env, glue between config, physics, derived quantities and the scenario.
 
-This file is longer than 400 lines because the env class docstring is the environment's
-spec (spaces, observation table, reward, episode end, arguments, version: about 120 lines,
-parsed by the tests).
+Most of its length is the env class docstring, the environment's spec (spaces, observation
+table, reward, episode end, arguments, version), which the tests parse.
 
 A step reads: commands (actuation, failures, the embodiment's command buffer) -> physics
 (``World.advance``) -> derived quantities (``snapshot``: graph, distances, J shares, the
