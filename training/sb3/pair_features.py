@@ -10,7 +10,12 @@ input (``training.train --policy set --set-pair clearance --set-pair inverse_cle
 
 * ``clearance``: c = d - 2 r [m] (negative when the bodies overlap);
 * ``inverse_clearance``: 1 / max(c, ``INVERSE_CLEARANCE_FLOOR``) [1/m], bounded at and
-  beyond contact so that an overlap gives a large finite input, not a sign flip.
+  beyond contact so that an overlap gives a large finite input, not a sign flip;
+* ``bounded_inverse_clearance``: s / (s + max(c, 0)) with s = ``BOUNDED_CLEARANCE_SCALE``
+  (dimensionless, in (0, 1]): 1 at and beyond contact, 1/2 at c = s, about s / c far away. The
+  inverse clearance saturated, so that no slot's input leaves [0, 1] however crowded the swarm
+  (in a 30-bar aggregate many neighbours sit near the 1 / c floor, far beyond the inputs a
+  policy trained at 20 bars saw, and the sum pool adds them up).
 
 A run without pair features (every run before they existed) records none and loads as before.
 """
@@ -22,9 +27,11 @@ import math
 import torch
 
 #: The pair features a set policy may append to each slot's encoder input, in this order.
-PAIR_FEATURES = ("clearance", "inverse_clearance")
+PAIR_FEATURES = ("clearance", "inverse_clearance", "bounded_inverse_clearance")
 #: Clearance [m] below which ``inverse_clearance`` stops growing: a quarter of a bar's radius (0.02 m).
 INVERSE_CLEARANCE_FLOOR = 0.005
+#: Clearance [m] at which ``bounded_inverse_clearance`` is 1/2: a bar's radius.
+BOUNDED_CLEARANCE_SCALE = 0.02
 
 
 def check_pair_features(names) -> tuple[str, ...]:
@@ -58,5 +65,6 @@ def pair_feature_values(distance: torch.Tensor, pair_features: tuple[str, ...], 
     values = {
         "clearance": clearance,
         "inverse_clearance": 1.0 / clearance.clamp(min=INVERSE_CLEARANCE_FLOOR),
+        "bounded_inverse_clearance": BOUNDED_CLEARANCE_SCALE / (BOUNDED_CLEARANCE_SCALE + clearance.clamp(min=0.0)),
     }
     return torch.cat([values[name] for name in pair_features], dim=-1)

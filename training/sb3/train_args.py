@@ -149,8 +149,8 @@ class TrainArgs:
     set_pair: list[str] = arg(
         factory=list,
         help="--policy set: a pair feature added to each slot's encoder input "
-        "(training.sb3.pair_features.PAIR_FEATURES: clearance, inverse_clearance); repeat for several; "
-        "none: the slot's fields only",
+        "(training.sb3.pair_features.PAIR_FEATURES: clearance, inverse_clearance, bounded_inverse_clearance); "
+        "repeat for several; none: the slot's fields only",
         metavar="FEATURE",
     )
     sizes: list[int] = arg(

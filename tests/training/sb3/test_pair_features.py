@@ -22,7 +22,11 @@ from tests.support.shapely_oracle import bar_segment  # noqa: E402
 from tests.training.sb3.test_set_policy import TINY, _stack, _train, numpy_actions  # noqa: E402
 from training import load_policy  # noqa: E402
 from training.pretrained_policy import PRETRAINED_SET_DIR  # noqa: E402
-from training.sb3.pair_features import INVERSE_CLEARANCE_FLOOR, pair_feature_values  # noqa: E402
+from training.sb3.pair_features import (  # noqa: E402
+    BOUNDED_CLEARANCE_SCALE,
+    INVERSE_CLEARANCE_FLOOR,
+    pair_feature_values,
+)
 from training.sb3.policy import rebuilt_policy_kwargs  # noqa: E402
 
 PAIR = ("--set-pair", "clearance", "--set-pair", "inverse_clearance")
@@ -119,3 +123,17 @@ def test_bad_pair_features_are_one_line_errors(tmp_path, extra, message):
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not out.exists()
+
+
+def test_the_bounded_inverse_is_one_at_contact_and_half_at_its_scale():
+    # hand-computed: s / (s + max(c, 0)), s = BOUNDED_CLEARANCE_SCALE, r = 0.02 m (c = d - 0.04)
+    s = BOUNDED_CLEARANCE_SCALE
+    distance = torch.tensor([[0.04], [0.0], [0.04 + s], [1.04]])  # touching, overlapping, c = s, 1 m apart
+    values = pair_feature_values(distance, ("bounded_inverse_clearance",), 0.02).numpy()[:, 0]
+    np.testing.assert_allclose(values, [1.0, 1.0, 0.5, s / (s + 1.0)], rtol=1e-6)
+    # far from contact it is s times the inverse clearance, and it never leaves (0, 1]
+    far = torch.tensor([[2.0], [5.0]])
+    both = pair_feature_values(far, ("inverse_clearance", "bounded_inverse_clearance"), 0.02).numpy()
+    np.testing.assert_allclose(both[:, 1], s * both[:, 0], rtol=0.02)
+    crowded = pair_feature_values(torch.linspace(-0.1, 3.0, 64)[:, None], ("bounded_inverse_clearance",), 0.02)
+    assert bool(((crowded > 0) & (crowded <= 1)).all())
