@@ -206,11 +206,13 @@ def run_dagger(model, demo_groups: list, configs: list, options: DaggerOptions, 
     report = DaggerReport(options=asdict(options))
     per_round = options.envs_per_round(len(configs)) * options.episodes
     for k in range(1, options.rounds + 1):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         round_seed = first_seed + (k - 1) * per_round
         visits = collect_round(model, configs, options, k, round_seed)
+        t1, c1 = time.perf_counter(), time.process_time()
         aggregate += [v.group for v in visits]
         fit = warm_start_groups(model, aggregate, **bc)
+        t2, c2 = time.perf_counter(), time.process_time()
         executed = np.concatenate([v.by_expert for v in visits])
         report.rounds.append({
             "round": k,
@@ -221,7 +223,12 @@ def run_dagger(model, demo_groups: list, configs: list, options: DaggerOptions, 
             "expert_share": float(executed.mean()),
             **{key: getattr(fit, key) for key in ("val_samples", "val_loss_before", "val_loss_after",
                                                   "train_loss_after")},
-            "seconds": round(time.perf_counter() - t0, 1),
+            "seconds": round(t2 - t0, 1),
+            # where the round's time went: learner rollouts with the expert's labels, then the re-fit (wall and CPU)
+            "rollout_seconds": round(t1 - t0, 1),
+            "fit_seconds": round(t2 - t1, 1),
+            "rollout_cpu_seconds": round(c1 - c0, 1),
+            "fit_cpu_seconds": round(c2 - c1, 1),
         })  # fmt: skip
     if options.rounds:
         report.seeds = [first_seed, first_seed + options.rounds * per_round - 1]

@@ -511,9 +511,11 @@ def test_the_shipped_set_policy_is_made_by_the_documented_command():
     from training import PRETRAINED_SET_DIR
 
     cfg = json.loads((PRETRAINED_SET_DIR / "config.json").read_text())
-    command = cfg["command"].split(" --out ")[0]
+    command, out = cfg["command"].split(" --out ")
     assert command.startswith("python -m training.train --policy set")
+    # it was made where it is shipped (not copied from a scratch folder), and the docs give that command whole
+    assert out.split()[0] == "training/pretrained_set" == cfg["args"]["out"]
     docs = (Path(__file__).resolve().parents[3] / "docs" / "set-policy.md").read_text()
-    assert command in " ".join(docs.replace("\\\n", " ").split())
+    assert f"{command} --out training/pretrained_set" in " ".join(docs.replace("\\\n", " ").split())
     dagger = sum(r["seconds"] for r in cfg.get("dagger", {}).get("rounds", []))
     assert cfg["wall_time_s"] + cfg["bc"]["seconds"] + dagger <= 30 * 60  # the budget: at most 30 minutes of training
