@@ -25,7 +25,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
     """
     from .imitation import collect_sized_demonstrations, warm_start_groups
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     configs = demonstration_configs(args, config)
     groups = collect_sized_demonstrations(configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise)
     record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
@@ -38,7 +38,8 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
     )
     sizes = [c.n_bars for c in configs]
     bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
-          "seconds": round(time.perf_counter() - t0, 1)}  # fmt: skip
+          "seconds": round(time.perf_counter() - t0, 1),
+          "cpu_seconds": round(time.process_time() - c0, 1)}  # fmt: skip
     record["bc"] = bc
     write_json(out / "bc.json", bc)
     print(
@@ -54,7 +55,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
     from .dagger import dagger_seed_base, run_dagger
     from .train_args import dagger_options
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     report, _ = run_dagger(
         model,
         groups,
@@ -65,7 +66,11 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
     )
-    dagger = {**report.as_dict(), "seconds": round(time.perf_counter() - t0, 1)}
+    dagger = {
+        **report.as_dict(),
+        "seconds": round(time.perf_counter() - t0, 1),
+        "cpu_seconds": round(time.process_time() - c0, 1),
+    }
     record["dagger"] = dagger
     record["training_seeds"]["dagger"] = report.seeds
     write_json(out / "dagger.json", dagger)

@@ -173,6 +173,7 @@ def test_a_dagger_run_writes_dagger_json_then_trains_ppo_and_loads(tmp_path):
     for r in report["rounds"]:  # the round's time is its rollouts' plus its re-fit's (each rounded to 0.1 s)
         assert r["rollout_seconds"] + r["fit_seconds"] == pytest.approx(r["seconds"], abs=0.11)
         assert min(r["rollout_cpu_seconds"], r["fit_cpu_seconds"]) >= 0
+    assert min(report["cpu_seconds"], record["bc"]["cpu_seconds"]) >= 0  # the CPU time beside the wall time
     assert record["dagger"]["rounds"] == report["rounds"]
     assert record["training_seeds"]["dagger"] == report["seeds"]
     assert record["timesteps"] >= 200 and record["status"] == "done"
