@@ -9,10 +9,10 @@ Each case runs a policy on one env for a few guard seeds: the MLP on ``paper_sim
 (10 bars, the 9 slots it was trained with), the set policy through ``sized_kwargs(N)`` at
 N = 10 and 30, and at N = 30 also wearing the safety filter (``+shield``). The bounds are the
 values measured on 2026-12-20 with the commands in ``MEASURED`` (the study
-docs/results/2026-12-20-safe-learning.md), loosened by ``CONTACT_TOLERANCE`` contact events
-over the case's episodes or ``CONTACT_SHARE`` of the measured count if that is more (none for
-a filtered policy, which must also keep a positive clearance: the filter's point) and by
-``J_TOLERANCE`` of mean J reduction.
+docs/results/2026-12-20-safe-learning.md, section "DAgger at the target sizes"), loosened by
+``CONTACT_TOLERANCE`` contact events over the case's episodes or ``CONTACT_SHARE`` of the measured
+count if that is more (none for a filtered policy, which must also keep a positive clearance:
+the filter's point) and by ``J_TOLERANCE`` of mean J reduction.
 """
 
 import math
@@ -38,9 +38,9 @@ J_TOLERANCE = 0.01
 #: case -> (env keywords, policy, guard episodes, measured contact events, measured mean J reduction)
 CASES = {
     "pretrained N=10": ({"scenario": "paper_simulation"}, "pretrained", 3, 0, 0.965),
-    "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 2, 0.973),
-    "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 123, 0.960),
-    "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.984),
+    "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 0, 0.973),
+    "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 51, 0.963),
+    "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.976),
 }
 #: The commands that measured the bounds (seeds from GUARD_SEED, the case's number of episodes).
 MEASURED = (
