@@ -519,6 +519,10 @@ def test_the_shipped_set_policy_is_made_by_the_documented_command():
     assert f"{command} --out training/pretrained_set" in " ".join(docs.replace("\\\n", " ").split())
     dagger = sum(r["seconds"] for r in cfg.get("dagger", {}).get("rounds", []))
     # the budget: at most 30 minutes of training, in CPU time where the record has it (the wall time on a shared
-    # machine counts the other jobs' load too), else in wall time
-    seconds = cfg.get("cpu_seconds", cfg["wall_time_s"] + cfg["bc"]["seconds"] + dagger)
+    # machine counts the other jobs' load too): the whole process's (``cpu_seconds``, measured around it) or the
+    # imitation phases' own (``bc.json`` and ``dagger.json``), else in wall time
+    seconds = cfg["wall_time_s"] + cfg["bc"]["seconds"] + dagger
+    if "cpu_seconds" in cfg["bc"] and cfg.get("wall_time_s") == 0:
+        seconds = cfg["bc"]["cpu_seconds"] + cfg.get("dagger", {}).get("cpu_seconds", 0)
+    seconds = cfg.get("cpu_seconds", seconds)
     assert 0 < seconds <= 30 * 60
