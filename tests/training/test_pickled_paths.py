@@ -2,9 +2,10 @@
 
 SB3's ``model.zip`` cloudpickles ``policy_class``, ``policy_kwargs`` and the schedules, and
 its ``vecnormalize.pkl`` and RLlib's ``*.pkl`` are pickles: each names the classes it needs
-as ``module`` + ``name``. The shipped models (``training/pretrained*``) and the old runs in
-``tests/fixtures`` were written before training/ had its trainer packages; the names their
-pickles hold are read opcode by opcode (``pickletools``: nothing is unpickled) and looked up.
+as ``module`` + ``name``. The shipped MLP (``training/pretrained``) and the old runs in
+``tests/fixtures`` were written before training/ had its trainer packages (the shipped set
+policy was retrained after); the names their pickles hold are read opcode by opcode
+(``pickletools``: nothing is unpickled) and looked up.
 The shipped set policy is then unpickled the way SB3's own ``PPO.load`` would, and must give
 today's classes.
 """
@@ -77,10 +78,10 @@ def test_the_scan_finds_the_names_a_pickle_holds():
 
 
 def test_the_shipped_set_policy_names_the_paths_that_are_kept():
-    # what the shipped model records: the set extractor and the schedule by their paths of before the split
+    # what the shipped model records (retrained after the split): the set extractor and the schedule by today's paths
     assert training_names(ROOT / "training" / "pretrained_set" / "model.zip") == {
-        ("training.set_policy", "SetFeaturesExtractor"),
-        ("training.sb3_setup", "LinearSchedule"),
+        ("training.sb3.set_policy", "SetFeaturesExtractor"),
+        ("training.sb3.setup", "LinearSchedule"),
     }
 
 

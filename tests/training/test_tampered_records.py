@@ -79,7 +79,8 @@ def test_a_reordered_pooling_is_refused_against_the_model_file(tmp_path, capsys)
 def test_a_huge_recorded_slot_count_is_refused_before_any_allocation(tmp_path, capsys):
     huge = {"n_slots": 10**12, "size": 7 * 10**12 + 4}
     run = _copy(SET_DIR, tmp_path, "config.json", lambda c: c["observation"].update(huge))
-    _refused(run, r"observation.n_slots=1000000000000: must be an int from 1 to .* = 19", capsys, tmp_path)
+    largest = max(json.loads((SET_DIR / "config.json").read_text())["sizes"]) - 1  # the shipped run's largest N - 1
+    _refused(run, rf"observation.n_slots=1000000000000: must be an int from 1 to .* = {largest}\b", capsys, tmp_path)
 
 
 def test_the_shipped_runs_still_load():
