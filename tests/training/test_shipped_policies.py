@@ -9,10 +9,11 @@ Each case runs a policy on one env for a few guard seeds: the MLP through ``size
 (10 bars, the 9 slots and the env it was trained with), the set policy through ``sized_kwargs(N)`` at
 N = 10 and 30, and at N = 30 also wearing the safety filter (``+shield``). The bounds are the
 values measured on 2026-12-20 with the commands in ``MEASURED`` (the study
-docs/results/2026-12-20-safe-learning.md), loosened by ``CONTACT_TOLERANCE`` contact events
-over the case's episodes or ``CONTACT_SHARE`` of the measured count if that is more (none for
-a filtered policy, which must also keep a positive clearance: the filter's point) and by
-``J_TOLERANCE`` of mean J reduction.
+docs/results/2026-12-20-safe-learning.md, section "DAgger at the target sizes"; the MLP's:
+docs/results/2026-12-20-mlp-training.md), loosened by
+``CONTACT_TOLERANCE`` contact events over the case's episodes or ``CONTACT_SHARE`` of the measured
+count if that is more (none for a filtered policy, which must also keep a positive clearance:
+the filter's point) and by ``J_TOLERANCE`` of mean J reduction.
 """
 
 import math
@@ -38,9 +39,9 @@ J_TOLERANCE = 0.01
 #: case -> (env keywords, policy, guard episodes, measured contact events, measured mean J reduction)
 CASES = {
     "pretrained N=10": (sized_kwargs(10), "pretrained", 3, 0, 0.972),
-    "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 2, 0.973),
-    "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 123, 0.960),
-    "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.984),
+    "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 0, 0.973),
+    "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 51, 0.963),
+    "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.976),
 }
 #: The commands that measured the bounds (seeds from GUARD_SEED, the case's number of episodes).
 MEASURED = (
