@@ -3,9 +3,10 @@
 For training with the filter in the loop: the learner's actions are filtered from the
 observations the env last returned, then stepped. Each agent's info gains
 ``shield_intervened`` (bool), ``shield_change`` (|filtered - proposed|) and
-``shield_fallback`` (bool) of that step, so an intervention penalty can be paid from them.
-The observations, rewards and the episode record are the inner env's (it records the
-filtered actions, the ones the physics ran).
+``shield_fallback`` (bool) of that step, so an intervention penalty can be paid from them;
+``penalty=W`` pays it here: each agent's reward is the inner env's minus ``W * shield_change``
+(``training.core.shield``; 0, the default: the inner env's rewards). The observations and the
+episode record are the inner env's (it records the filtered actions, the ones the physics ran).
 """
 
 from __future__ import annotations
@@ -19,8 +20,11 @@ from .settings import ShieldSettings
 class ShieldedEnv(BaseParallelWrapper):
     """``env`` (a barswarm ParallelEnv) with every step's actions filtered by ``SafetyFilter``."""
 
-    def __init__(self, env, settings: ShieldSettings | None = None):
+    def __init__(self, env, settings: ShieldSettings | None = None, penalty: float = 0.0):
         super().__init__(env)
+        if isinstance(penalty, bool) or not isinstance(penalty, (int, float)) or not 0.0 <= penalty < float("inf"):
+            raise ValueError(f"penalty={penalty!r} is invalid: must be a finite number >= 0 (0: no penalty)")
+        self.penalty = float(penalty)
         self.safety_filter = SafetyFilter(env, settings)
         self.last_observations: dict | None = None
 
@@ -43,5 +47,7 @@ class ShieldedEnv(BaseParallelWrapper):
                 shield_change=float(step.change[k]),
                 shield_fallback=bool(step.fallback[k]),
             )
+            if self.penalty and a in rewards:
+                rewards[a] -= self.penalty * float(step.change[k])
         self.last_observations = obs_next
         return obs_next, rewards, terms, truncs, infos

@@ -11,6 +11,11 @@ and appends one row per evaluation to ``eval_history.csv``:
 from the start of this ``learn`` call; ``aggregated_fraction`` is the mean of the
 core's ``aggregated``).
 
+``ShieldStatsCallback`` (runs with ``--shield``) logs, at the end of every rollout, the share of
+agent-steps whose action the safety filter changed and the mean change per agent-step
+(TensorBoard ``shield/intervention_rate``, ``shield/mean_change``; ``training.core.shield``), from
+the counts the VecEnv keeps (``BarSwarmVecEnv.pop_shield_stats``).
+
 ``StatsCheckpointCallback`` is SB3's ``CheckpointCallback`` that also writes each
 checkpoint's VecNormalize statistics as JSON (``model_vecnormalize_<T>_steps.json``,
 ``training.sb3.files``), which ``--resume`` and ``load_policy`` read instead of the pickle.
@@ -115,6 +120,19 @@ class SwarmEvalCallback(BaseCallback):
         if self.eval_freq > 0:
             while self._next <= self.num_timesteps:
                 self._next += self.eval_freq
+
+
+class ShieldStatsCallback(BaseCallback):
+    """Per rollout: the safety filter's intervention rate and mean change, to ``shield/*``."""
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        venv = self.training_env.unwrapped
+        for key, value in venv.pop_shield_stats().items():
+            if math.isfinite(value):
+                self.logger.record(f"shield/{key}", value)
 
 
 class StatsCheckpointCallback(CheckpointCallback):

@@ -14,6 +14,12 @@ its bar is live, failed in this step (``FAILED_NOW``: the slot's episode ends, t
 failed earlier (``PADDED``: its observation row is written as zeros); a copy whose bars have
 all failed ends like one that reached the time limit (reported and reset at once).
 
+The safety filter (``shield``: ``baselines.safety.ShieldSettings``, for ``--shield``) runs in the
+group, where the step runs: each copy's proposed actions are filtered by its
+``SafetyFilter`` from the observations that copy last returned (its rows of ``SlotArrays.obs``), all
+bars at once, and the filtered ones are stepped; ``SlotArrays.shield_*`` hold what the filter did
+per slot (the rewards stay the env's; ``BarSwarmVecEnv`` pays the penalty).
+
 Seeds: copy m's episode e starts from ``reset(seed=base + m + e * M)``; the
 base seed and each copy's episode counter live in the shared arrays too, so
 the training process and the workers agree on them without messages.
@@ -51,6 +57,9 @@ class SlotArrays:
     returns: np.ndarray  # (M N,) float64: each slot's return in the current episode
     lengths: np.ndarray  # (M,) int64: steps of each copy's current episode
     started: np.ndarray  # (M,) float64: time.perf_counter() at each copy's reset
+    shield_change: np.ndarray  # (M N,) float64: |filtered - proposed| of the last step (0 without the filter)
+    shield_intervened: np.ndarray  # (M N,) int8: 1 where the filter changed the last step's action
+    shield_fallback: np.ndarray  # (M N,) int8: 1 where the filter stopped the bar (no feasible action)
 
     @classmethod
     def allocate(cls, n_copies: int, n_agents: int, obs_size: int, action_size: int, ctx=None) -> SlotArrays:
@@ -67,6 +76,9 @@ class SlotArrays:
             "returns": ((slots,), np.float64, ctypes.c_double),
             "lengths": ((n_copies,), np.int64, ctypes.c_int64),
             "started": ((n_copies,), np.float64, ctypes.c_double),
+            "shield_change": ((slots,), np.float64, ctypes.c_double),
+            "shield_intervened": ((slots,), np.int8, ctypes.c_int8),
+            "shield_fallback": ((slots,), np.int8, ctypes.c_int8),
         }
         arrays = {}
         for name, (shape, dtype, ctype) in shapes.items():
@@ -99,11 +111,18 @@ class EndedEpisode:
 class CopyGroup:
     """Copies ``copies`` of the env (in this process), stepped on the shared ``SlotArrays``."""
 
-    def __init__(self, copies: list[int], n_copies: int, arrays: SlotArrays, render_mode=None, **env_kwargs):
+    def __init__(
+        self, copies: list[int], n_copies: int, arrays: SlotArrays, render_mode=None, shield=None, **env_kwargs
+    ):
         self.copies = list(copies)
         self.n_copies = n_copies
         self.arrays = arrays
         self.envs = {m: barswarm_v0.parallel_env(render_mode=render_mode, **env_kwargs) for m in self.copies}
+        self.filters = {}
+        if shield is not None:  # ShieldSettings: each copy's SafetyFilter, built where the copy steps
+            from baselines.safety import SafetyFilter
+
+            self.filters = {m: SafetyFilter(env, shield) for m, env in self.envs.items()}
         self.n_agents = n = len(self.envs[self.copies[0]].possible_agents)
         first, last = self.copies[0], self.copies[-1]
         if self.copies != list(range(first, last + 1)):
@@ -141,7 +160,13 @@ class CopyGroup:
         for m in self.copies:
             rows = self._slices[m]
             env = self.envs[m]
-            obs, reward, new_contacts, truncated = env.step_array(arrays.actions[rows])
+            actions = arrays.actions[rows]
+            if self.filters:  # from the observations this copy last returned (a padded row constrains nobody)
+                actions, done = self.filters[m](arrays.obs[rows], actions)
+                arrays.shield_change[rows] = done.change
+                arrays.shield_intervened[rows] = done.intervened
+                arrays.shield_fallback[rows] = done.fallback
+            obs, reward, new_contacts, truncated = env.step_array(actions)
             arrays.obs[rows] = obs
             arrays.rewards[rows] = reward
             arrays.new_contacts[rows] = new_contacts
@@ -267,14 +292,14 @@ class StepSignal:
             return self.values[GO]
 
 
-def _serve(conn, step_signal: StepSignal, copies, n_copies, raw, render_mode, env_kwargs) -> None:
+def _serve(conn, step_signal: StepSignal, copies, n_copies, raw, render_mode, shield, env_kwargs) -> None:
     """Worker process: build a CopyGroup on the shared memory ``raw``; step it on signal, serve calls.
 
     Ctrl-C reaches every process of the terminal's process group: the worker ignores it and
     lets the training process stop (and close it) in order.
     """
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    group = CopyGroup(copies, n_copies, SlotArrays._views(*raw), render_mode, **env_kwargs)
+    group = CopyGroup(copies, n_copies, SlotArrays._views(*raw), render_mode, shield, **env_kwargs)
     last = 0
     while True:
         if step_signal.wait_go(last, conn):
@@ -324,12 +349,12 @@ class RemoteCopyGroup:
     training process can step its own copies while the workers step theirs.
     """
 
-    def __init__(self, copies, n_copies, arrays: SlotArrays, ctx, render_mode=None, **env_kwargs):
+    def __init__(self, copies, n_copies, arrays: SlotArrays, ctx, render_mode=None, shield=None, **env_kwargs):
         self.copies = list(copies)
         self._conn, child = ctx.Pipe()
         self._signal = StepSignal(ctx)
         self._step = 0
-        args = (child, self._signal, self.copies, n_copies, arrays.raw, render_mode, env_kwargs)
+        args = (child, self._signal, self.copies, n_copies, arrays.raw, render_mode, shield, env_kwargs)
         self.process = ctx.Process(target=_serve, args=args, daemon=True, name=f"barswarm-copies-{self.copies[0]}")
         self.process.start()
         child.close()

@@ -11,7 +11,7 @@ seeds a native VecEnv used. ``observation_record`` and ``set_policy_records`` ar
 from __future__ import annotations
 
 from ..core import run_plan
-from .train_args import TrainArgs, env_kwargs
+from .train_args import TrainArgs, env_kwargs, shield_options
 
 
 class LinearSchedule:
@@ -78,7 +78,8 @@ def make_vec_env(args: TrainArgs, config, seed: int, first_episode: int = 0):
 
         venv = MixedSizeVecEnv(config, args.sizes, n_envs=args.n_envs, seed=seed, size_reward=args.size_reward)
     else:
-        venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, n_workers=args.n_workers, config=config)
+        shield = shield_options(args)
+        venv = BarSwarmVecEnv(n_envs=args.n_envs, seed=seed, n_workers=args.n_workers, shield=shield, config=config)
         venv.seed(seed, first_episode=first_episode)
     return ActionCost(venv, args.action_cost) if args.action_cost > 0 else venv
 
@@ -130,6 +131,12 @@ def set_policy_records(args: TrainArgs) -> dict:
     if args.set_pair:
         record["pair_features"], record["contact_radius"] = pair_settings(args)
     return {"policy": record, "sizes": list(args.sizes)}
+
+
+def shield_record(args: TrainArgs) -> dict | None:
+    """config.json ``shield``: the filter's settings and penalty the run trained with (None: without the filter)."""
+    shield = shield_options(args)
+    return None if shield is None else shield.record()
 
 
 def rollout_seed_range(venv) -> list[int] | None:

@@ -60,6 +60,7 @@ from .setup import (
     observation_record,
     rollout_seed_range,
     set_policy_records,
+    shield_record,
 )
 from .train_args import (  # noqa: F401  (the command line's names, importable from here as before)
     ALGOS,
@@ -150,6 +151,7 @@ def new_run_record(args: TrainArgs, config, observation_space) -> dict:
         eval_seeds=[args.eval_seed, args.eval_seed + args.eval_episodes - 1],
         observation=observation_record(observation_space, config, args.policy),
         normalize_obs=bool(args.normalize) and args.policy == "mlp",
+        shield=shield_record(args),
         **set_policy_records(args),
     )
 
@@ -244,9 +246,12 @@ def make_callbacks(args: TrainArgs, config, out: Path, venv):
         name_prefix="model",
         save_vecnormalize=True,
     )
-    return CallbackList(
-        [checkpoints, SwarmEvalCallback(config, out, args.eval_freq, args.eval_episodes, args.eval_seed, verbose=1)]
-    )
+    callbacks = [checkpoints, SwarmEvalCallback(config, out, args.eval_freq, args.eval_episodes, args.eval_seed, 1)]
+    if args.shield:
+        from .callbacks import ShieldStatsCallback
+
+        callbacks.append(ShieldStatsCallback())
+    return CallbackList(callbacks)
 
 
 def end_segment(seg: Segment, seconds: float, status: str) -> dict:

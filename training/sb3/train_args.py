@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
 from ..core.seeds import TRAIN_SEED_BLOCK
+from ..core.shield import ShieldTraining, shield_training
 from .dagger import DaggerOptions, check_seed_span
 from .policy import POLICY_KINDS
 
@@ -53,6 +54,22 @@ class TrainArgs:
     env: list[str] = arg(
         factory=list,
         help="any env config field as KEY=VALUE (repeatable, applied last), e.g. --env max_cycles=300",
+        metavar="KEY=VALUE",
+    )
+    shield: bool = arg(
+        False,
+        "safety filter in the loop (baselines.safety, training.core.shield): the physics runs the filtered action, "
+        "the learner keeps its own; needs --vec-env native, without --sizes",
+    )
+    shield_penalty: float | None = arg(
+        None,
+        f"with --shield: reward term -W * shield_change per agent-step (0: none; default "
+        f"{ShieldTraining.penalty})",
+        metavar="W",
+    )
+    shield_setting: list[str] = arg(
+        factory=list,
+        help="with --shield: a baselines.safety.ShieldSettings field as KEY=VALUE (repeatable), e.g. margin=0.01",
         metavar="KEY=VALUE",
     )
     n_envs: int = arg(8, "env copies batched in one VecEnv (each gives n_bars parameter-shared slots)")
@@ -230,6 +247,7 @@ def validate(args: TrainArgs):
     if args.bc_warmstart == 1:
         raise TrainError("--bc-warmstart=1 is invalid: need >= 2 episodes (one is held out for validation)")
     check_dagger(args)
+    check_shield(args)
     if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
@@ -315,6 +333,24 @@ def check_set_and_sizes(args: TrainArgs) -> None:
         raise TrainError("--sizes needs --vec-env native and --n-workers 0")
     if args.resume:
         raise TrainError("--resume is not supported with --sizes (the varied-size seed streams are not resumed)")
+
+
+def shield_options(args: TrainArgs) -> ShieldTraining | None:
+    """--shield, --shield-penalty and --shield-setting as a ``ShieldTraining`` (None without --shield)."""
+    try:
+        return shield_training(args.shield, args.shield_penalty, args.shield_setting)
+    except (TypeError, ValueError) as exc:
+        raise TrainError(str(exc)) from None
+
+
+def check_shield(args: TrainArgs) -> None:
+    """The --shield options; the filter runs inside the native VecEnv's copies (not SuperSuit's, not --sizes)."""
+    if shield_options(args) is None:
+        return
+    if args.vec_env != "native":
+        raise TrainError(f"--shield needs --vec-env native (the filter runs in its copies), not {args.vec_env!r}")
+    if args.sizes:
+        raise TrainError(f"--shield is not supported with --sizes {' '.join(map(str, args.sizes))}: train one size")
 
 
 def dagger_options(args: TrainArgs) -> DaggerOptions:

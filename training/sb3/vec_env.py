@@ -34,6 +34,14 @@ observation array; the only per-slot Python work is the info dicts SB3's VecEnv
 contract requires. ``n_workers > 0`` spreads the copies over worker processes
 that step on shared memory (``copy_group``).
 
+The safety filter in the loop (``shield=ShieldTraining(...)``, ``training.core.shield``; ``--shield``):
+each copy's actions are filtered where that copy steps (``copy_group``, in the training process or
+in a worker), from the observations it last returned; the physics runs the filtered action, while
+SB3 keeps the policy's own. Every slot's info then has ``shield_intervened``, ``shield_change`` and
+``shield_fallback`` of the step, its reward is the env's minus ``penalty * shield_change`` (the
+``episode`` infos keep the env's own return, as with ``ActionCost``), and ``shield_counts`` adds
+up agent-steps, interventions and changes until ``pop_shield_stats`` reads them (per rollout).
+
 ``ActionCost`` optionally subtracts a small ``cost * ||action||^2`` per slot (a
 training-side reward term). ``make_supersuit_vec_env`` builds the same slots through SuperSuit
 (``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1``), PettingZoo's
@@ -50,6 +58,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper, VecMonitor
 
 from barswarm_env import barswarm_v0
 
+from ..core.shield import ShieldTraining, rollout_stats
 from .copy_group import (
     FAILED_NOW,
     LIVE,
@@ -78,6 +87,7 @@ class BarSwarmVecEnv(VecEnv):
         render_mode: str | None = None,
         n_workers: int = 0,
         start_method: str | None = None,
+        shield: ShieldTraining | None = None,
         **env_kwargs,
     ):
         if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
@@ -87,6 +97,10 @@ class BarSwarmVecEnv(VecEnv):
                 f"n_workers={n_workers!r} is invalid: must be an int from 0 to n_envs - 1 = {n_envs - 1} "
                 "(every process steps at least one copy)"
             )
+        if shield is not None and not isinstance(shield, ShieldTraining):
+            raise TypeError(f"shield={shield!r} is invalid: must be a training.core.shield.ShieldTraining or None")
+        self.shield = shield
+        self.shield_counts = np.zeros(3)  # agent-steps, interventions, sum of changes (since pop_shield_stats)
         base = barswarm_v0.parallel_env(**env_kwargs).unwrapped  # validates env_kwargs here, not in a worker
         self.config = base.config
         self.obs_layout = base.obs_layout
@@ -98,7 +112,7 @@ class BarSwarmVecEnv(VecEnv):
         ctx = worker_context(start_method) if n_workers else None
         self._arrays = SlotArrays.allocate(n_envs, n, obs_space.shape[0], act_space.shape[0], ctx)
         self._actions_set = False
-        kwargs = {"render_mode": render_mode, **env_kwargs}
+        kwargs = {"render_mode": render_mode, "shield": None if shield is None else shield.settings, **env_kwargs}
         parts = split_copies(n_envs, n_workers)
         self._local = CopyGroup(parts[0], n_envs, self._arrays, **kwargs)
         self._remotes = [RemoteCopyGroup(part, n_envs, self._arrays, ctx, **kwargs) for part in parts[1:]]
@@ -179,6 +193,9 @@ class BarSwarmVecEnv(VecEnv):
         arrays, n = self._arrays, self.n_agents
         obs = arrays.obs.copy()
         infos = [{"new_contacts": c} for c in arrays.new_contacts.tolist()]
+        rewards = arrays.rewards.copy()
+        if self.shield is not None:
+            rewards = self._shield_step(infos, rewards)
         dones = np.zeros(self.num_envs, dtype=bool)
         for slot in np.flatnonzero(arrays.status == FAILED_NOW).tolist():  # its bar failed: terminated
             m = slot // n
@@ -197,7 +214,26 @@ class BarSwarmVecEnv(VecEnv):
                 if end.status[k] != PADDED:  # a padded slot's episode was reported when its bar failed
                     info["episode"] = {"r": float(end.returns[k]), "l": end.length, "t": end.seconds}
                 info.update(end.reset_infos[k])
-        return obs, arrays.rewards.copy(), dones, infos
+        return obs, rewards, dones, infos
+
+    def _shield_step(self, infos: list[dict], rewards: np.ndarray) -> np.ndarray:
+        """The filter's per-slot infos and counts of this step; the rewards minus the intervention penalty."""
+        arrays = self._arrays
+        live = arrays.status != PADDED  # a padded slot's bar failed in an earlier step: no agent-step
+        change, intervened = arrays.shield_change, arrays.shield_intervened.astype(bool)
+        self.shield_counts += (np.count_nonzero(live), np.count_nonzero(intervened & live), change[live].sum())
+        columns = zip(intervened.tolist(), change.tolist(), arrays.shield_fallback.astype(bool).tolist())
+        for info, (hit, size, fallback) in zip(infos, columns):
+            info.update(shield_intervened=hit, shield_change=size, shield_fallback=fallback)
+        if self.shield.penalty:
+            rewards = (rewards - self.shield.penalty * np.where(live, change, 0.0)).astype(np.float32)
+        return rewards
+
+    def pop_shield_stats(self) -> dict[str, float]:
+        """``training.core.shield.STAT_NAMES`` since the last call (NaN without a step), and restart the counts."""
+        stats = rollout_stats(*self.shield_counts)
+        self.shield_counts[:] = 0.0
+        return stats
 
     def close(self) -> None:
         if self._closed:

@@ -1,0 +1,100 @@
+"""Training with the safety filter in the loop: ``ShieldTraining`` (the filter's settings and the penalty), once.
+
+All three trainers take ``--shield`` (the physics runs the action of ``baselines.safety.SafetyFilter``
+applied to the policy's own action, from the observation the env last returned; the learner keeps
+its own sampled action), ``--shield-penalty W`` (a reward term ``-W * shield_change`` per
+agent-step, ``shield_change`` = |filtered - proposed| in the filter's normalised twist units;
+0: none; default ``ShieldTraining.penalty``) and ``--shield-setting KEY=VALUE`` (any
+``ShieldSettings`` field). ``shield_training`` turns those options into a ``ShieldTraining``
+(or None without ``--shield``), ``record`` is what a run's ``config.json["shield"]`` holds and
+``from_record`` reads it back (``trained_with_shield`` for loaders and ``training.compare``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from dataclasses import dataclass, field
+
+from baselines.safety import ShieldSettings
+
+#: ``config.json`` key of the shield record (absent or None: trained without the filter).
+RECORD_KEY = "shield"
+#: Per-rollout statistics the trainers log (TensorBoard ``shield/<name>``, RLlib ``env_runners/shield/<name>``,
+#: BenchMARL ``collection/barswarm/shield_<name>``): agent-steps the filter changed / agent-steps, and the
+#: mean |filtered - proposed| over all agent-steps.
+STAT_NAMES = ("intervention_rate", "mean_change")
+
+
+@dataclass(frozen=True)
+class ShieldTraining:
+    """The filter in the training loop: its settings and the intervention penalty."""
+
+    #: W of the reward term -W * shield_change per agent-step (0: the filter acts, nothing is paid for it).
+    penalty: float = 1.0
+    settings: ShieldSettings = field(default_factory=ShieldSettings)
+
+    def __post_init__(self):
+        p = self.penalty
+        if isinstance(p, bool) or not isinstance(p, numbers.Real) or not math.isfinite(p):
+            raise ValueError(f"ShieldTraining.penalty={p!r} is invalid: must be a finite number >= 0")
+        if p < 0:
+            raise ValueError(f"ShieldTraining.penalty={p!r} is invalid: must be >= 0 (0: no penalty)")
+        if not isinstance(self.settings, ShieldSettings):
+            raise TypeError(f"ShieldTraining.settings={self.settings!r} is invalid: must be a ShieldSettings")
+
+    def record(self) -> dict:
+        """``config.json["shield"]`` of a run trained with the filter."""
+        return {"penalty": float(self.penalty), "settings": dataclasses.asdict(self.settings)}
+
+
+def parse_settings(items: list[str]) -> ShieldSettings:
+    """``ShieldSettings`` from ``KEY=VALUE`` strings (``--shield-setting margin=0.01``); ValueError/TypeError."""
+    names = {f.name: f for f in dataclasses.fields(ShieldSettings)}
+    values = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or key not in names:
+            raise ValueError(
+                f"--shield-setting {item!r} is invalid: give KEY=VALUE with KEY one of {', '.join(names)}"
+            )
+        try:
+            values[key] = int(text) if key == "qp_constraints" else float(text)
+        except ValueError:
+            raise ValueError(f"--shield-setting {item!r} is invalid: {text!r} is not a number") from None
+    return ShieldSettings(**values)
+
+
+def shield_training(shield: bool, penalty: float | None, settings: list[str]) -> ShieldTraining | None:
+    """The trainer options as a ``ShieldTraining`` (None without ``shield``); ``ValueError`` naming the option."""
+    if not shield:
+        if penalty is not None:
+            raise ValueError(f"--shield-penalty={penalty} needs --shield (it pays for the filter's interventions)")
+        if settings:
+            raise ValueError(f"--shield-setting {' '.join(settings)} needs --shield")
+        return None
+    if penalty is not None and (not math.isfinite(penalty) or penalty < 0):
+        raise ValueError(f"--shield-penalty={penalty} is invalid: must be >= 0 (0: no penalty)")
+    parsed = parse_settings(settings)
+    return ShieldTraining(settings=parsed) if penalty is None else ShieldTraining(float(penalty), parsed)
+
+
+def from_record(run_config: dict | None) -> ShieldTraining | None:
+    """The ``ShieldTraining`` a run's ``config.json`` says it was trained with (None: without the filter)."""
+    record = (run_config or {}).get(RECORD_KEY)
+    if not record:
+        return None
+    return ShieldTraining(float(record["penalty"]), ShieldSettings(**record.get("settings", {})))
+
+
+def trained_with_shield(run_config: dict | None) -> bool:
+    """Was the run trained with the safety filter in the loop (``config.json["shield"]``)?"""
+    return bool((run_config or {}).get(RECORD_KEY))
+
+
+def rollout_stats(agent_steps: float, interventions: float, change_sum: float) -> dict[str, float]:
+    """``STAT_NAMES`` from counts over a rollout (NaN when it had no agent-step)."""
+    if agent_steps <= 0:
+        return dict.fromkeys(STAT_NAMES, math.nan)
+    return {"intervention_rate": float(interventions / agent_steps), "mean_change": float(change_sum / agent_steps)}
