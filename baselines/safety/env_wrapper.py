@@ -7,10 +7,14 @@ observations the env last returned, then stepped. Each agent's info gains
 ``penalty=W`` pays it here: each agent's reward is the inner env's minus ``W * shield_change``
 (``training.core.shield``; 0, the default: the inner env's rewards). The observations and the
 episode record are the inner env's (it records the filtered actions, the ones the physics ran).
+``reset`` gives every agent the same three entries (not intervened, 0, no fallback), so that
+wrappers that read the info layout from the reset (TorchRL's ``PettingZooWrapper``) carry them.
+``episode_counts`` holds the episode's agent-steps, interventions and sum of changes so far.
 """
 
 from __future__ import annotations
 
+import numpy as np
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from .filter import SafetyFilter
@@ -27,10 +31,14 @@ class ShieldedEnv(BaseParallelWrapper):
         self.penalty = float(penalty)
         self.safety_filter = SafetyFilter(env, settings)
         self.last_observations: dict | None = None
+        self.episode_counts = np.zeros(3)  # agent-steps, interventions, sum of |filtered - proposed|
 
     def reset(self, seed=None, options=None):
         obs, infos = self.env.reset(seed=seed, options=options)
         self.last_observations = obs
+        self.episode_counts = np.zeros(3)
+        for a in obs:
+            infos.setdefault(a, {}).update(shield_intervened=False, shield_change=0.0, shield_fallback=False)
         return obs, infos
 
     def step(self, actions):
@@ -40,6 +48,7 @@ class ShieldedEnv(BaseParallelWrapper):
         if not isinstance(actions, dict) or set(actions) != set(agents):
             return self.env.step(actions)  # the inner env names what is wrong with them
         act, step = self.safety_filter.filter_agents(self.last_observations, actions)
+        self.episode_counts += (len(agents), np.count_nonzero(step.intervened), step.change.sum())
         obs_next, rewards, terms, truncs, infos = self.env.step(act)
         for k, a in enumerate(agents):
             infos[a].update(
