@@ -201,6 +201,8 @@ def export_policy(experiment, out, group: str | None = None) -> Path:
         # every sub-env (training and evaluation) is reset once with seed + k, k < n_envs; later episodes
         # continue that env's random stream
         "training_seeds": {"rollouts": [training_seeds(experiment.seed, n_envs)], "demonstrations": None},
+        # the safety filter and penalty of the training envs (training.core.shield; None: without it)
+        "shield": None if task.shield() is None else task.shield().record(),
     }
     write_json(out / CONFIG_NAME, record)
     return out

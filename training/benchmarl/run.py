@@ -14,6 +14,11 @@ after the run the policy is exported (``training.benchmarl.policy.export_policy`
 ``export_dir`` or ``<experiment folder>/barswarm_policy``, ready for
 ``python -m training.compare --models DIR``. A bad barswarm task field is one
 line on stderr, exit status 2.
+
+The safety filter in the loop (``training.core.shield``, as in the other trainers): ``--shield``,
+``--shield-penalty W`` and ``--shield-setting KEY=VALUE`` are the task options ``task.shield=true``,
+``task.shield_penalty=W`` and ``task.shield_settings.KEY=VALUE`` (``shield_argv`` rewrites them);
+the exported ``config.json`` records them under ``shield``.
 """
 
 from __future__ import annotations
@@ -127,8 +132,42 @@ def hydra_experiment(cfg: DictConfig) -> None:
     )
 
 
+#: The trainers' shield options -> the task option each sets (``++``: added, or overridden if the YAML has it).
+SHIELD_FLAGS = {"--shield-penalty": "++task.shield_penalty=", "--shield-setting": "++task.shield_settings."}
+
+
+def shield_argv(argv: list[str]) -> list[str]:
+    """``argv`` with ``--shield``, ``--shield-penalty W`` and ``--shield-setting K=V`` as hydra task overrides.
+
+    ``ValueError`` (one line) for a flag without its value.
+    """
+    out, k = [], 0
+    while k < len(argv):
+        flag, sep, value = argv[k].partition("=")
+        if argv[k] == "--shield":
+            out.append("++task.shield=true")
+        elif flag in SHIELD_FLAGS:
+            if not sep:
+                if k + 1 >= len(argv) or argv[k + 1].startswith("--"):
+                    what = "W" if flag == "--shield-penalty" else "KEY=VALUE"
+                    raise ValueError(f"{flag} needs a value: {flag} {what}")
+                k, value = k + 1, argv[k + 1]
+            if flag == "--shield-setting" and "=" not in value:
+                raise ValueError(f"--shield-setting {value!r} is invalid: give KEY=VALUE")
+            out.append(SHIELD_FLAGS[flag] + value)
+        else:
+            out.append(argv[k])
+        k += 1
+    return out
+
+
 def main() -> None:
     """Console script ``barswarm-benchmarl``."""
+    try:
+        sys.argv[1:] = shield_argv(sys.argv[1:])
+    except ValueError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        sys.exit(2)
     hydra_experiment()
 
 

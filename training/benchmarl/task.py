@@ -44,6 +44,7 @@ from torchrl.envs import SerialEnv
 
 from barswarm_env import make_config
 
+from ..core.shield import rollout_stats, shield_training
 from .torchrl_env import GROUP, METRICS_KEY, NEIGHBORS_KEY, OWN_KEY, SWARM_KEYS, make_torchrl_env
 
 ENV_NAME = "barswarm"
@@ -51,8 +52,10 @@ CONF_DIR = Path(__file__).resolve().parent / "conf"
 TASK_CONF_DIR = CONF_DIR / "task" / ENV_NAME
 LOG_PREFIX = ENV_NAME
 #: Task config keys that are not ``BarSwarmConfig`` fields: ``neighbor_sets`` (bool) gives the models
-#: ``("bar", "own")`` and ``("bar", "neighbors")`` (for DeepSets) instead of ``("bar", "observation")``.
-TASK_OPTIONS = {"neighbor_sets": False}
+#: ``("bar", "own")`` and ``("bar", "neighbors")`` (for DeepSets) instead of ``("bar", "observation")``;
+#: ``shield`` (bool), ``shield_penalty`` (W, null: ``ShieldTraining.penalty``) and ``shield_settings``
+#: (``ShieldSettings`` fields) put the safety filter in the loop (``training.core.shield``).
+TASK_OPTIONS = {"neighbor_sets": False, "shield": False, "shield_penalty": None, "shield_settings": {}}
 
 
 def training_seeds(seed: int, n_envs: int) -> list[int]:
@@ -60,7 +63,7 @@ def training_seeds(seed: int, n_envs: int) -> list[int]:
     return [int(seed), int(seed) + int(n_envs) - 1]
 
 
-def _make_batched(config, num_envs: int, seed, device, neighbor_sets: bool = False):
+def _make_batched(config, num_envs: int, seed, device, neighbor_sets: bool = False, shield=None):
     """``num_envs`` barswarm TorchRL envs in a SerialEnv, sub-env k seeded with ``seed + k``."""
     fns = [
         partial(
@@ -69,6 +72,7 @@ def _make_batched(config, num_envs: int, seed, device, neighbor_sets: bool = Fal
             seed=None if seed is None else seed + k,
             device=device,
             neighbor_sets=neighbor_sets,
+            shield=shield,
         )
         for k in range(num_envs)
     ]
@@ -88,9 +92,22 @@ class BarSwarmClass(TaskClass):
     def options(self) -> dict:
         """The task options (``TASK_OPTIONS``, defaults filled in), validated."""
         options = {k: (self.config or {}).get(k, default) for k, default in TASK_OPTIONS.items()}
-        if not isinstance(options["neighbor_sets"], bool):
-            raise TypeError(f"neighbor_sets must be true or false, got {options['neighbor_sets']!r}")
+        for name in ("neighbor_sets", "shield"):
+            if not isinstance(options[name], bool):
+                raise TypeError(f"{name} must be true or false, got {options[name]!r}")
+        self.shield()
         return options
+
+    def shield(self):
+        """The task's ``ShieldTraining`` (None without ``shield``); ``ValueError``/``TypeError`` naming the option."""
+        cfg = self.config or {}
+        penalty, settings = cfg.get("shield_penalty"), cfg.get("shield_settings") or {}
+        if penalty is not None and (isinstance(penalty, bool) or not isinstance(penalty, (int, float))):
+            raise TypeError(f"shield_penalty must be a number, got {penalty!r}")
+        if not hasattr(settings, "items"):
+            raise TypeError(f"shield_settings must be a mapping of ShieldSettings fields, got {settings!r}")
+        items = [f"{k}={v}" for k, v in settings.items()]
+        return shield_training(bool(cfg.get("shield", False)), penalty, items)
 
     def input_keys(self) -> list[str]:
         """The group's observation keys the models read."""
@@ -100,7 +117,7 @@ class BarSwarmClass(TaskClass):
         if not continuous_actions:
             raise ValueError("barswarm has continuous actions only: choose an algorithm that supports them")
         neighbor_sets = self.options()["neighbor_sets"]
-        return partial(_make_batched, self.env_config(), int(num_envs), seed, device, neighbor_sets)
+        return partial(_make_batched, self.env_config(), int(num_envs), seed, device, neighbor_sets, self.shield())
 
     def supports_continuous_actions(self) -> bool:
         return True
@@ -152,17 +169,32 @@ class BarSwarmClass(TaskClass):
 
     @staticmethod
     def log_info(batch) -> dict[str, float]:
-        """Mean swarm metrics at the end of the episodes that finished in a collected batch."""
+        """Mean swarm metrics at the end of the episodes that finished in a collected batch; with the filter,
+        its intervention rate and mean change over the batch's agent-steps (``shield_*``)."""
+        out = shield_log_info(batch)
         done = batch.get(("next", "done"), None)
         if done is None or (METRICS_KEY not in batch.get("next").keys()):
-            return {}
+            return out
         done = done.squeeze(-1)
         if not bool(done.any()):
-            return {}
-        return {
-            f"collection/{LOG_PREFIX}/{k}": float(batch.get(("next", METRICS_KEY, k)).squeeze(-1)[done].mean())
-            for k in SWARM_KEYS
-        }
+            return out
+        out.update(
+            {
+                f"collection/{LOG_PREFIX}/{k}": float(batch.get(("next", METRICS_KEY, k)).squeeze(-1)[done].mean())
+                for k in SWARM_KEYS
+            }
+        )
+        return out
+
+
+def shield_log_info(batch) -> dict[str, float]:
+    """``collection/barswarm/shield_<name>`` (``training.core.shield.STAT_NAMES``) of a batch; {} without the filter."""
+    info = batch.get(("next", GROUP, "info"), None)
+    if info is None or "shield_change" not in info.keys():
+        return {}
+    change, hit = info.get("shield_change"), info.get("shield_intervened")
+    stats = rollout_stats(change.numel(), float(hit.float().sum()), float(change.sum()))
+    return {f"collection/{LOG_PREFIX}/shield_{k}": v for k, v in stats.items()}
 
 
 class BarSwarmTask(Task):

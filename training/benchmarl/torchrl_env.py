@@ -10,6 +10,12 @@ part in this step). With ``aec=True`` it wraps the AEC form ``barswarm_v0.env``
 instead, with ``use_mask=True``: one bar acts per TorchRL step and
 ``("bar", "mask")`` says which.
 
+With ``shield=ShieldTraining(...)`` (``training.core.shield``; parallel form only) the parallel
+env is wrapped in ``baselines.safety.ShieldedEnv`` first: the physics runs the filtered action
+(TorchRL's ``("bar", "action")`` stays the policy's own), ``("bar", "reward")`` pays the
+intervention penalty, and ``("bar", "info")`` gains ``shield_intervened``, ``shield_change`` and
+``shield_fallback`` of the step.
+
 Unless ``swarm_metrics=False``, the ``SwarmMetrics`` transform adds the
 swarm's metrics after every reset and step, one float each, under
 ``("swarm", name)`` for ``name`` in ``SWARM_KEYS``: ``j_reduction``
@@ -146,13 +152,15 @@ def make_torchrl_env(
     swarm_metrics: bool = True,
     neighbor_sets: bool = False,
     render_mode: str | None = None,
+    shield=None,
     **env_kwargs,
 ):
     """A TorchRL env of barswarm: ``PettingZooWrapper`` with group ``"bar"``, the state, and the swarm metrics.
 
     ``env_kwargs`` are ``barswarm_v0.parallel_env``'s (``config`` or any ``BarSwarmConfig``
     field, e.g. ``scenario``, ``embodiment``, ``topology``); ``aec=True`` wraps the AEC
-    form with ``use_mask=True``. Returns the wrapper, or a ``TransformedEnv`` around it
+    form with ``use_mask=True``; ``shield`` (a ``training.core.shield.ShieldTraining``) puts the
+    safety filter and its penalty before the physics. Returns the wrapper, or a ``TransformedEnv`` around it
     with ``SwarmMetrics`` (the default) and, with ``neighbor_sets=True``, ``NeighborSets``.
     """
     for name, flag in (("aec", aec), ("swarm_metrics", swarm_metrics), ("neighbor_sets", neighbor_sets)):
@@ -160,6 +168,12 @@ def make_torchrl_env(
             raise TypeError(f"{name} must be True or False, got {flag!r}")
     maker = barswarm_v0.env if aec else barswarm_v0.parallel_env
     pz_env = maker(render_mode=render_mode, **env_kwargs)
+    if shield is not None:
+        if aec:
+            raise ValueError("shield is invalid with aec=True: the safety filter acts on the whole swarm's step")
+        from baselines.safety import ShieldedEnv
+
+        pz_env = ShieldedEnv(pz_env, shield.settings, shield.penalty)
     agents = list(pz_env.possible_agents)
     failures = _barswarm(pz_env).failed_bars_possible
     env = PettingZooWrapper(

@@ -8,7 +8,8 @@ that the command line and its errors do not load it.
 from __future__ import annotations
 
 from ..core.seeds import first_episode_range, rllib_n_slots, segment_base
-from .args import RLlibArgs, RLlibTrainError
+from ..core.shield import RECORD_KEY
+from .args import RLlibArgs, RLlibTrainError, shield_options
 
 #: Name of the env in Ray's registry, and the id of the RLModule every bar maps to.
 ENV_NAME = "barswarm_v0"
@@ -59,6 +60,12 @@ def first_seeds(args: RLlibArgs, base: int) -> list[int]:
     return first_episode_range(base, rllib_n_slots(args.num_env_runners, args.num_envs_per_env_runner))
 
 
+def env_config(args: RLlibArgs, config) -> dict:
+    """What every env runner builds its env from (``training.rllib.env.make_env``): the config, and the shield."""
+    shield = shield_options(args)
+    return config.to_dict() if shield is None else {**config.to_dict(), RECORD_KEY: shield.record()}
+
+
 def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, seed: int | None = None):
     """The ``PPOConfig``: barswarm env, one shared RLModule, swarm-metric callback, seeds (``segment_seed``)."""
     from ray.rllib.algorithms.ppo import PPOConfig
@@ -71,7 +78,7 @@ def ppo_config(args: RLlibArgs, config, num_env_runners: int | None = None, seed
     runners = args.num_env_runners if num_env_runners is None else num_env_runners
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config=config.to_dict())
+        .environment(ENV_NAME, env_config=env_config(args, config))
         .env_runners(num_env_runners=runners, num_envs_per_env_runner=args.num_envs_per_env_runner)
         .multi_agent(policies={POLICY_ID}, policy_mapping_fn=shared_policy)
         .rl_module(model_config=DefaultModelConfig(**model))

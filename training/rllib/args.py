@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
+from ..core.shield import ShieldTraining, shield_training
 
 PROG = "barswarm-rllib"
 DESCRIPTION = "Scale-out training on Ray RLlib: one PPO policy shared by every bar"
@@ -35,6 +36,21 @@ class RLlibArgs:
     env: list[str] = arg(
         factory=list,
         help="any env config field as KEY=VALUE (repeatable), e.g. --env max_cycles=300",
+        metavar="KEY=VALUE",
+    )
+    shield: bool = arg(
+        False,
+        "safety filter in the loop (baselines.safety.ShieldedEnv in every env runner): the physics runs the "
+        "filtered action, the learner keeps its own",
+    )
+    shield_penalty: float | None = arg(
+        None,
+        f"with --shield: reward term -W * shield_change per agent-step (0: none; default {ShieldTraining.penalty})",
+        metavar="W",
+    )
+    shield_setting: list[str] = arg(
+        factory=list,
+        help="with --shield: a baselines.safety.ShieldSettings field as KEY=VALUE (repeatable), e.g. margin=0.01",
         metavar="KEY=VALUE",
     )
     seed: int = arg(
@@ -110,8 +126,17 @@ def env_kwargs(args: RLlibArgs) -> dict:
     return run_plan.env_kwargs(args)
 
 
+def shield_options(args: RLlibArgs) -> ShieldTraining | None:
+    """--shield, --shield-penalty and --shield-setting as a ``ShieldTraining`` (None without --shield)."""
+    try:
+        return shield_training(args.shield, args.shield_penalty, args.shield_setting)
+    except (TypeError, ValueError) as exc:
+        raise RLlibTrainError(str(exc)) from None
+
+
 def validate(args: RLlibArgs):
     """Check the arguments without starting Ray; return the env config. Raises ``RLlibTrainError``."""
+    shield_options(args)
     for name in ("iterations", "num_envs_per_env_runner", "train_batch_size", "minibatch_size", "num_epochs"):
         if getattr(args, name) < 1:
             raise RLlibTrainError(f"--{name.replace('_', '-')}={getattr(args, name)} is invalid: must be >= 1")

@@ -9,19 +9,31 @@ from __future__ import annotations
 
 import math
 
+from ..core.shield import rollout_stats
+
 try:
     from ray.rllib.callbacks.callbacks import RLlibCallback
 except ImportError:  # Ray 2.40
     from ray.rllib.algorithms.callbacks import DefaultCallbacks as RLlibCallback
 
 
-def barswarm_base(env, env_index: int = 0):
-    """The ``BarSwarmParallelEnv`` inside what RLlib hands to callbacks (vector env, wrapper, or the env)."""
+def parallel_env(env, env_index: int = 0):
+    """The PettingZoo parallel env inside what RLlib hands to callbacks (vector env, wrapper, or the env)."""
     envs = getattr(env, "envs", None)
     inner = envs[env_index] if envs is not None else env
     inner = getattr(inner, "unwrapped", inner)
-    inner = getattr(inner, "par_env", inner)  # ParallelPettingZooEnv
-    return inner.unwrapped
+    return getattr(inner, "par_env", inner)  # ParallelPettingZooEnv
+
+
+def barswarm_base(env, env_index: int = 0):
+    """The ``BarSwarmParallelEnv`` inside what RLlib hands to callbacks (vector env, wrapper, or the env)."""
+    return parallel_env(env, env_index).unwrapped
+
+
+def episode_shield_stats(env, env_index: int = 0) -> dict[str, float]:
+    """The safety filter's intervention rate and mean change in the episode (``ShieldedEnv``; {} without it)."""
+    counts = getattr(parallel_env(env, env_index), "episode_counts", None)
+    return {} if counts is None else rollout_stats(*counts)
 
 
 def episode_swarm_metrics(base, j0: float) -> dict[str, float]:
@@ -44,7 +56,8 @@ class SwarmMetricsCallback(RLlibCallback):
     ``on_episode_start`` remembers J after the reset; ``on_episode_end`` (called before the
     vector env's next-step auto-reset, so the env still holds the final state) reads
     ``swarm_metrics()`` of the underlying parallel env. Averaged over the same episodes
-    as RLlib's ``episode_return_mean``.
+    as RLlib's ``episode_return_mean``. With ``--shield`` it also logs each episode's
+    intervention rate and mean change (``env_runners/shield/*``, ``training.core.shield.STAT_NAMES``).
     """
 
     def on_environment_created(self, *, env_runner=None, env=None, **kwargs) -> None:
@@ -82,3 +95,5 @@ class SwarmMetricsCallback(RLlibCallback):
         window = max(1, math.ceil(window / max(1, getattr(cfg, "num_env_runners", 1) or 1)))
         for key, value in episode_swarm_metrics(barswarm_base(env, env_index), j0).items():
             metrics_logger.log_value(("swarm", key), value, reduce="mean", window=window)
+        for key, value in episode_shield_stats(env, env_index).items():  # --shield: the filter's interventions
+            metrics_logger.log_value(("shield", key), value, reduce="mean", window=window)

@@ -1,7 +1,10 @@
 """barswarm as RLlib's env runners see it, and where each of their episodes gets its seed.
 
 Imported only where Ray is (``training.rllib_train`` registers ``make_env`` with Ray).
-The env is ``ParallelPettingZooEnv(barswarm_v0.parallel_env(**env_config))``.
+The env is ``ParallelPettingZooEnv(barswarm_v0.parallel_env(**env_config))``; with ``--shield``
+the env config also holds ``shield`` (``training.core.shield.ShieldTraining.record``) and the
+parallel env is wrapped in ``baselines.safety.ShieldedEnv`` (filter and penalty) in every env
+runner, where the step runs.
 
 Seeds (Ray 2.61, read from its source): an env runner seeds ``random``/numpy/torch with
 ``config.seed + worker_index`` and resets its vector env with that seed once, which gives
@@ -22,6 +25,7 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
 from barswarm_env import barswarm_v0
 
 from ..core.seeds import EpisodeSeeds, rllib_n_slots, rllib_slot
+from ..core.shield import RECORD_KEY, from_record
 
 
 class SeededPettingZooEnv(ParallelPettingZooEnv):
@@ -37,7 +41,13 @@ class SeededPettingZooEnv(ParallelPettingZooEnv):
 
 def make_env(env_config) -> SeededPettingZooEnv:
     """Ray's env creator: the barswarm ParallelEnv behind RLlib's PettingZoo wrapper."""
-    par_env = barswarm_v0.parallel_env(**dict(env_config))
+    env_config = dict(env_config)
+    shield = from_record({RECORD_KEY: env_config.pop(RECORD_KEY, None)})
+    par_env = barswarm_v0.parallel_env(**env_config)
+    if shield is not None:
+        from baselines.safety import ShieldedEnv
+
+        par_env = ShieldedEnv(par_env, shield.settings, shield.penalty)
     env = SeededPettingZooEnv(par_env)
     # The wrapper takes its agent list from a set (an order that changes between processes),
     # and Ray 2.40 leaves it empty: use the env's own order.

@@ -1,7 +1,8 @@
 """``metrics.csv`` of an RLlib run: one row per iteration from ``Algorithm.train()``'s result.
 
 Columns: env steps sampled, seconds, env steps/s, mean episode return, and the swarm metrics
-of the training episodes that ended in the iteration (``training.rllib.callbacks``). On
+of the training episodes that ended in the iteration (``training.rllib.callbacks``); with
+``--shield``, their mean intervention rate and change (``shield_*``, NaN without the filter). On
 ``--resume`` the file is cut back to the restored checkpoint's iteration and continued.
 """
 
@@ -10,6 +11,8 @@ from __future__ import annotations
 import csv
 import math
 from pathlib import Path
+
+from ..core.shield import STAT_NAMES
 
 METRICS_NAME = "metrics.csv"
 
@@ -23,6 +26,9 @@ SWARM_METRICS = (
     "lyapunov_drop",
 )
 
+#: With --shield: the safety filter's interventions in the episodes (``env_runners/shield/<name>``; NaN without it).
+SHIELD_FIELDS = tuple(f"shield_{name}" for name in STAT_NAMES)
+
 METRICS_FIELDS = (
     "iteration",
     "env_steps",
@@ -34,6 +40,7 @@ METRICS_FIELDS = (
     "episode_return_mean",
     "agent_return_mean",
     *SWARM_METRICS,
+    *SHIELD_FIELDS,
 )
 
 
@@ -64,6 +71,8 @@ def iteration_row(result: dict, seconds: float, n_bars: int) -> dict:
     }
     for key in SWARM_METRICS:
         row[key] = float(_get(runners, "swarm", key))
+    for key, name in zip(SHIELD_FIELDS, STAT_NAMES):
+        row[key] = float(_get(runners, "shield", name))
     return row
 
 

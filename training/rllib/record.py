@@ -14,7 +14,7 @@ from ..core import run_plan
 from ..core.run_dir import CONFIG_NAME, write_json
 from ..core.versions import package_versions
 from .algorithm import POLICY_ID, first_seeds, hyperparameters, segment_seed
-from .args import RLlibArgs, RLlibTrainError
+from .args import RLlibArgs, RLlibTrainError, shield_options
 
 CHECKPOINT_DIR = "checkpoints"
 
@@ -32,6 +32,7 @@ def run_config(args: RLlibArgs, config, trainer: run_plan.Trainer) -> dict:
         hyperparameters=hyperparameters(args),
         versions=package_versions("ray"),
         policy_id=POLICY_ID,
+        shield=None if shield_options(args) is None else shield_options(args).record(),
         command=run_plan.command_line(trainer.prog),
         # one [first, last] range of env seeds per segment (training.core.seeds), updated at every checkpoint
         training_seeds={"rollouts": [first_seeds(args, segment_seed(args))], "demonstrations": None},
