@@ -145,9 +145,29 @@ def plot_training_curves(entries, path: Path) -> Path | None:
     return plot_history(histories, path, "evaluation during training (deterministic, held-out seeds)")
 
 
+def trained_with_shield(entries) -> dict[str, dict]:
+    """The models trained with the safety filter in the loop: name -> their ``config.json["shield"]``."""
+    from .core.shield import RECORD_KEY
+
+    return {e.name: e.run_config[RECORD_KEY] for e in entries if e.run_config and e.run_config.get(RECORD_KEY)}
+
+
+def shield_note(entries) -> str:
+    """One line naming the models trained with the filter, and whether this evaluation wears it ('' if none)."""
+    trained = trained_with_shield(entries)
+    if not trained:
+        return ""
+    worn = [n for n in trained if n.endswith(SHIELD_SUFFIX)]
+    bare = [n for n in trained if not n.endswith(SHIELD_SUFFIX)]
+    parts = [f"evaluated with the filter: {', '.join(worn)}"] if worn else []
+    parts += [f"evaluated without it: {', '.join(bare)} (--shield evaluates with it)"] if bare else []
+    return "trained with the safety filter in the loop; " + "; ".join(parts)
+
+
 def meta(entries, config, seeds) -> dict:
     models = {e.name: str(e.run_dir) for e in entries if e.run_dir is not None}
-    return {"env": config.to_dict(), "seeds": [seeds[0], seeds[-1]], "models": models}
+    out = {"env": config.to_dict(), "seeds": [seeds[0], seeds[-1]], "models": models}
+    return {**out, "trained_with_shield": trained_with_shield(entries)}
 
 
 # ---------------------------------------------------------------------- CLI
@@ -250,6 +270,7 @@ def run_sizes(args, entries, plan, seeds, skipped) -> int:
         "overrides": env_overrides(args),
         "models": {e.name: str(e.run_dir) for e in entries if e.run_dir is not None},
         "env": {config.n_bars: config.to_dict() for config, _ in plan},
+        "trained_with_shield": trained_with_shield(entries),
     }
     log = episode_logger(args.out / EPISODES_NAME)
     try:
@@ -260,6 +281,8 @@ def run_sizes(args, entries, plan, seeds, skipped) -> int:
     written = write_sweep([e.row for e in episodes], args.out, {**info, "complete": True}, skipped)
     curves = plot_training_curves(entries, args.out / "training_curves.png")
     print(f"sizes {sizes}, {len(seeds)} held-out episodes per size and policy, seeds {seeds[0]}..{seeds[-1]}")
+    if shield_note(entries):
+        print(shield_note(entries))
     print((args.out / "sweep.md").read_text(), end="")
     print("wrote " + ", ".join(str(p) for p in [*written, *([curves] if curves else [])]))
     return 0
@@ -289,6 +312,8 @@ def main(argv=None) -> int:
         f"{config.n_bars} bars, scenario {config.scenario}, {len(seeds)} held-out episodes x "
         f"{config.max_cycles} steps, seeds {seeds[0]}..{seeds[-1]}"
     )
+    if shield_note(entries):
+        print(shield_note(entries))
     print((args.out / "summary.md").read_text(), end="")
     print("wrote " + ", ".join(str(p) for p in written))
     return 0

@@ -48,6 +48,16 @@ class LayoutChecked:
     KIND = "model"
     any_slots = False
 
+    @property
+    def trained_shield(self):
+        """The ``training.core.shield.ShieldTraining`` the policy was trained with (None: without the filter).
+
+        Evaluating it does not put the filter on: wear it with ``baselines.safety.shielded(policy, env)``.
+        """
+        from .shield import from_record
+
+        return from_record(self.run_config)
+
     def _set_layout(self, run_config: dict, obs_size: int, name: str) -> None:
         """Record what ``check_env`` compares against: the run's config and its observation layout."""
         self.run_config = run_config

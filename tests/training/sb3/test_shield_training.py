@@ -143,25 +143,47 @@ SMOKE = [
 ]
 
 
-@pytest.mark.parametrize("n_workers", ["0", "1"])
-def test_a_shielded_run_records_the_filter_and_logs_its_interventions(tmp_path, n_workers):
+@pytest.fixture(scope="module")
+def shielded_run(tmp_path_factory):
+    """A short --shield run whose copies step in the training process and a worker."""
+    out = tmp_path_factory.mktemp("shield") / "run"
+    args = ("--shield", "--shield-penalty", "0.5", "--shield-setting", "margin=0.01", "--n-workers", "1")
+    proc = run_module("training.train", *SMOKE, *args, "--total-timesteps", "256", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+def test_a_shielded_run_records_the_filter_and_logs_its_interventions(shielded_run):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
-    out = tmp_path / "run"
-    args = ("--shield", "--shield-penalty", "0.5", "--shield-setting", "margin=0.01", "--n-workers", n_workers)
-    proc = run_module("training.train", *SMOKE, *args, "--total-timesteps", "128", "--out", str(out))
-    assert proc.returncode == 0, proc.stderr
-    cfg = json.loads((out / "config.json").read_text())
+    cfg = json.loads((shielded_run / "config.json").read_text())
     assert cfg["status"] == "done"
     assert cfg["shield"] == {"penalty": 0.5, "settings": {**vars(ShieldSettings()), "margin": 0.01}}
     assert cfg["args"]["shield"] is True and cfg["args"]["shield_penalty"] == 0.5
-    (events,) = (out / "tb").rglob("events.out.tfevents.*")
+    (events,) = (shielded_run / "tb").rglob("events.out.tfevents.*")
     acc = EventAccumulator(str(events.parent))
     acc.Reload()
     for tag in ("shield/intervention_rate", "shield/mean_change"):
         values = [e.value for e in acc.Scalars(tag)]
-        assert values and all(0.0 <= v for v in values), tag
+        assert len(values) == 2 and all(0.0 <= v for v in values), tag  # 256 timesteps: two rollouts of 2 x 4 x 16
     assert all(v <= 1.0 for v in (e.value for e in acc.Scalars("shield/intervention_rate")))
+
+
+def test_loading_and_compare_know_the_run_was_trained_shielded(shielded_run, tmp_path):
+    from training import load_policy
+
+    env = barswarm_v0.parallel_env(n_bars=4, max_cycles=16, spawn_size=1.5)
+    assert load_policy(shielded_run, env=env).trained_shield == ShieldTraining(0.5, ShieldSettings(margin=0.01))
+    out = tmp_path / "cmp"
+    proc = run_module(
+        "training.compare", "--models", str(shielded_run), "--names", "safe", "--baselines", "idle",
+        "--episodes", "1", "--out", str(out), "--no-progress",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "trained with the safety filter in the loop; evaluated without it: safe" in proc.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["trained_with_shield"] == {"safe": json.loads((shielded_run / "config.json").read_text())["shield"]}
+    assert "intervention_rate" not in (out / "summary.md").read_text()  # evaluated without the filter
 
 
 def test_an_unshielded_run_records_no_filter(tmp_path):
@@ -171,6 +193,13 @@ def test_an_unshielded_run_records_no_filter(tmp_path):
     config = validate(args)
     record = new_run_record(args, config, barswarm_v0.parallel_env(config=config).observation_space("bar_0"))
     assert record["shield"] is None
+    assert load_policy_of_pretrained().trained_shield is None
+
+
+def load_policy_of_pretrained():
+    from training import PRETRAINED_DIR, load_policy
+
+    return load_policy(PRETRAINED_DIR)
 
 
 @pytest.mark.parametrize(
