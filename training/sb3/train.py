@@ -179,6 +179,10 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
         "MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **algo_kwargs(args)
     )
     model.action_space.seed(args.seed)
+    if args.init_from:
+        from .init_from import load_init_weights
+
+        load_init_weights(model, args.init_from)
     record = new_run_record(args, config, venv.observation_space)
     return Segment(model, venv, record, args.total_timesteps, resumed=False)
 

@@ -113,6 +113,12 @@ class TrainArgs:
     dagger_crowd: float = arg(
         DaggerOptions.crowd, "DAgger: spawn_size factor of the crowded copy of every training env (1: none)"
     )
+    init_from: str | None = arg(
+        None,
+        "start RL from the policy weights of this SB3 run (training.sb3.init_from; same --policy and architecture), "
+        "e.g. training/pretrained_set",
+        metavar="RUN",
+    )
     learning_rate: float = arg(3e-4, "Adam learning rate (RL)")
     lr_schedule: str = arg(
         "linear",
@@ -252,6 +258,15 @@ def validate(args: TrainArgs):
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
     check_set_env(args, config)
+    if args.init_from:
+        from .init_from import check_init_from
+        from .setup import set_policy_records
+
+        try:
+            obs_size = run_plan.observation_record(config)["size"]
+            check_init_from(args.init_from, args.policy, set_policy_records(args)["policy"], args.net_arch, obs_size)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
     return config
 
 

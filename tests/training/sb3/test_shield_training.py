@@ -221,3 +221,36 @@ def test_shield_misuse_is_one_line(args, message, tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and "Traceback" not in err
     assert not out.exists()  # validated before anything was written
+
+
+# ----------------------------------------------------------- --init-from (RL on top of an earlier run)
+def test_init_from_starts_from_the_runs_weights(shielded_run, tmp_path):
+    import torch
+
+    from training import load_policy
+    from training.sb3.train import parse_args, prepare, start_fresh
+
+    plan = prepare(*parse_args([*SMOKE, "--init-from", str(shielded_run), "--out", str(tmp_path / "run")]))
+    seg = start_fresh(plan, tmp_path / "run")
+    source = load_policy(shielded_run).model.policy.state_dict()
+    started = seg.model.policy.state_dict()
+    assert set(source) == set(started)
+    assert all(torch.equal(source[k], started[k]) for k in source)
+    seg.venv.close()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--net-arch", "16"], "its --net-arch is [8], this run's [16]"),
+        (["--n-bars", "5"], "its MLP reads observations of size 25, this env gives 32"),
+        (["--policy", "set"], "is not the one of this run"),
+    ],
+)
+def test_init_from_a_run_of_another_architecture_is_refused(shielded_run, tmp_path, capsys, args, message):
+    from training.sb3.train import main
+
+    out = tmp_path / "empty"
+    assert main([*SMOKE, *args, "--init-from", str(shielded_run), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and not out.exists()
