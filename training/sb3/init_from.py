@@ -2,8 +2,9 @@
 
 ``check_init_from`` refuses, before anything is written, a run that is not an SB3 run or whose
 policy is not the one this run builds (``--policy``, and for the set policy its encoder widths,
-pools and pair features); ``load_init_weights`` copies the run's policy parameters (actor,
-critic, log std) into the new model (``load_policy``: nothing is unpickled). The set policy's
+pools and pair features); ``load_init_weights`` copies the run's policy parameters (actor and
+critic) into the new model (``load_policy``: nothing is unpickled); the exploration std starts
+at ``--log-std-init`` (a behaviour-cloned policy's log std was never trained: BC fits the mean). The set policy's
 parameters do not depend on the number of neighbour slots, so a set run trained at other sizes
 starts a run at any size. The optimiser, the normalisation statistics and the seeds start afresh.
 """
@@ -11,6 +12,9 @@ starts a run at any size. The optimiser, the normalisation statistics and the se
 from __future__ import annotations
 
 from pathlib import Path
+
+#: The policy parameter that is not copied: the Gaussian's log std (it starts at ``--log-std-init``).
+EXPLORATION = "log_std"
 
 
 def _source_record(path) -> dict:
@@ -54,6 +58,8 @@ def load_init_weights(model, path: str) -> None:
     from .policy import load_policy
 
     source = load_policy(Path(path)).model.policy.state_dict()
+    source.pop(EXPLORATION, None)
     missing, unexpected = model.policy.load_state_dict(source, strict=False)
+    missing = [k for k in missing if k != EXPLORATION]
     if missing or unexpected:
         raise ValueError(f"--init-from {path}: parameters differ (missing {missing}, unexpected {unexpected})")

@@ -230,12 +230,13 @@ def test_init_from_starts_from_the_runs_weights(shielded_run, tmp_path):
     from training import load_policy
     from training.sb3.train import parse_args, prepare, start_fresh
 
-    plan = prepare(*parse_args([*SMOKE, "--init-from", str(shielded_run), "--out", str(tmp_path / "run")]))
-    seg = start_fresh(plan, tmp_path / "run")
+    argv = [*SMOKE, "--init-from", str(shielded_run), "--log-std-init", "-2.5", "--out", str(tmp_path / "run")]
+    seg = start_fresh(prepare(*parse_args(argv)), tmp_path / "run")
     source = load_policy(shielded_run).model.policy.state_dict()
     started = seg.model.policy.state_dict()
-    assert set(source) == set(started)
-    assert all(torch.equal(source[k], started[k]) for k in source)
+    assert set(source) == set(started) and "log_std" in source
+    assert all(torch.equal(source[k], started[k]) for k in source if k != "log_std")
+    assert torch.equal(started["log_std"], torch.full((3,), -2.5))  # the exploration starts at --log-std-init
     seg.venv.close()
 
 
