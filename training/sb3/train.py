@@ -101,10 +101,24 @@ def _newest_checkpoint(out: Path, args: TrainArgs, saved: dict):
     return latest_checkpoint(out, args.normalize)
 
 
+def validate_run(args: TrainArgs):
+    """``validate``, then ``--init-from`` against the policy this run builds; the env config. ``TrainError``."""
+    config = validate(args)
+    if args.init_from:
+        from .init_from import check_init_from
+
+        try:
+            obs_size = run_plan.observation_record(config)["size"]
+            check_init_from(args.init_from, args.policy, set_policy_records(args)["policy"], args.net_arch, obs_size)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
+    return config
+
+
 TRAINER = run_plan.Trainer(
     prog=PROG,
     error=TrainError,
-    validate=validate,
+    validate=validate_run,
     latest_checkpoint=_newest_checkpoint,
     budget="total_timesteps",
     done_label=lambda steps: f"{steps} timesteps",

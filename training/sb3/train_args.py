@@ -258,15 +258,6 @@ def validate(args: TrainArgs):
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
     check_set_env(args, config)
-    if args.init_from:
-        from .init_from import check_init_from
-        from .setup import set_policy_records
-
-        try:
-            obs_size = run_plan.observation_record(config)["size"]
-            check_init_from(args.init_from, args.policy, set_policy_records(args)["policy"], args.net_arch, obs_size)
-        except ValueError as exc:
-            raise TrainError(str(exc)) from None
     return config
 
 
