@@ -60,6 +60,7 @@ from .setup import (
     observation_record,
     rollout_seed_range,
     set_policy_records,
+    shield_record,
 )
 from .train_args import (  # noqa: F401  (the command line's names, importable from here as before)
     ALGOS,
@@ -100,10 +101,24 @@ def _newest_checkpoint(out: Path, args: TrainArgs, saved: dict):
     return latest_checkpoint(out, args.normalize)
 
 
+def validate_run(args: TrainArgs):
+    """``validate``, then ``--init-from`` against the policy this run builds; the env config. ``TrainError``."""
+    config = validate(args)
+    if args.init_from:
+        from .init_from import check_init_from
+
+        try:
+            obs_size = run_plan.observation_record(config)["size"]
+            check_init_from(args.init_from, args.policy, set_policy_records(args)["policy"], args.net_arch, obs_size)
+        except ValueError as exc:
+            raise TrainError(str(exc)) from None
+    return config
+
+
 TRAINER = run_plan.Trainer(
     prog=PROG,
     error=TrainError,
-    validate=validate,
+    validate=validate_run,
     latest_checkpoint=_newest_checkpoint,
     budget="total_timesteps",
     done_label=lambda steps: f"{steps} timesteps",
@@ -150,6 +165,7 @@ def new_run_record(args: TrainArgs, config, observation_space) -> dict:
         eval_seeds=[args.eval_seed, args.eval_seed + args.eval_episodes - 1],
         observation=observation_record(observation_space, config, args.policy),
         normalize_obs=bool(args.normalize) and args.policy == "mlp",
+        shield=shield_record(args),
         **set_policy_records(args),
     )
 
@@ -177,6 +193,10 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
         "MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **algo_kwargs(args)
     )
     model.action_space.seed(args.seed)
+    if args.init_from:
+        from .init_from import load_init_weights
+
+        load_init_weights(model, args.init_from)
     record = new_run_record(args, config, venv.observation_space)
     return Segment(model, venv, record, args.total_timesteps, resumed=False)
 
@@ -244,9 +264,12 @@ def make_callbacks(args: TrainArgs, config, out: Path, venv):
         name_prefix="model",
         save_vecnormalize=True,
     )
-    return CallbackList(
-        [checkpoints, SwarmEvalCallback(config, out, args.eval_freq, args.eval_episodes, args.eval_seed, verbose=1)]
-    )
+    callbacks = [checkpoints, SwarmEvalCallback(config, out, args.eval_freq, args.eval_episodes, args.eval_seed, 1)]
+    if args.shield:
+        from .callbacks import ShieldStatsCallback
+
+        callbacks.append(ShieldStatsCallback())
+    return CallbackList(callbacks)
 
 
 def end_segment(seg: Segment, seconds: float, status: str) -> dict:
