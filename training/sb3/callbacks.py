@@ -34,6 +34,8 @@ from baselines.evaluation import Entry, aggregate, evaluate
 from baselines.evaluation.episode import SUMMARY
 from baselines.evaluation.writers import append_csv
 
+from ..core.sigint import sigint_deferred
+
 HISTORY_NAME = "eval_history.csv"
 HISTORY_FIELDS = ("timesteps", "wall_time_s", *SUMMARY, "aggregated_fraction")
 
@@ -141,8 +143,9 @@ class StatsCheckpointCallback(CheckpointCallback):
     def _on_step(self) -> bool:
         from .files import save_normalizer
 
-        result = super()._on_step()
-        normalizer = self.model.get_vec_normalize_env()
-        if self.n_calls % self.save_freq == 0 and self.save_vecnormalize and normalizer is not None:
-            save_normalizer(normalizer, Path(self._checkpoint_path("vecnormalize_", extension="json")))
+        with sigint_deferred():  # a Ctrl-C during the write is raised after it, as KeyboardInterrupt
+            result = super()._on_step()
+            normalizer = self.model.get_vec_normalize_env()
+            if self.n_calls % self.save_freq == 0 and self.save_vecnormalize and normalizer is not None:
+                save_normalizer(normalizer, Path(self._checkpoint_path("vecnormalize_", extension="json")))
         return result

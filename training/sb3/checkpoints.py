@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..core.sigint import sigint_deferred
 from .setup import algo_kwargs
 from .train_args import TrainArgs, TrainError
 
@@ -33,9 +34,10 @@ def save_interrupt_checkpoint(model, out: Path, normalize: bool) -> Path:
     directory = out / CHECKPOINT_DIR
     directory.mkdir(parents=True, exist_ok=True)
     path = directory / f"model_{model.num_timesteps}_steps.zip"
-    model.save(path)
-    if normalize:
-        save_statistics(model, path, out)
+    with sigint_deferred():
+        model.save(path)
+        if normalize:
+            save_statistics(model, path, out)
     return path
 
 

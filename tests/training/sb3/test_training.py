@@ -644,9 +644,8 @@ def test_sigint_leaves_a_checkpoint_that_resume_continues(tmp_path, n_workers, i
     cmd += ["--n-workers", str(n_workers), "--out", str(run)]
     proc = interruptible(cmd)
     deadline = time.monotonic() + HANG_TIMEOUT
-    while time.monotonic() < deadline and not list((run / "tb").rglob("events.out.tfevents.*")):
-        time.sleep(0.5)  # wait until learning has started
-    time.sleep(2.0)
+    while time.monotonic() < deadline and not list((run / "checkpoints").glob("model_*_steps.zip")):
+        time.sleep(0.05)  # until the first periodic checkpoint is being written: Ctrl-C lands during the write
     if n_workers:
         os.killpg(proc.pid, signal.SIGINT)
     else:
