@@ -15,7 +15,8 @@ Penetration is ``2 * bar_radius`` minus the exact segment distance of two bars
 
 ``largest_accepted(**kw)`` raises every actuator (force and torque, bars and robots)
 to the largest value the config accepts (forces to their bound, torques to the largest
-float). ``tests/barswarm_env/test_physics_guarantees.py`` runs a few of these; this script sweeps more seeds and prints JSON:
+float). ``tests/barswarm_env/test_physics_guarantees.py`` runs a few of these; this script sweeps
+more seeds and prints JSON:
 
     python -m benchmarks.contact_drives --seeds 40 --crowd-sizes 100 300
 """

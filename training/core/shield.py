@@ -56,9 +56,7 @@ def parse_settings(items: list[str]) -> ShieldSettings:
     for item in items:
         key, sep, text = item.partition("=")
         if not sep or key not in names:
-            raise ValueError(
-                f"--shield-setting {item!r} is invalid: give KEY=VALUE with KEY one of {', '.join(names)}"
-            )
+            raise ValueError(f"--shield-setting {item!r} is invalid: give KEY=VALUE with KEY one of {', '.join(names)}")
         try:
             values[key] = int(text) if key == "qp_constraints" else float(text)
         except ValueError:
@@ -98,3 +96,25 @@ def rollout_stats(agent_steps: float, interventions: float, change_sum: float) -
     if agent_steps <= 0:
         return dict.fromkeys(STAT_NAMES, math.nan)
     return {"intervention_rate": float(interventions / agent_steps), "mean_change": float(change_sum / agent_steps)}
+
+
+def penalty_arg():
+    """The trainers' ``--shield-penalty`` field (None: not given, so that it can be refused without --shield)."""
+    from .args_cli import arg
+
+    return arg(
+        None,
+        f"with --shield: reward term -W * shield_change per agent-step (0: none; default {ShieldTraining.penalty})",
+        metavar="W",
+    )
+
+
+def setting_arg():
+    """The trainers' repeatable ``--shield-setting KEY=VALUE`` field (a ``ShieldSettings`` field each)."""
+    from .args_cli import arg
+
+    return arg(
+        factory=list,
+        help="with --shield: a baselines.safety.ShieldSettings field as KEY=VALUE (repeatable), e.g. margin=0.01",
+        metavar="KEY=VALUE",
+    )

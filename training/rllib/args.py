@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
-from ..core.shield import ShieldTraining, shield_training
+from ..core.shield import ShieldTraining, penalty_arg, setting_arg, shield_training
 
 PROG = "barswarm-rllib"
 DESCRIPTION = "Scale-out training on Ray RLlib: one PPO policy shared by every bar"
@@ -43,16 +43,8 @@ class RLlibArgs:
         "safety filter in the loop (baselines.safety.ShieldedEnv in every env runner): the physics runs the "
         "filtered action, the learner keeps its own",
     )
-    shield_penalty: float | None = arg(
-        None,
-        f"with --shield: reward term -W * shield_change per agent-step (0: none; default {ShieldTraining.penalty})",
-        metavar="W",
-    )
-    shield_setting: list[str] = arg(
-        factory=list,
-        help="with --shield: a baselines.safety.ShieldSettings field as KEY=VALUE (repeatable), e.g. margin=0.01",
-        metavar="KEY=VALUE",
-    )
+    shield_penalty: float | None = penalty_arg()
+    shield_setting: list[str] = setting_arg()
     seed: int = arg(
         0,
         "seed of torch/numpy and of the training episodes (env seeds from (seed + 1) * 1e6, as in "

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
 from ..core.seeds import TRAIN_SEED_BLOCK
-from ..core.shield import ShieldTraining, shield_training
+from ..core.shield import ShieldTraining, penalty_arg, setting_arg, shield_training
 from .dagger import DaggerOptions, check_seed_span
 from .policy import POLICY_KINDS
 
@@ -61,17 +61,8 @@ class TrainArgs:
         "safety filter in the loop (baselines.safety, training.core.shield): the physics runs the filtered action, "
         "the learner keeps its own; needs --vec-env native, without --sizes",
     )
-    shield_penalty: float | None = arg(
-        None,
-        f"with --shield: reward term -W * shield_change per agent-step (0: none; default "
-        f"{ShieldTraining.penalty})",
-        metavar="W",
-    )
-    shield_setting: list[str] = arg(
-        factory=list,
-        help="with --shield: a baselines.safety.ShieldSettings field as KEY=VALUE (repeatable), e.g. margin=0.01",
-        metavar="KEY=VALUE",
-    )
+    shield_penalty: float | None = penalty_arg()
+    shield_setting: list[str] = setting_arg()
     n_envs: int = arg(8, "env copies batched in one VecEnv (each gives n_bars parameter-shared slots)")
     n_workers: int = arg(
         0, "native VecEnv: worker processes stepping copies beside the training process (0: none; 1 on 2 cores)"

@@ -239,6 +239,9 @@ def test_compare_refuses_the_rllib_training_seeds(rllib_run, tmp_path, capsys):
         (["--env", "n_barz=3"], "unknown config field 'n_barz'; did you mean 'n_bars'?"),
         (["--env", "max_cycles"], "expected KEY=VALUE"),
         (["--minibatch-size", "5000"], "--minibatch-size=5000 is invalid"),
+        (["--shield-penalty", "1"], "--shield-penalty=1.0 needs --shield"),
+        (["--shield", "--shield-penalty", "-2"], "--shield-penalty=-2.0 is invalid: must be >= 0"),
+        (["--shield", "--shield-setting", "margin=-1"], "ShieldSettings.margin=-1.0 is invalid"),
     ],
 )
 def test_cli_misuse_is_one_line_without_starting_ray(args, message, tmp_path):

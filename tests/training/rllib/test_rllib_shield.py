@@ -7,8 +7,6 @@ stepped with its output; the penalty recomputed by hand from the infos.
 import csv
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,7 +18,6 @@ ray = require("ray")
 from barswarm_env import barswarm_v0  # noqa: E402
 from baselines.policies import make_policy  # noqa: E402
 from baselines.safety import SafetyFilter, ShieldedEnv, ShieldSettings  # noqa: E402
-from tests.support.hang import HANG_TIMEOUT  # noqa: E402
 from training.core.shield import ShieldTraining  # noqa: E402
 from training.rllib import train as rllib_train  # noqa: E402
 from training.rllib.algorithm import env_config  # noqa: E402
@@ -85,25 +82,3 @@ def test_a_shielded_iteration_writes_the_record_and_the_interventions(tmp_path):
         (row,) = list(csv.DictReader(fh))
     rate, change = float(row["shield_intervention_rate"]), float(row["shield_mean_change"])
     assert 0.0 <= rate <= 1.0 and change >= 0.0 and math.isfinite(rate) and math.isfinite(change)
-
-
-@pytest.mark.parametrize(
-    ("args", "message"),
-    [
-        (["--shield-penalty", "1"], "--shield-penalty=1.0 needs --shield"),
-        (["--shield", "--shield-penalty", "-2"], "--shield-penalty=-2.0 is invalid: must be >= 0"),
-        (["--shield", "--shield-setting", "margin=-1"], "ShieldSettings.margin=-1.0 is invalid"),
-    ],
-)
-def test_shield_misuse_is_one_line_without_starting_ray(args, message, tmp_path):
-    out = tmp_path / "never"
-    proc = subprocess.run(
-        [sys.executable, "-m", "training.rllib_train", *args, "--out", str(out)],
-        capture_output=True,
-        text=True,
-        timeout=HANG_TIMEOUT,
-    )
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("barswarm-rllib: error: ") and message in lines[0], proc.stderr
-    assert not out.exists()
