@@ -6,6 +6,7 @@ path (what a release that breaks at import looks like: torch_geometric on torch 
 """
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -50,7 +51,13 @@ def test_a_broken_benchmarl_leaves_every_other_module_collected(tmp_path):
     out = result.stdout
     assert result.returncode == 0, out + result.stderr
     stand_ins = [line for line in out.splitlines() if line.endswith("::import benchmarl")]
-    assert stand_ins == ["tests/training/benchmarl/test_benchmarl.py::import benchmarl"]
+    # one stand-in per test module that requires benchmarl, and none for the others
+    needing = sorted(
+        path.relative_to(ROOT).as_posix()
+        for path in (ROOT / "tests").rglob("test_*.py")
+        if re.search(r'^\w.*require\("benchmarl"\)', path.read_text(), re.M)  # a module-level require
+    )
+    assert len(needing) >= 2 and sorted(line.split("::")[0] for line in stand_ins) == needing
     assert "error" not in out.splitlines()[-1]
     assert "tests/barswarm_env/test_geometry.py::" in out and "tests/training/sb3/test_training.py::" in out
 
