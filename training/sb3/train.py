@@ -19,6 +19,9 @@ field; the command line is generated from them, ``--help`` lists them). A run di
 * ``bc.json`` with ``--bc-warmstart``: the behaviour-cloning losses.
 * ``dagger.json`` with ``--dagger-rounds``: the DAgger settings, per-round dataset sizes and losses.
 
+``--bc-weight W_BC`` adds a behaviour-cloning term to PPO's loss (``training.sb3.bc_ppo.BCPPO``:
+W_BC x the MSE to the expert's action on the rollout's observations; TensorBoard ``train/bc_loss``).
+
 ``--policy set`` trains the permutation-invariant set policy (``training.sb3.set_policy``; its
 observations are not normalised, only its rewards) and ``--sizes`` trains it over several
 swarm sizes at once (``training.sb3.mixed_sizes``); both are built in ``training.sb3.setup``.
@@ -145,10 +148,23 @@ class Segment:
     rollout_range: list[int] | None = None
 
 
-def _algo_class(name: str):
+def _algo_class(args: TrainArgs):
+    """SB3's PPO or SAC; with --bc-weight > 0, ``training.sb3.bc_ppo.BCPPO`` (PPO with the BC term)."""
     from stable_baselines3 import PPO, SAC
 
-    return {"ppo": PPO, "sac": SAC}[name]
+    if args.algo == "ppo" and args.bc_weight:
+        from .bc_ppo import BCPPO
+
+        return BCPPO
+    return {"ppo": PPO, "sac": SAC}[args.algo]
+
+
+def attach_bc(model, args: TrainArgs, config) -> None:
+    """--bc-weight > 0: the expert that labels the rollouts (rebuilt from the config, never saved)."""
+    if args.algo == "ppo" and args.bc_weight:
+        from .bc_ppo import ExpertLabeller
+
+        model.set_bc(args.bc_weight, ExpertLabeller(config))
 
 
 def new_run_record(args: TrainArgs, config, observation_space) -> dict:
@@ -189,9 +205,8 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
     # Seed torch/numpy here, not through the model's ``seed``: SB3 would also call venv.seed(seed),
     # which would move the training episodes onto small (held-out) env seeds.
     set_random_seed(args.seed)
-    model = _algo_class(args.algo)(
-        "MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **algo_kwargs(args)
-    )
+    model = _algo_class(args)("MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **algo_kwargs(args))
+    attach_bc(model, args, config)
     model.action_space.seed(args.seed)
     if args.init_from:
         from .init_from import load_init_weights
@@ -235,7 +250,8 @@ def start_resumed(plan: Plan, out: Path) -> Segment:
     if args.normalize:
         venv = load_statistics(plan.checkpoint, out, venv)
     set_random_seed(args.seed + steps)
-    model = load_checkpoint(_algo_class(args.algo), args, plan.checkpoint, venv, out)
+    model = load_checkpoint(_algo_class(args), args, plan.checkpoint, venv, out)
+    attach_bc(model, args, config)
     model.action_space.seed(args.seed + steps)
     plan.saved.setdefault("segments", [])
     print(f"resuming {out} from {plan.checkpoint.name} ({model.num_timesteps} timesteps)")

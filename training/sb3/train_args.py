@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
 from ..core.seeds import TRAIN_SEED_BLOCK
-from ..core.shield import ShieldTraining, penalty_arg, setting_arg, shield_training
+from ..core.shield import ShieldTraining, penalty_arg, penalty_kind_arg, setting_arg, shield_training
 from .dagger import DaggerOptions, check_seed_span
 from .policy import POLICY_KINDS
 
@@ -62,6 +62,7 @@ class TrainArgs:
         "the learner keeps its own; needs --vec-env native, without --sizes",
     )
     shield_penalty: float | None = penalty_arg()
+    shield_penalty_kind: str | None = penalty_kind_arg()
     shield_setting: list[str] = setting_arg()
     n_envs: int = arg(8, "env copies batched in one VecEnv (each gives n_bars parameter-shared slots)")
     n_workers: int = arg(
@@ -109,6 +110,12 @@ class TrainArgs:
         "start RL from the policy weights of this SB3 run (training.sb3.init_from; same --policy and architecture), "
         "e.g. training/pretrained_set",
         metavar="RUN",
+    )
+    bc_weight: float = arg(
+        0.0,
+        "PPO: W_BC of a behaviour-cloning term in the loss, W_BC x the MSE between the policy's mean action and the "
+        "expert's on the rollout's observations, labelled on the fly (training.sb3.bc_ppo); needs the env's own "
+        "observations (--policy set, or --no-normalize); 0: plain PPO",
     )
     learning_rate: float = arg(3e-4, "Adam learning rate (RL)")
     lr_schedule: str = arg(
@@ -245,6 +252,7 @@ def validate(args: TrainArgs):
         raise TrainError("--bc-warmstart=1 is invalid: need >= 2 episodes (one is held out for validation)")
     check_dagger(args)
     check_shield(args)
+    check_bc_weight(args)
     if args.eval_seed + args.eval_episodes > TRAIN_SEED_BLOCK // 2:
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
@@ -343,7 +351,7 @@ def check_set_and_sizes(args: TrainArgs) -> None:
 def shield_options(args: TrainArgs) -> ShieldTraining | None:
     """--shield, --shield-penalty and --shield-setting as a ``ShieldTraining`` (None without --shield)."""
     try:
-        return shield_training(args.shield, args.shield_penalty, args.shield_setting)
+        return shield_training(args.shield, args.shield_penalty, args.shield_setting, args.shield_penalty_kind)
     except (TypeError, ValueError) as exc:
         raise TrainError(str(exc)) from None
 
@@ -356,6 +364,21 @@ def check_shield(args: TrainArgs) -> None:
         raise TrainError(f"--shield needs --vec-env native (the filter runs in its copies), not {args.vec_env!r}")
     if args.sizes:
         raise TrainError(f"--shield is not supported with --sizes {' '.join(map(str, args.sizes))}: train one size")
+
+
+def check_bc_weight(args: TrainArgs) -> None:
+    """--bc-weight: >= 0, PPO only, on the env's own observations (the expert labels them on the fly)."""
+    if args.bc_weight < 0:
+        raise TrainError(f"--bc-weight={args.bc_weight} is invalid: must be >= 0 (0: plain PPO)")
+    if not args.bc_weight:
+        return
+    if args.algo != "ppo":
+        raise TrainError(f"--bc-weight={args.bc_weight} needs --algo ppo (a term of PPO's loss), not {args.algo!r}")
+    if args.normalize and args.policy == "mlp":
+        raise TrainError(
+            f"--bc-weight={args.bc_weight} needs the env's own observations: --policy set, or --no-normalize "
+            "(the expert cannot label VecNormalize's normalised observations)"
+        )
 
 
 def dagger_options(args: TrainArgs) -> DaggerOptions:

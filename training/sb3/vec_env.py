@@ -38,7 +38,8 @@ The safety filter in the loop (``shield=ShieldTraining(...)``, ``training.core.s
 each copy's actions are filtered where that copy steps (``copy_group``, in the training process or
 in a worker), from the observations it last returned; the physics runs the filtered action, while
 SB3 keeps the policy's own. Every slot's info then has ``shield_intervened``, ``shield_change`` and
-``shield_fallback`` of the step, its reward is the env's minus ``penalty * shield_change`` (the
+``shield_fallback`` of the step, its reward is the env's minus ``penalty * shield_change`` (or
+``penalty * shield_intervened`` with ``penalty_kind="count"``; the
 ``episode`` infos keep the env's own return, as with ``ActionCost``), and ``shield_counts`` adds
 up agent-steps, interventions and changes until ``pop_shield_stats`` reads them (per rollout).
 
@@ -226,7 +227,8 @@ class BarSwarmVecEnv(VecEnv):
         for info, (hit, size, fallback) in zip(infos, columns):
             info.update(shield_intervened=hit, shield_change=size, shield_fallback=fallback)
         if self.shield.penalty:
-            rewards = (rewards - self.shield.penalty * np.where(live, change, 0.0)).astype(np.float32)
+            paid = self.shield.paid(change, intervened)
+            rewards = (rewards - self.shield.penalty * np.where(live, paid, 0.0)).astype(np.float32)
         return rewards
 
     def pop_shield_stats(self) -> dict[str, float]:

@@ -255,3 +255,60 @@ def test_init_from_a_run_of_another_architecture_is_refused(shielded_run, tmp_pa
     assert main([*SMOKE, *args, "--init-from", str(shielded_run), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert message in err and "\n" not in err and not out.exists()
+
+
+# ----------------------------------------------------------- --shield-penalty-kind count
+def test_the_count_penalty_pays_w_per_intervention():
+    """Oracle: the same copies with no penalty give the env's rewards; the count kind subtracts W per changed step."""
+    counted = ShieldTraining(PENALTY, ShieldSettings(margin=0.01), penalty_kind="count")
+    free = ShieldTraining(0.0, ShieldSettings(margin=0.01))
+    venvs = [BarSwarmVecEnv(n_envs=2, seed=5, shield=s, **CROWD) for s in (counted, free)]
+    refs = [barswarm_v0.parallel_env(**CROWD) for _ in range(2)]
+    try:
+        obs = [v.reset() for v in venvs]
+        np.testing.assert_array_equal(obs[0], obs[1])
+        interventions = 0
+        for _ in range(CROWD["max_cycles"] - 1):
+            proposed = charge_actions(refs, obs[0], CROWD["n_bars"])
+            (obs_c, rew_c, _, info_c), (obs_f, rew_f, _, info_f) = (v.step(proposed) for v in venvs)
+            np.testing.assert_array_equal(obs_c, obs_f)  # the penalty does not touch the physics
+            hit = np.array([i["shield_intervened"] for i in info_c], dtype=float)
+            assert hit.tolist() == [float(i["shield_intervened"]) for i in info_f]
+            np.testing.assert_allclose(rew_c, rew_f - PENALTY * hit, rtol=1e-6, atol=1e-6)
+            interventions += int(hit.sum())
+            obs = [obs_c, obs_f]
+        assert interventions > 0  # charge makes the filter act: the rewards above differed somewhere
+    finally:
+        for v in venvs:
+            v.close()
+
+
+def test_the_penalty_kind_is_recorded_and_read_back():
+    from training.core.shield import from_record, shield_training
+
+    counted = shield_training(True, 2.0, ["margin=0.01"], "count")
+    assert counted == ShieldTraining(2.0, ShieldSettings(margin=0.01), "count")
+    assert counted.record()["penalty_kind"] == "count"
+    assert from_record({"shield": counted.record()}) == counted
+    assert "penalty_kind" not in ShieldTraining().record()  # size-penalty records keep their format
+    assert from_record({"shield": ShieldTraining(0.5).record()}).penalty_kind == "size"
+    assert shield_training(True, None, [], None) == ShieldTraining()
+    with pytest.raises(ValueError, match=r"ShieldTraining.penalty_kind='often' is invalid: choose from size, count"):
+        ShieldTraining(penalty_kind="often")
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--shield-penalty-kind", "count"], "--shield-penalty-kind=count needs --shield"),
+        (["--shield", "--shield-penalty-kind", "often"], "--shield-penalty-kind='often' is invalid: choose from"),
+    ],
+)
+def test_penalty_kind_misuse_is_one_line(args, message, tmp_path, capsys):
+    from training.sb3.train import main
+
+    out = tmp_path / "empty"
+    assert main([*args, "--out", str(out), "--no-progress-bar"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err and "Traceback" not in err
+    assert not out.exists()
