@@ -379,6 +379,11 @@ def check_bc_weight(args: TrainArgs) -> None:
             f"--bc-weight={args.bc_weight} needs the env's own observations: --policy set, or --no-normalize "
             "(the expert cannot label VecNormalize's normalised observations)"
         )
+    if args.sizes:
+        raise TrainError(
+            f"--bc-weight={args.bc_weight} is not supported with --sizes {' '.join(map(str, args.sizes))}: "
+            "its expert labels one size's observations; train one size"
+        )
 
 
 def dagger_options(args: TrainArgs) -> DaggerOptions:

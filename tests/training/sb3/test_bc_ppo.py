@@ -132,6 +132,7 @@ def test_a_bc_run_logs_its_term_records_its_weight_and_loads(tmp_path):
         (["--bc-weight", "-1"], "--bc-weight=-1.0 is invalid: must be >= 0"),
         (["--bc-weight", "1", "--algo", "sac"], "--bc-weight=1.0 needs --algo ppo"),
         (["--bc-weight", "1"], "--bc-weight=1.0 needs the env's own observations: --policy set, or --no-normalize"),
+        (["--bc-weight", "1", "--policy", "set", "--sizes", "3", "5"], "--bc-weight=1.0 is not supported with --sizes"),
     ],
 )
 def test_bc_weight_misuse_is_one_line(args, message, tmp_path, capsys):
