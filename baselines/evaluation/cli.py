@@ -41,6 +41,7 @@ from .options import (
 from .out_dirs import results_dir
 from .rollout import Episode, EpisodeError, evaluate, named_entry
 from .sizes import plan_sizes, write_sweep
+from .workers import check_workers
 from .writers import episode_logger, metric_table, size_table, write_outputs, write_summary
 
 #: Policies of a size sweep when ``--policies`` is left at the evaluation's default.
@@ -80,6 +81,7 @@ def run_setting(args) -> int:
     try:
         policies = parse_policies(args.policies, args.shield)
         check_run_options(args)
+        check_workers(args.workers)
         if args.gif and not args.out:
             raise ValueError("--gif needs --out DIR (the animation is written there)")
         probe = barswarm_v0.parallel_env(**env_kwargs(args))
@@ -95,7 +97,7 @@ def run_setting(args) -> int:
     seeds = range(args.seed, args.seed + args.episodes)
     plan = [(config, [named_entry(name) for name in policies])]
     try:
-        episodes = evaluate(plan, seeds, not args.no_progress, log, gif_policy)
+        episodes = evaluate(plan, seeds, not args.no_progress, log, gif_policy, workers=args.workers)
     except EpisodeError as exc:
         done = len(exc.episodes)
         where = "; no episode finished" if not done else ""
@@ -110,7 +112,8 @@ def run_setting(args) -> int:
     )
     print(metric_table([e.row for e in episodes]))
     if args.out:
-        written = write_outputs(episodes, args.out, {"env": config.to_dict()}, "comparison.png", fig1_config=config)
+        meta = {"env": config.to_dict()}
+        written = write_outputs(episodes, args.out, meta, "comparison.png", fig1_config=config, workers=args.workers)
         if gif_policy:
             written.append(write_gif(episodes[0].record.frames, args.out / f"episode_{gif_policy}.gif", GIF_FPS))
         print("wrote " + ", ".join(str(p) for p in written))
@@ -123,6 +126,7 @@ def run_sizes(args) -> int:
     try:
         overrides = env_kwargs(args)  # --scenario (and --env scenario=...) is kept: the sweep scales that scenario
         sizes = check_run_options(args)
+        check_workers(args.workers)
         if args.n_bars is not None or "n_bars" in overrides:
             raise ValueError("--n-bars and --sizes are exclusive (so is --env n_bars=...): --sizes sets the bar count")
         default = args.policies == ",".join(DEFAULT_POLICIES)
@@ -138,7 +142,8 @@ def run_sizes(args) -> int:
     meta["env"] = {config.n_bars: config.to_dict() for config, _ in plan}
     log = _open_log(args.out)
     try:
-        rows = [e.row for e in evaluate(plan, seeds, not args.no_progress, log, keep_records=False)]
+        episodes = evaluate(plan, seeds, not args.no_progress, log, keep_records=False, workers=args.workers)
+        rows = [e.row for e in episodes]
     except EpisodeError as exc:
         if args.out:
             write_sweep([e.row for e in exc.episodes], args.out, {**meta, "complete": False, "error": str(exc)})
@@ -157,6 +162,7 @@ def _check_field(args):
     field, values = parse_sweep(args.sweep)
     policies = parse_policies(args.policies)
     sizes = check_run_options(args)
+    check_workers(args.workers)
     if args.gif:
         raise ValueError("--gif and --sweep are exclusive: a sweep writes no animation")
     if field in parse_env_overrides(args.env):
@@ -192,7 +198,8 @@ def run_field(args) -> int:
 
     plan = [item for _, p in planned for item in p]
     try:
-        rows = [e.row for e in evaluate(plan, seeds, not args.no_progress, log, keep_records=False)]
+        episodes = evaluate(plan, seeds, not args.no_progress, log, keep_records=False, workers=args.workers)
+        rows = [e.row for e in episodes]
     except EpisodeError as exc:
         done = tag_rows(field, planned, seeds, [e.row for e in exc.episodes])
         if args.out:

@@ -64,6 +64,8 @@ RESULT_FILES = (
 )
 #: Frames per second of the ``--gif`` animation.
 GIF_FPS = 20
+#: Worker processes of ``barswarm-eval`` (``--workers``): each policy's episodes, and each figure, in one of them.
+DEFAULT_WORKERS = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -88,6 +90,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--shield",
         action="store_true",
         help=f"every policy wears the safety filter (named <policy>{SHIELD_SUFFIX}; docs/safety-filter.md)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=DEFAULT_WORKERS,
+        help="processes running the policies' episodes and drawing the figures; the results do not depend on it"
+        " (default: %(default)s)",
     )
     add_run_options(p, episodes=5, out_required=False)
     return p

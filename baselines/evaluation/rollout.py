@@ -8,6 +8,8 @@ episode is an ``Episode``: its metric record (``metrics.episode_row``) and, unle
 
 ``log(episode)`` is called as each episode ends; if one fails, ``EpisodeError``
 carries the episodes that finished before it, so a command can still write them.
+With ``workers`` > 1 each entry's episodes run in a forked worker process
+(``workers.in_order``): the same episodes in the same order, logged as each entry ends.
 """
 
 from __future__ import annotations
@@ -15,11 +17,13 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 
 from barswarm_env import barswarm_v0
 
 from .episode import EpisodeRecord, run_episode
 from .metrics import episode_row
+from .workers import can_fork, check_workers, in_order
 
 #: Frames of an animated episode: one every RENDER_EVERY steps.
 RENDER_EVERY = 5
@@ -62,11 +66,47 @@ class Episode:
 
 
 class EpisodeError(RuntimeError):
-    """An episode failed; ``episodes`` holds those that finished before it."""
+    """An episode failed (``message`` says which and why); ``episodes`` holds those that finished before it."""
 
-    def __init__(self, policy: str, seed: int, cause: Exception, episodes: list[Episode]):
-        super().__init__(f"episode of policy {policy!r} from seed {seed} failed: {type(cause).__name__}: {cause}")
+    def __init__(self, message: str, episodes: list[Episode]):
+        super().__init__(message)
         self.episodes = episodes
+
+
+def failure_message(policy: str, seed: int, cause: Exception) -> str:
+    """The one line saying which episode failed and why."""
+    return f"episode of policy {policy!r} from seed {seed} failed: {type(cause).__name__}: {cause}"
+
+
+@dataclass
+class EntryRun:
+    """One entry's episodes on one config, as ``run_entry`` returns them; ``error``: the failure's message."""
+
+    episodes: list[Episode]
+    error: str | None = None
+
+
+def run_entry(config, entry: Entry, seeds, render: bool, keep_records: bool, report: Callable | None = None):
+    """``entry``'s episodes from every seed on one fresh env of ``config`` (``render``: frames of the first).
+
+    ``report(episode)`` is called as each episode ends. Stops at the first failing episode (``EntryRun.error``).
+    """
+    env = barswarm_v0.parallel_env(config=config, render_mode="rgb_array" if render else None)
+    done: list[Episode] = []
+    try:
+        for k, seed in enumerate(seeds):
+            try:
+                policy = entry.build(env, seed)
+                record = run_episode(env, policy, seed, render_every=RENDER_EVERY if render and k == 0 else 0)
+                episode = Episode(episode_row(record, env, entry.name, policy), record if keep_records else None)
+            except Exception as exc:
+                return EntryRun(done, failure_message(entry.name, seed, exc))
+            done.append(episode)
+            if report is not None:
+                report(episode)
+    finally:
+        env.close()
+    return EntryRun(done)
 
 
 def evaluate(
@@ -76,39 +116,49 @@ def evaluate(
     log: Callable | None = None,
     gif_policy: str | None = None,
     keep_records: bool = True,
+    workers: int = 1,
 ) -> list[Episode]:
     """Episodes of every ``(config, entries)`` of ``plan`` from every seed, in plan, entry, seed order.
 
-    ``gif_policy``: that entry's first episode keeps rendered frames (``record.frames``).
+    ``gif_policy``: that entry's first episode keeps rendered frames (``record.frames``). ``log(episode)``
+    is called as each episode ends. ``workers`` > 1: the entries run in that many forked processes
+    (``workers.in_order``), each entry's episodes in one of them: the episodes are the serial run's, in
+    the same order, and ``log`` sees each entry's episodes when the entry has ended.
     """
     seeds = [int(s) for s in seeds]
-    total = sum(len(entries) for _, entries in plan) * len(seeds)
-    bar = _progress(total, progress)
+    entries = [(config, entry) for config, group in plan for entry in group]
+    total = len(entries) * len(seeds)
+    forked = min(check_workers(workers), len(entries)) > 1 and can_fork()
+    bar = None if forked else _progress(total, progress)  # forked: the bar's thread starts after the fork
     done: list[Episode] = []
-    for config, entries in plan:
-        for entry in entries:
-            render = entry.name == gif_policy
-            env = barswarm_v0.parallel_env(config=config, render_mode="rgb_array" if render else None)
-            for k, seed in enumerate(seeds):
-                if bar is not None:
-                    bar.set_postfix(n_bars=config.n_bars, policy=entry.name)
-                try:
-                    policy = entry.build(env, seed)
-                    record = run_episode(env, policy, seed, render_every=RENDER_EVERY if render and k == 0 else 0)
-                    episode = Episode(episode_row(record, env, entry.name, policy), record if keep_records else None)
-                except Exception as exc:
-                    env.close()
-                    if bar is not None:
-                        bar.close()
-                    raise EpisodeError(entry.name, seed, exc, done) from exc
-                done.append(episode)
-                if log is not None:
-                    log(episode)
-                if bar is not None:
-                    bar.update()
-            env.close()
-    if bar is not None:
-        bar.close()
+
+    def report(episode: Episode) -> None:
+        done.append(episode)
+        if log is not None:
+            log(episode)
+        if bar is not None:
+            bar.set_postfix(n_bars=episode.row["n_bars"], policy=episode.row["policy"])
+            bar.update()
+
+    inline = None if forked else report  # serial: each episode reported as it ends
+    jobs = [
+        partial(run_entry, config, entry, seeds, entry.name == gif_policy, keep_records, inline)
+        for config, entry in entries
+    ]
+    results = in_order(jobs, workers if forked else 1)
+    try:
+        for run in results:
+            if forked:
+                if bar is None:
+                    bar = _progress(total, progress)
+                for episode in run.episodes:
+                    report(episode)
+            if run.error is not None:
+                raise EpisodeError(run.error, done)
+    finally:
+        results.close()
+        if bar is not None:
+            bar.close()
     return done
 
 

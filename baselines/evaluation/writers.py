@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from functools import partial
 from pathlib import Path
 
 from .aggregate import aggregate
@@ -158,27 +159,30 @@ def write_summary(out: Path, rows, meta: dict, error: str | None = None) -> list
     return [*written, out / "summary.md"]
 
 
-def write_outputs(episodes, out: Path, meta: dict, over_time: str, fig1_config=None) -> list[Path]:
+def write_outputs(episodes, out: Path, meta: dict, over_time: str, fig1_config=None, workers: int = 1) -> list[Path]:
     """The files of one setting's ``episodes`` (``rollout.Episode``, records kept) in ``out``.
 
     ``write_summary`` (with ``meta``), the metrics over an episode (``plots.plot_over_time``, a
     line per policy) as ``out / over_time`` and, with ``fig1_config`` (the episodes' config), a
     Fig. 1 plot of each policy's first episode, ``fig1_<policy>.png``. ``barswarm-eval`` and
-    ``training.compare`` both write through it.
+    ``training.compare`` both write through it. ``workers`` > 1: the figures are drawn in that many
+    forked processes (``workers.in_order``), the same files.
     """
     from barswarm_env.metrics import cohesion_bound
 
     from .plots import plot_episode, plot_over_time
     from .rollout import by_policy
+    from .workers import in_order
 
     written = write_summary(out, [e.row for e in episodes], meta)
     records = {name: [e.record for e in eps] for name, eps in by_policy(episodes).items()}
+    figures = []
     if fig1_config is not None:
         config = fig1_config
         bound = cohesion_bound(config.n_bars, config)
         for name, recs in records.items():
             title = f"{name}, {config.n_bars} bars ({config.embodiment}), seed {recs[0].seed}"
             path = out / f"fig1_{name}.png"
-            written.append(plot_episode(recs[0], bound, title, path, 2.0 * config.half_lengths))
-    written.append(plot_over_time(records, out / over_time))
-    return written
+            figures.append(partial(plot_episode, recs[0], bound, title, path, 2.0 * config.half_lengths))
+    figures.append(partial(plot_over_time, records, out / over_time))
+    return [*written, *in_order(figures, workers)]
