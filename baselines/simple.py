@@ -20,15 +20,22 @@ from .swarm_law import ExpertSettings, carry_out, saturation_scale
 
 
 class RandomPolicy:
-    """Uniform random actions from each agent's action space, seeded."""
+    """Uniform random actions from the agents' action space, seeded.
+
+    One draw of (agents, action size) per call: the numbers, in the agents' order, that one draw per
+    agent gives (numpy's generator fills the array row after row).
+    """
 
     def __init__(self, env, seed: int | None = None):
         self.env = env
         self.rng = np.random.default_rng(seed)
 
     def __call__(self, observations: dict) -> dict:
-        space = self.env.action_space(next(iter(observations))) if observations else None
-        return {a: self.rng.uniform(space.low, space.high).astype(np.float32) for a in observations}
+        if not observations:
+            return {}
+        space = self.env.action_space(next(iter(observations)))
+        draws = self.rng.uniform(space.low, space.high, size=(len(observations), *space.shape))
+        return dict(zip(observations, draws.astype(np.float32)))
 
 
 class IdlePolicy:
@@ -38,7 +45,10 @@ class IdlePolicy:
         self.env = env
 
     def __call__(self, observations: dict) -> dict:
-        return {a: np.zeros(self.env.action_space(a).shape, dtype=np.float32) for a in observations}
+        if not observations:
+            return {}
+        shape = self.env.action_space(next(iter(observations))).shape
+        return dict(zip(observations, np.zeros((len(observations), *shape), dtype=np.float32)))
 
 
 class PointMassPolicy:
