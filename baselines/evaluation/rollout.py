@@ -140,6 +140,8 @@ def evaluate(
             bar.set_postfix(n_bars=episode.row["n_bars"], policy=episode.row["policy"])
             bar.update()
 
+    if forked:
+        _load_kernels(plan[0][0], seeds[0])
     inline = None if forked else report  # serial: each episode reported as it ends
     jobs = [
         partial(run_entry, config, entry, seeds, entry.name == gif_policy, keep_records, inline)
@@ -160,6 +162,22 @@ def evaluate(
         if bar is not None:
             bar.close()
     return done
+
+
+def _load_kernels(config, seed: int) -> None:
+    """Reset an env of ``config`` here, before the workers fork, so that they inherit what that loads.
+
+    numba sets up its compiler target and reads each compiled kernel from its on-disk cache once per
+    process, at the first call (about as long as a few hundred steps at N = 10): done once here, it is
+    not done again in every worker. Only a warm-up: if the reset fails, the episodes report it.
+    """
+    env = barswarm_v0.parallel_env(config=config)
+    try:
+        env.reset(seed=seed)
+    except Exception:  # noqa: BLE001 - the same reset fails in the workers' episodes, which carry the error
+        pass
+    finally:
+        env.close()
 
 
 def _progress(total: int, enabled: bool):
