@@ -170,7 +170,7 @@ def write_outputs(episodes, out: Path, meta: dict, over_time: str, fig1_config=N
     """
     from barswarm_env.metrics import cohesion_bound
 
-    from .plots import plot_episode, plot_over_time
+    from .plots import plot_episode, plot_over_time, pyplot
     from .rollout import by_policy
     from .workers import in_order
 
@@ -185,4 +185,5 @@ def write_outputs(episodes, out: Path, meta: dict, over_time: str, fig1_config=N
             path = out / f"fig1_{name}.png"
             figures.append(partial(plot_episode, recs[0], bound, title, path, 2.0 * config.half_lengths))
     figures.append(partial(plot_over_time, records, out / over_time))
+    pyplot()  # matplotlib imported before the workers fork: they inherit it instead of importing it each
     return [*written, *in_order(figures, workers)]
