@@ -1,17 +1,18 @@
 """Run independent jobs of the evaluation (one policy's episodes, one figure) in forked worker processes.
 
 ``in_order(jobs, workers)`` calls each zero-argument ``job`` and yields the results in the jobs'
-order, however the workers interleave them. With ``workers > 1`` (and more than one job, on a
-system that can fork) the jobs run in a pool of forked processes: they inherit the parent's
-state (the built plan, the compiled kernels, the imported modules), so a job may be any closure,
-and only its result travels back (pickled). The jobs must not depend on one another: each
-evaluation job builds its own env and policy from its own seeds, so a job's result is the one the
-serial run gives, bit for bit (``tests/baselines/evaluation/test_workers.py``).
+order, however the workers interleave them. With ``workers > 1`` and more than one job (on a
+system that can fork, torch not loaded: ``can_fork``) the jobs run in a pool of forked processes:
+they inherit the parent's state (the built plan, the compiled kernels, the imported modules), so a
+job may be any closure, and only its result travels back (pickled). The jobs must not depend on one
+another: each evaluation job builds its own env and policy from its own seeds, so a job's result is
+the one the serial run gives, bit for bit (``tests/baselines/evaluation/test_workers.py``).
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import sys
 from collections.abc import Callable, Iterator
 
 #: The jobs of the pool being run, read by the forked workers (set before the fork, never pickled).
@@ -28,8 +29,13 @@ def check_workers(workers) -> int:
 
 
 def can_fork() -> bool:
-    """Whether worker processes can be forked here (not on Windows, nor macOS's default spawn-only builds)."""
-    return "fork" in mp.get_all_start_methods()
+    """Whether worker processes can be forked here: the system forks (not Windows), and torch is not loaded.
+
+    torch's OpenMP thread pool does not survive a fork: a forked worker can hang in its first parallel
+    operation (an evaluation of the shipped policies with two workers did), so with torch imported
+    (a trained policy among the evaluated ones) the jobs run in this process.
+    """
+    return "fork" in mp.get_all_start_methods() and "torch" not in sys.modules
 
 
 def _call(index: int):

@@ -62,6 +62,17 @@ def test_in_order_keeps_the_jobs_order_and_runs_them_in_other_processes():
     assert {pid for _, pid in in_order(jobs, 1)} == {os.getpid()}
 
 
+def test_with_torch_loaded_the_jobs_run_here(monkeypatch):
+    """torch's thread pool does not survive a fork: with it imported, nothing is forked (a stand-in module)."""
+    import types
+    from functools import partial
+
+    monkeypatch.setitem(sys.modules, "torch", types.ModuleType("torch"))
+    assert not can_fork()
+    results = list(in_order([partial(_job, k) for k in range(3)], 2))
+    assert results == [(0, os.getpid()), (1, os.getpid()), (2, os.getpid())]
+
+
 def _failing(after: int):
     """A policy whose episodes fail from seed 200 + ``after`` on (its build raises)."""
 
