@@ -4,6 +4,7 @@ Oracle: the serial run (``workers=1``) of the same plan and seeds, compared bit 
 records, every time series, and every file ``barswarm-eval`` writes, the PNGs included).
 """
 
+import multiprocessing
 import os
 import subprocess
 import sys
@@ -16,9 +17,18 @@ from baselines.evaluation.workers import can_fork, check_workers, in_order
 from baselines.policies import make_policy
 from tests.support.hang import HANG_TIMEOUT
 
-needs_fork = pytest.mark.skipif(not can_fork(), reason="worker processes are forked: this system cannot fork")
+needs_fork = pytest.mark.skipif(
+    "fork" not in multiprocessing.get_all_start_methods(), reason="worker processes are forked: this system cannot fork"
+)
 
 POLICIES = ("expert", "random", "point_mass")
+
+
+@pytest.fixture(autouse=True)
+def _forkable(monkeypatch):
+    """Forking is refused while torch is loaded (another test of the session may have imported it): these
+    tests fork workers that never call torch, so they hide it, and the forked path is the one tested."""
+    monkeypatch.delitem(sys.modules, "torch", raising=False)
 
 
 def _plan(max_cycles=40):
@@ -39,6 +49,7 @@ def _same_episodes(a, b):
 @needs_fork
 def test_forked_episodes_are_the_serial_ones_bit_for_bit():
     seeds = [200, 201]
+    assert can_fork()  # the forked path is the one compared
     serial, logged = evaluate(_plan(), seeds, workers=1), []
     forked = evaluate(_plan(), seeds, log=logged.append, workers=2)
     assert len(forked) == (len(POLICIES) + 1) * len(seeds)
