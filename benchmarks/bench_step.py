@@ -8,16 +8,18 @@ the physics floor.
 At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
 The orchard rows (``--orchard-sizes``, default N = 10 and 100, bar embodiment, both
 topologies) run the same measurement on ``orchard_aggregate`` with 11 rows x 20 trees
-(220 trunks); the ratios give their step time over the plain row's at the same N,
-topology, embodiment and actions (target <= 1.3). ``benchmarks.bench_orchard`` measures
-the same ratio with alternated replays, which a changing machine load disturbs less.
+(220 trunks), each in the same alternated rounds as a plain row of the same N and topology
+(random actions; ``plain_step_us`` in the row): the ratios give their step time over that
+plain row's (target <= 1.3), which a changing machine load disturbs little. Every row also
+replays the same actions through ``step_array`` (``step_array_us``): ``dict_over_array`` is
+the dict API's cost over the array API's (``n10_<topology>_dict_over_array_step``).
 The numpy rows (``--numpy-sizes``, default N = 10; complete graph, random actions) run the
 same measurement with ``BARSWARM_BACKEND=numpy`` (what an install without numba runs): their
 ratio to the compiled row is the numpy path's cost. The expert rows (``--expert-sizes``,
 default N = 10 and 100) are ``benchmarks.bench_expert``'s (``sized_kwargs(N)``: complete
 graph, N - 1 slots; CPU time of the expert's call over the env step's; the median of three runs).
-Every row alternates ``--rounds`` replays of the env and of its floor and keeps the fastest of
-each, so that a busy machine disturbs the ratios less. ``targets`` in the
+Every row alternates ``--rounds`` replays of the env (``step``, then ``step_array``) and of its floor
+and keeps the fastest of each, so that a busy machine disturbs the ratios less. ``targets`` in the
 JSON lists issue 25's ratios this run measured, each with its bound and whether it is met.
 
     python -m benchmarks.bench_step                 # full table, JSON to stdout's end
@@ -63,12 +65,16 @@ CLOCK = time.process_time
 ROUNDS = 5
 #: Sizes of the numpy-backend rows and of the expert rows (``--numpy-sizes``, ``--expert-sizes``).
 NUMPY_SIZES, EXPERT_SIZES = (10,), (10, 100)
+#: "The dict API's overhead over step_array measured and kept small": the bound this script holds it to.
+DICT_BOUND = 1.25
 #: Issue 25's bounds on this script's ratios: (what, key in ``ratios``, bound); the orchard's bound applies
-#: to every ``orchard_..._step_over_plain`` key.
+#: to every ``orchard_..._step_over_plain`` key. The issue gives the dict API's no number: ``DICT_BOUND`` is ours.
 TARGETS = (
     ("env step / physics floor, N = 10 complete, random", "n10_complete_step_over_floor", 2.0),
     ("env step / physics floor, N = 10 proximity, random", "n10_proximity_step_over_floor", 2.5),
     ("numpy path / compiled path, env step N = 10", "n10_complete_numpy_over_compiled_step", 3.0),
+    ("dict step / step_array, N = 10 complete", "n10_complete_dict_over_array_step", DICT_BOUND),
+    ("dict step / step_array, N = 10 proximity", "n10_proximity_dict_over_array_step", DICT_BOUND),
     ("expert policy / env step, N = 10 complete", "expert_over_step_n10_complete", 1.0),
     ("expert policy / env step, N = 100 complete (99 slots)", "expert_over_step_n100_complete", 0.5),
 )
@@ -84,8 +90,9 @@ def bench_env(
 ):
     """Time env.step for one configuration; actions are generated first, then replayed in the timed loop.
 
-    The replay of ``env.step`` and the floor's replay alternate ``rounds`` times; each keeps its
-    fastest replay (a busy machine only ever adds time), and the ratio is of those.
+    The replay of ``env.step``, of ``step_array`` on the same actions and the floor's replay alternate
+    ``rounds`` times; each keeps its fastest replay (a busy machine only ever adds time), and the ratios
+    are of those.
 
     Generating them in the timed loop would charge the env with the policy's cache
     pollution: interleaving the numpy-heavy expert slows env.step (docs/results/2026-12-20-performance.md).
@@ -95,53 +102,97 @@ def bench_env(
     if backend_name is not None:
         with backend(backend_name):
             return bench_env(n, topology, embodiment, actions, budget, min_steps, warmup, scenario, None, rounds)
-    path = active_backend()  # what the env built below runs on
-    kwargs = dict(n_bars=n, topology=topology, max_cycles=10**9)
-    if scenario == "random":
-        kwargs["spawn_size"] = spawn_size(n)
-    else:
-        kwargs.update({**ORCHARD, "scenario": scenario})
-    if embodiment != "bar":
-        kwargs["embodiment"] = embodiment
-    env = barswarm_v0.parallel_env(**kwargs)
-    base = env.unwrapped
-    policy = make_policy("expert" if actions == "expert" else "random", env, seed=0)
+    case = Case(n, topology, embodiment, actions, budget, min_steps, warmup, scenario)
+    measure([case], rounds)
+    return case.row()
 
-    def more(k: int, policy_time: float) -> bool:
-        return policy_time < budget and k < 100 * min_steps or k < min_steps
 
-    plan, policy_time = record_plan(env, policy, more, CLOCK, warmup)
-    start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
-    commands = []  # the episode once, untimed, for the world commands the floor replays
-    for act in plan:
-        env.step(act)
-        commands.append(base._world.command_buffer.copy())
-    steps = len(commands)
-    env_time = floor = np.inf
-    for _ in range(rounds):  # alternated, so that a change of the machine's load hits both
+def bench_orchard_pair(n, topology, budget, min_steps, rounds=ROUNDS) -> dict:
+    """The orchard row at N bars, measured in the same alternated rounds as a plain row of the same N and
+    topology (random actions): its ``plain_step_us`` is that row's step, so that their ratio does not carry
+    the machine's changes between two rows measured minutes apart."""
+    plain = Case(n, topology, "bar", "random", budget, min_steps, scenario="random")
+    orchard = Case(n, topology, "bar", "random", budget, min_steps, scenario=ORCHARD["scenario"])
+    measure([plain, orchard], rounds)
+    row, paired = orchard.row(), plain.row()
+    row["plain_step_us"], row["plain_floor_us"] = paired["step_us"], paired["floor_us"]
+    return row
+
+
+class Case:
+    """One configuration's env, its recorded plan (dicts and the same actions as arrays) and world commands,
+    and the fastest replays so far of ``env.step``, ``step_array`` and the physics floor (``measure``)."""
+
+    def __init__(self, n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random"):
+        self.path = active_backend()  # what the env built below runs on
+        kwargs = dict(n_bars=n, topology=topology, max_cycles=10**9)
+        if scenario == "random":
+            kwargs["spawn_size"] = spawn_size(n)
+        else:
+            kwargs.update({**ORCHARD, "scenario": scenario})
+        if embodiment != "bar":
+            kwargs["embodiment"] = embodiment
+        self.env = env = barswarm_v0.parallel_env(**kwargs)
+        self.base = base = env.unwrapped
+        policy = make_policy("expert" if actions == "expert" else "random", env, seed=0)
+
+        def more(k: int, policy_time: float) -> bool:
+            return policy_time < budget and k < 100 * min_steps or k < min_steps
+
+        self.plan, self.policy_time = record_plan(env, policy, more, CLOCK, warmup)
+        self.arrays = [np.stack([act[a] for a in base.possible_agents]) for act in self.plan]
+        self.start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
+        self.commands = []  # the episode once, untimed, for the world commands the floor replays
+        for act in self.plan:
+            env.step(act)
+            self.commands.append(base._world.command_buffer.copy())
+        self.key = (n, scenario, topology, embodiment, actions)
+        self.env_time = self.array_time = self.floor = np.inf
+
+    def replay(self) -> None:
+        """One round: ``env.step`` over the plan, ``step_array`` over the same actions, then the floor."""
+        env, base = self.env, self.base
         env.reset(seed=0)
         t0 = CLOCK()
-        for act in plan:
+        for act in self.plan:
             env.step(act)
-        env_time = min(env_time, CLOCK() - t0)
-        floor = min(floor, floor_time(base.config, start_poses, commands))
-    env.close()
-    return {
-        "n_bars": n,
-        "scenario": scenario,
-        "backend": path,
-        "trunks": len(base.scenario.statics) if scenario != "random" else 0,
-        "topology": topology,
-        "embodiment": embodiment,
-        "actions": actions,
-        "steps": steps,
-        "step_us": 1e6 * env_time / steps,
-        "policy_us": 1e6 * policy_time / steps,
-        "floor_us": 1e6 * floor / steps,
-        "env_steps_per_s": steps / env_time,
-        "agent_steps_per_s": n * steps / env_time,
-        "step_over_floor": env_time / floor,
-    }
+        self.env_time = min(self.env_time, CLOCK() - t0)
+        env.reset(seed=0)
+        t0 = CLOCK()
+        for act in self.arrays:
+            base.step_array(act)
+        self.array_time = min(self.array_time, CLOCK() - t0)
+        self.floor = min(self.floor, floor_time(base.config, self.start_poses, self.commands))
+
+    def row(self) -> dict:
+        n, scenario, topology, embodiment, actions = self.key
+        steps, base = len(self.commands), self.base
+        self.env.close()
+        return {
+            "n_bars": n,
+            "scenario": scenario,
+            "backend": self.path,
+            "trunks": len(base.scenario.statics) if scenario != "random" else 0,
+            "topology": topology,
+            "embodiment": embodiment,
+            "actions": actions,
+            "steps": steps,
+            "step_us": 1e6 * self.env_time / steps,
+            "step_array_us": 1e6 * self.array_time / steps,
+            "policy_us": 1e6 * self.policy_time / steps,
+            "floor_us": 1e6 * self.floor / steps,
+            "env_steps_per_s": steps / self.env_time,
+            "agent_steps_per_s": n * steps / self.env_time,
+            "step_over_floor": self.env_time / self.floor,
+            "dict_over_array": self.env_time / self.array_time,
+        }
+
+
+def measure(cases, rounds: int) -> None:
+    """Alternate ``rounds`` replays of every case (so that a change of the machine's load hits them all)."""
+    for _ in range(rounds):
+        for case in cases:
+            case.replay()
 
 
 def floor_time(config, poses, commands) -> float:
@@ -235,11 +286,13 @@ def ratios(rows, mpe):
     c1000 = find(1000)
     if c1000:
         out["complete_n1000_step_ms"] = c1000["step_us"] / 1000
-    for r in rows:
-        plain = find(r["n_bars"], r["topology"], r["actions"]) if r["scenario"] != "random" else None
-        if plain and r["embodiment"] == "bar":
+    for r in rows:  # the orchard over the plain row measured in the same rounds
+        if r["scenario"] != "random" and r["embodiment"] == "bar" and "plain_step_us" in r:
             key = f"orchard_n{r['n_bars']}_{r['topology']}_{r['actions']}_step_over_plain"
-            out[key] = r["step_us"] / plain["step_us"]
+            out[key] = r["step_us"] / r["plain_step_us"]
+    for r in rows:  # the dict API over step_array: same actions, same rounds
+        if r is find(r["n_bars"], r["topology"]):
+            out[f"n{r['n_bars']}_{r['topology']}_dict_over_array_step"] = r["dict_over_array"]
     return out
 
 
@@ -337,13 +390,9 @@ def main(argv=None) -> int:
     else:
         orchard_sizes = [int(s) for s in args.orchard_sizes.split(",") if s.strip()]
     for topology in ("complete", "proximity"):
-        for n in orchard_sizes:
-            for scenario in ("random", ORCHARD["scenario"]):  # the plain row at this N, if not measured above
-                if scenario == "random" and n in sizes and "bar" in args.embodiments.split(","):
-                    continue
-                row = bench_env(n, topology, "bar", "random", budget, min_steps, scenario=scenario, rounds=rounds)
-                rows.append(row)
-                print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+        for n in orchard_sizes:  # each with the plain row of the same N measured in the same rounds
+            rows.append(bench_orchard_pair(n, topology, budget, min_steps, rounds=rounds))
+            print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
     for n in numpy_sizes:  # the numpy path (an install without numba), complete graph, random actions
         if active_backend() == "numpy":
             break  # every row above already ran on it

@@ -26,14 +26,17 @@ def test_bench_step_writes_json(tmp_path):
     }
     orchard = [r for r in result["rows"] if r["scenario"] == "orchard_aggregate"]
     assert {(r["n_bars"], r["topology"], r["trunks"]) for r in orchard} == {(3, "complete", 220), (3, "proximity", 220)}
-    for r in orchard:
+    for r in orchard:  # over the plain row measured in the same rounds (carried by the orchard row)
         key = f"orchard_n3_{r['topology']}_random_step_over_plain"
-        same = (r["topology"], "random", "bar")
-        plain = next(p for p in rows if (p["topology"], p["actions"], p["embodiment"]) == same)
-        assert result["ratios"][key] == pytest.approx(r["step_us"] / plain["step_us"])
+        assert r["plain_step_us"] > 0 and r["plain_floor_us"] > 0
+        assert result["ratios"][key] == pytest.approx(r["step_us"] / r["plain_step_us"])
     for r in result["rows"]:
-        assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0
+        assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0 and r["step_array_us"] > 0
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
+        assert r["dict_over_array"] == pytest.approx(r["step_us"] / r["step_array_us"])
+    for topology in ("complete", "proximity"):  # the dict API's cost over step_array, plain random rows
+        plain = next(r for r in rows if (r["topology"], r["actions"]) == (topology, "random"))
+        assert result["ratios"][f"n3_{topology}_dict_over_array_step"] == plain["dict_over_array"]
     assert "machine" in result and "ratios" in result
     # the numpy path's row beside the compiled one, the expert's rows, and issue 25's targets with their bounds
     from barswarm_env import kernels
