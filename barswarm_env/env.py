@@ -192,11 +192,12 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         self.state_space = state_space(cfg.n_bars)
         self._h = cfg.half_lengths
         self._episode = None
-        self._backend = make_backend(cfg, self.obs_layout)
         self._renderer = None
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._static_edges = None
         self._scenario = make_scenario(cfg)  # the task: observation block, reward, metrics (barswarm_env/scenarios)
+        # the snapshots' observations leave the scenario's block columns after the layout's, written in place
+        self._backend = make_backend(cfg, self.obs_layout, self._scenario.observation_size)
         self.scenario_slices = self._scenario.observation_slices(self.obs_layout.size)
         # the scenario's per-step hooks, skipped when it keeps the base class's (no state, no block)
         kind = type(self._scenario)
@@ -402,12 +403,25 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         scenario = self._scenario
         if self._scenario_updates:
             scenario.update(self._view)
-        block = scenario.observation_block(self._view) if self._scenario_block else None
-        if block is not None:  # the scenario's block after the embodiment's layout
-            snap.obs = np.concatenate((snap.obs, np.asarray(block, dtype=np.float32)), axis=1)
+        if self._scenario_block:  # the scenario's block after the embodiment's layout, into the columns left for it
+            self._write_block(snap.obs, scenario.observation_block(self._view))
         if self._sensing is not None:  # what the bars' sensors make of it (barswarm_env/sensing.py)
             sense = self._sensing.begin if begin else self._sensing.observe
             snap.obs = sense(snap.obs, self.np_random)
+
+    def _write_block(self, obs: np.ndarray, block) -> None:
+        """Write the scenario's block into ``obs``' last columns (cast to float32 as ``astype`` does); a block
+        of another shape raises ``ValueError`` (it would broadcast silently), as does None for declared fields."""
+        out = obs[:, self.obs_layout.size :]
+        if block is None and not out.shape[1]:  # no fields, no block
+            return
+        block = np.asarray(block)
+        if block.shape != out.shape:
+            raise ValueError(
+                f"{type(self._scenario).__name__}.observation_block returned shape {block.shape}: must be "
+                f"{out.shape} = (n_bars, observation_size of its observation_fields)"
+            )
+        out[...] = block
 
     def _record_spread(self) -> None:
         """Note the cycle if the swarm's diameter now exceeds ``aggregation_diameter`` (for time_to_aggregate)."""

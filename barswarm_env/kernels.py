@@ -144,26 +144,38 @@ def grid_candidates(pos, h, radius):
 
 
 @njit(cache=True, error_model="numpy")
-def proximity_edges(pos, ux, uy, h, radius):
-    """(ei, ej, edges (E, 2)) of the pairs of ``grid_candidates`` whose segment distance is at most ``radius``.
+def proximity_edges(state, cols, h, radius, ei, ej, edges):
+    """The pairs of ``grid_candidates`` whose segment distance is at most ``radius``, into ``ei``, ``ej`` and
+    ``edges`` (E, 2) (their first E rows); returns E, or minus the number of candidates when the buffers are
+    shorter than that (nothing written: call again with buffers that long).
 
-    In the candidates' order; the distance test is ``edge_distances``' (a NaN distance is no edge).
+    The bars are the rows of ``state`` (``cols`` is ``columns.KERNEL_COLUMNS``), their orientations
+    wrapped as ``refresh`` wraps them; in the candidates' order; the distance test is
+    ``edge_distances``' (a NaN distance is no edge). Filling buffers the caller keeps, not returning
+    new arrays: numba boxes a returned array at about 1 us each.
     """
+    c_x, c_y, c_angle = cols[0], cols[1], cols[2]
+    n = len(state)
+    pos = np.empty((n, 2))
+    ux = np.empty(n)
+    uy = np.empty(n)
+    for i in range(n):
+        theta = wrap(state[i, c_angle])
+        ux[i], uy[i] = math.cos(theta), math.sin(theta)
+        pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
     ci, cj = grid_candidates(pos, h, radius)
-    ei = np.empty(len(ci), np.int64)
-    ej = np.empty(len(ci), np.int64)
+    if len(ci) > len(ei) or len(ci) > len(ej) or len(ci) > len(edges):
+        return -len(ci)
     m = 0
     for k in range(len(ci)):
         i, j = ci[k], cj[k]
         if closest(pos[i, 0], pos[i, 1], ux[i], uy[i], h[i], pos[j, 0], pos[j, 1], ux[j], uy[j], h[j])[0] <= radius:
             ei[m] = i
             ej[m] = j
+            edges[m, 0] = i
+            edges[m, 1] = j
             m += 1
-    edges = np.empty((m, 2), np.int64)
-    for k in range(m):
-        edges[k, 0] = ei[k]
-        edges[k, 1] = ej[k]
-    return ei[:m].copy(), ej[:m].copy(), edges
+    return m
 
 
 @njit(cache=True, error_model="numpy")

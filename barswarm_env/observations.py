@@ -208,8 +208,8 @@ def _nearest_dense(n, edges, edge_d, k):
     return idx, np.take_along_axis(dm, idx, axis=1)
 
 
-def build_observations(layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d):
-    """Observations (N, layout.size) float32.
+def build_observations(layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d, width=None):
+    """Observations (N, layout.size) float32, or (N, width) with zeros after the layout's columns.
 
     ``position`` (N, 2), ``body_angle`` (N,) the physical angle defining each frame,
     ``theta`` (N,) wrapped orientations, ``velocity`` (N, 3) world (vx, vy, omega),
@@ -220,7 +220,7 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     cos, sin = np.cos(body_angle), np.sin(body_angle)
     idx, dist = nearest_neighbors(n, edges, edge_d, k)
     present = np.isfinite(dist)
-    obs = np.zeros((n, layout.size), dtype=np.float32)
+    obs = np.zeros((n, layout.size if width is None else width), dtype=np.float32)
     # every field written in place (float64 values cast to float32 once, as a float64 block copied in would be)
     vel = obs[:, layout.own_velocity]
     vx, vy = velocity[:, 0], velocity[:, 1]

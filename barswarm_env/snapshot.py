@@ -39,7 +39,7 @@ class Snapshot:
     edge_d: np.ndarray  # (E,) segment distance of each edge
     shares: np.ndarray  # (N,) each agent's share of J
     lyapunov: float
-    obs: np.ndarray  # (N, layout.size) float32
+    obs: np.ndarray  # (N, layout.size + the scenario's columns) float32
     widest_edge: float | None = None  # edge_d.max() (-inf without edges) when the backend computed it, else None
 
 
@@ -53,8 +53,9 @@ class NumpyBackend:
     #: the step's test for ``ActionOutOfBoundsWarning``: all finite, one outside [low, high]
     clipped = staticmethod(clipped)
 
-    def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
+    def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout, extra: int = 0):
         self.cfg, self.layout = cfg, layout
+        self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = cfg.half_lengths  # once: the config's property builds a new array per call
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
@@ -83,7 +84,9 @@ class NumpyBackend:
             i, j = edges.T
         values = edge_potential(d, theta[i] - theta[j], cfg)
         n = cfg.n_bars
-        obs = build_observations(self.layout, pos, state[:, ANGLE], theta, state[:, VX : OMEGA + 1], h, edges, d)
+        obs = build_observations(
+            self.layout, pos, state[:, ANGLE], theta, state[:, VX : OMEGA + 1], h, edges, d, self.width
+        )
         return Snapshot(theta, edges, d, agent_shares(n, edges, values), float(values.sum()), obs)
 
 
@@ -101,13 +104,26 @@ class NumbaBackend:
         found = kernels.diameter_bounds(position, theta, half_lengths, threshold)
         return bool(found) if found >= 0 else bool(max_pair_distance() > threshold)
 
-    def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout):
+    def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout, extra: int = 0):
         self.cfg, self.layout = cfg, layout
+        self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = np.ascontiguousarray(cfg.half_lengths)
         self.mode = kernels.CONSENSUS_CODES[cfg.consensus]
         self.barrier = barrier_of(cfg)
         self._static = None
         self._fields = layout.kernel_fields
+        self._edge_buffers = edge_buffers(EDGES_PER_BAR * cfg.n_bars)
+
+    def _proximity_edges(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ei, ej, edges (E, 2)) of the proximity graph: ``kernels.proximity_edges`` into buffers kept here
+        (grown to the candidates' count when short), ``edges`` a new array (the snapshot keeps it)."""
+        cfg, bufs = self.cfg, self._edge_buffers
+        m = kernels.proximity_edges(state, KERNEL_COLUMNS, self.h, cfg.interaction_radius, *bufs)
+        if m < 0:
+            self._edge_buffers = bufs = edge_buffers(2 * -m)
+            m = kernels.proximity_edges(state, KERNEL_COLUMNS, self.h, cfg.interaction_radius, *bufs)
+        ei, ej, edges = bufs
+        return ei[:m], ej[:m], edges[:m].copy()
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
         return kernels.world_commands(act, state, KERNEL_COLUMNS, self.cfg.max_speed, self.cfg.max_turn_rate, write)
@@ -115,9 +131,7 @@ class NumbaBackend:
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
         if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
-            theta = wrap_angle(state[:, ANGLE])
-            pos = np.ascontiguousarray(state[:, :2])
-            ei, ej, edges = kernels.proximity_edges(pos, np.cos(theta), np.sin(theta), h, cfg.interaction_radius)
+            ei, ej, edges = self._proximity_edges(state)
         else:
             if self._static is not static_edges:
                 self._static = static_edges
@@ -127,13 +141,22 @@ class NumbaBackend:
         theta = np.empty(cfg.n_bars)
         d = np.empty(len(ei))
         shares = np.empty(cfg.n_bars)
-        obs = np.empty((cfg.n_bars, self.layout.size), dtype=np.float32)
+        obs = np.empty((cfg.n_bars, self.width), dtype=np.float32)
         total, widest = kernels.refresh(
             state, KERNEL_COLUMNS, h, ei, ej, self.layout.n_slots, self._fields, cfg.attraction, cfg.repulsion,
             *self.barrier, cfg.consensus_gain, self.mode,
             theta, d, shares, obs,
         )  # fmt: skip
         return Snapshot(theta, edges, d, shares, float(total), obs, widest)
+
+
+#: Proximity edges per bar the numba backend's edge buffers first hold (they grow when a step has more).
+EDGES_PER_BAR = 8
+
+
+def edge_buffers(capacity: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Empty (capacity,), (capacity,) and (capacity, 2) int64 buffers for ``kernels.proximity_edges``."""
+    return np.empty(capacity, np.int64), np.empty(capacity, np.int64), np.empty((capacity, 2), np.int64)
 
 
 def backend_name() -> str:
@@ -146,9 +169,14 @@ def backend_name() -> str:
     return "numba" if kernels.AVAILABLE and choice != "numpy" else "numpy"
 
 
-def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout):
-    """The numba backend when available (unless BARSWARM_BACKEND=numpy), else numpy."""
-    return NumbaBackend(cfg, layout) if backend_name() == "numba" else NumpyBackend(cfg, layout)
+def make_backend(cfg: BarSwarmConfig, layout: ObservationLayout, extra: int = 0):
+    """The numba backend when available (unless BARSWARM_BACKEND=numpy), else numpy.
+
+    Its snapshots' observations have ``layout.size + extra`` columns: ``extra`` zeros after the layout's
+    for the scenario's block, which the env writes in place.
+    """
+    kind = NumbaBackend if backend_name() == "numba" else NumpyBackend
+    return kind(cfg, layout, extra)
 
 
 #: Pairs measured per block by ``pair_distances`` and ``pair_distance_extremes``: segment_closest

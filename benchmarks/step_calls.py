@@ -1,10 +1,12 @@
 """Python function calls per ``step_array``, by function: the step's Python work, which machine load cannot move.
 
-On a live episode (random actions in [-1, 1], spawn square 6 m * sqrt(N / 10)), ``--reps`` steps
+On a live episode (random actions in [-1, 1], spawn square 6 m * sqrt(N / 10), or with ``--scenario
+orchard`` bench_step's orchard of 220 trunks), ``--reps`` steps
 run under ``cProfile``; each function's call count is divided by the steps. Imports nothing but
 ``barswarm_env``, so it runs on another checkout too (its ``barswarm_env`` first on the path):
 
     python -m benchmarks.step_calls --topology complete --n 10
+    python -m benchmarks.step_calls --topology proximity --n 10 --scenario orchard   # bench_step's orchard
     (cd OTHER_CHECKOUT && PYTHONPATH=. python /path/to/benchmarks/step_calls.py)
 
 Prints the JSON (``calls_per_step`` and ``by_function``). Never asserts; counts, not times.
@@ -21,12 +23,16 @@ import warnings
 
 import numpy as np
 
+#: ``--scenario orchard``: bench_step's orchard (``orchard_aggregate``, 11 rows x 20 trees, 220 trunks).
+ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row": 20}
 
-def calls_per_step(topology: str, n: int, reps: int) -> dict:
+
+def calls_per_step(topology: str, n: int, reps: int, scenario: str = "plain") -> dict:
     from barswarm_env import barswarm_v0
 
     warnings.simplefilter("ignore")
-    env = barswarm_v0.parallel_env(n_bars=n, spawn_size=6.0 * (n / 10) ** 0.5, topology=topology, max_cycles=10**9)
+    where = ORCHARD if scenario == "orchard" else {"spawn_size": 6.0 * (n / 10) ** 0.5}
+    env = barswarm_v0.parallel_env(n_bars=n, topology=topology, max_cycles=10**9, **where)
     base = env.unwrapped
     base.reset(seed=0)
     size = base.action_space(base.agents[0]).shape[0]
@@ -43,6 +49,7 @@ def calls_per_step(topology: str, n: int, reps: int) -> dict:
         key = f"{path.split('/')[-1]}:{name}"
         counts[key] = counts.get(key, 0.0) + calls / reps
     return {
+        "scenario": scenario,
         "topology": topology,
         "n_bars": n,
         "calls_per_step": round(sum(counts.values()), 2),
@@ -55,12 +62,16 @@ def main(argv=None) -> int:
     p.add_argument("--topology", default="complete", help="complete or proximity (default complete)")
     p.add_argument("--n", type=int, default=10, help="bars (default 10)")
     p.add_argument("--reps", type=int, default=2000, help="profiled steps (default 2000)")
+    p.add_argument("--scenario", default="plain", help="plain (spawn square) or orchard (220 trunks; default plain)")
     args = p.parse_args(argv)
     if args.n < 2 or args.reps < 1 or args.topology not in ("complete", "proximity"):
         print(f"step_calls: error: --n {args.n} / --reps {args.reps} / --topology {args.topology!r} are invalid: "
               "need n >= 2, reps >= 1, topology complete or proximity", file=sys.stderr)  # fmt: skip
         return 2
-    print(json.dumps(calls_per_step(args.topology, args.n, args.reps)))
+    if args.scenario not in ("plain", "orchard"):
+        print(f"step_calls: error: --scenario {args.scenario!r} is invalid: need plain or orchard", file=sys.stderr)
+        return 2
+    print(json.dumps(calls_per_step(args.topology, args.n, args.reps, args.scenario)))
     return 0
 
 

@@ -1,10 +1,13 @@
 """The compiled backend computes what the numpy reference computes (and the reference what shapely says)."""
 
+import math
+
 import numpy as np
 import pytest
 import shapely
 
-from barswarm_env import barswarm_v0, graph, kernels, make_config
+from barswarm_env import barswarm_v0, graph, kernels, make_config, snapshot
+from barswarm_env.columns import KERNEL_COLUMNS
 from barswarm_env.geometry import bar_distance, segment_closest
 from barswarm_env.observations import NEIGHBOR, ObservationLayout
 from barswarm_env.snapshot import NumbaBackend, NumpyBackend
@@ -269,15 +272,36 @@ def test_proximity_edges_are_the_candidates_within_range(spread):
     rng = np.random.default_rng(7)
     n, radius = 40, 0.6
     pos = rng.uniform(-spread, spread, (n, 2))
-    theta = rng.uniform(-np.pi / 2, np.pi / 2, n)
+    angle = rng.uniform(-3 * np.pi, 3 * np.pi, n)  # unwrapped, as the world reports it
     h = rng.uniform(0.1, 0.4, n)
-    ux, uy = np.cos(theta), np.sin(theta)
+    theta = np.array([kernels.wrap(a) for a in angle])
+    ux, uy = np.array([math.cos(t) for t in theta]), np.array([math.sin(t) for t in theta])
     ci, cj = kernels.grid_candidates(pos, h, radius)
     d = np.empty(len(ci))
     kernels.edge_distances(pos, ux, uy, h, ci, cj, d)
     keep = d <= radius
-    ei, ej, edges = kernels.proximity_edges(pos, ux, uy, h, radius)
-    np.testing.assert_array_equal(ei, ci[keep])
-    np.testing.assert_array_equal(ej, cj[keep])
-    np.testing.assert_array_equal(edges, np.stack((ci[keep], cj[keep]), axis=1))
-    assert edges.dtype == np.int64 and ei.flags.c_contiguous and ej.flags.c_contiguous
+    state = np.zeros((n, 6))
+    cols = KERNEL_COLUMNS
+    state[:, cols[0]], state[:, cols[1]], state[:, cols[2]] = pos[:, 0], pos[:, 1], angle
+    short = snapshot.edge_buffers(len(ci) - 1)
+    assert kernels.proximity_edges(state, cols, h, radius, *short) == -len(ci)  # too short: the count it needs
+    ei, ej, edges = snapshot.edge_buffers(len(ci))
+    m = kernels.proximity_edges(state, cols, h, radius, ei, ej, edges)
+    assert m == keep.sum() > 0
+    np.testing.assert_array_equal(ei[:m], ci[keep])
+    np.testing.assert_array_equal(ej[:m], cj[keep])
+    np.testing.assert_array_equal(edges[:m], np.stack((ci[keep], cj[keep]), axis=1))
+
+
+def test_proximity_edge_buffers_grow_to_a_crowd():
+    """The numba backend's edge buffers start at ``EDGES_PER_BAR`` per bar: a crowd with more edges grows them
+    and gets every edge (against the numpy backend's)."""
+    n = 30
+    cfg = make_config(n_bars=n, topology="proximity", interaction_radius=5.0, observed_neighbors=3)
+    layout = ObservationLayout(cfg.n_slots)
+    st = _state(np.random.default_rng(1), n, 0.5)
+    fast = NumbaBackend(cfg, layout)
+    assert len(fast._edge_buffers[0]) < n * (n - 1) // 2
+    a, b = fast.snapshot(st, None), NumpyBackend(cfg, layout).snapshot(st, None)
+    assert len(a.edges) == n * (n - 1) // 2
+    np.testing.assert_array_equal(a.edges, b.edges)

@@ -208,6 +208,12 @@ def test_step_calls_writes_json_and_refuses_bad_arguments():
     assert result["calls_per_step"] == pytest.approx(sum(result["by_function"].values()), abs=0.05)
     bad = subprocess.run(cmd[:3] + ["--topology", "ring"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'ring'" in bad.stderr
+    orchard = subprocess.run(cmd + ["--scenario", "orchard"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert orchard.returncode == 0, orchard.stderr
+    counted = json.loads(orchard.stdout)
+    assert counted["scenario"] == "orchard" and counted["by_function"]["scenario.py:update"] == 1.0
+    bad = subprocess.run(cmd + ["--scenario", "forest"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'forest'" in bad.stderr
 
 
 def test_bench_step_ab_cases_are_checked(capsys):

@@ -252,7 +252,8 @@ class Orchard(Scenario):
         return low, high
 
     def trunk_view(self, pos, angle):
-        """(ids, distances (N, M), block (N, M, TRUNK.size), barrier (N,)) of the observed trunks."""
+        """(ids, distances (N, M), block (N, M, TRUNK.size), barrier (N,), least first-slot distance) of the
+        observed trunks."""
         cfg = self.config
         index = self.index(self.statics)
         args = (cfg.trunk_radius, cfg.trunk_sensing_radius)
@@ -260,9 +261,10 @@ class Orchard(Scenario):
         n, m = len(pos), cfg.observed_trunks
         if self.compiled:
             ids, dist, block = np.empty((n, m), np.int64), np.empty((n, m)), np.empty((n, m, TRUNK.size))
-            phi = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
-                              *args, self._contact_radius, *barrier, ids, dist, block)  # fmt: skip
-            return ids, dist, block, phi
+            phi = np.empty(n)
+            nearest = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
+                                  *args, self._contact_radius, *barrier, ids, dist, block, phi)  # fmt: skip
+            return ids, dist, block, phi, nearest
         ids, dist = nearest_trunks(np.column_stack((pos, angle)), self._h, index, *args, m)
         present = ids >= 0
         rel = rotate_into(index.centres[np.where(present, ids, 0)] - pos[:, None], angle)
@@ -272,7 +274,7 @@ class Orchard(Scenario):
         block[..., TRUNK.distance] = np.where(present, dist, 0.0)[..., None]
         block[..., TRUNK.present] = present[..., None]
         phi = trunk_barrier(dist - self._contact_radius, *barrier)[0].sum(axis=1)
-        return ids, dist, block, phi
+        return ids, dist, block, phi, float(dist[:, 0].min())
 
     def update(self, swarm):
         """The observed trunks (and goal) of the step, the clearance record and the potential phi now."""
@@ -280,8 +282,8 @@ class Orchard(Scenario):
         n = cfg.n_bars
         state, theta = swarm.state, swarm.theta
         pos, angle = state[:, :2], state[:, ANGLE]
-        _, dist, block, phi = self.trunk_view(pos, angle)
-        self._clearance = float(dist[:, 0].min()) - self._contact_radius
+        *_, block, phi, nearest = self.trunk_view(pos, angle)
+        self._clearance = nearest - self._contact_radius
         self._min_clearance = min(self._min_clearance, self._clearance)
         parts = [block.reshape(n, -1)]
         if self.transit:

@@ -2,8 +2,9 @@
 
 ``trunk_slots`` computes what ``trunk_sensing.nearest_trunks`` (the M nearest trunks within
 ``radius`` of each bar's segment, ties by trunk id), the orchard's observation block
-(``scenarios.orchard.TRUNK`` fields in the agent's frame) and the trunk barrier sum
-(``orchard_potential.trunk_barrier``) compute with numpy, fused per bar over the 3 x 3 cells
+(``scenarios.orchard.TRUNK`` fields in the agent's frame), the trunk barrier sum
+(``orchard_potential.trunk_barrier``) and the nearest trunk's distance compute with numpy, fused per
+bar over the 3 x 3 cells
 of the ``TrunkIndex`` around its midpoint, without temporaries. ``tests/barswarm_env/scenarios/orchard/test_orchard.py``
 checks it against the numpy path. Without numba (``kernels.AVAILABLE`` False) the orchard
 uses the numpy path.
@@ -22,11 +23,18 @@ _REL_X, _REL_Y, _RADIUS, _DIST, _PRESENT = range(5)
 
 
 @njit(cache=True, error_model="numpy")
-def trunk_slots(pos, angle, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block):
-    """Fill ``ids``, ``dist`` (N, M) and ``block`` (N, M, 5); return the (N,) trunk barrier of each bar."""
+def trunk_slots(
+    pos, angle, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block, phi
+):
+    """Fill ``ids``, ``dist`` (N, M), ``block`` (N, M, 5) and ``phi`` (N,), each bar's trunk barrier; return the
+    least first-slot distance, ``dist[:, 0].min()`` (NaN if one is NaN).
+
+    Filling the caller's ``phi``, not returning a new array: numba boxes a returned array at about 1 us.
+    """
     n, m = ids.shape
-    phi = np.zeros(n)
+    nearest = np.inf
     for i in range(n):
+        phi[i] = 0.0
         for k in range(m):
             ids[i, k] = -1
             dist[i, k] = np.inf
@@ -75,4 +83,6 @@ def trunk_slots(pos, angle, h, keys, order, centres, cell, rho, radius, contact,
             value = gain * (1.0 / gc + gc / reach**2 - 2.0 / reach)
             slope = gain * (1.0 / reach**2 - 1.0 / gc**2)
             phi[i] += value + slope * (min(g, floor) - floor)
-    return phi
+        if dist[i, 0] < nearest or dist[i, 0] != dist[i, 0]:  # once NaN, nothing compares less: NaN stays
+            nearest = dist[i, 0]
+    return nearest
