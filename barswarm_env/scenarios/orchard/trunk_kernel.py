@@ -4,10 +4,9 @@
 ``radius`` of each bar's segment, ties by trunk id), the orchard's observation block
 (``scenarios.orchard.TRUNK`` fields in the agent's frame), the trunk barrier sum
 (``orchard_potential.trunk_barrier``) and the nearest trunk's distance compute with numpy, fused per
-bar over the 3 x 3 cells
-of the ``TrunkIndex`` around its midpoint, without temporaries. ``tests/barswarm_env/scenarios/orchard/test_orchard.py``
-checks it against the numpy path. Without numba (``kernels.AVAILABLE`` False) the orchard
-uses the numpy path.
+bar over the 3 x 3 cells of the ``TrunkIndex`` around its midpoint, without temporaries.
+``tests/barswarm_env/scenarios/orchard/test_orchard.py`` checks it against the numpy path. Without
+numba (``kernels.AVAILABLE`` False) the orchard uses the numpy path.
 """
 
 from __future__ import annotations
