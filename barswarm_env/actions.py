@@ -48,9 +48,15 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
         raise ValueError("step() called after the episode ended (no live agents): call reset() first")
     if not isinstance(actions, dict):
         raise TypeError(f"actions must be a dict mapping agent name to action, got {type(actions).__name__}")
-    if actions.keys() != set(agents):
-        _check_keys(actions, agents)
-    values = [actions[a] for a in agents]
+    if type(actions) is dict and len(actions) == len(agents):  # every agent found: no other key (no set built)
+        try:
+            values = [actions[a] for a in agents]
+        except KeyError:
+            _check_keys(actions, agents)
+    else:  # a dict subclass may answer a missing key (defaultdict): compare the keys first
+        if actions.keys() != set(agents):
+            _check_keys(actions, agents)
+        values = [actions[a] for a in agents]
     try:  # fast path: one conversion for all agents, dtype as given so that it can be checked
         raw = np.asarray(values)
     except (TypeError, ValueError):

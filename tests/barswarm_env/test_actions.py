@@ -221,3 +221,31 @@ def test_warning_turned_into_an_error_refuses_the_step_before_any_physics():
         with pytest.raises(ActionOutOfBoundsWarning, match="bar_0"):
             env.step_array(BIG)
     assert np.array_equal(env.poses, before)
+
+
+@pytest.mark.parametrize("kind", [dict, "defaultdict"])
+def test_step_dict_with_a_missing_or_unknown_agent_is_refused_and_the_callers_dict_is_left_alone(kind):
+    """The key check: a plain dict and a subclass that answers every key (``defaultdict``) alike, each of
+    missing, unknown and swapped keys refused by name, before any physics; the caller's dict not written."""
+    from collections import defaultdict
+
+    env = barswarm_v0.parallel_env(n_bars=N)
+    env.reset(seed=0)
+    agents = env.unwrapped.possible_agents
+
+    def make(mapping):
+        return dict(mapping) if kind is dict else defaultdict(lambda: np.zeros(3), mapping)
+
+    cycle = env.unwrapped.swarm.cycle
+    swapped = {**{a: np.zeros(3) for a in agents[:-1]}, "bar_99": np.zeros(3)}  # same count, one unknown
+    for actions, pattern in (
+        (make({a: np.zeros(3) for a in agents[:-1]}), "missing for agent"),
+        (make({**idle_dict(agents), "bar_99": np.zeros(3)}), "unknown or finished"),
+        (make(swapped), "unknown or finished"),
+    ):
+        keys = set(actions)
+        with pytest.raises(ValueError, match=pattern):
+            env.step(actions)
+        assert set(actions) == keys and env.unwrapped.swarm.cycle == cycle
+    env.step(make(idle_dict(agents)))
+    assert env.unwrapped.swarm.cycle == cycle + 1
