@@ -97,6 +97,52 @@ def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
     return d, t, u, w
 
 
+def segment_distance(px_i, py_i, ux_i, uy_i, h_i, px_j, py_j, ux_j, uy_j, h_j) -> np.ndarray:
+    """``segment_closest``'s distance d alone, from 1-D component arrays (the same floats, bit for bit).
+
+    The numpy step's hot path: the same operations in the same order as ``segment_closest``, on
+    x and y components instead of ``[..., 2]`` arrays, with the four candidates' squared distances
+    in one (4, P) array (the first least one wins, as there) and no closest points: about 100 numpy
+    calls instead of 150 for a batch of pairs.
+    """
+    two_h_i, two_h_j = 2.0 * h_i, 2.0 * h_j
+    dix, diy, djx, djy = two_h_i * ux_i, two_h_i * uy_i, two_h_j * ux_j, two_h_j * uy_j
+    rx = (px_i - h_i * ux_i) - (px_j - h_j * ux_j)  # A_i - A_j
+    ry = (py_i - h_i * uy_i) - (py_j - h_j * uy_j)
+    l_ii = dix * dix + diy * diy
+    l_jj = djx * djx + djy * djy
+    l_ij = dix * djx + diy * djy
+    r_i = rx * dix + ry * diy
+    r_j = rx * djx + ry * djy
+    r_r = rx * rx + ry * ry
+    # the candidates (t, u) of segment_closest, one per row: (0, u_0), (1, u_1), (t_2, 0), (t_3, 1)
+    t, u = np.empty((4,) + r_r.shape), np.empty((4,) + r_r.shape)
+    t[0], t[1], u[2], u[3] = 0.0, 1.0, 0.0, 1.0
+    clip(r_j / l_jj, 0.0, 1.0, out=u[0])
+    clip((r_j + l_ij) / l_jj, 0.0, 1.0, out=u[1])
+    clip(-r_i / l_ii, 0.0, 1.0, out=t[2])
+    clip((l_ij - r_i) / l_ii, 0.0, 1.0, out=t[3])
+    sq = _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, t, u)
+    if np.isnan(sq).any():  # segment_closest's rule for NaN: candidate 0 unless a later one compares less
+        pick, best = np.zeros(r_r.shape, dtype=np.intp), sq[0]
+        for c in range(1, 4):
+            better = sq[c] < best
+            best, pick = np.where(better, sq[c], best), np.where(better, c, pick)
+    else:  # the first least squared distance, as segment_closest's strict comparisons pick it
+        pick = sq.argmin(axis=0)
+    pairs = np.arange(len(pick))
+    t, u = t[pick, pairs], u[pick, pairs]
+    d = np.hypot(rx + t * dix - u * djx, ry + t * diy - u * djy)
+    o_1 = -(dix * ry - diy * rx)  # crossing bars: d = 0, as in segment_closest
+    o_2 = dix * (djy - ry) - diy * (djx - rx)
+    o_3 = djx * ry - djy * rx
+    o_4 = djx * (ry + diy) - djy * (rx + dix)
+    crossing = (o_1 * o_2 < 0) & (o_3 * o_4 < 0)
+    if crossing.any():
+        d[crossing] = 0.0
+    return d
+
+
 def _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, t, u):
     """Squared distance |A_i + t d_i - A_j - u d_j|^2 from the dot products (``kernels.closest``'s expression)."""
     return r_r + t * t * l_ii + u * u * l_jj + 2 * t * r_i - 2 * u * r_j - 2 * t * u * l_ij

@@ -532,3 +532,38 @@ def test_wrap_angle_array_and_idempotent():
 @given(st.floats(-1e4, 1e4, allow_nan=False, allow_infinity=False))
 def test_wrap_angle_property(theta):
     check_wrapped(theta, wrap_angle(theta))
+
+
+@pytest.mark.parametrize("kind", ["random", "parallel", "colinear", "identical", "crossing", "not_finite"])
+def test_segment_distance_is_segment_closests_distance_bit_for_bit(kind):
+    """The numpy step's component form against ``segment_closest`` (itself tested against shapely above):
+    the same bytes, for every kind of pair, NaN, inf and zero lengths included."""
+    from barswarm_env.geometry import segment_closest, segment_distance
+
+    rng = np.random.default_rng(["random", "parallel", "colinear", "identical", "crossing", "not_finite"].index(kind))
+    for _ in range(40):
+        p = int(rng.integers(1, 50))
+        p_i, p_j = rng.uniform(-1, 1, (p, 2)), rng.uniform(-1, 1, (p, 2))
+        t_i, t_j = rng.uniform(-2, 2, p), rng.uniform(-2, 2, p)
+        h_i, h_j = rng.uniform(0.05, 0.5, p), rng.uniform(0.05, 0.5, p)
+        if kind == "parallel":
+            t_j = t_i.copy()
+        elif kind == "colinear":
+            t_j = t_i.copy()
+            p_j = p_i + np.column_stack((np.cos(t_i), np.sin(t_i))) * rng.uniform(-1, 1, (p, 1))
+        elif kind == "identical":
+            p_j, t_j, h_j = p_i.copy(), t_i.copy(), h_i.copy()
+        elif kind == "crossing":  # the midpoints on each other: every pair with distinct angles crosses
+            p_j = p_i.copy()
+        elif kind == "not_finite":
+            for arr in (p_i, p_j, t_i, h_i, h_j):
+                arr.flat[rng.integers(arr.size)] = rng.choice([np.nan, np.inf, 0.0])
+        with np.errstate(all="ignore"):
+            u_i = np.column_stack((np.cos(t_i), np.sin(t_i)))
+            u_j = np.column_stack((np.cos(t_j), np.sin(t_j)))
+            expected = segment_closest(p_i, u_i, h_i, p_j, u_j, h_j)[0]
+            d = segment_distance(*p_i.T, *u_i.T, h_i, *p_j.T, *u_j.T, h_j)
+        assert d.dtype == expected.dtype and d.shape == expected.shape
+        assert d.tobytes() == expected.tobytes()
+    if kind == "crossing":
+        assert (d == 0).any()
