@@ -191,7 +191,7 @@ def _nearest_dense(n, edges, edge_d, k):
     dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
     if n <= FULL_SORT_MAX_N or k >= n:  # a stable sort keeps index order among equal distances
         idx = np.argsort(dm, axis=1, kind="stable")[:, :k]
-        return idx, np.take_along_axis(dm, idx, axis=1)
+        return idx, dm[np.arange(n)[:, None], idx]  # take_along_axis's values, without its Python wrapper
     part = np.argpartition(dm, k, axis=1)  # the k smallest first (any order), then the (k+1)-th
     after = np.take_along_axis(dm, part[:, k : k + 1], axis=1)[:, 0]
     part = part[:, :k]
