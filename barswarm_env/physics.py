@@ -135,6 +135,34 @@ def body_reader(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buf
     return read
 
 
+def body_writer(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buffer):
+    """A function that writes ``buffer``'s rows (``fields``) to every body: ``batch.set_space_bodies`` with its
+    iteration record allocated once (it allocates one, and reads the fields' enum value, on every call).
+
+    Through ``set_space_bodies`` itself when this pymunk does not expose the pieces.
+    """
+    ffi, lib, handle = getattr(batch, "ffi", None), getattr(batch, "lib", None), getattr(space, "_space", None)
+    if ffi is None or handle is None or not hasattr(lib, "pmSpaceBodySetIteratorFuncBatched"):
+
+        def write_batch() -> None:
+            batch.set_space_bodies(space, fields, buffer)
+
+        return write_batch
+    data = ffi.new("pmBatchedData *")
+    data.fields = fields.value
+    data.floatArray, data.intArray = floats, _ = buffer._float_arr, buffer._int_arr
+    each, visit = lib.cpSpaceEachBody, ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+
+    def write() -> None:
+        rows = floats.num
+        floats.num = 0  # set_space_bodies: the iteration reads from the array's start
+        each(handle, visit, data)
+        floats.num = rows
+
+    write.record = data  # the iteration record lives as long as the function
+    return write
+
+
 def bar_shape(body: pymunk.Body, h: float, radius: float, agent: int, friction: float) -> pymunk.Shape:
     """The collision shape of a bar: a capsule of half length h and radius ``radius``.
 
@@ -179,6 +207,7 @@ class World:
         self.space.on_collision(begin=self._begin, separate=self._separate)
         self._read_buffer = batch.Buffer()
         self._fill_read_buffer = body_reader(self.space, _READ, self._read_buffer)
+        self._writers: dict[batch.Buffer, object] = {}  # World.write's body_writer of each buffer
         self.step_events: list[tuple[int, int]] = []
         # static bodies (scenario plug-in): (agent, static body) pairs, apart from agent pairs
         self._shape_static: dict[pymunk.Shape, int] = {}
@@ -216,8 +245,12 @@ class World:
         return control
 
     def write(self, buffer: batch.Buffer) -> None:
-        """Write a (bodies, 3) float buffer of (vx, vy, omega) to every body, in the order they were added."""
-        batch.set_space_bodies(self.space, WRITE_FIELDS, buffer)
+        """Write a (bodies, 3) float buffer of (vx, vy, omega) to every body, in the order they were added
+        (through a ``body_writer`` per buffer)."""
+        writer = self._writers.get(buffer)
+        if writer is None:
+            writer = self._writers[buffer] = body_writer(self.space, WRITE_FIELDS, buffer)
+        writer()
 
     # ------------------------------------------------ static bodies (scenario plug-in)
     def add_static_bodies(self, statics) -> None:

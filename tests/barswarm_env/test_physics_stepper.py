@@ -74,3 +74,33 @@ def test_body_reader_reads_what_get_space_bodies_reads(embodiment):
         batch.get_space_bodies(world.space, _READ, fresh)
         np.testing.assert_array_equal(np.frombuffer(mine.float_buf()), np.frombuffer(fresh.float_buf()))
         np.testing.assert_array_equal(world.state(), world.read()[: world.n])
+
+
+@pytest.mark.parametrize("embodiment", ["bar", "unicycle"])
+def test_body_writer_writes_what_set_space_bodies_writes(embodiment):
+    """Oracle: pymunk's ``batch.set_space_bodies`` on a twin world; then every body's velocity as pymunk reports
+    it, and the buffer's row count left as it was (the world's own writes go through ``body_writer``)."""
+    import pymunk.batch as batch
+
+    from barswarm_env.physics import WRITE_FIELDS, body_writer
+
+    envs = [barswarm_v0.parallel_env(n_bars=3, embodiment=embodiment).unwrapped for _ in range(2)]
+    rng = np.random.default_rng(0)
+    for env in envs:
+        env.reset(seed=0, options={"poses": POSES})
+    mine, theirs = envs[0]._world, envs[1]._world
+    rows = len(mine.space.bodies)
+    values = np.empty((rows, 3))
+    buffer = batch.Buffer()
+    buffer.set_float_buf(values)
+    write = body_writer(mine.space, WRITE_FIELDS, buffer)
+    for _ in range(5):
+        values[:] = rng.uniform(-1, 1, values.shape)
+        write()
+        batch.set_space_bodies(theirs.space, WRITE_FIELDS, buffer)
+        assert buffer._float_arr.num == 3 * rows
+        got = [(tuple(b.velocity), b.angular_velocity) for b in mine.space.bodies]
+        assert got == [(tuple(b.velocity), b.angular_velocity) for b in theirs.space.bodies]
+        assert got[0] == ((values[0, 0], values[0, 1]), values[0, 2])
+        for world in (mine, theirs):
+            world.physics_step(world.config.physics_dt)
