@@ -41,28 +41,29 @@ def trunk_slots(
         px, py = pos[i, 0], pos[i, 1]
         cx, cy = np.int64(math.floor(px / cell)), np.int64(math.floor(py / cell))
         for dx in range(-1, 2):
-            for dy in range(-1, 2):
-                key = ((cx + dx) << 32) + (cy + dy)
-                lo = np.searchsorted(keys, key, side="left")
-                hi = np.searchsorted(keys, key, side="right")
-                for q in range(lo, hi):
-                    t = order[q]
-                    rx, ry = centres[t, 0] - px, centres[t, 1] - py
-                    along = min(max(rx * cu + ry * su, -h[i]), h[i])
-                    ax, ay = px + along * cu - centres[t, 0], py + along * su - centres[t, 1]
-                    d = math.sqrt(ax * ax + ay * ay) - rho
-                    if d > radius:
-                        continue
-                    k = m  # insertion sort by (distance, trunk id)
-                    while k > 0 and (dist[i, k - 1] > d or (dist[i, k - 1] == d and ids[i, k - 1] > t)):
-                        k -= 1
-                    if k >= m:
-                        continue
-                    for j in range(m - 1, k, -1):
-                        ids[i, j] = ids[i, j - 1]
-                        dist[i, j] = dist[i, j - 1]
-                    ids[i, k] = t
-                    dist[i, k] = d
+            # the column's three cells (cy - 1 ... cy + 1) have consecutive keys: one range of the sorted keys,
+            # visited in the same order as cell by cell
+            column = (cx + dx) << 32
+            lo = np.searchsorted(keys, column + (cy - 1), side="left")
+            hi = np.searchsorted(keys, column + (cy + 1), side="right")
+            for q in range(lo, hi):
+                t = order[q]
+                rx, ry = centres[t, 0] - px, centres[t, 1] - py
+                along = min(max(rx * cu + ry * su, -h[i]), h[i])
+                ax, ay = px + along * cu - centres[t, 0], py + along * su - centres[t, 1]
+                d = math.sqrt(ax * ax + ay * ay) - rho
+                if d > radius:
+                    continue
+                k = m  # insertion sort by (distance, trunk id)
+                while k > 0 and (dist[i, k - 1] > d or (dist[i, k - 1] == d and ids[i, k - 1] > t)):
+                    k -= 1
+                if k >= m:
+                    continue
+                for j in range(m - 1, k, -1):
+                    ids[i, j] = ids[i, j - 1]
+                    dist[i, j] = dist[i, j - 1]
+                ids[i, k] = t
+                dist[i, k] = d
         for k in range(m):
             t = ids[i, k]
             if t < 0:
