@@ -114,6 +114,12 @@ class Orchard(Scenario):
         self._cached: tuple[StaticBodies, TrunkIndex] | None = None
         self._h = cfg.half_lengths
         self.compiled = backend_name() == "numba"  # the compiled trunk kernel (else numpy, the reference)
+        # the trunk kernel's scalars (rho, sensing radius, contact radius, gain, reach, floor), read once
+        self._kernel_scalars = (cfg.trunk_radius, cfg.trunk_sensing_radius, self._contact_radius,
+                                cfg.trunk_repulsion, self.reach, cfg.clearance_floor)  # fmt: skip
+        # the step's slot ids and distances, which only trunk_view returns: scratch the kernel overwrites
+        self._scratch = (np.empty((cfg.n_bars, cfg.observed_trunks), np.int64),
+                         np.empty((cfg.n_bars, cfg.observed_trunks)))  # fmt: skip
         self._reset_episode()
 
     @classmethod
@@ -260,11 +266,8 @@ class Orchard(Scenario):
         barrier = (cfg.trunk_repulsion, self.reach, cfg.clearance_floor)
         n, m = len(pos), cfg.observed_trunks
         if self.compiled:
-            ids, dist, block = np.empty((n, m), np.int64), np.empty((n, m)), np.empty((n, m, TRUNK.size))
-            phi = np.empty(n)
-            nearest = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
-                                  *args, self._contact_radius, *barrier, ids, dist, block, phi)  # fmt: skip
-            return ids, dist, block, phi, nearest
+            ids, dist = np.empty((n, m), np.int64), np.empty((n, m))
+            return (ids, dist) + self._compiled_slots(pos, angle, ids, dist)
         ids, dist = nearest_trunks(np.column_stack((pos, angle)), self._h, index, *args, m)
         present = ids >= 0
         rel = rotate_into(index.centres[np.where(present, ids, 0)] - pos[:, None], angle)
@@ -276,13 +279,25 @@ class Orchard(Scenario):
         phi = trunk_barrier(dist - self._contact_radius, *barrier)[0].sum(axis=1)
         return ids, dist, block, phi, float(dist[:, 0].min())
 
+    def _compiled_slots(self, pos, angle, ids, dist):
+        """(block (N, M, TRUNK.size), barrier (N,), least first-slot distance) by the trunk kernel, which also
+        fills ``ids`` and ``dist`` (N, M)."""
+        index = self.index(self.statics)
+        block, phi = np.empty(ids.shape + (TRUNK.size,)), np.empty(len(pos))
+        nearest = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
+                              *self._kernel_scalars, ids, dist, block, phi)  # fmt: skip
+        return block, phi, nearest
+
     def update(self, swarm):
         """The observed trunks (and goal) of the step, the clearance record and the potential phi now."""
         cfg = self.config
         n = cfg.n_bars
         state, theta = swarm.state, swarm.theta
         pos, angle = state[:, :2], state[:, ANGLE]
-        *_, block, phi, nearest = self.trunk_view(pos, angle)
+        if self.compiled:  # the slots' ids and distances into scratch: the step keeps only the block and phi
+            block, phi, nearest = self._compiled_slots(pos, angle, *self._scratch)
+        else:
+            *_, block, phi, nearest = self.trunk_view(pos, angle)
         self._clearance = nearest - self._contact_radius
         self._min_clearance = min(self._min_clearance, self._clearance)
         parts = [block.reshape(n, -1)]
