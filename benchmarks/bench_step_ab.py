@@ -9,6 +9,7 @@ time. It reports the fastest burst of each and the median of the per-round ratio
 
     python -m benchmarks.bench_step_ab --a /path/to/main --b /path/to/branch [--c /path/to/base]
     python -m benchmarks.bench_step_ab --a A --b B --cases bar/complete/10 --rounds 200   # one case, long
+    python -m benchmarks.bench_step_ab --a A --b B --scenario orchard --cases bar/complete/10,bar/proximity/10
 
 Prints one JSON line per case, then the whole JSON. Never asserts.
 """
@@ -26,7 +27,12 @@ import time
 CASES = [(e, t, n) for e in ("bar", "unicycle") for t in ("complete", "proximity") for n in (10, 100)]
 
 
-def worker(embodiment: str, topology: str, n: int) -> None:
+#: ``--scenario orchard``: bench_step's orchard (``orchard_aggregate``, 11 rows x 20 trees, 220 trunks).
+ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row": 20}
+SCENARIOS = ("plain", "orchard")
+
+
+def worker(embodiment: str, topology: str, n: int, scenario: str = "plain") -> None:
     """Build the env, then for every line "steps" on stdin print the CPU microseconds per step."""
     import warnings
 
@@ -35,8 +41,9 @@ def worker(embodiment: str, topology: str, n: int) -> None:
     from barswarm_env import barswarm_v0
 
     warnings.simplefilter("ignore")
+    where = ORCHARD if scenario == "orchard" else {"spawn_size": 6.0 * (n / 10) ** 0.5}
     env = barswarm_v0.parallel_env(
-        n_bars=n, spawn_size=6.0 * (n / 10) ** 0.5, topology=topology, embodiment=embodiment, max_cycles=10**9
+        n_bars=n, topology=topology, embodiment=embodiment, max_cycles=10**9, **where
     ).unwrapped
     assert pathlib.Path(barswarm_v0.__file__).resolve().is_relative_to(pathlib.Path.cwd().resolve())
     env.reset(seed=0)
@@ -66,12 +73,12 @@ def parse_cases(text: str | None) -> list[tuple[str, str, int]]:
     return [known[c] for c in chosen]
 
 
-def compare(dirs: dict[str, str], rounds: int, cases=CASES, backend: str = "auto") -> list[dict]:
+def compare(dirs: dict[str, str], rounds: int, cases=CASES, backend: str = "auto", scenario: str = "plain") -> list:
     rows = []
     names = list(dirs)
     for embodiment, topology, n in cases:
         # this file runs the worker in every checkout (which need not have it): PYTHONPATH picks its barswarm_env
-        cmd = [sys.executable, __file__, "--worker", embodiment, topology, str(n)]
+        cmd = [sys.executable, __file__, "--worker", embodiment, topology, str(n), scenario]
         env = {"PATH": "/usr/bin:/bin", "BARSWARM_BACKEND": backend}
         procs = {
             k: subprocess.Popen(
@@ -91,7 +98,7 @@ def compare(dirs: dict[str, str], rounds: int, cases=CASES, backend: str = "auto
         for p in procs.values():
             p.stdin.close()
             p.wait()
-        row = {"embodiment": embodiment, "topology": topology, "n_bars": n}
+        row = {"embodiment": embodiment, "topology": topology, "n_bars": n, "scenario": scenario}
         row.update({f"{k}_us": round(min(times[k]), 1) for k in names})
         for k in names[1:]:
             ratios = [b / a for b, a in zip(times[k], times[names[0]])]
@@ -109,10 +116,11 @@ def main(argv=None) -> int:
     p.add_argument("--rounds", type=int, default=15, help="bursts per checkout and case")
     p.add_argument("--cases", default=None, help="comma-separated embodiment/topology/N (default: all 8)")
     p.add_argument("--backend", default="auto", help="BARSWARM_BACKEND of the workers: auto, numpy or numba")
-    p.add_argument("--worker", nargs=3, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--scenario", default="plain", help="plain (spawn square) or orchard (220 trunks; default plain)")
+    p.add_argument("--worker", nargs=4, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.worker:
-        worker(args.worker[0], args.worker[1], int(args.worker[2]))
+        worker(args.worker[0], args.worker[1], int(args.worker[2]), args.worker[3])
         return 0
     if not (args.a and args.b):
         p.error("--a and --b are required")
@@ -122,12 +130,16 @@ def main(argv=None) -> int:
             raise ValueError(f"--backend {args.backend!r} is invalid: choose from auto, numpy, numba")
         if args.rounds < 1:
             raise ValueError(f"--rounds {args.rounds} is invalid: need at least 1")
+        if args.scenario not in SCENARIOS:
+            raise ValueError(f"--scenario {args.scenario!r} is invalid: choose from {', '.join(SCENARIOS)}")
+        if args.scenario == "orchard" and any(e != "bar" for e, _, _ in cases):
+            raise ValueError(f"--scenario orchard is invalid with --cases {args.cases!r}: the orchard rows are bars'")
     except ValueError as exc:
         print(f"bench_step_ab: error: {exc}", file=sys.stderr)
         return 2
     dirs = {"a": args.a, "b": args.b, **({"c": args.c} if args.c else {})}
-    rows = compare(dirs, args.rounds, cases, args.backend)
-    print(json.dumps({"checkouts": dirs, "backend": args.backend, "rows": rows}))
+    rows = compare(dirs, args.rounds, cases, args.backend, args.scenario)
+    print(json.dumps({"checkouts": dirs, "backend": args.backend, "scenario": args.scenario, "rows": rows}))
     return 0
 
 

@@ -228,5 +228,8 @@ def test_bench_step_ab_cases_are_checked(capsys):
             bench_step_ab.parse_cases(bad)
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--cases", "bar/ring/10"]) == 2
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--backend", "gpu"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "forest"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "orchard", "--cases", "unicycle/complete/10"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("bench_step_ab: error: --cases 'bar/ring/10'") and "--backend 'gpu'" in err[1]
+    assert "--scenario 'forest'" in err[2] and "the orchard rows are bars'" in err[3]
