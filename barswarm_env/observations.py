@@ -227,7 +227,8 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     vel[:, 0], vel[:, 1], vel[:, 2] = cos * vx + sin * vy, cos * vy - sin * vx, velocity[:, 2]
     obs[:, layout.own_half_length] = half_lengths[:, None]
     block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs
-    rx, ry = position[idx, 0] - position[:, None, 0], position[idx, 1] - position[:, None, 1]
+    rel_xy = position[idx] - position[:, None]  # (N, k, 2): p_j - p_i, one gather
+    rx, ry = rel_xy[..., 0], rel_xy[..., 1]
     c, s_ = cos[:, None], sin[:, None]
     rel, orient = NEIGHBOR.rel_position.start, NEIGHBOR.rel_orientation.start
     block[..., rel], block[..., rel + 1] = c * rx + s_ * ry, c * ry - s_ * rx
@@ -236,7 +237,8 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     block[..., NEIGHBOR.distance.start] = dist
     block[..., NEIGHBOR.half_length.start] = half_lengths[idx]
     block[..., NEIGHBOR.present.start] = 1.0
-    block[~present] = 0.0
+    if not present.all():  # empty slots all zeros (none when every bar has k neighbours: the complete graph)
+        block[~present] = 0.0
     return obs
 
 
