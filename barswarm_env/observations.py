@@ -191,7 +191,7 @@ def _nearest_dense(n, edges, edge_d, k):
     dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
     if n <= FULL_SORT_MAX_N or k >= n:  # a stable sort keeps index order among equal distances
         idx = np.argsort(dm, axis=1, kind="stable")[:, :k]
-        return idx, np.take_along_axis(dm, idx, axis=1)
+        return idx, dm[np.arange(n)[:, None], idx]  # take_along_axis's values, without its Python wrapper
     part = np.argpartition(dm, k, axis=1)  # the k smallest first (any order), then the (k+1)-th
     after = np.take_along_axis(dm, part[:, k : k + 1], axis=1)[:, 0]
     part = part[:, :k]
@@ -208,8 +208,8 @@ def _nearest_dense(n, edges, edge_d, k):
     return idx, np.take_along_axis(dm, idx, axis=1)
 
 
-def build_observations(layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d):
-    """Observations (N, layout.size) float32.
+def build_observations(layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d, width=None):
+    """Observations (N, layout.size) float32, or (N, width) with zeros after the layout's columns.
 
     ``position`` (N, 2), ``body_angle`` (N,) the physical angle defining each frame,
     ``theta`` (N,) wrapped orientations, ``velocity`` (N, 3) world (vx, vy, omega),
@@ -220,14 +220,15 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     cos, sin = np.cos(body_angle), np.sin(body_angle)
     idx, dist = nearest_neighbors(n, edges, edge_d, k)
     present = np.isfinite(dist)
-    obs = np.zeros((n, layout.size), dtype=np.float32)
+    obs = np.zeros((n, layout.size if width is None else width), dtype=np.float32)
     # every field written in place (float64 values cast to float32 once, as a float64 block copied in would be)
     vel = obs[:, layout.own_velocity]
     vx, vy = velocity[:, 0], velocity[:, 1]
     vel[:, 0], vel[:, 1], vel[:, 2] = cos * vx + sin * vy, cos * vy - sin * vx, velocity[:, 2]
     obs[:, layout.own_half_length] = half_lengths[:, None]
     block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs
-    rx, ry = position[idx, 0] - position[:, None, 0], position[idx, 1] - position[:, None, 1]
+    rel_xy = position[idx] - position[:, None]  # (N, k, 2): p_j - p_i, one gather
+    rx, ry = rel_xy[..., 0], rel_xy[..., 1]
     c, s_ = cos[:, None], sin[:, None]
     rel, orient = NEIGHBOR.rel_position.start, NEIGHBOR.rel_orientation.start
     block[..., rel], block[..., rel + 1] = c * rx + s_ * ry, c * ry - s_ * rx
@@ -236,7 +237,8 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     block[..., NEIGHBOR.distance.start] = dist
     block[..., NEIGHBOR.half_length.start] = half_lengths[idx]
     block[..., NEIGHBOR.present.start] = 1.0
-    block[~present] = 0.0
+    if not present.all():  # empty slots all zeros (none when every bar has k neighbours: the complete graph)
+        block[~present] = 0.0
     return obs
 
 

@@ -26,14 +26,17 @@ def test_bench_step_writes_json(tmp_path):
     }
     orchard = [r for r in result["rows"] if r["scenario"] == "orchard_aggregate"]
     assert {(r["n_bars"], r["topology"], r["trunks"]) for r in orchard} == {(3, "complete", 220), (3, "proximity", 220)}
-    for r in orchard:
+    for r in orchard:  # over the plain row measured in the same rounds (carried by the orchard row)
         key = f"orchard_n3_{r['topology']}_random_step_over_plain"
-        same = (r["topology"], "random", "bar")
-        plain = next(p for p in rows if (p["topology"], p["actions"], p["embodiment"]) == same)
-        assert result["ratios"][key] == pytest.approx(r["step_us"] / plain["step_us"])
+        assert r["plain_step_us"] > 0 and r["plain_floor_us"] > 0
+        assert result["ratios"][key] == pytest.approx(r["step_us"] / r["plain_step_us"])
     for r in result["rows"]:
-        assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0
+        assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0 and r["step_array_us"] > 0
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
+        assert r["dict_over_array"] == pytest.approx(r["step_us"] / r["step_array_us"])
+    for topology in ("complete", "proximity"):  # the dict API's cost over step_array, plain random rows
+        plain = next(r for r in rows if (r["topology"], r["actions"]) == (topology, "random"))
+        assert result["ratios"][f"n3_{topology}_dict_over_array_step"] == plain["dict_over_array"]
     assert "machine" in result and "ratios" in result
     # the numpy path's row beside the compiled one, the expert's rows, and issue 25's targets with their bounds
     from barswarm_env import kernels
@@ -205,6 +208,12 @@ def test_step_calls_writes_json_and_refuses_bad_arguments():
     assert result["calls_per_step"] == pytest.approx(sum(result["by_function"].values()), abs=0.05)
     bad = subprocess.run(cmd[:3] + ["--topology", "ring"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'ring'" in bad.stderr
+    orchard = subprocess.run(cmd + ["--scenario", "orchard"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert orchard.returncode == 0, orchard.stderr
+    counted = json.loads(orchard.stdout)
+    assert counted["scenario"] == "orchard" and counted["by_function"]["scenario.py:update"] == 1.0
+    bad = subprocess.run(cmd + ["--scenario", "forest"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'forest'" in bad.stderr
 
 
 def test_bench_step_ab_cases_are_checked(capsys):
@@ -219,5 +228,8 @@ def test_bench_step_ab_cases_are_checked(capsys):
             bench_step_ab.parse_cases(bad)
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--cases", "bar/ring/10"]) == 2
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--backend", "gpu"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "forest"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "orchard", "--cases", "unicycle/complete/10"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("bench_step_ab: error: --cases 'bar/ring/10'") and "--backend 'gpu'" in err[1]
+    assert "--scenario 'forest'" in err[2] and "the orchard rows are bars'" in err[3]

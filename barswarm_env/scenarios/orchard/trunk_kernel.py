@@ -2,11 +2,11 @@
 
 ``trunk_slots`` computes what ``trunk_sensing.nearest_trunks`` (the M nearest trunks within
 ``radius`` of each bar's segment, ties by trunk id), the orchard's observation block
-(``scenarios.orchard.TRUNK`` fields in the agent's frame) and the trunk barrier sum
-(``orchard_potential.trunk_barrier``) compute with numpy, fused per bar over the 3 x 3 cells
-of the ``TrunkIndex`` around its midpoint, without temporaries. ``tests/barswarm_env/scenarios/orchard/test_orchard.py``
-checks it against the numpy path. Without numba (``kernels.AVAILABLE`` False) the orchard
-uses the numpy path.
+(``scenarios.orchard.TRUNK`` fields in the agent's frame), the trunk barrier sum
+(``orchard_potential.trunk_barrier``) and the nearest trunk's distance compute with numpy, fused per
+bar over the 3 x 3 cells of the ``TrunkIndex`` around its midpoint, without temporaries.
+``tests/barswarm_env/scenarios/orchard/test_orchard.py`` checks it against the numpy path. Without
+numba (``kernels.AVAILABLE`` False) the orchard uses the numpy path.
 """
 
 from __future__ import annotations
@@ -22,11 +22,18 @@ _REL_X, _REL_Y, _RADIUS, _DIST, _PRESENT = range(5)
 
 
 @njit(cache=True, error_model="numpy")
-def trunk_slots(pos, angle, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block):
-    """Fill ``ids``, ``dist`` (N, M) and ``block`` (N, M, 5); return the (N,) trunk barrier of each bar."""
+def trunk_slots(
+    pos, angle, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block, phi
+):
+    """Fill ``ids``, ``dist`` (N, M), ``block`` (N, M, 5) and ``phi`` (N,), each bar's trunk barrier; return the
+    least first-slot distance, ``dist[:, 0].min()`` (NaN if one is NaN).
+
+    Filling the caller's ``phi``, not returning a new array: numba boxes a returned array at about 1 us.
+    """
     n, m = ids.shape
-    phi = np.zeros(n)
+    nearest = np.inf
     for i in range(n):
+        phi[i] = 0.0
         for k in range(m):
             ids[i, k] = -1
             dist[i, k] = np.inf
@@ -34,28 +41,29 @@ def trunk_slots(pos, angle, h, keys, order, centres, cell, rho, radius, contact,
         px, py = pos[i, 0], pos[i, 1]
         cx, cy = np.int64(math.floor(px / cell)), np.int64(math.floor(py / cell))
         for dx in range(-1, 2):
-            for dy in range(-1, 2):
-                key = ((cx + dx) << 32) + (cy + dy)
-                lo = np.searchsorted(keys, key, side="left")
-                hi = np.searchsorted(keys, key, side="right")
-                for q in range(lo, hi):
-                    t = order[q]
-                    rx, ry = centres[t, 0] - px, centres[t, 1] - py
-                    along = min(max(rx * cu + ry * su, -h[i]), h[i])
-                    ax, ay = px + along * cu - centres[t, 0], py + along * su - centres[t, 1]
-                    d = math.sqrt(ax * ax + ay * ay) - rho
-                    if d > radius:
-                        continue
-                    k = m  # insertion sort by (distance, trunk id)
-                    while k > 0 and (dist[i, k - 1] > d or (dist[i, k - 1] == d and ids[i, k - 1] > t)):
-                        k -= 1
-                    if k >= m:
-                        continue
-                    for j in range(m - 1, k, -1):
-                        ids[i, j] = ids[i, j - 1]
-                        dist[i, j] = dist[i, j - 1]
-                    ids[i, k] = t
-                    dist[i, k] = d
+            # the column's three cells (cy - 1 ... cy + 1) have consecutive keys: one range of the sorted keys,
+            # visited in the same order as cell by cell
+            column = (cx + dx) << 32
+            lo = np.searchsorted(keys, column + (cy - 1), side="left")
+            hi = np.searchsorted(keys, column + (cy + 1), side="right")
+            for q in range(lo, hi):
+                t = order[q]
+                rx, ry = centres[t, 0] - px, centres[t, 1] - py
+                along = min(max(rx * cu + ry * su, -h[i]), h[i])
+                ax, ay = px + along * cu - centres[t, 0], py + along * su - centres[t, 1]
+                d = math.sqrt(ax * ax + ay * ay) - rho
+                if d > radius:
+                    continue
+                k = m  # insertion sort by (distance, trunk id)
+                while k > 0 and (dist[i, k - 1] > d or (dist[i, k - 1] == d and ids[i, k - 1] > t)):
+                    k -= 1
+                if k >= m:
+                    continue
+                for j in range(m - 1, k, -1):
+                    ids[i, j] = ids[i, j - 1]
+                    dist[i, j] = dist[i, j - 1]
+                ids[i, k] = t
+                dist[i, k] = d
         for k in range(m):
             t = ids[i, k]
             if t < 0:
@@ -75,4 +83,6 @@ def trunk_slots(pos, angle, h, keys, order, centres, cell, rho, radius, contact,
             value = gain * (1.0 / gc + gc / reach**2 - 2.0 / reach)
             slope = gain * (1.0 / reach**2 - 1.0 / gc**2)
             phi[i] += value + slope * (min(g, floor) - floor)
-    return phi
+        if dist[i, 0] < nearest or dist[i, 0] != dist[i, 0]:  # once NaN, nothing compares less: NaN stays
+            nearest = dist[i, 0]
+    return nearest
