@@ -157,24 +157,28 @@ class Visits:
     by_expert: np.ndarray  # (rows,) bool: the executed action was the expert's
 
 
-def collect_visits(config, actor, beta: float, episodes: int, seed: int) -> Visits:
-    """``episodes`` rollouts of the ``beta``-mixture of the expert and ``actor`` from seeds ``seed ...``, labelled."""
+def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_rows: int = 0) -> Visits:
+    """``episodes`` rollouts of the ``beta``-mixture of the expert and ``actor`` from seeds ``seed ...``, labelled;
+    ``max_rows > 0`` keeps at most that many rows of every episode (``Demonstrations.thin_mask``)."""
     from .imitation import DemoGroup, collect_demonstrations
 
     behaviour = MixedBehaviour(actor, beta)
     demos = collect_demonstrations(config, episodes, seed, behaviour=behaviour)
+    keep = demos.thin_mask(max_rows)
     return Visits(
-        DemoGroup(demos, config.n_bars, config.max_cycles),
-        np.concatenate(behaviour.executed),
-        np.concatenate(behaviour.by_expert),
+        DemoGroup(demos.thin(max_rows), config.n_bars, config.max_cycles),
+        np.concatenate(behaviour.executed)[keep],
+        np.concatenate(behaviour.by_expert)[keep],
     )
 
 
-def collect_round(model, configs: list, options: DaggerOptions, round_index: int, seed: int) -> list[Visits]:
+def collect_round(
+    model, configs: list, options: DaggerOptions, round_index: int, seed: int, max_rows: int = 0
+) -> list[Visits]:
     """Round ``round_index``'s labelled learner rollouts on every env of ``rollout_configs``, seeds from ``seed``."""
     actor, beta = learner_actor(model), options.beta_at(round_index)
     return [
-        collect_visits(c, actor, beta, options.episodes, seed + g * options.episodes)
+        collect_visits(c, actor, beta, options.episodes, seed + g * options.episodes, max_rows)
         for g, c in enumerate(rollout_configs(configs, options))
     ]
 
@@ -191,11 +195,14 @@ class DaggerReport:
         return asdict(self)
 
 
-def run_dagger(model, demo_groups: list, configs: list, options: DaggerOptions, first_seed: int, **bc) -> tuple:
+def run_dagger(
+    model, demo_groups: list, configs: list, options: DaggerOptions, first_seed: int, max_rows: int = 0, **bc
+) -> tuple:
     """``options.rounds`` DAgger rounds on ``model`` after a warm start on ``demo_groups`` (round 0).
 
     ``configs``: the training envs (one per size); ``first_seed``: the first learner-rollout seed
-    (``dagger_seed_base``); ``bc``: keywords of ``warm_start_groups`` (epochs, value epochs, seed).
+    (``dagger_seed_base``); ``max_rows``: rows kept per learner episode (0: all; ``Demonstrations.thin``);
+    ``bc``: keywords of ``warm_start_groups`` (epochs, value epochs, seed).
     Returns (``DaggerReport``, the aggregate: a list of ``DemoGroup``, round 0's first).
     """
     from .imitation import warm_start_groups
@@ -208,7 +215,7 @@ def run_dagger(model, demo_groups: list, configs: list, options: DaggerOptions, 
     for k in range(1, options.rounds + 1):
         t0, c0 = time.perf_counter(), time.process_time()
         round_seed = first_seed + (k - 1) * per_round
-        visits = collect_round(model, configs, options, k, round_seed)
+        visits = collect_round(model, configs, options, k, round_seed, max_rows)
         t1, c1 = time.perf_counter(), time.process_time()
         aggregate += [v.group for v in visits]
         fit = warm_start_groups(model, aggregate, **bc)

@@ -51,6 +51,27 @@ class Demonstrations:
     def _subset(self, mask: np.ndarray, seeds: list[int]) -> Demonstrations:
         return Demonstrations(self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds)
 
+    def thin_mask(self, max_rows: int) -> np.ndarray:
+        """Rows kept by ``thin(max_rows)``: in every episode at most ``max_rows`` of its (step, agent) rows, drawn
+        uniformly without replacement by a generator seeded with the episode's reset seed (0: every row)."""
+        if isinstance(max_rows, bool) or not isinstance(max_rows, (int, np.integer)):
+            raise TypeError(f"max_rows={max_rows!r} is invalid: must be an int")
+        if max_rows < 0:
+            raise ValueError(f"max_rows={max_rows!r} is invalid: must be >= 0 (0: every row)")
+        keep = np.ones(len(self), dtype=bool)
+        if max_rows == 0:
+            return keep
+        for e, seed in enumerate(self.seeds):
+            rows = np.flatnonzero(self.episode == e)
+            if len(rows) > max_rows:
+                keep[rows] = False
+                keep[np.random.default_rng(seed).choice(rows, max_rows, replace=False)] = True
+        return keep
+
+    def thin(self, max_rows: int) -> Demonstrations:
+        """At most ``max_rows`` rows of every episode (``thin_mask``), in their order; the episodes and seeds stay."""
+        return self._subset(self.thin_mask(max_rows), self.seeds)
+
 
 def dart_behaviour(noise: float):
     """``collect_demonstrations``' executed-action rule: the expert's label, plus Gaussian noise if ``noise > 0``."""
@@ -224,18 +245,31 @@ def pretrain_value(policy, obs: np.ndarray, returns: np.ndarray, epochs: int, ba
 
 @dataclass
 class DemoGroup:
-    """Demonstrations from one swarm size: rows in (episode, step, agent) order, full-length episodes."""
+    """Demonstrations from one swarm size: rows in (episode, step, agent) order, full-length episodes
+    (every row of them, unless thinned: ``Demonstrations.thin``)."""
 
     demos: Demonstrations
     n_agents: int
     max_cycles: int
 
+    @property
+    def whole_episodes(self) -> bool:
+        """Every (step, agent) row of its episodes is there (not thinned): their discounted returns can be computed."""
+        return len(self.demos) == len(self.demos.seeds) * self.n_agents * self.max_cycles
 
-def collect_sized_demonstrations(configs, episodes: int, seed: int, noise: float = 0.0) -> list[DemoGroup]:
-    """One ``DemoGroup`` per config (e.g. one per swarm size): ``episodes`` each, seeds consecutive over all."""
+
+def collect_sized_demonstrations(
+    configs, episodes: int, seed: int, noise: float = 0.0, max_rows: int = 0
+) -> list[DemoGroup]:
+    """One ``DemoGroup`` per config (e.g. one per swarm size): ``episodes`` each, seeds consecutive over all.
+
+    ``max_rows > 0`` keeps at most that many (step, agent) rows of every episode (``Demonstrations.thin``): a
+    100-bar episode has 100 times an episode's steps in rows, most of them alike.
+    """
     return [
-        DemoGroup(collect_demonstrations(c, episodes, seed + g * episodes, noise), c.n_bars, c.max_cycles)
+        DemoGroup(demos.thin(max_rows), c.n_bars, c.max_cycles)
         for g, c in enumerate(configs)
+        for demos in [collect_demonstrations(c, episodes, seed + g * episodes, noise)]
     ]
 
 
@@ -262,6 +296,11 @@ def warm_start_groups(
     smaller swarms are padded with absent slots to the widest group's (``pad_slots``), and
     each group's returns are discounted over its own episodes.
     """
+    if value_epochs > 0 and hasattr(model.policy, "value_net") and not all(g.whole_episodes for g in groups):
+        raise ValueError(
+            f"value_epochs={value_epochs} is invalid with thinned demonstrations (max_rows): the critic's returns need "
+            "whole episodes; use value_epochs=0"
+        )
     normalizer = model.get_vec_normalize_env()
     width = max(g.demos.obs.shape[-1] for g in groups)
     splits = [g.demos.split(val_fraction) for g in groups]

@@ -89,6 +89,11 @@ class TrainArgs:
         0.2, "std of the Gaussian noise on the executed expert action while collecting (labels stay clean)"
     )
     bc_value_epochs: int = arg(5, "PPO only: epochs fitting the critic to the demonstrations' discounted returns")
+    bc_max_rows: int = arg(
+        0,
+        "at most this many (step, agent) rows kept of every expert and DAgger episode, drawn uniformly "
+        "(training.sb3.imitation.Demonstrations.thin); 0: all. Needs --bc-value-epochs 0 with PPO (whole episodes)",
+    )
     # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
         DaggerOptions.rounds,
@@ -370,6 +375,12 @@ def check_dagger(args: TrainArgs) -> None:
         check_seed_span(options, max(len(args.sizes), 1))
     except (TypeError, ValueError) as exc:
         raise TrainError(f"--dagger-{exc}") from None
+    if isinstance(args.bc_max_rows, bool) or not isinstance(args.bc_max_rows, int) or args.bc_max_rows < 0:
+        raise TrainError(f"--bc-max-rows={args.bc_max_rows!r} is invalid: must be an int >= 0 (0: every row)")
+    if args.bc_max_rows and args.algo == "ppo" and args.bc_value_epochs:
+        raise TrainError(
+            f"--bc-max-rows={args.bc_max_rows} needs --bc-value-epochs 0: the critic's returns need whole episodes"
+        )
     if options.rounds and not args.bc_warmstart:
         raise TrainError(f"--dagger-rounds={options.rounds} needs --bc-warmstart >= 2 (round 0: the expert's episodes)")
 

@@ -27,7 +27,9 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
 
     t0, c0 = time.perf_counter(), time.process_time()
     configs = demonstration_configs(args, config)
-    groups = collect_sized_demonstrations(configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise)
+    groups = collect_sized_demonstrations(
+        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, args.bc_max_rows
+    )
     record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
     report = warm_start_groups(
         model,
@@ -62,6 +64,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         demonstration_configs(args, config),
         dagger_options(args),
         dagger_seed_base(args.seed),
+        args.bc_max_rows,
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,

@@ -81,6 +81,58 @@ def test_every_label_is_the_experts_action_on_its_stored_observation(model_and_c
     assert 0.3 < by_expert.mean() < 0.7  # beta_1 = 0.5: both the expert's and the learner's actions ran
 
 
+def test_thinned_rollouts_keep_at_most_max_rows_per_episode_each_labelled_and_aligned(model_and_configs):
+    model, configs = model_and_configs
+    options, max_rows = DaggerOptions(rounds=1, episodes=2, beta=0.5, crowd=1.0), 25
+    seed = dagger_seed_base(0)
+    full = collect_round(model, configs, options, 1, seed)
+    thinned = collect_round(model, configs, options, 1, seed, max_rows)
+    for config, f, t in zip(configs, full, thinned):
+        demos, whole = t.group.demos, f.group.demos
+        assert demos.seeds == whole.seeds and not t.group.whole_episodes and f.group.whole_episodes
+        for e in range(options.episodes):  # max_rows of every episode, each an unchanged row of the full rollout
+            rows = np.flatnonzero(whole.episode == e)
+            assert len(rows) > max_rows and np.count_nonzero(demos.episode == e) == max_rows
+        keep = whole.thin_mask(max_rows)
+        np.testing.assert_array_equal(demos.obs, whole.obs[keep])  # the same rollout (same seeds), in its row order
+        np.testing.assert_array_equal(t.executed, f.executed[keep])
+        np.testing.assert_array_equal(t.by_expert, f.by_expert[keep])
+        expert = expert_of(config)
+        recomputed = np.stack([expert({"any": row})["any"] for row in demos.obs])
+        np.testing.assert_allclose(demos.actions, recomputed, rtol=0, atol=1e-6)
+
+
+def test_thinning_draws_distinct_rows_per_episode_and_keeps_short_episodes_whole():
+    from training.sb3.imitation import Demonstrations
+
+    episode = np.repeat([0, 1, 2], [10, 3, 10])
+    demos = Demonstrations(
+        np.arange(23, dtype=np.float32)[:, None], np.zeros((23, 3), np.float32), np.zeros(23, np.float32), episode,
+        [11, 12, 13],
+    )  # fmt: skip
+    thin = demos.thin(4)
+    assert np.bincount(thin.episode).tolist() == [4, 3, 4]  # the 3-row episode whole
+    assert np.all(np.diff(thin.obs[:, 0]) > 0)  # distinct rows, in order
+    assert set(thin.obs[thin.episode == 1, 0]) == {10, 11, 12}
+    np.testing.assert_array_equal(demos.thin(4).obs, thin.obs)  # seeded by the episodes' reset seeds
+    assert len(demos.thin(0)) == 23 and len(demos.thin(10)) == 23
+    with pytest.raises(ValueError, match="max_rows=-1"):
+        demos.thin(-1)
+    with pytest.raises(TypeError, match="max_rows=2.5"):
+        demos.thin(2.5)
+
+
+def test_thinned_demonstrations_refuse_a_critic_fit():
+    torch.set_num_threads(1)
+    model, configs = tiny_model(tiny_args())  # its own model: the module's is not re-fitted
+    demos = collect_sized_demonstrations(configs, 2, demo_seed_base(0), max_rows=30)
+    assert [len(g.demos) for g in demos] == [2 * 30, 2 * 30]
+    with pytest.raises(ValueError, match="value_epochs=1 is invalid with thinned demonstrations"):
+        warm_start_groups(model, demos, **BC)
+    report = warm_start_groups(model, demos, **{**BC, "value_epochs": 0})
+    assert report.train_samples + report.val_samples == 2 * 2 * 30
+
+
 def replay(config, actor, seed: int, steps: int):
     """Observations (rows: step, agent) of the env from ``reset(seed)`` executing ``actor`` on them."""
     env = barswarm_v0.parallel_env(config=config)
@@ -192,6 +244,8 @@ def test_a_dagger_run_writes_dagger_json_then_trains_ppo_and_loads(tmp_path):
         (["--bc-warmstart", "2", "--dagger-rounds", "1", "--dagger-beta", "1.5"], "--dagger-beta=1.5 is invalid"),
         (["--bc-warmstart", "2", "--dagger-rounds", "1", "--dagger-crowd", "0"], "--dagger-crowd=0.0 is invalid"),
         (["--bc-warmstart", "2", "--dagger-rounds", "100000", "--dagger-episodes", "2"], "seeds of the run's block"),
+        (["--bc-warmstart", "2", "--bc-max-rows", "-5"], "--bc-max-rows=-5 is invalid"),
+        (["--bc-warmstart", "2", "--bc-max-rows", "100"], "--bc-max-rows=100 needs --bc-value-epochs 0"),
     ],
 )
 def test_bad_dagger_options_are_one_line_errors(args, message, tmp_path):
