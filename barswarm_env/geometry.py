@@ -45,6 +45,22 @@ def perp(v):
     return np.stack((-v[..., 1], v[..., 0]), axis=-1)
 
 
+def _pair_dots(dix, diy, djx, djy, rx, ry):
+    """The dot products of two bars' directions d_i, d_j and the vector r = A_i - A_j, component-wise.
+
+    ``(d_i.d_i, d_j.d_j, d_i.d_j, r.d_i, r.d_j, r.r)``, each summed first term first, as einsum sums
+    two terms (the numpy closest-point functions share it, so their floats agree bit for bit).
+    """
+    return (
+        dix * dix + diy * diy,
+        djx * djx + djy * djy,
+        dix * djx + diy * djy,
+        rx * dix + ry * diy,
+        rx * djx + ry * djy,
+        rx * rx + ry * ry,
+    )
+
+
 def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
     """Closest points of bars (p_i, u_i, h_i) and (p_j, u_j, h_j).
 
@@ -59,12 +75,7 @@ def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
     r = (p_i - h_i * u_i) - (p_j - h_j * u_j)  # A_i - A_j
     # the dot products on the last axis, as einsum sums two terms: first times first plus second times second
     dix, diy, djx, djy, rx, ry = d_i[..., 0], d_i[..., 1], d_j[..., 0], d_j[..., 1], r[..., 0], r[..., 1]
-    l_ii = dix * dix + diy * diy
-    l_jj = djx * djx + djy * djy
-    l_ij = dix * djx + diy * djy
-    r_i = rx * dix + ry * diy
-    r_j = rx * djx + ry * djy
-    r_r = rx * rx + ry * ry
+    l_ii, l_jj, l_ij, r_i, r_j, r_r = _pair_dots(dix, diy, djx, djy, rx, ry)
 
     # Four endpoint-to-segment candidates: an end of i (t = 0, 1) projected onto j, and an end of j
     # (u = 0, 1) projected onto i; the first of the least squared distances wins (as argmin picks).
@@ -109,12 +120,7 @@ def segment_distance(px_i, py_i, ux_i, uy_i, h_i, px_j, py_j, ux_j, uy_j, h_j) -
     dix, diy, djx, djy = two_h_i * ux_i, two_h_i * uy_i, two_h_j * ux_j, two_h_j * uy_j
     rx = (px_i - h_i * ux_i) - (px_j - h_j * ux_j)  # A_i - A_j
     ry = (py_i - h_i * uy_i) - (py_j - h_j * uy_j)
-    l_ii = dix * dix + diy * diy
-    l_jj = djx * djx + djy * djy
-    l_ij = dix * djx + diy * djy
-    r_i = rx * dix + ry * diy
-    r_j = rx * djx + ry * djy
-    r_r = rx * rx + ry * ry
+    l_ii, l_jj, l_ij, r_i, r_j, r_r = _pair_dots(dix, diy, djx, djy, rx, ry)
     # the candidates (t, u) of segment_closest, one per row: (0, u_0), (1, u_1), (t_2, 0), (t_3, 1)
     t, u = np.empty((4,) + r_r.shape), np.empty((4,) + r_r.shape)
     t[0], t[1], u[2], u[3] = 0.0, 1.0, 0.0, 1.0

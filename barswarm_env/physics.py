@@ -107,25 +107,39 @@ def physics_stepper(space: pymunk.Space):
     return step
 
 
+def _batched_iteration(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buffer, visitor: str):
+    """The pieces of one batched body iteration of pymunk, its record allocated once; None when not exposed.
+
+    ``(each, handle, visit, data, floats, ints)``: calling ``each(handle, visit, data)`` runs the
+    C iterator ``visitor`` over every body with ``buffer``'s arrays, as ``batch.get_space_bodies``
+    and ``batch.set_space_bodies`` do after allocating such a record on every call. None when this
+    pymunk does not expose the pieces (its cffi ``ffi``/``lib``, the iterator, the space's handle).
+    """
+    ffi, lib, handle = getattr(batch, "ffi", None), getattr(batch, "lib", None), getattr(space, "_space", None)
+    if ffi is None or handle is None or not hasattr(lib, visitor):
+        return None
+    data = ffi.new("pmBatchedData *")
+    data.fields = fields.value
+    data.floatArray, data.intArray = floats, ints = buffer._float_arr, buffer._int_arr
+    return lib.cpSpaceEachBody, handle, ffi.addressof(lib, visitor), data, floats, ints
+
+
 def body_reader(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buffer):
     """A function that refills ``buffer`` with ``fields`` of every body: ``batch.get_space_bodies`` after a clear.
 
     ``get_space_bodies`` allocates its iteration record on every call; the record here is
     allocated once. Through ``get_space_bodies`` itself when this pymunk does not expose the
-    pieces (its cffi ``ffi``/``lib`` and the space's handle).
+    pieces (``_batched_iteration``).
     """
-    ffi, lib, handle = getattr(batch, "ffi", None), getattr(batch, "lib", None), getattr(space, "_space", None)
-    if ffi is None or handle is None or not hasattr(lib, "pmSpaceBodyGetIteratorFuncBatched"):
+    pieces = _batched_iteration(space, fields, buffer, "pmSpaceBodyGetIteratorFuncBatched")
+    if pieces is None:
 
         def read_batch() -> None:
             buffer.clear()
             batch.get_space_bodies(space, fields, buffer)
 
         return read_batch
-    data = ffi.new("pmBatchedData *")
-    data.fields = fields.value
-    data.floatArray, data.intArray = floats, ints = buffer._float_arr, buffer._int_arr
-    each, visit = lib.cpSpaceEachBody, ffi.addressof(lib, "pmSpaceBodyGetIteratorFuncBatched")
+    each, handle, visit, data, floats, ints = pieces
 
     def read() -> None:
         floats.num = ints.num = 0  # Buffer.clear
@@ -141,17 +155,14 @@ def body_writer(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buf
 
     Through ``set_space_bodies`` itself when this pymunk does not expose the pieces.
     """
-    ffi, lib, handle = getattr(batch, "ffi", None), getattr(batch, "lib", None), getattr(space, "_space", None)
-    if ffi is None or handle is None or not hasattr(lib, "pmSpaceBodySetIteratorFuncBatched"):
+    pieces = _batched_iteration(space, fields, buffer, "pmSpaceBodySetIteratorFuncBatched")
+    if pieces is None:
 
         def write_batch() -> None:
             batch.set_space_bodies(space, fields, buffer)
 
         return write_batch
-    data = ffi.new("pmBatchedData *")
-    data.fields = fields.value
-    data.floatArray, data.intArray = floats, _ = buffer._float_arr, buffer._int_arr
-    each, visit = lib.cpSpaceEachBody, ffi.addressof(lib, "pmSpaceBodySetIteratorFuncBatched")
+    each, handle, visit, data, floats, _ = pieces
 
     def write() -> None:
         rows = floats.num
