@@ -16,9 +16,13 @@ def sigint_deferred():
     not as an interrupt that ``--resume`` continues, and the file is left broken. Inside the
     block a SIGINT is only noted; once the files are complete the previous handler gets it
     (Python's default raises ``KeyboardInterrupt`` there). Outside the main thread, where Python
-    runs no signal handler, the block does nothing.
+    runs no signal handler, and when SIGINT is ignored (a process started with it ignored, as
+    ``nohup`` and background jobs of a non-interactive shell are), the block does nothing.
     """
-    if threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread() or signal.getsignal(signal.SIGINT) in (
+        signal.SIG_IGN,
+        None,
+    ):
         yield
         return
     caught = []
