@@ -15,7 +15,7 @@ Every mode checks every option (configs and policies built) before ``--out`` is 
 ``--out`` must be new or empty (``--overwrite`` replaces only ``options.RESULT_FILES``). Each
 finished episode is appended to ``episodes.jsonl`` as it ends; if a later episode fails, the
 files of the finished ones are still written (marked ``"complete": false``) and the error is
-one line on stderr, exit status 2, like every command-line error. ``--workers K`` (default 2, every
+one line on stderr, exit status 2, like every command-line error. ``--workers K`` (default 2, 1 on one CPU; every
 mode) runs each policy's episodes, and one setting's figures, in K forked processes (``workers``): the
 same results and files as ``--workers 1``.
 """

@@ -14,6 +14,7 @@ and every mode (one setting or ``--sizes``), before any command touches ``--out`
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from barswarm_env.overrides import parse_env_overrides
@@ -64,8 +65,18 @@ RESULT_FILES = (
 )
 #: Frames per second of the ``--gif`` animation.
 GIF_FPS = 20
-#: Worker processes of ``barswarm-eval`` (``--workers``): each policy's episodes, and each figure, in one of them.
-DEFAULT_WORKERS = 2
+#: Most worker processes ``barswarm-eval`` uses by default (``--workers``): each policy's episodes, and each
+#: figure, in one of them; fewer when this process may run on fewer CPUs (``default_workers``).
+DEFAULT_MAX_WORKERS = 2
+
+
+def default_workers() -> int:
+    """``--workers``' default: ``DEFAULT_MAX_WORKERS``, or the CPUs this process may run on if fewer (at least 1)."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux: no affinity mask
+        cpus = os.cpu_count() or 1
+    return max(1, min(DEFAULT_MAX_WORKERS, cpus))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -94,9 +105,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--workers",
         type=int,
-        default=DEFAULT_WORKERS,
+        default=default_workers(),
         help="processes running the policies' episodes and drawing the figures; the results do not depend on it"
-        " (default: %(default)s)",
+        f" (default: {DEFAULT_MAX_WORKERS}, or the CPUs available if fewer: %(default)s here)",
     )
     add_run_options(p, episodes=5, out_required=False)
     return p

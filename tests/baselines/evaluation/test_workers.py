@@ -13,6 +13,7 @@ import pytest
 
 from barswarm_env import make_config
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
+from baselines.evaluation.options import DEFAULT_MAX_WORKERS, build_parser, default_workers
 from baselines.evaluation.workers import can_fork, check_workers, in_order
 from baselines.policies import make_policy
 from tests.support.hang import HANG_TIMEOUT
@@ -139,3 +140,18 @@ def test_the_main_job_refuses_zero_workers_in_one_line_before_touching_out(tmp_p
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().count("\n") == 0 and "--workers=0 is invalid: must be >= 1" in proc.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("cpus, expected", [({0}, 1), ({0, 1}, 2), (set(range(8)), DEFAULT_MAX_WORKERS)])
+def test_the_default_worker_count_is_at_most_the_cpus_this_process_may_use(monkeypatch, cpus, expected):
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: cpus, raising=False)
+    assert default_workers() == expected
+    assert build_parser().parse_args([]).workers == expected
+
+
+def test_without_an_affinity_mask_the_default_follows_the_cpu_count(monkeypatch):
+    monkeypatch.delattr(os, "sched_getaffinity", raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: None)  # cpu_count may not know: one worker
+    assert default_workers() == 1
+    monkeypatch.setattr(os, "cpu_count", lambda: 64)
+    assert default_workers() == DEFAULT_MAX_WORKERS
