@@ -11,9 +11,10 @@ aggregate the swarm is driven to: parallel bars touching side by side, one per
 ``python -m benchmarks.bench_memory`` (table and command in docs/memory.md);
 the estimate is meant to be an upper bound within a small factor.
 
-``check_fits(config)`` raises ``ValueError`` when the estimate exceeds
-``MEMORY_FRACTION`` of the machine's physical memory. It is a property of the machine, not of
-the config: the env's constructor calls it, before it allocates anything per bar.
+``check_fits(config, envs=k)`` raises ``ValueError`` when k envs' estimate exceeds
+``MEMORY_FRACTION`` of the machine's physical memory (k > 1: envs that run at once, e.g. in
+worker processes). It is a property of the machine, not of the config: the env's constructor
+calls it (k = 1), before it allocates anything per bar.
 """
 
 from __future__ import annotations
@@ -103,20 +104,32 @@ def physical_memory_bytes() -> int:
     return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
 
 
-def check_fits(config: BarSwarmConfig, physical_bytes: int | None = None, backend: str | None = None) -> None:
-    """Raise ``ValueError`` if ``estimated_bytes(config)`` exceeds ``MEMORY_FRACTION`` of physical memory.
+def check_fits(
+    config: BarSwarmConfig, physical_bytes: int | None = None, backend: str | None = None, envs: int = 1
+) -> None:
+    """Raise ``ValueError`` if ``envs`` envs of ``config`` at once (``envs`` x ``estimated_bytes(config)``)
+    exceed ``MEMORY_FRACTION`` of physical memory.
 
-    ``physical_bytes`` defaults to this machine's (``physical_memory_bytes()``).
+    ``physical_bytes`` defaults to this machine's (``physical_memory_bytes()``); ``envs`` counts the envs of
+    this config that run at the same time (e.g. one per worker process), 1 for the env's own check.
     """
+    if isinstance(envs, bool) or not isinstance(envs, int):
+        raise TypeError(f"envs={envs!r} is invalid: must be an int >= 1 (the envs of this config that run at once)")
+    if envs < 1:
+        raise ValueError(f"envs={envs!r} is invalid: must be an int >= 1 (the envs of this config that run at once)")
     physical = physical_memory_bytes() if physical_bytes is None else int(physical_bytes)
-    need = estimated_bytes(config, backend)
+    need = envs * estimated_bytes(config, backend)
     if need > MEMORY_FRACTION * physical:
         if config.topology in ("complete", "random"):
             hint = "lower n_bars, or use topology='proximity' or 'ring' (memory O(N) instead of O(N^2))"
         else:
             hint = "lower n_bars"
+        if envs > 1:
+            hint += f", or run fewer than {envs} envs of this size at once"
+        size = f"{need / 1e9:.3g} GB"
+        who = f"an env needs about {size} at its" if envs == 1 else f"{envs} envs at once need about {size} at their"
         raise ValueError(
             f"n_bars={config.n_bars!r} with topology={config.topology!r} is too large for this machine: "
-            f"an env needs about {need / 1e9:.3g} GB at its per-step peak (estimate), more than "
+            f"{who} per-step peak (estimate), more than "
             f"{MEMORY_FRACTION:g} of the {physical / 1e9:.3g} GB of physical memory; {hint}"
         )

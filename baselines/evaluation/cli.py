@@ -41,7 +41,7 @@ from .options import (
     parse_policies,
 )
 from .out_dirs import results_dir
-from .rollout import Episode, EpisodeError, evaluate, named_entry
+from .rollout import Episode, EpisodeError, check_plan_fits, evaluate, named_entry
 from .sizes import plan_sizes, write_sweep
 from .workers import check_workers
 from .writers import episode_logger, metric_table, size_table, write_outputs, write_summary
@@ -90,6 +90,8 @@ def run_setting(args) -> int:
         config = probe.config
         for name in policies:  # build each once, so a policy that does not fit fails here, in one line
             make_policy(name, probe, args.seed)
+        plan = [(config, [named_entry(name) for name in policies])]
+        check_plan_fits(plan, args.workers)
         if args.out:  # last: nothing is removed unless everything else is fine
             results_dir(args.out, args.overwrite, RESULT_FILES)
     except (ValueError, TypeError, OSError) as exc:
@@ -97,7 +99,6 @@ def run_setting(args) -> int:
     gif_policy = policies[0] if args.gif else None
     log = _open_log(args.out)
     seeds = range(args.seed, args.seed + args.episodes)
-    plan = [(config, [named_entry(name) for name in policies])]
     try:
         episodes = evaluate(plan, seeds, not args.no_progress, log, gif_policy, workers=args.workers)
     except EpisodeError as exc:
@@ -135,6 +136,7 @@ def run_sizes(args) -> int:
         policies = parse_policies(",".join(SWEEP_POLICIES) if default else args.policies, args.shield)
         # builds every env and policy once, so a bad override fails here, in one line
         plan, _ = plan_sizes(sizes, [named_entry(p) for p in policies], {}, overrides)
+        check_plan_fits(plan, args.workers)
         if args.out:  # last: nothing is removed unless everything else is fine
             results_dir(args.out, args.overwrite, RESULT_FILES)
     except (ValueError, TypeError, OSError) as exc:
@@ -184,6 +186,7 @@ def run_field(args) -> int:
     """``--sweep FIELD=...``: validate, run every value (at every size), print the table, write the files."""
     try:
         field, values, policies, sizes, kwargs, planned = _check_field(args)
+        check_plan_fits([item for _, p in planned for item in p], args.workers)
         if args.out:  # last: nothing is removed unless everything else is fine
             results_dir(args.out, args.overwrite, RESULT_FILES)
     except (ValueError, TypeError, OSError) as exc:

@@ -9,7 +9,8 @@ episode is an ``Episode``: its metric record (``metrics.episode_row``) and, unle
 ``log(episode)`` is called as each episode ends; if one fails, ``EpisodeError``
 carries the episodes that finished before it, so a command can still write them.
 With ``workers`` > 1 each entry's episodes run in a forked worker process
-(``workers.in_order``): the same episodes in the same order, logged as each entry ends.
+(``workers.in_order``): the same episodes in the same order, logged as each entry ends; a plan
+whose envs would not fit in memory that many at once is refused first (``check_plan_fits``).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 from functools import partial
 
 from barswarm_env import barswarm_v0
+from barswarm_env.capacity import check_fits
 
 from .episode import EpisodeRecord, run_episode
 from .metrics import episode_row
@@ -109,6 +111,28 @@ def run_entry(config, entry: Entry, seeds, render: bool, keep_records: bool, rep
     return EntryRun(done)
 
 
+def envs_at_once(plan, workers: int) -> int:
+    """How many envs ``evaluate(plan, workers=workers)`` runs at the same time: one per forked worker
+    (at most one per entry), 1 when it runs serially (``workers`` 1, or no fork: ``workers.can_fork``)."""
+    jobs = sum(len(group) for _, group in plan)
+    forked = min(check_workers(workers), jobs)
+    return forked if forked > 1 and can_fork() else 1
+
+
+def check_plan_fits(plan, workers: int) -> None:
+    """ValueError if the envs that ``evaluate(plan, workers=workers)`` runs at once may not fit this machine's
+    memory (``capacity.check_fits`` of every config with ``envs_at_once``; each env checks itself alone)."""
+    envs = envs_at_once(plan, workers)
+    if envs == 1:
+        return
+    for config, group in plan:
+        if group:
+            try:
+                check_fits(config, envs=envs)
+            except ValueError as exc:
+                raise ValueError(f"--workers {workers}: {exc} (--workers 1 runs one env at a time)") from None
+
+
 def evaluate(
     plan,
     seeds,
@@ -128,7 +152,8 @@ def evaluate(
     seeds = [int(s) for s in seeds]
     entries = [(config, entry) for config, group in plan for entry in group]
     total = len(entries) * len(seeds)
-    forked = min(check_workers(workers), len(entries)) > 1 and can_fork()
+    check_plan_fits(plan, workers)  # before any episode: the envs that run at once must fit together
+    forked = envs_at_once(plan, workers) > 1
     bar = None if forked else _progress(total, progress)  # forked: the bar's thread starts after the fork
     done: list[Episode] = []
 

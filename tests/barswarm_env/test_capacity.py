@@ -134,3 +134,24 @@ def test_sized_kwargs_accepts_numpy_ints_as_the_config_does():
     assert sized_kwargs(np.int64(5)) == sized_kwargs(5)
     assert type(sized_kwargs(np.int64(5))["n_bars"]) is int
     assert make_config(**sized_kwargs(np.int64(5))).n_bars == 5
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_envs_that_run_at_once_are_checked_together(backend):
+    cfg = make_config(n_bars=1000)
+    one = capacity.estimated_bytes(cfg, backend)
+    physical = int(3 * one)  # half of it holds one env and not two
+    capacity.check_fits(cfg, physical_bytes=physical, backend=backend)
+    capacity.check_fits(cfg, physical_bytes=physical, backend=backend, envs=1)
+    with pytest.raises(ValueError) as err:
+        capacity.check_fits(cfg, physical_bytes=physical, backend=backend, envs=2)
+    msg = str(err.value)
+    assert "n_bars=1000" in msg and "2 envs at once need about" in msg and "fewer than 2 envs" in msg
+    estimate = float(re.search(r"about ([0-9.e+]+) GB", msg).group(1))
+    assert estimate == pytest.approx(2 * one / 1e9, rel=1e-2)
+
+
+@pytest.mark.parametrize("bad, error", [(0, ValueError), (-1, ValueError), (2.0, TypeError), (True, TypeError)])
+def test_the_envs_count_must_be_a_positive_int(bad, error):
+    with pytest.raises(error, match=f"envs={bad!r} is invalid: must be an int >= 1"):
+        capacity.check_fits(make_config(n_bars=10), envs=bad)

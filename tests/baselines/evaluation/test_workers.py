@@ -13,6 +13,7 @@ import pytest
 
 from barswarm_env import make_config
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
+from baselines.evaluation.rollout import check_plan_fits, envs_at_once
 from baselines.evaluation.options import DEFAULT_MAX_WORKERS, build_parser, default_workers
 from baselines.evaluation.workers import can_fork, check_workers, in_order
 from baselines.policies import make_policy
@@ -155,3 +156,45 @@ def test_without_an_affinity_mask_the_default_follows_the_cpu_count(monkeypatch)
     assert default_workers() == 1
     monkeypatch.setattr(os, "cpu_count", lambda: 64)
     assert default_workers() == DEFAULT_MAX_WORKERS
+
+
+def _memory_for_one_env(monkeypatch, config):
+    """This machine's physical memory made three estimates of ``config``'s env: one fits, two do not."""
+    from barswarm_env import capacity
+
+    monkeypatch.setattr(capacity, "physical_memory_bytes", lambda: int(3 * capacity.estimated_bytes(config)))
+
+
+@needs_fork
+def test_a_plan_whose_envs_do_not_fit_together_is_refused_before_any_episode(monkeypatch):
+    plan = _plan()
+    _memory_for_one_env(monkeypatch, plan[0][0])
+    ran = []
+    with pytest.raises(ValueError, match=r"--workers 2: .*2 envs at once need about .*--workers 1 runs one env"):
+        evaluate(plan, [200], log=ran.append, workers=2)
+    assert ran == []
+    assert len(evaluate(plan, [200], workers=1)) == 4  # one at a time fits
+
+
+def test_a_serial_run_is_not_refused_for_its_workers(monkeypatch):
+    plan = _plan()
+    _memory_for_one_env(monkeypatch, plan[0][0])
+    monkeypatch.setitem(sys.modules, "torch", object())  # torch loaded: the evaluation runs in this process
+    assert envs_at_once(plan, 2) == 1
+    check_plan_fits(plan, 2)
+
+
+@needs_fork
+@pytest.mark.parametrize("mode", [["--sizes", "3,6"], ["--sweep", "sensing_position_noise=0,0.01"], []])
+def test_the_command_refuses_workers_whose_envs_do_not_fit_in_one_line(monkeypatch, tmp_path, capsys, mode):
+    from baselines.evaluation.cli import main
+    from baselines.evaluation.sizes import size_config
+
+    largest = size_config(6, {}, {}) if "--sizes" in mode else make_config()
+    _memory_for_one_env(monkeypatch, largest)
+    out = tmp_path / "out"
+    argv = ["--policies", "idle,random", "--episodes", "1", "--no-progress", "--workers", "2", "--out", str(out)]
+    assert main([*argv, *mode]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "2 envs at once need about" in err and "--workers 1" in err, err
+    assert not out.exists()
