@@ -3,7 +3,7 @@
 ``make_policy(name, env, seed)`` builds one; ``POLICIES`` maps every name to a one-line
 description. The built-in policies are registered below. Packages above ``baselines``
 add theirs with ``register_policy`` — ``training`` registers ``pretrained`` (the shipped
-PPO model) when it is imported, and names the same module under the ``barswarm.policies``
+learned policy) when it is imported, and names the same module under the ``barswarm.policies``
 entry point group of ``pyproject.toml``, which ``POLICIES`` loads on first use. So
 ``barswarm-eval --policies pretrained`` works while ``baselines`` never imports ``training``
 (tests/test_layering.py). A plug-in whose package is not installed is left out. Any name

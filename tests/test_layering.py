@@ -72,8 +72,8 @@ def test_importing_training_registers_the_pretrained_policy():
     import training
     from baselines.policies import POLICIES
 
-    assert "pretrained" in POLICIES and training.PRETRAINED_DIR.is_dir()
-    assert "pretrained_set" in POLICIES and training.PRETRAINED_SET_DIR.is_dir()
+    assert "pretrained" in POLICIES and "pretrained_set" in POLICIES and training.PRETRAINED_SET_DIR.is_dir()
+    assert "pretrained_mlp" in POLICIES and training.PRETRAINED_MLP_DIR.is_dir()
 
 
 def test_pyproject_names_the_module_that_registers_pretrained():
@@ -101,7 +101,7 @@ def test_the_entry_point_brings_pretrained_to_an_eval_that_never_imports_trainin
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT)])}
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=HANG_TIMEOUT)
     assert proc.returncode == 0, proc.stderr
-    assert "'pretrained'" in proc.stdout and "'pretrained_set'" in proc.stdout
+    assert all(f"'{name}'" in proc.stdout for name in ("pretrained", "pretrained_set", "pretrained_mlp"))
     assert proc.stdout.strip().endswith("True")
 
 

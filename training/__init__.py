@@ -12,15 +12,15 @@ imports a trainer's loader when called. The layout:
 
 Each trainer imports only the core (``tests/training/test_training_layers.py``). Above them:
 ``loading`` (``load_policy``: any trainer's run), ``compare`` (``python -m training.compare``),
-``pretrained_policy`` (the shipped models, registered as the ``pretrained`` and
-``pretrained_set`` policies); ``train``, ``rllib_train`` and ``benchmarl_run`` are the
-documented commands' entry modules; ``set_policy`` and ``sb3_setup`` keep the paths that
-the shipped models' pickles name (``training/pretrained_set/model.zip``).
+``pretrained_policy`` (the shipped models, registered as the ``pretrained`` policy, the set
+policy also named ``pretrained_set``, and the MLP baseline ``pretrained_mlp``); ``train``,
+``rllib_train`` and ``benchmarl_run`` are the documented commands' entry modules; ``set_policy``
+and ``sb3_setup`` keep the paths that the shipped models' pickles name (``training/pretrained_set/model.zip``).
 """
 
 from __future__ import annotations
 
 from .loading import load_policy
-from .pretrained_policy import PRETRAINED_DIR, PRETRAINED_SET_DIR  # also registers both with baselines.policies
+from .pretrained_policy import PRETRAINED_MLP_DIR, PRETRAINED_SET_DIR  # also registers them with baselines.policies
 
-__all__ = ["PRETRAINED_DIR", "PRETRAINED_SET_DIR", "load_policy"]
+__all__ = ["PRETRAINED_MLP_DIR", "PRETRAINED_SET_DIR", "load_policy"]

@@ -2,7 +2,7 @@
 
 SB3's ``model.zip`` cloudpickles ``policy_class``, ``policy_kwargs`` and the schedules, and
 its ``vecnormalize.pkl`` and RLlib's ``*.pkl`` are pickles: each names the classes it needs
-as ``module`` + ``name``. The shipped MLP (``training/pretrained``) and the old runs in
+as ``module`` + ``name``. The shipped MLP (``training/pretrained_mlp``) and the old runs in
 ``tests/fixtures`` were written before training/ had its trainer packages (the shipped set
 policy was retrained after); the names their pickles hold are read opcode by opcode
 (``pickletools``: nothing is unpickled) and looked up.

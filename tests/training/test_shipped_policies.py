@@ -1,7 +1,8 @@
 """The shipped learned policies, guarded: on fixed seeds their contacts and J stay where they were measured.
 
-A physics, observation, filter or loading change that degrades ``pretrained`` or
-``pretrained_set`` fails here, in CI, instead of in a footnote of the docs. The guard seeds
+A physics, observation, filter or loading change that degrades ``pretrained_mlp`` (the MLP) or ``pretrained_set``
+(the set policy, which ``pretrained`` loads: tests/training/test_pretrained_policy.py) fails here, in CI, instead
+of in a footnote of the docs. The guard seeds
 5000-5002 are used by no training (training seeds start at ``training.core.seeds.TRAIN_SEED_BLOCK / 2``),
 no tuning (200-219) and no reported comparison (1000 onwards, the held-out 7000-7019).
 
@@ -38,14 +39,14 @@ J_TOLERANCE = 0.01
 
 #: case -> (env keywords, policy, guard episodes, measured contact events, measured mean J reduction)
 CASES = {
-    "pretrained N=10": (sized_kwargs(10), "pretrained", 3, 0, 0.972),
+    "pretrained_mlp N=10": (sized_kwargs(10), "pretrained_mlp", 3, 0, 0.972),
     "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 0, 0.973),
     "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 51, 0.963),
     "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.976),
 }
 #: The commands that measured the bounds (seeds from GUARD_SEED, the case's number of episodes).
 MEASURED = (
-    "python -m baselines.evaluate --policies pretrained --sizes 10 --episodes 3 --seed 5000",
+    "python -m baselines.evaluate --policies pretrained_mlp --sizes 10 --episodes 3 --seed 5000",
     "python -m baselines.evaluate --policies pretrained_set --sizes 10 --episodes 3 --seed 5000",
     "python -m baselines.evaluate --policies pretrained_set --sizes 30 --episodes 2 --seed 5000 [--shield]",
 )

@@ -11,11 +11,10 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from training import PRETRAINED_DIR  # noqa: E402
+from training import PRETRAINED_MLP_DIR  # noqa: E402
+from training import PRETRAINED_SET_DIR as SET_DIR  # noqa: E402
 from training.compare import main as compare_main  # noqa: E402
 from training.sb3.policy import load_policy  # noqa: E402
-
-SET_DIR = PRETRAINED_DIR.parent / "pretrained_set"
 
 
 def _copy(src, tmp_path, edit_file, edit):
@@ -39,7 +38,7 @@ def _refused(run, needle, capsys, tmp_path):
 
 
 def test_an_algo_that_is_not_the_models_is_refused(tmp_path, capsys):
-    run = _copy(PRETRAINED_DIR, tmp_path, "config.json", lambda c: c.update(algo="sac"))
+    run = _copy(PRETRAINED_MLP_DIR, tmp_path, "config.json", lambda c: c.update(algo="sac"))
     _refused(run, r"names algo 'sac' but .* holds a policy from 'stable_baselines3.common.policies'", capsys, tmp_path)
 
 
@@ -66,7 +65,7 @@ def _set_rms(key, value):
     ],
 )
 def test_impossible_normalisation_statistics_are_refused(key, value, needle, tmp_path, capsys):
-    run = _copy(PRETRAINED_DIR, tmp_path, "vecnormalize.json", _set_rms(key, value))
+    run = _copy(PRETRAINED_MLP_DIR, tmp_path, "vecnormalize.json", _set_rms(key, value))
     _refused(run, needle, capsys, tmp_path)
 
 
@@ -84,5 +83,5 @@ def test_a_huge_recorded_slot_count_is_refused_before_any_allocation(tmp_path, c
 
 
 def test_the_shipped_runs_still_load():
-    for run in (PRETRAINED_DIR, SET_DIR):
+    for run in (PRETRAINED_MLP_DIR, SET_DIR):
         load_policy(run)

@@ -2,7 +2,7 @@
 
 Covers barswarm-eval (baselines.evaluate), training.compare, training.train and barswarm-rllib
 (whose run-directory checks come before Ray starts). Damaged model files are made from a
-copy of the shipped pretrained run.
+copy of the shipped MLP run (training/pretrained_mlp).
 """
 
 import json
@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from tests.support.hang import HANG_TIMEOUT  # noqa: E402
-from training import PRETRAINED_DIR
+from training import PRETRAINED_MLP_DIR
 
 EVAL_TINY = ["--policies", "idle", "--episodes", "1", "--env", "max_cycles=5", "--no-progress"]
 COMPARE_TINY = ["--baselines", "idle", "--episodes", "1", "--env", "max_cycles=5", "--no-progress"]
@@ -111,7 +111,7 @@ def test_results_folder_is_never_overwritten_silently(tool, tmp_path):
 # --------------------------------------------------------- damaged model files
 def _model_copy(tmp_path):
     run = tmp_path / "model"
-    shutil.copytree(PRETRAINED_DIR, run, ignore=shutil.ignore_patterns("checkpoints", "tb"))
+    shutil.copytree(PRETRAINED_MLP_DIR, run, ignore=shutil.ignore_patterns("checkpoints", "tb"))
     return run
 
 
@@ -178,7 +178,7 @@ def test_train_resume_refuses_a_damaged_config_in_one_line(tmp_path):
     _one_line_error(_run("training.train", "--resume", "--out", str(run)), "is not valid JSON")
     (run / "config.json").write_text(json.dumps({"args": {"n_envs": "eight"}, "algo": "ppo", "env": {}}))
     _one_line_error(_run("training.train", "--resume", "--out", str(run)), "is incomplete")
-    cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
+    cfg = json.loads((PRETRAINED_MLP_DIR / "config.json").read_text())
     cfg["args"]["n_envs"] = "eight"
     (run / "config.json").write_text(json.dumps(cfg))
     _one_line_error(_run("training.train", "--resume", "--out", str(run)), "args.n_envs = 'eight' is not of type int")

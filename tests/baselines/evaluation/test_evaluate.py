@@ -69,7 +69,7 @@ def test_plots_have_content(eval_out):
         (["--episodes", "0"], "--episodes=0"),
         (["--env", "n_bar=4"], "did you mean 'n_bars'"),
         (["--topology", "star"], "topology='star'"),
-        (["--policies", "pretrained", "--n-bars", "5"], "pretrained"),
+        (["--policies", "pretrained_mlp", "--n-bars", "5"], "pretrained_mlp"),
     ],
 )
 def test_cli_errors_are_one_line(args, message, capsys):

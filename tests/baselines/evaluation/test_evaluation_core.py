@@ -186,10 +186,10 @@ def test_compare_sizes_writes_one_table_and_a_plot_per_metric(tmp_path):
 def test_compare_sizes_skips_a_model_where_its_layout_does_not_fit(tmp_path):
     """The shipped MLP has 9 neighbour slots: it runs at N = 10 only, with a row that says why not at N = 3."""
     require("stable_baselines3")
-    from training import PRETRAINED_DIR
+    from training import PRETRAINED_MLP_DIR
 
     out = tmp_path / "sizes"
-    model = ["--models", str(PRETRAINED_DIR), "--names", "mlp"]
+    model = ["--models", str(PRETRAINED_MLP_DIR), "--names", "mlp"]
     proc = _compare("--sizes", "3,10", *model, "--baselines", "idle", "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert "mlp not run at N = 3: " in proc.stdout and "expects observations of size" in proc.stdout

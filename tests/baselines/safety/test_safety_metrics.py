@@ -174,7 +174,7 @@ def test_make_policy_plus_shield_is_the_shielded_policy():
     assert type(policy).__name__ == "ShieldedPolicy" and type(policy.policy).__name__ == "SwarmLawPolicy"
 
 
-@pytest.mark.parametrize("name", ["pretrained", "pretrained_set"])
+@pytest.mark.parametrize("name", ["pretrained", "pretrained_mlp"])
 def test_shipped_learned_policies_wear_the_filter(name):
     pytest.importorskip("stable_baselines3")
     env = barswarm_v0.parallel_env(scenario="paper_simulation", max_cycles=5)

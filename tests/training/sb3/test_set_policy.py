@@ -244,10 +244,10 @@ def test_layout_check_compares_blocks_not_sizes(set_run, tmp_path):
 
 def test_an_mlp_still_needs_its_own_slot_count(tmp_path):
     """Only the set policy is slot-count free: the default MLP keeps the exact-size check."""
-    from training import PRETRAINED_DIR
+    from training import PRETRAINED_MLP_DIR
 
     with pytest.raises(LayoutMismatchError, match="expects observations of size 67"):
-        load_policy(PRETRAINED_DIR, env=barswarm_v0.parallel_env(**sized_kwargs(30)))
+        load_policy(PRETRAINED_MLP_DIR, env=barswarm_v0.parallel_env(**sized_kwargs(30)))
 
 
 # ------------------------------------------------------------- varied sizes

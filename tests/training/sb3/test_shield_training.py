@@ -193,13 +193,13 @@ def test_an_unshielded_run_records_no_filter(tmp_path):
     config = validate(args)
     record = new_run_record(args, config, barswarm_v0.parallel_env(config=config).observation_space("bar_0"))
     assert record["shield"] is None
-    assert load_policy_of_pretrained().trained_shield is None
+    assert load_the_shipped_mlp().trained_shield is None
 
 
-def load_policy_of_pretrained():
-    from training import PRETRAINED_DIR, load_policy
+def load_the_shipped_mlp():
+    from training import PRETRAINED_MLP_DIR, load_policy
 
-    return load_policy(PRETRAINED_DIR)
+    return load_policy(PRETRAINED_MLP_DIR)
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,7 @@ require("torch")
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from baselines.evaluation.episode import run_episode  # noqa: E402
 from tests.support.hang import HANG_TIMEOUT, run_module  # noqa: E402
-from training import PRETRAINED_DIR, load_policy  # noqa: E402
+from training import PRETRAINED_MLP_DIR, load_policy  # noqa: E402
 from training.sb3.vec_env import BarSwarmVecEnv  # noqa: E402
 
 SMALL = {"scenario": "paper_simulation", "n_bars": 4, "max_cycles": 6}
@@ -273,20 +273,20 @@ class _Touch:
 
 
 def _craft_run(tmp_path, extra_entry: bool = False, files=("vecnormalize.pkl", "model.zip")):
-    """A copy of the shipped run whose vecnormalize.pkl and/or model.zip entries run code when unpickled."""
+    """A copy of the shipped MLP run whose vecnormalize.pkl and/or model.zip entries run code when unpickled."""
     import base64
     import pickle
     import shutil
     import zipfile
 
     run = tmp_path / "crafted"
-    shutil.copytree(PRETRAINED_DIR, run)
+    shutil.copytree(PRETRAINED_MLP_DIR, run)
     marker = tmp_path / "code_ran"
     if "vecnormalize.pkl" in files:
         (run / "vecnormalize.pkl").write_bytes(pickle.dumps(_Touch(marker)))
     if "model.zip" not in files:
         return run, marker
-    with zipfile.ZipFile(PRETRAINED_DIR / "model.zip") as src:
+    with zipfile.ZipFile(PRETRAINED_MLP_DIR / "model.zip") as src:
         members = {n: src.read(n) for n in src.namelist()}
     data = json.loads(members["data"])
     payload = {":type:": "<class 'gymnasium.spaces.box.Box'>"}
@@ -305,13 +305,13 @@ def _craft_run(tmp_path, extra_entry: bool = False, files=("vecnormalize.pkl", "
 def test_load_policy_unpickles_nothing_from_the_run_files(tmp_path, files):
     """Issue 12 item 15: crafted vecnormalize.pkl and model.zip entries would run code; load_policy runs none."""
     run, marker = _craft_run(tmp_path, files=files)
-    cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
+    cfg = json.loads((PRETRAINED_MLP_DIR / "config.json").read_text())
     env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
     try:
         crafted = load_policy(run, env=env)
     finally:
         assert not marker.exists(), f"loading ran code carried by {files}"
-    shipped = load_policy(PRETRAINED_DIR, env=env)
+    shipped = load_policy(PRETRAINED_MLP_DIR, env=env)
     obs, _ = env.reset(seed=1000)
     np.testing.assert_array_equal(_stack(crafted(obs), env.agents), _stack(shipped(obs), env.agents))
 
@@ -573,21 +573,21 @@ def test_import_training_stays_light():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=HANG_TIMEOUT)
 
 
-def test_pretrained_actions_match_sb3s_own_loading():
-    """The shipped policy, loaded without unpickling (vecnormalize.json), acts exactly as SB3's pickle route."""
+def test_pretrained_mlp_actions_match_sb3s_own_loading():
+    """The shipped MLP, loaded without unpickling (vecnormalize.json), acts exactly as SB3's pickle route."""
     import pickle
 
     from stable_baselines3 import PPO
 
     from training.sb3.files import ObsNormalizer
 
-    cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
+    cfg = json.loads((PRETRAINED_MLP_DIR / "config.json").read_text())
     env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
-    policy = load_policy(PRETRAINED_DIR, env=env)
+    policy = load_policy(PRETRAINED_MLP_DIR, env=env)
     assert isinstance(policy.obs_normalizer, ObsNormalizer)  # read from vecnormalize.json
     schedules = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    model = PPO.load(PRETRAINED_DIR / "model.zip", device="cpu", custom_objects=schedules)
-    with (PRETRAINED_DIR / "vecnormalize.pkl").open("rb") as fh:
+    model = PPO.load(PRETRAINED_MLP_DIR / "model.zip", device="cpu", custom_objects=schedules)
+    with (PRETRAINED_MLP_DIR / "vecnormalize.pkl").open("rb") as fh:
         norm = pickle.load(fh)
     obs, _ = env.reset(seed=1000)
     for _ in range(25):
@@ -598,11 +598,11 @@ def test_pretrained_actions_match_sb3s_own_loading():
         obs, *_ = env.step(actions)
 
 
-def test_pretrained_model_loads_and_acts():
-    assert (PRETRAINED_DIR / "model.zip").stat().st_size < 500_000
-    cfg = json.loads((PRETRAINED_DIR / "config.json").read_text())
+def test_pretrained_mlp_model_loads_and_acts():
+    assert (PRETRAINED_MLP_DIR / "model.zip").stat().st_size < 500_000
+    cfg = json.loads((PRETRAINED_MLP_DIR / "config.json").read_text())
     env = barswarm_v0.parallel_env(config=make_config(**cfg["env"]))
-    policy = load_policy(PRETRAINED_DIR, env=env)
+    policy = load_policy(PRETRAINED_MLP_DIR, env=env)
     obs, _ = env.reset(seed=1000)
     for _ in range(20):
         actions = policy(obs)
@@ -613,7 +613,7 @@ def test_pretrained_model_loads_and_acts():
         obs, *_ = env.step(actions)
     from baselines.policies import make_policy
 
-    assert make_policy("pretrained", env).obs_size == env.unwrapped.obs_layout.size
+    assert make_policy("pretrained_mlp", env).obs_size == env.unwrapped.obs_layout.size
 
 
 def test_evaluate_includes_pretrained():
