@@ -41,6 +41,16 @@ def _torque(x, gain, mode):
 
 
 @kernels.njit(cache=True, error_model="numpy")
+def _torque_direct(cu, su, gain, mode):
+    """``_torque`` from the direction (cu, su) = (cos x, sin x): paper gain sin x, nematic gain sin 2x / 2."""
+    if mode == PAPER:
+        return gain * su
+    if mode == NEMATIC:
+        return gain * 0.5 * (2.0 * cu * su)
+    return 0.0
+
+
+@kernels.njit(cache=True, error_model="numpy")
 def _potential(d, dtheta, attraction, repulsion, offset, floor, gain, mode):
     """One slot's share of the local potential: ``metrics.pair_potential`` plus ``consensus_potential``."""
     gap = d - offset
@@ -66,6 +76,31 @@ def _slot_potentials(d, dth, rot, present, n_slots, law, phi, terms):
         barrier = repulsion / g
         barrier = barrier + (-repulsion / (g * g)) * (gap - floor) if (floor > 0 and gap < floor) else barrier
         value = 0.5 * attraction * dk * dk + barrier + phi[k]
+        terms[k] = value if present[k] else 0.0
+
+
+@kernels.njit(cache=True, error_model="numpy")
+def _slot_potentials_direct(d, cu, su, cr, sr, present, n_slots, law, terms):
+    """``_slot_potentials`` from each slot's relative direction (cos, sin) = (``cu``, ``su``) and the own
+    rotation's (``cr``, ``sr``) instead of angles: no library calls, one loop the compiler vectorises.
+
+    With x = theta_j - theta_i - rot, cos x = cu cr + su sr and sin x = su cr - cu sr; paper:
+    1 - cos x = sin^2 x / (1 + cos x) where cos x > 0 (no cancellation for aligned bars), else 1 - cos x;
+    nematic: (1 - cos 2x) / 4 = sin^2 x / 2. The same values to rounding, not the same bits."""
+    attraction, repulsion, offset, floor, gain, mode = law[0], law[1], law[2], law[3], law[4], int(law[5])
+    scale = gain if mode == PAPER else (0.5 * gain if mode == NEMATIC else 0.0)
+    paper = mode == PAPER
+    for k in range(n_slots):
+        dk = d[k]
+        gap = dk - offset
+        g = max(gap, floor) if floor > 0 else gap
+        barrier = repulsion / g
+        barrier = barrier + (-repulsion / (g * g)) * (gap - floor) if (floor > 0 and gap < floor) else barrier
+        c = cu[k] * cr + su[k] * sr
+        sn = su[k] * cr - cu[k] * sr
+        sq = sn * sn
+        one_minus = (sq / (1.0 + c) if c > 0 else 1.0 - c) if paper else sq
+        value = 0.5 * attraction * dk * dk + barrier + scale * one_minus
         terms[k] = value if present[k] else 0.0
 
 
@@ -125,13 +160,14 @@ def pairwise_sum(a, n):
 
 
 @kernels.njit(cache=True, error_model="numpy")
-def _closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy):
+def _closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy, exact=True):
     """``kernels.closest`` of the own bar (midpoint (px, py), direction (cx, cy)) against every slot, with the
     same operations in the same order (so the same bits), split so that the compiler vectorises the arithmetic.
 
     A slot is given by its end A (``ax``, ``ay``: ``p_j - h_j u_j``), its span ``dj`` = ``2 h_j u_j`` and
     ``l_jj`` = dj . dj. The first loop has no calls and no early exit (selects instead of the scalar
-    kernel's branches); the second takes the distances (``math.hypot``, a library call) where bars do not cross.
+    kernel's branches); the second takes the distances where bars do not cross: ``exact``, ``math.hypot`` (a
+    library call, ``kernels.closest``'s bits), else ``sqrt(wx^2 + wy^2)`` (vectorised; within an ulp or two).
     """
     dix, diy = 2.0 * h * cx, 2.0 * h * cy
     aix, aiy = px - h * cx, py - h * cy
@@ -175,12 +211,16 @@ def _closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, 
         wx[k] = 0.0 if cross else ex
         wy[k] = 0.0 if cross else ey
         d[k] = -1.0 if cross else 1.0  # a flag for the second loop
-    for k in range(n_slots):
-        d[k] = math.hypot(wx[k], wy[k]) if d[k] > 0 else 0.0
+    if exact:
+        for k in range(n_slots):
+            d[k] = math.hypot(wx[k], wy[k]) if d[k] > 0 else 0.0
+    else:
+        for k in range(n_slots):
+            d[k] = math.sqrt(wx[k] * wx[k] + wy[k] * wy[k]) if d[k] > 0 else 0.0
 
 
 @kernels.njit(cache=True, error_model="numpy")
-def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, law_only, d_out, rate_out):
+def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, law_only, d_out, rate_out, exact):
     """Fill ``out`` (N, 3) with every bar's saturated, step-controlled, guarded body-frame velocity.
 
     ``law_only``: stop after the law (``swarm_law.local_law``): ``out`` gets its velocity (before the law
@@ -193,6 +233,12 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
     barrier floor, consensus gain, consensus code, consensus sign, law gain). ``limits``: (max_speed,
     max_turn_rate, dt, Armijo constant). ``candidates``: step fractions, largest first (empty: no
     step-size control). ``guard``: (on, contact radius, horizon, fraction, margin).
+
+    ``exact``: the numpy reference's library calls, so its bits (``atan2`` of each slot's relative orientation,
+    then ``sin`` and ``cos`` of it, ``hypot`` for norms and distances). Otherwise the same law from the slots'
+    unit directions, without library calls per slot (``_torque_direct``, ``_slot_potentials_direct``,
+    ``sqrt`` for ``hypot``): equal to rounding, cheaper, but the Armijo test can resolve a rounding-level tie
+    the other way (``tests/baselines/test_expert_actions.py`` accepts exactly those).
     """
     attraction, repulsion, offset, floor, gain = law[0], law[1], law[2], law[3], law[4]
     mode, sign, law_gain = int(law[5]), law[6], law[7]
@@ -209,6 +255,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
     d, t, wx, wy = np.empty(n_slots), np.empty(n_slots), np.empty(n_slots), np.empty(n_slots)
     rate, force = np.empty((3, n_slots)), np.empty(n_slots)  # rate[:, k]: d_dot_k per own (x, y, theta) velocity
     phi = np.empty(n_slots)
+    cu, su = np.empty(n_slots), np.empty(n_slots)  # each slot's relative direction (cos, sin of theta_j - theta_i)
     terms = np.empty(n_slots)  # the slots' potentials (0 in empty slots), summed as numpy sums them
     present = np.empty(n_slots, np.bool_)
     for n in range(obs.shape[0]):
@@ -219,7 +266,7 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
             sin, cos = obs[n, base + f_sin], obs[n, base + f_cos]
             present[k] = obs[n, base + f_present] > 0.5
             if present[k]:
-                norm = math.hypot(cos, sin)
+                norm = math.hypot(cos, sin) if exact else math.sqrt(cos * cos + sin * sin)
                 rx[k], ry[k] = obs[n, base + f_rel], obs[n, base + f_rel + 1]
                 ux, uy = cos / norm, sin / norm
                 hj = obs[n, base + f_half_j]
@@ -228,11 +275,19 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
             djx[k], djy[k] = 2.0 * hj * ux, 2.0 * hj * uy
             ax[k], ay[k] = rx[k] - hj * ux, ry[k] - hj * uy
             l_jj[k] = djx[k] * djx[k] + djy[k] * djy[k]
-            dth[k] = math.atan2(sin, cos)
+            cu[k], su[k] = ux, uy
+        if exact:
+            for k in range(n_slots):
+                base = own + k * slot
+                dth[k] = math.atan2(obs[n, base + f_sin], obs[n, base + f_cos])
         # ---- the law (``local_law``): distances, own-pose gradients, pair forces, consensus
-        _closest_many(0.0, 0.0, 1.0, 0.0, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy)
-        for k in range(n_slots):  # the consensus torques (library sines)
-            terms[k] = _torque(dth[k], gain, mode) if present[k] else 0.0
+        _closest_many(0.0, 0.0, 1.0, 0.0, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy, exact)
+        if exact:
+            for k in range(n_slots):  # the consensus torques (library sines)
+                terms[k] = _torque(dth[k], gain, mode) if present[k] else 0.0
+        else:
+            for k in range(n_slots):
+                terms[k] = _torque_direct(cu[k], su[k], gain, mode) if present[k] else 0.0
         for k in range(n_slots):  # normals, own-pose rates and pair forces, without calls (vectorised)
             dk = d[k]
             nx = wx[k] / dk if dk > 0 else 0.0
@@ -269,7 +324,10 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
         vx, vy, vw = vx * s, vy * s, vw * s
         # ---- step-size control (``step_scale``): the largest candidate with sufficient decrease
         if len(candidates):
-            _slot_potentials(d_law, dth, 0.0, present, n_slots, law, phi, terms)
+            if exact:
+                _slot_potentials(d_law, dth, 0.0, present, n_slots, law, phi, terms)
+            else:
+                _slot_potentials_direct(d_law, cu, su, 1.0, 0.0, present, n_slots, law, terms)
             now = pairwise_sum(terms, n_slots)
             speed_sq = vx * vx + vy * vy + vw * vw
             scale = 0.0
@@ -277,8 +335,12 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
                 tau = candidates[c]
                 step = tau * dt
                 px, py, rot = step * vx, step * vy, step * vw
-                _closest_many(px, py, math.cos(rot), math.sin(rot), h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy)
-                _slot_potentials(d, dth, rot, present, n_slots, law, phi, terms)
+                cr, sr = math.cos(rot), math.sin(rot)
+                _closest_many(px, py, cr, sr, h, ax, ay, djx, djy, l_jj, n_slots, d, t, wx, wy, exact)
+                if exact:
+                    _slot_potentials(d, dth, rot, present, n_slots, law, phi, terms)
+                else:
+                    _slot_potentials_direct(d, cu, su, cr, sr, present, n_slots, law, terms)
                 value = pairwise_sum(terms, n_slots)
                 if value <= now - armijo * tau * dt * speed_sq:
                     scale = tau
@@ -296,12 +358,13 @@ def law_velocities(obs, fields, n_slots, law, limits, candidates, guard, out, la
         out[n, 0], out[n, 1], out[n, 2] = vx, vy, vw
 
 
-def expert_velocities(obs, kernel_args) -> np.ndarray:
+def expert_velocities(obs, kernel_args, exact: bool = False) -> np.ndarray:
     """``law_velocities`` for stacked observations (N, size): the whole expert's (N, 3) body-frame velocities.
-    ``kernel_args``: the arguments after the observations (``SwarmLawPolicy._law_kernel_args``)."""
+    ``kernel_args``: the arguments after the observations (``SwarmLawPolicy._law_kernel_args``); ``exact``:
+    the numpy reference's library calls (its bits; see ``law_velocities``)."""
     obs = np.asarray(obs, dtype=float)  # as the numpy path reads them (numba's float32 reads differ)
     out = np.empty((len(obs), 3))
-    law_velocities(obs, *kernel_args, out, False, np.empty((0, 0)), np.empty((0, 0, 3)))
+    law_velocities(obs, *kernel_args, out, False, np.empty((0, 0)), np.empty((0, 0, 3)), exact)
     return out
 
 
@@ -311,5 +374,5 @@ def law_terms(obs, kernel_args):
     obs = np.asarray(obs, dtype=float)
     n, k = len(obs), kernel_args[1]
     out = (np.empty((n, 3)), np.empty((n, k)), np.empty((n, k, 3)))
-    law_velocities(obs, *kernel_args, out[0], True, out[1], out[2])
+    law_velocities(obs, *kernel_args, out[0], True, out[1], out[2], True)
     return out
