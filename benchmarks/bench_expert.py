@@ -19,8 +19,10 @@ Prints one line per size and backend, then the JSON (also written to --out): ``r
 ``"<backend>/n<N>"`` to policy / step, ``numpy_over_numba`` maps ``"n<N>"`` to the numpy path's
 policy and step times over the compiled path's (both backends run), and ``targets`` lists issue 25's
 ratios this run measured, each with its bound and whether it is met. The compiled rows of the
-sized scenario also carry ``floor_us``: the library calls the compiled law cannot avoid, alone
-(``benchmarks.library_floor``), and ``floor_over_step``. ``--scenario orchard_aggregate`` (or
+sized scenario also carry ``floor_us``: the library calls of the compiled law's exact mode (the numpy
+reference's ``atan2``, ``hypot``, ``sin``, ``cos`` per slot; ``law_kernel.law_velocities``, ``exact=True``),
+alone (``benchmarks.library_floor``), and ``floor_over_step``: what that mode cannot go below. The
+default mode (the one timed) makes none of them per slot. ``--scenario orchard_aggregate`` (or
 ``orchard_transit``) times the orchard expert on that preset with N bars instead; ``--embodiment unicycle``
 the unicycle expert (the bar law and its conversion to robot actions). Never asserts.
 """
@@ -181,7 +183,7 @@ def main(argv=None) -> int:
         for name in backends:
             row = bench_size(n, steps, backend_name=name, scenario=args.scenario, embodiment=args.embodiment)
             rows.append(row)
-            floor = f"  floor/step {row['floor_over_step']:5.2f}" if "floor_us" in row else ""
+            floor = f"  exact-mode floor/step {row['floor_over_step']:5.2f}" if "floor_us" in row else ""
             print(
                 f"N={n:4d} slots={row['slots']:3d} {name:>5}  policy {row['policy_us'] / 1e3:8.2f} ms  "
                 f"step {row['step_us'] / 1e3:7.2f} ms  policy/step {row['policy_over_step']:5.2f}{floor}",

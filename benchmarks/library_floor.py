@@ -1,7 +1,7 @@
-"""The compiled expert's floor: the math-library calls its law makes, alone, on the same observations.
+"""The compiled expert's exact-mode floor: the math-library calls that mode makes, alone, on the same observations.
 
-``baselines.law_kernel.law_velocities`` keeps the numpy reference's results (``tests/baselines/test_expert_actions.py``,
-1e-9, and the recorded trajectories bit for bit), so it makes the reference's library calls: per bar
+``baselines.law_kernel.law_velocities`` with ``exact=True`` keeps the numpy reference's bits, so it makes the
+reference's library calls (its default mode computes the same law without them): per bar
 and observed neighbour ``atan2`` (relative orientation), ``hypot`` (the direction's norm), ``hypot``
 (the distance), ``sin`` (the consensus torque) and ``cos`` (the consensus potential), and per step
 candidate tried ``cos`` and ``hypot`` again. ``library_calls`` makes exactly these calls with one

@@ -82,3 +82,46 @@ def test_law_terms_are_local_law(name, monkeypatch):
         empty += int(np.sum(~nbh.present))
     assert empty > 0 or "proximity" not in name  # the proximity cases have empty slots
     env.close()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_closest_many_sqrt_mode_is_the_scalar_closest_to_rounding(seed):
+    """``exact=False`` takes the distances as sqrt(wx^2 + wy^2): within two ulps of ``kernels.closest``'s hypot."""
+    rng = np.random.default_rng(seed)
+    k = 37
+    rel, ux, uy, hj = _slots(rng, k)
+    djx, djy = 2.0 * hj * ux, 2.0 * hj * uy
+    ax, ay = rel[:, 0] - hj * ux, rel[:, 1] - hj * uy
+    l_jj = djx * djx + djy * djy
+    px, py, rot, h = (*rng.normal(0, 0.1, 2), rng.normal(0, 0.3), 0.5)
+    cx, cy = math.cos(rot), math.sin(rot)
+    d, t, wx, wy = (np.full(k, np.nan) for _ in range(4))
+    law_kernel._closest_many(px, py, cx, cy, h, ax, ay, djx, djy, l_jj, k, d, t, wx, wy, False)
+    want = np.array([kernels.closest(px, py, cx, cy, h, *rel[j], ux[j], uy[j], hj[j]) for j in range(k)])
+    np.testing.assert_array_equal(t, want[:, kernels.CLOSEST_T])
+    np.testing.assert_allclose(d, want[:, kernels.CLOSEST_D], rtol=4.5e-16, atol=0)
+    assert np.any(d == 0.0) and np.any(d > 0.0)
+
+
+@pytest.mark.parametrize("mode", sorted(kernels.CONSENSUS_CODES.values()))
+def test_direct_consensus_terms_are_the_angle_ones_to_rounding(mode):
+    """``_torque_direct`` and ``_slot_potentials_direct`` (from the slots' unit directions and the rotation's
+    cos and sin) against ``_torque`` and ``_slot_potentials`` (library sin/cos of atan2 angles), aligned,
+    anti-aligned and random orientations, with and without a barrier floor."""
+    rng = np.random.default_rng(2)
+    k = 64
+    dth = np.concatenate(([0.0, 1e-9, -1e-6, np.pi, -np.pi + 1e-7, np.pi / 2], rng.uniform(-np.pi, np.pi, k - 6)))
+    cu, su = np.cos(dth), np.sin(dth)
+    dth = np.arctan2(su, cu)
+    d = np.concatenate(([0.01, 0.03, 0.05], rng.uniform(0.0, 3.0, k - 3)))
+    present = rng.random(k) < 0.9
+    for floor in (0.0, 0.05):
+        law = np.array([0.4, 0.01, 0.02, floor, 0.3, mode, 1.0, 1.0])
+        for rot in (0.0, 0.2, -1e-8):
+            phi, want, got = np.empty(k), np.empty(k), np.empty(k)
+            law_kernel._slot_potentials(d, dth, rot, present, k, law, phi, want)
+            law_kernel._slot_potentials_direct(d, cu, su, math.cos(rot), math.sin(rot), present, k, law, got)
+            np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-15)
+            assert np.all(got[~present] == 0.0)
+    torque = [law_kernel._torque_direct(cu[j], su[j], 0.3, mode) for j in range(k)]
+    np.testing.assert_allclose(torque, [law_kernel._torque(x, 0.3, mode) for x in dth], rtol=0, atol=1e-15)
