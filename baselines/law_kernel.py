@@ -5,13 +5,17 @@
 array operations per call whatever N is; at the paper's 10 bars their overhead made the expert
 cost several env steps. ``law_velocities`` computes the same for every bar in one call: each
 bar reads its own observation row only (decentralised), decodes its slots, runs the law on
-them, saturates, picks the Armijo step and applies the clearance guard, with the same formulas
-and the same order of operations as the numpy reference (``tests/baselines/test_expert_actions.py``
-checks both against recorded actions). Per bar, the slots go through loops without calls,
-which the compiler vectorises (``_closest_many``: ``kernels.closest`` for all slots at once;
-``_slot_potentials``), apart from loops that make the library calls (``atan2``, ``hypot``,
-``sin``, ``cos``); vectorising keeps every operation and its order, so the results are the
-scalar kernel's bit for bit. The sums run in numpy's pairwise order (``pairwise_sum``).
+them, saturates, picks the Armijo step and applies the clearance guard, with the numpy
+reference's formulas. Per bar, the slots go through loops without calls, which the compiler
+vectorises (``_closest_many``: ``kernels.closest`` for all slots at once; ``_slot_potentials``).
+By default no loop over slots makes a math-library call: norms and distances are ``sqrt(x^2 + y^2)``
+and the consensus terms come from each slot's unit direction (``_torque_direct``,
+``_slot_potentials_direct``), equal to the reference's to rounding; the Armijo test may then resolve a
+rounding-level tie the other way (``tests/baselines/test_expert_actions.py`` allows exactly that). With
+``exact`` the reference's library calls (``atan2``, ``hypot``, ``sin``, ``cos``) are made in loops of
+their own, every operation and its order kept, so the results are the scalar kernel's and the numpy
+reference's bit for bit; the law-only mode (the orchard expert's law) is always exact. The sums run in
+numpy's pairwise order (``pairwise_sum``).
 Without numba ``kernels.njit`` leaves it plain Python (correct, slow); the policy then uses numpy."""
 
 from __future__ import annotations
