@@ -148,10 +148,11 @@ def test_compiled_law_equals_recorded_up_to_ties(name):
 def test_ties_are_rare_and_few_are_resolved_the_other_way():
     """Over all bar-law cases: the compiled default leaves at most ``MAX_OTHER_SHARE`` of the bar states on the
     other side of a tie, and ties (``MAX_TIE_SHARE``) come from the recording's states at rest, where a bar's
-    velocity is so small that its held step leaves the local potential unchanged to rounding. Some tie is
-    resolved the other way (so the tie-aware check is what the compiled default needs)."""
+    velocity is so small that its held step leaves the local potential unchanged to rounding (11 of 6128 bar
+    states were resolved the other way when the check was written; a kernel closer to the reference may
+    resolve none)."""
     ties, other, states = np.sum([_compiled_against_recorded(name) for name in LAW_CASES], axis=0)
-    assert 1 <= other <= MAX_OTHER_SHARE * states, (other, states)
+    assert other <= MAX_OTHER_SHARE * states, (other, states)
     assert ties <= MAX_TIE_SHARE * states, (ties, states)
 
 
