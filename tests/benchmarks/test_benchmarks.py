@@ -230,6 +230,19 @@ def test_bench_step_ab_cases_are_checked(capsys):
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--backend", "gpu"]) == 2
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "forest"]) == 2
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "orchard", "--cases", "unicycle/complete/10"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--api", "aec"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("bench_step_ab: error: --cases 'bar/ring/10'") and "--backend 'gpu'" in err[1]
     assert "--scenario 'forest'" in err[2] and "the orchard rows are bars'" in err[3]
+    assert "--api 'aec'" in err[4] and "array, dict" in err[4]
+
+
+def test_bench_step_ab_dict_api_runs_env_step(capsys):
+    # one round of one case on this checkout against itself: the rows name the API and time both workers
+    from benchmarks import bench_step_ab
+
+    args = ["--a", ".", "--b", ".", "--rounds", "1", "--cases", "bar/complete/10", "--api", "dict"]
+    assert bench_step_ab.main(args) == 0
+    out = json.loads(capsys.readouterr().out.splitlines()[-1])
+    (row,) = out["rows"]
+    assert out["api"] == row["api"] == "dict" and row["a_us"] > 0 and row["b_us"] > 0
