@@ -32,6 +32,7 @@ _ALLOWED = "an array of real numbers (integer or floating dtype)"
 _REFUSED = "bool, complex, string, datetime, object and masked arrays are refused"
 #: Bounds of every action component (the action space is Box(-1, 1)).
 ACTION_LOW, ACTION_HIGH = -1.0, 1.0
+_NDARRAY = np.ndarray  # the per-action type test reads a module global, not numpy's attribute
 
 
 class ActionOutOfBoundsWarning(UserWarning):
@@ -155,7 +156,7 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
 def _all_real(values) -> bool:
     """True if every value passes ``_is_real``; plain arrays (the usual case) are checked inline."""
     for value in values:
-        if type(value) is not np.ndarray or value.dtype.kind not in REAL_KINDS:
+        if type(value) is not _NDARRAY or value.dtype.kind not in REAL_KINDS:
             return all(map(_is_real, values))
     return True
 

@@ -36,6 +36,8 @@ from .snapshot import make_backend
 from .swarm_view import SwarmRecord, SwarmView
 
 VERSION = 0
+#: The infos entry of an agent without new contacts; ``step`` hands each agent its own copy.
+_NO_CONTACT_INFO = {"new_contacts": 0, "new_static_contacts": 0}
 
 
 def _viewed(name: str, source: str | None = None, copy: bool = False) -> property:
@@ -287,7 +289,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":  # open the window now, not after the first step's physics
             self.render()
         obs = self._observations()
-        infos = {a: {"new_contacts": 0, "new_static_contacts": 0} for a in self.agents}
+        infos = {a: _NO_CONTACT_INFO.copy() for a in self.agents}
         return obs, infos
 
     def step(self, actions):
@@ -312,12 +314,19 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         rewards = dict(zip(agents, reward.tolist()))
         newly = self._newly_failed if rows is None else self._newly_failed[rows]
         dying = self._failures is not None and newly.any()  # bars fail only with the failure model on
-        terminations = dict(zip(agents, newly.tolist())) if dying else dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
-        infos = {
-            a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)
-        }
+        if dying:
+            terminations = dict(zip(agents, newly.tolist()))
+        else:  # every agent False: a copy of truncations' table when that is all False too
+            terminations = dict.fromkeys(agents, False) if truncated else truncations.copy()
+        if shared_zeros and rows is None and not self._swarm.contact_events:  # no new contact: a copy each
+            infos = {a: _NO_CONTACT_INFO.copy() for a in agents}
+        else:
+            statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
+            infos = {
+                a: {"new_contacts": c, "new_static_contacts": s}
+                for a, c, s in zip(agents, new_contacts.tolist(), statics)
+            }
         return dict(zip(agents, obs)), rewards, terminations, truncations, infos
 
     def step_array(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:

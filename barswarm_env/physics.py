@@ -146,6 +146,7 @@ def body_reader(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buf
         each(handle, visit, data)
 
     read.record = data  # the iteration record lives as long as the function
+    read.floats = floats  # pymunk's float array: ``World.state`` keeps a view of it while it does not move
     return read
 
 
@@ -218,6 +219,8 @@ class World:
         self.space.on_collision(begin=self._begin, separate=self._separate)
         self._read_buffer = batch.Buffer()
         self._fill_read_buffer = body_reader(self.space, _READ, self._read_buffer)
+        self._read_floats = getattr(self._fill_read_buffer, "floats", None)  # None: a new view every read
+        self._read_at, self._read_rows = None, None  # ``state``'s view of the bars' rows and where it points
         self._writers: dict[batch.Buffer, object] = {}  # World.write's body_writer of each buffer
         self.step_events: list[tuple[int, int]] = []
         # static bodies (scenario plug-in): (agent, static body) pairs, apart from agent pairs
@@ -380,11 +383,17 @@ class World:
     def state(self) -> np.ndarray:
         """Bars' ``(x, y, angle, vx, vy, omega)``, shape (N, 6); angle unwrapped (a new array).
 
-        The first N rows of ``read`` (bars are added first), without copying the other bodies' rows.
+        The first N rows of ``read`` (bars are added first), without copying the other bodies' rows. The
+        view of pymunk's array is made again whenever the array moved (pymunk grows it by reallocating).
         """
         self._fill_read_buffer()
-        n = self.n
-        return np.frombuffer(self._read_buffer.float_buf(), count=6 * n).reshape(n, 6).take(_READ_COLUMNS, axis=1)
+        floats = self._read_floats
+        at = None if floats is None else floats.arr
+        if at is None or at != self._read_at:
+            n = self.n
+            self._read_rows = np.frombuffer(self._read_buffer.float_buf(), count=6 * n).reshape(n, 6)
+            self._read_at = at
+        return self._read_rows.take(_READ_COLUMNS, axis=1)
 
 
 def make_world(config: BarSwarmConfig) -> World:
