@@ -104,3 +104,33 @@ def test_body_writer_writes_what_set_space_bodies_writes(embodiment):
         assert got[0] == ((values[0, 0], values[0, 1]), values[0, 2])
         for world in (mine, theirs):
             world.physics_step(world.config.physics_dt)
+
+
+def test_state_follows_pymunk_array_when_it_moves():
+    """``World.state`` keeps a view of pymunk's read array; oracle: ``World.read`` (a fresh view each call) and
+    ``batch.get_space_bodies`` into a fresh buffer, before and after bodies added make pymunk reallocate it."""
+    import pymunk.batch as batch
+
+    from barswarm_env.physics import _READ, _READ_COLUMNS
+
+    env = barswarm_v0.parallel_env(n_bars=3).unwrapped
+    env.reset(seed=0, options={"poses": POSES})
+    world = env._world
+    first = world.state()
+    before = world._read_at
+    second = world.state()
+    assert second is not first and not np.shares_memory(first, second)  # a new array every call
+    for k in range(300):  # far more bodies than the array holds: pymunk grows it by reallocating
+        body = pymunk.Body(1.0, 1.0)
+        body.position = (100.0 + k, 50.0)
+        world.space.add(body)
+    for _ in range(3):  # the bars move: a view left on the freed array would show stale rows
+        env.step_array(PUSH)
+        state = world.state()
+        fresh = batch.Buffer()
+        batch.get_space_bodies(world.space, _READ, fresh)
+        rows = np.frombuffer(fresh.float_buf()).reshape(-1, 6)[: world.n, _READ_COLUMNS]
+        np.testing.assert_array_equal(state, rows)
+        np.testing.assert_array_equal(state, world.read()[: world.n])
+    assert not np.array_equal(state, first)
+    assert world._read_at != before  # the array moved, and the view followed it
