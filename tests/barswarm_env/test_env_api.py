@@ -868,3 +868,28 @@ def test_pickle_and_deepcopy(kwargs):
     cfg_env = barswarm_v0.parallel_env(config=barswarm_env.make_config(n_bars=3), half_length=0.25)
     clone = pickle.loads(pickle.dumps(cfg_env))
     assert clone.config == cfg_env.config and clone.config.half_length == 0.25
+
+
+def test_step_dicts_are_the_callers_to_keep():
+    """What ``step`` returns is not changed by later steps or by the caller's edits of another step's dicts:
+    kept observations stay as they were, every agent's info is its own dict, termination and truncation
+    tables are separate objects (the step builds them from shared templates)."""
+    env = barswarm_v0.parallel_env(n_bars=4, max_cycles=50).unwrapped
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    act = lambda: {a: rng.uniform(-1, 1, 3) for a in env.agents}  # noqa: E731
+    obs, _, term, trunc, infos = env.step(act())
+    kept = {a: o.copy() for a, o in obs.items()}
+    assert term is not trunc and len({id(i) for i in infos.values()}) == len(infos)
+    infos["bar_0"]["new_contacts"] = 99
+    term["bar_1"] = True
+    for _ in range(5):
+        later_obs, _, later_term, _, later_infos = env.step(act())
+        assert not any(np.shares_memory(later_obs[a], obs[a]) for a in obs)
+        assert later_infos["bar_0"]["new_contacts"] != 99 and later_term["bar_1"] is False
+        assert later_infos["bar_1"] == {"new_contacts": later_infos["bar_1"]["new_contacts"], "new_static_contacts": 0}
+    for a in obs:
+        np.testing.assert_array_equal(obs[a], kept[a])
+    _, reset_infos = env.reset(seed=1)
+    reset_infos["bar_0"]["new_contacts"] = 5
+    assert env.reset(seed=1)[1]["bar_0"] == {"new_contacts": 0, "new_static_contacts": 0}
