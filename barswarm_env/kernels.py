@@ -232,9 +232,22 @@ def shares_and_observations(
     shares[:] = 0.0
     total = 0.0
     degree = np.zeros(n + 1, np.int64)
+    # Each edge's relative orientation once, when the slots would take it more often than the edges (a small
+    # or complete swarm): sin (theta_j - theta_i) and cos, which both ends read (sin is odd and cos even in
+    # the math library, bit for bit), and the paper's consensus term reads the same cos.
+    per_edge = len(ei) <= n * n_slots
+    edge_sin = np.empty(len(ei) if per_edge else 0)
+    edge_cos = np.empty(len(ei) if per_edge else 0)
     for k in range(len(ei)):
         barrier = _barrier(d[k], repulsion, offset, floor)
-        value = 0.5 * attraction * d[k] * d[k] + barrier + _phi(theta[ei[k]] - theta[ej[k]], gain, mode)
+        x = theta[ei[k]] - theta[ej[k]]
+        if per_edge:
+            edge_sin[k] = math.sin(theta[ej[k]] - theta[ei[k]])
+            edge_cos[k] = c = math.cos(x)
+            consensus = gain * (1.0 - c) if mode == PAPER else _phi(x, gain, mode)
+        else:
+            consensus = _phi(x, gain, mode)
+        value = 0.5 * attraction * d[k] * d[k] + barrier + consensus
         shares[ei[k]] += 0.5 * value
         shares[ej[k]] += 0.5 * value
         total += value
@@ -244,17 +257,21 @@ def shares_and_observations(
     fill = start[:-1].copy()
     nbr = np.empty(2 * len(ei), np.int64)
     nd = np.empty(2 * len(ei))
+    ne = np.empty(2 * len(ei), np.int64)  # the edge, k seen from ei[k], -k - 1 seen from ej[k]
     for k in range(len(ei)):
         i, j = ei[k], ej[k]
         nbr[fill[i]] = j
         nd[fill[i]] = d[k]
+        ne[fill[i]] = k
         fill[i] += 1
         nbr[fill[j]] = i
         nd[fill[j]] = d[k]
+        ne[fill[j]] = -k - 1
         fill[j] += 1
     obs[:] = 0.0
     best = np.empty(n_slots, np.int64)
     best_d = np.empty(n_slots)
+    best_e = np.empty(n_slots, np.int64)
     for i in range(n):
         c, s = math.cos(phi_body[i]), math.sin(phi_body[i])
         obs[i, f_v] = c * vel[i, 0] + s * vel[i, 1]
@@ -271,9 +288,11 @@ def shares_and_observations(
                 if pos_ins < n_slots:
                     best[pos_ins] = best[pos_ins - 1]
                     best_d[pos_ins] = best_d[pos_ins - 1]
+                    best_e[pos_ins] = best_e[pos_ins - 1]
                 pos_ins -= 1
             best[pos_ins] = j
             best_d[pos_ins] = dj
+            best_e[pos_ins] = ne[q]
             if m < n_slots:
                 m += 1
         for k in range(m):
@@ -282,9 +301,15 @@ def shares_and_observations(
             rx, ry = pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]
             obs[i, base + f_rel] = c * rx + s * ry
             obs[i, base + f_rel + 1] = c * ry - s * rx
-            dth = theta[j] - theta[i]
-            obs[i, base + f_sin] = math.sin(dth)
-            obs[i, base + f_cos] = math.cos(dth)
+            if per_edge:  # seen from ej[e] the angle is negated: 0.0 - sin keeps sin(+0) = +0 (theta is never -0)
+                e = best_e[k]
+                sin_ij = edge_sin[e] if e >= 0 else 0.0 - edge_sin[-e - 1]
+                cos_ij = edge_cos[e] if e >= 0 else edge_cos[-e - 1]
+            else:
+                dth = theta[j] - theta[i]
+                sin_ij, cos_ij = math.sin(dth), math.cos(dth)
+            obs[i, base + f_sin] = sin_ij
+            obs[i, base + f_cos] = cos_ij
             obs[i, base + f_dist] = best_d[k]
             obs[i, base + f_half] = h[j]
             obs[i, base + f_present] = 1.0
@@ -336,16 +361,30 @@ def wrap(angle):
     return 0.5 * math.pi if w == -0.5 * math.pi else w
 
 
+#: ``refresh_params``' layout: the int array holds ``columns.KERNEL_COLUMNS`` (6), the slots, the consensus
+#: mode's code, then ``ObservationLayout.kernel_fields``; the float array the potential's five constants.
+REFRESH_COLUMNS, REFRESH_SLOTS, REFRESH_MODE, REFRESH_FIELDS = 0, 6, 7, 8
+
+
+def refresh_params(cols, n_slots: int, mode: int, fields, attraction, repulsion, offset, floor, gain):
+    """(ints, floats) for ``refresh``: its settings in two arrays, so that a call unboxes two arguments, not ten."""
+    ints = np.concatenate((np.asarray(cols, np.int64), [n_slots, mode], np.asarray(fields, np.int64)))
+    return ints, np.array((attraction, repulsion, offset, floor, gain), dtype=float)
+
+
 @njit(cache=True, error_model="numpy")
-def refresh(
-    state, cols, h, ei, ej, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, theta, d, shares, obs
-):
+def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
     """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns (J, widest).
 
-    ``cols`` is ``columns.KERNEL_COLUMNS`` (where x, y, angle, vx, vy, omega are in ``state``); ``widest``
-    is the largest edge distance as ``d.max()`` gives it (NaN if one is NaN), -inf without edges.
+    ``ints`` and ``floats`` are ``refresh_params``' (where x, y, angle, vx, vy, omega are in ``state``, the
+    slots, the consensus mode, the observation fields; attraction, repulsion, barrier offset and floor,
+    consensus gain); ``widest`` is the largest edge distance as ``d.max()`` gives it (NaN if one is NaN),
+    -inf without edges.
     """
-    c_x, c_y, c_angle, c_vx, c_vy, c_omega = cols[0], cols[1], cols[2], cols[3], cols[4], cols[5]
+    c_x, c_y, c_angle = ints[REFRESH_COLUMNS], ints[REFRESH_COLUMNS + 1], ints[REFRESH_COLUMNS + 2]
+    c_vx, c_vy, c_omega = ints[REFRESH_COLUMNS + 3], ints[REFRESH_COLUMNS + 4], ints[REFRESH_COLUMNS + 5]
+    n_slots, mode, fields = ints[REFRESH_SLOTS], ints[REFRESH_MODE], ints[REFRESH_FIELDS:]
+    attraction, repulsion, offset, floor, gain = floats[0], floats[1], floats[2], floats[3], floats[4]
     n = len(state)
     ux = np.empty(n)
     uy = np.empty(n)

@@ -109,9 +109,11 @@ class NumbaBackend:
         self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = np.ascontiguousarray(cfg.half_lengths)
         self.mode = kernels.CONSENSUS_CODES[cfg.consensus]
-        self.barrier = barrier_of(cfg)
         self._static = None
-        self._fields = layout.kernel_fields
+        self._params = kernels.refresh_params(
+            KERNEL_COLUMNS, layout.n_slots, self.mode, layout.kernel_fields, cfg.attraction, cfg.repulsion,
+            *barrier_of(cfg), cfg.consensus_gain,
+        )  # fmt: skip
         self._edge_buffers = edge_buffers(EDGES_PER_BAR * cfg.n_bars)
 
     def _proximity_edges(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -142,11 +144,7 @@ class NumbaBackend:
         d = np.empty(len(ei))
         shares = np.empty(cfg.n_bars)
         obs = np.empty((cfg.n_bars, self.width), dtype=np.float32)
-        total, widest = kernels.refresh(
-            state, KERNEL_COLUMNS, h, ei, ej, self.layout.n_slots, self._fields, cfg.attraction, cfg.repulsion,
-            *self.barrier, cfg.consensus_gain, self.mode,
-            theta, d, shares, obs,
-        )  # fmt: skip
+        total, widest = kernels.refresh(state, h, ei, ej, *self._params, theta, d, shares, obs)
         return Snapshot(theta, edges, d, shares, float(total), obs, widest)
 
 

@@ -305,3 +305,36 @@ def test_proximity_edge_buffers_grow_to_a_crowd():
     a, b = fast.snapshot(st, None), NumpyBackend(cfg, layout).snapshot(st, None)
     assert len(a.edges) == n * (n - 1) // 2
     np.testing.assert_array_equal(a.edges, b.edges)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"n_bars": 10},  # complete, 9 slots: each edge's sin and cos computed once (per_edge)
+        {"n_bars": 30, "observed_neighbors": 9},  # 435 edges for 270 slots: the slots' own sin and cos
+        {"n_bars": 25, "topology": "proximity", "interaction_radius": 0.8, "observed_neighbors": 4},
+        {"n_bars": 8, "consensus": "nematic"},
+    ],
+)
+def test_slot_orientations_are_the_math_librarys_bit_for_bit(kwargs):
+    """Oracle: Python's ``math.sin`` / ``math.cos`` (the library the kernel calls) of theta_j - theta_i for the
+    neighbours the definition picks (nearest first, ties by index), cast to float32; and the paper's (or the
+    nematic) consensus term in J from the numpy reference, whichever way the kernel shares the cos."""
+    cfg = make_config(**kwargs)
+    layout = ObservationLayout(cfg.n_slots)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        st = _state(rng, cfg.n_bars, 1.5)
+        edges = None if cfg.topology == "proximity" else graph.complete_edges(cfg.n_bars)
+        snap, ref = NumbaBackend(cfg, layout).snapshot(st, edges), NumpyBackend(cfg, layout).snapshot(st, edges)
+        slots = layout.neighbor_block(snap.obs)
+        for i in range(cfg.n_bars):
+            near = sorted(
+                (d, (j if i == a else a)) for (a, j), d in zip(snap.edges.tolist(), snap.edge_d.tolist()) if i in (a, j)
+            )[: cfg.n_slots]
+            for k, (_, j) in enumerate(near):
+                dth = snap.theta[j] - snap.theta[i]
+                want = np.array((math.sin(dth), math.cos(dth)), dtype=np.float32)
+                np.testing.assert_array_equal(slots[i, k, NEIGHBOR.rel_orientation], want)
+                assert np.signbit(slots[i, k, NEIGHBOR.rel_orientation]).tolist() == np.signbit(want).tolist()
+        assert snap.lyapunov == pytest.approx(ref.lyapunov, rel=1e-10)
