@@ -1,4 +1,4 @@
-"""Python function calls per ``step_array``, by function: the step's Python work, which machine load cannot move.
+"""Python calls per ``step_array`` (or ``env.step``), by function: the step's Python work, which load cannot move.
 
 On a live episode (random actions in [-1, 1], spawn square 6 m * sqrt(N / 10), or with ``--scenario
 orchard`` bench_step's orchard of 220 trunks), ``--reps`` steps
@@ -7,6 +7,7 @@ run under ``cProfile``; each function's call count is divided by the steps. Impo
 
     python -m benchmarks.step_calls --topology complete --n 10
     python -m benchmarks.step_calls --topology proximity --n 10 --scenario orchard   # bench_step's orchard
+    python -m benchmarks.step_calls --topology complete --n 10 --api dict   # env.step on per-agent dicts
     (cd OTHER_CHECKOUT && PYTHONPATH=. python /path/to/benchmarks/step_calls.py)
 
 Prints the JSON (``calls_per_step`` and ``by_function``). Never asserts; counts, not times.
@@ -27,7 +28,7 @@ import numpy as np
 ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row": 20}
 
 
-def calls_per_step(topology: str, n: int, reps: int, scenario: str = "plain") -> dict:
+def calls_per_step(topology: str, n: int, reps: int, scenario: str = "plain", api: str = "array") -> dict:
     from barswarm_env import barswarm_v0
 
     warnings.simplefilter("ignore")
@@ -37,12 +38,15 @@ def calls_per_step(topology: str, n: int, reps: int, scenario: str = "plain") ->
     base.reset(seed=0)
     size = base.action_space(base.agents[0]).shape[0]
     acts = np.random.default_rng(0).uniform(-1, 1, (reps, n, size))
+    step = base.step_array
+    if api == "dict":  # the same rows as per-agent dicts, built before the profile
+        acts, step = [dict(zip(base.possible_agents, a)) for a in acts], base.step
     for a in acts[:50]:  # warm-up (compilation, caches)
-        base.step_array(a)
+        step(a)
     profile = cProfile.Profile()
     profile.enable()
     for a in acts:
-        base.step_array(a)
+        step(a)
     profile.disable()
     counts: dict[str, float] = {}
     for (path, _, name), (_, calls, *_) in pstats.Stats(profile).stats.items():
@@ -50,6 +54,7 @@ def calls_per_step(topology: str, n: int, reps: int, scenario: str = "plain") ->
         counts[key] = counts.get(key, 0.0) + calls / reps
     return {
         "scenario": scenario,
+        "api": api,
         "topology": topology,
         "n_bars": n,
         "calls_per_step": round(sum(counts.values()), 2),
@@ -63,6 +68,7 @@ def main(argv=None) -> int:
     p.add_argument("--n", type=int, default=10, help="bars (default 10)")
     p.add_argument("--reps", type=int, default=2000, help="profiled steps (default 2000)")
     p.add_argument("--scenario", default="plain", help="plain (spawn square) or orchard (220 trunks; default plain)")
+    p.add_argument("--api", default="array", help="array (step_array) or dict (env.step on dicts; default array)")
     args = p.parse_args(argv)
     if args.n < 2 or args.reps < 1 or args.topology not in ("complete", "proximity"):
         print(f"step_calls: error: --n {args.n} / --reps {args.reps} / --topology {args.topology!r} are invalid: "
@@ -71,7 +77,10 @@ def main(argv=None) -> int:
     if args.scenario not in ("plain", "orchard"):
         print(f"step_calls: error: --scenario {args.scenario!r} is invalid: need plain or orchard", file=sys.stderr)
         return 2
-    print(json.dumps(calls_per_step(args.topology, args.n, args.reps, args.scenario)))
+    if args.api not in ("array", "dict"):
+        print(f"step_calls: error: --api {args.api!r} is invalid: need array or dict", file=sys.stderr)
+        return 2
+    print(json.dumps(calls_per_step(args.topology, args.n, args.reps, args.scenario, args.api)))
     return 0
 
 

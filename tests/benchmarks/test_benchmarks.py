@@ -214,6 +214,14 @@ def test_step_calls_writes_json_and_refuses_bad_arguments():
     assert counted["scenario"] == "orchard" and counted["by_function"]["scenario.py:update"] == 1.0
     bad = subprocess.run(cmd + ["--scenario", "forest"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'forest'" in bad.stderr
+    dicts = subprocess.run(cmd + ["--api", "dict"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert dicts.returncode == 0, dicts.stderr
+    counted = json.loads(dicts.stdout)
+    assert counted["api"] == "dict" and counted["by_function"]["env.py:step"] == 1.0
+    calls = counted["by_function"]
+    assert calls["actions.py:stack_actions"] == 1.0 and "env.py:step_array" not in calls
+    bad = subprocess.run(cmd + ["--api", "aec"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'aec'" in bad.stderr
 
 
 def test_bench_step_ab_cases_are_checked(capsys):
