@@ -26,6 +26,7 @@ from .capacity import check_fits
 from .columns import OMEGA, VX
 from .config import BarSwarmConfig
 from .construction import build_config
+from .embodiments.base import Embodiment
 from .errors import ResetNeeded
 from .failures import FailureModel, failure_metrics
 from .observations import build_state, state_space
@@ -208,6 +209,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._scenario.observation_fields
         )
         self._complete = cfg.topology == "complete"
+        # the embodiment's per-step observe, skipped when it keeps the base class's (no fields, no body state)
+        self._embodiment_observes = type(self._embodiment).observe is not Embodiment.observe
         if self._scenario.observation_size > 0:
             low, high = self._scenario.observation_bounds()
             base = self._observation_space
@@ -407,7 +410,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         record, cfg = self._swarm, self.config
         record.state = record.world.state()
         snap = record.snap = self._backend.snapshot(record.state, self._static_edges)
-        record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
+        if self._embodiment_observes:
+            record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
         self._record_spread()
         scenario = self._scenario
         if self._scenario_updates:
