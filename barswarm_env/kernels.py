@@ -257,16 +257,17 @@ def shares_and_observations(
     fill = start[:-1].copy()
     nbr = np.empty(2 * len(ei), np.int64)
     nd = np.empty(2 * len(ei))
-    ne = np.empty(2 * len(ei), np.int64)  # the edge, k seen from ei[k], -k - 1 seen from ej[k]
+    ne = np.empty(2 * len(ei) if per_edge else 0, np.int64)  # the edge, k seen from ei[k], -k - 1 from ej[k]
     for k in range(len(ei)):
         i, j = ei[k], ej[k]
         nbr[fill[i]] = j
         nd[fill[i]] = d[k]
-        ne[fill[i]] = k
-        fill[i] += 1
         nbr[fill[j]] = i
         nd[fill[j]] = d[k]
-        ne[fill[j]] = -k - 1
+        if per_edge:
+            ne[fill[i]] = k
+            ne[fill[j]] = -k - 1
+        fill[i] += 1
         fill[j] += 1
     obs[:] = 0.0
     best = np.empty(n_slots, np.int64)
@@ -292,7 +293,7 @@ def shares_and_observations(
                 pos_ins -= 1
             best[pos_ins] = j
             best_d[pos_ins] = dj
-            best_e[pos_ins] = ne[q]
+            best_e[pos_ins] = ne[q] if per_edge else 0
             if m < n_slots:
                 m += 1
         for k in range(m):
