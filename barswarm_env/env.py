@@ -26,6 +26,7 @@ from .capacity import check_fits
 from .columns import OMEGA, VX
 from .config import BarSwarmConfig
 from .construction import build_config
+from .embodiments.base import Embodiment
 from .errors import ResetNeeded
 from .failures import FailureModel, failure_metrics
 from .observations import build_state, state_space
@@ -36,6 +37,8 @@ from .snapshot import make_backend
 from .swarm_view import SwarmRecord, SwarmView
 
 VERSION = 0
+#: The infos entry of an agent without new contacts; ``step`` hands each agent its own copy.
+_NO_CONTACT_INFO = {"new_contacts": 0, "new_static_contacts": 0}
 
 
 def _viewed(name: str, source: str | None = None, copy: bool = False) -> property:
@@ -206,6 +209,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self._scenario.observation_fields
         )
         self._complete = cfg.topology == "complete"
+        # the embodiment's per-step observe, skipped when it keeps the base class's (no fields, no body state)
+        self._embodiment_observes = type(self._embodiment).observe is not Embodiment.observe
         if self._scenario.observation_size > 0:
             low, high = self._scenario.observation_bounds()
             base = self._observation_space
@@ -287,7 +292,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         if self.render_mode == "human":  # open the window now, not after the first step's physics
             self.render()
         obs = self._observations()
-        infos = {a: {"new_contacts": 0, "new_static_contacts": 0} for a in self.agents}
+        infos = {a: _NO_CONTACT_INFO.copy() for a in self.agents}
         return obs, infos
 
     def step(self, actions):
@@ -312,12 +317,19 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         rewards = dict(zip(agents, reward.tolist()))
         newly = self._newly_failed if rows is None else self._newly_failed[rows]
         dying = self._failures is not None and newly.any()  # bars fail only with the failure model on
-        terminations = dict(zip(agents, newly.tolist())) if dying else dict.fromkeys(agents, False)
         truncations = dict.fromkeys(agents, truncated)
-        statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
-        infos = {
-            a: {"new_contacts": c, "new_static_contacts": s} for a, c, s in zip(agents, new_contacts.tolist(), statics)
-        }
+        if dying:
+            terminations = dict(zip(agents, newly.tolist()))
+        else:  # every agent False: a copy of truncations' table when that is all False too
+            terminations = dict.fromkeys(agents, False) if truncated else truncations.copy()
+        if shared_zeros and rows is None and not self._swarm.contact_events:  # no new contact: a copy each
+            infos = {a: _NO_CONTACT_INFO.copy() for a in agents}
+        else:
+            statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
+            infos = {
+                a: {"new_contacts": c, "new_static_contacts": s}
+                for a, c, s in zip(agents, new_contacts.tolist(), statics)
+            }
         return dict(zip(agents, obs)), rewards, terminations, truncations, infos
 
     def step_array(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
@@ -398,7 +410,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         record, cfg = self._swarm, self.config
         record.state = record.world.state()
         snap = record.snap = self._backend.snapshot(record.state, self._static_edges)
-        record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
+        if self._embodiment_observes:
+            record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
         self._record_spread()
         scenario = self._scenario
         if self._scenario_updates:

@@ -214,6 +214,14 @@ def test_step_calls_writes_json_and_refuses_bad_arguments():
     assert counted["scenario"] == "orchard" and counted["by_function"]["scenario.py:update"] == 1.0
     bad = subprocess.run(cmd + ["--scenario", "forest"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
     assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'forest'" in bad.stderr
+    dicts = subprocess.run(cmd + ["--api", "dict"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert dicts.returncode == 0, dicts.stderr
+    counted = json.loads(dicts.stdout)
+    assert counted["api"] == "dict" and counted["by_function"]["env.py:step"] == 1.0
+    calls = counted["by_function"]
+    assert calls["actions.py:stack_actions"] == 1.0 and "env.py:step_array" not in calls
+    bad = subprocess.run(cmd + ["--api", "aec"], capture_output=True, text=True, timeout=HANG_TIMEOUT)
+    assert bad.returncode == 2 and bad.stderr.startswith("step_calls: error:") and "'aec'" in bad.stderr
 
 
 def test_bench_step_ab_cases_are_checked(capsys):
@@ -230,6 +238,19 @@ def test_bench_step_ab_cases_are_checked(capsys):
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--backend", "gpu"]) == 2
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "forest"]) == 2
     assert bench_step_ab.main(["--a", ".", "--b", ".", "--scenario", "orchard", "--cases", "unicycle/complete/10"]) == 2
+    assert bench_step_ab.main(["--a", ".", "--b", ".", "--api", "aec"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err[0].startswith("bench_step_ab: error: --cases 'bar/ring/10'") and "--backend 'gpu'" in err[1]
     assert "--scenario 'forest'" in err[2] and "the orchard rows are bars'" in err[3]
+    assert "--api 'aec'" in err[4] and "array, dict" in err[4]
+
+
+def test_bench_step_ab_dict_api_runs_env_step(capsys):
+    # one round of one case on this checkout against itself: the rows name the API and time both workers
+    from benchmarks import bench_step_ab
+
+    args = ["--a", ".", "--b", ".", "--rounds", "1", "--cases", "bar/complete/10", "--api", "dict"]
+    assert bench_step_ab.main(args) == 0
+    out = json.loads(capsys.readouterr().out.splitlines()[-1])
+    (row,) = out["rows"]
+    assert out["api"] == row["api"] == "dict" and row["a_us"] > 0 and row["b_us"] > 0
