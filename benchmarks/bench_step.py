@@ -14,8 +14,12 @@ plain row's (target <= 1.3), which a changing machine load disturbs little. Ever
 replays the same actions through ``step_array`` (``step_array_us``): ``dict_over_array`` is
 the dict API's cost over the array API's (``n10_<topology>_dict_over_array_step``).
 The numpy rows (``--numpy-sizes``, default N = 10; complete graph, random actions) run the
-same measurement with ``BARSWARM_BACKEND=numpy`` (what an install without numba runs): their
-ratio to the compiled row is the numpy path's cost. The expert rows (``--expert-sizes``,
+same measurement with ``BARSWARM_BACKEND=numpy`` (what an install without numba runs). The numpy
+path's cost, ``n<N>_complete_numpy_over_compiled_step``, is not the ratio of those rows (measured
+minutes apart, it carries the machine's load changes between them): it is the median of per-round
+ratios of ``benchmarks.bench_step_ab``'s bursts of ``step_array`` in two fresh processes of this
+checkout, one on each backend, interleaved (``--numpy-rounds`` rounds; ``numpy_over_compiled`` in the JSON).
+The expert rows (``--expert-sizes``,
 default N = 10 and 100) are ``benchmarks.bench_expert``'s (``sized_kwargs(N)``: complete
 graph, N - 1 slots; CPU time of the expert's call over the env step's; the median of three runs).
 Every row alternates ``--rounds`` replays of the env (``step``, then ``step_array``) and of its floor
@@ -34,8 +38,10 @@ since mpe2 1.2, ``simple_spread_v3`` before); without one, ``"mpe2_simple_spread
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import math
+import pathlib
 import sys
 import time
 
@@ -46,6 +52,7 @@ from barswarm_env.physics import make_world
 from barswarm_env.snapshot import backend_name as active_backend
 from baselines.policies import make_policy
 
+from . import bench_step_ab
 from .action_plan import record_plan
 from .bench_expert import backend, bench_size
 from .report import emit_json, machine
@@ -65,6 +72,10 @@ CLOCK = time.process_time
 ROUNDS = 5
 #: Sizes of the numpy-backend rows and of the expert rows (``--numpy-sizes``, ``--expert-sizes``).
 NUMPY_SIZES, EXPERT_SIZES = (10,), (10, 100)
+#: Interleaved rounds of the numpy path against the compiled one (``--numpy-rounds``; ``bench_step_ab``'s bursts).
+NUMPY_ROUNDS = 20
+#: The checkout this script belongs to: both processes of the numpy / compiled comparison run its code.
+CHECKOUT = pathlib.Path(__file__).resolve().parents[1]
 #: "The dict API's overhead over step_array measured and kept small": the bound this script holds it to.
 DICT_BOUND = 1.25
 #: Issue 25's bounds on this script's ratios: (what, key in ``ratios``, bound); the orchard's bound applies
@@ -207,6 +218,19 @@ def floor_time(config, poses, commands) -> float:
     return CLOCK() - t0
 
 
+def numpy_over_compiled(n: int, rounds: int) -> dict:
+    """The numpy path's ``step_array`` against the compiled one's at N bars (complete graph, random actions):
+    ``bench_step_ab``'s interleaved bursts in two fresh processes of this checkout, one per backend; the row's
+    ``median_ratio_numpy_over_compiled`` is the median of the per-round ratios, which the machine's load moves
+    little (both sides see the same moments)."""
+    dirs = {"compiled": str(CHECKOUT), "numpy": str(CHECKOUT)}
+    with contextlib.redirect_stdout(sys.stderr):  # its progress lines, not this script's JSON
+        (row,) = bench_step_ab.compare(
+            dirs, rounds, [("bar", "complete", n)], backend={"compiled": "numba", "numpy": "numpy"}
+        )
+    return row
+
+
 def load_simple_spread():
     """(name, module) of the newest simple_spread of the installed mpe2; ImportError naming every name tried."""
     failures = []
@@ -256,7 +280,8 @@ def mpe2_line(mpe: dict) -> str:
     return f"mpe2 {mpe['env']} N={mpe['n_agents']} continuous: {mpe['agent_steps_per_s']:,.0f} agent-steps/s"
 
 
-def ratios(rows, mpe):
+def ratios(rows, mpe, numpy_pairs=()):
+    """Every ratio of the run; ``numpy_pairs`` are ``numpy_over_compiled``'s rows."""
     compiled = "numba" if any(r["backend"] == "numba" for r in rows) else "numpy"
 
     def find(n, topology="complete", actions="random", scenario="random", path=compiled):
@@ -275,11 +300,8 @@ def ratios(rows, mpe):
     p10 = find(10, "proximity")
     if p10:
         out["n10_proximity_step_over_floor"] = p10["step_over_floor"]
-    for r in rows:
-        fast = find(r["n_bars"], r["topology"], r["actions"]) if r["backend"] != compiled else None
-        if fast and r["scenario"] == "random" and r["embodiment"] == "bar":
-            key = f"n{r['n_bars']}_{r['topology']}_{r['backend']}_over_compiled_step"
-            out[key] = r["step_us"] / fast["step_us"]
+    for r in numpy_pairs:  # the interleaved comparison of the two backends (not the rows, minutes apart)
+        out[f"n{r['n_bars']}_{r['topology']}_numpy_over_compiled_step"] = r["median_ratio_numpy_over_compiled"]
     p100, p1000 = find(100, "proximity"), find(1000, "proximity")
     if p100 and p1000:
         out["proximity_n1000_over_n100_step_time"] = p1000["step_us"] / p100["step_us"]
@@ -358,6 +380,10 @@ def main(argv=None) -> int:
         help="comma-separated N of the numpy rows (complete, random actions; empty: none; default: 10, quick: 3)",
     )
     p.add_argument(
+        "--numpy-rounds", type=int, default=NUMPY_ROUNDS,
+        help=f"interleaved rounds of the numpy path against the compiled one (default {NUMPY_ROUNDS}, quick: 2)",
+    )
+    p.add_argument(
         "--expert-sizes", default=None,
         help="comma-separated N of the expert / step rows (sized_kwargs(N); empty: none; default: 10,100, quick: 3)",
     )
@@ -368,8 +394,11 @@ def main(argv=None) -> int:
     try:
         numpy_sizes = size_list(args.numpy_sizes, QUICK_SIZES[:1] if args.quick else NUMPY_SIZES, "--numpy-sizes")
         expert_sizes = size_list(args.expert_sizes, QUICK_SIZES[:1] if args.quick else EXPERT_SIZES, "--expert-sizes")
-        if args.expert_steps < 1 or args.rounds < 1:
-            raise ValueError(f"--expert-steps {args.expert_steps} / --rounds {args.rounds} are invalid: need >= 1")
+        if args.expert_steps < 1 or args.rounds < 1 or args.numpy_rounds < 1:
+            raise ValueError(
+                f"--expert-steps {args.expert_steps} / --rounds {args.rounds} / --numpy-rounds {args.numpy_rounds} "
+                "are invalid: need >= 1"
+            )
     except ValueError as exc:
         print(f"bench_step: error: {exc}", file=sys.stderr)
         return 2
@@ -393,11 +422,13 @@ def main(argv=None) -> int:
         for n in orchard_sizes:  # each with the plain row of the same N measured in the same rounds
             rows.append(bench_orchard_pair(n, topology, budget, min_steps, rounds=rounds))
             print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+    numpy_pairs = []
     for n in numpy_sizes:  # the numpy path (an install without numba), complete graph, random actions
         if active_backend() == "numpy":
             break  # every row above already ran on it
         rows.append(bench_env(n, "complete", "bar", "random", budget, min_steps, backend_name="numpy", rounds=rounds))
         print(format_table(rows[-1:]).splitlines()[1], file=sys.stderr, flush=True)
+        numpy_pairs.append(numpy_over_compiled(n, 2 if args.quick else args.numpy_rounds))
     expert_rows = []
     for n in expert_sizes:  # bench_expert's rows: the expert's CPU time over the step's, sized_kwargs(n)
         trials = [bench_size(n, 10 if args.quick else args.expert_steps, backend_name=active_backend())
@@ -407,10 +438,11 @@ def main(argv=None) -> int:
         print(f"expert N={n} slots={r['slots']}: policy {r['policy_us']:.1f} us, step {r['step_us']:.1f} us, "
               f"policy/step {r['policy_over_step']:.2f}", file=sys.stderr, flush=True)  # fmt: skip
     mpe = bench_mpe2(steps=20 if args.quick else 300)
-    all_ratios = {**ratios(rows, mpe), **expert_ratios(expert_rows)}
+    all_ratios = {**ratios(rows, mpe, numpy_pairs), **expert_ratios(expert_rows)}
     result = {
         "machine": machine(),
         "rows": rows,
+        "numpy_over_compiled": numpy_pairs,
         "expert_rows": expert_rows,
         "mpe2_simple_spread": mpe,
         "ratios": all_ratios,

@@ -73,16 +73,20 @@ def parse_cases(text: str | None) -> list[tuple[str, str, int]]:
     return [known[c] for c in chosen]
 
 
-def compare(dirs: dict[str, str], rounds: int, cases=CASES, backend: str = "auto", scenario: str = "plain") -> list:
+def compare(dirs: dict[str, str], rounds: int, cases=CASES, backend="auto", scenario: str = "plain") -> list:
+    """The interleaved bursts of every case; ``backend`` is every worker's ``BARSWARM_BACKEND``, or a dict of
+    one per checkout name (``bench_step`` compares one checkout's numpy and compiled paths that way)."""
     rows = []
     names = list(dirs)
+    backends = backend if isinstance(backend, dict) else dict.fromkeys(names, backend)
     for embodiment, topology, n in cases:
         # this file runs the worker in every checkout (which need not have it): PYTHONPATH picks its barswarm_env
         cmd = [sys.executable, __file__, "--worker", embodiment, topology, str(n), scenario]
-        env = {"PATH": "/usr/bin:/bin", "BARSWARM_BACKEND": backend}
+        env = {"PATH": "/usr/bin:/bin"}
         procs = {
             k: subprocess.Popen(
-                cmd, cwd=d, env={**env, "PYTHONPATH": d}, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                cmd, cwd=d, env={**env, "PYTHONPATH": d, "BARSWARM_BACKEND": backends[k]},
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
             )
             for k, d in dirs.items()
         }  # fmt: skip

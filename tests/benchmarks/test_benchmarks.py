@@ -41,13 +41,12 @@ def test_bench_step_writes_json(tmp_path):
     # the numpy path's row beside the compiled one, the expert's rows, and issue 25's targets with their bounds
     from barswarm_env import kernels
 
-    if kernels.AVAILABLE:
-        numpy_row = next(r for r in result["rows"] if r["backend"] == "numpy")
-        key = ("complete", "random", "numba")
-        compiled = next(r for r in rows if (r["topology"], r["actions"], r["backend"]) == key)
-        assert result["ratios"]["n3_complete_numpy_over_compiled_step"] == pytest.approx(
-            numpy_row["step_us"] / compiled["step_us"]
-        )
+    if kernels.AVAILABLE:  # the row, and the ratio from the two backends' interleaved processes (bench_step_ab's)
+        assert any(r["backend"] == "numpy" for r in result["rows"])
+        (pair,) = result["numpy_over_compiled"]
+        assert (pair["n_bars"], pair["topology"]) == (3, "complete") and pair["numpy_us"] > 0 < pair["compiled_us"]
+        ratio = result["ratios"]["n3_complete_numpy_over_compiled_step"]
+        assert ratio == pair["median_ratio_numpy_over_compiled"] > 0
     (expert,) = result["expert_rows"]
     assert expert["n_bars"] == 3 and result["ratios"]["expert_over_step_n3_complete"] == expert["policy_over_step"]
     targets = {t["key"]: t for t in result["targets"]}
