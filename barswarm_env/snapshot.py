@@ -19,7 +19,7 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .geometry import clip, segment_closest, segment_distance, unit, wrap_angle
+from .geometry import bar_ends, clip, ends_distance, segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
@@ -188,15 +188,14 @@ PAIR_BLOCK = 2**16
 def pair_distances(pos, u, h, i, j, block: int = PAIR_BLOCK) -> np.ndarray:
     """Segment distance of each listed pair (i[k], j[k]), ``block`` pairs at a time (same values as in one go).
 
-    ``segment_closest``'s distances, through ``segment_distance`` on each bar's (x, y, u_x, u_y, h) row.
+    ``segment_closest``'s distances, through ``ends_distance`` on the pairs' columns of ``bar_ends``.
     """
-    bars = np.empty((5, len(h)))
-    bars[:2], bars[2:4], bars[4] = pos.T, u.T, h
+    ends, pairs = bar_ends(pos.T, u.T, h), np.array((i, j))
     if len(i) <= block:
-        return segment_distance(*bars[:, i], *bars[:, j])
+        return ends_distance(ends[:, :, pairs].reshape(2, 6, -1))
     out = np.empty(len(i))
     for s in range(0, len(i), block):
-        out[s : s + block] = segment_distance(*bars[:, i[s : s + block]], *bars[:, j[s : s + block]])
+        out[s : s + block] = ends_distance(ends[:, :, pairs[:, s : s + block]].reshape(2, 6, -1))
     return out
 
 
