@@ -187,10 +187,11 @@ def _nearest_sparse(n, edges, edge_d, k):
 
 def _nearest_dense(n, edges, edge_d, k):
     """Partition each row of the (N, N) distance matrix (inf off the graph), then order the k chosen."""
-    dm = np.full((n, n), INF)
+    dm = np.empty((n, n))
+    dm.fill(INF)  # np.full's values, without its Python wrapper
     dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
     if n <= FULL_SORT_MAX_N or k >= n:  # a stable sort keeps index order among equal distances
-        idx = np.argsort(dm, axis=1, kind="stable")[:, :k]
+        idx = dm.argsort(axis=1, kind="stable")[:, :k]
         return idx, dm[np.arange(n)[:, None], idx]  # take_along_axis's values, without its Python wrapper
     part = np.argpartition(dm, k, axis=1)  # the k smallest first (any order), then the (k+1)-th
     after = np.take_along_axis(dm, part[:, k : k + 1], axis=1)[:, 0]
@@ -226,17 +227,23 @@ def build_observations(layout, position, body_angle, theta, velocity, half_lengt
     vx, vy = velocity[:, 0], velocity[:, 1]
     vel[:, 0], vel[:, 1], vel[:, 2] = cos * vx + sin * vy, cos * vy - sin * vx, velocity[:, 2]
     obs[:, layout.own_half_length] = half_lengths[:, None]
+    # the neighbour slots: every field in float64 on contiguous (N, k) rows, then one cast into the slots
+    bars = np.empty((4, n))  # x, y, theta, h of each bar: one gather for the k neighbours
+    bars[0:2], bars[2], bars[3] = position.T, theta, half_lengths
+    seen = bars[:, idx]  # (4, N, k)
+    rel = seen[:3] - bars[:3, :, None]  # p_j - p_i and theta_j - theta_i
+    ahead, aside = rel[0:2] * cos[:, None], rel[1::-1] * sin[:, None]  # (c rx, c ry), (s ry, s rx)
+    fields = np.empty((NEIGHBOR.size, n, k))
+    pos_, orient = NEIGHBOR.rel_position.start, NEIGHBOR.rel_orientation.start
+    np.add(ahead[0], aside[0], out=fields[pos_])  # c rx + s ry
+    np.subtract(ahead[1], aside[1], out=fields[pos_ + 1])  # c ry - s rx
+    np.sin(rel[2], out=fields[orient])
+    np.cos(rel[2], out=fields[orient + 1])
+    fields[NEIGHBOR.distance.start] = dist
+    fields[NEIGHBOR.half_length.start] = seen[3]
+    fields[NEIGHBOR.present.start] = 1.0
     block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs
-    rel_xy = position[idx] - position[:, None]  # (N, k, 2): p_j - p_i, one gather
-    rx, ry = rel_xy[..., 0], rel_xy[..., 1]
-    c, s_ = cos[:, None], sin[:, None]
-    rel, orient = NEIGHBOR.rel_position.start, NEIGHBOR.rel_orientation.start
-    block[..., rel], block[..., rel + 1] = c * rx + s_ * ry, c * ry - s_ * rx
-    dtheta = theta[idx] - theta[:, None]
-    block[..., orient], block[..., orient + 1] = np.sin(dtheta), np.cos(dtheta)
-    block[..., NEIGHBOR.distance.start] = dist
-    block[..., NEIGHBOR.half_length.start] = half_lengths[idx]
-    block[..., NEIGHBOR.present.start] = 1.0
+    block[...] = fields.transpose(1, 2, 0)
     if not present.all():  # empty slots all zeros (none when every bar has k neighbours: the complete graph)
         block[~present] = 0.0
     return obs
