@@ -19,7 +19,7 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .geometry import bar_ends, clip, ends_distance, segment_closest, unit, wrap_angle
+from .geometry import PairPlan, bar_ends, clip, ends_distance, segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
@@ -57,6 +57,7 @@ class NumpyBackend:
         self.cfg, self.layout = cfg, layout
         self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = cfg.half_lengths  # once: the config's property builds a new array per call
+        self._static, self._plan = None, None  # the fixed graph's edges and their PairPlan
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
         """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite."""
@@ -77,7 +78,12 @@ class NumpyBackend:
         else:
             edges = static_edges
         i, j = edges.T
-        d = pair_distances(pos, u, h, i, j)
+        if static_edges is not None and len(i) <= PAIR_BLOCK:  # a fixed graph: its gathers' indices once
+            if self._static is not static_edges:
+                self._static, self._plan = static_edges, PairPlan(i, j, cfg.n_bars)
+            d = ends_distance(bar_ends(pos.T, u.T, h), self._plan)
+        else:
+            d = pair_distances(pos, u, h, i, j)
         if static_edges is None:
             keep = d <= cfg.interaction_radius
             edges, d = edges[keep], d[keep]
@@ -190,12 +196,12 @@ def pair_distances(pos, u, h, i, j, block: int = PAIR_BLOCK) -> np.ndarray:
 
     ``segment_closest``'s distances, through ``ends_distance`` on the pairs' columns of ``bar_ends``.
     """
-    ends, pairs = bar_ends(pos.T, u.T, h), np.array((i, j))
+    ends = bar_ends(pos.T, u.T, h)
     if len(i) <= block:
-        return ends_distance(ends[:, :, pairs].reshape(2, 6, -1))
+        return ends_distance(ends, PairPlan(i, j, len(h)))
     out = np.empty(len(i))
     for s in range(0, len(i), block):
-        out[s : s + block] = ends_distance(ends[:, :, pairs[:, s : s + block]].reshape(2, 6, -1))
+        out[s : s + block] = ends_distance(ends, PairPlan(i[s : s + block], j[s : s + block], len(h)))
     return out
 
 
