@@ -187,12 +187,14 @@ def _nearest_sparse(n, edges, edge_d, k):
 
 def _nearest_dense(n, edges, edge_d, k):
     """Partition each row of the (N, N) distance matrix (inf off the graph), then order the k chosen."""
-    dm = np.empty((n, n))
+    dm = np.empty(n * n)
     dm.fill(INF)  # np.full's values, without its Python wrapper
-    dm[edges[:, 0], edges[:, 1]] = dm[edges[:, 1], edges[:, 0]] = edge_d
+    dm[edges @ np.array(((n, 1), (1, n)))] = edge_d[:, None]  # entries (i, j) and (j, i): i n + j, i + j n
+    dm = dm.reshape(n, n)
     if n <= FULL_SORT_MAX_N or k >= n:  # a stable sort keeps index order among equal distances
         idx = dm.argsort(axis=1, kind="stable")[:, :k]
-        return idx, dm[np.arange(n)[:, None], idx]  # take_along_axis's values, without its Python wrapper
+        dm.sort(axis=1, kind="stable")  # the same permutation of each row: the values take_along_axis would read
+        return idx, dm[:, :k]
     part = np.argpartition(dm, k, axis=1)  # the k smallest first (any order), then the (k+1)-th
     after = np.take_along_axis(dm, part[:, k : k + 1], axis=1)[:, 0]
     part = part[:, :k]

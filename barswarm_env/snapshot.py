@@ -72,7 +72,9 @@ class NumpyBackend:
         cfg, h = self.cfg, self.h
         theta = wrap_angle(state[:, ANGLE])
         pos = state[:, :2]
-        u = unit(theta)
+        u = np.empty((2, len(theta)))  # unit(theta)'s values, components first (bar_ends's layout)
+        np.cos(theta, out=u[0])
+        np.sin(theta, out=u[1])
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
         else:
@@ -81,9 +83,9 @@ class NumpyBackend:
         if static_edges is not None and len(i) <= PAIR_BLOCK:  # a fixed graph: its gathers' indices once
             if self._static is not static_edges:
                 self._static, self._plan = static_edges, PairPlan(i, j, cfg.n_bars)
-            d = ends_distance(bar_ends(pos.T, u.T, h), self._plan)
+            d = ends_distance(bar_ends(pos.T, u, h), self._plan)
         else:
-            d = pair_distances(pos, u, h, i, j)
+            d = pair_distances(pos, u.T, h, i, j)
         if static_edges is None:
             keep = d <= cfg.interaction_radius
             edges, d = edges[keep], d[keep]
