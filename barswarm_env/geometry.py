@@ -18,6 +18,8 @@ Everything broadcasts over leading dimensions and is plain vectorised numpy.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 HALF_PI = 0.5 * np.pi
@@ -159,10 +161,31 @@ class PairPlan:
 
     def __init__(self, i, j, n: int):
         p = self.n_pairs = len(i)
-        self.pairs = np.arange(p)
-        self.ends = (_TABLE_ROWS * n + np.array((i, j))[:, None, :]).reshape(6, 2, p)
-        self.left = (2 * _LEFT + np.arange(2)[:, None])[..., None] * p + self.pairs
-        self.right = (2 * _RIGHT + _RIGHT_COMPONENT)[..., None] * p + self.pairs
+        self.ends = (_table_rows(n) + np.array((i, j))[:, None, :]).reshape(6, 2, p)
+        self.pairs, self.left, self.right = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
+
+
+#: Up to this many pairs ``PairPlan`` keeps the factors' indices of a batch size (the proximity graph's
+#: edge count changes every step, within a few sizes at small N; at most 64 sizes, about 10 MB); larger
+#: batches build theirs.
+FACTOR_CACHE_PAIRS = 512
+
+
+def _factors(p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(arange(P), the left factors' and the right factors' flat indices into a (6, 2, P) work array)."""
+    pairs = np.arange(p)
+    left = (2 * _LEFT + np.arange(2)[:, None])[..., None] * p + pairs
+    right = (2 * _RIGHT + _RIGHT_COMPONENT)[..., None] * p + pairs
+    return pairs, left, right
+
+
+_factor_indices = functools.lru_cache(maxsize=64)(_factors)
+
+
+@functools.lru_cache(maxsize=8)
+def _table_rows(n: int) -> np.ndarray:
+    """Flat offsets of the work slots' rows in the (3, 2, N) table of N bars: (2 kind + component) N."""
+    return _TABLE_ROWS * n
 
 
 def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
