@@ -192,11 +192,15 @@ def check_action(agent: str, action, size: int, finite: bool = True) -> np.ndarr
     return arr
 
 
-def body_to_world(actions: np.ndarray, body_angle: np.ndarray, config: BarSwarmConfig) -> np.ndarray:
-    """World-frame (vx, vy, omega), shape (N, 3), of normalised body-frame actions."""
+def body_to_world(actions: np.ndarray, body_angle: np.ndarray, config: BarSwarmConfig, out=None) -> np.ndarray:
+    """World-frame (vx, vy, omega), shape (N, 3), of normalised body-frame actions (written into ``out`` if given)."""
     cos, sin = np.cos(body_angle), np.sin(body_angle)
     fwd, side = actions[:, 0] * config.max_speed, actions[:, 1] * config.max_speed
-    return np.column_stack((cos * fwd - sin * side, sin * fwd + cos * side, actions[:, 2] * config.max_turn_rate))
+    if out is None:
+        out = np.empty((len(actions), 3))
+    out[:, 0], out[:, 1] = cos * fwd - sin * side, sin * fwd + cos * side
+    np.multiply(actions[:, 2], config.max_turn_rate, out=out[:, 2])
+    return out
 
 
 def body_velocity_to_action(velocity: np.ndarray, config: BarSwarmConfig) -> np.ndarray:

@@ -65,7 +65,7 @@ class NumpyBackend:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
-        write[n:] = body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
+        body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
         return True
 
     def snapshot(self, state, static_edges) -> Snapshot:
