@@ -111,7 +111,8 @@ def segment_closest(p_i, u_i, h_i, p_j, u_j, h_j):
 
 
 def segment_distance(px_i, py_i, ux_i, uy_i, h_i, px_j, py_j, ux_j, uy_j, h_j) -> np.ndarray:
-    """``segment_closest``'s distance d alone, from 1-D component arrays (the same floats, bit for bit).
+    """``segment_closest``'s distance d alone, from 1-D component arrays (the same floats, bit for bit; a NaN
+    distance is NaN in both, its sign bit may differ: numpy's loops propagate NaN operands in different orders).
 
     The bars' ends (``bar_ends``) side by side, then ``ends_distance``.
     """
