@@ -19,7 +19,7 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .geometry import clip, segment_closest, segment_distance, unit, wrap_angle
+from .geometry import PairPlan, bar_ends, clip, ends_distance, segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
@@ -57,6 +57,7 @@ class NumpyBackend:
         self.cfg, self.layout = cfg, layout
         self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = cfg.half_lengths  # once: the config's property builds a new array per call
+        self._static, self._plan = None, None  # the fixed graph's edges and their PairPlan
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
         """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite."""
@@ -64,20 +65,27 @@ class NumpyBackend:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
-        write[n:] = body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg)
+        body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
         return True
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
         theta = wrap_angle(state[:, ANGLE])
         pos = state[:, :2]
-        u = unit(theta)
+        u = np.empty((2, len(theta)))  # unit(theta)'s values, components first (bar_ends's layout)
+        np.cos(theta, out=u[0])
+        np.sin(theta, out=u[1])
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
         else:
             edges = static_edges
         i, j = edges.T
-        d = pair_distances(pos, u, h, i, j)
+        if static_edges is not None and len(i) <= PAIR_BLOCK:  # a fixed graph: its gathers' indices once
+            if self._static is not static_edges:
+                self._static, self._plan = static_edges, PairPlan(i, j, cfg.n_bars)
+            d = ends_distance(bar_ends(pos.T, u, h), self._plan)
+        else:
+            d = pair_distances(pos, u.T, h, i, j)
         if static_edges is None:
             keep = d <= cfg.interaction_radius
             edges, d = edges[keep], d[keep]
@@ -186,15 +194,14 @@ PAIR_BLOCK = 2**16
 def pair_distances(pos, u, h, i, j, block: int = PAIR_BLOCK) -> np.ndarray:
     """Segment distance of each listed pair (i[k], j[k]), ``block`` pairs at a time (same values as in one go).
 
-    ``segment_closest``'s distances, through ``segment_distance`` on each bar's (x, y, u_x, u_y, h) row.
+    ``segment_closest``'s distances, through ``ends_distance`` on the pairs' columns of ``bar_ends``.
     """
-    bars = np.empty((5, len(h)))
-    bars[:2], bars[2:4], bars[4] = pos.T, u.T, h
+    ends = bar_ends(pos.T, u.T, h)
     if len(i) <= block:
-        return segment_distance(*bars[:, i], *bars[:, j])
+        return ends_distance(ends, PairPlan(i, j, len(h)))
     out = np.empty(len(i))
     for s in range(0, len(i), block):
-        out[s : s + block] = segment_distance(*bars[:, i[s : s + block]], *bars[:, j[s : s + block]])
+        out[s : s + block] = ends_distance(ends, PairPlan(i[s : s + block], j[s : s + block], len(h)))
     return out
 
 
