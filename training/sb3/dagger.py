@@ -159,14 +159,16 @@ class Visits:
 
 def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_rows: int = 0) -> Visits:
     """``episodes`` rollouts of the ``beta``-mixture of the expert and ``actor`` from seeds ``seed ...``, labelled;
-    ``max_rows > 0`` keeps at most that many rows of every episode (``Demonstrations.thin_mask``)."""
-    from .imitation import DemoGroup, collect_demonstrations
+    ``max_rows > 0`` keeps at most that many rows of every episode (``Demonstrations.thin_mask``); a mapping
+    size -> cap (``imitation.episode_rows``) thins the config's size to its cap, other sizes not at all."""
+    from .imitation import DemoGroup, collect_demonstrations, episode_rows
 
     behaviour = MixedBehaviour(actor, beta)
     demos = collect_demonstrations(config, episodes, seed, behaviour=behaviour)
-    keep = demos.thin_mask(max_rows)
+    cap = episode_rows(max_rows, config.n_bars)
+    keep = demos.thin_mask(cap)
     return Visits(
-        DemoGroup(demos.thin(max_rows), config.n_bars, config.max_cycles),
+        DemoGroup(demos._subset(keep, demos.seeds), config.n_bars, config.max_cycles),
         np.concatenate(behaviour.executed)[keep],
         np.concatenate(behaviour.by_expert)[keep],
     )
@@ -201,7 +203,8 @@ def run_dagger(
     """``options.rounds`` DAgger rounds on ``model`` after a warm start on ``demo_groups`` (round 0).
 
     ``configs``: the training envs (one per size); ``first_seed``: the first learner-rollout seed
-    (``dagger_seed_base``); ``max_rows``: rows kept per learner episode (0: all; ``Demonstrations.thin``);
+    (``dagger_seed_base``); ``max_rows``: rows kept per learner episode (0: all; ``Demonstrations.thin``), or a
+    mapping size -> cap (``imitation.episode_rows``: the crowded copies share their size's cap);
     ``bc``: keywords of ``warm_start_groups`` (epochs, value epochs, seed).
     Returns (``DaggerReport``, the aggregate: a list of ``DemoGroup``, round 0's first).
     """

@@ -18,6 +18,7 @@ start from a random value function. ``warm_start`` does all of it on a model;
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -71,6 +72,13 @@ class Demonstrations:
     def thin(self, max_rows: int) -> Demonstrations:
         """At most ``max_rows`` rows of every episode (``thin_mask``), in their order; the episodes and seeds stay."""
         return self._subset(self.thin_mask(max_rows), self.seeds)
+
+
+def episode_rows(max_rows, n_bars: int):
+    """The row cap of one episode with ``n_bars`` bars: ``max_rows`` itself (one cap for every size), or, for a
+    per-size budget (a mapping size -> cap, ``training.train --bc-size-rows``), its cap for ``n_bars`` (0, every row,
+    for a size it does not name). ``Demonstrations.thin_mask`` checks the cap."""
+    return max_rows.get(n_bars, 0) if isinstance(max_rows, Mapping) else max_rows
 
 
 def dart_behaviour(noise: float):
@@ -264,10 +272,11 @@ def collect_sized_demonstrations(
     """One ``DemoGroup`` per config (e.g. one per swarm size): ``episodes`` each, seeds consecutive over all.
 
     ``max_rows > 0`` keeps at most that many (step, agent) rows of every episode (``Demonstrations.thin``): a
-    100-bar episode has 100 times an episode's steps in rows, most of them alike.
+    100-bar episode has 100 times an episode's steps in rows, most of them alike. A mapping size -> cap thins
+    only the sizes it names, each to its own cap (``episode_rows``).
     """
     return [
-        DemoGroup(demos.thin(max_rows), c.n_bars, c.max_cycles)
+        DemoGroup(demos.thin(episode_rows(max_rows, c.n_bars)), c.n_bars, c.max_cycles)
         for g, c in enumerate(configs)
         for demos in [collect_demonstrations(c, episodes, seed + g * episodes, noise)]
     ]

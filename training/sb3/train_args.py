@@ -95,6 +95,13 @@ class TrainArgs:
         "at most this many (step, agent) rows kept of every expert and DAgger episode, drawn uniformly "
         "(training.sb3.imitation.Demonstrations.thin); 0: all. Needs --bc-value-epochs 0 with PPO (whole episodes)",
     )
+    bc_size_rows: list[str] = arg(
+        factory=list,
+        help="per-size row budget (repeatable, with --sizes; instead of --bc-max-rows): every expert and DAgger "
+        "episode of N bars (and of its crowded copy) keeps at most ROWS of its (step, agent) rows, drawn as by "
+        "--bc-max-rows; sizes not named keep every row. Needs --bc-value-epochs 0 with PPO (whole episodes)",
+        metavar="N=ROWS",
+    )
     # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
         DaggerOptions.rounds,
@@ -395,6 +402,38 @@ def dagger_options(args: TrainArgs) -> DaggerOptions:
     return DaggerOptions(args.dagger_rounds, args.dagger_episodes, args.dagger_beta, args.dagger_crowd)
 
 
+def row_budget(args: TrainArgs):
+    """The rows kept of every expert and DAgger episode (``training.sb3.imitation.episode_rows``): ``--bc-max-rows``
+    (an int, 0: all), or with ``--bc-size-rows N=ROWS ...`` the mapping {N: ROWS}; raises ``TrainError``."""
+    if not args.bc_size_rows:
+        return args.bc_max_rows
+    budget = {}
+    for entry in args.bc_size_rows:
+        size, _, rows = str(entry).partition("=")
+        try:
+            n, k = int(size), int(rows)
+        except ValueError:
+            n = k = None
+        if n is None or k < 1:
+            raise TrainError(f"--bc-size-rows={entry!r} is invalid: must be N=ROWS, N one of --sizes, ROWS an int >= 1")
+        if n not in (args.sizes or []):
+            sizes = " ".join(map(str, args.sizes)) if args.sizes else "(none given: it needs --sizes)"
+            raise TrainError(f"--bc-size-rows={entry!r} is invalid: N={n} is not one of --sizes {sizes}")
+        if n in budget:
+            raise TrainError(f"--bc-size-rows={entry!r} is invalid: N={n} is given twice")
+        budget[n] = k
+    if args.bc_max_rows:
+        raise TrainError(
+            f"--bc-size-rows={args.bc_size_rows[0]!r} is invalid with --bc-max-rows={args.bc_max_rows}: use one of them"
+        )
+    if args.algo == "ppo" and args.bc_value_epochs:
+        raise TrainError(
+            f"--bc-size-rows={args.bc_size_rows[0]!r} needs --bc-value-epochs 0: "
+            "the critic's returns need whole episodes"
+        )
+    return budget
+
+
 def check_dagger(args: TrainArgs) -> None:
     """The --dagger-* options (``DaggerOptions.check``); DAgger needs the warm start's demonstrations."""
     options = dagger_options(args)
@@ -409,6 +448,7 @@ def check_dagger(args: TrainArgs) -> None:
         raise TrainError(
             f"--bc-max-rows={args.bc_max_rows} needs --bc-value-epochs 0: the critic's returns need whole episodes"
         )
+    row_budget(args)  # --bc-size-rows
     if options.rounds and not args.bc_warmstart:
         raise TrainError(f"--dagger-rounds={options.rounds} needs --bc-warmstart >= 2 (round 0: the expert's episodes)")
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..core.run_dir import write_json
 from ..core.seeds import demo_seed_base
-from .train_args import TrainArgs
+from .train_args import TrainArgs, row_budget
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
@@ -28,7 +28,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
     t0, c0 = time.perf_counter(), time.process_time()
     configs = demonstration_configs(args, config)
     groups = collect_sized_demonstrations(
-        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, args.bc_max_rows
+        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, row_budget(args)
     )
     record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
     report = warm_start_groups(
@@ -64,7 +64,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         demonstration_configs(args, config),
         dagger_options(args),
         dagger_seed_base(args.seed),
-        args.bc_max_rows,
+        row_budget(args),
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,

@@ -133,6 +133,65 @@ def test_thinned_demonstrations_refuse_a_critic_fit():
     assert report.train_samples + report.val_samples == 2 * 2 * 30
 
 
+def test_a_per_size_budget_thins_only_the_sizes_it_names_to_their_own_cap():
+    from training.sb3.imitation import episode_rows
+
+    assert [episode_rows({4: 30}, n) for n in (3, 4, 5)] == [0, 30, 0] and episode_rows(7, 3) == 7
+    configs = demonstration_configs(tiny_args(), validate(tiny_args()))
+    assert [(c.n_bars, c.max_cycles) for c in configs] == [(3, 20), (4, 20)]
+    whole = collect_sized_demonstrations(configs, 2, demo_seed_base(0))
+    budget = collect_sized_demonstrations(configs, 2, demo_seed_base(0), max_rows={4: 30})
+    # by hand: 2 episodes of 20 steps; 3 bars: every row, 2 x 20 x 3 = 120; 4 bars: 30 of each episode's 80
+    assert [len(g.demos) for g in whole] == [120, 160] and [len(g.demos) for g in budget] == [120, 60]
+    assert np.bincount(budget[1].demos.episode).tolist() == [30, 30]
+    assert budget[0].whole_episodes and not budget[1].whole_episodes
+    np.testing.assert_array_equal(budget[0].demos.obs, whole[0].demos.obs)
+    keep = whole[1].demos.thin_mask(30)  # the flat cap's rows of the same episodes
+    np.testing.assert_array_equal(budget[1].demos.obs, whole[1].demos.obs[keep])
+    np.testing.assert_array_equal(budget[1].demos.actions, whole[1].demos.actions[keep])
+
+
+def test_a_per_size_budget_thins_a_dagger_round_and_its_crowded_copies_with_the_experts_labels(model_and_configs):
+    model, configs = model_and_configs
+    options = DaggerOptions(rounds=1, episodes=2, beta=0.5, crowd=0.5)
+    seed = dagger_seed_base(0)
+    full = collect_round(model, configs, options, 1, seed)
+    thinned = collect_round(model, configs, options, 1, seed, {4: 25})
+    envs = rollout_configs(configs, options)
+    assert [c.n_bars for c in envs] == [3, 4, 3, 4]  # the training envs, then their crowded copies
+    for config, f, t in zip(envs, full, thinned):
+        demos, whole = t.group.demos, f.group.demos
+        counts = np.bincount(demos.episode).tolist()
+        # by hand: 20 steps x 3 bars = 60 rows per episode, whole; 4 bars: 25 of the 80
+        assert counts == ([25, 25] if config.n_bars == 4 else [60, 60])
+        keep = whole.thin_mask(25 if config.n_bars == 4 else 0)
+        np.testing.assert_array_equal(demos.obs, whole.obs[keep])  # the same rollout, its rows in order
+        np.testing.assert_array_equal(t.executed, f.executed[keep])
+        np.testing.assert_array_equal(t.by_expert, f.by_expert[keep])
+        expert = expert_of(config)
+        recomputed = np.stack([expert({"any": row})["any"] for row in demos.obs])
+        np.testing.assert_allclose(demos.actions, recomputed, rtol=0, atol=1e-6)
+
+
+def test_the_row_budget_of_the_command_line_reaches_the_dagger_rounds(tmp_path):
+    from training.sb3.train_args import row_budget
+
+    assert row_budget(TrainArgs(sizes=[3, 4], bc_size_rows=["4=25"], bc_value_epochs=0)) == {4: 25}
+    assert row_budget(TrainArgs(bc_max_rows=12)) == 12
+    out = tmp_path / "run"
+    proc = run_module(
+        "training.train", *SIZED, "--n-bars", "4", "--env", "max_cycles=20", "--set-embed", "8", "--net-arch", "8",
+        "--bc-epochs", "1", "--bc-size-rows", "4=25", "--dagger-rounds", "1", "--dagger-episodes", "2",
+        "--dagger-crowd", "1", "--total-timesteps", "0", "--out", str(out), "--no-progress-bar",
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    bc, dagger = json.loads((out / "bc.json").read_text()), json.loads((out / "dagger.json").read_text())
+    # by hand: 2 expert episodes per size; 3 bars whole (2 x 20 x 3 = 120 rows), 4 bars 2 x 25 = 50
+    assert bc["train_samples"] + bc["val_samples"] == 120 + 50
+    assert dagger["rounds"][0]["new_samples"] == 120 + 50  # the learner's 2 episodes per size, thinned alike
+    assert json.loads((out / "config.json").read_text())["args"]["bc_size_rows"] == ["4=25"]
+
+
 def replay(config, actor, seed: int, steps: int):
     """Observations (rows: step, agent) of the env from ``reset(seed)`` executing ``actor`` on them."""
     env = barswarm_v0.parallel_env(config=config)
@@ -235,6 +294,10 @@ def test_a_dagger_run_writes_dagger_json_then_trains_ppo_and_loads(tmp_path):
     assert set(actions) == set(env.agents)
 
 
+#: A valid sized imitation command line (the --bc-size-rows cases add to it; [:-2] drops --bc-value-epochs 0).
+SIZED = ["--policy", "set", "--sizes", "3", "4", "--n-envs", "1", "--bc-warmstart", "2", "--bc-value-epochs", "0"]
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -246,6 +309,13 @@ def test_a_dagger_run_writes_dagger_json_then_trains_ppo_and_loads(tmp_path):
         (["--bc-warmstart", "2", "--dagger-rounds", "100000", "--dagger-episodes", "2"], "seeds of the run's block"),
         (["--bc-warmstart", "2", "--bc-max-rows", "-5"], "--bc-max-rows=-5 is invalid"),
         (["--bc-warmstart", "2", "--bc-max-rows", "100"], "--bc-max-rows=100 needs --bc-value-epochs 0"),
+        ([*SIZED, "--bc-size-rows", "5=100"], "--bc-size-rows='5=100' is invalid: N=5 is not one of --sizes 3 4"),
+        ([*SIZED, "--bc-size-rows", "4=0"], "--bc-size-rows='4=0' is invalid: must be N=ROWS"),
+        ([*SIZED, "--bc-size-rows", "4:100"], "--bc-size-rows='4:100' is invalid: must be N=ROWS"),
+        ([*SIZED, "--bc-size-rows", "4=100", "--bc-size-rows", "4=50"], "N=4 is given twice"),
+        ([*SIZED, "--bc-size-rows", "4=100", "--bc-max-rows", "50"], "with --bc-max-rows=50: use one of them"),
+        ([*SIZED[:-2], "--bc-size-rows", "4=100"], "--bc-size-rows='4=100' needs --bc-value-epochs 0"),
+        (["--bc-warmstart", "2", "--bc-size-rows", "4=100"], "N=4 is not one of --sizes (none given"),
     ],
 )
 def test_bad_dagger_options_are_one_line_errors(args, message, tmp_path):
