@@ -27,6 +27,7 @@ from barswarm_env import barswarm_v0
 from baselines.policies import make_policy
 
 from .mixed_sizes import pad_slots
+from .near_contact import NearContactWeight, min_clearance
 
 
 @dataclass
@@ -38,6 +39,9 @@ class Demonstrations:
     rewards: np.ndarray  # (S,) float32, reward after the executed action
     episode: np.ndarray  # (S,) int, index of the episode (0 ... episodes - 1)
     seeds: list[int]  # reset seed of every episode
+    #: (S,) float32: each row's smallest clearance to a present neighbour (``near_contact.min_clearance``; None:
+    #: not recorded), for ``NearContactWeight``
+    min_clearance: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.obs)
@@ -50,7 +54,10 @@ class Demonstrations:
         return self._subset(self.episode < cut, self.seeds[:cut]), self._subset(self.episode >= cut, self.seeds[cut:])
 
     def _subset(self, mask: np.ndarray, seeds: list[int]) -> Demonstrations:
-        return Demonstrations(self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds)
+        clearance = None if self.min_clearance is None else self.min_clearance[mask]
+        return Demonstrations(
+            self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds, clearance
+        )
 
     def thin_mask(self, max_rows: int) -> np.ndarray:
         """Rows kept by ``thin(max_rows)``: in every episode at most ``max_rows`` of its (step, agent) rows, drawn
@@ -115,13 +122,16 @@ def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0,
             act_rows.append(label)
             rew_rows.append([rewards[a] for a in agents])
             ep_rows.append(np.full(len(agents), e))
+    layout = env.unwrapped.obs_layout
     env.close()
+    obs = np.concatenate(obs_rows).astype(np.float32)
     return Demonstrations(
-        np.concatenate(obs_rows).astype(np.float32),
+        obs,
         np.concatenate(act_rows).astype(np.float32),
         np.concatenate(rew_rows).astype(np.float32).ravel(),
         np.concatenate(ep_rows),
         [seed + e for e in range(episodes)],
+        min_clearance(obs, layout, config.contact_radius),
     )
 
 
@@ -175,21 +185,27 @@ def behaviour_clone(
     batch_size: int = 512,
     learning_rate: float = 1e-3,
     seed: int = 0,
+    train_weights: np.ndarray | None = None,
 ) -> BCReport:
-    """Fit the policy's deterministic action to the expert's by MSE (Adam); report validation MSE."""
+    """Fit the policy's deterministic action to the expert's by MSE (Adam); report validation MSE.
+
+    ``train_weights`` (rows,): each training row's weight in the loss, per minibatch sum(w e) / sum(w) with e the
+    row's MSE (``near_contact.NearContactWeight``); None: the plain mean. The reported losses are unweighted."""
     torch = _torch()
     gen = torch.Generator().manual_seed(seed)
     params = list(policy.actor.parameters()) if hasattr(policy, "actor") else list(policy.parameters())
     optimizer = torch.optim.Adam(params, lr=learning_rate)
     obs_t = torch.as_tensor(train_obs, device=policy.device)
     act_t = torch.as_tensor(train_actions, device=policy.device)
+    w_t = None if train_weights is None else torch.as_tensor(train_weights, dtype=torch.float32, device=policy.device)
     before = action_mse(policy, val_obs, val_actions)
     policy.set_training_mode(True)
     for _ in range(epochs):
         order = torch.randperm(len(obs_t), generator=gen)
         for k in range(0, len(order), batch_size):
             idx = order[k : k + batch_size]
-            loss = ((_deterministic_action(policy, obs_t[idx]) - act_t[idx]) ** 2).mean()
+            err = ((_deterministic_action(policy, obs_t[idx]) - act_t[idx]) ** 2).mean(dim=1)
+            loss = err.mean() if w_t is None else (w_t[idx] * err).sum() / w_t[idx].sum()
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -296,8 +312,12 @@ def warm_start_groups(
     val_fraction: float = 0.2,
     value_epochs: int = 5,
     seed: int = 0,
+    near: NearContactWeight | None = None,
 ) -> BCReport:
     """Behaviour-clone ``model``'s policy on every group's demonstrations (and a PPO critic on their returns).
+
+    ``near`` (active: weight != 1) weights the rows near contact in the loss (``near_contact``); the
+    demonstrations must have recorded their ``min_clearance``.
 
     If the model's env is a ``VecNormalize``, its observation (and reward) statistics are
     first set from the demonstrations so that BC and RL see identically normalised inputs.
@@ -310,6 +330,11 @@ def warm_start_groups(
             f"value_epochs={value_epochs} is invalid with thinned demonstrations (max_rows): the critic's returns need "
             "whole episodes; use value_epochs=0"
         )
+    weighted = near is not None and near.active
+    if weighted:
+        near.check()
+        if any(g.demos.min_clearance is None for g in groups):
+            raise ValueError(f"near={near!r} is invalid with demonstrations that recorded no min_clearance")
     normalizer = model.get_vec_normalize_env()
     width = max(g.demos.obs.shape[-1] for g in groups)
     splits = [g.demos.split(val_fraction) for g in groups]
@@ -331,6 +356,7 @@ def warm_start_groups(
         batch_size=batch_size,
         learning_rate=learning_rate,
         seed=seed,
+        train_weights=np.concatenate([near.row_weights(t.min_clearance) for t, _ in splits]) if weighted else None,
     )
     if value_epochs > 0 and hasattr(model.policy, "value_net"):
         scale_rewards = normalizer is not None and normalizer.norm_reward

@@ -16,6 +16,7 @@ from ..core.args_cli import arg, dataclass_parser, parse_given
 from ..core.seeds import TRAIN_SEED_BLOCK
 from ..core.shield import ShieldTraining, penalty_arg, penalty_kind_arg, setting_arg, shield_training
 from .dagger import DaggerOptions, check_seed_span
+from .near_contact import NearContactWeight
 from .policy import POLICY_KINDS
 
 PROG = "barswarm-train"
@@ -101,6 +102,14 @@ class TrainArgs:
         "episode of N bars (and of its crowded copy) keeps at most ROWS of its (step, agent) rows, drawn as by "
         "--bc-max-rows; sizes not named keep every row. Needs --bc-value-epochs 0 with PPO (whole episodes)",
         metavar="N=ROWS",
+    )
+    bc_near_weight: float = arg(
+        NearContactWeight.weight,
+        "loss weight of the expert and DAgger rows whose smallest clearance to an observed neighbour is below "
+        "--bc-near-clearance (training.sb3.near_contact); 1: every row alike",
+    )
+    bc_near_clearance: float = arg(
+        NearContactWeight.clearance, "clearance [m] below which a row is near contact (--bc-near-weight)"
     )
     # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
@@ -402,6 +411,10 @@ def dagger_options(args: TrainArgs) -> DaggerOptions:
     return DaggerOptions(args.dagger_rounds, args.dagger_episodes, args.dagger_beta, args.dagger_crowd)
 
 
+def near_contact_weight(args: TrainArgs) -> NearContactWeight:
+    return NearContactWeight(args.bc_near_weight, args.bc_near_clearance)
+
+
 def row_budget(args: TrainArgs):
     """The rows kept of every expert and DAgger episode (``training.sb3.imitation.episode_rows``): ``--bc-max-rows``
     (an int, 0: all), or with ``--bc-size-rows N=ROWS ...`` the mapping {N: ROWS}; raises ``TrainError``."""
@@ -449,6 +462,12 @@ def check_dagger(args: TrainArgs) -> None:
             f"--bc-max-rows={args.bc_max_rows} needs --bc-value-epochs 0: the critic's returns need whole episodes"
         )
     row_budget(args)  # --bc-size-rows
+    try:
+        near_contact_weight(args).check()
+    except (TypeError, ValueError) as exc:
+        raise TrainError(f"--bc-near-{exc}") from None
+    if near_contact_weight(args).active and not args.bc_warmstart:
+        raise TrainError(f"--bc-near-weight={args.bc_near_weight} needs --bc-warmstart (it weights imitation rows)")
     if options.rounds and not args.bc_warmstart:
         raise TrainError(f"--dagger-rounds={options.rounds} needs --bc-warmstart >= 2 (round 0: the expert's episodes)")
 

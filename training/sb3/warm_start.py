@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..core.run_dir import write_json
 from ..core.seeds import demo_seed_base
-from .train_args import TrainArgs, row_budget
+from .train_args import TrainArgs, near_contact_weight, row_budget
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
@@ -37,6 +37,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
+        near=near_contact_weight(args),
     )
     sizes = [c.n_bars for c in configs]
     bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
@@ -68,6 +69,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
+        near=near_contact_weight(args),
     )
     dagger = {
         **report.as_dict(),
