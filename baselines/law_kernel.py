@@ -55,14 +55,20 @@ def _torque_direct(cu, su, gain, mode):
 
 
 @kernels.njit(cache=True, error_model="numpy")
-def _potential(d, dtheta, attraction, repulsion, offset, floor, gain, mode):
-    """One slot's share of the local potential: ``metrics.pair_potential`` plus ``consensus_potential``."""
+def _barrier(d, repulsion, offset, floor):
+    """The barrier's share of one slot's potential (``metrics.pair_potential``'s, the same bits)."""
     gap = d - offset
     g = max(gap, floor) if floor > 0 else gap
     barrier = repulsion / g
     if floor > 0 and gap < floor:  # the tangent continuation (numpy adds slope * 0 above the floor)
         barrier = barrier + (-repulsion / (g * g)) * (gap - floor)
-    return 0.5 * attraction * d * d + barrier + kernels._phi(dtheta, gain, mode)
+    return barrier
+
+
+@kernels.njit(cache=True, error_model="numpy")
+def _potential(d, dtheta, attraction, repulsion, offset, floor, gain, mode):
+    """One slot's share of the local potential: ``metrics.pair_potential`` plus ``consensus_potential``."""
+    return 0.5 * attraction * d * d + _barrier(d, repulsion, offset, floor) + kernels._phi(dtheta, gain, mode)
 
 
 @kernels.njit(cache=True, error_model="numpy")
@@ -75,10 +81,7 @@ def _slot_potentials(d, dth, rot, present, n_slots, law, phi, terms):
         phi[k] = kernels._phi(dth[k] - rot, gain, mode) if present[k] else 0.0
     for k in range(n_slots):
         dk = d[k]
-        gap = dk - offset
-        g = max(gap, floor) if floor > 0 else gap
-        barrier = repulsion / g
-        barrier = barrier + (-repulsion / (g * g)) * (gap - floor) if (floor > 0 and gap < floor) else barrier
+        barrier = _barrier(dk, repulsion, offset, floor)
         value = 0.5 * attraction * dk * dk + barrier + phi[k]
         terms[k] = value if present[k] else 0.0
 
@@ -96,10 +99,7 @@ def _slot_potentials_direct(d, cu, su, cr, sr, present, n_slots, law, terms):
     paper = mode == PAPER
     for k in range(n_slots):
         dk = d[k]
-        gap = dk - offset
-        g = max(gap, floor) if floor > 0 else gap
-        barrier = repulsion / g
-        barrier = barrier + (-repulsion / (g * g)) * (gap - floor) if (floor > 0 and gap < floor) else barrier
+        barrier = _barrier(dk, repulsion, offset, floor)
         c = cu[k] * cr + su[k] * sr
         sn = su[k] * cr - cu[k] * sr
         sq = sn * sn

@@ -24,14 +24,18 @@ def _slots(rng, k):
     return rel, np.cos(theta), np.sin(theta), h
 
 
+def _ends(rel, ux, uy, hj):
+    """The slots' first ends, their direction vectors 2 h u and squared lengths, as ``_closest_many`` takes them."""
+    djx, djy = 2.0 * hj * ux, 2.0 * hj * uy
+    return rel[:, 0] - hj * ux, rel[:, 1] - hj * uy, djx, djy, djx * djx + djy * djy
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_closest_many_is_the_scalar_closest(seed):
     rng = np.random.default_rng(seed)
     k = 37
     rel, ux, uy, hj = _slots(rng, k)
-    djx, djy = 2.0 * hj * ux, 2.0 * hj * uy
-    ax, ay = rel[:, 0] - hj * ux, rel[:, 1] - hj * uy
-    l_jj = djx * djx + djy * djy
+    ax, ay, djx, djy, l_jj = _ends(rel, ux, uy, hj)
     for px, py, rot, h in [(0.0, 0.0, 0.0, 1.0), (*rng.normal(0, 0.1, 2), rng.normal(0, 0.3), 0.5)]:
         cx, cy = math.cos(rot), math.sin(rot)
         d, t, wx, wy = (np.full(k, np.nan) for _ in range(4))
@@ -90,9 +94,7 @@ def test_closest_many_sqrt_mode_is_the_scalar_closest_to_rounding(seed):
     rng = np.random.default_rng(seed)
     k = 37
     rel, ux, uy, hj = _slots(rng, k)
-    djx, djy = 2.0 * hj * ux, 2.0 * hj * uy
-    ax, ay = rel[:, 0] - hj * ux, rel[:, 1] - hj * uy
-    l_jj = djx * djx + djy * djy
+    ax, ay, djx, djy, l_jj = _ends(rel, ux, uy, hj)
     px, py, rot, h = (*rng.normal(0, 0.1, 2), rng.normal(0, 0.3), 0.5)
     cx, cy = math.cos(rot), math.sin(rot)
     d, t, wx, wy = (np.full(k, np.nan) for _ in range(4))
