@@ -18,15 +18,11 @@ Everything broadcasts over leading dimensions and is plain vectorised numpy.
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
+from .ends_distance import PairPlan, bar_ends, clip, ends_distance
+
 HALF_PI = 0.5 * np.pi
-try:  # clip: the ufunc np.clip ends in (numpy >= 2), called without np.clip's Python wrappers: the same values
-    from numpy._core.umath import clip
-except ImportError:  # pragma: no cover - numpy 1.x
-    clip = np.clip
 
 
 def wrap_angle(theta):
@@ -114,141 +110,13 @@ def segment_distance(px_i, py_i, ux_i, uy_i, h_i, px_j, py_j, ux_j, uy_j, h_j) -
     """``segment_closest``'s distance d alone, from 1-D component arrays (the same floats, bit for bit; a NaN
     distance is NaN in both, its sign bit may differ: numpy's loops propagate NaN operands in different orders).
 
-    The bars' ends (``bar_ends``) side by side, then ``ends_distance``.
+    The bars' ends (``ends_distance.bar_ends``) side by side, then ``ends_distance.ends_distance``.
     """
     ends_i = bar_ends(np.array((px_i, py_i), dtype=float), np.array((ux_i, uy_i), dtype=float), h_i)
     ends_j = bar_ends(np.array((px_j, py_j), dtype=float), np.array((ux_j, uy_j), dtype=float), h_j)
     p = ends_i.shape[-1]
     plan = PairPlan(np.arange(p), np.arange(p, 2 * p), 2 * p)
     return ends_distance(np.concatenate((ends_i, ends_j), axis=-1), plan)
-
-
-#: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y): the bars' D = 2 h u and
-#: A = p - h u (``bar_ends``), then R = A_i - A_j; the A slots are overwritten by D_j - R and R + D_i.
-_D_I, _D_J, _A_I, _A_J, _R = range(5)
-_DJ_MINUS_R, _R_PLUS_DI = _A_I, _A_J
-#: The six dot products (l_ii, l_jj, r_i, r_j, l_ij, r_r: a . b of slots) and the four cross products
-#: (a x b) of the crossing test, computed in one product of two gathers of the work array: the left factors'
-#: x then y, the right ones' x, y for the dots and y, x for the crosses (so that the product's two rows are
-#: a_x b_x, a_y b_y and a_x b_y, a_y b_x).
-_LEFT = np.array((_D_I, _D_J, _R, _R, _D_I, _R) + (_D_I, _D_I, _R, _D_J))
-_RIGHT = np.array((_D_I, _D_J, _D_I, _D_J, _D_J, _R) + (_R, _DJ_MINUS_R, _D_J, _R_PLUS_DI))
-_RIGHT_COMPONENT = np.array(((0,) * 6 + (1,) * 4, (1,) * 6 + (0,) * 4))
-#: (kind, which bar, component) of a work slot's entries in ``bar_ends``'s table: 2 kind + component rows of N.
-_TABLE_ROWS = (2 * np.arange(3)[:, None, None, None] + np.arange(2)[None, None, :, None]).repeat(2, axis=1)
-#: The fixed halves of the candidates: t = 0, 1 (candidates 0 and 1) and u = 0, 1 (candidates 2 and 3).
-_ENDS = np.array(((0.0,), (1.0,)))
-
-
-def bar_ends(p, u, h) -> np.ndarray:
-    """(3, 2, M): of each bar, D = 2 h u, A = p - h u (end A) and a spare row, each x then y.
-
-    ``p`` and ``u`` are (2, M) (components first), ``h`` (M,) or a scalar; ``ends_distance`` reads pairs of
-    these columns (the same floats as ``segment_closest`` computes per pair).
-    """
-    table = np.empty((3,) + np.shape(p))
-    np.multiply(2.0 * h, u, out=table[0])
-    np.subtract(p, h * u, out=table[1])
-    return table
-
-
-class PairPlan:
-    """The flat indices ``ends_distance`` gathers with, for the pairs (i[k], j[k]) of N bars.
-
-    Built once per edge list (the numpy backend keeps the complete graph's): the pairs' columns of
-    ``bar_ends``'s table as the (6, 2, P) work array, and the work array's factors of the dot and cross
-    products as (2, 10, P) arrays.
-    """
-
-    def __init__(self, i, j, n: int):
-        p = self.n_pairs = len(i)
-        self.ends = (_table_rows(n) + np.array((i, j))[:, None, :]).reshape(6, 2, p)
-        self.pairs, self.left, self.right = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
-
-
-#: Up to this many pairs ``PairPlan`` keeps the factors' indices of a batch size (the proximity graph's
-#: edge count changes every step, within a few sizes at small N; at most 64 sizes, about 10 MB); larger
-#: batches build theirs.
-FACTOR_CACHE_PAIRS = 512
-
-
-def _factors(p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(arange(P), the left factors' and the right factors' flat indices into a (6, 2, P) work array)."""
-    pairs = np.arange(p)
-    left = (2 * _LEFT + np.arange(2)[:, None])[..., None] * p + pairs
-    right = (2 * _RIGHT + _RIGHT_COMPONENT)[..., None] * p + pairs
-    return pairs, left, right
-
-
-_factor_indices = functools.lru_cache(maxsize=64)(_factors)
-
-
-@functools.lru_cache(maxsize=8)
-def _table_rows(n: int) -> np.ndarray:
-    """Flat offsets of the work slots' rows in the (3, 2, N) table of N bars: (2 kind + component) N."""
-    return _TABLE_ROWS * n
-
-
-def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
-    """``segment_closest``'s distance of ``plan``'s pairs (bit for bit) from ``bar_ends``'s table of the bars.
-
-    The numpy step's hot path: the operations of ``segment_closest`` in the same order on every element, each
-    stage one numpy call over stacked contiguous rows (the dot and cross products in one product of two
-    gathers, the four candidates' parameters in one division, their squared distances on (4, P) rows): about
-    40 numpy calls per batch.
-    """
-    work = table.reshape(-1)[plan.ends]  # (6, 2, P): D_i, D_j, A_i, A_j and two spare slots
-    np.subtract(work[_A_I], work[_A_J], out=work[_R])  # R = A_i - A_j
-    np.subtract(work[_D_J], work[_R], out=work[_DJ_MINUS_R])  # A_i, A_j no longer needed
-    np.add(work[_R], work[_D_I], out=work[_R_PLUS_DI])
-    flat = work.reshape(-1)
-    prod = flat[plan.left] * flat[plan.right]  # (2, 10, P)
-    dots = prod[0, :6] + prod[1, :6]  # l_ii, l_jj, r_i, r_j, l_ij, r_r
-    l_ij, r_i, r_j, r_r = dots[4], dots[2], dots[3], dots[5]
-    n = plan.n_pairs
-    # the candidates (t, u) of segment_closest, one per column: (0, u_0), (1, u_1), (t_2, 0), (t_3, 1)
-    cand = np.empty((2, 4, n))
-    halves = cand.reshape(4, 2, n)  # t of 0, 1; t of 2, 3; u of 0, 1; u of 2, 3
-    halves[0::3] = _ENDS
-    num = np.empty((2, 2, n))  # t_2, t_3 over l_ii; u_0, u_1 over l_jj
-    np.negative(r_i, out=num[0, 0])
-    np.subtract(l_ij, r_i, out=num[0, 1])
-    num[1, 0] = r_j
-    np.add(r_j, l_ij, out=num[1, 1])
-    free = halves[1:3]
-    l_ii_jj = dots[0:2, None]
-    np.divide(num, l_ii_jj, out=free)
-    clip(free, 0.0, 1.0, out=free)
-    # _sq's terms: r_r + t t l_ii + u u l_jj + 2 t r_i - 2 u r_j - 2 t u l_ij, left to right
-    square = cand * cand
-    square *= l_ii_jj
-    twice = 2 * cand
-    linear = twice * dots[2:4, None]
-    mixed = twice[0] * cand[1]
-    mixed *= l_ij
-    sq = r_r + square[0]
-    sq += square[1]
-    sq += linear[0]
-    sq -= linear[1]
-    sq -= mixed
-    least = np.minimum.reduce(sq, axis=None, initial=np.inf)  # NaN when a squared distance is NaN
-    if least != least:  # segment_closest's rule for NaN: candidate 0 unless a later one compares less
-        pick, best = np.zeros(n, dtype=np.intp), sq[0]
-        for c in range(1, 4):
-            better = sq[c] < best
-            best, pick = np.where(better, sq[c], best), np.where(better, c, pick)
-    else:  # the first least squared distance, as segment_closest's strict comparisons pick it
-        pick = sq.argmin(axis=0)
-    t, u = cand[:, pick, plan.pairs]
-    w = t * work[_D_I]
-    np.add(work[_R], w, out=w)  # R + t D_i
-    w -= u * work[_D_J]
-    d = np.hypot(w[0], w[1])
-    # crossing bars: d = 0 (segment_closest's o_1 o_2 < 0 and o_3 o_4 < 0, with o_1 and o_3 negated)
-    cross = prod[0, 6:] - prod[1, 6:]
-    both = cross[0::2] * cross[1::2]
-    d[np.minimum(both[0], both[1]) > 0] = 0.0
-    return d
 
 
 def _sq(r_r, l_ii, l_jj, l_ij, r_i, r_j, t, u):

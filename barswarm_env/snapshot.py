@@ -19,7 +19,8 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .geometry import PairPlan, bar_ends, clip, ends_distance, segment_closest, unit, wrap_angle
+from .ends_distance import PairPlan, bar_ends, clip, ends_distance
+from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
 from .observations import ObservationLayout, build_observations
