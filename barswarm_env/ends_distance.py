@@ -85,6 +85,7 @@ class PairPlan:
         self.twice = np.empty((2, 4, p))
         self.sq = np.empty((4, p))
         self.pick = np.empty(p, dtype=np.intp)
+        self.nan = np.empty((4, p), dtype=bool)
         self.tu = np.empty((2, p))
         self.step = np.empty((2, 2, p))
         self.w = np.empty((2, p))
@@ -144,9 +145,7 @@ def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
         np.add(sq, term, out=sq)
     np.subtract(sq, mixed, out=sq)
     pick = sq.argmin(axis=0, out=plan.pick)  # the first least (as segment_closest's strict comparisons pick)
-    flat_sq = sq.reshape(-1)
-    squares = np.dot(flat_sq, flat_sq)  # NaN exactly when a squared distance is NaN (a sum of squares)
-    if squares != squares:  # argmin takes a NaN for the least; segment_closest's rule does not
+    if np.count_nonzero(np.isnan(sq, out=plan.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
         pick = _first_least_with_nan(sq)
     np.multiply(pick, n, out=pick)
     np.add(pick, plan.pairs, out=pick)

@@ -154,19 +154,27 @@ DENSE_ENTRIES_PER_HALF_EDGE = 8
 FULL_SORT_MAX_N = 48
 
 
-def nearest_neighbors(n: int, edges: np.ndarray, edge_d: np.ndarray, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
+def nearest_neighbors(
+    n: int, edges: np.ndarray, edge_d: np.ndarray, n_slots: int, flat: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``n_slots`` nearest graph neighbours of every agent, from the edge list.
 
     ``edges`` (E, 2) pairs i < j with segment distances ``edge_d`` (E,). Returns
     ``(idx, dist)``, both (N, n_slots): neighbours by distance, ties by index (as
     ``kernels.shares_and_observations``); a slot without a neighbour has ``dist`` inf
-    (a NaN distance sorts last and is not finite either).
+    (a NaN distance sorts last and is not finite either). ``flat``: ``matrix_entries(n, edges)``, if the
+    caller keeps it for a fixed graph.
     """
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     edge_d = np.asarray(edge_d, dtype=float)
     if n * n <= DENSE_ENTRIES_PER_HALF_EDGE * (2 * len(edges) + n):
-        return _nearest_dense(n, edges, edge_d, n_slots)
+        return _nearest_dense(n, edges, edge_d, n_slots, flat)
     return _nearest_sparse(n, edges, edge_d, n_slots)
+
+
+def matrix_entries(n: int, edges: np.ndarray) -> np.ndarray:
+    """(2E,) flat entries of the edges in an (N, N) matrix: every (i, j) (i n + j), then every (j, i) (i + j n)."""
+    return (np.array(((n, 1), (1, n))) @ np.asarray(edges, dtype=np.int64).reshape(-1, 2).T).reshape(-1)
 
 
 def _nearest_sparse(n, edges, edge_d, k):
@@ -185,11 +193,11 @@ def _nearest_sparse(n, edges, edge_d, k):
     return idx, dist
 
 
-def _nearest_dense(n, edges, edge_d, k):
+def _nearest_dense(n, edges, edge_d, k, flat=None):
     """Partition each row of the (N, N) distance matrix (inf off the graph), then order the k chosen."""
     dm = np.empty(n * n)
     dm.fill(INF)  # np.full's values, without its Python wrapper
-    dm[edges @ np.array(((n, 1), (1, n)))] = edge_d[:, None]  # entries (i, j) and (j, i): i n + j, i + j n
+    dm.put(matrix_entries(n, edges) if flat is None else flat, edge_d)  # (i, j) then (j, i): edge_d twice over
     dm = dm.reshape(n, n)
     if n <= FULL_SORT_MAX_N or k >= n:  # a stable sort keeps index order among equal distances
         idx = dm.argsort(axis=1, kind="stable")[:, :k]
@@ -211,42 +219,50 @@ def _nearest_dense(n, edges, edge_d, k):
     return idx, np.take_along_axis(dm, idx, axis=1)
 
 
-def build_observations(layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d, width=None):
+def build_observations(
+    layout, position, body_angle, theta, velocity, half_lengths, edges, edge_d, width=None, flat=None, turn=None
+):
     """Observations (N, layout.size) float32, or (N, width) with zeros after the layout's columns.
 
     ``position`` (N, 2), ``body_angle`` (N,) the physical angle defining each frame,
     ``theta`` (N,) wrapped orientations, ``velocity`` (N, 3) world (vx, vy, omega),
-    ``edges`` (E, 2) graph edges i < j and ``edge_d`` (E,) their segment distances.
+    ``edges`` (E, 2) graph edges i < j and ``edge_d`` (E,) their segment distances; ``flat``:
+    ``matrix_entries(N, edges)`` if the caller keeps it; ``turn``: a (2, N) array the frames' cos and sin
+    are written into (else a new one).
     Memory O(N * n_slots + E) (an (N, N) matrix only for graphs that dense).
     """
     n, k = len(position), layout.n_slots
-    cos, sin = np.cos(body_angle), np.sin(body_angle)
-    idx, dist = nearest_neighbors(n, edges, edge_d, k)
-    present = np.isfinite(dist)
+    turn = np.empty((2, n)) if turn is None else turn
+    cos, sin = np.cos(body_angle, out=turn[0]), np.sin(body_angle, out=turn[1])
+    idx, dist = nearest_neighbors(n, edges, edge_d, k, flat)
     obs = np.zeros((n, layout.size if width is None else width), dtype=np.float32)
-    # every field written in place (float64 values cast to float32 once, as a float64 block copied in would be)
-    vel = obs[:, layout.own_velocity]
-    vx, vy = velocity[:, 0], velocity[:, 1]
-    vel[:, 0], vel[:, 1], vel[:, 2] = cos * vx + sin * vy, cos * vy - sin * vx, velocity[:, 2]
     obs[:, layout.own_half_length] = half_lengths[:, None]
-    # the neighbour slots: every field in float64 on contiguous (N, k) rows, then one cast into the slots
+    # every field in float64 on contiguous (N, k + 1) rows (column k: the own velocity, rotated with the
+    # neighbours' offsets), then one cast into the slots (float32 as a float64 block copied in would be)
     bars = np.empty((4, n))  # x, y, theta, h of each bar: one gather for the k neighbours
     bars[0:2], bars[2], bars[3] = position.T, theta, half_lengths
-    seen = bars[:, idx]  # (4, N, k)
-    rel = seen[:3] - bars[:3, :, None]  # p_j - p_i and theta_j - theta_i
+    seen = bars.take(idx, axis=1)  # (4, N, k)
+    rel = np.zeros((3, n, k + 1))
+    np.subtract(seen[:3], bars[:3, :, None], out=rel[:, :, :k])  # p_j - p_i and theta_j - theta_i
+    rel[0:2, :, k] = velocity[:, :2].T
     ahead, aside = rel[0:2] * cos[:, None], rel[1::-1] * sin[:, None]  # (c rx, c ry), (s ry, s rx)
-    fields = np.empty((NEIGHBOR.size, n, k))
+    fields = np.empty((NEIGHBOR.size, n, k + 1))
     pos_, orient = NEIGHBOR.rel_position.start, NEIGHBOR.rel_orientation.start
     np.add(ahead[0], aside[0], out=fields[pos_])  # c rx + s ry
     np.subtract(ahead[1], aside[1], out=fields[pos_ + 1])  # c ry - s rx
-    np.sin(rel[2], out=fields[orient])
+    vel = obs[:, layout.own_velocity]
+    vel[:, 0:2] = fields[pos_ : pos_ + 2, :, k].T  # the own velocity in the body frame
+    vel[:, 2] = velocity[:, 2]
+    np.sin(rel[2], out=fields[orient])  # (column k: sin 0 and cos 0, not read)
     np.cos(rel[2], out=fields[orient + 1])
+    fields = fields[:, :, :k]
     fields[NEIGHBOR.distance.start] = dist
     fields[NEIGHBOR.half_length.start] = seen[3]
     fields[NEIGHBOR.present.start] = 1.0
     block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs
     block[...] = fields.transpose(1, 2, 0)
-    if not present.all():  # empty slots all zeros (none when every bar has k neighbours: the complete graph)
+    present = np.isfinite(dist)
+    if np.count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)
         block[~present] = 0.0
     return obs
 

@@ -19,11 +19,12 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
+from .consensus import consensus_mode
 from .ends_distance import PairPlan, bar_ends, clip, ends_distance
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
-from .metrics import agent_shares, barrier_of, diameter_exceeds, edge_potential
-from .observations import ObservationLayout, build_observations
+from .metrics import barrier_of, barrier_terms, diameter_exceeds
+from .observations import ObservationLayout, build_observations, matrix_entries
 from .scenarios.spawn import first_clear_numpy
 
 if TYPE_CHECKING:
@@ -45,29 +46,63 @@ class Snapshot:
 
 
 class NumpyBackend:
-    """Reference backend: the readable numpy modules, step by step."""
+    """Reference backend: the readable numpy modules, step by step (their values in fewer numpy calls where the
+    step is hot: the fixed graph's indices kept, the frames' cos and sin shared by the snapshot and the next
+    commands)."""
 
     #: the spawn sampler's distance test
     first_clear = staticmethod(first_clear_numpy)
     #: the aggregation record's test: is the swarm's diameter above a threshold
     diameter_exceeds = staticmethod(diameter_exceeds)
-    #: the step's test for ``ActionOutOfBoundsWarning``: all finite, one outside [low, high]
-    clipped = staticmethod(clipped)
 
     def __init__(self, cfg: BarSwarmConfig, layout: ObservationLayout, extra: int = 0):
         self.cfg, self.layout = cfg, layout
         self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = cfg.half_lengths  # once: the config's property builds a new array per call
-        self._static, self._plan = None, None  # the fixed graph's edges and their PairPlan
+        self._twice_h = 2.0 * self.h
+        self._static, self._plan = None, None  # the fixed graph's edges, their PairPlan, (2, E) ends, matrix entries
+        self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
+        self._consensus = consensus_mode(cfg.consensus).potential
+        self._turn, self._turn_state = np.empty((2, cfg.n_bars)), None  # cos, sin of the state's body angles
+
+    @staticmethod
+    def clipped(act: np.ndarray, low: float, high: float) -> bool:
+        """``actions.clipped`` (the step's test for ``ActionOutOfBoundsWarning``), decided in two calls when every
+        action is in [low, high] (clipping changes nothing, and NaN or inf would change)."""
+        if not np.count_nonzero(clip(act, low, high) != act):
+            return False
+        return clipped(act, low, high)
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
-        """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite."""
-        if not np.isfinite(act).all():
+        """Bars: fill the world's command buffer from (N, 3) body-frame actions; False if one is not finite.
+
+        ``actions.body_to_world``'s values of the clipped actions: (cos f - sin s, sin f + cos s, turn) with f, s
+        and turn scaled by max_speed and max_turn_rate, the cos and sin the last snapshot's of this state.
+        """
+        if np.count_nonzero(np.isfinite(act)) < act.size:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
-        body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
+        if act.dtype != np.float64:  # scaled in its own precision (a scalar keeps it), as body_to_world does
+            body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
+            return True
+        scaled = clip(act, -1.0, 1.0)
+        np.multiply(scaled, self._scale, out=scaled)  # forward, sideways * max_speed, turn * max_turn_rate
+        turn = self._turn_of(state)
+        parts = turn[:, :, None] * scaled[None, :, :2]  # (cos f, cos s), (sin f, sin s)
+        out = write[n:]
+        np.subtract(parts[0, :, 0], parts[1, :, 1], out=out[:, 0])
+        np.add(parts[1, :, 0], parts[0, :, 1], out=out[:, 1])
+        out[:, 2] = scaled[:, 2]
         return True
+
+    def _turn_of(self, state: np.ndarray) -> np.ndarray:
+        """(cos, sin) of ``state``'s body angles: kept from its snapshot, else computed."""
+        if state is not self._turn_state:
+            np.cos(state[:, ANGLE], out=self._turn[0])
+            np.sin(state[:, ANGLE], out=self._turn[1])
+            self._turn_state = state
+        return self._turn
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
@@ -78,25 +113,47 @@ class NumpyBackend:
         np.sin(theta, out=u[1])
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
-        else:
-            edges = static_edges
-        i, j = edges.T
-        if static_edges is not None and len(i) <= PAIR_BLOCK:  # a fixed graph: its gathers' indices once
-            if self._static is not static_edges:
-                self._static, self._plan = static_edges, PairPlan(i, j, cfg.n_bars)
-            d = ends_distance(bar_ends(pos.T, u, h), self._plan)
-        else:
-            d = pair_distances(pos, u.T, h, i, j)
-        if static_edges is None:
+            ends, flat = edges.T, None
+            d = pair_distances(pos, u.T, h, ends[0], ends[1])
             keep = d <= cfg.interaction_radius
             edges, d = edges[keep], d[keep]
-            i, j = edges.T
-        values = edge_potential(d, theta[i] - theta[j], cfg)
-        n = cfg.n_bars
+            ends = np.ascontiguousarray(edges.T)
+        else:
+            edges = static_edges
+            if self._static is not static_edges:  # a fixed graph: its indices once
+                ends = np.ascontiguousarray(static_edges.T)
+                plan = PairPlan(ends[0], ends[1], cfg.n_bars) if len(static_edges) <= PAIR_BLOCK else None
+                self._static, self._plan = static_edges, (plan, ends, matrix_entries(cfg.n_bars, static_edges))
+            plan, ends, flat = self._plan
+            if plan is None:
+                d = pair_distances(pos, u.T, h, ends[0], ends[1])
+            else:
+                d = ends_distance(bar_ends(pos.T, u, h, self._twice_h), plan)
+        ends_theta = theta.take(ends)
+        values = self._edge_values(d, np.subtract(ends_theta[0], ends_theta[1]))
+        half = 0.5 * values  # agent_shares: each edge's value half to each end
+        shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
+        velocity = state[:, VX : OMEGA + 1]
+        self._turn_state = None  # build_observations writes this state's body angles' cos and sin into _turn
         obs = build_observations(
-            self.layout, pos, state[:, ANGLE], theta, state[:, VX : OMEGA + 1], h, edges, d, self.width
+            self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
         )
-        return Snapshot(theta, edges, d, agent_shares(n, edges, values), float(values.sum()), obs)
+        self._turn_state = state
+        return Snapshot(theta, edges, d, shares, float(values.sum()), obs)
+
+    def _edge_values(self, d: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """``metrics.edge_potential``'s values (the same operations): the centreline barrier b / d without an
+        ``np.errstate`` when no distance is 0 (then nothing is divided by zero)."""
+        cfg = self.cfg
+        offset, floor = barrier_of(cfg)
+        values = 0.5 * cfg.attraction * d
+        values *= d
+        if offset == 0.0 and floor == 0.0 and np.count_nonzero(d) == len(d):
+            values += cfg.repulsion / d
+        else:
+            values += barrier_terms(d, cfg.repulsion, offset, floor)[0]
+        values += self._consensus(dtheta, cfg.consensus_gain)
+        return values
 
 
 class NumbaBackend:
