@@ -62,33 +62,71 @@ def bar_ends(p, u, h, twice_h=None) -> np.ndarray:
     return table
 
 
-class PairPlan:
-    """The flat indices ``ends_distance`` gathers with, for the pairs (i[k], j[k]) of N bars, and its buffers.
+class Workspace:
+    """The buffers of ``ends_distance`` for batches of P pairs, and every operand's view of them, made once.
 
-    Built once per edge list (the numpy backend keeps the complete graph's): the pairs' columns of
-    ``bar_ends``'s table as the (6, 2, P) work array, the work array's factors of the dot and cross products
-    as (2, 14, P) arrays, and the buffers every stage writes into (so a plan serves one caller at a time).
+    At 45 pairs making a view costs about a tenth of the numpy call that reads it; a workspace serves one
+    call at a time (a caller keeps one per batch size: the numpy backend one per env).
     """
 
-    def __init__(self, i, j, n: int):
-        p = self.n_pairs = len(i)
-        bars = np.array((i, j))[_SLOT_BAR]  # (6, P)
-        self.ends = (((2 * _SLOT_KIND)[:, None, None] + np.arange(2)[None, :, None]) * n + bars[:, None, :])
-        self.ends = self.ends.reshape(-1)
+    def __init__(self, p: int):
+        self.n_pairs = p
         self.pairs, self.left, self.right = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
-        self.work = np.empty((_SLOTS, 2, p))
+        work = self.work = np.empty((_SLOTS, 2, p))
+        self.work_flat = work.reshape(-1)
+        self.a_ij, self.a_ji, self.r_n = work[_A_I : _A_J + 1], work[_A_J : _A_I - 1 : -1], work[_R : _N + 1]
+        self.d_ji, self.n_r = work[_D_J :: -1], work[_N : _R - 1 : -1]
+        self.crossed = work[_DJ_MINUS_R : _R_PLUS_DI + 1]  # D_j - R (as D_j + N), R + D_i
+        self.d_ij, self.r = work[_D_I : _D_J + 1], work[_R]
         self.left_f, self.right_f = np.empty((2, _ROWS, p)), np.empty((2, _ROWS, p))
-        self.prod = np.empty((2, _ROWS, p))
-        self.cand = np.empty((2, 4, p))  # (t, u) of the four candidates, the fixed halves written once
-        self.cand.reshape(4, 2, p)[0::3] = _ENDS
-        self.terms = np.empty((4, 4, p))  # t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j) of each candidate
+        self.left_flat, self.right_flat = self.left_f.reshape(-1), self.right_f.reshape(-1)
+        prod = self.prod = np.empty((2, _ROWS, p))
+        dots = self.dots = prod[0, : _CROSS.start]
+        self.dots_y = prod[1, : _CROSS.start]
+        num = dots[_NUM]
+        self.num_known, self.num_sums, self.l_ij = num[0::2], num[1::2], dots[_L_IJ]
+        self.num = num.reshape(2, 2, p)
+        self.l_ii_jj = dots[_L_II : _L_II + 2, None]
+        self.linear, self.r_r = dots[_LINEAR, None], dots[_R_R]
+        cand = self.cand = np.empty((2, 4, p))  # (t, u) of the four candidates, the fixed halves written once
+        halves = cand.reshape(4, 2, p)
+        halves[0::3] = _ENDS
+        self.free, self.u_of, self.cand_flat = halves[1:3], cand[1], cand.reshape(2, -1)
+        terms = self.terms = np.empty((4, 4, p))  # t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j) of each candidate
+        self.square, self.linear_terms = terms[0:2], terms[2:4]
+        self.later_terms = tuple(terms[1:])
         self.twice = np.empty((2, 4, p))
+        self.mixed = self.twice[0]  # 2 t u l_ij, written over 2 t
         self.sq = np.empty((4, p))
         self.pick = np.empty(p, dtype=np.intp)
         self.nan = np.empty((4, p), dtype=bool)
         self.tu = np.empty((2, p))
-        self.step = np.empty((2, 2, p))
-        self.w = np.empty((2, p))
+        self.tu_b = self.tu[:, None]
+        step = self.step = np.empty((2, 2, p))
+        self.step_i, self.step_j = step[0], step[1]
+        w = self.w = np.empty((2, p))
+        self.w_x, self.w_y = w[0], w[1]
+        cross = self.cross = prod[0, _CROSS]
+        self.cross_y = prod[1, _CROSS]
+        self.both_1, self.both_2, self.both = cross[0::2], cross[1::2], cross[0::2]
+        self.both_x, self.both_y = self.both[0], self.both[1]
+
+
+class PairPlan:
+    """The flat indices ``ends_distance`` gathers with, for the pairs (i[k], j[k]) of N bars, and a workspace.
+
+    Built once per edge list (the numpy backend keeps the complete graph's): the pairs' columns of
+    ``bar_ends``'s table as the (6, 2, P) work array; ``space`` a ``Workspace`` of P pairs (a new one if None).
+    """
+
+    def __init__(self, i, j, n: int, space: Workspace | None = None):
+        p = self.n_pairs = len(i)
+        bars = np.array((i, j))[_SLOT_BAR]  # (6, P)
+        ends = ((2 * _SLOT_KIND)[:, None, None] + np.arange(2)[None, :, None]) * n + bars[:, None, :]
+        self.ends = ends.reshape(-1)
+        if space is not None and space.n_pairs != p:
+            raise ValueError(f"space has {space.n_pairs} pairs, the plan {p}: a workspace serves one batch size")
+        self.space = Workspace(p) if space is None else space
 
 
 #: Up to this many pairs ``PairPlan`` keeps the factors' indices of a batch size (the proximity graph's
@@ -111,54 +149,49 @@ _factor_indices = functools.lru_cache(maxsize=64)(_factors)
 def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
     """``segment_closest``'s distance of ``plan``'s pairs (bit for bit) from ``bar_ends``'s table of the bars.
 
-    About 30 numpy calls per batch: the gather, R and N and the crossing test's two sums in two calls, the
-    dot and cross products in one product of two gathers, the candidates' parameters in one addition, one
-    division and one clip, their squared distances on (4, P) rows, the first least by ``argmin``.
+    About 30 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
+    test's two sums in two calls, the dot and cross products in one product of two gathers, the candidates'
+    parameters in one addition, one division and one clip, their squared distances on (4, P) rows, the first
+    least by ``argmin``.
     """
-    n, work, cand, terms, sq = plan.n_pairs, plan.work, plan.cand, plan.terms, plan.sq
-    flat_work = work.reshape(-1)
-    table.reshape(-1).take(plan.ends, out=flat_work)  # D_i, D_j, A_i, A_j and two spare slots
-    np.subtract(work[_A_I : _A_J + 1], work[_A_J : _A_I - 1 : -1], out=work[_R : _N + 1])  # R, N = -R
-    np.add(work[_D_J :: -1], work[_N : _R - 1 : -1], out=work[_DJ_MINUS_R : _R_PLUS_DI + 1])  # D_j + N, D_i + R
-    flat_work.take(plan.left, out=plan.left_f.reshape(-1))
-    flat_work.take(plan.right, out=plan.right_f.reshape(-1))
-    prod = np.multiply(plan.left_f, plan.right_f, out=plan.prod)  # (2, 14, P)
-    dots = prod[0, :_CROSS.start]
-    np.add(dots, prod[1, :_CROSS.start], out=dots)  # the x terms plus the y terms
-    num = dots[_NUM]
-    np.add(num[0::2], dots[_L_IJ], out=num[1::2])  # l_ij - r_i as -r_i + l_ij, r_j + l_ij
+    s = plan.space
+    table.reshape(-1).take(plan.ends, out=s.work_flat)  # D_i, D_j, A_i, A_j and two spare slots
+    np.subtract(s.a_ij, s.a_ji, out=s.r_n)  # R = A_i - A_j, N = A_j - A_i
+    np.add(s.d_ji, s.n_r, out=s.crossed)  # D_j + N, D_i + R (A_i, A_j no longer needed)
+    s.work_flat.take(s.left, out=s.left_flat)
+    s.work_flat.take(s.right, out=s.right_flat)
+    np.multiply(s.left_f, s.right_f, out=s.prod)  # (2, 14, P)
+    np.add(s.dots, s.dots_y, out=s.dots)  # the x terms plus the y terms
+    np.add(s.num_known, s.l_ij, out=s.num_sums)  # l_ij - r_i as -r_i + l_ij, r_j + l_ij
     # the candidates (t, u) of segment_closest, one per column: (0, u_0), (1, u_1), (t_2, 0), (t_3, 1)
-    free = cand.reshape(4, 2, n)[1:3]  # t of 2, 3; u of 0, 1
-    l_ii_jj = dots[_L_II : _L_II + 2, None]
-    np.divide(num.reshape(2, 2, n), l_ii_jj, out=free)
+    free, cand, sq = s.free, s.cand, s.sq
+    np.divide(s.num, s.l_ii_jj, out=free)  # t of candidates 2, 3; u of 0, 1
     clip(free, _ZERO, _ONE, out=free)
     # _sq's terms: r_r + t t l_ii + u u l_jj + 2 t r_i - 2 u r_j - 2 t u l_ij, left to right
-    square = terms[0:2]
-    np.multiply(cand, cand, out=square)
-    np.multiply(square, l_ii_jj, out=square)
-    twice = np.add(cand, cand, out=plan.twice)  # 2 t, 2 u (exactly 2 * t, 2 * u)
-    np.multiply(twice, dots[_LINEAR, None], out=terms[2:4])  # 2 t r_i, 2 u (-r_j)
-    mixed = np.multiply(twice[0], cand[1], out=twice[0])  # 2 t u (2 t is not needed again)
-    np.multiply(mixed, dots[_L_IJ], out=mixed)
-    np.add(dots[_R_R], terms[0], out=sq)
-    for term in terms[1:]:
+    np.multiply(cand, cand, out=s.square)
+    np.multiply(s.square, s.l_ii_jj, out=s.square)
+    np.add(cand, cand, out=s.twice)  # 2 t, 2 u (exactly 2 * t, 2 * u)
+    np.multiply(s.twice, s.linear, out=s.linear_terms)  # 2 t r_i, 2 u (-r_j)
+    np.multiply(s.mixed, s.u_of, out=s.mixed)  # 2 t u (2 t is not needed again)
+    np.multiply(s.mixed, s.l_ij, out=s.mixed)
+    np.add(s.r_r, s.square[0], out=sq)
+    for term in s.later_terms:
         np.add(sq, term, out=sq)
-    np.subtract(sq, mixed, out=sq)
-    pick = sq.argmin(axis=0, out=plan.pick)  # the first least (as segment_closest's strict comparisons pick)
-    if np.count_nonzero(np.isnan(sq, out=plan.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
+    np.subtract(sq, s.mixed, out=sq)
+    pick = sq.argmin(axis=0, out=s.pick)  # the first least (as segment_closest's strict comparisons pick)
+    if np.count_nonzero(np.isnan(sq, out=s.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
         pick = _first_least_with_nan(sq)
-    np.multiply(pick, n, out=pick)
-    np.add(pick, plan.pairs, out=pick)
-    tu = cand.reshape(2, -1).take(pick, axis=1, out=plan.tu)
-    step = np.multiply(tu[:, None], work[_D_I : _D_J + 1], out=plan.step)  # t D_i, u D_j
-    w = np.add(work[_R], step[0], out=plan.w)  # R + t D_i
-    np.subtract(w, step[1], out=w)
-    d = np.hypot(w[0], w[1])
+    np.multiply(pick, s.n_pairs, out=pick)
+    np.add(pick, s.pairs, out=pick)
+    s.cand_flat.take(pick, axis=1, out=s.tu)
+    np.multiply(s.tu_b, s.d_ij, out=s.step)  # t D_i, u D_j
+    np.add(s.r, s.step_i, out=s.w)  # R + t D_i
+    np.subtract(s.w, s.step_j, out=s.w)
+    d = np.hypot(s.w_x, s.w_y)
     # crossing bars: d = 0 (segment_closest's o_1 o_2 < 0 and o_3 o_4 < 0, with o_1 and o_3 negated)
-    cross = prod[0, _CROSS]
-    np.subtract(cross, prod[1, _CROSS], out=cross)
-    both = np.multiply(cross[0::2], cross[1::2], out=cross[0::2])
-    d[np.minimum(both[0], both[1], out=both[0]) > 0] = 0.0
+    np.subtract(s.cross, s.cross_y, out=s.cross)
+    np.multiply(s.both_1, s.both_2, out=s.both)
+    d[np.minimum(s.both_x, s.both_y, out=s.both_x) > 0] = 0.0
     return d
 
 

@@ -20,7 +20,7 @@ from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .consensus import consensus_mode
-from .ends_distance import PairPlan, bar_ends, clip, ends_distance
+from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, clip, ends_distance
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
 from .metrics import barrier_of, barrier_terms, diameter_exceeds
@@ -64,6 +64,7 @@ class NumpyBackend:
         self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
         self._consensus = consensus_mode(cfg.consensus).potential
         self._turn, self._turn_state = np.empty((2, cfg.n_bars)), None  # cos, sin of the state's body angles
+        self._spaces: dict[int, Workspace] = {}  # the proximity graph's ends_distance workspaces, by batch size
 
     @staticmethod
     def clipped(act: np.ndarray, low: float, high: float) -> bool:
@@ -114,7 +115,16 @@ class NumpyBackend:
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
             ends, flat = edges.T, None
-            d = pair_distances(pos, u.T, h, ends[0], ends[1])
+            if len(edges) <= FACTOR_CACHE_PAIRS:  # a workspace per batch size, kept
+                space = self._spaces.get(len(edges))
+                if space is None:
+                    if len(self._spaces) >= WORKSPACES_KEPT:
+                        self._spaces.clear()
+                    space = self._spaces[len(edges)] = Workspace(len(edges))
+                plan = PairPlan(ends[0], ends[1], cfg.n_bars, space)
+                d = ends_distance(bar_ends(pos.T, u, h, self._twice_h), plan)
+            else:
+                d = pair_distances(pos, u.T, h, ends[0], ends[1])
             keep = d <= cfg.interaction_radius
             edges, d = edges[keep], d[keep]
             ends = np.ascontiguousarray(edges.T)
@@ -154,6 +164,11 @@ class NumpyBackend:
             values += barrier_terms(d, cfg.repulsion, offset, floor)[0]
         values += self._consensus(dtheta, cfg.consensus_gain)
         return values
+
+
+#: The numpy backend keeps the proximity graph's ``ends_distance`` workspaces of this many batch sizes (the edge
+#: count changes every step, within a few sizes at small N); a new size beyond them starts the set again.
+WORKSPACES_KEPT = 32
 
 
 class NumbaBackend:
