@@ -20,6 +20,7 @@ from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .consensus import consensus_mode
+from .dense_observations import DenseObservations, dense_applies
 from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, clip, ends_distance
 from .geometry import segment_closest, unit, wrap_angle
 from .graph import complete_edges, proximity_candidates
@@ -64,6 +65,7 @@ class NumpyBackend:
         self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
         self._consensus = consensus_mode(cfg.consensus).potential
         self._turn, self._turn_state = np.empty((2, cfg.n_bars)), None  # cos, sin of the state's body angles
+        self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
         self._spaces: dict[int, Workspace] = {}  # the proximity graph's ends_distance workspaces, by batch size
 
     @staticmethod
@@ -144,10 +146,16 @@ class NumpyBackend:
         half = 0.5 * values  # agent_shares: each edge's value half to each end
         shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
         velocity = state[:, VX : OMEGA + 1]
-        self._turn_state = None  # build_observations writes this state's body angles' cos and sin into _turn
-        obs = build_observations(
-            self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
-        )
+        self._turn_state = None  # the observations write this state's body angles' cos and sin into _turn
+        if dense_applies(cfg.n_bars, len(edges), self.layout.n_slots):
+            if self._dense is None:
+                self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
+                self._dense.set_half_lengths(h)
+            obs = self._dense.build(pos, state[:, ANGLE], theta, velocity, edges, d, self._turn, flat is not None)
+        else:
+            obs = build_observations(
+                self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
+            )
         self._turn_state = state
         return Snapshot(theta, edges, d, shares, float(values.sum()), obs)
 
