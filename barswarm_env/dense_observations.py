@@ -44,7 +44,7 @@ class DenseObservations:
         self.offsets = (m * np.arange(n))[:, None]  # row i's first flat entry
         self.edges = None  # the fixed graph's edges, once its entries are known
         self.entries = None
-        self.h_column = None  # (N, 1) half lengths (``set_half_lengths``)
+        self.template = np.zeros((n, self.width), dtype=np.float32)  # every observation's zeros and half length
 
     def dist_fill(self) -> None:
         """Every distance inf: off the graph, the diagonal and column N."""
@@ -53,7 +53,7 @@ class DenseObservations:
     def set_half_lengths(self, half_lengths: np.ndarray) -> None:
         """h_j of every pair (i, j); half lengths are fixed per episode's config."""
         self.fields[NEIGHBOR.half_length.start, :, : self.n] = half_lengths[None, :]
-        self.h_column = np.array(half_lengths, dtype=float)[:, None]
+        self.template[:, self.layout.own_half_length] = half_lengths[:, None]
 
     def _entries(self, edges: np.ndarray, fixed: bool) -> np.ndarray:
         """(2E,) flat entries of the edges in the (N, N + 1) distance row: every (i, j), then every (j, i)."""
@@ -89,11 +89,10 @@ class DenseObservations:
         np.subtract(turned[0, 1], turned[1, 1], out=fields[pos_ + 1])  # c ry - s rx
         np.sin(rel[2], out=fields[orient])
         np.cos(rel[2], out=fields[orient + 1])
-        obs = np.zeros((n, self.width), dtype=np.float32)
+        obs = self.template.copy()
         vel = obs[:, layout.own_velocity]
         vel[:, 0:2] = fields[pos_ : pos_ + 2, :, n].T  # the own velocity in the body frame
         vel[:, 2] = velocity[:, 2]
-        obs[:, layout.own_half_length] = self.h_column
         order += self.offsets
         seen = fields.reshape(nb.size, -1).take(order, axis=1)  # (NEIGHBOR.size, N, k)
         block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs

@@ -49,17 +49,25 @@ _ENDS = np.array(((0.0,), (1.0,)))
 _ZERO, _ONE = np.zeros(()), np.ones(())  # clip's bounds as arrays: the same values, a cheaper call
 
 
-def bar_ends(p, u, h, twice_h=None) -> np.ndarray:
+def bar_ends(p, u, h, scales=None) -> np.ndarray:
     """(3, 2, M): of each bar, D = 2 h u, A = p - h u (end A) and a spare row, each x then y.
 
-    ``p`` and ``u`` are (2, M) (components first), ``h`` (M,) or a scalar (``twice_h``: 2.0 * h, if the caller
-    keeps it); ``ends_distance`` reads pairs of these columns (the same floats as ``segment_closest``'s).
+    ``p`` and ``u`` are (2, M) (components first), ``h`` (M,) or a scalar (``scales``: ``end_scales(h)``, if the
+    caller keeps it); ``ends_distance`` reads pairs of these columns (the same floats as ``segment_closest``'s).
     """
     table = np.empty((3,) + np.shape(p))
-    np.multiply(2.0 * h if twice_h is None else twice_h, u, out=table[0])
-    np.multiply(h, u, out=table[1])
+    if scales is None:
+        np.multiply(2.0 * h, u, out=table[0])
+        np.multiply(h, u, out=table[1])
+    else:
+        np.multiply(scales, u, out=table[0:2])  # 2 h u and h u in one call
     np.subtract(p, table[1], out=table[1])
     return table
+
+
+def end_scales(h: np.ndarray) -> np.ndarray:
+    """(2, 1, M): 2 h and h, the factors of ``bar_ends``' D = 2 h u and h u."""
+    return np.array((2.0 * h, h))[:, None, :]
 
 
 class Workspace:

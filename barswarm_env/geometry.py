@@ -32,6 +32,17 @@ def wrap_angle(theta):
     return np.where(wrapped == -HALF_PI, HALF_PI, wrapped)
 
 
+def wrap_angles(theta: np.ndarray) -> np.ndarray:
+    """``wrap_angle``'s values of a float64 array, as a new array, in fewer numpy calls (the step's hot path)."""
+    wrapped = np.add(theta, HALF_PI)
+    np.mod(wrapped, np.pi, out=wrapped)
+    np.subtract(wrapped, HALF_PI, out=wrapped)
+    low = np.equal(wrapped, -HALF_PI)
+    if np.count_nonzero(low):
+        wrapped[low] = HALF_PI
+    return wrapped
+
+
 def unit(theta):
     """(cos, sin)(theta) stacked on a new last axis."""
     theta = np.asarray(theta, dtype=float)

@@ -21,8 +21,8 @@ from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .consensus import consensus_mode
 from .dense_observations import DenseObservations, dense_applies
-from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, clip, ends_distance
-from .geometry import segment_closest, unit, wrap_angle
+from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, clip, end_scales, ends_distance
+from .geometry import segment_closest, unit, wrap_angles
 from .graph import complete_edges, proximity_candidates
 from .metrics import barrier_of, barrier_terms, diameter_exceeds
 from .observations import ObservationLayout, build_observations, matrix_entries
@@ -60,7 +60,7 @@ class NumpyBackend:
         self.cfg, self.layout = cfg, layout
         self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = cfg.half_lengths  # once: the config's property builds a new array per call
-        self._twice_h = 2.0 * self.h
+        self._scales = end_scales(self.h)
         self._static, self._plan = None, None  # the fixed graph's edges, their PairPlan, (2, E) ends, matrix entries
         self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
         self._consensus = consensus_mode(cfg.consensus).potential
@@ -109,7 +109,7 @@ class NumpyBackend:
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
-        theta = wrap_angle(state[:, ANGLE])
+        theta = wrap_angles(state[:, ANGLE])
         pos = state[:, :2]
         u = np.empty((2, len(theta)))  # unit(theta)'s values, components first (bar_ends's layout)
         np.cos(theta, out=u[0])
@@ -124,7 +124,7 @@ class NumpyBackend:
                         self._spaces.clear()
                     space = self._spaces[len(edges)] = Workspace(len(edges))
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars, space)
-                d = ends_distance(bar_ends(pos.T, u, h, self._twice_h), plan)
+                d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
             else:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             keep = d <= cfg.interaction_radius
@@ -140,7 +140,7 @@ class NumpyBackend:
             if plan is None:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             else:
-                d = ends_distance(bar_ends(pos.T, u, h, self._twice_h), plan)
+                d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
         ends_theta = theta.take(ends)
         values = self._edge_values(d, np.subtract(ends_theta[0], ends_theta[1]))
         half = 0.5 * values  # agent_shares: each edge's value half to each end
