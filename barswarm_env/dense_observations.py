@@ -41,7 +41,9 @@ class DenseObservations:
         self.dist_flat = self.dist.reshape(-1)
         self.dist_fill()
         fields[nb.present.start] = 1.0
-        self.offsets = (m * np.arange(n))[:, None]  # row i's first flat entry
+        self.offsets = np.repeat(m * np.arange(n), n).reshape(n, n)  # row i's first flat entry, per column
+        self.fields_flat = fields.reshape(nb.size, -1)
+        self.slots = layout.neighbors
         self.edges = None  # the fixed graph's edges, once its entries are known
         self.entries = None
         self.template = np.zeros((n, self.width), dtype=np.float32)  # every observation's zeros and half length
@@ -77,7 +79,8 @@ class DenseObservations:
         if not fixed:
             self.dist_fill()
         self.dist_flat.put(self._entries(edges, fixed), edge_d)  # (i, j) then (j, i): edge_d twice over
-        order = self.dist[:, :n].argsort(axis=1, kind="stable")[:, :k]  # by distance, ties by index
+        order = self.dist[:, :n].argsort(axis=1, kind="stable")  # by distance, ties by index
+        np.add(order, self.offsets, out=order)  # flat entries of the rows
         bars, rel, turned, fields = self.bars, self.rel, self.turned, self.fields
         bars[0:2], bars[2] = position.T, theta
         np.subtract(bars[:, None, :], bars[:, :, None], out=rel[:, :, :n])  # p_j - p_i and theta_j - theta_i
@@ -93,9 +96,8 @@ class DenseObservations:
         vel = obs[:, layout.own_velocity]
         vel[:, 0:2] = fields[pos_ : pos_ + 2, :, n].T  # the own velocity in the body frame
         vel[:, 2] = velocity[:, 2]
-        order += self.offsets
-        seen = fields.reshape(nb.size, -1).take(order, axis=1)  # (NEIGHBOR.size, N, k)
-        block = layout.neighbor_block(obs)  # (N, k, NEIGHBOR.size) view of obs
+        seen = self.fields_flat.take(order[:, :k], axis=1)  # (NEIGHBOR.size, N, k): the k nearest
+        block = obs[:, self.slots].reshape(n, k, nb.size)  # layout.neighbor_block(obs)
         block[...] = seen.transpose(1, 2, 0)
         present = np.isfinite(seen[nb.distance.start])
         if np.count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)

@@ -65,14 +65,18 @@ class NumpyBackend:
         self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
         self._consensus = consensus_mode(cfg.consensus).potential
         self._turn, self._turn_state = np.empty((2, cfg.n_bars)), None  # cos, sin of the state's body angles
+        self._within = None  # the last actions ``clipped`` found finite and in [-1, 1]
         self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
         self._spaces: dict[int, Workspace] = {}  # the proximity graph's ends_distance workspaces, by batch size
 
-    @staticmethod
-    def clipped(act: np.ndarray, low: float, high: float) -> bool:
-        """``actions.clipped`` (the step's test for ``ActionOutOfBoundsWarning``), decided in two calls when every
-        action is in [low, high] (clipping changes nothing, and NaN or inf would change)."""
+    def clipped(self, act: np.ndarray, low: float, high: float) -> bool:
+        """``actions.clipped`` (the step's test for ``ActionOutOfBoundsWarning``), decided in three calls when
+        every action is in [low, high] (clipping changes nothing; NaN or inf would change). Such an array, in
+        [-1, 1], is noted: the step's ``commands`` on it skip their finiteness test and their clip."""
+        self._within = None
         if not np.count_nonzero(clip(act, low, high) != act):
+            if low >= -1.0 and high <= 1.0:
+                self._within = act
             return False
         return clipped(act, low, high)
 
@@ -82,15 +86,19 @@ class NumpyBackend:
         ``actions.body_to_world``'s values of the clipped actions: (cos f - sin s, sin f + cos s, turn) with f, s
         and turn scaled by max_speed and max_turn_rate, the cos and sin the last snapshot's of this state.
         """
-        if np.count_nonzero(np.isfinite(act)) < act.size:
+        within, self._within = act is self._within, None  # ``clipped`` found it finite and in [-1, 1]
+        if not within and np.count_nonzero(np.isfinite(act)) < act.size:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
         if act.dtype != np.float64:  # scaled in its own precision (a scalar keeps it), as body_to_world does
             body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
             return True
-        scaled = clip(act, -1.0, 1.0)
-        np.multiply(scaled, self._scale, out=scaled)  # forward, sideways * max_speed, turn * max_turn_rate
+        if within:  # clipping to [-1, 1] returns it unchanged
+            scaled = np.multiply(act, self._scale)
+        else:
+            scaled = clip(act, -1.0, 1.0)
+            np.multiply(scaled, self._scale, out=scaled)  # forward, sideways * max_speed, turn * max_turn_rate
         turn = self._turn_of(state)
         parts = turn[:, :, None] * scaled[None, :, :2]  # (cos f, cos s), (sin f, sin s)
         out = write[n:]
