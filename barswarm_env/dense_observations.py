@@ -63,7 +63,8 @@ class DenseObservations:
             return self.entries
         m = self.n + 1
         entries = (np.array(((m, 1), (1, m))) @ np.asarray(edges, dtype=np.int64).reshape(-1, 2).T).reshape(-1)
-        if fixed:
+        if fixed:  # another fixed graph (a new episode's random graph): the previous one's distances cleared
+            self.dist_fill()
             self.edges, self.entries = edges, entries
         return entries
 
