@@ -157,7 +157,7 @@ _factor_indices = functools.lru_cache(maxsize=64)(_factors)
 def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
     """``segment_closest``'s distance of ``plan``'s pairs (bit for bit) from ``bar_ends``'s table of the bars.
 
-    About 30 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
+    36 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
     test's two sums in two calls, the dot and cross products in one product of two gathers, the candidates'
     parameters in one addition, one division and one clip, their squared distances on (4, P) rows, the first
     least by ``argmin``.
