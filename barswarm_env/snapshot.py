@@ -72,7 +72,8 @@ class NumpyBackend:
     def clipped(self, act: np.ndarray, low: float, high: float) -> bool:
         """``actions.clipped`` (the step's test for ``ActionOutOfBoundsWarning``), decided in three calls when
         every action is in [low, high] (clipping changes nothing; NaN or inf would change). Such an array, in
-        [-1, 1], is noted: the step's ``commands`` on it skip their finiteness test and their clip."""
+        [-1, 1], is noted: the step's ``commands`` on that array object skip their finiteness test and their clip
+        (the env passes them the array it tested, unchanged; any other array is tested again)."""
         self._within = None
         if not np.count_nonzero(clip(act, low, high) != act):
             if low >= -1.0 and high <= 1.0:

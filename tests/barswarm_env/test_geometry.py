@@ -567,3 +567,16 @@ def test_segment_distance_is_segment_closests_distance_bit_for_bit(kind):
         assert d.tobytes() == expected.tobytes()
     if kind == "crossing":
         assert (d == 0).any()
+
+
+def test_wrap_angles_is_wrap_angle_bit_for_bit():
+    """The step's in-place form against ``wrap_angle`` (tested above): the same bytes, a new array."""
+    from barswarm_env.geometry import wrap_angles
+
+    rng = np.random.default_rng(0)
+    half = 0.5 * np.pi
+    special = np.array([half, -half, 3 * half, -3 * half, np.pi, -np.pi, 0.0, -0.0, 1e-17 - half, np.nan, np.inf])
+    for theta in (rng.uniform(-50, 50, 1000), special, np.zeros(0)):
+        with np.errstate(invalid="ignore"):
+            got, expected = wrap_angles(theta), wrap_angle(theta)
+        assert got is not theta and got.tobytes() == expected.tobytes()
