@@ -88,7 +88,7 @@ class Workspace:
         self.d_ij, self.r = work[_D_I : _D_J + 1], work[_R]
         self.left_f, self.right_f = np.empty((2, _ROWS, p)), np.empty((2, _ROWS, p))
         self.left_flat, self.right_flat = self.left_f.reshape(-1), self.right_f.reshape(-1)
-        prod = self.prod = np.empty((2, _ROWS, p))
+        prod = self.prod = self.left_f  # the products written over their left factors
         dots = self.dots = prod[0, : _CROSS.start]
         self.dots_y = prod[1, : _CROSS.start]
         num = dots[_NUM]
@@ -124,7 +124,9 @@ class PairPlan:
     """The flat indices ``ends_distance`` gathers with, for the pairs (i[k], j[k]) of N bars, and a workspace.
 
     Built once per edge list (the numpy backend keeps the complete graph's): the pairs' columns of
-    ``bar_ends``'s table as the (6, 2, P) work array; ``space`` a ``Workspace`` of P pairs (a new one if None).
+    ``bar_ends``'s table as the (6, 2, P) work array; ``space`` a ``Workspace`` of P pairs, if None one kept
+    here for up to ``FACTOR_CACHE_PAIRS`` pairs (larger batches are computed in chunks of ``CHUNK_PAIRS``
+    through one workspace per call: a workspace takes about 1.4 kB per pair).
     """
 
     def __init__(self, i, j, n: int, space: Workspace | None = None):
@@ -134,7 +136,7 @@ class PairPlan:
         self.ends = ends.reshape(-1)
         if space is not None and space.n_pairs != p:
             raise ValueError(f"space has {space.n_pairs} pairs, the plan {p}: a workspace serves one batch size")
-        self.space = Workspace(p) if space is None else space
+        self.space = space if space is not None else Workspace(p) if p <= FACTOR_CACHE_PAIRS else None
 
 
 #: Up to this many pairs ``PairPlan`` keeps the factors' indices of a batch size (the proximity graph's
@@ -162,8 +164,25 @@ def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
     parameters in one addition, one division and one clip, their squared distances on (4, P) rows, the first
     least by ``argmin``.
     """
-    s = plan.space
-    table.reshape(-1).take(plan.ends, out=s.work_flat)  # D_i, D_j, A_i, A_j and two spare slots
+    if plan.space is not None:
+        return _distances(table, plan.ends, plan.space)
+    n = plan.n_pairs  # a large batch: in chunks of CHUNK_PAIRS pairs through one workspace (memory bounded)
+    out, ends, space = np.empty(n), plan.ends.reshape(_SLOTS, 2, n), None
+    for first in range(0, n, CHUNK_PAIRS):
+        last = min(first + CHUNK_PAIRS, n)
+        if space is None or space.n_pairs != last - first:
+            space = Workspace(last - first)
+        out[first:last] = _distances(table, np.ascontiguousarray(ends[:, :, first:last]).reshape(-1), space)
+    return out
+
+
+#: The pairs ``ends_distance`` computes at a time for a plan without a workspace (about 6 MB of buffers).
+CHUNK_PAIRS = 4096
+
+
+def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
+    """``ends_distance`` of the pairs whose work array ``ends`` (flat indices into ``table``) gathers."""
+    table.reshape(-1).take(ends, out=s.work_flat)  # D_i, D_j, A_i, A_j and two spare slots
     np.subtract(s.a_ij, s.a_ji, out=s.r_n)  # R = A_i - A_j, N = A_j - A_i
     np.add(s.d_ji, s.n_r, out=s.crossed)  # D_j + N, D_i + R (A_i, A_j no longer needed)
     s.work_flat.take(s.left, out=s.left_flat)

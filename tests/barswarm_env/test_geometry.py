@@ -580,3 +580,17 @@ def test_wrap_angles_is_wrap_angle_bit_for_bit():
         with np.errstate(invalid="ignore"):
             got, expected = wrap_angles(theta), wrap_angle(theta)
         assert got is not theta and got.tobytes() == expected.tobytes()
+
+
+def test_segment_distance_in_chunks_is_segment_closests_distance_bit_for_bit():
+    """A batch larger than ``CHUNK_PAIRS`` (computed in chunks through one workspace): the same bytes."""
+    from barswarm_env.ends_distance import CHUNK_PAIRS
+    from barswarm_env.geometry import segment_closest, segment_distance
+
+    rng = np.random.default_rng(1)
+    p = 2 * CHUNK_PAIRS + 123
+    p_i, p_j = rng.uniform(-1, 1, (p, 2)), rng.uniform(-1, 1, (p, 2))
+    u_i, u_j = (np.column_stack((np.cos(t), np.sin(t))) for t in rng.uniform(-2, 2, (2, p)))
+    h_i, h_j = rng.uniform(0.05, 0.5, (2, p))
+    expected = segment_closest(p_i, u_i, h_i, p_j, u_j, h_j)[0]
+    assert segment_distance(*p_i.T, *u_i.T, h_i, *p_j.T, *u_j.T, h_j).tobytes() == expected.tobytes()
