@@ -141,10 +141,12 @@ class NumpyBackend:
             ends = np.ascontiguousarray(edges.T)
         else:
             edges = static_edges
-            if self._static is not static_edges:  # a fixed graph: its indices once
-                ends = np.ascontiguousarray(static_edges.T)
+            if self._static is not static_edges:  # a fixed graph: its indices once (large ones: no copies kept)
+                small = len(static_edges) <= FACTOR_CACHE_PAIRS
+                ends = np.ascontiguousarray(static_edges.T) if small else static_edges.T
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars) if len(static_edges) <= PAIR_BLOCK else None
-                self._static, self._plan = static_edges, (plan, ends, matrix_entries(cfg.n_bars, static_edges))
+                flat = matrix_entries(cfg.n_bars, static_edges) if small else None
+                self._static, self._plan = static_edges, (plan, ends, flat)
             plan, ends, flat = self._plan
             if plan is None:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
@@ -160,7 +162,8 @@ class NumpyBackend:
             if self._dense is None:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
-            obs = self._dense.build(pos, state[:, ANGLE], theta, velocity, edges, d, self._turn, flat is not None)
+            fixed = static_edges is not None
+            obs = self._dense.build(pos, state[:, ANGLE], theta, velocity, edges, d, self._turn, fixed)
         else:
             obs = build_observations(
                 self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
