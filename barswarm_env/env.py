@@ -447,6 +447,10 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             if widest > cfg.aggregation_diameter:
                 record.last_spread_cycle = record.cycle
             return
+        if snap.spread_bound is not None and snap.spread_bound >= 0:  # the backend's bound test decided it
+            if snap.spread_bound:
+                record.last_spread_cycle = record.cycle
+            return
         widest = lambda: self._view.pair_extremes()[1]  # noqa: E731  (only called when the bounds cannot decide)
         if self._backend.diameter_exceeds(
             record.state[:, :2], snap.theta, self._h, cfg.aggregation_diameter, None, widest

@@ -410,6 +410,32 @@ def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
 
 
 @njit(cache=True, error_model="numpy")
+def proximity_refresh(state, h, ints, floats, radius, threshold, ei, ej, edges, theta, d, shares, obs):
+    """The proximity graph's step in one call: ``proximity_edges`` into ``ei``, ``ej`` and ``edges``, ``refresh``
+    on the E edges found (their distances into ``d[:E]``), then ``diameter_bounds`` of the bars at the wrapped
+    orientations ``refresh`` wrote (the aggregation record's test, threshold ``threshold``).
+
+    Returns (E, J, widest, bound): ``refresh``'s J and widest, ``diameter_bounds``' 1 / 0 / -1. When the edge
+    buffers (and ``d``) are shorter than the candidates E is minus their count and nothing else is computed
+    (call again with longer buffers), as in ``proximity_edges``; ``d`` at least as long as ``ei``. One call
+    instead of three: numba unboxes
+    every argument of each call.
+    """
+    c_x, c_y = ints[REFRESH_COLUMNS], ints[REFRESH_COLUMNS + 1]
+    if len(d) < len(ei):  # refresh would write past d's end
+        raise ValueError("proximity_refresh: d must be at least as long as the edge buffers")
+    m = proximity_edges(state, ints[REFRESH_COLUMNS : REFRESH_COLUMNS + 6], h, radius, ei, ej, edges)
+    if m < 0:
+        return m, 0.0, 0.0, -1
+    total, widest = refresh(state, h, ei[:m], ej[:m], ints, floats, theta, d[:m], shares, obs)
+    n = len(state)
+    pos = np.empty((n, 2))
+    for i in range(n):
+        pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
+    return m, total, widest, diameter_bounds(pos, theta, h, threshold)
+
+
+@njit(cache=True, error_model="numpy")
 def first_clear(cand, placed, h_new, h_placed, gap):
     """Compiled ``scenarios.first_clear_numpy``: first candidate pose clear of every placed bar, or -1."""
     for c in range(len(cand)):

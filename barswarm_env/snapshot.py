@@ -41,6 +41,9 @@ class Snapshot:
     lyapunov: float
     obs: np.ndarray  # (N, layout.size + the scenario's columns) float32
     widest_edge: float | None = None  # edge_d.max() (-inf without edges) when the backend computed it, else None
+    #: ``kernels.diameter_bounds``' answer for the aggregation record (1 above, 0 not, -1 undecided) when the
+    #: backend computed it (the compiled proximity graph), else None
+    spread_bound: int | None = None
 
 
 class NumpyBackend:
@@ -124,16 +127,25 @@ class NumbaBackend:
         )  # fmt: skip
         self._edge_buffers = edge_buffers(EDGES_PER_BAR * cfg.n_bars)
 
-    def _proximity_edges(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ei, ej, edges (E, 2)) of the proximity graph: ``kernels.proximity_edges`` into buffers kept here
-        (grown to the candidates' count when short), ``edges`` a new array (the snapshot keeps it)."""
-        cfg, bufs = self.cfg, self._edge_buffers
-        m = kernels.proximity_edges(state, KERNEL_COLUMNS, self.h, cfg.interaction_radius, *bufs)
+    def _proximity_snapshot(self, state) -> Snapshot:
+        """The proximity graph's snapshot, with the aggregation record's bound test: ``kernels.proximity_refresh``
+        into edge buffers kept here (grown to the candidates' count when short; ``edges`` a copy, ``edge_d`` a
+        view of a new array: the snapshot keeps them)."""
+        cfg, bufs, n = self.cfg, self._edge_buffers, self.cfg.n_bars
+        theta, shares = np.empty(n), np.empty(n)
+        obs = np.empty((n, self.width), dtype=np.float32)
+        radius, threshold = cfg.interaction_radius, cfg.aggregation_diameter
+        d = np.empty(len(bufs[0]))
+        m, total, widest, bound = kernels.proximity_refresh(
+            state, self.h, *self._params, radius, threshold, *bufs, theta, d, shares, obs
+        )
         if m < 0:
             self._edge_buffers = bufs = edge_buffers(2 * -m)
-            m = kernels.proximity_edges(state, KERNEL_COLUMNS, self.h, cfg.interaction_radius, *bufs)
-        ei, ej, edges = bufs
-        return ei[:m], ej[:m], edges[:m].copy()
+            d = np.empty(len(bufs[0]))
+            m, total, widest, bound = kernels.proximity_refresh(
+                state, self.h, *self._params, radius, threshold, *bufs, theta, d, shares, obs
+            )
+        return Snapshot(theta, bufs[2][:m].copy(), d[:m], shares, float(total), obs, widest, bound)
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
         return kernels.world_commands(act, state, KERNEL_COLUMNS, self.cfg.max_speed, self.cfg.max_turn_rate, write)
@@ -141,13 +153,12 @@ class NumbaBackend:
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
         if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
-            ei, ej, edges = self._proximity_edges(state)
-        else:
-            if self._static is not static_edges:
-                self._static = static_edges
-                self._ei = np.ascontiguousarray(static_edges[:, 0])
-                self._ej = np.ascontiguousarray(static_edges[:, 1])
-            ei, ej, edges = self._ei, self._ej, static_edges
+            return self._proximity_snapshot(state)
+        if self._static is not static_edges:
+            self._static = static_edges
+            self._ei = np.ascontiguousarray(static_edges[:, 0])
+            self._ej = np.ascontiguousarray(static_edges[:, 1])
+        ei, ej, edges = self._ei, self._ej, static_edges
         theta = np.empty(cfg.n_bars)
         d = np.empty(len(ei))
         shares = np.empty(cfg.n_bars)

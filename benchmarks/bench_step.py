@@ -3,8 +3,10 @@
 For every N, topology, embodiment and action source it rolls the policy out to
 record its actions (policy time reported separately), replays them timing
 ``env.step`` alone (process CPU time: ``CLOCK``), then replays the very same world commands on a bare
-world of the same embodiment from the same start (same bodies, joints, substeps; nothing else):
-the physics floor.
+world of the same embodiment from the same start (same bodies, joints, static bodies, substeps and
+contact callbacks), reading the bars' state back after each step as the env must (one batched pymunk
+read; nothing else): the physics floor (``floor_us``; ``advance_floor_us`` is the same replay without
+the read).
 At constant density (spawn square side 6 m * sqrt(N / 10), the paper's density).
 The orchard rows (``--orchard-sizes``, default N = 10 and 100, bar embodiment, both
 topologies) run the same measurement on ``orchard_aggregate`` with 11 rows x 20 trees
@@ -153,15 +155,17 @@ class Case:
         self.plan, self.policy_time = record_plan(env, policy, more, CLOCK, warmup)
         self.arrays = [np.stack([act[a] for a in base.possible_agents]) for act in self.plan]
         self.start_poses = np.column_stack((base.poses[:, :2], base.body_angles))
+        self.statics = base.scenario.statics  # the episode's static bodies (seed 0), which the floor's world adds too
         self.commands = []  # the episode once, untimed, for the world commands the floor replays
         for act in self.plan:
             env.step(act)
             self.commands.append(base._world.command_buffer.copy())
         self.key = (n, scenario, topology, embodiment, actions)
-        self.env_time = self.array_time = self.floor = np.inf
+        self.env_time = self.array_time = self.floor = self.advance_floor = np.inf
 
     def replay(self) -> None:
-        """One round: ``env.step`` over the plan, ``step_array`` over the same actions, then the floor."""
+        """One round: ``env.step`` over the plan, ``step_array`` over the same actions, then the floor (with the
+        state read, then without it)."""
         env, base = self.env, self.base
         env.reset(seed=0)
         t0 = CLOCK()
@@ -173,7 +177,9 @@ class Case:
         for act in self.arrays:
             base.step_array(act)
         self.array_time = min(self.array_time, CLOCK() - t0)
-        self.floor = min(self.floor, floor_time(base.config, self.start_poses, self.commands))
+        replay = (base.config, self.start_poses, self.commands)
+        self.floor = min(self.floor, floor_time(*replay, statics=self.statics))
+        self.advance_floor = min(self.advance_floor, floor_time(*replay, read=False, statics=self.statics))
 
     def row(self) -> dict:
         n, scenario, topology, embodiment, actions = self.key
@@ -192,6 +198,7 @@ class Case:
             "step_array_us": 1e6 * self.array_time / steps,
             "policy_us": 1e6 * self.policy_time / steps,
             "floor_us": 1e6 * self.floor / steps,
+            "advance_floor_us": 1e6 * self.advance_floor / steps,
             "env_steps_per_s": steps / self.env_time,
             "agent_steps_per_s": n * steps / self.env_time,
             "step_over_floor": self.env_time / self.floor,
@@ -206,15 +213,25 @@ def measure(cases, rounds: int) -> None:
             case.replay()
 
 
-def floor_time(config, poses, commands) -> float:
-    """Seconds to replay ``commands`` on a bare world from the same start: the physics floor."""
+def floor_time(config, poses, commands, read: bool = True, statics=None) -> float:
+    """Seconds to replay ``commands`` on a bare world from the same start: the physics floor.
+
+    Each control step is what the env cannot do without: write the commands and run the substeps
+    (``World.advance``), then read the bars' state back (``World.state``, one batched pymunk read: a step
+    observes the state it made). ``read=False`` leaves the read out (``advance_floor_us``, the floor's
+    definition before the sixth pass). ``statics``: the scenario's static bodies (the orchard's trunks), added
+    as the env adds them."""
     world = make_world(config)
+    if statics is not None and len(statics):
+        world.add_static_bodies(statics)
     world.set_poses(poses)
-    buffer = world.command_buffer
+    buffer, advance, state = world.command_buffer, world.advance, world.state
     t0 = CLOCK()
     for cmd in commands:
         buffer[:] = cmd
-        world.advance()
+        advance()
+        if read:
+            state()
     return CLOCK() - t0
 
 
