@@ -266,6 +266,31 @@ def test_widest_edge_is_the_largest_edge_distance_as_max_gives_it():
     assert np.isnan(fast.snapshot(st, static).widest_edge)
 
 
+def test_proximity_spread_bound_is_diameter_bounds_then_the_all_pairs_maximum():
+    """The aggregation record's test on the compiled proximity graph (``Snapshot.spread_bound``, computed in the
+    snapshot's call) against ``kernels.diameter_bounds`` called alone and, where it decides, against the brute
+    force all-pairs maximum (shapely's distances); the three answers 1, 0 and -1 all occur."""
+    n = 12
+    cfg = make_config(n_bars=n, topology="proximity", interaction_radius=0.8, aggregation_diameter=2.0)
+    fast = NumbaBackend(cfg, ObservationLayout(cfg.n_slots))
+    rng = np.random.default_rng(11)
+    seen = set()
+    for spread in (0.3, 0.6, 0.9, 1.2, 2.0, 4.0) * 5:
+        st = _state(rng, n, spread)
+        snap = fast.snapshot(st, None)
+        alone = kernels.diameter_bounds(np.ascontiguousarray(st[:, :2]), snap.theta, fast.h, cfg.aggregation_diameter)
+        assert snap.spread_bound == alone
+        seen.add(alone)
+        if alone >= 0:
+            bars = [
+                shapely.LineString([st[k, :2] - h * u, st[k, :2] + h * u])
+                for k, h, u in zip(range(n), fast.h, np.stack((np.cos(snap.theta), np.sin(snap.theta)), axis=1))
+            ]
+            widest = max(bars[i].distance(bars[j]) for i in range(n) for j in range(i + 1, n))
+            assert bool(alone) == (widest > cfg.aggregation_diameter)
+    assert seen == {-1, 0, 1}
+
+
 @pytest.mark.parametrize("spread", [0.5, 2.0, 6.0])
 def test_proximity_edges_are_the_candidates_within_range(spread):
     """``kernels.proximity_edges`` against its definition: ``grid_candidates`` filtered by ``edge_distances``."""
