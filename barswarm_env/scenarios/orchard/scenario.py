@@ -35,6 +35,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from ...columns import KERNEL_COLUMNS
 from ...geometry import HALF_PI
 from ...physics import ANGLE
 from ...snapshot import backend_name, pair_distance_extremes
@@ -45,7 +46,7 @@ from .disc_distance import segment_disc_distance
 from .layout import OrchardLayout, plant
 from .params import OrchardParams
 from .potential import goal_potential, trunk_barrier
-from .trunk_kernel import trunk_slots
+from .trunk_kernel import trunk_slots, trunk_slots_of_state
 from .trunk_sensing import TrunkIndex, nearest_trunks
 
 #: Candidate poses drawn at once by the orchard's spawn.
@@ -288,27 +289,36 @@ class Orchard(Scenario):
                               *self._kernel_scalars, ids, dist, block, phi)  # fmt: skip
         return block, phi, nearest
 
+    def _compiled_state_slots(self, state, ids, dist):
+        """``_compiled_slots`` of the bars' rows of the world's ``state`` (``trunk_slots_of_state``: the kernel
+        reads the columns itself)."""
+        index = self.index(self.statics)
+        block, phi = np.empty(ids.shape + (TRUNK.size,)), np.empty(len(state))
+        nearest = trunk_slots_of_state(state, KERNEL_COLUMNS, self._h, index.sorted_keys, index.order, index.centres,
+                                       index.cell, *self._kernel_scalars, ids, dist, block, phi)  # fmt: skip
+        return block, phi, nearest
+
     def update(self, swarm):
         """The observed trunks (and goal) of the step, the clearance record and the potential phi now."""
         cfg = self.config
         n = cfg.n_bars
-        state, theta = swarm.state, swarm.theta
-        pos, angle = state[:, :2], state[:, ANGLE]
+        state = swarm.state
         if self.compiled:  # the slots' ids and distances into scratch: the step keeps only the block and phi
-            block, phi, nearest = self._compiled_slots(pos, angle, *self._scratch)
+            block, phi, nearest = self._compiled_state_slots(state, *self._scratch)
         else:
-            *_, block, phi, nearest = self.trunk_view(pos, angle)
+            *_, block, phi, nearest = self.trunk_view(state[:, :2], state[:, ANGLE])
         self._clearance = nearest - self._contact_radius
         self._min_clearance = min(self._min_clearance, self._clearance)
         parts = [block.reshape(n, -1)]
         if self.transit:
+            pos, angle = state[:, :2], state[:, ANGLE]
             to_goal = self.goal - pos
             parts.append(rotate_into(to_goal, angle))
             parts.append(rotate_into(np.broadcast_to([1.0, 0.0], (n, 2)), angle))
             phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_lateral_weight)[0]
         self._cycle += 1
         if self.transit:
-            self._check_goal(state, theta)
+            self._check_goal(state, swarm.theta)
         self._phi_prev = phi if self._phi_now is None else self._phi_now
         self._phi_now = phi
         self._block = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)

@@ -86,3 +86,21 @@ def trunk_slots(
         if dist[i, 0] < nearest or dist[i, 0] != dist[i, 0]:  # once NaN, nothing compares less: NaN stays
             nearest = dist[i, 0]
     return nearest
+
+
+@njit(cache=True, error_model="numpy")
+def trunk_slots_of_state(
+    state, cols, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block, phi
+):
+    """``trunk_slots`` on the bars' rows of the world's ``state`` (midpoint and unwrapped angle in the columns
+    ``cols`` = ``columns.KERNEL_COLUMNS``): the same values, taking the contiguous state instead of its column
+    views (numba's call takes a strided view several times slower than a contiguous array)."""
+    c_x, c_y, c_angle = cols[0], cols[1], cols[2]
+    n = len(state)
+    pos = np.empty((n, 2))
+    angle = np.empty(n)
+    for i in range(n):
+        pos[i, 0], pos[i, 1], angle[i] = state[i, c_x], state[i, c_y], state[i, c_angle]
+    return trunk_slots(
+        pos, angle, h, keys, order, centres, cell, rho, radius, contact, gain, reach, floor, ids, dist, block, phi
+    )
