@@ -234,7 +234,8 @@ def shares_and_observations(
     degree = np.zeros(n + 1, np.int64)
     # Each edge's relative orientation once, when the slots would take it more often than the edges (a small
     # or complete swarm): sin (theta_j - theta_i) and cos, which both ends read (sin is odd and cos even in
-    # the math library, bit for bit), and the paper's consensus term reads the same cos.
+    # the math library, bit for bit), and the paper's consensus term reads the same cos. Both of the same
+    # argument, so that the compiler makes them one sincos call (cos(theta_j - theta_i) is cos(x) bit for bit).
     per_edge = len(ei) <= n * n_slots
     edge_sin = np.empty(len(ei) if per_edge else 0)
     edge_cos = np.empty(len(ei) if per_edge else 0)
@@ -243,7 +244,7 @@ def shares_and_observations(
         x = theta[ei[k]] - theta[ej[k]]
         if per_edge:
             edge_sin[k] = math.sin(theta[ej[k]] - theta[ei[k]])
-            edge_cos[k] = c = math.cos(x)
+            edge_cos[k] = c = math.cos(theta[ej[k]] - theta[ei[k]])
             consensus = gain * (1.0 - c) if mode == PAPER else _phi(x, gain, mode)
         else:
             consensus = _phi(x, gain, mode)
