@@ -86,11 +86,11 @@ def action_array(actions, agents: list[str], size: int) -> np.ndarray:
         raw = np.asarray(actions)
     except (TypeError, ValueError):
         raw = None
-    expected = f"actions must be a numeric array of shape ({len(agents)}, {size})"
     if isinstance(actions, np.ma.MaskedArray):
-        raise TypeError(f"{expected}, not a masked array: pass actions.filled(value) instead")
+        raise TypeError(f"{_expected(agents, size)}, not a masked array: pass actions.filled(value) instead")
     rows_differ = isinstance(actions, (list, tuple)) and not all(map(_is_real, actions))  # bool rows promote
     if raw is None or raw.dtype.kind not in REAL_KINDS or rows_differ:
+        expected = _expected(agents, size)
         if isinstance(actions, (list, tuple, np.ndarray)) and len(actions) == len(agents):
             for agent, row in zip(agents, actions):  # name the first offending agent (row k is bar_k's)
                 try:
@@ -106,6 +106,11 @@ def action_array(actions, agents: list[str], size: int) -> np.ndarray:
             f"actions have shape {raw.shape}: must be ({len(agents)}, {size}) = (live agents, action size)"
         )
     return raw.astype(float)  # a copy: the episode record must not alias the caller's buffer
+
+
+def _expected(agents: list[str], size: int) -> str:
+    """The start of ``action_array``'s type errors (built only when one is raised)."""
+    return f"actions must be a numeric array of shape ({len(agents)}, {size})"
 
 
 def warn_out_of_bounds(act: np.ndarray, agents: list[str]) -> bool:
