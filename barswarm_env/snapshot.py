@@ -32,7 +32,7 @@ if TYPE_CHECKING:
 BACKEND_ENV_VAR = "BARSWARM_BACKEND"
 
 
-@dataclass
+@dataclass(slots=True)  # built every step: a slotted instance is quicker to make
 class Snapshot:
     theta: np.ndarray  # (N,) wrapped orientations
     edges: np.ndarray  # (E, 2) graph edges i < j
