@@ -32,6 +32,7 @@ def test_bench_step_writes_json(tmp_path):
         assert result["ratios"][key] == pytest.approx(r["step_us"] / r["plain_step_us"])
     for r in result["rows"]:
         assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0 and r["step_array_us"] > 0
+        assert r["advance_floor_us"] > 0  # the floor without its state read (the floor's definition before)
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
         assert r["dict_over_array"] == pytest.approx(r["step_us"] / r["step_array_us"])
     for topology in ("complete", "proximity"):  # the dict API's cost over step_array, plain random rows
