@@ -234,7 +234,8 @@ def shares_and_observations(
     degree = np.zeros(n + 1, np.int64)
     # Each edge's relative orientation once, when the slots would take it more often than the edges (a small
     # or complete swarm): sin (theta_j - theta_i) and cos, which both ends read (sin is odd and cos even in
-    # the math library, bit for bit), and the paper's consensus term reads the same cos.
+    # the math library, bit for bit), and the paper's consensus term reads the same cos. Both of the same
+    # argument, so that the compiler makes them one sincos call (cos(theta_j - theta_i) is cos(x) bit for bit).
     per_edge = len(ei) <= n * n_slots
     edge_sin = np.empty(len(ei) if per_edge else 0)
     edge_cos = np.empty(len(ei) if per_edge else 0)
@@ -243,7 +244,7 @@ def shares_and_observations(
         x = theta[ei[k]] - theta[ej[k]]
         if per_edge:
             edge_sin[k] = math.sin(theta[ej[k]] - theta[ei[k]])
-            edge_cos[k] = c = math.cos(x)
+            edge_cos[k] = c = math.cos(theta[ej[k]] - theta[ei[k]])
             consensus = gain * (1.0 - c) if mode == PAPER else _phi(x, gain, mode)
         else:
             consensus = _phi(x, gain, mode)
@@ -407,6 +408,32 @@ def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
         obs,
     )  # fmt: skip
     return total, widest
+
+
+@njit(cache=True, error_model="numpy")
+def proximity_refresh(state, h, ints, floats, radius, threshold, ei, ej, edges, theta, d, shares, obs):
+    """The proximity graph's step in one call: ``proximity_edges`` into ``ei``, ``ej`` and ``edges``, ``refresh``
+    on the E edges found (their distances into ``d[:E]``), then ``diameter_bounds`` of the bars at the wrapped
+    orientations ``refresh`` wrote (the aggregation record's test, threshold ``threshold``).
+
+    Returns (E, J, widest, bound): ``refresh``'s J and widest, ``diameter_bounds``' 1 / 0 / -1. When the edge
+    buffers (and ``d``) are shorter than the candidates E is minus their count and nothing else is computed
+    (call again with longer buffers), as in ``proximity_edges``; ``d`` at least as long as ``ei``. One call
+    instead of three: numba unboxes
+    every argument of each call.
+    """
+    c_x, c_y = ints[REFRESH_COLUMNS], ints[REFRESH_COLUMNS + 1]
+    if len(d) < len(ei):  # refresh would write past d's end
+        raise ValueError("proximity_refresh: d must be at least as long as the edge buffers")
+    m = proximity_edges(state, ints[REFRESH_COLUMNS : REFRESH_COLUMNS + 6], h, radius, ei, ej, edges)
+    if m < 0:
+        return m, 0.0, 0.0, -1
+    total, widest = refresh(state, h, ei[:m], ej[:m], ints, floats, theta, d[:m], shares, obs)
+    n = len(state)
+    pos = np.empty((n, 2))
+    for i in range(n):
+        pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
+    return m, total, widest, diameter_bounds(pos, theta, h, threshold)
 
 
 @njit(cache=True, error_model="numpy")
