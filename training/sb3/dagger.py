@@ -157,14 +157,15 @@ class Visits:
     by_expert: np.ndarray  # (rows,) bool: the executed action was the expert's
 
 
-def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_rows: int = 0) -> Visits:
+def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_rows: int = 0, barrier=None) -> Visits:
     """``episodes`` rollouts of the ``beta``-mixture of the expert and ``actor`` from seeds ``seed ...``, labelled;
     ``max_rows > 0`` keeps at most that many rows of every episode (``Demonstrations.thin_mask``); a mapping
-    size -> cap (``imitation.episode_rows``) thins the config's size to its cap, other sizes not at all."""
+    size -> cap (``imitation.episode_rows``) thins the config's size to its cap, other sizes not at all; ``barrier``
+    (a ``barrier_loss.BarrierLoss``, active) records each row's barrier conditions at the expert's label."""
     from .imitation import DemoGroup, collect_demonstrations, episode_rows
 
     behaviour = MixedBehaviour(actor, beta)
-    demos = collect_demonstrations(config, episodes, seed, behaviour=behaviour)
+    demos = collect_demonstrations(config, episodes, seed, behaviour=behaviour, barrier=barrier)
     cap = episode_rows(max_rows, config.n_bars)
     keep = demos.thin_mask(cap)
     return Visits(
@@ -175,12 +176,12 @@ def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_row
 
 
 def collect_round(
-    model, configs: list, options: DaggerOptions, round_index: int, seed: int, max_rows: int = 0
+    model, configs: list, options: DaggerOptions, round_index: int, seed: int, max_rows: int = 0, barrier=None
 ) -> list[Visits]:
     """Round ``round_index``'s labelled learner rollouts on every env of ``rollout_configs``, seeds from ``seed``."""
     actor, beta = learner_actor(model), options.beta_at(round_index)
     return [
-        collect_visits(c, actor, beta, options.episodes, seed + g * options.episodes, max_rows)
+        collect_visits(c, actor, beta, options.episodes, seed + g * options.episodes, max_rows, barrier)
         for g, c in enumerate(rollout_configs(configs, options))
     ]
 
@@ -205,7 +206,8 @@ def run_dagger(
     ``configs``: the training envs (one per size); ``first_seed``: the first learner-rollout seed
     (``dagger_seed_base``); ``max_rows``: rows kept per learner episode (0: all; ``Demonstrations.thin``), or a
     mapping size -> cap (``imitation.episode_rows``: the crowded copies share their size's cap);
-    ``bc``: keywords of ``warm_start_groups`` (epochs, value epochs, seed).
+    ``bc``: keywords of ``warm_start_groups`` (epochs, value epochs, seed, near, barrier: the learner's visits
+    record the barrier conditions when ``barrier`` is active).
     Returns (``DaggerReport``, the aggregate: a list of ``DemoGroup``, round 0's first).
     """
     from .imitation import warm_start_groups
@@ -218,7 +220,7 @@ def run_dagger(
     for k in range(1, options.rounds + 1):
         t0, c0 = time.perf_counter(), time.process_time()
         round_seed = first_seed + (k - 1) * per_round
-        visits = collect_round(model, configs, options, k, round_seed, max_rows)
+        visits = collect_round(model, configs, options, k, round_seed, max_rows, bc.get("barrier"))
         t1, c1 = time.perf_counter(), time.process_time()
         aggregate += [v.group for v in visits]
         fit = warm_start_groups(model, aggregate, **bc)

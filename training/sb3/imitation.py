@@ -26,6 +26,7 @@ import numpy as np
 from barswarm_env import barswarm_v0
 from baselines.policies import make_policy
 
+from .barrier_loss import BarrierLoss, barrier_penalty, barrier_rows, check_embodiment
 from .mixed_sizes import pad_slots
 from .near_contact import NearContactWeight, min_clearance
 
@@ -42,6 +43,10 @@ class Demonstrations:
     #: (S,) float32: each row's smallest clearance to a present neighbour (``near_contact.min_clearance``; None:
     #: not recorded), for ``NearContactWeight``
     min_clearance: np.ndarray | None = None
+    #: (S, M, 3) and (S, M) float32: each row's M barrier conditions g . a >= b nearest to binding at its label
+    #: (``barrier_loss.barrier_rows``; None: not recorded), for ``BarrierLoss``
+    barrier_g: np.ndarray | None = None
+    barrier_b: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.obs)
@@ -54,9 +59,9 @@ class Demonstrations:
         return self._subset(self.episode < cut, self.seeds[:cut]), self._subset(self.episode >= cut, self.seeds[cut:])
 
     def _subset(self, mask: np.ndarray, seeds: list[int]) -> Demonstrations:
-        clearance = None if self.min_clearance is None else self.min_clearance[mask]
+        clearance, g, b = (None if x is None else x[mask] for x in (self.min_clearance, self.barrier_g, self.barrier_b))
         return Demonstrations(
-            self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds, clearance
+            self.obs[mask], self.actions[mask], self.rewards[mask], self.episode[mask], seeds, clearance, g, b
         )
 
     def thin_mask(self, max_rows: int) -> np.ndarray:
@@ -97,8 +102,13 @@ def dart_behaviour(noise: float):
     return executed
 
 
-def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0, behaviour=None) -> Demonstrations:
+def collect_demonstrations(
+    config, episodes: int, seed: int, noise: float = 0.0, behaviour=None, barrier: BarrierLoss | None = None
+) -> Demonstrations:
     """Expert-labelled rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``.
+
+    ``barrier`` (active: weight > 0) also records every row's barrier conditions at its label
+    (``barrier_loss.barrier_rows``, the env's own ``SafetyFilter``, all bars of a step at once).
 
     ``behaviour(obs, labels, rng) -> executed`` chooses the executed actions from the stacked
     observations (agents, obs size), the expert's labels and the rollout's generator; default:
@@ -109,7 +119,13 @@ def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0,
     expert = make_policy("expert", env)  # the scenario's expert (the orchard expert on an orchard)
     agents = list(env.possible_agents)
     rng = np.random.default_rng(seed)
-    obs_rows, act_rows, rew_rows, ep_rows = [], [], [], []
+    record_barrier = barrier is not None and barrier.active
+    if record_barrier:
+        from baselines.safety.filter import SafetyFilter
+
+        check_embodiment(config)
+        safety_filter = SafetyFilter(env)
+    obs_rows, act_rows, rew_rows, ep_rows, g_rows, b_rows = [], [], [], [], [], []
     for e in range(episodes):
         obs, _ = env.reset(seed=seed + e)
         while env.agents:
@@ -122,6 +138,10 @@ def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0,
             act_rows.append(label)
             rew_rows.append([rewards[a] for a in agents])
             ep_rows.append(np.full(len(agents), e))
+            if record_barrier:
+                g, b = barrier_rows(safety_filter, stacked, label, barrier.constraints)
+                g_rows.append(g)
+                b_rows.append(b)
     layout = env.unwrapped.obs_layout
     env.close()
     obs = np.concatenate(obs_rows).astype(np.float32)
@@ -132,6 +152,8 @@ def collect_demonstrations(config, episodes: int, seed: int, noise: float = 0.0,
         np.concatenate(ep_rows),
         [seed + e for e in range(episodes)],
         min_clearance(obs, layout, config.contact_radius),
+        np.concatenate(g_rows) if record_barrier else None,
+        np.concatenate(b_rows) if record_barrier else None,
     )
 
 
@@ -147,6 +169,9 @@ class BCReport:
     train_loss_after: float
     value_loss_before: float | None = None
     value_loss_after: float | None = None
+    #: with the barrier loss: its mean per validation row (``barrier_loss.barrier_penalty``, without the weight)
+    val_barrier_before: float | None = None
+    val_barrier_after: float | None = None
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -175,6 +200,17 @@ def action_mse(policy, obs: np.ndarray, actions: np.ndarray, batch_size: int = 8
     return total / max(n, 1)
 
 
+def barrier_mean(policy, obs: np.ndarray, g: np.ndarray, b: np.ndarray, margin: float, batch_size: int = 8192):
+    """Mean over rows of ``barrier_loss.barrier_penalty`` of the policy's deterministic action on (normalised) obs."""
+    torch = _torch()
+    total, n = 0.0, len(obs)
+    with torch.no_grad():
+        for k in range(0, n, batch_size):
+            o, g_k, b_k = (torch.as_tensor(x[k : k + batch_size], device=policy.device) for x in (obs, g, b))
+            total += float(barrier_penalty(_deterministic_action(policy, o), g_k, b_k, margin).sum())
+    return total / max(n, 1)
+
+
 def behaviour_clone(
     policy,
     train_obs: np.ndarray,
@@ -186,11 +222,16 @@ def behaviour_clone(
     learning_rate: float = 1e-3,
     seed: int = 0,
     train_weights: np.ndarray | None = None,
+    barrier: BarrierLoss | None = None,
+    train_barrier: tuple | None = None,
+    val_barrier: tuple | None = None,
 ) -> BCReport:
     """Fit the policy's deterministic action to the expert's by MSE (Adam); report validation MSE.
 
     ``train_weights`` (rows,): each training row's weight in the loss, per minibatch sum(w e) / sum(w) with e the
-    row's MSE (``near_contact.NearContactWeight``); None: the plain mean. The reported losses are unweighted."""
+    row's MSE (``near_contact.NearContactWeight``); None: the plain mean. The reported losses are unweighted.
+    ``barrier`` (active: weight > 0) adds ``barrier.weight`` times the minibatch mean of ``barrier_penalty`` on
+    ``train_barrier`` = (g, b) of the training rows; ``val_barrier`` = (g, b) of the validation rows is reported."""
     torch = _torch()
     gen = torch.Generator().manual_seed(seed)
     params = list(policy.actor.parameters()) if hasattr(policy, "actor") else list(policy.parameters())
@@ -198,14 +239,21 @@ def behaviour_clone(
     obs_t = torch.as_tensor(train_obs, device=policy.device)
     act_t = torch.as_tensor(train_actions, device=policy.device)
     w_t = None if train_weights is None else torch.as_tensor(train_weights, dtype=torch.float32, device=policy.device)
+    hinge = barrier is not None and barrier.active
+    if hinge:
+        g_t, b_t = (torch.as_tensor(x, dtype=torch.float32, device=policy.device) for x in train_barrier)
+        barrier_before = barrier_mean(policy, val_obs, *val_barrier, barrier.margin)
     before = action_mse(policy, val_obs, val_actions)
     policy.set_training_mode(True)
     for _ in range(epochs):
         order = torch.randperm(len(obs_t), generator=gen)
         for k in range(0, len(order), batch_size):
             idx = order[k : k + batch_size]
-            err = ((_deterministic_action(policy, obs_t[idx]) - act_t[idx]) ** 2).mean(dim=1)
+            action = _deterministic_action(policy, obs_t[idx])
+            err = ((action - act_t[idx]) ** 2).mean(dim=1)
             loss = err.mean() if w_t is None else (w_t[idx] * err).sum() / w_t[idx].sum()
+            if hinge:
+                loss = loss + barrier.weight * barrier_penalty(action, g_t[idx], b_t[idx], barrier.margin).mean()
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -217,7 +265,14 @@ def behaviour_clone(
         val_loss_before=before,
         val_loss_after=action_mse(policy, val_obs, val_actions),
         train_loss_after=action_mse(policy, train_obs, train_actions),
+        val_barrier_before=barrier_before if hinge else None,
+        val_barrier_after=barrier_mean(policy, val_obs, *val_barrier, barrier.margin) if hinge else None,
     )
+
+
+def stacked_conditions(demos: list[Demonstrations]) -> tuple[np.ndarray, np.ndarray]:
+    """(g, b) of every row of ``demos`` in order (their recorded barrier conditions)."""
+    return np.concatenate([d.barrier_g for d in demos]), np.concatenate([d.barrier_b for d in demos])
 
 
 def discounted_returns(rewards: np.ndarray, n_agents: int, steps: int, gamma: float) -> np.ndarray:
@@ -283,18 +338,18 @@ class DemoGroup:
 
 
 def collect_sized_demonstrations(
-    configs, episodes: int, seed: int, noise: float = 0.0, max_rows: int = 0
+    configs, episodes: int, seed: int, noise: float = 0.0, max_rows: int = 0, barrier: BarrierLoss | None = None
 ) -> list[DemoGroup]:
     """One ``DemoGroup`` per config (e.g. one per swarm size): ``episodes`` each, seeds consecutive over all.
 
     ``max_rows > 0`` keeps at most that many (step, agent) rows of every episode (``Demonstrations.thin``): a
     100-bar episode has 100 times an episode's steps in rows, most of them alike. A mapping size -> cap thins
-    only the sizes it names, each to its own cap (``episode_rows``).
+    only the sizes it names, each to its own cap (``episode_rows``). ``barrier``: ``collect_demonstrations``'.
     """
     return [
         DemoGroup(demos.thin(episode_rows(max_rows, c.n_bars)), c.n_bars, c.max_cycles)
         for g, c in enumerate(configs)
-        for demos in [collect_demonstrations(c, episodes, seed + g * episodes, noise)]
+        for demos in [collect_demonstrations(c, episodes, seed + g * episodes, noise, barrier=barrier)]
     ]
 
 
@@ -313,11 +368,13 @@ def warm_start_groups(
     value_epochs: int = 5,
     seed: int = 0,
     near: NearContactWeight | None = None,
+    barrier: BarrierLoss | None = None,
 ) -> BCReport:
     """Behaviour-clone ``model``'s policy on every group's demonstrations (and a PPO critic on their returns).
 
     ``near`` (active: weight != 1) weights the rows near contact in the loss (``near_contact``); the
-    demonstrations must have recorded their ``min_clearance``.
+    demonstrations must have recorded their ``min_clearance``. ``barrier`` (active: weight > 0) adds the
+    barrier-condition loss (``barrier_loss``); the demonstrations must have recorded their conditions.
 
     If the model's env is a ``VecNormalize``, its observation (and reward) statistics are
     first set from the demonstrations so that BC and RL see identically normalised inputs.
@@ -335,6 +392,12 @@ def warm_start_groups(
         near.check()
         if any(g.demos.min_clearance is None for g in groups):
             raise ValueError(f"near={near!r} is invalid with demonstrations that recorded no min_clearance")
+    if barrier is not None:
+        barrier.check()
+    hinge = barrier is not None and barrier.active
+    if hinge:
+        if any(g.demos.barrier_g is None for g in groups):
+            raise ValueError(f"barrier={barrier!r} is invalid with demonstrations that recorded no barrier conditions")
     normalizer = model.get_vec_normalize_env()
     width = max(g.demos.obs.shape[-1] for g in groups)
     splits = [g.demos.split(val_fraction) for g in groups]
@@ -357,6 +420,9 @@ def warm_start_groups(
         learning_rate=learning_rate,
         seed=seed,
         train_weights=np.concatenate([near.row_weights(t.min_clearance) for t, _ in splits]) if weighted else None,
+        barrier=barrier if hinge else None,
+        train_barrier=stacked_conditions([t for t, _ in splits]) if hinge else None,
+        val_barrier=stacked_conditions([v for _, v in splits]) if hinge else None,
     )
     if value_epochs > 0 and hasattr(model.policy, "value_net"):
         scale_rewards = normalizer is not None and normalizer.norm_reward

@@ -15,6 +15,7 @@ from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
 from ..core.seeds import TRAIN_SEED_BLOCK
 from ..core.shield import ShieldTraining, penalty_arg, penalty_kind_arg, setting_arg, shield_training
+from .barrier_loss import BarrierLoss
 from .dagger import DaggerOptions, check_seed_span
 from .near_contact import NearContactWeight
 from .policy import POLICY_KINDS
@@ -110,6 +111,14 @@ class TrainArgs:
     )
     bc_near_clearance: float = arg(
         NearContactWeight.clearance, "clearance [m] below which a row is near contact (--bc-near-weight)"
+    )
+    bc_barrier_weight: float = arg(
+        BarrierLoss.weight,
+        "weight of the barrier-condition loss of the warm start and DAgger fits (training.sb3.barrier_loss): a hinge "
+        "on the safety filter's conditions at the expert's label, rigid bars only; 0: off",
+    )
+    bc_barrier_margin: float = arg(
+        BarrierLoss.margin, "extra margin [m] on every barrier condition of --bc-barrier-weight (0: the filter's own)"
     )
     # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
@@ -278,6 +287,7 @@ def validate(args: TrainArgs):
         raise TrainError(f"--eval-seed must stay below {TRAIN_SEED_BLOCK // 2} (training seeds start above)")
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
     check_set_env(args, config)
+    check_barrier_loss(args, config)
     return config
 
 
@@ -413,6 +423,30 @@ def dagger_options(args: TrainArgs) -> DaggerOptions:
 
 def near_contact_weight(args: TrainArgs) -> NearContactWeight:
     return NearContactWeight(args.bc_near_weight, args.bc_near_clearance)
+
+
+def barrier_loss(args: TrainArgs) -> BarrierLoss:
+    return BarrierLoss(args.bc_barrier_weight, args.bc_barrier_margin)
+
+
+def check_barrier_loss(args: TrainArgs, config) -> None:
+    """The --bc-barrier-* options (``BarrierLoss.check``): they need the warm start and the rigid bars."""
+    loss = barrier_loss(args)
+    try:
+        loss.check()
+    except (TypeError, ValueError) as exc:
+        raise TrainError(f"--bc-barrier-{exc}") from None
+    if loss.margin and not loss.active:
+        raise TrainError(f"--bc-barrier-margin={loss.margin} needs --bc-barrier-weight > 0")
+    if not loss.active:
+        return
+    if not args.bc_warmstart:
+        raise TrainError(f"--bc-barrier-weight={loss.weight} needs --bc-warmstart (it adds to the imitation loss)")
+    if config.embodiment != "bar":
+        raise TrainError(
+            f"--bc-barrier-weight={loss.weight} is invalid with embodiment={config.embodiment!r}: it needs the rigid "
+            "bars (embodiment=bar), whose action is the safety filter's twist"
+        )
 
 
 def row_budget(args: TrainArgs):

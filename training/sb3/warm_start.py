@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..core.run_dir import write_json
 from ..core.seeds import demo_seed_base
-from .train_args import TrainArgs, near_contact_weight, row_budget
+from .train_args import TrainArgs, barrier_loss, near_contact_weight, row_budget
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
@@ -28,7 +28,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
     t0, c0 = time.perf_counter(), time.process_time()
     configs = demonstration_configs(args, config)
     groups = collect_sized_demonstrations(
-        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, row_budget(args)
+        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, row_budget(args), barrier_loss(args)
     )
     record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
     report = warm_start_groups(
@@ -38,6 +38,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
         near=near_contact_weight(args),
+        barrier=barrier_loss(args),
     )
     sizes = [c.n_bars for c in configs]
     bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
@@ -70,6 +71,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
         near=near_contact_weight(args),
+        barrier=barrier_loss(args),
     )
     dagger = {
         **report.as_dict(),
