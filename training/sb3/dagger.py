@@ -235,6 +235,9 @@ def run_dagger(
             "expert_share": float(executed.mean()),
             **{key: getattr(fit, key) for key in ("val_samples", "val_loss_before", "val_loss_after",
                                                   "train_loss_after")},
+            # with the barrier loss: its mean per validation row before and after the re-fit (without the weight)
+            **({key: getattr(fit, key) for key in ("val_barrier_before", "val_barrier_after")}
+               if fit.val_barrier_before is not None else {}),
             "seconds": round(t2 - t0, 1),
             # where the round's time went: learner rollouts with the expert's labels, then the re-fit (wall and CPU)
             "rollout_seconds": round(t1 - t0, 1),
