@@ -13,6 +13,9 @@ keep). ``behaviour_clone`` then adds
 
 to its MSE, a the policy's deterministic action clipped to the action box (what the env executes):
 each condition's violation in action units, squared, with an optional extra ``margin`` (m) on b.
+With ``relative`` each stored b is first lowered to g . label where the label itself breaks the condition
+(the expert's own action sits inside the filter's margin in about a fifth of the crowded rows): the policy
+is then asked to be no less safe than the expert per condition, not to be safer than it.
 
 Rigid bars only: the unicycles' action is not the twist (``bodies.UnicycleBody``'s map is not
 linear), so the option is refused for them. ``training.train --bc-barrier-weight W
@@ -43,6 +46,8 @@ class BarrierLoss:
     margin: float = 0.0
     #: Conditions stored per row, nearest to binding at the label first (the filter's QP size).
     constraints: int = ShieldSettings.qp_constraints
+    #: Lower each condition's b to g . label where the label breaks it (no less safe than the expert).
+    relative: bool = False
 
     @property
     def active(self) -> bool:
@@ -59,6 +64,8 @@ class BarrierLoss:
                 raise TypeError(f"{name}={value!r} is invalid: must be a number {allowed}")
             if not (math.isfinite(value) and ok(value)):
                 raise ValueError(f"{name}={value!r} is invalid: must be {allowed}")
+        if not isinstance(self.relative, bool):
+            raise TypeError(f"relative={self.relative!r} is invalid: must be a bool")
         value = self.constraints
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"constraints={value!r} is invalid: must be an int >= 1")
@@ -73,10 +80,11 @@ def check_embodiment(config) -> None:
         )
 
 
-def barrier_rows(safety_filter, obs: np.ndarray, labels: np.ndarray, constraints: int):
+def barrier_rows(safety_filter, obs: np.ndarray, labels: np.ndarray, constraints: int, relative: bool = False):
     """``(g [N, M, 3], b [N, M])`` float32: per bar, the M = ``constraints`` conditions g . x >= b of
     ``safety_filter`` (its env's ``SafetyFilter``) nearest to binding at ``labels`` (the lag evaluated there),
-    padded with g = 0, b = 0. ``obs`` [N, obs size] and ``labels`` [N, 3] are every bar of one step, in order."""
+    padded with g = 0, b = 0. ``obs`` [N, obs size] and ``labels`` [N, 3] are every bar of one step, in order.
+    ``relative``: each b lowered to g . label where the label breaks the condition (``BarrierLoss.relative``)."""
     f = safety_filter
     check_embodiment(f.config)
     obs = np.asarray(obs, dtype=float)
@@ -91,6 +99,8 @@ def barrier_rows(safety_filter, obs: np.ndarray, labels: np.ndarray, constraints
     order = np.argsort(distance, axis=1, kind="stable")[:, :constraints]
     g_m = np.take_along_axis(g, order[..., None], 1)
     b_m = np.take_along_axis(b, order, 1)
+    if relative:
+        b_m = np.minimum(b_m, np.einsum("nmc,nc->nm", g_m, x))  # never above what the label itself gives
     keep = np.take_along_axis(norm, order, 1) > 0
     out_g = np.zeros((len(obs), constraints, 3), dtype=np.float32)
     out_b = np.zeros((len(obs), constraints), dtype=np.float32)

@@ -139,7 +139,7 @@ def collect_demonstrations(
             rew_rows.append([rewards[a] for a in agents])
             ep_rows.append(np.full(len(agents), e))
             if record_barrier:
-                g, b = barrier_rows(safety_filter, stacked, label, barrier.constraints)
+                g, b = barrier_rows(safety_filter, stacked, label, barrier.constraints, barrier.relative)
                 g_rows.append(g)
                 b_rows.append(b)
     layout = env.unwrapped.obs_layout

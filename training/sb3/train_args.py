@@ -120,6 +120,11 @@ class TrainArgs:
     bc_barrier_margin: float = arg(
         BarrierLoss.margin, "extra margin [m] on every barrier condition of --bc-barrier-weight (0: the filter's own)"
     )
+    bc_barrier_relative: bool = arg(
+        BarrierLoss.relative,
+        "--bc-barrier-weight: lower each condition to the expert's label where the label breaks it (ask the policy "
+        "to be no less safe than the expert, not safer)",
+    )
     # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
         DaggerOptions.rounds,
@@ -426,7 +431,7 @@ def near_contact_weight(args: TrainArgs) -> NearContactWeight:
 
 
 def barrier_loss(args: TrainArgs) -> BarrierLoss:
-    return BarrierLoss(args.bc_barrier_weight, args.bc_barrier_margin)
+    return BarrierLoss(args.bc_barrier_weight, args.bc_barrier_margin, relative=args.bc_barrier_relative)
 
 
 def check_barrier_loss(args: TrainArgs, config) -> None:
@@ -438,6 +443,8 @@ def check_barrier_loss(args: TrainArgs, config) -> None:
         raise TrainError(f"--bc-barrier-{exc}") from None
     if loss.margin and not loss.active:
         raise TrainError(f"--bc-barrier-margin={loss.margin} needs --bc-barrier-weight > 0")
+    if loss.relative and not loss.active:
+        raise TrainError("--bc-barrier-relative needs --bc-barrier-weight > 0")
     if not loss.active:
         return
     if not args.bc_warmstart:

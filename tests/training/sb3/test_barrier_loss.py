@@ -73,6 +73,22 @@ def test_a_proposal_the_filter_keeps_meets_every_stored_condition_and_one_it_cha
     assert kept > 0 and changed > 0  # both kinds of rows were checked
 
 
+def test_relative_conditions_are_lowered_to_the_label_where_it_breaks_them():
+    f, steps = crowded_steps()
+    lowered = 0
+    for obs, proposal in steps:
+        g, b = barrier_rows(f, obs, proposal, 6)
+        g_rel, b_rel = barrier_rows(f, obs, proposal, 6, relative=True)
+        np.testing.assert_array_equal(g_rel, g)  # the same conditions, nearest to binding at the label
+        at_label = np.einsum("nmc,nc->nm", g.astype(float), proposal)
+        np.testing.assert_allclose(b_rel, np.minimum(b, at_label), rtol=1e-6, atol=1e-7)
+        assert not np.any(violated(g_rel.astype(float), b_rel.astype(float), proposal))  # the label meets them all
+        lowered += int(np.sum(b_rel < b))
+    assert lowered > 0  # some labels broke a condition
+    with pytest.raises(TypeError, match="relative=1 is invalid"):
+        BarrierLoss(weight=1.0, relative=1).check()
+
+
 def test_the_stored_conditions_are_the_filters_nearest_to_binding_padded_with_zeros():
     f, steps = crowded_steps(n_steps=2)
     obs, proposal = steps[-1]
@@ -178,6 +194,7 @@ def test_the_barrier_weight_changes_the_fit_towards_the_conditions():
         ([*SIZED, "--bc-barrier-weight", "-1"], "--bc-barrier-weight=-1.0 is invalid: must be >= 0 (0: off)"),
         ([*SIZED, "--bc-barrier-weight", "1", "--bc-barrier-margin", "-0.1"], "--bc-barrier-margin=-0.1 is invalid"),
         ([*SIZED, "--bc-barrier-margin", "0.01"], "--bc-barrier-margin=0.01 needs --bc-barrier-weight > 0"),
+        ([*SIZED, "--bc-barrier-relative"], "--bc-barrier-relative needs --bc-barrier-weight > 0"),
         (["--bc-barrier-weight", "3"], "--bc-barrier-weight=3.0 needs --bc-warmstart"),
         (
             ["--bc-warmstart", "2", "--bc-barrier-weight", "3", "--env", "embodiment=unicycle"],
