@@ -40,6 +40,19 @@ HISTORY_NAME = "eval_history.csv"
 HISTORY_FIELDS = ("timesteps", "wall_time_s", *SUMMARY, "aggregated_fraction")
 
 
+class StopOnSigint(BaseCallback):
+    """Raise ``KeyboardInterrupt`` at the first environment step after a SIGINT that ``request`` noted
+    (``training.core.sigint.SigintRequest``): the run stops between two steps, never inside a finaliser."""
+
+    def __init__(self, request):
+        super().__init__()
+        self.request = request
+
+    def _on_step(self) -> bool:
+        self.request.raise_if_requested()
+        return True
+
+
 class ModelPolicy:
     """The model being trained as a deterministic barswarm policy (with the live VecNormalize stats)."""
 

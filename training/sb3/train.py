@@ -48,6 +48,7 @@ from ..core import run_plan
 from ..core.run_dir import CONFIG_NAME, clear_run, write_json
 from ..core.run_plan import Plan
 from ..core.seeds import train_seed_base
+from ..core.sigint import SigintRequest
 from ..core.versions import package_versions
 from .checkpoints import (
     latest_checkpoint,
@@ -269,10 +270,11 @@ def reserve_rollout_seeds(seg: Segment, args: TrainArgs, config) -> None:
     seg.record["training_seeds"]["rollouts"].append(seg.rollout_range)
 
 
-def make_callbacks(args: TrainArgs, config, out: Path, venv):
+def make_callbacks(args: TrainArgs, config, out: Path, venv, sigint: SigintRequest | None = None):
+    """The run's callbacks; with ``sigint``, the first one stops the run at the step after a noted Ctrl-C."""
     from stable_baselines3.common.callbacks import CallbackList
 
-    from .callbacks import StatsCheckpointCallback, SwarmEvalCallback
+    from .callbacks import StatsCheckpointCallback, StopOnSigint, SwarmEvalCallback
 
     checkpoints = StatsCheckpointCallback(
         save_freq=max(1, args.checkpoint_freq // venv.num_envs),
@@ -285,6 +287,8 @@ def make_callbacks(args: TrainArgs, config, out: Path, venv):
         from .callbacks import ShieldStatsCallback
 
         callbacks.append(ShieldStatsCallback())
+    if sigint is not None:
+        callbacks.insert(0, StopOnSigint(sigint))
     return CallbackList(callbacks)
 
 
@@ -310,13 +314,14 @@ def learn(seg: Segment, args: TrainArgs, config, out: Path) -> float:
     if seg.remaining <= 0:
         return 0.0
     try:
-        seg.model.learn(
-            total_timesteps=seg.remaining,
-            callback=make_callbacks(args, config, out, seg.venv),
-            progress_bar=args.progress_bar,
-            tb_log_name=args.algo,
-            reset_num_timesteps=not seg.resumed,
-        )
+        with SigintRequest() as sigint:  # Ctrl-C noted, raised at the next step (StopOnSigint): never lost
+            seg.model.learn(
+                total_timesteps=seg.remaining,
+                callback=make_callbacks(args, config, out, seg.venv, sigint),
+                progress_bar=args.progress_bar,
+                tb_log_name=args.algo,
+                reset_num_timesteps=not seg.resumed,
+            )
     except KeyboardInterrupt:  # SIGINT / Ctrl-C: leave a checkpoint that --resume continues
         path = save_interrupt_checkpoint(seg.model, out, args.normalize)
         write_json(out / CONFIG_NAME, end_segment(seg, time.perf_counter() - t0, "interrupted"))

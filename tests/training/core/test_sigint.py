@@ -1,14 +1,16 @@
-"""``training.core.sigint.sigint_deferred``: a SIGINT during a checkpoint write is raised after it, not inside.
+"""``training.core.sigint``: a SIGINT during a checkpoint write is raised after it, not inside (``sigint_deferred``);
+while a run trains it is noted and raised at the trainer's next step, never lost (``SigintRequest``).
 
 Each test sets the SIGINT handler it starts from (the process running the tests may have been
 started with SIGINT ignored, as background jobs of a non-interactive shell are) and restores it.
 """
 
 import signal
+import sys
 
 import pytest
 
-from training.core.sigint import sigint_deferred
+from training.core.sigint import SigintRequest, sigint_deferred
 
 
 @pytest.fixture
@@ -55,3 +57,70 @@ def test_an_ignored_sigint_stays_ignored(sigint_handler):
         assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
         signal.raise_signal(signal.SIGINT)  # ignored: nothing is noted, nothing raised
     assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+# ``SigintRequest``: while a run trains, Ctrl-C is noted and acted on at the trainer's next step.
+
+
+def test_the_first_sigint_is_noted_and_raised_where_the_trainer_asks(sigint_handler):
+    with SigintRequest() as request:
+        signal.raise_signal(signal.SIGINT)  # noted: nothing raised here
+        assert request.requested
+        with pytest.raises(KeyboardInterrupt):
+            request.raise_if_requested()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # the handler is back
+
+
+def test_a_second_sigint_aborts_at_once(sigint_handler):
+    with SigintRequest():
+        signal.raise_signal(signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):
+            signal.raise_signal(signal.SIGINT)
+
+
+class _SignalsWhenCollected:
+    """An object whose finaliser receives SIGINT: the handler then runs inside ``__del__``."""
+
+    def __del__(self):
+        signal.raise_signal(signal.SIGINT)
+
+
+def test_a_sigint_whose_handler_runs_in_a_finaliser_is_lost_by_python_and_kept_by_the_request(
+    sigint_handler, monkeypatch
+):
+    lost = []
+    monkeypatch.setattr(sys, "unraisablehook", lambda info: lost.append(info.exc_type))
+    _SignalsWhenCollected()  # collected at once: Python's KeyboardInterrupt is raised in __del__ and ignored
+    assert lost == [KeyboardInterrupt]  # the loss the request exists for (nothing reached this frame)
+    with SigintRequest() as request:
+        _SignalsWhenCollected()
+        assert request.requested  # noted, to be raised at the trainer's next step
+    assert lost == [KeyboardInterrupt]
+
+
+def test_a_signal_held_back_by_a_write_inside_the_request_is_noted_not_raised(sigint_handler):
+    with SigintRequest() as request:
+        with sigint_deferred():
+            signal.raise_signal(signal.SIGINT)
+            assert not request.requested  # held back during the write
+        assert request.requested  # passed on at the write's end, raised at the next step
+
+
+@pytest.mark.parametrize("sigint_handler", [signal.SIG_IGN], indirect=True)
+def test_the_request_leaves_an_ignored_sigint_ignored(sigint_handler):
+    with SigintRequest() as request:
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+        signal.raise_signal(signal.SIGINT)
+    assert not request.requested and signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+
+def test_stop_on_sigint_raises_at_the_step_after_the_signal(sigint_handler):
+    pytest.importorskip("stable_baselines3")
+    from training.sb3.callbacks import StopOnSigint
+
+    with SigintRequest() as request:
+        callback = StopOnSigint(request)
+        assert callback._on_step() is True  # no signal: training goes on
+        signal.raise_signal(signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt):
+            callback._on_step()
