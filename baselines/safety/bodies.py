@@ -28,6 +28,9 @@ from .barrier import Actuator
 class BarBody:
     """The bar embodiment: the action is the normalised twist."""
 
+    #: The action is the twist itself (a loss on the filter's conditions can read the policy's action as x).
+    action_is_twist = True
+
     def __init__(self, cfg, layout):
         h = cfg.half_lengths
         self.scale = np.tile((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate), (cfg.n_bars, 1))
@@ -43,6 +46,9 @@ class BarBody:
 
 class UnicycleBody:
     """Two robots per bar: their commands <-> the carried bar's twist."""
+
+    #: The robots' commands map to the twist non-linearly.
+    action_is_twist = False
 
     def __init__(self, cfg, layout):
         from baselines.swarm_law import ExpertSettings
@@ -88,6 +94,12 @@ class UnicycleBody:
 
 
 BODIES = {"bar": BarBody, "unicycle": UnicycleBody}
+
+
+def action_is_twist(embodiment: str) -> bool:
+    """Whether the filter's body for ``embodiment`` takes the normalised twist itself as its action."""
+    body = BODIES.get(embodiment)
+    return body is not None and body.action_is_twist
 
 
 def body_for(cfg, layout):

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from baselines.safety.barrier import linear_constraints
+from baselines.safety.bodies import action_is_twist
 from baselines.safety.settings import ShieldSettings
 
 #: |g|^2 at or below this marks a padded (or empty) condition, left out of the loss.
@@ -73,7 +74,7 @@ class BarrierLoss:
 
 def check_embodiment(config) -> None:
     """ValueError unless ``config`` is the rigid-bar embodiment (the only one whose action is the filter's twist)."""
-    if config.embodiment != "bar":
+    if not action_is_twist(config.embodiment):
         raise ValueError(
             f"embodiment={config.embodiment!r} is invalid with the barrier loss: it needs embodiment='bar' "
             "(the unicycles' robot commands map to the bar's twist non-linearly)"

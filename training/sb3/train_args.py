@@ -15,7 +15,7 @@ from ..core import run_plan
 from ..core.args_cli import arg, dataclass_parser, parse_given
 from ..core.seeds import TRAIN_SEED_BLOCK
 from ..core.shield import ShieldTraining, penalty_arg, penalty_kind_arg, setting_arg, shield_training
-from .barrier_loss import BarrierLoss
+from .barrier_loss import BarrierLoss, action_is_twist
 from .dagger import DaggerOptions, check_seed_span
 from .near_contact import NearContactWeight
 from .policy import POLICY_KINDS
@@ -449,7 +449,7 @@ def check_barrier_loss(args: TrainArgs, config) -> None:
         return
     if not args.bc_warmstart:
         raise TrainError(f"--bc-barrier-weight={loss.weight} needs --bc-warmstart (it adds to the imitation loss)")
-    if config.embodiment != "bar":
+    if not action_is_twist(config.embodiment):
         raise TrainError(
             f"--bc-barrier-weight={loss.weight} is invalid with embodiment={config.embodiment!r}: it needs the rigid "
             "bars (embodiment=bar), whose action is the safety filter's twist"
