@@ -45,6 +45,23 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
     Keys, types and shapes are checked here; finiteness and clipping are left to the
     backend's ``commands`` (which calls ``raise_not_finite`` on failure).
     """
+    if type(actions) is dict and len(actions) == len(agents) and agents:  # the usual dict: one lookup per agent
+        try:
+            values = [actions[a] for a in agents]
+        except KeyError:
+            values = None
+        if values is not None and _plain_real(values):  # plain real arrays: the stack keeps a real dtype
+            try:
+                raw = np.asarray(values)
+            except ValueError:  # ragged: the checked path below names the agent
+                raw = None
+            if raw is not None and raw.shape == (len(agents), size):
+                return raw.astype(float)
+    return _stack_checked(actions, agents, size)
+
+
+def _stack_checked(actions, agents: list[str], size: int) -> np.ndarray:
+    """``stack_actions`` for any input: raises the error naming the offending key or agent, else stacks."""
     if not agents:
         raise ValueError("step() called after the episode ended (no live agents): call reset() first")
     if not isinstance(actions, dict):
@@ -160,9 +177,14 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
 
 def _all_real(values) -> bool:
     """True if every value passes ``_is_real``; plain arrays (the usual case) are checked inline."""
+    return _plain_real(values) or all(map(_is_real, values))
+
+
+def _plain_real(values) -> bool:
+    """True if every value is a plain ``np.ndarray`` (not a subclass: never masked) of a real-number dtype."""
     for value in values:
         if type(value) is not _NDARRAY or value.dtype.kind not in REAL_KINDS:
-            return all(map(_is_real, values))
+            return False
     return True
 
 

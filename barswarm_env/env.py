@@ -219,6 +219,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             )
         self._no_contacts = np.zeros(cfg.n_bars, dtype=np.int64)
         self._no_contacts_list = self._no_contacts.tolist()
+        self._n_bars = cfg.n_bars
+        self._all_false = dict.fromkeys(self.possible_agents, False)  # the step's tables when nothing ends
         self._swarm = SwarmRecord(cfg.n_bars)
         self._view = SwarmView(cfg, self._swarm)
         # ---- imperfect sensing and actuation: None when perfect (the default), so nothing is drawn
@@ -297,40 +299,53 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
 
     def step(self, actions):
         self._require_reset("step()")
-        agents, failed = self.agents, self._swarm.failed
-        if agents and len(agents) < self.config.n_bars and isinstance(actions, dict):
+        agents = self.agents
+        if len(agents) < self._n_bars:  # failed bars (or the episode's end): only the live ones act
+            return self._step_live(actions, agents)
+        act = stack_actions(actions, agents, self._action_size)
+        if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
+            self._clip_warned = warn_out_of_bounds(act, agents)
+        obs, reward, new_contacts, truncated = self._advance(act)
+        record = self._swarm
+        # every bar acted: the tables are keyed by possible_agents, copies of the all-False one where they can be
+        truncations = dict.fromkeys(agents, True) if truncated else self._all_false.copy()
+        if self._failures is not None and self._newly_failed.any():  # bars fail only with the failure model on
+            terminations = dict(zip(agents, self._newly_failed.tolist()))
+        else:
+            terminations = self._all_false.copy()
+        if record.contact_events or record.static_events:
+            statics = record.new_static_contacts.tolist() if record.static_events else self._no_contacts_list
+            infos = {
+                a: {"new_contacts": c, "new_static_contacts": s}
+                for a, c, s in zip(agents, new_contacts.tolist(), statics)
+            }
+        else:  # no new contact: a copy each of the template
+            infos = {a: _NO_CONTACT_INFO.copy() for a in agents}
+        return dict(zip(agents, obs)), dict(zip(agents, reward.tolist())), terminations, truncations, infos
+
+    def _step_live(self, actions, agents: list[str]):
+        """``step`` when bars failed (or none is live: raises): the failed bars' rows are 0, the tables the live's."""
+        failed = self._swarm.failed
+        if agents and isinstance(actions, dict):
             # failed bars: their actions are ignored (TorchRL's wrapper sends one for every agent of its group)
             actions = {a: v for a, v in actions.items() if not (a in self._index and failed[self._index[a]])}
         act = stack_actions(actions, agents, self._action_size)
         if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
             self._clip_warned = warn_out_of_bounds(act, agents)
-        rows = None
-        if len(agents) < self.config.n_bars:  # failed bars: only the live ones act, the others' rows are 0
-            rows = np.flatnonzero(~failed)
-            act, live = np.zeros((self.config.n_bars, self._action_size)), act
-            act[rows] = live
+        rows = np.flatnonzero(~failed)  # only the live ones act, the others' rows are 0
+        act, live = np.zeros((self._n_bars, self._action_size)), act
+        act[rows] = live
         obs, reward, new_contacts, truncated = self._advance(act)
         new_static = self._swarm.new_static_contacts
-        shared_zeros = new_static is self._no_contacts
-        if rows is not None:
-            obs, reward, new_contacts, new_static = obs[rows], reward[rows], new_contacts[rows], new_static[rows]
-        rewards = dict(zip(agents, reward.tolist()))
-        newly = self._newly_failed if rows is None else self._newly_failed[rows]
-        dying = self._failures is not None and newly.any()  # bars fail only with the failure model on
+        obs, reward, new_contacts, new_static = obs[rows], reward[rows], new_contacts[rows], new_static[rows]
+        newly = self._newly_failed[rows]
         truncations = dict.fromkeys(agents, truncated)
-        if dying:
-            terminations = dict(zip(agents, newly.tolist()))
-        else:  # every agent False: a copy of truncations' table when that is all False too
-            terminations = dict.fromkeys(agents, False) if truncated else truncations.copy()
-        if shared_zeros and rows is None and not self._swarm.contact_events:  # no new contact: a copy each
-            infos = {a: _NO_CONTACT_INFO.copy() for a in agents}
-        else:
-            statics = self._no_contacts_list if shared_zeros and rows is None else new_static.tolist()
-            infos = {
-                a: {"new_contacts": c, "new_static_contacts": s}
-                for a, c, s in zip(agents, new_contacts.tolist(), statics)
-            }
-        return dict(zip(agents, obs)), rewards, terminations, truncations, infos
+        terminations = dict(zip(agents, newly.tolist())) if newly.any() else dict.fromkeys(agents, False)
+        infos = {
+            a: {"new_contacts": c, "new_static_contacts": s}
+            for a, c, s in zip(agents, new_contacts.tolist(), new_static.tolist())
+        }
+        return dict(zip(agents, obs)), dict(zip(agents, reward.tolist())), terminations, truncations, infos
 
     def step_array(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """``step`` without the per-agent dicts, for batched training adapters.

@@ -108,6 +108,7 @@ class Orchard(Scenario):
         self.cell = cfg.trunk_sensing_radius + float(np.max(cfg.half_lengths)) + cfg.trunk_radius
         self.reach = cfg.trunk_sensing_radius - cfg.contact_radius
         self._contact_radius = cfg.contact_radius  # a config property computed per read: once, for every step
+        self._reward_scale = cfg.reward_scale
         corridors = self.frame.corridors_y  # the goal faces the middle corridor (the northern of two middle ones)
         self.goal = np.array(
             [self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, corridors[len(corridors) // 2]]
@@ -307,21 +308,21 @@ class Orchard(Scenario):
             block, phi, nearest = self._compiled_state_slots(state, *self._scratch)
         else:
             *_, block, phi, nearest = self.trunk_view(state[:, :2], state[:, ANGLE])
-        self._clearance = nearest - self._contact_radius
-        self._min_clearance = min(self._min_clearance, self._clearance)
-        parts = [block.reshape(n, -1)]
-        if self.transit:
+        self._clearance = clearance = nearest - self._contact_radius
+        self._min_clearance = min(self._min_clearance, clearance)
+        self._cycle += 1
+        if self.transit:  # the goal and the rows' direction after the trunks, the goal attraction in phi
             pos, angle = state[:, :2], state[:, ANGLE]
             to_goal = self.goal - pos
-            parts.append(rotate_into(to_goal, angle))
-            parts.append(rotate_into(np.broadcast_to([1.0, 0.0], (n, 2)), angle))
+            parts = (block.reshape(n, -1), rotate_into(to_goal, angle),
+                     rotate_into(np.broadcast_to([1.0, 0.0], (n, 2)), angle))  # fmt: skip
             phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_lateral_weight)[0]
-        self._cycle += 1
-        if self.transit:
             self._check_goal(state, swarm.theta)
+            self._block = np.concatenate(parts, axis=1)
+        else:
+            self._block = block.reshape(n, -1)
         self._phi_prev = phi if self._phi_now is None else self._phi_now
         self._phi_now = phi
-        self._block = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     def add_position_noise(self, obs, own_half_length, sigma, rng) -> None:
         """Noise on every trunk slot's relative position; its distance recomputed from the noisy centre."""
@@ -341,7 +342,12 @@ class Orchard(Scenario):
 
     def reward(self, swarm):
         """The paper's reward plus the drop of the agent's trunk barrier (and goal attraction), times reward_scale."""
-        return super().reward(swarm) + self.config.reward_scale * (self._phi_prev - self._phi_now)
+        reward = super().reward(swarm)  # a new array: the barrier's drop is added in place
+        drop = self._phi_prev - self._phi_now
+        if self._reward_scale != 1.0:  # times 1.0 changes no bit: skipped
+            drop *= self._reward_scale
+        reward += drop
+        return reward
 
     def metrics(self, swarm):
         out = super().metrics(swarm)
