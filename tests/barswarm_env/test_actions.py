@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from barswarm_env import ActionOutOfBoundsWarning, barswarm_v0
+from barswarm_env.actions import check_action, stack_actions
 
 N = 3
 BAD = {
@@ -112,6 +113,25 @@ def test_real_number_actions_of_any_int_or_float_dtype_act_as_float64(name):
         env.step_array([np.zeros(3), act, np.zeros(3)])
         results.append(env.poses)
     assert np.array_equal(*results)
+
+
+def test_a_dict_of_plain_arrays_stacks_as_each_agents_own_check_does():
+    """The dict step's one conversion of plain arrays against ``check_action`` agent by agent (the reference):
+    mixed real dtypes give the same float64 rows in a new array; a shape or dtype that differs for one agent
+    is refused naming that agent, as the per-agent path does."""
+    agents = [f"bar_{k}" for k in range(N)]
+    mixed = [np.array([1, 0, -1]), np.array([0.5, -0.25, 0.75], np.float32), np.array([1, 2, 3], np.uint64)]
+    got = stack_actions(dict(zip(agents, mixed)), agents, 3)
+    want = np.array([check_action(a, v, 3) for a, v in zip(agents, mixed)])
+    assert got.dtype == np.float64 and np.array_equal(got, want)
+    assert not any(np.shares_memory(got, v) for v in mixed)
+    for bad, shape in ((np.zeros(4), r"\(4,\)"), (np.zeros((1, 3)), r"\(1, 3\)"), (np.array(0.5), r"\(\)")):
+        with pytest.raises(ValueError, match=rf"action for bar_1 has shape {shape}: must be \(3,\)"):
+            stack_actions(dict(zip(agents, [np.zeros(3), bad, np.zeros(3)])), agents, 3)
+    with pytest.raises(ValueError, match=r"bar_0 has shape \(3, 1\)"):  # every row of one other shape
+        stack_actions(dict.fromkeys(agents, np.zeros((3, 1))), agents, 3)
+    with pytest.raises(TypeError, match=r"bar_2.*bool"):  # stacking would promote the bool row to float
+        stack_actions(dict(zip(agents, [np.zeros(3), np.zeros(3), np.array([True, False, True])])), agents, 3)
 
 
 def test_aec_keeps_each_turns_action_when_the_caller_reuses_one_buffer():
