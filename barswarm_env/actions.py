@@ -50,14 +50,32 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
             values = [actions[a] for a in agents]
         except KeyError:
             values = None
-        if values is not None and _plain_real(values):  # plain real arrays: the stack keeps a real dtype
-            try:
-                raw = np.asarray(values)
-            except ValueError:  # ragged: the checked path below names the agent
-                raw = None
-            if raw is not None and raw.shape == (len(agents), size):
-                return raw.astype(float)
+        rows = None if values is None else _joined_rows(values, size)
+        if rows is not None:
+            return rows.reshape(len(agents), size)
     return _stack_checked(actions, agents, size)
+
+
+def _joined_rows(values: list, size: int) -> np.ndarray | None:
+    """The values as one new float64 (len(values) * size,) array if every one is a plain, C-contiguous
+    ``np.ndarray`` (never masked) of shape (size,) and of the first one's real dtype, else None.
+
+    One join of their buffers, then one conversion: the bytes ``np.asarray`` would stack, read as the
+    same dtype, so the floats are the same; anything else (another type, shape or dtype, a strided
+    row) is left to the checked path, which raises or stacks it.
+    """
+    first = values[0]
+    if type(first) is not _NDARRAY or first.dtype.kind not in REAL_KINDS:
+        return None
+    dtype = first.dtype
+    for value in values:  # shape (size,) read as ndim and len: no shape tuple built per value
+        if type(value) is not _NDARRAY or value.dtype is not dtype or value.ndim != 1 or len(value) != size:
+            return None
+    try:
+        data = b"".join(values)
+    except TypeError:  # a row that is not C-contiguous exports no simple buffer
+        return None
+    return np.frombuffer(data, dtype).astype(float)
 
 
 def _stack_checked(actions, agents: list[str], size: int) -> np.ndarray:
@@ -177,14 +195,9 @@ def _check_keys(actions: dict, agents: list[str]) -> None:
 
 def _all_real(values) -> bool:
     """True if every value passes ``_is_real``; plain arrays (the usual case) are checked inline."""
-    return _plain_real(values) or all(map(_is_real, values))
-
-
-def _plain_real(values) -> bool:
-    """True if every value is a plain ``np.ndarray`` (not a subclass: never masked) of a real-number dtype."""
     for value in values:
         if type(value) is not _NDARRAY or value.dtype.kind not in REAL_KINDS:
-            return False
+            return all(map(_is_real, values))
     return True
 
 

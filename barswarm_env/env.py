@@ -298,7 +298,8 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         return obs, infos
 
     def step(self, actions):
-        self._require_reset("step()")
+        if self._episode is None:  # (the test inline: a call fewer per step)
+            self._require_reset("step()")
         agents = self.agents
         if len(agents) < self._n_bars:  # failed bars (or the episode's end): only the live ones act
             return self._step_live(actions, agents)

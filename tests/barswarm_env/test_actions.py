@@ -120,14 +120,24 @@ def test_a_dict_of_plain_arrays_stacks_as_each_agents_own_check_does():
     mixed real dtypes give the same float64 rows in a new array; a shape or dtype that differs for one agent
     is refused naming that agent, as the per-agent path does."""
     agents = [f"bar_{k}" for k in range(N)]
-    mixed = [np.array([1, 0, -1]), np.array([0.5, -0.25, 0.75], np.float32), np.array([1, 2, 3], np.uint64)]
-    got = stack_actions(dict(zip(agents, mixed)), agents, 3)
-    want = np.array([check_action(a, v, 3) for a, v in zip(agents, mixed)])
-    assert got.dtype == np.float64 and np.array_equal(got, want)
-    assert not any(np.shares_memory(got, v) for v in mixed)
+    float32 = np.random.default_rng(0).uniform(-1, 1, (N, 3)).astype(np.float32)
+    forms = {
+        "float32 rows": list(float32),
+        "mixed dtypes": [np.array([1, 0, -1]), np.array([0.5, -0.2, 0.7], np.float32), np.array([1, 2, 3], np.uint64)],
+        "strided rows": list(np.arange(9.0).reshape(3, 3).T),  # columns of a C array: not contiguous
+        "big-endian": list(float32.astype(">f4")),
+        "read-only": [np.frombuffer(row.tobytes(), np.float32) for row in float32],
+    }
+    for name, rows in forms.items():
+        got = stack_actions(dict(zip(agents, rows)), agents, 3)
+        want = np.array([check_action(a, v, 3) for a, v in zip(agents, rows)])
+        assert got.dtype == np.float64 and got.flags.writeable and np.array_equal(got, want), name
+        assert not any(np.shares_memory(got, v) for v in rows), name
     for bad, shape in ((np.zeros(4), r"\(4,\)"), (np.zeros((1, 3)), r"\(1, 3\)"), (np.array(0.5), r"\(\)")):
         with pytest.raises(ValueError, match=rf"action for bar_1 has shape {shape}: must be \(3,\)"):
             stack_actions(dict(zip(agents, [np.zeros(3), bad, np.zeros(3)])), agents, 3)
+    with pytest.raises(ValueError, match=r"bar_0 has shape \(2,\)"):  # as many numbers in all as (3,) rows
+        stack_actions(dict(zip(agents, [np.zeros(2), np.zeros(4), np.zeros(3)])), agents, 3)
     with pytest.raises(ValueError, match=r"bar_0 has shape \(3, 1\)"):  # every row of one other shape
         stack_actions(dict.fromkeys(agents, np.zeros((3, 1))), agents, 3)
     with pytest.raises(TypeError, match=r"bar_2.*bool"):  # stacking would promote the bool row to float
