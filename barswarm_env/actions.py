@@ -45,6 +45,41 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
     Keys, types and shapes are checked here; finiteness and clipping are left to the
     backend's ``commands`` (which calls ``raise_not_finite`` on failure).
     """
+    if type(actions) is dict and len(actions) == len(agents) and agents:  # the usual dict: one lookup per agent
+        try:
+            values = [actions[a] for a in agents]
+        except KeyError:
+            values = None
+        rows = None if values is None else _joined_rows(values, size)
+        if rows is not None:
+            return rows.reshape(len(agents), size)
+    return _stack_checked(actions, agents, size)
+
+
+def _joined_rows(values: list, size: int) -> np.ndarray | None:
+    """The values as one new float64 (len(values) * size,) array if every one is a plain, C-contiguous
+    ``np.ndarray`` (never masked) of shape (size,) and of the first one's real dtype, else None.
+
+    One join of their buffers, then one conversion: the bytes ``np.asarray`` would stack, read as the
+    same dtype, so the floats are the same; anything else (another type, shape or dtype, a strided
+    row) is left to the checked path, which raises or stacks it.
+    """
+    first = values[0]
+    if type(first) is not _NDARRAY or first.dtype.kind not in REAL_KINDS:
+        return None
+    dtype = first.dtype
+    for value in values:  # shape (size,) read as ndim and len: no shape tuple built per value
+        if type(value) is not _NDARRAY or value.dtype is not dtype or value.ndim != 1 or len(value) != size:
+            return None
+    try:
+        data = b"".join(values)
+    except TypeError:  # a row that is not C-contiguous exports no simple buffer
+        return None
+    return np.frombuffer(data, dtype).astype(float)
+
+
+def _stack_checked(actions, agents: list[str], size: int) -> np.ndarray:
+    """``stack_actions`` for any input: raises the error naming the offending key or agent, else stacks."""
     if not agents:
         raise ValueError("step() called after the episode ended (no live agents): call reset() first")
     if not isinstance(actions, dict):
