@@ -45,7 +45,8 @@ class DenseObservations:
         self.fields_flat = fields.reshape(nb.size, -1)
         self.slots = layout.neighbors
         self.edges = None  # the fixed graph's edges, once its entries are known
-        self.entries = None
+        self.entries = self.reverse = self.fixed_reverse = None  # (2E,): (i, j), (j, i); the (j, i) for edge_cos
+        self.cos_flat = fields[nb.rel_orientation.start + 1].reshape(-1)  # cos(theta_j - theta_i) of (i, j)
         self.template = np.zeros((n, self.width), dtype=np.float32)  # every observation's zeros and half length
 
     def dist_fill(self) -> None:
@@ -60,13 +61,20 @@ class DenseObservations:
     def _entries(self, edges: np.ndarray, fixed: bool) -> np.ndarray:
         """(2E,) flat entries of the edges in the (N, N + 1) distance row: every (i, j), then every (j, i)."""
         if fixed and self.edges is edges:
+            self.reverse = self.fixed_reverse
             return self.entries
         m = self.n + 1
         entries = (np.array(((m, 1), (1, m))) @ np.asarray(edges, dtype=np.int64).reshape(-1, 2).T).reshape(-1)
+        self.reverse = entries[len(entries) // 2 :]
         if fixed:  # another fixed graph (a new episode's random graph): the previous one's distances cleared
             self.dist_fill()
-            self.edges, self.entries = edges, entries
+            self.edges, self.entries, self.fixed_reverse = edges, entries, self.reverse
         return entries
+
+    def edge_cos(self) -> np.ndarray:
+        """(E,) cos(theta_i - theta_j) of the last ``build``'s edges (i, j), as a new array: its orientation
+        field's entries (j, i), whose argument is theta_i - theta_j (the same subtraction, the same cos)."""
+        return self.cos_flat.take(self.reverse)
 
     def build(self, position, body_angle, theta, velocity, edges, edge_d, turn, fixed: bool) -> np.ndarray:
         """``build_observations(layout, position, body_angle, theta, velocity, h, edges, edge_d, width)``

@@ -19,6 +19,10 @@ try:  # clip: the ufunc np.clip ends in (numpy >= 2), called without np.clip's P
     from numpy._core.umath import clip
 except ImportError:  # pragma: no cover - numpy 1.x
     clip = np.clip
+try:  # count_nonzero: the C function np.count_nonzero(a) calls (without an axis), without its Python wrapper
+    from numpy._core.multiarray import count_nonzero
+except ImportError:  # pragma: no cover - numpy 1.x
+    count_nonzero = np.count_nonzero
 
 #: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y): the bars' D = 2 h u and
 #: A = p - h u (``bar_ends``), then R = A_i - A_j and its negation N = A_j - A_i; the A slots are then
@@ -27,12 +31,13 @@ _D_I, _D_J, _A_I, _A_J, _R, _N = range(6)
 _DJ_MINUS_R, _R_PLUS_DI = _A_I, _A_J
 _SLOTS = 6
 #: The rows of the dot products (a . b of two slots) and the four cross products (a x b) of the crossing
-#: test, all from one product of two gathers of the work array: l_ii, l_jj, then the four numerators of the
-#: candidates' parameters (-r_i, l_ij - r_i, r_j, r_j + l_ij: the second and fourth are filled in from the
-#: first and third), the factors r_i and -r_j of the squared distances' linear terms, l_ij, r_r.
-_L_II, _NUM, _LINEAR, _L_IJ, _R_R, _CROSS = 0, slice(2, 6), slice(6, 8), 8, 9, slice(10, 14)
-_DOT_LEFT = (_D_I, _D_J, _N, _D_I, _R, _D_I, _R, _N, _D_I, _R)
-_DOT_RIGHT = (_D_I, _D_J, _D_I, _D_I, _D_J, _D_I, _D_I, _D_J, _D_J, _R)
+#: test, all from one product of two gathers of the work array: l_ii, l_jj and the factors r_i and -r_j of the
+#: squared distances' linear terms (side by side: the four factors of the candidates' terms, one product),
+#: then the four numerators of the candidates' parameters (-r_i, l_ij - r_i, r_j, r_j + l_ij: the second and
+#: fourth are filled in from the first and third), l_ij, r_r.
+_L_II, _LINEAR, _NUM, _L_IJ, _R_R, _CROSS = 0, slice(2, 4), slice(4, 8), 8, 9, slice(10, 14)
+_DOT_LEFT = (_D_I, _D_J, _R, _N, _N, _D_I, _R, _D_I, _D_I, _R)
+_DOT_RIGHT = (_D_I, _D_J, _D_I, _D_J, _D_I, _D_I, _D_J, _D_I, _D_J, _R)
 #: The crosses: D_i x R (-o_1), D_i x (D_j - R) (o_2), R x D_j (-o_3), D_j x (R + D_i) (o_4).
 _LEFT = np.array(_DOT_LEFT + (_D_I, _D_I, _R, _D_J))
 _RIGHT = np.array(_DOT_RIGHT + (_R, _DJ_MINUS_R, _D_J, _R_PLUS_DI))
@@ -55,7 +60,7 @@ def bar_ends(p, u, h, scales=None) -> np.ndarray:
     ``p`` and ``u`` are (2, M) (components first), ``h`` (M,) or a scalar (``scales``: ``end_scales(h)``, if the
     caller keeps it); ``ends_distance`` reads pairs of these columns (the same floats as ``segment_closest``'s).
     """
-    table = np.empty((3,) + np.shape(p))
+    table = np.empty((3,) + p.shape)
     if scales is None:
         np.multiply(2.0 * h, u, out=table[0])
         np.multiply(h, u, out=table[1])
@@ -95,16 +100,16 @@ class Workspace:
         self.num_known, self.num_sums, self.l_ij = num[0::2], num[1::2], dots[_L_IJ]
         self.num = num.reshape(2, 2, p)
         self.l_ii_jj = dots[_L_II : _L_II + 2, None]
-        self.linear, self.r_r = dots[_LINEAR, None], dots[_R_R]
+        self.factors, self.r_r = dots[_L_II : _LINEAR.stop, None], dots[_R_R]  # l_ii, l_jj, r_i, -r_j
         cand = self.cand = np.empty((2, 4, p))  # (t, u) of the four candidates, the fixed halves written once
         halves = cand.reshape(4, 2, p)
         halves[0::3] = _ENDS
         self.free, self.u_of, self.cand_flat = halves[1:3], cand[1], cand.reshape(2, -1)
-        terms = self.terms = np.empty((4, 4, p))  # t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j) of each candidate
-        self.square, self.linear_terms = terms[0:2], terms[2:4]
+        # t t, u u, 2 t, 2 u of each candidate, then (times the factors) t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j)
+        terms = self.terms = np.empty((4, 4, p))
+        self.square, self.twice, self.twice_t = terms[0:2], terms[2:4], terms[2]
         self.later_terms = tuple(terms[1:])
-        self.twice = np.empty((2, 4, p))
-        self.mixed = self.twice[0]  # 2 t u l_ij, written over 2 t
+        self.mixed = np.empty((4, p))  # 2 t u l_ij
         self.sq = np.empty((4, p))
         self.pick = np.empty(p, dtype=np.intp)
         self.nan = np.empty((4, p), dtype=bool)
@@ -159,7 +164,7 @@ _factor_indices = functools.lru_cache(maxsize=64)(_factors)
 def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
     """``segment_closest``'s distance of ``plan``'s pairs (bit for bit) from ``bar_ends``'s table of the bars.
 
-    36 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
+    35 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
     test's two sums in two calls, the dot and cross products in one product of two gathers, the candidates'
     parameters in one addition, one division and one clip, their squared distances on (4, P) rows, the first
     least by ``argmin``.
@@ -196,17 +201,16 @@ def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
     clip(free, _ZERO, _ONE, out=free)
     # _sq's terms: r_r + t t l_ii + u u l_jj + 2 t r_i - 2 u r_j - 2 t u l_ij, left to right
     np.multiply(cand, cand, out=s.square)
-    np.multiply(s.square, s.l_ii_jj, out=s.square)
     np.add(cand, cand, out=s.twice)  # 2 t, 2 u (exactly 2 * t, 2 * u)
-    np.multiply(s.twice, s.linear, out=s.linear_terms)  # 2 t r_i, 2 u (-r_j)
-    np.multiply(s.mixed, s.u_of, out=s.mixed)  # 2 t u (2 t is not needed again)
+    np.multiply(s.twice_t, s.u_of, out=s.mixed)  # 2 t u
     np.multiply(s.mixed, s.l_ij, out=s.mixed)
+    np.multiply(s.terms, s.factors, out=s.terms)  # t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j) in one product
     np.add(s.r_r, s.square[0], out=sq)
     for term in s.later_terms:
         np.add(sq, term, out=sq)
     np.subtract(sq, s.mixed, out=sq)
     pick = sq.argmin(axis=0, out=s.pick)  # the first least (as segment_closest's strict comparisons pick)
-    if np.count_nonzero(np.isnan(sq, out=s.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
+    if count_nonzero(np.isnan(sq, out=s.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
         pick = _first_least_with_nan(sq)
     np.multiply(pick, s.n_pairs, out=pick)
     np.add(pick, s.pairs, out=pick)

@@ -19,9 +19,18 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .consensus import consensus_mode
+from .consensus import PAPER, consensus_mode
 from .dense_observations import DenseObservations, dense_applies
-from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, clip, end_scales, ends_distance
+from .ends_distance import (
+    FACTOR_CACHE_PAIRS,
+    PairPlan,
+    Workspace,
+    bar_ends,
+    clip,
+    count_nonzero,
+    end_scales,
+    ends_distance,
+)
 from .geometry import segment_closest, unit, wrap_angles
 from .graph import complete_edges, proximity_candidates
 from .metrics import barrier_of, barrier_terms, diameter_exceeds
@@ -66,8 +75,14 @@ class NumpyBackend:
         self._scales = end_scales(self.h)
         self._static, self._plan = None, None  # the fixed graph's edges, their PairPlan, (2, E) ends, matrix entries
         self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
-        self._consensus = consensus_mode(cfg.consensus).potential
-        self._turn, self._turn_state = np.empty((2, cfg.n_bars)), None  # cos, sin of the state's body angles
+        mode = consensus_mode(cfg.consensus)
+        self._consensus, self._paper = mode.potential, mode.code == PAPER
+        self._barrier = barrier_of(cfg)  # (offset, floor); the config is frozen
+        self._gain, self._one = np.array(cfg.consensus_gain), np.ones(())  # the paper term's operands as arrays
+        # the commands' rotation, (cos, sin) and (-sin, cos) of the state's body angles: the first row is _turn
+        self._rotation, self._rotation_state = np.empty((2, 2, cfg.n_bars)), None
+        self._turn, self._turn_state = self._rotation[0], None
+        self._parts = np.empty((2, 2, cfg.n_bars))  # (f cos, f sin), (-s sin, s cos)
         self._within = None  # the last actions ``clipped`` found finite and in [-1, 1]
         self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
         self._spaces: dict[int, Workspace] = {}  # the proximity graph's ends_distance workspaces, by batch size
@@ -78,7 +93,7 @@ class NumpyBackend:
         [-1, 1], is noted: the step's ``commands`` on that array object skip their finiteness test and their clip
         (the env passes them the array it tested, unchanged; any other array is tested again)."""
         self._within = None
-        if not np.count_nonzero(clip(act, low, high) != act):
+        if not count_nonzero(clip(act, low, high) != act):
             if low >= -1.0 and high <= 1.0:
                 self._within = act
             return False
@@ -91,25 +106,31 @@ class NumpyBackend:
         and turn scaled by max_speed and max_turn_rate, the cos and sin the last snapshot's of this state.
         """
         within, self._within = act is self._within, None  # ``clipped`` found it finite and in [-1, 1]
-        if not within and np.count_nonzero(np.isfinite(act)) < act.size:
+        if not within and count_nonzero(np.isfinite(act)) < act.size:
             return False
         n = len(act)
         write[:n] = state[:, VX : OMEGA + 1]
+        out = write[n:]
         if act.dtype != np.float64:  # scaled in its own precision (a scalar keeps it), as body_to_world does
-            body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
+            body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=out)
             return True
         if within:  # clipping to [-1, 1] returns it unchanged
-            scaled = np.multiply(act, self._scale)
+            np.multiply(act, self._scale, out=out)  # forward, sideways * max_speed, turn * max_turn_rate
         else:
-            scaled = clip(act, -1.0, 1.0)
-            np.multiply(scaled, self._scale, out=scaled)  # forward, sideways * max_speed, turn * max_turn_rate
-        turn = self._turn_of(state)
-        parts = turn[:, :, None] * scaled[None, :, :2]  # (cos f, cos s), (sin f, sin s)
-        out = write[n:]
-        np.subtract(parts[0, :, 0], parts[1, :, 1], out=out[:, 0])
-        np.add(parts[1, :, 0], parts[0, :, 1], out=out[:, 1])
-        out[:, 2] = scaled[:, 2]
+            clip(act, -1.0, 1.0, out=out)
+            np.multiply(out, self._scale, out=out)
+        parts = self._parts  # f (cos, sin) and s (-sin, cos) in one product: c f - s s as c f + (-s) s, the same
+        np.multiply(self._rotation_of(state), out.T[:2, None, :], out=parts)
+        np.add(parts[0], parts[1], out=out[:, :2].T)  # over f, s; the turn column is final
         return True
+
+    def _rotation_of(self, state: np.ndarray) -> np.ndarray:
+        """(2, 2, N): (cos, sin) and (-sin, cos) of ``state``'s body angles (the cos and sin ``_turn_of``'s)."""
+        if state is not self._rotation_state:
+            turn = self._turn_of(state)
+            np.multiply(turn[::-1], _SIGNS, out=self._rotation[1])  # -1 * sin, 1 * cos: exact
+            self._rotation_state = state
+        return self._rotation
 
     def _turn_of(self, state: np.ndarray) -> np.ndarray:
         """(cos, sin) of ``state``'s body angles: kept from its snapshot, else computed."""
@@ -149,19 +170,19 @@ class NumpyBackend:
                 ends = np.ascontiguousarray(static_edges.T) if small else static_edges.T
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars) if len(static_edges) <= PAIR_BLOCK else None
                 flat = matrix_entries(cfg.n_bars, static_edges) if small else None
-                self._static, self._plan = static_edges, (plan, ends, flat)
-            plan, ends, flat = self._plan
+                dense = dense_applies(cfg.n_bars, len(static_edges), self.layout.n_slots)
+                complete = 2 * len(static_edges) == cfg.n_bars * (cfg.n_bars - 1)  # (i < j edges, none twice)
+                self._static, self._plan = static_edges, (plan, ends, flat, dense, complete)
+            plan, ends, flat, dense, complete = self._plan
             if plan is None:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             else:
                 d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
-        ends_theta = theta.take(ends)
-        values = self._edge_values(d, np.subtract(ends_theta[0], ends_theta[1]))
-        half = 0.5 * values  # agent_shares: each edge's value half to each end
-        shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
         velocity = state[:, VX : OMEGA + 1]
-        self._turn_state = None  # the observations write this state's body angles' cos and sin into _turn
-        if dense_applies(cfg.n_bars, len(edges), self.layout.n_slots):
+        self._turn_state = self._rotation_state = None  # the observations write this state's cos and sin in _turn
+        if static_edges is None:
+            dense, complete = dense_applies(cfg.n_bars, len(edges), self.layout.n_slots), False
+        if dense:
             if self._dense is None:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
@@ -172,22 +193,38 @@ class NumpyBackend:
                 self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
             )
         self._turn_state = state
-        return Snapshot(theta, edges, d, shares, float(values.sum()), obs)
+        values = self._edge_values(d, ends, theta, dense)
+        half = 0.5 * values  # agent_shares: each edge's value half to each end
+        shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
+        total = float(np.add.reduce(values))  # values.sum() without its Python wrappers: the same sum
+        widest = (np.maximum.reduce(d) if len(d) else -np.inf) if complete else None  # edge_d.max(), as the env's
+        return Snapshot(theta, edges, d, shares, total, obs, widest)
 
-    def _edge_values(self, d: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    def _edge_values(self, d: np.ndarray, ends: np.ndarray, theta: np.ndarray, dense: bool) -> np.ndarray:
         """``metrics.edge_potential``'s values (the same operations): the centreline barrier b / d without an
-        ``np.errstate`` when no distance is 0 (then nothing is divided by zero)."""
+        ``np.errstate`` when no distance is 0 (then nothing is divided by zero); the paper's consensus term from
+        the dense observations' cos(theta_i - theta_j) when they computed it (the same argument, the same cos)."""
         cfg = self.cfg
-        offset, floor = barrier_of(cfg)
+        offset, floor = self._barrier
         values = 0.5 * cfg.attraction * d
         values *= d
-        if offset == 0.0 and floor == 0.0 and np.count_nonzero(d) == len(d):
+        if offset == 0.0 and floor == 0.0 and count_nonzero(d) == len(d):
             values += cfg.repulsion / d
         else:
             values += barrier_terms(d, cfg.repulsion, offset, floor)[0]
-        values += self._consensus(dtheta, cfg.consensus_gain)
+        if dense and self._paper:  # k_c (1 - cos(theta_i - theta_j)), consensus.py's paper potential
+            term = self._dense.edge_cos()
+            np.subtract(self._one, term, out=term)
+            np.multiply(self._gain, term, out=term)
+        else:
+            ends_theta = theta.take(ends)
+            term = self._consensus(np.subtract(ends_theta[0], ends_theta[1]), cfg.consensus_gain)
+        values += term
         return values
 
+
+#: (-1, 1) as a column: the rotation's second row (-sin, cos) from its first (cos, sin) reversed, in one product.
+_SIGNS = np.array(((-1.0,), (1.0,)))
 
 #: The numpy backend keeps the proximity graph's ``ends_distance`` workspaces of this many batch sizes (the edge
 #: count changes every step, within a few sizes at small N); a new size beyond them starts the set again.
