@@ -35,7 +35,6 @@ class DenseObservations:
         nb = NEIGHBOR
         self.fields = fields = np.empty((nb.size, n, m))
         self.rel = np.zeros((3, n, m))  # x_j - x_i, y_j - y_i, theta_j - theta_i; column N: (vx_i, vy_i, 0)
-        self.bars = np.empty((3, n))  # x, y, theta of each bar
         self.turned = np.empty((2, 2, n, m))  # (c rx, c ry), (s ry, s rx)
         self.dist = fields[nb.distance.start]
         self.dist_flat = self.dist.reshape(-1)
@@ -76,22 +75,22 @@ class DenseObservations:
         field's entries (j, i), whose argument is theta_i - theta_j (the same subtraction, the same cos)."""
         return self.cos_flat.take(self.reverse)
 
-    def build(self, position, body_angle, theta, velocity, edges, edge_d, turn, fixed: bool) -> np.ndarray:
+    def build(self, bars, velocity, edges, edge_d, turn, fixed: bool) -> np.ndarray:
         """``build_observations(layout, position, body_angle, theta, velocity, h, edges, edge_d, width)``
-        (``set_half_lengths(h)`` called before), the frames' cos and sin written into ``turn`` (2, N).
+        (``set_half_lengths(h)`` called before) from ``bars`` (3, N): x, y and theta of each bar, and ``turn``
+        (2, N): the cos and sin of ``body_angle`` (the frames).
 
         ``fixed``: ``edges`` is the same graph every call (its entries are kept, the distances outside it stay
         inf); else every distance is refilled.
         """
         n, k, layout, nb = self.n, self.k, self.layout, NEIGHBOR
-        cos, sin = np.cos(body_angle, out=turn[0]), np.sin(body_angle, out=turn[1])
+        cos, sin = turn
         if not fixed:
             self.dist_fill()
         self.dist_flat.put(self._entries(edges, fixed), edge_d)  # (i, j) then (j, i): edge_d twice over
         order = self.dist[:, :n].argsort(axis=1, kind="stable")  # by distance, ties by index
         np.add(order, self.offsets, out=order)  # flat entries of the rows
-        bars, rel, turned, fields = self.bars, self.rel, self.turned, self.fields
-        bars[0:2], bars[2] = position.T, theta
+        rel, turned, fields = self.rel, self.turned, self.fields
         np.subtract(bars[:, None, :], bars[:, :, None], out=rel[:, :, :n])  # p_j - p_i and theta_j - theta_i
         rel[0:2, :, n] = velocity[:, :2].T
         np.multiply(rel[0:2], cos[:, None], out=turned[0])

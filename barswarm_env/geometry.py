@@ -32,9 +32,10 @@ def wrap_angle(theta):
     return np.where(wrapped == -HALF_PI, HALF_PI, wrapped)
 
 
-def wrap_angles(theta: np.ndarray) -> np.ndarray:
-    """``wrap_angle``'s values of a float64 array, as a new array, in fewer numpy calls (the step's hot path)."""
-    wrapped = np.add(theta, HALF_PI)
+def wrap_angles(theta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``wrap_angle``'s values of a float64 array, as a new array (or into ``out``), in fewer numpy calls (the
+    step's hot path)."""
+    wrapped = np.add(theta, HALF_PI, out=out)
     np.mod(wrapped, np.pi, out=wrapped)
     np.subtract(wrapped, HALF_PI, out=wrapped)
     low = np.equal(wrapped, -HALF_PI)

@@ -228,12 +228,15 @@ def build_observations(
     ``theta`` (N,) wrapped orientations, ``velocity`` (N, 3) world (vx, vy, omega),
     ``edges`` (E, 2) graph edges i < j and ``edge_d`` (E,) their segment distances; ``flat``:
     ``matrix_entries(N, edges)`` if the caller keeps it; ``turn``: a (2, N) array the frames' cos and sin
-    are written into (else a new one).
+    are written into (else a new one), or, with ``body_angle`` None, that hold them already.
     Memory O(N * n_slots + E) (an (N, N) matrix only for graphs that dense).
     """
     n, k = len(position), layout.n_slots
     turn = np.empty((2, n)) if turn is None else turn
-    cos, sin = np.cos(body_angle, out=turn[0]), np.sin(body_angle, out=turn[1])
+    if body_angle is not None:
+        np.cos(body_angle, out=turn[0])
+        np.sin(body_angle, out=turn[1])
+    cos, sin = turn
     idx, dist = nearest_neighbors(n, edges, edge_d, k, flat)
     obs = np.zeros((n, layout.size if width is None else width), dtype=np.float32)
     obs[:, layout.own_half_length] = half_lengths[:, None]

@@ -79,9 +79,12 @@ class NumpyBackend:
         self._consensus, self._paper = mode.potential, mode.code == PAPER
         self._barrier = barrier_of(cfg)  # (offset, floor); the config is frozen
         self._gain, self._one = np.array(cfg.consensus_gain), np.ones(())  # the paper term's operands as arrays
-        # the commands' rotation, (cos, sin) and (-sin, cos) of the state's body angles: the first row is _turn
-        self._rotation, self._rotation_state = np.empty((2, 2, cfg.n_bars)), None
-        self._turn, self._turn_state = self._rotation[0], None
+        # cos and sin of the wrapped orientations (the bars' unit vectors) and of the body angles (the frames),
+        # then (-sin, cos) of the body angles: the commands' rotation is the last two (2, N) blocks
+        trig = self._trig = np.empty((6, cfg.n_bars))
+        self._trig_cos, self._trig_sin, self._u = trig[0:4:2], trig[1:4:2], trig[0:2]
+        self._rotation, self._rotation_state = trig[2:6].reshape(2, 2, cfg.n_bars), None
+        self._turn, self._turn_state = trig[2:4], None
         self._parts = np.empty((2, 2, cfg.n_bars))  # (f cos, f sin), (-s sin, s cos)
         self._within = None  # the last actions ``clipped`` found finite and in [-1, 1]
         self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
@@ -142,11 +145,14 @@ class NumpyBackend:
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
-        theta = wrap_angles(state[:, ANGLE])
-        pos = state[:, :2]
-        u = np.empty((2, len(theta)))  # unit(theta)'s values, components first (bar_ends's layout)
-        np.cos(theta, out=u[0])
-        np.sin(theta, out=u[1])
+        bars = np.empty((4, len(state)))  # x, y, theta (wrapped: the snapshot's row), body angle of each bar
+        bars[0:2] = state[:, :2].T
+        bars[3] = state[:, ANGLE]
+        theta = wrap_angles(bars[3], out=bars[2])
+        np.cos(bars[2:4], out=self._trig_cos)  # unit(theta) (bar_ends's layout, components first), the frames
+        np.sin(bars[2:4], out=self._trig_sin)
+        self._rotation_state = None
+        self._turn_state, u, pos = state, self._u, state[:, :2]
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
             ends, flat = edges.T, None
@@ -157,7 +163,7 @@ class NumpyBackend:
                         self._spaces.clear()
                     space = self._spaces[len(edges)] = Workspace(len(edges))
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars, space)
-                d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
+                d = ends_distance(bar_ends(bars[0:2], u, h, self._scales), plan)
             else:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             keep = d <= cfg.interaction_radius
@@ -177,9 +183,8 @@ class NumpyBackend:
             if plan is None:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             else:
-                d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
+                d = ends_distance(bar_ends(bars[0:2], u, h, self._scales), plan)
         velocity = state[:, VX : OMEGA + 1]
-        self._turn_state = self._rotation_state = None  # the observations write this state's cos and sin in _turn
         if static_edges is None:
             dense, complete = dense_applies(cfg.n_bars, len(edges), self.layout.n_slots), False
         if dense:
@@ -187,12 +192,9 @@ class NumpyBackend:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
             fixed = static_edges is not None
-            obs = self._dense.build(pos, state[:, ANGLE], theta, velocity, edges, d, self._turn, fixed)
-        else:
-            obs = build_observations(
-                self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
-            )
-        self._turn_state = state
+            obs = self._dense.build(bars[0:3], velocity, edges, d, self._turn, fixed)
+        else:  # body_angle None: the frames' cos and sin are in _turn
+            obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
         values = self._edge_values(d, ends, theta, dense)
         half = 0.5 * values  # agent_shares: each edge's value half to each end
         shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)

@@ -2,7 +2,8 @@
 
 ``DenseObservations.build`` computes every slot field for every ordered pair, then gathers; the oracle is
 ``build_observations``, which gathers first: the same bytes for complete graphs, random dense graphs (a new
-fixed graph per "episode", as the random topology draws), graphs rebuilt every call, NaN and inf distances.
+fixed graph per "episode", as the random topology draws), graphs rebuilt every call, NaN and inf distances;
+``edge_cos`` (the paper's consensus term's cos) against numpy's cos of the edges' theta_i - theta_j.
 """
 
 import numpy as np
@@ -31,7 +32,6 @@ def test_dense_observations_are_build_observations_bit_for_bit(n, k, fixed):
     dense = DenseObservations(layout, n, width)
     dense.set_half_lengths(h)
     pairs = graph.complete_edges(n)
-    turn = np.empty((2, n))
     for episode in range(4):
         edges = pairs if episode == 0 else pairs[rng.random(len(pairs)) < 0.6]
         for step in range(5):
@@ -47,11 +47,14 @@ def test_dense_observations_are_build_observations_bit_for_bit(n, k, fixed):
                 d[-1] = np.inf
             if not dense_applies(n, len(edges), k):
                 continue
-            got = dense.build(position, body_angle, theta, velocity, edges, d, turn, fixed)
+            turn = np.array((np.cos(body_angle), np.sin(body_angle)))  # the frames, as the snapshot computes them
+            got = dense.build(np.array((*position.T, theta)), velocity, edges, d, turn, fixed)
             expected = build_observations(layout, position, body_angle, theta, velocity, h, edges, d, width)
             assert got.dtype == expected.dtype and got.shape == expected.shape
             assert got.tobytes() == expected.tobytes(), (episode, step)
-            np.testing.assert_array_equal(turn, (np.cos(body_angle), np.sin(body_angle)))
+            # the paper's consensus term reads these: the cos of theta_i - theta_j, byte for byte
+            i, j = np.asarray(edges, dtype=np.int64).reshape(-1, 2).T
+            assert dense.edge_cos().tobytes() == np.cos(theta[i] - theta[j]).tobytes(), (episode, step)
 
 
 def test_dense_applies_where_build_observations_sorts_whole_rows():
