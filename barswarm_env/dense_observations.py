@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .ends_distance import count_nonzero
 from .observations import DENSE_ENTRIES_PER_HALF_EDGE, FULL_SORT_MAX_N, NEIGHBOR, ObservationLayout
 
 INF = np.inf
@@ -108,6 +109,6 @@ class DenseObservations:
         block = obs[:, self.slots].reshape(n, k, nb.size)  # layout.neighbor_block(obs)
         block[...] = seen.transpose(1, 2, 0)
         present = np.isfinite(seen[nb.distance.start])
-        if np.count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)
+        if count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)
             block[~present] = 0.0
         return obs

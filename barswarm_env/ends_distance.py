@@ -111,7 +111,7 @@ class Workspace:
         self.later_terms = tuple(terms[1:])
         self.mixed = np.empty((4, p))  # 2 t u l_ij
         self.sq = np.empty((4, p))
-        self.pick = np.empty(p, dtype=np.intp)
+        self.pick, self.pairs_n = np.empty(p, dtype=np.intp), np.array(p)  # P as an array: the cheaper operand
         self.nan = np.empty((4, p), dtype=bool)
         self.tu = np.empty((2, p))
         self.tu_b = self.tu[:, None]
@@ -212,7 +212,7 @@ def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
     pick = sq.argmin(axis=0, out=s.pick)  # the first least (as segment_closest's strict comparisons pick)
     if count_nonzero(np.isnan(sq, out=s.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
         pick = _first_least_with_nan(sq)
-    np.multiply(pick, s.n_pairs, out=pick)
+    np.multiply(pick, s.pairs_n, out=pick)
     np.add(pick, s.pairs, out=pick)
     s.cand_flat.take(pick, axis=1, out=s.tu)
     np.multiply(s.tu_b, s.d_ij, out=s.step)  # t D_i, u D_j

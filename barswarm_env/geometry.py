@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ends_distance import PairPlan, bar_ends, clip, ends_distance
+from .ends_distance import PairPlan, bar_ends, clip, count_nonzero, ends_distance
 
 HALF_PI = 0.5 * np.pi
 
@@ -39,7 +39,7 @@ def wrap_angles(theta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     np.mod(wrapped, np.pi, out=wrapped)
     np.subtract(wrapped, HALF_PI, out=wrapped)
     low = np.equal(wrapped, -HALF_PI)
-    if np.count_nonzero(low):
+    if count_nonzero(low):
         wrapped[low] = HALF_PI
     return wrapped
 

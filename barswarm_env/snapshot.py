@@ -78,7 +78,9 @@ class NumpyBackend:
         mode = consensus_mode(cfg.consensus)
         self._consensus, self._paper = mode.potential, mode.code == PAPER
         self._barrier = barrier_of(cfg)  # (offset, floor); the config is frozen
-        self._gain, self._one = np.array(cfg.consensus_gain), np.ones(())  # the paper term's operands as arrays
+        # the potentials' and shares' scalars as 0-d arrays (the same floats; an array operand is the cheaper call)
+        self._gain, self._one, self._half = np.array(cfg.consensus_gain), np.ones(()), np.array(0.5)
+        self._half_attraction, self._repulsion = np.array(0.5 * cfg.attraction), np.array(cfg.repulsion)
         # cos and sin of the wrapped orientations (the bars' unit vectors) and of the body angles (the frames),
         # then (-sin, cos) of the body angles: the commands' rotation is the last two (2, N) blocks
         trig = self._trig = np.empty((6, cfg.n_bars))
@@ -196,7 +198,7 @@ class NumpyBackend:
         else:  # body_angle None: the frames' cos and sin are in _turn
             obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
         values = self._edge_values(d, ends, theta, dense)
-        half = 0.5 * values  # agent_shares: each edge's value half to each end
+        half = np.multiply(self._half, values)  # agent_shares: each edge's value half to each end
         shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
         total = float(np.add.reduce(values))  # values.sum() without its Python wrappers: the same sum
         widest = (np.maximum.reduce(d) if len(d) else -np.inf) if complete else None  # edge_d.max(), as the env's
@@ -208,10 +210,10 @@ class NumpyBackend:
         the dense observations' cos(theta_i - theta_j) when they computed it (the same argument, the same cos)."""
         cfg = self.cfg
         offset, floor = self._barrier
-        values = 0.5 * cfg.attraction * d
+        values = np.multiply(self._half_attraction, d)  # 0.5 * attraction * d
         values *= d
         if offset == 0.0 and floor == 0.0 and count_nonzero(d) == len(d):
-            values += cfg.repulsion / d
+            values += np.divide(self._repulsion, d)
         else:
             values += barrier_terms(d, cfg.repulsion, offset, floor)[0]
         if dense and self._paper:  # k_c (1 - cos(theta_i - theta_j)), consensus.py's paper potential
