@@ -24,12 +24,13 @@ try:  # count_nonzero: the C function np.count_nonzero(a) calls (without an axis
 except ImportError:  # pragma: no cover - numpy 1.x
     count_nonzero = np.count_nonzero
 
-#: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y): the bars' D = 2 h u and
-#: A = p - h u (``bar_ends``), then R = A_i - A_j and its negation N = A_j - A_i; the A slots are then
-#: overwritten by D_j - R (as D_j + N) and R + D_i.
-_D_I, _D_J, _A_I, _A_J, _R, _N = range(6)
-_DJ_MINUS_R, _R_PLUS_DI = _A_I, _A_J
-_SLOTS = 6
+#: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y), gathered from the bars' D = 2 h u
+#: and A = p - h u (``bar_ends``) so that every operation reads and writes contiguous blocks of equal shape (a
+#: reversed, strided or broadcast operand costs about three times as much at these sizes): D_i, D_j, then D_j,
+#: D_i (overwritten by D_j - R as D_j + N, and D_i + R), then A_j, A_i and A_i, A_j (overwritten by
+#: N = A_j - A_i and R = A_i - A_j).
+_D_I, _D_J, _DJ_MINUS_R, _R_PLUS_DI, _N, _R = 0, 1, 2, 3, 6, 7
+_SLOTS = 8
 #: The rows of the dot products (a . b of two slots) and the four cross products (a x b) of the crossing
 #: test, all from one product of two gathers of the work array: l_ii, l_jj and the factors r_i and -r_j of the
 #: squared distances' linear terms (side by side: the four factors of the candidates' terms, one product),
@@ -38,17 +39,16 @@ _SLOTS = 6
 _L_II, _LINEAR, _NUM, _L_IJ, _R_R, _CROSS = 0, slice(2, 4), slice(4, 8), 8, 9, slice(10, 14)
 _DOT_LEFT = (_D_I, _D_J, _R, _N, _N, _D_I, _R, _D_I, _D_I, _R)
 _DOT_RIGHT = (_D_I, _D_J, _D_I, _D_J, _D_I, _D_I, _D_J, _D_I, _D_J, _R)
-#: The crosses: D_i x R (-o_1), D_i x (D_j - R) (o_2), R x D_j (-o_3), D_j x (R + D_i) (o_4).
-_LEFT = np.array(_DOT_LEFT + (_D_I, _D_I, _R, _D_J))
-_RIGHT = np.array(_DOT_RIGHT + (_R, _DJ_MINUS_R, _D_J, _R_PLUS_DI))
+#: The crosses: D_i x R (-o_1), R x D_j (-o_3), D_i x (D_j - R) (o_2), D_j x (R + D_i) (o_4).
+_LEFT = np.array(_DOT_LEFT + (_D_I, _R, _D_I, _D_J))
+_RIGHT = np.array(_DOT_RIGHT + (_R, _D_J, _DJ_MINUS_R, _R_PLUS_DI))
 #: The right factors' component: x, y for the dots and y, x for the crosses (so that the product's two rows
 #: are a_x b_x, a_y b_y and a_x b_y, a_y b_x).
 _RIGHT_COMPONENT = np.array(((0,) * len(_DOT_LEFT) + (1,) * 4, (1,) * len(_DOT_LEFT) + (0,) * 4))
 _ROWS = len(_LEFT)
-#: (kind, which bar) of the work slots in ``bar_ends``'s table: D_i, D_j, A_i, A_j, then two spare slots
-#: (R and N, computed; they gather the spare kind).
-_SLOT_KIND = np.array((0, 0, 1, 1, 2, 2))
-_SLOT_BAR = np.array((0, 1, 0, 1, 0, 1))
+#: (kind, which bar) of the work slots in ``bar_ends``'s table: D_i, D_j, D_j, D_i, A_j, A_i, A_i, A_j.
+_SLOT_KIND = np.array((0, 0, 0, 0, 1, 1, 1, 1))
+_SLOT_BAR = np.array((0, 1, 1, 0, 1, 0, 0, 1))
 #: The fixed halves of the candidates: t = 0, 1 (candidates 0 and 1) and u = 0, 1 (candidates 2 and 3).
 _ENDS = np.array(((0.0,), (1.0,)))
 _ZERO, _ONE = np.zeros(()), np.ones(())  # clip's bounds as arrays: the same values, a cheaper call
@@ -84,15 +84,14 @@ class Workspace:
 
     def __init__(self, p: int):
         self.n_pairs = p
-        self.pairs, self.left, self.right = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
+        self.pairs, self.factor_ends = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
         work = self.work = np.empty((_SLOTS, 2, p))
         self.work_flat = work.reshape(-1)
-        self.a_ij, self.a_ji, self.r_n = work[_A_I : _A_J + 1], work[_A_J : _A_I - 1 : -1], work[_R : _N + 1]
-        self.d_ji, self.n_r = work[_D_J :: -1], work[_N : _R - 1 : -1]
-        self.crossed = work[_DJ_MINUS_R : _R_PLUS_DI + 1]  # D_j - R (as D_j + N), R + D_i
+        self.a_ji, self.a_ij = work[4:6], work[6:8]  # (A_j, A_i), (A_i, A_j), then (N, R)
+        self.d_ji, self.crossed = work[2:4], work[2:4]  # (D_j, D_i), then (D_j - R as D_j + N, D_i + R)
         self.d_ij, self.r = work[_D_I : _D_J + 1], work[_R]
-        self.left_f, self.right_f = np.empty((2, _ROWS, p)), np.empty((2, _ROWS, p))
-        self.left_flat, self.right_flat = self.left_f.reshape(-1), self.right_f.reshape(-1)
+        factors = self.factors_lr = np.empty((2, 2, _ROWS, p))  # the left factors, then the right ones
+        self.factors_flat, self.left_f, self.right_f = factors.reshape(-1), factors[0], factors[1]
         prod = self.prod = self.left_f  # the products written over their left factors
         dots = self.dots = prod[0, : _CROSS.start]
         self.dots_y = prod[1, : _CROSS.start]
@@ -121,7 +120,7 @@ class Workspace:
         self.w_x, self.w_y = w[0], w[1]
         cross = self.cross = prod[0, _CROSS]
         self.cross_y = prod[1, _CROSS]
-        self.both_1, self.both_2, self.both = cross[0::2], cross[1::2], cross[0::2]
+        self.both_1, self.both_2, self.both = cross[0:2], cross[2:4], cross[0:2]
         self.both_x, self.both_y = self.both[0], self.both[1]
 
 
@@ -150,12 +149,12 @@ class PairPlan:
 FACTOR_CACHE_PAIRS = 512
 
 
-def _factors(p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(arange(P), the left factors' and the right factors' flat indices into a (6, 2, P) work array)."""
+def _factors(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """(arange(P), the left factors' then the right factors' flat indices into a (_SLOTS, 2, P) work array)."""
     pairs = np.arange(p)
     left = ((2 * _LEFT + np.arange(2)[:, None])[..., None] * p + pairs).reshape(-1)
     right = ((2 * _RIGHT + _RIGHT_COMPONENT)[..., None] * p + pairs).reshape(-1)
-    return pairs, left, right
+    return pairs, np.concatenate((left, right))
 
 
 _factor_indices = functools.lru_cache(maxsize=64)(_factors)
@@ -187,11 +186,10 @@ CHUNK_PAIRS = 4096
 
 def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
     """``ends_distance`` of the pairs whose work array ``ends`` (flat indices into ``table``) gathers."""
-    table.reshape(-1).take(ends, out=s.work_flat)  # D_i, D_j, A_i, A_j and two spare slots
-    np.subtract(s.a_ij, s.a_ji, out=s.r_n)  # R = A_i - A_j, N = A_j - A_i
-    np.add(s.d_ji, s.n_r, out=s.crossed)  # D_j + N, D_i + R (A_i, A_j no longer needed)
-    s.work_flat.take(s.left, out=s.left_flat)
-    s.work_flat.take(s.right, out=s.right_flat)
+    table.reshape(-1).take(ends, out=s.work_flat)  # D_i, D_j, D_j, D_i, A_j, A_i, A_i, A_j
+    np.subtract(s.a_ji, s.a_ij, out=s.a_ij)  # N = A_j - A_i, R = A_i - A_j
+    np.add(s.d_ji, s.a_ij, out=s.crossed)  # D_j + N, D_i + R
+    s.work_flat.take(s.factor_ends, out=s.factors_flat)  # the products' left and right factors
     np.multiply(s.left_f, s.right_f, out=s.prod)  # (2, 14, P)
     np.add(s.dots, s.dots_y, out=s.dots)  # the x terms plus the y terms
     np.add(s.num_known, s.l_ij, out=s.num_sums)  # l_ij - r_i as -r_i + l_ij, r_j + l_ij
