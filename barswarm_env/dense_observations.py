@@ -47,7 +47,24 @@ class DenseObservations:
         self.edges = None  # the fixed graph's edges, once its entries are known
         self.entries = self.reverse = self.fixed_reverse = None  # (2E,): (i, j), (j, i); the (j, i) for edge_cos
         self.cos_flat = fields[nb.rel_orientation.start + 1].reshape(-1)  # cos(theta_j - theta_i) of (i, j)
-        self.template = np.zeros((n, self.width), dtype=np.float32)  # every observation's zeros and half length
+        # the observation's image: its zeros and half lengths written once, its velocity and slots every build
+        # (every slot is written every build), then copied out
+        image = self.image = np.zeros((n, self.width), dtype=np.float32)
+        self.own_xy, self.own_turn = image[:, layout.own_velocity][:, 0:2], image[:, layout.own_velocity][:, 2]
+        k = self.k
+        self.block = image[:, self.slots].reshape(n, k, nb.size)  # layout.neighbor_block
+        self.seen = np.empty((nb.size, n, k))  # the k nearest's fields
+        self.seen_t, self.seen_present = self.seen.transpose(1, 2, 0), np.empty((n, k), dtype=bool)
+        self.seen_dist = self.seen[nb.distance.start]
+        # every view a build reads or writes, made once (a view costs about a tenth of the call that reads it)
+        pos_, orient = nb.rel_position.start, nb.rel_orientation.start
+        self.dist_n, self.rel_n, self.rel_v = self.dist[:, :n], self.rel[:, :, :n], self.rel[0:2, :, n]
+        self.rel_xy, self.rel_yx, self.rel_t = self.rel[0:2], self.rel[1::-1], self.rel[2]
+        t = self.turned
+        self.turned_c, self.turned_s, self.t_cx, self.t_cy, self.t_sy, self.t_sx = t[0], t[1], *t[0], *t[1]
+        self.f_x, self.f_y, self.f_sin, self.f_cos = fields[pos_], fields[pos_ + 1], fields[orient], fields[orient + 1]
+        self.f_own = fields[pos_ : pos_ + 2, :, n].T  # the own velocity in the body frame
+        self._bars = self._turn = None  # the arrays the views below are of (``_bind``)
 
     def dist_fill(self) -> None:
         """Every distance inf: off the graph, the diagonal and column N."""
@@ -56,7 +73,13 @@ class DenseObservations:
     def set_half_lengths(self, half_lengths: np.ndarray) -> None:
         """h_j of every pair (i, j); half lengths are fixed per episode's config."""
         self.fields[NEIGHBOR.half_length.start, :, : self.n] = half_lengths[None, :]
-        self.template[:, self.layout.own_half_length] = half_lengths[:, None]
+        self.image[:, self.layout.own_half_length] = half_lengths[:, None]
+
+    def _bind(self, bars: np.ndarray, turn: np.ndarray) -> None:
+        """Views of the caller's (3, N) bars and (2, N) frames, kept while the caller passes the same arrays."""
+        self._bars, self._turn = bars, turn
+        self.bars_j, self.bars_i = bars[:, None, :], bars[:, :, None]
+        self.cos_b, self.sin_b = turn[0][:, None], turn[1][:, None]
 
     def _entries(self, edges: np.ndarray, fixed: bool) -> np.ndarray:
         """(2E,) flat entries of the edges in the (N, N + 1) distance row: every (i, j), then every (j, i)."""
@@ -84,31 +107,27 @@ class DenseObservations:
         ``fixed``: ``edges`` is the same graph every call (its entries are kept, the distances outside it stay
         inf); else every distance is refilled.
         """
-        n, k, layout, nb = self.n, self.k, self.layout, NEIGHBOR
-        cos, sin = turn
+        if bars is not self._bars or turn is not self._turn:
+            self._bind(bars, turn)
         if not fixed:
             self.dist_fill()
         self.dist_flat.put(self._entries(edges, fixed), edge_d)  # (i, j) then (j, i): edge_d twice over
-        order = self.dist[:, :n].argsort(axis=1, kind="stable")  # by distance, ties by index
+        order = self.dist_n.argsort(axis=1, kind="stable")  # by distance, ties by index
         np.add(order, self.offsets, out=order)  # flat entries of the rows
-        rel, turned, fields = self.rel, self.turned, self.fields
-        np.subtract(bars[:, None, :], bars[:, :, None], out=rel[:, :, :n])  # p_j - p_i and theta_j - theta_i
-        rel[0:2, :, n] = velocity[:, :2].T
-        np.multiply(rel[0:2], cos[:, None], out=turned[0])
-        np.multiply(rel[1::-1], sin[:, None], out=turned[1])
-        pos_, orient = nb.rel_position.start, nb.rel_orientation.start
-        np.add(turned[0, 0], turned[1, 0], out=fields[pos_])  # c rx + s ry
-        np.subtract(turned[0, 1], turned[1, 1], out=fields[pos_ + 1])  # c ry - s rx
-        np.sin(rel[2], out=fields[orient])
-        np.cos(rel[2], out=fields[orient + 1])
-        obs = self.template.copy()
-        vel = obs[:, layout.own_velocity]
-        vel[:, 0:2] = fields[pos_ : pos_ + 2, :, n].T  # the own velocity in the body frame
-        vel[:, 2] = velocity[:, 2]
-        seen = self.fields_flat.take(order[:, :k], axis=1)  # (NEIGHBOR.size, N, k): the k nearest
-        block = obs[:, self.slots].reshape(n, k, nb.size)  # layout.neighbor_block(obs)
-        block[...] = seen.transpose(1, 2, 0)
-        present = np.isfinite(seen[nb.distance.start])
+        np.subtract(self.bars_j, self.bars_i, out=self.rel_n)  # p_j - p_i and theta_j - theta_i
+        np.copyto(self.rel_v, velocity[:, :2].T)
+        np.multiply(self.rel_xy, self.cos_b, out=self.turned_c)  # (c rx, c ry)
+        np.multiply(self.rel_yx, self.sin_b, out=self.turned_s)  # (s ry, s rx)
+        np.add(self.t_cx, self.t_sy, out=self.f_x)  # c rx + s ry
+        np.subtract(self.t_cy, self.t_sx, out=self.f_y)  # c ry - s rx
+        np.sin(self.rel_t, out=self.f_sin)
+        np.cos(self.rel_t, out=self.f_cos)
+        np.copyto(self.own_xy, self.f_own)  # the own velocity in the body frame (cast to float32)
+        np.copyto(self.own_turn, velocity[:, 2])
+        self.fields_flat.take(order[:, : self.k], axis=1, out=self.seen)  # (NEIGHBOR.size, N, k): the k nearest
+        block = self.block
+        np.copyto(block, self.seen_t)
+        present = np.isfinite(self.seen_dist, out=self.seen_present)
         if count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)
             block[~present] = 0.0
-        return obs
+        return self.image.copy()

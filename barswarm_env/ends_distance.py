@@ -54,13 +54,13 @@ _ENDS = np.array(((0.0,), (1.0,)))
 _ZERO, _ONE = np.zeros(()), np.ones(())  # clip's bounds as arrays: the same values, a cheaper call
 
 
-def bar_ends(p, u, h, scales=None) -> np.ndarray:
-    """(3, 2, M): of each bar, D = 2 h u, A = p - h u (end A) and a spare row, each x then y.
+def bar_ends(p, u, h, scales=None, out=None) -> np.ndarray:
+    """(3, 2, M): of each bar, D = 2 h u, A = p - h u (end A) and a spare row, each x then y (into ``out``).
 
     ``p`` and ``u`` are (2, M) (components first), ``h`` (M,) or a scalar (``scales``: ``end_scales(h)``, if the
     caller keeps it); ``ends_distance`` reads pairs of these columns (the same floats as ``segment_closest``'s).
     """
-    table = np.empty((3,) + p.shape)
+    table = np.empty((3,) + p.shape) if out is None else out
     if scales is None:
         np.multiply(2.0 * h, u, out=table[0])
         np.multiply(h, u, out=table[1])

@@ -83,6 +83,12 @@ class NumpyBackend:
         self._half_attraction, self._repulsion = np.array(0.5 * cfg.attraction), np.array(cfg.repulsion)
         # cos and sin of the wrapped orientations (the bars' unit vectors) and of the body angles (the frames),
         # then (-sin, cos) of the body angles: the commands' rotation is the last two (2, N) blocks
+        # x, y, theta (wrapped) and body angle of each bar, every snapshot (theta copied out: the snapshot's),
+        # bar_ends's table of the bars' ends, and the views read of them
+        bars = self._bars = np.empty((4, cfg.n_bars))
+        self._bars_xy, self._bars_theta, self._bars_angle = bars[0:2], bars[2], bars[3]
+        self._bars_xyt, self._bars_angles = bars[0:3], bars[2:4]
+        self._table = np.empty((3, 2, cfg.n_bars))
         trig = self._trig = np.empty((6, cfg.n_bars))
         self._trig_cos, self._trig_sin, self._u = trig[0:4:2], trig[1:4:2], trig[0:2]
         self._rotation, self._rotation_state = trig[2:6].reshape(2, 2, cfg.n_bars), None
@@ -147,12 +153,12 @@ class NumpyBackend:
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
-        bars = np.empty((4, len(state)))  # x, y, theta (wrapped: the snapshot's row), body angle of each bar
-        bars[0:2] = state[:, :2].T
-        bars[3] = state[:, ANGLE]
-        theta = wrap_angles(bars[3], out=bars[2])
-        np.cos(bars[2:4], out=self._trig_cos)  # unit(theta) (bar_ends's layout, components first), the frames
-        np.sin(bars[2:4], out=self._trig_sin)
+        xy = self._bars_xy
+        np.copyto(xy, state[:, :2].T)
+        np.copyto(self._bars_angle, state[:, ANGLE])
+        theta = wrap_angles(self._bars_angle, out=self._bars_theta).copy()
+        np.cos(self._bars_angles, out=self._trig_cos)  # unit(theta) (bar_ends's layout, components first), frames
+        np.sin(self._bars_angles, out=self._trig_sin)
         self._rotation_state = None
         self._turn_state, u, pos = state, self._u, state[:, :2]
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
@@ -165,7 +171,7 @@ class NumpyBackend:
                         self._spaces.clear()
                     space = self._spaces[len(edges)] = Workspace(len(edges))
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars, space)
-                d = ends_distance(bar_ends(bars[0:2], u, h, self._scales), plan)
+                d = ends_distance(bar_ends(xy, u, h, self._scales, self._table), plan)
             else:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             keep = d <= cfg.interaction_radius
@@ -185,7 +191,7 @@ class NumpyBackend:
             if plan is None:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             else:
-                d = ends_distance(bar_ends(bars[0:2], u, h, self._scales), plan)
+                d = ends_distance(bar_ends(xy, u, h, self._scales, self._table), plan)
         velocity = state[:, VX : OMEGA + 1]
         if static_edges is None:
             dense, complete = dense_applies(cfg.n_bars, len(edges), self.layout.n_slots), False
@@ -194,7 +200,7 @@ class NumpyBackend:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
             fixed = static_edges is not None
-            obs = self._dense.build(bars[0:3], velocity, edges, d, self._turn, fixed)
+            obs = self._dense.build(self._bars_xyt, velocity, edges, d, self._turn, fixed)
         else:  # body_angle None: the frames' cos and sin are in _turn
             obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
         values = self._edge_values(d, ends, theta, dense)
