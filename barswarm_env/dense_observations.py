@@ -115,18 +115,18 @@ class DenseObservations:
         order = self.dist_n.argsort(axis=1, kind="stable")  # by distance, ties by index
         np.add(order, self.offsets, out=order)  # flat entries of the rows
         np.subtract(self.bars_j, self.bars_i, out=self.rel_n)  # p_j - p_i and theta_j - theta_i
-        np.copyto(self.rel_v, velocity[:, :2].T)
+        self.rel_v[...] = velocity[:, :2].T  # (setitem: np.copyto's Python dispatcher costs more than the copy)
         np.multiply(self.rel_xy, self.cos_b, out=self.turned_c)  # (c rx, c ry)
         np.multiply(self.rel_yx, self.sin_b, out=self.turned_s)  # (s ry, s rx)
         np.add(self.t_cx, self.t_sy, out=self.f_x)  # c rx + s ry
         np.subtract(self.t_cy, self.t_sx, out=self.f_y)  # c ry - s rx
         np.sin(self.rel_t, out=self.f_sin)
         np.cos(self.rel_t, out=self.f_cos)
-        np.copyto(self.own_xy, self.f_own)  # the own velocity in the body frame (cast to float32)
-        np.copyto(self.own_turn, velocity[:, 2])
+        self.own_xy[...] = self.f_own  # the own velocity in the body frame (cast to float32)
+        self.own_turn[...] = velocity[:, 2]
         self.fields_flat.take(order[:, : self.k], axis=1, out=self.seen)  # (NEIGHBOR.size, N, k): the k nearest
         block = self.block
-        np.copyto(block, self.seen_t)
+        block[...] = self.seen_t
         present = np.isfinite(self.seen_dist, out=self.seen_present)
         if count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)
             block[~present] = 0.0

@@ -37,6 +37,11 @@ from .metrics import barrier_of, barrier_terms, diameter_exceeds
 from .observations import ObservationLayout, build_observations, matrix_entries
 from .scenarios.spawn import first_clear_numpy
 
+try:  # bincount: np.bincount's C function without its Python dispatcher (the same function, the same sums)
+    from numpy._core._multiarray_umath import bincount
+except ImportError:  # pragma: no cover - numpy 1.x
+    bincount = np.bincount
+
 if TYPE_CHECKING:
     from .config import BarSwarmConfig
 
@@ -92,8 +97,10 @@ class NumpyBackend:
         trig = self._trig = np.empty((6, cfg.n_bars))
         self._trig_cos, self._trig_sin, self._u = trig[0:4:2], trig[1:4:2], trig[0:2]
         self._rotation, self._rotation_state = trig[2:6].reshape(2, 2, cfg.n_bars), None
+        self._minus_sin, self._cos_again = trig[4], trig[5]
         self._turn, self._turn_state = trig[2:4], None
         self._parts = np.empty((2, 2, cfg.n_bars))  # (f cos, f sin), (-s sin, s cos)
+        self._write = self._write_views = None  # the last command buffer and its views (``_views_of``)
         self._within = None  # the last actions ``clipped`` found finite and in [-1, 1]
         self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
         self._spaces: dict[int, Workspace] = {}  # the proximity graph's ends_distance workspaces, by batch size
@@ -120,8 +127,8 @@ class NumpyBackend:
         if not within and count_nonzero(np.isfinite(act)) < act.size:
             return False
         n = len(act)
-        write[:n] = state[:, VX : OMEGA + 1]
-        out = write[n:]
+        bars_rows, out, forward_sideways, world_xy = self._views_of(write, n)
+        bars_rows[...] = state[:, VX : OMEGA + 1]
         if act.dtype != np.float64:  # scaled in its own precision (a scalar keeps it), as body_to_world does
             body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=out)
             return True
@@ -131,15 +138,24 @@ class NumpyBackend:
             clip(act, -1.0, 1.0, out=out)
             np.multiply(out, self._scale, out=out)
         parts = self._parts  # f (cos, sin) and s (-sin, cos) in one product: c f - s s as c f + (-s) s, the same
-        np.multiply(self._rotation_of(state), out.T[:2, None, :], out=parts)
-        np.add(parts[0], parts[1], out=out[:, :2].T)  # over f, s; the turn column is final
+        np.multiply(self._rotation_of(state), forward_sideways, out=parts)
+        np.add(parts[0], parts[1], out=world_xy)  # over f, s; the turn column is final
         return True
+
+    def _views_of(self, write: np.ndarray, n: int) -> tuple:
+        """(the bars' rows, the controls' rows, their f and s as (2, 1, N), their x and y as (2, N)) of a command
+        buffer, kept while the world passes the same buffer."""
+        if write is not self._write or len(self._write_views[0]) != n:
+            out = write[n:]
+            self._write, self._write_views = write, (write[:n], out, out.T[:2, None, :], out[:, :2].T)
+        return self._write_views
 
     def _rotation_of(self, state: np.ndarray) -> np.ndarray:
         """(2, 2, N): (cos, sin) and (-sin, cos) of ``state``'s body angles (the cos and sin ``_turn_of``'s)."""
         if state is not self._rotation_state:
             turn = self._turn_of(state)
-            np.multiply(turn[::-1], _SIGNS, out=self._rotation[1])  # -1 * sin, 1 * cos: exact
+            np.negative(turn[1], out=self._minus_sin)
+            self._cos_again[...] = turn[0]
             self._rotation_state = state
         return self._rotation
 
@@ -154,8 +170,8 @@ class NumpyBackend:
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
         xy = self._bars_xy
-        np.copyto(xy, state[:, :2].T)
-        np.copyto(self._bars_angle, state[:, ANGLE])
+        xy[...] = state[:, :2].T  # (setitem: np.copyto's Python dispatcher costs more than the copy)
+        self._bars_angle[...] = state[:, ANGLE]
         theta = wrap_angles(self._bars_angle, out=self._bars_theta).copy()
         np.cos(self._bars_angles, out=self._trig_cos)  # unit(theta) (bar_ends's layout, components first), frames
         np.sin(self._bars_angles, out=self._trig_sin)
@@ -205,7 +221,7 @@ class NumpyBackend:
             obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
         values = self._edge_values(d, ends, theta, dense)
         half = np.multiply(self._half, values)  # agent_shares: each edge's value half to each end
-        shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
+        shares = bincount(ends[0], half, cfg.n_bars) + bincount(ends[1], half, cfg.n_bars)
         total = float(np.add.reduce(values))  # values.sum() without its Python wrappers: the same sum
         widest = (np.maximum.reduce(d) if len(d) else -np.inf) if complete else None  # edge_d.max(), as the env's
         return Snapshot(theta, edges, d, shares, total, obs, widest)
@@ -232,9 +248,6 @@ class NumpyBackend:
         values += term
         return values
 
-
-#: (-1, 1) as a column: the rotation's second row (-sin, cos) from its first (cos, sin) reversed, in one product.
-_SIGNS = np.array(((-1.0,), (1.0,)))
 
 #: The numpy backend keeps the proximity graph's ``ends_distance`` workspaces of this many batch sizes (the edge
 #: count changes every step, within a few sizes at small N); a new size beyond them starts the set again.
