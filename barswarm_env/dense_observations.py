@@ -35,7 +35,11 @@ class DenseObservations:
         m = n + 1
         nb = NEIGHBOR
         self.fields = fields = np.empty((nb.size, n, m))
-        self.rel = np.zeros((3, n, m))  # x_j - x_i, y_j - y_i, theta_j - theta_i; column N: (vx_i, vy_i, 0)
+        # y_j - y_i, x_j - x_i, y_j - y_i, theta_j - theta_i; column N: (vy_i, vx_i, vy_i, 0); the y row twice so
+        # that the frame's rotation is one product: ((rx, ry), (ry, rx)) is a view of the first three rows
+        rel = self.rel = np.zeros((4, n, m))
+        s0, s1, s2 = rel.strides
+        self.rel_pairs = np.lib.stride_tricks.as_strided(rel[1:], (2, 2, n, m), (-s0, s0, s1, s2), writeable=False)
         self.turned = np.empty((2, 2, n, m))  # (c rx, c ry), (s ry, s rx)
         self.dist = fields[nb.distance.start]
         self.dist_flat = self.dist.reshape(-1)
@@ -58,10 +62,10 @@ class DenseObservations:
         self.seen_dist = self.seen[nb.distance.start]
         # every view a build reads or writes, made once (a view costs about a tenth of the call that reads it)
         pos_, orient = nb.rel_position.start, nb.rel_orientation.start
-        self.dist_n, self.rel_n, self.rel_v = self.dist[:, :n], self.rel[:, :, :n], self.rel[0:2, :, n]
-        self.rel_xy, self.rel_yx, self.rel_t = self.rel[0:2], self.rel[1::-1], self.rel[2]
+        self.dist_n, self.rel_n, self.rel_t = self.dist[:, :n], rel[:, :, :n], rel[3]
+        self.rel_v, self.rel_vy = rel[0:2, :, n], rel[2, :, n]
         t = self.turned
-        self.turned_c, self.turned_s, self.t_cx, self.t_cy, self.t_sy, self.t_sx = t[0], t[1], *t[0], *t[1]
+        self.t_cx, self.t_cy, self.t_sy, self.t_sx = *t[0], *t[1]
         self.f_x, self.f_y, self.f_sin, self.f_cos = fields[pos_], fields[pos_ + 1], fields[orient], fields[orient + 1]
         self.f_own = fields[pos_ : pos_ + 2, :, n].T  # the own velocity in the body frame
         self._bars = self._turn = None  # the arrays the views below are of (``_bind``)
@@ -79,7 +83,7 @@ class DenseObservations:
         """Views of the caller's (3, N) bars and (2, N) frames, kept while the caller passes the same arrays."""
         self._bars, self._turn = bars, turn
         self.bars_j, self.bars_i = bars[:, None, :], bars[:, :, None]
-        self.cos_b, self.sin_b = turn[0][:, None], turn[1][:, None]
+        self.frames = turn[:, None, :, None]  # (cos, sin) of each bar i, against its (N, N + 1) row
 
     def _entries(self, edges: np.ndarray, fixed: bool) -> np.ndarray:
         """(2E,) flat entries of the edges in the (N, N + 1) distance row: every (i, j), then every (j, i)."""
@@ -101,8 +105,8 @@ class DenseObservations:
 
     def build(self, bars, velocity, edges, edge_d, turn, fixed: bool) -> np.ndarray:
         """``build_observations(layout, position, body_angle, theta, velocity, h, edges, edge_d, width)``
-        (``set_half_lengths(h)`` called before) from ``bars`` (3, N): x, y and theta of each bar, and ``turn``
-        (2, N): the cos and sin of ``body_angle`` (the frames).
+        (``set_half_lengths(h)`` called before) from ``bars`` (4, N): y, x, y and theta of each bar (the y row
+        twice: see ``rel``), and ``turn`` (2, N): the cos and sin of ``body_angle`` (the frames).
 
         ``fixed``: ``edges`` is the same graph every call (its entries are kept, the distances outside it stay
         inf); else every distance is refilled.
@@ -115,9 +119,9 @@ class DenseObservations:
         order = self.dist_n.argsort(axis=1, kind="stable")  # by distance, ties by index
         np.add(order, self.offsets, out=order)  # flat entries of the rows
         np.subtract(self.bars_j, self.bars_i, out=self.rel_n)  # p_j - p_i and theta_j - theta_i
-        self.rel_v[...] = velocity[:, :2].T  # (setitem: np.copyto's Python dispatcher costs more than the copy)
-        np.multiply(self.rel_xy, self.cos_b, out=self.turned_c)  # (c rx, c ry)
-        np.multiply(self.rel_yx, self.sin_b, out=self.turned_s)  # (s ry, s rx)
+        self.rel_v[...] = velocity[:, 1::-1].T  # (setitem: np.copyto's Python dispatcher costs more than the copy)
+        self.rel_vy[...] = velocity[:, 1]
+        np.multiply(self.rel_pairs, self.frames, out=self.turned)  # (c rx, c ry), (s ry, s rx)
         np.add(self.t_cx, self.t_sy, out=self.f_x)  # c rx + s ry
         np.subtract(self.t_cy, self.t_sx, out=self.f_y)  # c ry - s rx
         np.sin(self.rel_t, out=self.f_sin)

@@ -88,11 +88,11 @@ class NumpyBackend:
         self._half_attraction, self._repulsion = np.array(0.5 * cfg.attraction), np.array(cfg.repulsion)
         # cos and sin of the wrapped orientations (the bars' unit vectors) and of the body angles (the frames),
         # then (-sin, cos) of the body angles: the commands' rotation is the last two (2, N) blocks
-        # x, y, theta (wrapped) and body angle of each bar, every snapshot (theta copied out: the snapshot's),
+        # y, x, y, theta (wrapped) and body angle of each bar, every snapshot (theta copied out: the snapshot's),
         # bar_ends's table of the bars' ends, and the views read of them
-        bars = self._bars = np.empty((4, cfg.n_bars))
-        self._bars_xy, self._bars_theta, self._bars_angle = bars[0:2], bars[2], bars[3]
-        self._bars_xyt, self._bars_angles = bars[0:3], bars[2:4]
+        bars = self._bars = np.empty((5, cfg.n_bars))  # y, x, y (the dense observations' layout), theta, angle
+        self._bars_y, self._bars_xy, self._bars_theta, self._bars_angle = bars[0], bars[1:3], bars[3], bars[4]
+        self._bars_dense, self._bars_angles = bars[0:4], bars[3:5]
         self._table = np.empty((3, 2, cfg.n_bars))
         trig = self._trig = np.empty((6, cfg.n_bars))
         self._trig_cos, self._trig_sin, self._u = trig[0:4:2], trig[1:4:2], trig[0:2]
@@ -171,6 +171,7 @@ class NumpyBackend:
         cfg, h = self.cfg, self.h
         xy = self._bars_xy
         xy[...] = state[:, :2].T  # (setitem: np.copyto's Python dispatcher costs more than the copy)
+        self._bars_y[...] = state[:, 1]
         self._bars_angle[...] = state[:, ANGLE]
         theta = wrap_angles(self._bars_angle, out=self._bars_theta).copy()
         np.cos(self._bars_angles, out=self._trig_cos)  # unit(theta) (bar_ends's layout, components first), frames
@@ -216,7 +217,7 @@ class NumpyBackend:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
             fixed = static_edges is not None
-            obs = self._dense.build(self._bars_xyt, velocity, edges, d, self._turn, fixed)
+            obs = self._dense.build(self._bars_dense, velocity, edges, d, self._turn, fixed)
         else:  # body_angle None: the frames' cos and sin are in _turn
             obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
         values = self._edge_values(d, ends, theta, dense)

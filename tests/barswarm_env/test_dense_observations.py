@@ -48,7 +48,8 @@ def test_dense_observations_are_build_observations_bit_for_bit(n, k, fixed):
             if not dense_applies(n, len(edges), k):
                 continue
             turn = np.array((np.cos(body_angle), np.sin(body_angle)))  # the frames, as the snapshot computes them
-            got = dense.build(np.array((*position.T, theta)), velocity, edges, d, turn, fixed)
+            bars = np.array((position[:, 1], position[:, 0], position[:, 1], theta))  # y, x, y, theta
+            got = dense.build(bars, velocity, edges, d, turn, fixed)
             expected = build_observations(layout, position, body_angle, theta, velocity, h, edges, d, width)
             assert got.dtype == expected.dtype and got.shape == expected.shape
             assert got.tobytes() == expected.tobytes(), (episode, step)
