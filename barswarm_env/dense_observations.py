@@ -128,7 +128,9 @@ class DenseObservations:
         np.cos(self.rel_t, out=self.f_cos)
         self.own_xy[...] = self.f_own  # the own velocity in the body frame (cast to float32)
         self.own_turn[...] = velocity[:, 2]
-        self.fields_flat.take(order[:, : self.k], axis=1, out=self.seen)  # (NEIGHBOR.size, N, k): the k nearest
+        # (NEIGHBOR.size, N, k): the k nearest (mode="clip": the indices are in range; the default mode takes into
+        # a temporary first)
+        self.fields_flat.take(order[:, : self.k], axis=1, out=self.seen, mode="clip")
         block = self.block
         block[...] = self.seen_t
         present = np.isfinite(self.seen_dist, out=self.seen_present)

@@ -186,10 +186,12 @@ CHUNK_PAIRS = 4096
 
 def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
     """``ends_distance`` of the pairs whose work array ``ends`` (flat indices into ``table``) gathers."""
-    table.reshape(-1).take(ends, out=s.work_flat)  # D_i, D_j, D_j, D_i, A_j, A_i, A_i, A_j
+    # every take into a buffer with mode="clip": the indices are the plan's, always in range, and with the
+    # default mode numpy takes into a temporary first (about twice the time at these sizes)
+    table.reshape(-1).take(ends, out=s.work_flat, mode="clip")  # D_i, D_j, D_j, D_i, A_j, A_i, A_i, A_j
     np.subtract(s.a_ji, s.a_ij, out=s.a_ij)  # N = A_j - A_i, R = A_i - A_j
     np.add(s.d_ji, s.a_ij, out=s.crossed)  # D_j + N, D_i + R
-    s.work_flat.take(s.factor_ends, out=s.factors_flat)  # the products' left and right factors
+    s.work_flat.take(s.factor_ends, out=s.factors_flat, mode="clip")  # the products' left and right factors
     np.multiply(s.left_f, s.right_f, out=s.prod)  # (2, 14, P)
     np.add(s.dots, s.dots_y, out=s.dots)  # the x terms plus the y terms
     np.add(s.num_known, s.l_ij, out=s.num_sums)  # l_ij - r_i as -r_i + l_ij, r_j + l_ij
@@ -212,7 +214,7 @@ def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
         pick = _first_least_with_nan(sq)
     np.multiply(pick, s.pairs_n, out=pick)
     np.add(pick, s.pairs, out=pick)
-    s.cand_flat.take(pick, axis=1, out=s.tu)
+    s.cand_flat.take(pick, axis=1, out=s.tu, mode="clip")
     np.multiply(s.tu_b, s.d_ij, out=s.step)  # t D_i, u D_j
     np.add(s.r, s.step_i, out=s.w)  # R + t D_i
     np.subtract(s.w, s.step_j, out=s.w)
