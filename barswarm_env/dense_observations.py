@@ -50,6 +50,7 @@ class DenseObservations:
         self.slots = layout.neighbors
         self.edges = None  # the fixed graph's edges, once its entries are known
         self.entries = self.reverse = self.fixed_reverse = None  # (2E,): (i, j), (j, i); the (j, i) for edge_cos
+        self.full_rows = False  # the fixed graph gives every bar k neighbours
         self.cos_flat = fields[nb.rel_orientation.start + 1].reshape(-1)  # cos(theta_j - theta_i) of (i, j)
         # the observation's image: its zeros and half lengths written once, its velocity and slots every build
         # (every slot is written every build), then copied out
@@ -96,6 +97,8 @@ class DenseObservations:
         if fixed:  # another fixed graph (a new episode's random graph): the previous one's distances cleared
             self.dist_fill()
             self.edges, self.entries, self.fixed_reverse = edges, entries, self.reverse
+            degrees = np.bincount(np.asarray(edges, dtype=np.int64).reshape(-1), minlength=self.n)
+            self.full_rows = bool(degrees.min() >= self.k)  # every bar has k neighbours on the graph
         return entries
 
     def edge_cos(self) -> np.ndarray:
@@ -103,13 +106,14 @@ class DenseObservations:
         field's entries (j, i), whose argument is theta_i - theta_j (the same subtraction, the same cos)."""
         return self.cos_flat.take(self.reverse)
 
-    def build(self, bars, velocity, edges, edge_d, turn, fixed: bool) -> np.ndarray:
+    def build(self, bars, velocity, edges, edge_d, turn, fixed: bool, finite: bool = False) -> np.ndarray:
         """``build_observations(layout, position, body_angle, theta, velocity, h, edges, edge_d, width)``
         (``set_half_lengths(h)`` called before) from ``bars`` (4, N): y, x, y and theta of each bar (the y row
         twice: see ``rel``), and ``turn`` (2, N): the cos and sin of ``body_angle`` (the frames).
 
         ``fixed``: ``edges`` is the same graph every call (its entries are kept, the distances outside it stay
-        inf); else every distance is refilled.
+        inf); else every distance is refilled. ``finite``: every ``edge_d`` is finite (the caller knows it), so
+        that on a fixed graph giving every bar k neighbours no slot is empty, which is then not tested.
         """
         if bars is not self._bars or turn is not self._turn:
             self._bind(bars, turn)
@@ -133,6 +137,8 @@ class DenseObservations:
         self.fields_flat.take(order[:, : self.k], axis=1, out=self.seen, mode="clip")
         block = self.block
         block[...] = self.seen_t
+        if finite and fixed and self.full_rows:  # every slot holds a neighbour at a finite distance
+            return self.image.copy()
         present = np.isfinite(self.seen_dist, out=self.seen_present)
         if count_nonzero(present) < present.size:  # empty slots all zeros (none on the complete graph)
             block[~present] = 0.0

@@ -111,7 +111,8 @@ class Workspace:
         self.mixed = np.empty((4, p))  # 2 t u l_ij
         self.sq = np.empty((4, p))
         self.pick, self.pairs_n = np.empty(p, dtype=np.intp), np.array(p)  # P as an array: the cheaper operand
-        self.nan = np.empty((4, p), dtype=bool)
+        self.test = np.empty((4, p), dtype=bool)
+        self.finite = False  # after a call: every squared distance was finite, so is every distance returned
         self.tu = np.empty((2, p))
         self.tu_b = self.tu[:, None]
         step = self.step = np.empty((2, 2, p))
@@ -210,7 +211,10 @@ def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
         np.add(sq, term, out=sq)
     np.subtract(sq, s.mixed, out=sq)
     pick = sq.argmin(axis=0, out=s.pick)  # the first least (as segment_closest's strict comparisons pick)
-    if count_nonzero(np.isnan(sq, out=s.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
+    # finite squared distances (so finite R, D_i, D_j and t, u: every distance is finite); else, if one is NaN,
+    # segment_closest's rule: argmin takes a NaN for the least, segment_closest not
+    s.finite = count_nonzero(np.isfinite(sq, out=s.test)) == sq.size
+    if not s.finite and count_nonzero(np.isnan(sq, out=s.test)):
         pick = _first_least_with_nan(sq)
     np.multiply(pick, s.pairs_n, out=pick)
     np.add(pick, s.pairs, out=pick)

@@ -100,6 +100,7 @@ class NumpyBackend:
         self._minus_sin, self._cos_again = trig[4], trig[5]
         self._turn, self._turn_state = trig[2:4], None
         self._parts = np.empty((2, 2, cfg.n_bars))  # (f cos, f sin), (-s sin, s cos)
+        self._world_xy = np.empty((2, cfg.n_bars))  # their sums, contiguous (a strided output costs more than a copy)
         self._write = self._write_views = None  # the last command buffer and its views (``_views_of``)
         self._within = None  # the last actions ``clipped`` found finite and in [-1, 1]
         self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
@@ -139,7 +140,8 @@ class NumpyBackend:
             np.multiply(out, self._scale, out=out)
         parts = self._parts  # f (cos, sin) and s (-sin, cos) in one product: c f - s s as c f + (-s) s, the same
         np.multiply(self._rotation_of(state), forward_sideways, out=parts)
-        np.add(parts[0], parts[1], out=world_xy)  # over f, s; the turn column is final
+        np.add(parts[0], parts[1], out=self._world_xy)
+        world_xy[...] = self._world_xy  # over f, s; the turn column is final
         return True
 
     def _views_of(self, write: np.ndarray, n: int) -> tuple:
@@ -217,7 +219,8 @@ class NumpyBackend:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
             fixed = static_edges is not None
-            obs = self._dense.build(self._bars_dense, velocity, edges, d, self._turn, fixed)
+            finite = fixed and plan is not None and plan.space is not None and plan.space.finite  # every d
+            obs = self._dense.build(self._bars_dense, velocity, edges, d, self._turn, fixed, finite)
         else:  # body_angle None: the frames' cos and sin are in _turn
             obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
         values = self._edge_values(d, ends, theta, dense)

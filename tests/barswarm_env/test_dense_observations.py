@@ -49,7 +49,8 @@ def test_dense_observations_are_build_observations_bit_for_bit(n, k, fixed):
                 continue
             turn = np.array((np.cos(body_angle), np.sin(body_angle)))  # the frames, as the snapshot computes them
             bars = np.array((position[:, 1], position[:, 0], position[:, 1], theta))  # y, x, y, theta
-            got = dense.build(bars, velocity, edges, d, turn, fixed)
+            finite = bool(np.isfinite(d).all())  # as the snapshot knows it: then full rows skip the empty-slot test
+            got = dense.build(bars, velocity, edges, d, turn, fixed, finite)
             expected = build_observations(layout, position, body_angle, theta, velocity, h, edges, d, width)
             assert got.dtype == expected.dtype and got.shape == expected.shape
             assert got.tobytes() == expected.tobytes(), (episode, step)
