@@ -32,13 +32,17 @@ def wrap_angle(theta):
     return np.where(wrapped == -HALF_PI, HALF_PI, wrapped)
 
 
+#: ``wrap_angles``' constants as 0-d arrays: the same floats, and an array operand is the cheaper call.
+_HALF_PI, _PI, _MINUS_HALF_PI = np.array(HALF_PI), np.array(np.pi), np.array(-HALF_PI)
+
+
 def wrap_angles(theta: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """``wrap_angle``'s values of a float64 array, as a new array (or into ``out``), in fewer numpy calls (the
     step's hot path)."""
-    wrapped = np.add(theta, HALF_PI, out=out)
-    np.mod(wrapped, np.pi, out=wrapped)
-    np.subtract(wrapped, HALF_PI, out=wrapped)
-    low = np.equal(wrapped, -HALF_PI)
+    wrapped = np.add(theta, _HALF_PI, out=out)
+    np.mod(wrapped, _PI, out=wrapped)
+    np.subtract(wrapped, _HALF_PI, out=wrapped)
+    low = np.equal(wrapped, _MINUS_HALF_PI)
     if count_nonzero(low):
         wrapped[low] = HALF_PI
     return wrapped

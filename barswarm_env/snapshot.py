@@ -112,7 +112,8 @@ class NumpyBackend:
         [-1, 1], is noted: the step's ``commands`` on that array object skip their finiteness test and their clip
         (the env passes them the array it tested, unchanged; any other array is tested again)."""
         self._within = None
-        if not count_nonzero(clip(act, low, high) != act):
+        bounds = _UNIT_BOUNDS if low == -1.0 and high == 1.0 else (low, high)  # as 0-d arrays: the cheaper call
+        if not count_nonzero(clip(act, *bounds) != act):
             if low >= -1.0 and high <= 1.0:
                 self._within = act
             return False
@@ -252,6 +253,9 @@ class NumpyBackend:
         values += term
         return values
 
+
+#: [-1, 1], the actions' bounds, as 0-d arrays (the same floats).
+_UNIT_BOUNDS = (np.array(-1.0), np.array(1.0))
 
 #: The numpy backend keeps the proximity graph's ``ends_distance`` workspaces of this many batch sizes (the edge
 #: count changes every step, within a few sizes at small N); a new size beyond them starts the set again.
