@@ -32,10 +32,10 @@ except ImportError:  # pragma: no cover - numpy 1.x
 _D_I, _D_J, _DJ_MINUS_R, _R_PLUS_DI, _N, _R = 0, 1, 2, 3, 6, 7
 _SLOTS = 8
 #: The rows of the dot products (a . b of two slots) and the four cross products (a x b) of the crossing
-#: test, all from one product of two gathers of the work array: l_ii, l_jj and the factors r_i and -r_j of the
-#: squared distances' linear terms (side by side: the four factors of the candidates' terms, one product),
-#: then the four numerators of the candidates' parameters (-r_i, l_ij - r_i, r_j, r_j + l_ij: the second and
-#: fourth are filled in from the first and third), l_ij, r_r.
+#: test, all from one product of one gather (the left factors, then the right ones) of the work array: l_ii,
+#: l_jj and the factors r_i and -r_j of the squared distances' linear terms (side by side: the four factors of
+#: the candidates' terms, one product), then the four numerators of the candidates' parameters (-r_i,
+#: l_ij - r_i, r_j, r_j + l_ij: the second and fourth are filled in from the first and third), l_ij, r_r.
 _L_II, _LINEAR, _NUM, _L_IJ, _R_R, _CROSS = 0, slice(2, 4), slice(4, 8), 8, 9, slice(10, 14)
 _DOT_LEFT = (_D_I, _D_J, _R, _N, _N, _D_I, _R, _D_I, _D_I, _R)
 _DOT_RIGHT = (_D_I, _D_J, _D_I, _D_J, _D_I, _D_I, _D_J, _D_I, _D_J, _R)
@@ -164,10 +164,10 @@ _factor_indices = functools.lru_cache(maxsize=64)(_factors)
 def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
     """``segment_closest``'s distance of ``plan``'s pairs (bit for bit) from ``bar_ends``'s table of the bars.
 
-    35 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
-    test's two sums in two calls, the dot and cross products in one product of two gathers, the candidates'
-    parameters in one addition, one division and one clip, their squared distances on (4, P) rows, the first
-    least by ``argmin``.
+    34 numpy calls per batch, on the views of the plan's workspace (``space.finite`` then tells whether every
+    distance is finite): the gather, R and N and the crossing test's two sums in two calls, the dot and cross
+    products in one product of one gather, the candidates' parameters in one addition, one division and one
+    clip, their squared distances on (4, P) rows, the first least by ``argmin``.
     """
     if plan.space is not None:
         return _distances(table, plan.ends, plan.space)
