@@ -4,7 +4,7 @@ Where ``build_observations`` sorts the (N, N) distance matrix whole (``observati
 path: at most ``FULL_SORT_MAX_N`` bars, or every other bar observed), every neighbour field is computed for
 every ordered pair (i, j) on contiguous (N, N + 1) rows first (column N: bar i's own velocity, rotated with
 its neighbours' offsets), then one gather through the sorted order picks each bar's n_slots nearest: the
-same operations on each value as ``build_observations``, in about 25 numpy calls, into buffers kept here.
+same operations on each value as ``build_observations``, in about 17 numpy calls, into buffers and views kept here.
 """
 
 from __future__ import annotations
