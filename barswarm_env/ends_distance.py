@@ -19,43 +19,48 @@ try:  # clip: the ufunc np.clip ends in (numpy >= 2), called without np.clip's P
     from numpy._core.umath import clip
 except ImportError:  # pragma: no cover - numpy 1.x
     clip = np.clip
+try:  # count_nonzero: the C function np.count_nonzero(a) calls (without an axis), without its Python wrapper
+    from numpy._core.multiarray import count_nonzero
+except ImportError:  # pragma: no cover - numpy 1.x
+    count_nonzero = np.count_nonzero
 
-#: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y): the bars' D = 2 h u and
-#: A = p - h u (``bar_ends``), then R = A_i - A_j and its negation N = A_j - A_i; the A slots are then
-#: overwritten by D_j - R (as D_j + N) and R + D_i.
-_D_I, _D_J, _A_I, _A_J, _R, _N = range(6)
-_DJ_MINUS_R, _R_PLUS_DI = _A_I, _A_J
-_SLOTS = 6
+#: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y), gathered from the bars' D = 2 h u
+#: and A = p - h u (``bar_ends``) so that every operation reads and writes contiguous blocks of equal shape (a
+#: reversed, strided or broadcast operand costs about three times as much at these sizes): D_i, D_j, then D_j,
+#: D_i (overwritten by D_j - R as D_j + N, and D_i + R), then A_j, A_i and A_i, A_j (overwritten by
+#: N = A_j - A_i and R = A_i - A_j).
+_D_I, _D_J, _DJ_MINUS_R, _R_PLUS_DI, _N, _R = 0, 1, 2, 3, 6, 7
+_SLOTS = 8
 #: The rows of the dot products (a . b of two slots) and the four cross products (a x b) of the crossing
-#: test, all from one product of two gathers of the work array: l_ii, l_jj, then the four numerators of the
-#: candidates' parameters (-r_i, l_ij - r_i, r_j, r_j + l_ij: the second and fourth are filled in from the
-#: first and third), the factors r_i and -r_j of the squared distances' linear terms, l_ij, r_r.
-_L_II, _NUM, _LINEAR, _L_IJ, _R_R, _CROSS = 0, slice(2, 6), slice(6, 8), 8, 9, slice(10, 14)
-_DOT_LEFT = (_D_I, _D_J, _N, _D_I, _R, _D_I, _R, _N, _D_I, _R)
-_DOT_RIGHT = (_D_I, _D_J, _D_I, _D_I, _D_J, _D_I, _D_I, _D_J, _D_J, _R)
-#: The crosses: D_i x R (-o_1), D_i x (D_j - R) (o_2), R x D_j (-o_3), D_j x (R + D_i) (o_4).
-_LEFT = np.array(_DOT_LEFT + (_D_I, _D_I, _R, _D_J))
-_RIGHT = np.array(_DOT_RIGHT + (_R, _DJ_MINUS_R, _D_J, _R_PLUS_DI))
+#: test, all from one product of one gather (the left factors, then the right ones) of the work array: l_ii,
+#: l_jj and the factors r_i and -r_j of the squared distances' linear terms (side by side: the four factors of
+#: the candidates' terms, one product), then the four numerators of the candidates' parameters (-r_i,
+#: l_ij - r_i, r_j, r_j + l_ij: the second and fourth are filled in from the first and third), l_ij, r_r.
+_L_II, _LINEAR, _NUM, _L_IJ, _R_R, _CROSS = 0, slice(2, 4), slice(4, 8), 8, 9, slice(10, 14)
+_DOT_LEFT = (_D_I, _D_J, _R, _N, _N, _D_I, _R, _D_I, _D_I, _R)
+_DOT_RIGHT = (_D_I, _D_J, _D_I, _D_J, _D_I, _D_I, _D_J, _D_I, _D_J, _R)
+#: The crosses: D_i x R (-o_1), R x D_j (-o_3), D_i x (D_j - R) (o_2), D_j x (R + D_i) (o_4).
+_LEFT = np.array(_DOT_LEFT + (_D_I, _R, _D_I, _D_J))
+_RIGHT = np.array(_DOT_RIGHT + (_R, _D_J, _DJ_MINUS_R, _R_PLUS_DI))
 #: The right factors' component: x, y for the dots and y, x for the crosses (so that the product's two rows
 #: are a_x b_x, a_y b_y and a_x b_y, a_y b_x).
 _RIGHT_COMPONENT = np.array(((0,) * len(_DOT_LEFT) + (1,) * 4, (1,) * len(_DOT_LEFT) + (0,) * 4))
 _ROWS = len(_LEFT)
-#: (kind, which bar) of the work slots in ``bar_ends``'s table: D_i, D_j, A_i, A_j, then two spare slots
-#: (R and N, computed; they gather the spare kind).
-_SLOT_KIND = np.array((0, 0, 1, 1, 2, 2))
-_SLOT_BAR = np.array((0, 1, 0, 1, 0, 1))
+#: (kind, which bar) of the work slots in ``bar_ends``'s table: D_i, D_j, D_j, D_i, A_j, A_i, A_i, A_j.
+_SLOT_KIND = np.array((0, 0, 0, 0, 1, 1, 1, 1))
+_SLOT_BAR = np.array((0, 1, 1, 0, 1, 0, 0, 1))
 #: The fixed halves of the candidates: t = 0, 1 (candidates 0 and 1) and u = 0, 1 (candidates 2 and 3).
 _ENDS = np.array(((0.0,), (1.0,)))
 _ZERO, _ONE = np.zeros(()), np.ones(())  # clip's bounds as arrays: the same values, a cheaper call
 
 
-def bar_ends(p, u, h, scales=None) -> np.ndarray:
-    """(3, 2, M): of each bar, D = 2 h u, A = p - h u (end A) and a spare row, each x then y.
+def bar_ends(p, u, h, scales=None, out=None) -> np.ndarray:
+    """(3, 2, M): of each bar, D = 2 h u, A = p - h u (end A) and a spare row, each x then y (into ``out``).
 
     ``p`` and ``u`` are (2, M) (components first), ``h`` (M,) or a scalar (``scales``: ``end_scales(h)``, if the
     caller keeps it); ``ends_distance`` reads pairs of these columns (the same floats as ``segment_closest``'s).
     """
-    table = np.empty((3,) + np.shape(p))
+    table = np.empty((3,) + p.shape) if out is None else out
     if scales is None:
         np.multiply(2.0 * h, u, out=table[0])
         np.multiply(h, u, out=table[1])
@@ -79,15 +84,14 @@ class Workspace:
 
     def __init__(self, p: int):
         self.n_pairs = p
-        self.pairs, self.left, self.right = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
+        self.pairs, self.factor_ends = _factor_indices(p) if p <= FACTOR_CACHE_PAIRS else _factors(p)
         work = self.work = np.empty((_SLOTS, 2, p))
         self.work_flat = work.reshape(-1)
-        self.a_ij, self.a_ji, self.r_n = work[_A_I : _A_J + 1], work[_A_J : _A_I - 1 : -1], work[_R : _N + 1]
-        self.d_ji, self.n_r = work[_D_J :: -1], work[_N : _R - 1 : -1]
-        self.crossed = work[_DJ_MINUS_R : _R_PLUS_DI + 1]  # D_j - R (as D_j + N), R + D_i
+        self.a_ji, self.a_ij = work[4:6], work[6:8]  # (A_j, A_i), (A_i, A_j), then (N, R)
+        self.d_ji, self.crossed = work[2:4], work[2:4]  # (D_j, D_i), then (D_j - R as D_j + N, D_i + R)
         self.d_ij, self.r = work[_D_I : _D_J + 1], work[_R]
-        self.left_f, self.right_f = np.empty((2, _ROWS, p)), np.empty((2, _ROWS, p))
-        self.left_flat, self.right_flat = self.left_f.reshape(-1), self.right_f.reshape(-1)
+        factors = self.factors_lr = np.empty((2, 2, _ROWS, p))  # the left factors, then the right ones
+        self.factors_flat, self.left_f, self.right_f = factors.reshape(-1), factors[0], factors[1]
         prod = self.prod = self.left_f  # the products written over their left factors
         dots = self.dots = prod[0, : _CROSS.start]
         self.dots_y = prod[1, : _CROSS.start]
@@ -95,19 +99,20 @@ class Workspace:
         self.num_known, self.num_sums, self.l_ij = num[0::2], num[1::2], dots[_L_IJ]
         self.num = num.reshape(2, 2, p)
         self.l_ii_jj = dots[_L_II : _L_II + 2, None]
-        self.linear, self.r_r = dots[_LINEAR, None], dots[_R_R]
+        self.factors, self.r_r = dots[_L_II : _LINEAR.stop, None], dots[_R_R]  # l_ii, l_jj, r_i, -r_j
         cand = self.cand = np.empty((2, 4, p))  # (t, u) of the four candidates, the fixed halves written once
         halves = cand.reshape(4, 2, p)
         halves[0::3] = _ENDS
         self.free, self.u_of, self.cand_flat = halves[1:3], cand[1], cand.reshape(2, -1)
-        terms = self.terms = np.empty((4, 4, p))  # t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j) of each candidate
-        self.square, self.linear_terms = terms[0:2], terms[2:4]
+        # t t, u u, 2 t, 2 u of each candidate, then (times the factors) t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j)
+        terms = self.terms = np.empty((4, 4, p))
+        self.square, self.twice, self.twice_t = terms[0:2], terms[2:4], terms[2]
         self.later_terms = tuple(terms[1:])
-        self.twice = np.empty((2, 4, p))
-        self.mixed = self.twice[0]  # 2 t u l_ij, written over 2 t
+        self.mixed = np.empty((4, p))  # 2 t u l_ij
         self.sq = np.empty((4, p))
-        self.pick = np.empty(p, dtype=np.intp)
-        self.nan = np.empty((4, p), dtype=bool)
+        self.pick, self.pairs_n = np.empty(p, dtype=np.intp), np.array(p)  # P as an array: the cheaper operand
+        self.test = np.empty((4, p), dtype=bool)
+        self.finite = False  # after a call: every squared distance was finite, so is every distance returned
         self.tu = np.empty((2, p))
         self.tu_b = self.tu[:, None]
         step = self.step = np.empty((2, 2, p))
@@ -116,7 +121,7 @@ class Workspace:
         self.w_x, self.w_y = w[0], w[1]
         cross = self.cross = prod[0, _CROSS]
         self.cross_y = prod[1, _CROSS]
-        self.both_1, self.both_2, self.both = cross[0::2], cross[1::2], cross[0::2]
+        self.both_1, self.both_2, self.both = cross[0:2], cross[2:4], cross[0:2]
         self.both_x, self.both_y = self.both[0], self.both[1]
 
 
@@ -145,12 +150,12 @@ class PairPlan:
 FACTOR_CACHE_PAIRS = 512
 
 
-def _factors(p: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(arange(P), the left factors' and the right factors' flat indices into a (6, 2, P) work array)."""
+def _factors(p: int) -> tuple[np.ndarray, np.ndarray]:
+    """(arange(P), the left factors' then the right factors' flat indices into a (_SLOTS, 2, P) work array)."""
     pairs = np.arange(p)
     left = ((2 * _LEFT + np.arange(2)[:, None])[..., None] * p + pairs).reshape(-1)
     right = ((2 * _RIGHT + _RIGHT_COMPONENT)[..., None] * p + pairs).reshape(-1)
-    return pairs, left, right
+    return pairs, np.concatenate((left, right))
 
 
 _factor_indices = functools.lru_cache(maxsize=64)(_factors)
@@ -159,10 +164,10 @@ _factor_indices = functools.lru_cache(maxsize=64)(_factors)
 def ends_distance(table: np.ndarray, plan: PairPlan) -> np.ndarray:
     """``segment_closest``'s distance of ``plan``'s pairs (bit for bit) from ``bar_ends``'s table of the bars.
 
-    36 numpy calls per batch, on the views of the plan's workspace: the gather, R and N and the crossing
-    test's two sums in two calls, the dot and cross products in one product of two gathers, the candidates'
-    parameters in one addition, one division and one clip, their squared distances on (4, P) rows, the first
-    least by ``argmin``.
+    34 numpy calls per batch, on the views of the plan's workspace (``space.finite`` then tells whether every
+    distance is finite): the gather, R and N and the crossing test's two sums in two calls, the dot and cross
+    products in one product of one gather, the candidates' parameters in one addition, one division and one
+    clip, their squared distances on (4, P) rows, the first least by ``argmin``.
     """
     if plan.space is not None:
         return _distances(table, plan.ends, plan.space)
@@ -182,11 +187,12 @@ CHUNK_PAIRS = 4096
 
 def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
     """``ends_distance`` of the pairs whose work array ``ends`` (flat indices into ``table``) gathers."""
-    table.reshape(-1).take(ends, out=s.work_flat)  # D_i, D_j, A_i, A_j and two spare slots
-    np.subtract(s.a_ij, s.a_ji, out=s.r_n)  # R = A_i - A_j, N = A_j - A_i
-    np.add(s.d_ji, s.n_r, out=s.crossed)  # D_j + N, D_i + R (A_i, A_j no longer needed)
-    s.work_flat.take(s.left, out=s.left_flat)
-    s.work_flat.take(s.right, out=s.right_flat)
+    # every take into a buffer with mode="clip": the indices are the plan's, always in range, and with the
+    # default mode numpy takes into a temporary first (about twice the time at these sizes)
+    table.reshape(-1).take(ends, out=s.work_flat, mode="clip")  # D_i, D_j, D_j, D_i, A_j, A_i, A_i, A_j
+    np.subtract(s.a_ji, s.a_ij, out=s.a_ij)  # N = A_j - A_i, R = A_i - A_j
+    np.add(s.d_ji, s.a_ij, out=s.crossed)  # D_j + N, D_i + R
+    s.work_flat.take(s.factor_ends, out=s.factors_flat, mode="clip")  # the products' left and right factors
     np.multiply(s.left_f, s.right_f, out=s.prod)  # (2, 14, P)
     np.add(s.dots, s.dots_y, out=s.dots)  # the x terms plus the y terms
     np.add(s.num_known, s.l_ij, out=s.num_sums)  # l_ij - r_i as -r_i + l_ij, r_j + l_ij
@@ -196,21 +202,23 @@ def _distances(table: np.ndarray, ends: np.ndarray, s: Workspace) -> np.ndarray:
     clip(free, _ZERO, _ONE, out=free)
     # _sq's terms: r_r + t t l_ii + u u l_jj + 2 t r_i - 2 u r_j - 2 t u l_ij, left to right
     np.multiply(cand, cand, out=s.square)
-    np.multiply(s.square, s.l_ii_jj, out=s.square)
     np.add(cand, cand, out=s.twice)  # 2 t, 2 u (exactly 2 * t, 2 * u)
-    np.multiply(s.twice, s.linear, out=s.linear_terms)  # 2 t r_i, 2 u (-r_j)
-    np.multiply(s.mixed, s.u_of, out=s.mixed)  # 2 t u (2 t is not needed again)
+    np.multiply(s.twice_t, s.u_of, out=s.mixed)  # 2 t u
     np.multiply(s.mixed, s.l_ij, out=s.mixed)
+    np.multiply(s.terms, s.factors, out=s.terms)  # t t l_ii, u u l_jj, 2 t r_i, 2 u (-r_j) in one product
     np.add(s.r_r, s.square[0], out=sq)
     for term in s.later_terms:
         np.add(sq, term, out=sq)
     np.subtract(sq, s.mixed, out=sq)
     pick = sq.argmin(axis=0, out=s.pick)  # the first least (as segment_closest's strict comparisons pick)
-    if np.count_nonzero(np.isnan(sq, out=s.nan)):  # argmin takes a NaN for the least; segment_closest's rule not
+    # finite squared distances (so finite R, D_i, D_j and t, u: every distance is finite); else, if one is NaN,
+    # segment_closest's rule: argmin takes a NaN for the least, segment_closest not
+    s.finite = count_nonzero(np.isfinite(sq, out=s.test)) == sq.size
+    if not s.finite and count_nonzero(np.isnan(sq, out=s.test)):
         pick = _first_least_with_nan(sq)
-    np.multiply(pick, s.n_pairs, out=pick)
+    np.multiply(pick, s.pairs_n, out=pick)
     np.add(pick, s.pairs, out=pick)
-    s.cand_flat.take(pick, axis=1, out=s.tu)
+    s.cand_flat.take(pick, axis=1, out=s.tu, mode="clip")
     np.multiply(s.tu_b, s.d_ij, out=s.step)  # t D_i, u D_j
     np.add(s.r, s.step_i, out=s.w)  # R + t D_i
     np.subtract(s.w, s.step_j, out=s.w)

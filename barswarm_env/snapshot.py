@@ -19,14 +19,28 @@ import numpy as np
 from . import kernels
 from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
-from .consensus import consensus_mode
+from .consensus import PAPER, consensus_mode
 from .dense_observations import DenseObservations, dense_applies
-from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, clip, end_scales, ends_distance
+from .ends_distance import (
+    FACTOR_CACHE_PAIRS,
+    PairPlan,
+    Workspace,
+    bar_ends,
+    clip,
+    count_nonzero,
+    end_scales,
+    ends_distance,
+)
 from .geometry import segment_closest, unit, wrap_angles
 from .graph import complete_edges, proximity_candidates
 from .metrics import barrier_of, barrier_terms, diameter_exceeds
 from .observations import ObservationLayout, build_observations, matrix_entries
 from .scenarios.spawn import first_clear_numpy
+
+try:  # bincount: np.bincount's C function without its Python dispatcher (the same function, the same sums)
+    from numpy._core._multiarray_umath import bincount
+except ImportError:  # pragma: no cover - numpy 1.x
+    bincount = np.bincount
 
 if TYPE_CHECKING:
     from .config import BarSwarmConfig
@@ -66,8 +80,28 @@ class NumpyBackend:
         self._scales = end_scales(self.h)
         self._static, self._plan = None, None  # the fixed graph's edges, their PairPlan, (2, E) ends, matrix entries
         self._scale = np.array((cfg.max_speed, cfg.max_speed, cfg.max_turn_rate))
-        self._consensus = consensus_mode(cfg.consensus).potential
-        self._turn, self._turn_state = np.empty((2, cfg.n_bars)), None  # cos, sin of the state's body angles
+        mode = consensus_mode(cfg.consensus)
+        self._consensus, self._paper = mode.potential, mode.code == PAPER
+        self._barrier = barrier_of(cfg)  # (offset, floor); the config is frozen
+        # the potentials' and shares' scalars as 0-d arrays (the same floats; an array operand is the cheaper call)
+        self._gain, self._one, self._half = np.array(cfg.consensus_gain), np.ones(()), np.array(0.5)
+        self._half_attraction, self._repulsion = np.array(0.5 * cfg.attraction), np.array(cfg.repulsion)
+        # cos and sin of the wrapped orientations (the bars' unit vectors) and of the body angles (the frames),
+        # then (-sin, cos) of the body angles: the commands' rotation is the last two (2, N) blocks
+        # y, x, y, theta (wrapped) and body angle of each bar, every snapshot (theta copied out: the snapshot's),
+        # bar_ends's table of the bars' ends, and the views read of them
+        bars = self._bars = np.empty((5, cfg.n_bars))  # y, x, y (the dense observations' layout), theta, angle
+        self._bars_y, self._bars_xy, self._bars_theta, self._bars_angle = bars[0], bars[1:3], bars[3], bars[4]
+        self._bars_dense, self._bars_angles = bars[0:4], bars[3:5]
+        self._table = np.empty((3, 2, cfg.n_bars))
+        trig = self._trig = np.empty((6, cfg.n_bars))
+        self._trig_cos, self._trig_sin, self._u = trig[0:4:2], trig[1:4:2], trig[0:2]
+        self._rotation, self._rotation_state = trig[2:6].reshape(2, 2, cfg.n_bars), None
+        self._minus_sin, self._cos_again = trig[4], trig[5]
+        self._turn, self._turn_state = trig[2:4], None
+        self._parts = np.empty((2, 2, cfg.n_bars))  # (f cos, f sin), (-s sin, s cos)
+        self._world_xy = np.empty((2, cfg.n_bars))  # their sums, contiguous (a strided output costs more than a copy)
+        self._write = self._write_views = None  # the last command buffer and its views (``_views_of``)
         self._within = None  # the last actions ``clipped`` found finite and in [-1, 1]
         self._dense = None  # DenseObservations, made at the first snapshot whose graph is dense
         self._spaces: dict[int, Workspace] = {}  # the proximity graph's ends_distance workspaces, by batch size
@@ -78,7 +112,8 @@ class NumpyBackend:
         [-1, 1], is noted: the step's ``commands`` on that array object skip their finiteness test and their clip
         (the env passes them the array it tested, unchanged; any other array is tested again)."""
         self._within = None
-        if not np.count_nonzero(clip(act, low, high) != act):
+        bounds = _UNIT_BOUNDS if low == -1.0 and high == 1.0 else (low, high)  # as 0-d arrays: the cheaper call
+        if not count_nonzero(clip(act, *bounds) != act):
             if low >= -1.0 and high <= 1.0:
                 self._within = act
             return False
@@ -91,25 +126,41 @@ class NumpyBackend:
         and turn scaled by max_speed and max_turn_rate, the cos and sin the last snapshot's of this state.
         """
         within, self._within = act is self._within, None  # ``clipped`` found it finite and in [-1, 1]
-        if not within and np.count_nonzero(np.isfinite(act)) < act.size:
+        if not within and count_nonzero(np.isfinite(act)) < act.size:
             return False
         n = len(act)
-        write[:n] = state[:, VX : OMEGA + 1]
+        bars_rows, out, forward_sideways, world_xy = self._views_of(write, n)
+        bars_rows[...] = state[:, VX : OMEGA + 1]
         if act.dtype != np.float64:  # scaled in its own precision (a scalar keeps it), as body_to_world does
-            body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=write[n:])
+            body_to_world(clip(act, -1.0, 1.0), state[:, ANGLE], self.cfg, out=out)
             return True
         if within:  # clipping to [-1, 1] returns it unchanged
-            scaled = np.multiply(act, self._scale)
+            np.multiply(act, self._scale, out=out)  # forward, sideways * max_speed, turn * max_turn_rate
         else:
-            scaled = clip(act, -1.0, 1.0)
-            np.multiply(scaled, self._scale, out=scaled)  # forward, sideways * max_speed, turn * max_turn_rate
-        turn = self._turn_of(state)
-        parts = turn[:, :, None] * scaled[None, :, :2]  # (cos f, cos s), (sin f, sin s)
-        out = write[n:]
-        np.subtract(parts[0, :, 0], parts[1, :, 1], out=out[:, 0])
-        np.add(parts[1, :, 0], parts[0, :, 1], out=out[:, 1])
-        out[:, 2] = scaled[:, 2]
+            clip(act, -1.0, 1.0, out=out)
+            np.multiply(out, self._scale, out=out)
+        parts = self._parts  # f (cos, sin) and s (-sin, cos) in one product: c f - s s as c f + (-s) s, the same
+        np.multiply(self._rotation_of(state), forward_sideways, out=parts)
+        np.add(parts[0], parts[1], out=self._world_xy)
+        world_xy[...] = self._world_xy  # over f, s; the turn column is final
         return True
+
+    def _views_of(self, write: np.ndarray, n: int) -> tuple:
+        """(the bars' rows, the controls' rows, their f and s as (2, 1, N), their x and y as (2, N)) of a command
+        buffer, kept while the world passes the same buffer."""
+        if write is not self._write or len(self._write_views[0]) != n:
+            out = write[n:]
+            self._write, self._write_views = write, (write[:n], out, out.T[:2, None, :], out[:, :2].T)
+        return self._write_views
+
+    def _rotation_of(self, state: np.ndarray) -> np.ndarray:
+        """(2, 2, N): (cos, sin) and (-sin, cos) of ``state``'s body angles (the cos and sin ``_turn_of``'s)."""
+        if state is not self._rotation_state:
+            turn = self._turn_of(state)
+            np.negative(turn[1], out=self._minus_sin)
+            self._cos_again[...] = turn[0]
+            self._rotation_state = state
+        return self._rotation
 
     def _turn_of(self, state: np.ndarray) -> np.ndarray:
         """(cos, sin) of ``state``'s body angles: kept from its snapshot, else computed."""
@@ -121,11 +172,15 @@ class NumpyBackend:
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
-        theta = wrap_angles(state[:, ANGLE])
-        pos = state[:, :2]
-        u = np.empty((2, len(theta)))  # unit(theta)'s values, components first (bar_ends's layout)
-        np.cos(theta, out=u[0])
-        np.sin(theta, out=u[1])
+        xy = self._bars_xy
+        xy[...] = state[:, :2].T  # (setitem: np.copyto's Python dispatcher costs more than the copy)
+        self._bars_y[...] = state[:, 1]
+        self._bars_angle[...] = state[:, ANGLE]
+        theta = wrap_angles(self._bars_angle, out=self._bars_theta).copy()
+        np.cos(self._bars_angles, out=self._trig_cos)  # unit(theta) (bar_ends's layout, components first), frames
+        np.sin(self._bars_angles, out=self._trig_sin)
+        self._rotation_state = None
+        self._turn_state, u, pos = state, self._u, state[:, :2]
         if static_edges is None:  # proximity: grid candidates by midpoint distance (O(N)), then exact distance
             edges = proximity_candidates(pos, h, cfg.interaction_radius)
             ends, flat = edges.T, None
@@ -136,7 +191,7 @@ class NumpyBackend:
                         self._spaces.clear()
                     space = self._spaces[len(edges)] = Workspace(len(edges))
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars, space)
-                d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
+                d = ends_distance(bar_ends(xy, u, h, self._scales, self._table), plan)
             else:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             keep = d <= cfg.interaction_radius
@@ -149,45 +204,58 @@ class NumpyBackend:
                 ends = np.ascontiguousarray(static_edges.T) if small else static_edges.T
                 plan = PairPlan(ends[0], ends[1], cfg.n_bars) if len(static_edges) <= PAIR_BLOCK else None
                 flat = matrix_entries(cfg.n_bars, static_edges) if small else None
-                self._static, self._plan = static_edges, (plan, ends, flat)
-            plan, ends, flat = self._plan
+                dense = dense_applies(cfg.n_bars, len(static_edges), self.layout.n_slots)
+                complete = 2 * len(static_edges) == cfg.n_bars * (cfg.n_bars - 1)  # (i < j edges, none twice)
+                self._static, self._plan = static_edges, (plan, ends, flat, dense, complete)
+            plan, ends, flat, dense, complete = self._plan
             if plan is None:
                 d = pair_distances(pos, u.T, h, ends[0], ends[1])
             else:
-                d = ends_distance(bar_ends(pos.T, u, h, self._scales), plan)
-        ends_theta = theta.take(ends)
-        values = self._edge_values(d, np.subtract(ends_theta[0], ends_theta[1]))
-        half = 0.5 * values  # agent_shares: each edge's value half to each end
-        shares = np.bincount(ends[0], half, minlength=cfg.n_bars) + np.bincount(ends[1], half, minlength=cfg.n_bars)
+                d = ends_distance(bar_ends(xy, u, h, self._scales, self._table), plan)
         velocity = state[:, VX : OMEGA + 1]
-        self._turn_state = None  # the observations write this state's body angles' cos and sin into _turn
-        if dense_applies(cfg.n_bars, len(edges), self.layout.n_slots):
+        if static_edges is None:
+            dense, complete = dense_applies(cfg.n_bars, len(edges), self.layout.n_slots), False
+        if dense:
             if self._dense is None:
                 self._dense = DenseObservations(self.layout, cfg.n_bars, self.width)
                 self._dense.set_half_lengths(h)
             fixed = static_edges is not None
-            obs = self._dense.build(pos, state[:, ANGLE], theta, velocity, edges, d, self._turn, fixed)
-        else:
-            obs = build_observations(
-                self.layout, pos, state[:, ANGLE], theta, velocity, h, edges, d, self.width, flat, self._turn
-            )
-        self._turn_state = state
-        return Snapshot(theta, edges, d, shares, float(values.sum()), obs)
+            finite = fixed and plan is not None and plan.space is not None and plan.space.finite  # every d
+            obs = self._dense.build(self._bars_dense, velocity, edges, d, self._turn, fixed, finite)
+        else:  # body_angle None: the frames' cos and sin are in _turn
+            obs = build_observations(self.layout, pos, None, theta, velocity, h, edges, d, self.width, flat, self._turn)
+        values = self._edge_values(d, ends, theta, dense)
+        half = np.multiply(self._half, values)  # agent_shares: each edge's value half to each end
+        shares = bincount(ends[0], half, cfg.n_bars) + bincount(ends[1], half, cfg.n_bars)
+        total = float(np.add.reduce(values))  # values.sum() without its Python wrappers: the same sum
+        widest = (np.maximum.reduce(d) if len(d) else -np.inf) if complete else None  # edge_d.max(), as the env's
+        return Snapshot(theta, edges, d, shares, total, obs, widest)
 
-    def _edge_values(self, d: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    def _edge_values(self, d: np.ndarray, ends: np.ndarray, theta: np.ndarray, dense: bool) -> np.ndarray:
         """``metrics.edge_potential``'s values (the same operations): the centreline barrier b / d without an
-        ``np.errstate`` when no distance is 0 (then nothing is divided by zero)."""
+        ``np.errstate`` when no distance is 0 (then nothing is divided by zero); the paper's consensus term from
+        the dense observations' cos(theta_i - theta_j) when they computed it (the same argument, the same cos)."""
         cfg = self.cfg
-        offset, floor = barrier_of(cfg)
-        values = 0.5 * cfg.attraction * d
+        offset, floor = self._barrier
+        values = np.multiply(self._half_attraction, d)  # 0.5 * attraction * d
         values *= d
-        if offset == 0.0 and floor == 0.0 and np.count_nonzero(d) == len(d):
-            values += cfg.repulsion / d
+        if offset == 0.0 and floor == 0.0 and count_nonzero(d) == len(d):
+            values += np.divide(self._repulsion, d)
         else:
             values += barrier_terms(d, cfg.repulsion, offset, floor)[0]
-        values += self._consensus(dtheta, cfg.consensus_gain)
+        if dense and self._paper:  # k_c (1 - cos(theta_i - theta_j)), consensus.py's paper potential
+            term = self._dense.edge_cos()
+            np.subtract(self._one, term, out=term)
+            np.multiply(self._gain, term, out=term)
+        else:
+            ends_theta = theta.take(ends)
+            term = self._consensus(np.subtract(ends_theta[0], ends_theta[1]), cfg.consensus_gain)
+        values += term
         return values
 
+
+#: [-1, 1], the actions' bounds, as 0-d arrays (the same floats).
+_UNIT_BOUNDS = (np.array(-1.0), np.array(1.0))
 
 #: The numpy backend keeps the proximity graph's ``ends_distance`` workspaces of this many batch sizes (the edge
 #: count changes every step, within a few sizes at small N); a new size beyond them starts the set again.
