@@ -345,11 +345,11 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         to keep it past the next step. The step's new contacts with static bodies are in
         ``new_static_contacts`` (N,) int64.
         """
-        self._require_reset("step_array()")
+        if self._episode is None:  # (the test inline: a call fewer per step)
+            self._require_reset("step_array()")
         act = action_array(actions, self.possible_agents if self.agents else [], self._action_size)
-        failed = self._swarm.failed
-        if self._failures is not None and failed.any():  # a failed bar's row is ignored
-            act[failed] = 0.0
+        if self._failures is not None and self._swarm.failed.any():  # a failed bar's row is ignored
+            act[self._swarm.failed] = 0.0
         if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
             self._clip_warned = warn_out_of_bounds(act, self.possible_agents)
         return self._advance(act)
@@ -412,7 +412,11 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         snap = record.snap = self._backend.snapshot(record.state, self._static_edges)
         if self._embodiment_observes:
             record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
-        self._record_spread()
+        if self._complete and snap.widest_edge is not None:  # _record_spread's first case, without its call
+            if snap.widest_edge > cfg.aggregation_diameter:
+                record.last_spread_cycle = record.cycle
+        else:
+            self._record_spread()
         scenario = self._scenario
         if self._scenario_updates:
             scenario.update(self._view)

@@ -219,12 +219,13 @@ def _barrier(d, repulsion, offset, floor):
 
 @njit(cache=True, error_model="numpy")
 def shares_and_observations(
-    pos, phi_body, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode,
+    pos, frame, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode,
     shares, obs,
 ):  # fmt: skip
     """Fill ``shares`` (N,) with each agent's half of its edges' potential and ``obs`` (N, size); return J.
 
-    ``fields`` is ``ObservationLayout.kernel_fields``: where each observed quantity goes.
+    ``fields`` is ``ObservationLayout.kernel_fields``: where each observed quantity goes; ``frame`` (2, N) the cos
+    and sin of each bar's body angle.
     """
     f_v, f_h, own, slot = fields[0], fields[1], fields[2], fields[3]
     f_rel, f_sin, f_cos, f_dist, f_half, f_present = fields[4], fields[5], fields[6], fields[7], fields[8], fields[9]
@@ -275,7 +276,7 @@ def shares_and_observations(
     best_d = np.empty(n_slots)
     best_e = np.empty(n_slots, np.int64)
     for i in range(n):
-        c, s = math.cos(phi_body[i]), math.sin(phi_body[i])
+        c, s = frame[0, i], frame[1, i]
         obs[i, f_v] = c * vel[i, 0] + s * vel[i, 1]
         obs[i, f_v + 1] = c * vel[i, 1] - s * vel[i, 0]
         obs[i, f_v + 2] = vel[i, 2]
@@ -392,11 +393,16 @@ def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
     uy = np.empty(n)
     pos = np.empty((n, 2))
     vel = np.empty((n, 3))
-    phi = np.empty(n)
+    frame = np.empty((2, n))  # cos and sin of each bar's body angle
     for i in range(n):
-        theta[i] = wrap(state[i, c_angle])
+        phi = state[i, c_angle]
+        theta[i] = wrap(phi)
         ux[i], uy[i] = math.cos(theta[i]), math.sin(theta[i])
-        pos[i, 0], pos[i, 1], phi[i] = state[i, c_x], state[i, c_y], state[i, c_angle]
+        if theta[i] == phi and phi != 0.0:  # already wrapped: the same cos and sin (not at -0.0, whose sin is -0.0)
+            frame[0, i], frame[1, i] = ux[i], uy[i]
+        else:
+            frame[0, i], frame[1, i] = math.cos(phi), math.sin(phi)
+        pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
         vel[i, 0], vel[i, 1], vel[i, 2] = state[i, c_vx], state[i, c_vy], state[i, c_omega]
     edge_distances(pos, ux, uy, h, ei, ej, d)
     widest = -np.inf
@@ -404,7 +410,7 @@ def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
         if d[k] > widest or d[k] != d[k]:  # once NaN, nothing compares greater: NaN stays, as in max()
             widest = d[k]
     total = shares_and_observations(
-        pos, phi, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares,
+        pos, frame, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares,
         obs,
     )  # fmt: skip
     return total, widest

@@ -363,3 +363,32 @@ def test_slot_orientations_are_the_math_librarys_bit_for_bit(kwargs):
                 np.testing.assert_array_equal(slots[i, k, NEIGHBOR.rel_orientation], want)
                 assert np.signbit(slots[i, k, NEIGHBOR.rel_orientation]).tolist() == np.signbit(want).tolist()
         assert snap.lyapunov == pytest.approx(ref.lyapunov, rel=1e-10)
+
+
+def test_frames_are_the_body_angles_cos_and_sin_bit_for_bit():
+    """The refresh kernel takes a bar's frame (cos and sin of its body angle) from its wrapped orientation's when
+    the angle is already wrapped. Oracle: Python's ``math.cos`` / ``math.sin`` of the body angle itself, rotating the
+    world velocity into the own velocity and the neighbours' offsets, cast to float32; at angles already wrapped
+    (0.0, -0.0, pi / 2, -pi / 2, inside) and not (beyond pi / 2, many turns)."""
+    angles = [0.0, -0.0, 0.5 * math.pi, -0.5 * math.pi, 0.3, -1.2, 2.0, 5.0, -7.0, 1e-300, -1e-300, 100.0]
+    n = len(angles)
+    cfg = make_config(n_bars=n)
+    layout = ObservationLayout(cfg.n_slots)
+    rng = np.random.default_rng(4)
+    st = _state(rng, n, 2.0)
+    st[:, 2] = angles
+    snap = NumbaBackend(cfg, layout).snapshot(st, graph.complete_edges(n))
+    slots = layout.neighbor_block(snap.obs)
+    for i, phi in enumerate(angles):
+        c, s = math.cos(phi), math.sin(phi)
+        vx, vy = st[i, 3], st[i, 4]
+        want = np.array((c * vx + s * vy, c * vy - s * vx), dtype=np.float32)
+        got = snap.obs[i, layout.own_velocity][:2]
+        np.testing.assert_array_equal(got, want)
+        assert np.signbit(got).tolist() == np.signbit(want).tolist()
+        pairs = zip(snap.edges.tolist(), snap.edge_d.tolist())
+        near = sorted((d, (j if i == a else a)) for (a, j), d in pairs if i in (a, j))
+        for k, (_, j) in enumerate(near[: cfg.n_slots]):
+            rx, ry = st[j, 0] - st[i, 0], st[j, 1] - st[i, 1]
+            want = np.array((c * rx + s * ry, c * ry - s * rx), dtype=np.float32)
+            np.testing.assert_array_equal(slots[i, k, NEIGHBOR.rel_position], want)
