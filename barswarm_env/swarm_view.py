@@ -68,19 +68,23 @@ class SwarmRecord:
 
     def count_contacts(self, world: World, no_contacts: np.ndarray) -> None:
         """The step's new contacts between agents and, apart, with static bodies (``no_contacts``: none)."""
-        n = len(no_contacts)
-        events = world.step_events
-        self.contact_events = len(events)
-        self.collisions += len(events)
-        self.steps_in_contact += bool(events) or bool(world.touching)
-        self.new_contacts = np.bincount(np.array(events).ravel(), minlength=n) if events else no_contacts
-        statics = world.static_events
-        self.static_events = len(statics)
+        events, statics = world.step_events, world.static_events
+        if events:
+            self.contact_events = len(events)
+            self.collisions += len(events)
+            self.steps_in_contact += 1
+            self.new_contacts = np.bincount(np.array(events).ravel(), minlength=len(no_contacts))
+        else:  # most steps: nothing to count (no len, bincount or copy)
+            self.contact_events = 0
+            self.steps_in_contact += bool(world.touching)
+            self.new_contacts = no_contacts
         if statics:
-            self.new_static_contacts = np.bincount(np.array(statics)[:, 0], minlength=n)
+            self.static_events = len(statics)
+            self.new_static_contacts = np.bincount(np.array(statics)[:, 0], minlength=len(no_contacts))
             self.static_collisions += len(statics)
             statics.clear()
         else:
+            self.static_events = 0
             self.new_static_contacts = no_contacts
 
 

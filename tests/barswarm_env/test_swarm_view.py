@@ -79,6 +79,34 @@ def test_the_default_reward_is_the_drop_of_the_share_of_j_minus_the_contact_pena
     assert env.unwrapped.swarm_metrics()["collisions"] == contacts
 
 
+def test_contact_counters_are_the_worlds_record_step_by_step():
+    """Oracle: the world's own contact record read after every step (the agent pairs that came into contact, the
+    pairs touching now): the episode's collisions and steps in contact, the step's events and each agent's new
+    contacts (both agents of each new pair) counted from it by hand."""
+    env = barswarm_v0.parallel_env(n_bars=4)
+    env.reset(options={"poses": [[0.0, 0.0, 0.0], [0.8, 0.0, 0.0], [0.0, 2.0, 0.0], [0.8, 2.0, 0.0]]})
+    base, swarm = env.unwrapped, env.unwrapped.swarm
+    collisions = in_contact = held = 0
+    for k in range(120):  # pairs pushed head on into each other, then pulled apart, in turn
+        push = 1.0 if (k // 15) % 2 == 0 else -1.0
+        act = np.array([[push * (1 if i % 2 == 0 else -1), 0.0, 0.0] for i in range(4)])
+        _, _, new_contacts, _ = base.step_array(act)
+        pairs, touching = list(base._world.step_events), bool(base._world.touching)
+        collisions += len(pairs)
+        in_contact += bool(pairs) or touching
+        held += touching and not pairs
+        expected = np.zeros(4, dtype=np.int64)
+        for i, j in pairs:
+            expected[i] += 1
+            expected[j] += 1
+        assert swarm.contact_events == len(pairs)
+        np.testing.assert_array_equal(new_contacts, expected)
+        np.testing.assert_array_equal(swarm.new_contacts, expected)
+    m = base.swarm_metrics()
+    assert collisions > 0 and held > 0  # steps with new contacts and steps with contacts held from before
+    assert (m["collisions"], m["steps_in_contact"]) == (collisions, in_contact)
+
+
 class Homing(Scenario):
     """The aggregation task, plus a pull towards the origin (docs/extending-scenarios.md)."""
 
