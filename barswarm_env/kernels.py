@@ -163,17 +163,26 @@ def proximity_edges(state, cols, h, radius, ei, ej, edges):
         theta = wrap(state[i, c_angle])
         ux[i], uy[i] = math.cos(theta), math.sin(theta)
         pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
+    return _edges_within(pos, ux, uy, h, radius, ei, ej, edges, np.empty(len(ei)))
+
+
+@njit(cache=True, error_model="numpy")
+def _edges_within(pos, ux, uy, h, radius, ei, ej, edges, d):
+    """``proximity_edges`` of bars at ``pos`` with unit directions (``ux``, ``uy``), the kept edges' distances
+    into ``d`` too (at least as long as ``ei``)."""
     ci, cj = grid_candidates(pos, h, radius)
-    if len(ci) > len(ei) or len(ci) > len(ej) or len(ci) > len(edges):
+    if len(ci) > len(ei) or len(ci) > len(ej) or len(ci) > len(edges) or len(ci) > len(d):
         return -len(ci)
     m = 0
     for k in range(len(ci)):
         i, j = ci[k], cj[k]
-        if closest(pos[i, 0], pos[i, 1], ux[i], uy[i], h[i], pos[j, 0], pos[j, 1], ux[j], uy[j], h[j])[0] <= radius:
+        dk = closest(pos[i, 0], pos[i, 1], ux[i], uy[i], h[i], pos[j, 0], pos[j, 1], ux[j], uy[j], h[j])[0]
+        if dk <= radius:
             ei[m] = i
             ej[m] = j
             edges[m, 0] = i
             edges[m, 1] = j
+            d[m] = dk
             m += 1
     return m
 
@@ -376,25 +385,13 @@ def refresh_params(cols, n_slots: int, mode: int, fields, attraction, repulsion,
 
 
 @njit(cache=True, error_model="numpy")
-def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
-    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns (J, widest).
-
-    ``ints`` and ``floats`` are ``refresh_params``' (where x, y, angle, vx, vy, omega are in ``state``, the
-    slots, the consensus mode, the observation fields; attraction, repulsion, barrier offset and floor,
-    consensus gain); ``widest`` is the largest edge distance as ``d.max()`` gives it (NaN if one is NaN),
-    -inf without edges.
-    """
+def _bar_rows(state, ints, theta, ux, uy, pos, vel, frame):
+    """Per bar, from the rows of ``state`` (columns ``ints[REFRESH_COLUMNS:]``): the wrapped orientation into
+    ``theta``, its unit direction (``ux``, ``uy``), the position (N, 2), the velocity (N, 3) and the frame (2, N):
+    the cos and sin of the body angle."""
     c_x, c_y, c_angle = ints[REFRESH_COLUMNS], ints[REFRESH_COLUMNS + 1], ints[REFRESH_COLUMNS + 2]
     c_vx, c_vy, c_omega = ints[REFRESH_COLUMNS + 3], ints[REFRESH_COLUMNS + 4], ints[REFRESH_COLUMNS + 5]
-    n_slots, mode, fields = ints[REFRESH_SLOTS], ints[REFRESH_MODE], ints[REFRESH_FIELDS:]
-    attraction, repulsion, offset, floor, gain = floats[0], floats[1], floats[2], floats[3], floats[4]
-    n = len(state)
-    ux = np.empty(n)
-    uy = np.empty(n)
-    pos = np.empty((n, 2))
-    vel = np.empty((n, 3))
-    frame = np.empty((2, n))  # cos and sin of each bar's body angle
-    for i in range(n):
+    for i in range(len(state)):
         phi = state[i, c_angle]
         theta[i] = wrap(phi)
         ux[i], uy[i] = math.cos(theta[i]), math.sin(theta[i])
@@ -404,42 +401,67 @@ def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
             frame[0, i], frame[1, i] = math.cos(phi), math.sin(phi)
         pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
         vel[i, 0], vel[i, 1], vel[i, 2] = state[i, c_vx], state[i, c_vy], state[i, c_omega]
-    edge_distances(pos, ux, uy, h, ei, ej, d)
+
+
+@njit(cache=True, error_model="numpy")
+def _widest(d):
+    """``d.max()`` as numpy gives it (NaN if one is NaN), -inf when empty."""
     widest = -np.inf
     for k in range(len(d)):
         if d[k] > widest or d[k] != d[k]:  # once NaN, nothing compares greater: NaN stays, as in max()
             widest = d[k]
-    total = shares_and_observations(
+    return widest
+
+
+@njit(cache=True, error_model="numpy")
+def refresh(state, h, ei, ej, ints, floats, theta, d, shares, obs):
+    """Fused step for given edges: wrapped theta, edge distances, J shares, observations; returns (J, widest).
+
+    ``ints`` and ``floats`` are ``refresh_params``' (where x, y, angle, vx, vy, omega are in ``state``, the
+    slots, the consensus mode, the observation fields; attraction, repulsion, barrier offset and floor,
+    consensus gain); ``widest`` is the largest edge distance as ``d.max()`` gives it (NaN if one is NaN),
+    -inf without edges.
+    """
+    n = len(state)
+    ux, uy, pos, vel, frame = np.empty(n), np.empty(n), np.empty((n, 2)), np.empty((n, 3)), np.empty((2, n))
+    _bar_rows(state, ints, theta, ux, uy, pos, vel, frame)
+    edge_distances(pos, ux, uy, h, ei, ej, d)
+    return _shares_and_observations_of(pos, frame, theta, vel, h, ei, ej, d, ints, floats, shares, obs), _widest(d)
+
+
+@njit(cache=True, error_model="numpy")
+def _shares_and_observations_of(pos, frame, theta, vel, h, ei, ej, d, ints, floats, shares, obs):
+    """``shares_and_observations`` with its settings read from ``refresh_params``' arrays."""
+    n_slots, mode, fields = ints[REFRESH_SLOTS], ints[REFRESH_MODE], ints[REFRESH_FIELDS:]
+    attraction, repulsion, offset, floor, gain = floats[0], floats[1], floats[2], floats[3], floats[4]
+    return shares_and_observations(
         pos, frame, theta, vel, h, ei, ej, d, n_slots, fields, attraction, repulsion, offset, floor, gain, mode, shares,
         obs,
     )  # fmt: skip
-    return total, widest
 
 
 @njit(cache=True, error_model="numpy")
 def proximity_refresh(state, h, ints, floats, radius, threshold, ei, ej, edges, theta, d, shares, obs):
-    """The proximity graph's step in one call: ``proximity_edges`` into ``ei``, ``ej`` and ``edges``, ``refresh``
-    on the E edges found (their distances into ``d[:E]``), then ``diameter_bounds`` of the bars at the wrapped
-    orientations ``refresh`` wrote (the aggregation record's test, threshold ``threshold``).
+    """The proximity graph's step in one call: ``proximity_edges`` into ``ei``, ``ej`` and ``edges`` (their
+    distances into ``d[:E]``), ``refresh`` on the E edges found, then ``diameter_bounds`` of the bars at the
+    wrapped orientations ``refresh`` wrote (the aggregation record's test, threshold ``threshold``).
 
     Returns (E, J, widest, bound): ``refresh``'s J and widest, ``diameter_bounds``' 1 / 0 / -1. When the edge
     buffers (and ``d``) are shorter than the candidates E is minus their count and nothing else is computed
     (call again with longer buffers), as in ``proximity_edges``; ``d`` at least as long as ``ei``. One call
-    instead of three: numba unboxes
-    every argument of each call.
+    instead of three (numba unboxes every argument of each call), and the bars' rows and the kept edges'
+    distances computed once for the edges and the refresh (the same values: the same operations).
     """
-    c_x, c_y = ints[REFRESH_COLUMNS], ints[REFRESH_COLUMNS + 1]
     if len(d) < len(ei):  # refresh would write past d's end
         raise ValueError("proximity_refresh: d must be at least as long as the edge buffers")
-    m = proximity_edges(state, ints[REFRESH_COLUMNS : REFRESH_COLUMNS + 6], h, radius, ei, ej, edges)
+    n = len(state)
+    ux, uy, pos, vel, frame = np.empty(n), np.empty(n), np.empty((n, 2)), np.empty((n, 3)), np.empty((2, n))
+    _bar_rows(state, ints, theta, ux, uy, pos, vel, frame)
+    m = _edges_within(pos, ux, uy, h, radius, ei, ej, edges, d)
     if m < 0:
         return m, 0.0, 0.0, -1
-    total, widest = refresh(state, h, ei[:m], ej[:m], ints, floats, theta, d[:m], shares, obs)
-    n = len(state)
-    pos = np.empty((n, 2))
-    for i in range(n):
-        pos[i, 0], pos[i, 1] = state[i, c_x], state[i, c_y]
-    return m, total, widest, diameter_bounds(pos, theta, h, threshold)
+    total = _shares_and_observations_of(pos, frame, theta, vel, h, ei[:m], ej[:m], d[:m], ints, floats, shares, obs)
+    return m, total, _widest(d[:m]), diameter_bounds(pos, theta, h, threshold)
 
 
 @njit(cache=True, error_model="numpy")
