@@ -20,6 +20,10 @@ is then asked to be no less safe than the expert per condition, not to be safer 
 Rigid bars only: the unicycles' action is not the twist (``bodies.UnicycleBody``'s map is not
 linear), so the option is refused for them. ``training.train --bc-barrier-weight W
 --bc-barrier-margin DELTA``; the default weight 0 is off.
+
+``sizes`` (``--bc-barrier-sizes N ...``) puts the term on the rows of those swarm sizes only (and of their
+crowded DAgger copies, which have as many bars): the rows of every other size store no condition (all
+padding, g = 0, b = 0), so the loss leaves them to the MSE, and their conditions are not computed.
 """
 
 from __future__ import annotations
@@ -49,10 +53,16 @@ class BarrierLoss:
     constraints: int = ShieldSettings.qp_constraints
     #: Lower each condition's b to g . label where the label breaks it (no less safe than the expert).
     relative: bool = False
+    #: Swarm sizes (bar counts) whose rows carry the conditions; empty: every size.
+    sizes: tuple[int, ...] = ()
 
     @property
     def active(self) -> bool:
         return self.weight > 0
+
+    def applies_to(self, n_bars: int) -> bool:
+        """Do the rows of an ``n_bars``-bar swarm carry the conditions (``sizes`` empty or naming it)?"""
+        return not self.sizes or n_bars in self.sizes
 
     def check(self) -> None:
         """Raise ``TypeError`` (wrong type) or ``ValueError`` naming the field, the value and what is allowed."""
@@ -70,6 +80,14 @@ class BarrierLoss:
         value = self.constraints
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise ValueError(f"constraints={value!r} is invalid: must be an int >= 1")
+        sizes = self.sizes
+        if not isinstance(sizes, tuple):
+            raise TypeError(f"sizes={sizes!r} is invalid: must be a tuple of swarm sizes (ints >= 2, empty: all)")
+        for n in sizes:
+            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+                raise ValueError(f"sizes={sizes!r} is invalid: every size must be an int >= 2, got {n!r}")
+        if len(set(sizes)) != len(sizes):
+            raise ValueError(f"sizes={sizes!r} is invalid: every size at most once")
 
 
 def check_embodiment(config) -> None:
@@ -109,6 +127,11 @@ def barrier_rows(safety_filter, obs: np.ndarray, labels: np.ndarray, constraints
     out_g[:, :m] = np.where(keep[..., None], g_m, 0.0)
     out_b[:, :m] = np.where(keep, b_m, 0.0)
     return out_g, out_b
+
+
+def no_conditions(n_rows: int, constraints: int):
+    """``(g, b)`` of ``n_rows`` rows without any condition (all padding: the loss ignores them), as ``barrier_rows``."""
+    return np.zeros((n_rows, constraints, 3), dtype=np.float32), np.zeros((n_rows, constraints), dtype=np.float32)
 
 
 def barrier_penalty(actions, g, b, margin: float):

@@ -26,7 +26,7 @@ import numpy as np
 from barswarm_env import barswarm_v0
 from baselines.policies import make_policy
 
-from .barrier_loss import BarrierLoss, barrier_penalty, barrier_rows, check_embodiment
+from .barrier_loss import BarrierLoss, barrier_penalty, barrier_rows, check_embodiment, no_conditions
 from .mixed_sizes import pad_slots
 from .near_contact import NearContactWeight, min_clearance
 
@@ -108,7 +108,8 @@ def collect_demonstrations(
     """Expert-labelled rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``.
 
     ``barrier`` (active: weight > 0) also records every row's barrier conditions at its label
-    (``barrier_loss.barrier_rows``, the env's own ``SafetyFilter``, all bars of a step at once).
+    (``barrier_loss.barrier_rows``, the env's own ``SafetyFilter``, all bars of a step at once); for a size that
+    ``barrier.sizes`` leaves out, rows without conditions (``barrier_loss.no_conditions``).
 
     ``behaviour(obs, labels, rng) -> executed`` chooses the executed actions from the stacked
     observations (agents, obs size), the expert's labels and the rollout's generator; default:
@@ -120,7 +121,8 @@ def collect_demonstrations(
     agents = list(env.possible_agents)
     rng = np.random.default_rng(seed)
     record_barrier = barrier is not None and barrier.active
-    if record_barrier:
+    compute_barrier = record_barrier and barrier.applies_to(config.n_bars)
+    if compute_barrier:
         from baselines.safety.filter import SafetyFilter
 
         check_embodiment(config)
@@ -138,8 +140,11 @@ def collect_demonstrations(
             act_rows.append(label)
             rew_rows.append([rewards[a] for a in agents])
             ep_rows.append(np.full(len(agents), e))
-            if record_barrier:
+            if compute_barrier:
                 g, b = barrier_rows(safety_filter, stacked, label, barrier.constraints, barrier.relative)
+            elif record_barrier:
+                g, b = no_conditions(len(agents), barrier.constraints)
+            if record_barrier:
                 g_rows.append(g)
                 b_rows.append(b)
     layout = env.unwrapped.obs_layout

@@ -125,6 +125,12 @@ class TrainArgs:
         "--bc-barrier-weight: lower each condition to the expert's label where the label breaks it (ask the policy "
         "to be no less safe than the expert, not safer)",
     )
+    bc_barrier_sizes: list[int] = arg(
+        factory=list,
+        help="--bc-barrier-weight only on the rows of these swarm sizes (each one of --sizes; their crowded DAgger "
+        "copies too), e.g. --bc-barrier-sizes 30 50; empty: every size",
+        metavar="N",
+    )
     # --- DAgger after the warm start (training.sb3.dagger; defaults: training.sb3.dagger.DaggerOptions) ---
     dagger_rounds: int = arg(
         DaggerOptions.rounds,
@@ -431,7 +437,12 @@ def near_contact_weight(args: TrainArgs) -> NearContactWeight:
 
 
 def barrier_loss(args: TrainArgs) -> BarrierLoss:
-    return BarrierLoss(args.bc_barrier_weight, args.bc_barrier_margin, relative=args.bc_barrier_relative)
+    return BarrierLoss(
+        args.bc_barrier_weight,
+        args.bc_barrier_margin,
+        relative=args.bc_barrier_relative,
+        sizes=tuple(args.bc_barrier_sizes),
+    )
 
 
 def check_barrier_loss(args: TrainArgs, config) -> None:
@@ -445,6 +456,12 @@ def check_barrier_loss(args: TrainArgs, config) -> None:
         raise TrainError(f"--bc-barrier-margin={loss.margin} needs --bc-barrier-weight > 0")
     if loss.relative and not loss.active:
         raise TrainError("--bc-barrier-relative needs --bc-barrier-weight > 0")
+    if loss.sizes and not loss.active:
+        raise TrainError(f"--bc-barrier-sizes {' '.join(map(str, loss.sizes))} needs --bc-barrier-weight > 0")
+    for n in loss.sizes:
+        if n not in (args.sizes or []):
+            sizes = " ".join(map(str, args.sizes)) if args.sizes else "(none given: it needs --sizes)"
+            raise TrainError(f"--bc-barrier-sizes: N={n} is invalid: it is not one of --sizes {sizes}")
     if not loss.active:
         return
     if not args.bc_warmstart:

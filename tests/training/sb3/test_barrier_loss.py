@@ -5,6 +5,8 @@ every one of its conditions holds there), its full list of conditions (``linear_
 over all of them), and a hand-computed hinge.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -188,6 +190,47 @@ def test_the_barrier_weight_changes_the_fit_towards_the_conditions():
     assert fits[1] < 0.8 * fits[0]  # the hinge lowered the violations the plain fit leaves
 
 
+def test_sizes_left_out_of_the_barrier_loss_record_no_conditions_and_the_named_ones_the_full_recording():
+    torch.set_num_threads(1)
+    model, configs = tiny_model(tiny_args())
+    every, some = BarrierLoss(weight=50.0), BarrierLoss(weight=50.0, sizes=(configs[1].n_bars,))
+    assert (every.applies_to(3), some.applies_to(3), some.applies_to(4)) == (True, False, True)
+    full = imitation.collect_sized_demonstrations(configs, 2, demo_seed_base(0), barrier=every)
+    part = imitation.collect_sized_demonstrations(configs, 2, demo_seed_base(0), barrier=some)
+    # the same rollouts; the named size's conditions are those of the loss on every size
+    for f, p in zip(full, part):
+        np.testing.assert_array_equal(p.demos.obs, f.demos.obs)
+        np.testing.assert_array_equal(p.demos.actions, f.demos.actions)
+    np.testing.assert_array_equal(part[1].demos.barrier_g, full[1].demos.barrier_g)
+    np.testing.assert_array_equal(part[1].demos.barrier_b, full[1].demos.barrier_b)
+    assert np.abs(full[0].demos.barrier_g).sum() > 0  # the 3-bar rows do have conditions ...
+    g, b = part[0].demos.barrier_g, part[0].demos.barrier_b  # ... which the loss on size 4 only leaves out
+    assert g.shape == full[0].demos.barrier_g.shape and not g.any() and not b.any()
+    actions = torch.as_tensor(np.random.default_rng(0).uniform(-3, 3, (len(g), 3)), dtype=torch.float32)
+    assert not barrier_penalty(actions, torch.as_tensor(g), torch.as_tensor(b), 0.1).any()  # nothing to keep
+    # DAgger's visits of a crowded copy (as many bars) follow its size
+    crowded = [crowded_config(c, 0.5) for c in configs]
+    actor = learner_actor(model)
+    named = collect_visits(crowded[1], actor, 0.5, 2, 7, barrier=some).group.demos
+    reference = collect_visits(crowded[1], actor, 0.5, 2, 7, barrier=every).group.demos
+    np.testing.assert_array_equal(named.barrier_g, reference.barrier_g)
+    assert not collect_visits(crowded[0], actor, 0.5, 2, 7, barrier=some).group.demos.barrier_g.any()
+
+
+@pytest.mark.parametrize(
+    "sizes, error, message",
+    [
+        ((1,), ValueError, "every size must be an int >= 2, got 1"),
+        ((4, 4), ValueError, "every size at most once"),
+        ((True,), ValueError, "every size must be an int >= 2, got True"),
+        ([4], TypeError, "must be a tuple of swarm sizes"),
+    ],
+)
+def test_bad_barrier_sizes_are_refused(sizes, error, message):
+    with pytest.raises(error, match=re.escape(f"sizes={sizes!r} is invalid: ") + ".*" + re.escape(message)):
+        BarrierLoss(weight=1.0, sizes=sizes).check()
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -199,6 +242,19 @@ def test_the_barrier_weight_changes_the_fit_towards_the_conditions():
         (
             ["--bc-warmstart", "2", "--bc-barrier-weight", "3", "--env", "embodiment=unicycle"],
             "--bc-barrier-weight=3.0 is invalid with embodiment='unicycle'",
+        ),
+        ([*SIZED, "--bc-barrier-sizes", "4"], "--bc-barrier-sizes 4 needs --bc-barrier-weight > 0"),
+        (
+            [*SIZED, "--bc-barrier-weight", "3", "--bc-barrier-sizes", "5"],
+            "--bc-barrier-sizes: N=5 is invalid: it is not one of --sizes 3 4",
+        ),
+        (
+            [*SIZED, "--bc-barrier-weight", "3", "--bc-barrier-sizes", "4", "4"],
+            "--bc-barrier-sizes=(4, 4) is invalid: every size at most once",
+        ),
+        (
+            ["--bc-warmstart", "2", "--bc-barrier-weight", "3", "--bc-barrier-sizes", "10"],
+            "--bc-barrier-sizes: N=10 is invalid: it is not one of --sizes (none given: it needs --sizes)",
         ),
     ],
 )
