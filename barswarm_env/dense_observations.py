@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ends_distance import count_nonzero
+from .numpy_calls import count_nonzero
 from .observations import DENSE_ENTRIES_PER_HALF_EDGE, FULL_SORT_MAX_N, NEIGHBOR, ObservationLayout
 
 INF = np.inf

@@ -15,14 +15,7 @@ import functools
 
 import numpy as np
 
-try:  # clip: the ufunc np.clip ends in (numpy >= 2), called without np.clip's Python wrappers: the same values
-    from numpy._core.umath import clip
-except ImportError:  # pragma: no cover - numpy 1.x
-    clip = np.clip
-try:  # count_nonzero: the C function np.count_nonzero(a) calls (without an axis), without its Python wrapper
-    from numpy._core.multiarray import count_nonzero
-except ImportError:  # pragma: no cover - numpy 1.x
-    count_nonzero = np.count_nonzero
+from .numpy_calls import clip, count_nonzero
 
 #: The slots of ``ends_distance``'s work array, each a (2, P) block (x then y), gathered from the bars' D = 2 h u
 #: and A = p - h u (``bar_ends``) so that every operation reads and writes contiguous blocks of equal shape (a

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .ends_distance import PairPlan, bar_ends, clip, count_nonzero, ends_distance
+from .ends_distance import PairPlan, bar_ends, ends_distance
+from .numpy_calls import clip, count_nonzero
 
 HALF_PI = 0.5 * np.pi
 

@@ -21,26 +21,13 @@ from .actions import body_to_world, clipped
 from .columns import ANGLE, KERNEL_COLUMNS, OMEGA, VX
 from .consensus import PAPER, consensus_mode
 from .dense_observations import DenseObservations, dense_applies
-from .ends_distance import (
-    FACTOR_CACHE_PAIRS,
-    PairPlan,
-    Workspace,
-    bar_ends,
-    clip,
-    count_nonzero,
-    end_scales,
-    ends_distance,
-)
+from .ends_distance import FACTOR_CACHE_PAIRS, PairPlan, Workspace, bar_ends, end_scales, ends_distance
 from .geometry import segment_closest, unit, wrap_angles
 from .graph import complete_edges, proximity_candidates
 from .metrics import barrier_of, barrier_terms, diameter_exceeds
+from .numpy_calls import bincount, clip, count_nonzero
 from .observations import ObservationLayout, build_observations, matrix_entries
 from .scenarios.spawn import first_clear_numpy
-
-try:  # bincount: np.bincount's C function without its Python dispatcher (the same function, the same sums)
-    from numpy._core._multiarray_umath import bincount
-except ImportError:  # pragma: no cover - numpy 1.x
-    bincount = np.bincount
 
 if TYPE_CHECKING:
     from .config import BarSwarmConfig
