@@ -118,10 +118,13 @@ def _batched_iteration(space: pymunk.Space, fields: batch.BodyFields, buffer: ba
     ffi, lib, handle = getattr(batch, "ffi", None), getattr(batch, "lib", None), getattr(space, "_space", None)
     if ffi is None or handle is None or not hasattr(lib, visitor):
         return None
-    data = ffi.new("pmBatchedData *")
-    data.fields = fields.value
-    data.floatArray, data.intArray = floats, ints = buffer._float_arr, buffer._int_arr
-    return lib.cpSpaceEachBody, handle, ffi.addressof(lib, visitor), data, floats, ints
+    try:  # private pieces: a pymunk release that renames one (a buffer array, the record's type) gets the public call
+        data = ffi.new("pmBatchedData *")
+        data.fields = fields.value
+        data.floatArray, data.intArray = floats, ints = buffer._float_arr, buffer._int_arr
+        return lib.cpSpaceEachBody, handle, ffi.addressof(lib, visitor), data, floats, ints
+    except Exception:
+        return None
 
 
 def body_reader(space: pymunk.Space, fields: batch.BodyFields, buffer: batch.Buffer):

@@ -106,6 +106,43 @@ def test_body_writer_writes_what_set_space_bodies_writes(embodiment):
             world.physics_step(world.config.physics_dt)
 
 
+def test_a_pymunk_without_the_private_pieces_gets_the_public_batch_calls(monkeypatch):
+    """A pymunk release that renames a private piece (here the iteration record's C type): the reader and the
+    writer are ``batch.get_space_bodies`` / ``set_space_bodies`` themselves, and read and write what those do."""
+    import pymunk.batch as batch
+
+    from barswarm_env.physics import _READ, WRITE_FIELDS, _batched_iteration, body_reader, body_writer
+
+    class RenamedRecord:  # batch.ffi, without the record type the pieces allocate
+        def __init__(self, ffi):
+            self._ffi = ffi
+
+        def new(self, ctype, *args):
+            if ctype == "pmBatchedData *":
+                raise TypeError(f"unknown type {ctype!r}")
+            return self._ffi.new(ctype, *args)
+
+        def __getattr__(self, name):
+            return getattr(self._ffi, name)
+
+    env = barswarm_v0.parallel_env(n_bars=3).unwrapped
+    env.reset(seed=0, options={"poses": POSES})
+    space = env._world.space
+    mine, values = batch.Buffer(), np.full((len(space.bodies), 3), 0.25)
+    written = batch.Buffer()
+    written.set_float_buf(values)
+    with monkeypatch.context() as patch:
+        patch.setattr(batch, "ffi", RenamedRecord(batch.ffi))
+        assert _batched_iteration(space, _READ, mine, "pmSpaceBodyGetIteratorFuncBatched") is None
+        read, write = body_reader(space, _READ, mine), body_writer(space, WRITE_FIELDS, written)
+    read()
+    fresh = batch.Buffer()
+    batch.get_space_bodies(space, _READ, fresh)
+    np.testing.assert_array_equal(np.frombuffer(mine.float_buf()), np.frombuffer(fresh.float_buf()))
+    write()
+    assert [(tuple(b.velocity), b.angular_velocity) for b in space.bodies] == [((0.25, 0.25), 0.25)] * len(values)
+
+
 def test_state_follows_pymunk_array_when_it_moves():
     """``World.state`` keeps a view of pymunk's read array; oracle: ``World.read`` (a fresh view each call) and
     ``batch.get_space_bodies`` into a fresh buffer, before and after bodies added make pymunk reallocate it."""
