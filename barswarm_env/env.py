@@ -428,11 +428,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         snap = record.snap = self._backend.snapshot(record.state, self._static_edges)
         if self._embodiment_observes:
             record.body_state = self._embodiment.observe(record.world, record.state, snap.obs, self.obs_layout, cfg)
-        if self._complete and snap.widest_edge is not None:  # _record_spread's first case, without its call
-            if snap.widest_edge > cfg.aggregation_diameter:
-                record.last_spread_cycle = record.cycle
-        else:
-            self._record_spread()
+        self._record_spread()
         scenario = self._scenario
         if self._scenario_updates:
             scenario.update(self._view)
