@@ -1,4 +1,5 @@
-"""Shared test setup: make the package importable, keep pygame off-screen, start interruptible children.
+"""Shared test setup: make the package importable, keep pygame off-screen, keep SB3's logs out of the
+system temp folder, start interruptible children.
 
 A test module whose import fails (an optional library that is installed but broken, see
 ``tests/support/optional.py``) is collected as one failing test instead of an error that would
@@ -57,6 +58,23 @@ def pytest_pycollect_makemodule(module_path, parent):
     if module_path.name != "__init__.py":
         return GuardedModule.from_parent(parent, path=module_path)
     return None
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _sb3_log_folder(tmp_path_factory):
+    """Point SB3's default log folder (``SB3_LOGDIR``) into pytest's temp tree for the whole session.
+
+    Without it every ``learn`` call without a log folder leaves an empty ``SB3-<date>`` folder in the system
+    temp folder. Children started by a test inherit the variable.
+    """
+    folder = tmp_path_factory.mktemp("sb3-logs")
+    previous = os.environ.get("SB3_LOGDIR")
+    os.environ["SB3_LOGDIR"] = str(folder)
+    yield folder
+    if previous is None:
+        os.environ.pop("SB3_LOGDIR", None)
+    else:
+        os.environ["SB3_LOGDIR"] = previous
 
 
 def _default_sigint() -> None:
