@@ -17,7 +17,9 @@ unknown agent raise ``ValueError``.
 
 from __future__ import annotations
 
+import operator
 import warnings
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -39,15 +41,26 @@ class ActionOutOfBoundsWarning(UserWarning):
     """An action outside [-1, 1] was clipped (issued at most once per episode)."""
 
 
-def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
+def agent_lookup(agents: list[str]) -> Callable[[dict], tuple]:
+    """A function of an actions dict returning the values of ``agents``, in order, as a tuple (``KeyError`` if
+    one is missing): ``operator.itemgetter``'s one C call instead of a lookup per agent in Python. For
+    ``stack_actions``' ``lookup``; made once per list of agents (an env's ``possible_agents``)."""
+    if len(agents) == 1:  # itemgetter of one key returns the value itself, not a tuple
+        (agent,) = agents
+        return lambda actions: (actions[agent],)
+    return operator.itemgetter(*agents)
+
+
+def stack_actions(actions, agents: list[str], size: int, lookup: Callable[[dict], tuple] | None = None) -> np.ndarray:
     """Validate an actions dict for the live ``agents``; return (N, size) float64, unclipped.
 
     Keys, types and shapes are checked here; finiteness and clipping are left to the
-    backend's ``commands`` (which calls ``raise_not_finite`` on failure).
+    backend's ``commands`` (which calls ``raise_not_finite`` on failure). ``lookup``: ``agent_lookup(agents)``
+    if the caller keeps one (the values it returns must be those of exactly ``agents``, in order).
     """
     if type(actions) is dict and len(actions) == len(agents) and agents:  # the usual dict: one lookup per agent
         try:
-            values = [actions[a] for a in agents]
+            values = [actions[a] for a in agents] if lookup is None else lookup(actions)
         except KeyError:
             values = None
         rows = None if values is None else _joined_rows(values, size)
@@ -56,7 +69,7 @@ def stack_actions(actions, agents: list[str], size: int) -> np.ndarray:
     return _stack_checked(actions, agents, size)
 
 
-def _joined_rows(values: list, size: int) -> np.ndarray | None:
+def _joined_rows(values: list | tuple, size: int) -> np.ndarray | None:
     """The values as one new float64 (len(values) * size,) array if every one is a plain, C-contiguous
     ``np.ndarray`` (never masked) of shape (size,) and of the first one's real dtype, else None.
 

@@ -20,7 +20,15 @@ from gymnasium.utils import EzPickle, seeding
 from pettingzoo import ParallelEnv
 
 from . import embodiments, graph
-from .actions import ACTION_HIGH, ACTION_LOW, action_array, raise_not_finite, stack_actions, warn_out_of_bounds
+from .actions import (
+    ACTION_HIGH,
+    ACTION_LOW,
+    action_array,
+    agent_lookup,
+    raise_not_finite,
+    stack_actions,
+    warn_out_of_bounds,
+)
 from .actuation import ActuationModel
 from .capacity import check_fits
 from .columns import OMEGA, VX
@@ -186,6 +194,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         cfg = self.config
         self.possible_agents = [f"bar_{k}" for k in range(cfg.n_bars)]
         self._index = {a: k for k, a in enumerate(self.possible_agents)}
+        self._lookup = agent_lookup(self.possible_agents)  # step's actions of every bar, in one call
         self.agents: list[str] = []
         self._embodiment = embodiments.get(cfg.embodiment)
         self.obs_layout = self._embodiment.observation_layout(cfg.n_slots)
@@ -303,7 +312,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
         agents = self.agents
         if len(agents) < self._n_bars:  # failed bars (or the episode's end): only the live ones act
             return self._step_live(actions, agents)
-        act = stack_actions(actions, agents, self._action_size)
+        act = stack_actions(actions, agents, self._action_size, self._lookup)  # agents is possible_agents here
         if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
             self._clip_warned = warn_out_of_bounds(act, agents)
         obs, reward, new_contacts, truncated = self._advance(act)

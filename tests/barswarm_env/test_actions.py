@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from barswarm_env import ActionOutOfBoundsWarning, barswarm_v0
-from barswarm_env.actions import check_action, stack_actions
+from barswarm_env.actions import agent_lookup, check_action, stack_actions
 
 N = 3
 BAD = {
@@ -129,10 +129,11 @@ def test_a_dict_of_plain_arrays_stacks_as_each_agents_own_check_does():
         "read-only": [np.frombuffer(row.tobytes(), np.float32) for row in float32],
     }
     for name, rows in forms.items():
-        got = stack_actions(dict(zip(agents, rows)), agents, 3)
         want = np.array([check_action(a, v, 3) for a, v in zip(agents, rows)])
-        assert got.dtype == np.float64 and got.flags.writeable and np.array_equal(got, want), name
-        assert not any(np.shares_memory(got, v) for v in rows), name
+        for lookup in (None, agent_lookup(agents)):  # the env's step passes its kept lookup
+            got = stack_actions(dict(zip(agents, rows)), agents, 3, lookup)
+            assert got.dtype == np.float64 and got.flags.writeable and np.array_equal(got, want), name
+            assert not any(np.shares_memory(got, v) for v in rows), name
     for bad, shape in ((np.zeros(4), r"\(4,\)"), (np.zeros((1, 3)), r"\(1, 3\)"), (np.array(0.5), r"\(\)")):
         with pytest.raises(ValueError, match=rf"action for bar_1 has shape {shape}: must be \(3,\)"):
             stack_actions(dict(zip(agents, [np.zeros(3), bad, np.zeros(3)])), agents, 3)
@@ -142,6 +143,26 @@ def test_a_dict_of_plain_arrays_stacks_as_each_agents_own_check_does():
         stack_actions(dict.fromkeys(agents, np.zeros((3, 1))), agents, 3)
     with pytest.raises(TypeError, match=r"bar_2.*bool"):  # stacking would promote the bool row to float
         stack_actions(dict(zip(agents, [np.zeros(3), np.zeros(3), np.array([True, False, True])])), agents, 3)
+
+
+def test_agent_lookup_gives_each_agents_value_in_order_and_a_missing_agent_the_unkept_lookups_error():
+    """``agent_lookup`` against a lookup per agent (one agent and several), and ``stack_actions`` given it: a dict
+    without one agent, or with one unknown instead, raises what it raises without the lookup."""
+    for agents in (["bar_0"], [f"bar_{k}" for k in range(N)]):
+        actions = {a: np.full(3, 0.1 * k) for k, a in enumerate(reversed(agents))}  # insertion order reversed
+        got = agent_lookup(agents)(actions)
+        assert type(got) is tuple and len(got) == len(agents)
+        assert all(v is actions[a] for v, a in zip(got, agents))
+        with pytest.raises(KeyError):
+            agent_lookup(agents)({"bar_9": np.zeros(3)})
+    agents = [f"bar_{k}" for k in range(N)]
+    for bad in ({**{a: np.zeros(3) for a in agents[:-1]}, "bar_9": np.zeros(3)}, {a: np.zeros(3) for a in agents[1:]}):
+        errors = []
+        for lookup in (None, agent_lookup(agents)):
+            with pytest.raises(ValueError) as caught:
+                stack_actions(bad, agents, 3, lookup)
+            errors.append(str(caught.value))
+        assert errors[0] == errors[1]
 
 
 def test_aec_keeps_each_turns_action_when_the_caller_reuses_one_buffer():
