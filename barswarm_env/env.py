@@ -377,14 +377,19 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             act[self._swarm.failed] = 0.0
         if not self._clip_warned and self._backend.clipped(act, ACTION_LOW, ACTION_HIGH):
             self._clip_warned = warn_out_of_bounds(act, self.possible_agents)
-        return self._advance(act)
+        obs, reward, new_contacts, truncated = self._advance(act)
+        if new_contacts is self._no_contacts:  # the kept zeros (no new contact): the caller's own array instead
+            new_contacts = np.zeros(self._n_bars, dtype=np.int64)
+        return obs, reward, new_contacts, truncated
 
     def _require_reset(self, what: str) -> None:
         if self._episode is None:
             raise ResetNeeded(f"{what} needs an episode: call reset() first")
 
     def _advance(self, act: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """One control step from validated (N, action size) actions; what ``step_array`` returns.
+        """One control step from validated (N, action size) actions; what ``step_array`` returns, except that the
+        new contacts are the env's kept zeros (``_no_contacts``, never to be handed out or written) on a step
+        without new contacts: ``step_array`` returns new zeros then, ``step`` reads them into its infos.
 
         Commands -> physics -> derived quantities -> scenario (reward), then the reward mode
         and the failed bars' zeros, the episode's end.
@@ -427,8 +432,7 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
             self.agents = [a for a, dead in zip(self.possible_agents, record.failed.tolist()) if not dead]
         if self.render_mode == "human":
             self.render()
-        new_contacts = record.new_contacts if record.contact_events else np.zeros(cfg.n_bars, dtype=np.int64)
-        return record.snap.obs, reward, new_contacts, truncated
+        return record.snap.obs, reward, record.new_contacts, truncated
 
     def _refresh(self, begin: bool = False) -> None:
         """Read the world, derive graph, distances, J shares and observations, then the scenario's (at reset: begin)."""

@@ -84,6 +84,32 @@ def test_step_array_keeps_its_own_copy_of_the_actions():
     np.testing.assert_array_equal(clone.state(), env.state())
 
 
+def test_step_array_new_contacts_of_a_step_without_contacts_are_the_callers():
+    """On a step without a new contact the new-contact array is a new writable array of zeros (the env keeps one
+    array of zeros for such steps): a caller that writes into every array it gets sees the same later arrays, and
+    the same rewards and dict infos, as a twin env whose caller writes nothing."""
+    kwargs = {"n_bars": 2, "max_cycles": 30, "collision_penalty": 0.5}
+    twins = [barswarm_v0.parallel_env(**kwargs).unwrapped for _ in range(2)]
+    for env in twins:
+        env.reset(seed=0, options={"poses": np.array([[0.0, 0.0, 0.0], [0.0, 0.3, 0.0]])})
+    push = np.array([[0.0, 0.0, 0.0], [0.0, -1.0, 0.0]])  # bar_1 driven into bar_0, then held: both kinds of step
+    seen, kinds = [], set()
+    for k in range(20):
+        if k % 2:  # the dict step too: its infos read the same contact arrays
+            out = [env.step({"bar_0": push[0], "bar_1": push[1]}) for env in twins]
+            assert out[0][4] == out[1][4] and out[0][1] == out[1][1]
+            continue
+        (_, reward, new, _), (_, want_reward, want, _) = (env.step_array(push) for env in twins)
+        assert new.dtype == np.int64 and new.flags.writeable and new.shape == (2,)
+        assert not any(np.shares_memory(new, old) for old in seen)
+        np.testing.assert_array_equal(new, want)
+        np.testing.assert_array_equal(reward, want_reward)
+        kinds.add(bool(want.any()))
+        new[:] = 7  # the caller writes into its array
+        seen.append(new)
+    assert kinds == {True, False}  # the run had steps with a new contact and steps without
+
+
 def test_step_array_rejects_bad_input_and_loses_nothing():
     env = barswarm_v0.parallel_env(n_bars=3, max_cycles=2).unwrapped
     env.reset(seed=0)
