@@ -126,6 +126,15 @@ def action_array(actions, agents: list[str], size: int) -> np.ndarray:
 
     The array form of ``stack_actions`` (for ``step_array``); finiteness is left to the backend too.
     """
+    if (  # the usual input, a plain (never masked) array of a real dtype and the right shape: one copy
+        type(actions) is _NDARRAY
+        and actions.dtype.kind in REAL_KINDS
+        and actions.ndim == 2
+        and len(actions) == len(agents)
+        and actions.shape[1] == size
+        and agents
+    ):
+        return actions.astype(float)
     if not agents:
         raise ValueError("step_array() called after the episode ended (no live agents): call reset() first")
     if isinstance(actions, dict):

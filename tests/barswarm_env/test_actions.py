@@ -8,13 +8,14 @@ warnings and log records that the three entry points emit.
 from __future__ import annotations
 
 import logging
+import re
 import warnings
 
 import numpy as np
 import pytest
 
 from barswarm_env import ActionOutOfBoundsWarning, barswarm_v0
-from barswarm_env.actions import agent_lookup, check_action, stack_actions
+from barswarm_env.actions import action_array, agent_lookup, check_action, stack_actions
 
 N = 3
 BAD = {
@@ -163,6 +164,35 @@ def test_agent_lookup_gives_each_agents_value_in_order_and_a_missing_agent_the_u
                 stack_actions(bad, agents, 3, lookup)
             errors.append(str(caught.value))
         assert errors[0] == errors[1]
+
+
+def test_an_array_of_actions_converts_as_each_agents_own_check_does():
+    """``action_array`` (``step_array``'s conversion; plain arrays take a path of their own) against
+    ``check_action`` row by row: plain arrays of every real dtype and layout give the same float64 rows in a new
+    writable array; a bool array, a masked array and other shapes are refused as before."""
+    agents = [f"bar_{k}" for k in range(N)]
+    base = np.random.default_rng(1).uniform(-1.5, 1.5, (N, 3))
+    forms = {
+        "float64": base, "float32": base.astype(np.float32), "int": np.arange(9).reshape(3, 3) - 4,
+        "uint8": np.arange(9, dtype=np.uint8).reshape(3, 3), "big-endian": base.astype(">f8"),
+        "Fortran order": np.asfortranarray(base), "strided": np.arange(18.0).reshape(3, 6)[:, ::2],
+        "read-only": np.frombuffer(base.tobytes()).reshape(3, 3), "list": base.tolist(),
+    }  # fmt: skip
+    for name, rows in forms.items():
+        got = action_array(rows, agents, 3)
+        want = np.array([check_action(a, v, 3) for a, v in zip(agents, rows)])
+        assert got.dtype == np.float64 and got.flags.writeable and np.array_equal(got, want), name
+        assert not (isinstance(rows, np.ndarray) and np.shares_memory(got, rows)), name
+    for bad in (np.zeros((3, 2)), np.zeros((2, 3)), np.zeros((3, 3, 1))):
+        shape = re.escape(str(bad.shape))
+        with pytest.raises(ValueError, match=rf"actions have shape {shape}: must be \(3, 3\)"):
+            action_array(bad, agents, 3)
+    with pytest.raises(TypeError, match=r"bar_0.*bool"):
+        action_array(np.ones((3, 3), dtype=bool), agents, 3)
+    with pytest.raises(TypeError, match=r"masked array"):
+        action_array(np.ma.masked_array(np.zeros((3, 3))), agents, 3)
+    with pytest.raises(ValueError, match=r"after the episode ended"):
+        action_array(np.zeros((0, 3)), [], 3)
 
 
 def test_aec_keeps_each_turns_action_when_the_caller_reuses_one_buffer():
