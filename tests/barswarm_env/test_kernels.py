@@ -279,13 +279,12 @@ def test_bounded_world_commands_are_clipped_then_world_commands():
     [{"n_bars": 6}, {"n_bars": 6, "actuation_noise": 0.1}, {"n_bars": 6, "failure_step": 4, "failure_count": 2}],
     ids=["plain", "noise", "failures"],
 )
-def test_commands_written_with_the_bounds_test_are_those_the_step_computed_apart(kwargs, monkeypatch):
+def test_commands_written_with_the_bounds_test_are_those_the_step_computed_apart(kwargs):
     """The numba step writes its commands in the out-of-bounds test's call when it applies the actions it tested;
     a twin env whose backend tests with ``kernels.clipped`` alone (every step's commands computed by
     ``world_commands``, as before the two were joined) gets the same command buffer and state after every step,
     byte for byte, and the same warnings: dict and array steps, actions in and out of [-1, 1], actuation noise
     and failed bars (the applied actions differ from the tested ones: computed again)."""
-    monkeypatch.setenv(snapshot.BACKEND_ENV_VAR, "numba")  # the compiled step's (also under BARSWARM_BACKEND=numpy)
     fused, apart = (barswarm_v0.parallel_env(max_cycles=40, **kwargs).unwrapped for _ in range(2))
     apart._backend.clipped = kernels.clipped  # the instance's test: the kernel alone, never noted
     rng = np.random.default_rng(2)
