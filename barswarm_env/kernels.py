@@ -336,38 +336,12 @@ def world_commands(act, state, cols, max_speed, max_turn_rate, write):
     of ``cols``, ``columns.KERNEL_COLUMNS``; written back unchanged), rows N..2N-1 the
     control bodies' commanded ones.
     """
+    c_angle, c_vx, c_vy, c_omega = cols[2], cols[3], cols[4], cols[5]
     n = len(act)
     for i in range(n):
         for c in range(3):
             if not math.isfinite(act[i, c]):
                 return False
-    _write_commands(act, state, cols, max_speed, max_turn_rate, write)
-    return True
-
-
-@njit(cache=True, error_model="numpy")
-def bounded_world_commands(act, state, cols, max_speed, max_turn_rate, write):
-    """``world_commands`` and ``clipped(act, -1.0, 1.0)`` in one call (the step's out-of-bounds test, then its
-    commands): 0 if an action is not finite (nothing written), else the commands are written and it returns 2 if
-    an action is outside [-1, 1] (clipped), 1 if none is."""
-    n = len(act)
-    outside = False
-    for i in range(n):
-        for c in range(3):
-            v = act[i, c]
-            if not math.isfinite(v):
-                return 0
-            if v < -1.0 or v > 1.0:
-                outside = True
-    _write_commands(act, state, cols, max_speed, max_turn_rate, write)
-    return 2 if outside else 1
-
-
-@njit(cache=True, error_model="numpy")
-def _write_commands(act, state, cols, max_speed, max_turn_rate, write):
-    """``world_commands``' writes, for finite actions."""
-    c_angle, c_vx, c_vy, c_omega = cols[2], cols[3], cols[4], cols[5]
-    n = len(act)
     for i in range(n):
         f = min(max(act[i, 0], -1.0), 1.0) * max_speed
         s = min(max(act[i, 1], -1.0), 1.0) * max_speed
@@ -377,6 +351,7 @@ def _write_commands(act, state, cols, max_speed, max_turn_rate, write):
         write[n + i, 0] = c * f - si * s
         write[n + i, 1] = si * f + c * s
         write[n + i, 2] = w
+    return True
 
 
 @njit(cache=True, error_model="numpy")

@@ -250,10 +250,10 @@ WORKSPACES_KEPT = 32
 
 
 class NumbaBackend:
-    """Fused-kernel backend (``kernels``): the same results in two compiled calls per step (the out-of-bounds test
-    with the commands, then the refresh)."""
+    """Fused-kernel backend (``kernels``): the same results in two compiled calls per step."""
 
     first_clear = staticmethod(kernels.first_clear)
+    clipped = staticmethod(kernels.clipped)
 
     @staticmethod
     def diameter_exceeds(position, theta, half_lengths, threshold: float, edge_d, max_pair_distance) -> bool:
@@ -274,25 +274,6 @@ class NumbaBackend:
             *barrier_of(cfg), cfg.consensus_gain,
         )  # fmt: skip
         self._edge_buffers = edge_buffers(EDGES_PER_BAR * cfg.n_bars)
-        # the bars' last command buffer (``commands``), the last snapshot's state, and the commands ``clipped`` wrote
-        # into that buffer from that state: (actions, state, buffer, kernels.bounded_world_commands' answer)
-        self._write = self._state = self._noted = None
-        self._n, self._speed, self._turn = cfg.n_bars, cfg.max_speed, cfg.max_turn_rate
-
-    def clipped(self, act: np.ndarray, low: float, high: float) -> bool:
-        """``kernels.clipped`` (the step's test for ``ActionOutOfBoundsWarning``). For the N bars' actions in
-        [-1, 1]'s test, once ``commands`` has seen the world's buffer (only the bar embodiment's commands pass
-        one), the same compiled call also writes the step's commands from the last snapshot's state into that
-        buffer and notes them: ``commands`` given the same actions, state and buffer then returns without
-        computing them again (any other call computes them)."""
-        self._noted = None
-        write = self._write
-        if write is None or len(act) != self._n or low != -1.0 or high != 1.0:  # (a buffer: the bars' commands)
-            return kernels.clipped(act, low, high)
-        state = self._state
-        code = kernels.bounded_world_commands(act, state, KERNEL_COLUMNS, self._speed, self._turn, write)
-        self._noted = (act, state, write, code)
-        return code == 2
 
     def _proximity_snapshot(self, state) -> Snapshot:
         """The proximity graph's snapshot, with the aggregation record's bound test: ``kernels.proximity_refresh``
@@ -315,15 +296,10 @@ class NumbaBackend:
         return Snapshot(theta, bufs[2][:m].copy(), d[:m], shares, float(total), obs, widest, bound)
 
     def commands(self, act: np.ndarray, state: np.ndarray, write: np.ndarray) -> bool:
-        noted, self._noted = self._noted, None
-        if noted is not None and noted[0] is act and noted[1] is state and noted[2] is write:
-            return noted[3] != 0  # ``clipped`` wrote these commands (or found an action not finite)
-        self._write = write
-        return kernels.world_commands(act, state, KERNEL_COLUMNS, self._speed, self._turn, write)
+        return kernels.world_commands(act, state, KERNEL_COLUMNS, self.cfg.max_speed, self.cfg.max_turn_rate, write)
 
     def snapshot(self, state, static_edges) -> Snapshot:
         cfg, h = self.cfg, self.h
-        self._state = state  # the state the next step's commands start from
         if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
             return self._proximity_snapshot(state)
         if self._static is not static_edges:

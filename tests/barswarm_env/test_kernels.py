@@ -1,7 +1,6 @@
 """The compiled backend computes what the numpy reference computes (and the reference what shapely says)."""
 
 import math
-import warnings
 
 import numpy as np
 import pytest
@@ -250,64 +249,6 @@ def test_clipped_kernel_is_the_numpy_test():
         expected = bool(np.all(np.isfinite(act)) and np.any(np.abs(act) > 1.0))  # the definition
         assert kernels.clipped(act, -1.0, 1.0) is expected
         assert clipped(act, -1.0, 1.0) is expected
-
-
-def test_bounded_world_commands_are_clipped_then_world_commands():
-    """``kernels.bounded_world_commands`` (the out-of-bounds test and the commands in one call) against its two
-    parts: its answer is 0 where ``world_commands`` is False (nothing written), else 2 where ``clipped`` is True
-    and 1 where it is False, and the buffer it writes is ``world_commands``' byte for byte."""
-    rng = np.random.default_rng(1)
-    answers = set()
-    for _ in range(300):
-        n = int(rng.integers(1, 8))
-        act = rng.uniform(-1.3, 1.3, (n, 3)) if rng.random() < 0.5 else rng.uniform(-1, 1, (n, 3))
-        if rng.random() < 0.2:
-            act[tuple(rng.integers(0, s) for s in act.shape)] = rng.choice([np.nan, np.inf, -np.inf])
-        state = _state(rng, n, 2.0)
-        want, got = rng.normal(size=(2 * n, 3)), None
-        got = want.copy()
-        finite = kernels.world_commands(act, state, KERNEL_COLUMNS, 0.4, 1.1, want)
-        answer = kernels.bounded_world_commands(act, state, KERNEL_COLUMNS, 0.4, 1.1, got)
-        assert answer == (0 if not finite else 2 if kernels.clipped(act, -1.0, 1.0) else 1)
-        assert got.tobytes() == want.tobytes()
-        answers.add(answer)
-    assert answers == {0, 1, 2}
-
-
-@pytest.mark.parametrize(
-    "kwargs",
-    [{"n_bars": 6}, {"n_bars": 6, "actuation_noise": 0.1}, {"n_bars": 6, "failure_step": 4, "failure_count": 2}],
-    ids=["plain", "noise", "failures"],
-)
-def test_commands_written_with_the_bounds_test_are_those_the_step_computed_apart(kwargs):
-    """The numba step writes its commands in the out-of-bounds test's call when it applies the actions it tested;
-    a twin env whose backend tests with ``kernels.clipped`` alone (every step's commands computed by
-    ``world_commands``, as before the two were joined) gets the same command buffer and state after every step,
-    byte for byte, and the same warnings: dict and array steps, actions in and out of [-1, 1], actuation noise
-    and failed bars (the applied actions differ from the tested ones: computed again)."""
-    fused, apart = (barswarm_v0.parallel_env(max_cycles=40, **kwargs).unwrapped for _ in range(2))
-    apart._backend.clipped = kernels.clipped  # the instance's test: the kernel alone, never noted
-    rng = np.random.default_rng(2)
-    for env in (fused, apart):
-        env.reset(seed=0)
-    assert isinstance(fused._backend, NumbaBackend)
-    warned = False
-    for k in range(30):
-        act = rng.uniform(-1.5 if k in (10, 11, 25) else -1.0, 1.0, (6, 3))
-        caught = []
-        for env in (fused, apart):
-            with warnings.catch_warnings(record=True) as seen:
-                warnings.simplefilter("always")
-                if k % 2:
-                    env.step({a: act[env._index[a]] for a in env.agents})
-                else:
-                    env.step_array(act)
-            caught.append([str(w.message) for w in seen])
-        assert caught[0] == caught[1], k
-        warned = warned or bool(caught[0])
-        assert fused._world.command_buffer.tobytes() == apart._world.command_buffer.tobytes(), k
-        assert fused.state().tobytes() == apart.state().tobytes(), k
-    assert warned  # the out-of-range actions were seen and warned about in both
 
 
 def test_widest_edge_is_the_largest_edge_distance_as_max_gives_it():
