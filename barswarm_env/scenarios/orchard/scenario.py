@@ -46,7 +46,7 @@ from .disc_distance import segment_disc_distance
 from .layout import OrchardLayout, plant
 from .params import OrchardParams
 from .potential import goal_potential, trunk_barrier
-from .trunk_kernel import trunk_slots, trunk_slots_of_state
+from .trunk_kernel import trunk_params, trunk_slots, trunk_slots_of_state
 from .trunk_sensing import TrunkIndex, nearest_trunks
 
 #: Candidate poses drawn at once by the orchard's spawn.
@@ -113,15 +113,14 @@ class Orchard(Scenario):
         self.goal = np.array(
             [self.frame.row_end + cfg.trunk_radius + 0.5 * cfg.headland, corridors[len(corridors) // 2]]
         )
-        self._cached: tuple[StaticBodies, TrunkIndex] | None = None
+        # the episode's trunks, their index and the kernels' (ints, floats) of it (``trunk_params``)
+        self._cached: tuple[StaticBodies, TrunkIndex, tuple[np.ndarray, np.ndarray]] | None = None
         self._h = cfg.half_lengths
         self.compiled = backend_name() == "numba"  # the compiled trunk kernel (else numpy, the reference)
         # the trunk kernel's scalars (rho, sensing radius, contact radius, gain, reach, floor), read once
         self._kernel_scalars = (cfg.trunk_radius, cfg.trunk_sensing_radius, self._contact_radius,
                                 cfg.trunk_repulsion, self.reach, cfg.clearance_floor)  # fmt: skip
-        # the step's slot ids and distances, which only trunk_view returns: scratch the kernel overwrites
-        self._scratch = (np.empty((cfg.n_bars, cfg.observed_trunks), np.int64),
-                         np.empty((cfg.n_bars, cfg.observed_trunks)))  # fmt: skip
+        self._block_shape = (cfg.n_bars, cfg.observed_trunks, TRUNK.size)
         self._reset_episode()
 
     @classmethod
@@ -192,6 +191,7 @@ class Orchard(Scenario):
         self._goal_reached = False
         self._success_cycle = None
         self._block = None
+        self._drop = None  # the reward's barrier term of the step: (phi before - phi now) * reward_scale
 
     # --------------------------------------------------------------- episode
     def static_bodies(self, rng):
@@ -201,9 +201,15 @@ class Orchard(Scenario):
 
     def index(self, statics: StaticBodies) -> TrunkIndex:
         """The grid index of ``statics``' trunk centres (built once per episode)."""
+        return self._indexed(statics)[0]
+
+    def _indexed(self, statics: StaticBodies) -> tuple[TrunkIndex, tuple[np.ndarray, np.ndarray]]:
+        """The grid index of ``statics`` and the kernels' ``trunk_params`` of it (built once per episode)."""
         if self._cached is None or self._cached[0] is not statics:
-            self._cached = (statics, TrunkIndex(statics.a, self.cell))
-        return self._cached[1]
+            index = TrunkIndex(statics.a, self.cell)
+            params = trunk_params(KERNEL_COLUMNS, index, self._kernel_scalars, self._reward_scale)
+            self._cached = (statics, index, params)
+        return self._cached[1:]
 
     def spawn_boxes(self) -> np.ndarray:
         """(B, 4) boxes (x_min, x_max, y_min, y_max) the spawned midpoints are drawn in: the corridors."""
@@ -284,30 +290,33 @@ class Orchard(Scenario):
     def _compiled_slots(self, pos, angle, ids, dist):
         """(block (N, M, TRUNK.size), barrier (N,), least first-slot distance) by the trunk kernel, which also
         fills ``ids`` and ``dist`` (N, M)."""
-        index = self.index(self.statics)
+        index, (ints, floats) = self._indexed(self.statics)
         block, phi = np.empty(ids.shape + (TRUNK.size,)), np.empty(len(pos))
-        nearest = trunk_slots(pos, angle, self._h, index.sorted_keys, index.order, index.centres, index.cell,
-                              *self._kernel_scalars, ids, dist, block, phi)  # fmt: skip
+        nearest = trunk_slots(pos, angle, self._h, ints, index.centres, floats, ids, dist, block, phi)
         return block, phi, nearest
 
-    def _compiled_state_slots(self, state, ids, dist):
-        """``_compiled_slots`` of the bars' rows of the world's ``state`` (``trunk_slots_of_state``: the kernel
-        reads the columns itself)."""
-        index = self.index(self.statics)
-        block, phi = np.empty(ids.shape + (TRUNK.size,)), np.empty(len(state))
-        nearest = trunk_slots_of_state(state, KERNEL_COLUMNS, self._h, index.sorted_keys, index.order, index.centres,
-                                       index.cell, *self._kernel_scalars, ids, dist, block, phi)  # fmt: skip
-        return block, phi, nearest
+    def _compiled_state_slots(self, state, prev):
+        """(block, phi, drop, nearest) of the bars' rows of the world's ``state`` in one kernel call
+        (``trunk_slots_of_state``: the kernel reads the columns itself), ``drop`` the reward's barrier term
+        against ``prev``, the last step's phi (None: a zero drop, the episode's first update)."""
+        index, (ints, floats) = self._indexed(self.statics)
+        block, phi, drop = np.empty(self._block_shape), np.empty(len(state)), np.empty(len(state))
+        nearest = trunk_slots_of_state(state, self._h, ints, index.centres, floats, phi if prev is None else prev,
+                                       block, phi, drop)  # fmt: skip
+        return block, phi, drop, nearest
 
     def update(self, swarm):
-        """The observed trunks (and goal) of the step, the clearance record and the potential phi now."""
+        """The observed trunks (and goal) of the step, the clearance record, the potential phi now and the
+        reward's barrier term (its drop since the last step, times ``reward_scale``)."""
         cfg = self.config
         n = cfg.n_bars
         state = swarm.state
-        if self.compiled:  # the slots' ids and distances into scratch: the step keeps only the block and phi
-            block, phi, nearest = self._compiled_state_slots(state, *self._scratch)
+        prev = self._phi_now
+        if self.compiled:  # one kernel call: the step keeps the block, phi and its drop
+            block, phi, drop, nearest = self._compiled_state_slots(state, prev)
         else:
             *_, block, phi, nearest = self.trunk_view(state[:, :2], state[:, ANGLE])
+            drop = None
         self._clearance = clearance = nearest - self._contact_radius
         self._min_clearance = min(self._min_clearance, clearance)
         self._cycle += 1
@@ -317,12 +326,18 @@ class Orchard(Scenario):
             parts = (block.reshape(n, -1), rotate_into(to_goal, angle),
                      rotate_into(np.broadcast_to([1.0, 0.0], (n, 2)), angle))  # fmt: skip
             phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_lateral_weight)[0]
+            drop = None  # the kernel's drop is the trunks' alone
             self._check_goal(state, swarm.theta)
             self._block = np.concatenate(parts, axis=1)
         else:
             self._block = block.reshape(n, -1)
-        self._phi_prev = phi if self._phi_now is None else self._phi_now
+        self._phi_prev = phi if prev is None else prev
         self._phi_now = phi
+        if drop is None:
+            drop = self._phi_prev - phi
+            if self._reward_scale != 1.0:  # times 1.0 changes no bit: skipped
+                drop *= self._reward_scale
+        self._drop = drop
 
     def add_position_noise(self, obs, own_half_length, sigma, rng) -> None:
         """Noise on every trunk slot's relative position; its distance recomputed from the noisy centre."""
@@ -342,11 +357,8 @@ class Orchard(Scenario):
 
     def reward(self, swarm):
         """The paper's reward plus the drop of the agent's trunk barrier (and goal attraction), times reward_scale."""
-        reward = super().reward(swarm)  # a new array: the barrier's drop is added in place
-        drop = self._phi_prev - self._phi_now
-        if self._reward_scale != 1.0:  # times 1.0 changes no bit: skipped
-            drop *= self._reward_scale
-        reward += drop
+        reward = super().reward(swarm)  # a new array: the barrier's drop (``update``'s) is added in place
+        reward += self._drop
         return reward
 
     def metrics(self, swarm):

@@ -249,8 +249,9 @@ def test_compiled_trunk_kernel_matches_the_numpy_path():
 @pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed: only the numpy path exists")
 def test_the_steps_trunk_kernel_on_the_state_matches_the_numpy_path():
     """``update``'s compiled call (``trunk_slots_of_state`` on the world's state rows) against the numpy path on
-    the same midpoints and unwrapped angles: the same slots, block, barrier and nearest distance."""
-    env = barswarm_v0.parallel_env(scenario="orchard_aggregate", gap_probability=0.3)
+    the same midpoints and unwrapped angles: the same block, barrier and nearest distance, and the barrier's drop
+    against a previous phi (times ``reward_scale``) as numpy computes it; without one a zero drop."""
+    env = barswarm_v0.parallel_env(scenario="orchard_aggregate", gap_probability=0.3, reward_scale=2.0)
     env.reset(seed=7)
     scenario, rng = env.unwrapped.scenario, np.random.default_rng(4)
     state = np.zeros((10, 6))
@@ -258,14 +259,16 @@ def test_the_steps_trunk_kernel_on_the_state_matches_the_numpy_path():
     state[:3, :2] = scenario.statics.a[:3] + [0.05, 0.2]  # some right next to a trunk
     state[:, 2] = rng.uniform(-7.0, 7.0, 10)  # unwrapped body angles
     state[:, 3:] = rng.normal(0.0, 1.0, (10, 3))  # velocities: not read
-    m = env.unwrapped.config.observed_trunks
-    ids, dist = np.empty((10, m), np.int64), np.empty((10, m))
-    block, phi, nearest = scenario._compiled_state_slots(state, ids, dist)
+    prev = rng.uniform(0.0, 1.0, 10)
+    block, phi, drop, nearest = scenario._compiled_state_slots(state, prev)
+    _, _, first_drop, _ = scenario._compiled_state_slots(state, None)
     scenario.compiled = False
-    slow = scenario.trunk_view(state[:, :2], state[:, 2])
-    np.testing.assert_array_equal(ids, slow[0])
-    for a, b in zip((dist, block, phi, nearest), slow[1:]):
+    ids, dist, *slow = scenario.trunk_view(state[:, :2], state[:, 2])
+    for a, b in zip((block, phi, nearest), slow):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(block[..., TRUNK.distance][..., 0], np.where(ids >= 0, dist, 0.0))
+    np.testing.assert_array_equal(drop, (prev - phi) * 2.0)
+    np.testing.assert_array_equal(first_drop, np.zeros(10))
     assert (ids >= 0).sum() > 5
 
 
