@@ -120,7 +120,7 @@ class Orchard(Scenario):
         # the trunk kernel's scalars (rho, sensing radius, contact radius, gain, reach, floor), read once
         self._kernel_scalars = (cfg.trunk_radius, cfg.trunk_sensing_radius, self._contact_radius,
                                 cfg.trunk_repulsion, self.reach, cfg.clearance_floor)  # fmt: skip
-        self._block_shape = (cfg.n_bars, cfg.observed_trunks, TRUNK.size)
+        self._block_shape = (cfg.n_bars, cfg.observed_trunks * TRUNK.size)  # the observation's block
         self._reset_episode()
 
     @classmethod
@@ -296,7 +296,7 @@ class Orchard(Scenario):
         return block, phi, nearest
 
     def _compiled_state_slots(self, state, prev):
-        """(block, phi, drop, nearest) of the bars' rows of the world's ``state`` in one kernel call
+        """(block (N, M * TRUNK.size), phi, drop, nearest) of the bars' rows of the world's ``state`` in one kernel call
         (``trunk_slots_of_state``: the kernel reads the columns itself), ``drop`` the reward's barrier term
         against ``prev``, the last step's phi (None: a zero drop, the episode's first update)."""
         index, (ints, floats) = self._indexed(self.statics)
@@ -308,29 +308,27 @@ class Orchard(Scenario):
     def update(self, swarm):
         """The observed trunks (and goal) of the step, the clearance record, the potential phi now and the
         reward's barrier term (its drop since the last step, times ``reward_scale``)."""
-        cfg = self.config
-        n = cfg.n_bars
-        state = swarm.state
-        prev = self._phi_now
-        if self.compiled:  # one kernel call: the step keeps the block, phi and its drop
+        state, prev = swarm.state, self._phi_now
+        if self.compiled:  # one kernel call: the step keeps the block (N, M * TRUNK.size), phi and its drop
             block, phi, drop, nearest = self._compiled_state_slots(state, prev)
         else:
             *_, block, phi, nearest = self.trunk_view(state[:, :2], state[:, ANGLE])
-            drop = None
+            block, drop = block.reshape(len(state), -1), None
         self._clearance = clearance = nearest - self._contact_radius
         self._min_clearance = min(self._min_clearance, clearance)
         self._cycle += 1
         if self.transit:  # the goal and the rows' direction after the trunks, the goal attraction in phi
+            cfg, n = self.config, len(state)
             pos, angle = state[:, :2], state[:, ANGLE]
             to_goal = self.goal - pos
-            parts = (block.reshape(n, -1), rotate_into(to_goal, angle),
+            parts = (block, rotate_into(to_goal, angle),
                      rotate_into(np.broadcast_to([1.0, 0.0], (n, 2)), angle))  # fmt: skip
             phi = phi + goal_potential(-to_goal, cfg.goal_attraction, cfg.goal_smoothing, cfg.goal_lateral_weight)[0]
             drop = None  # the kernel's drop is the trunks' alone
             self._check_goal(state, swarm.theta)
             self._block = np.concatenate(parts, axis=1)
         else:
-            self._block = block.reshape(n, -1)
+            self._block = block
         self._phi_prev = phi if prev is None else prev
         self._phi_now = phi
         if drop is None:

@@ -118,18 +118,19 @@ def trunk_slots(pos, angle, h, ints, centres, floats, ids, dist, block, phi):
 @njit(cache=True, error_model="numpy")
 def trunk_slots_of_state(state, h, ints, centres, floats, prev, block, phi, drop):
     """``trunk_slots`` on the bars' rows of the world's ``state`` (midpoint and unwrapped angle in the columns
-    of ``ints``), the slots' ids and distances kept inside; also fills ``drop`` (N,) with the barrier's drop
+    of ``ints``) into ``block`` (N, M * 5), the observation's layout of the slots (``trunk_slots``' block
+    reshaped), the slots' ids and distances kept inside; also fills ``drop`` (N,) with the barrier's drop
     since the last step, ``(prev - phi) * scale`` as numpy computes it (the floats' scale; 1.0: not multiplied;
     ``prev`` may be ``phi`` itself: a zero drop). Takes the contiguous state, not its column views (numba's call takes
     a strided view several times slower than a contiguous array)."""
     c_x, c_y, c_angle = ints[INT_COLUMNS], ints[INT_COLUMNS + 1], ints[INT_COLUMNS + 2]
-    n, m = block.shape[0], block.shape[1]
+    n, m = block.shape[0], block.shape[1] // 5
     pos = np.empty((n, 2))
     angle = np.empty(n)
     for i in range(n):
         pos[i, 0], pos[i, 1], angle[i] = state[i, c_x], state[i, c_y], state[i, c_angle]
     ids, dist = np.empty((n, m), np.int64), np.empty((n, m))
-    nearest = _slots(pos, angle, h, ints, centres, floats, ids, dist, block, phi)
+    nearest = _slots(pos, angle, h, ints, centres, floats, ids, dist, block.reshape((n, m, 5)), phi)
     scale = floats[FLOAT_SCALE]
     for i in range(n):
         drop[i] = prev[i] - phi[i]

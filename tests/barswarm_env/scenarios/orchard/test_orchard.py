@@ -261,6 +261,8 @@ def test_the_steps_trunk_kernel_on_the_state_matches_the_numpy_path():
     state[:, 3:] = rng.normal(0.0, 1.0, (10, 3))  # velocities: not read
     prev = rng.uniform(0.0, 1.0, 10)
     block, phi, drop, nearest = scenario._compiled_state_slots(state, prev)
+    assert block.shape == (10, env.unwrapped.config.observed_trunks * TRUNK.size)  # the observation's layout
+    block = block.reshape(10, -1, TRUNK.size)
     _, _, first_drop, _ = scenario._compiled_state_slots(state, None)
     scenario.compiled = False
     ids, dist, *slow = scenario.trunk_view(state[:, :2], state[:, 2])
