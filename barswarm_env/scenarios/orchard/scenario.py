@@ -120,7 +120,11 @@ class Orchard(Scenario):
         # the trunk kernel's scalars (rho, sensing radius, contact radius, gain, reach, floor), read once
         self._kernel_scalars = (cfg.trunk_radius, cfg.trunk_sensing_radius, self._contact_radius,
                                 cfg.trunk_repulsion, self.reach, cfg.clearance_floor)  # fmt: skip
-        self._block_shape = (cfg.n_bars, cfg.observed_trunks * TRUNK.size)  # the observation's block
+        # the compiled step's outputs, written in place every step: the block (the env copies it into the
+        # observations), the reward's drop, and two phi arrays taken in turn (phi now; the other: phi before)
+        n = cfg.n_bars
+        self._out_block, self._out_drop = np.empty((n, cfg.observed_trunks * TRUNK.size)), np.empty(n)
+        self._out_phi = (np.empty(n), np.empty(n))
         self._reset_episode()
 
     @classmethod
@@ -298,9 +302,14 @@ class Orchard(Scenario):
     def _compiled_state_slots(self, state, prev):
         """(block (N, M * TRUNK.size), phi, drop, nearest) of the bars' rows of the world's ``state`` in one kernel call
         (``trunk_slots_of_state``: the kernel reads the columns itself), ``drop`` the reward's barrier term
-        against ``prev``, the last step's phi (None: a zero drop, the episode's first update)."""
+        against ``prev``, the last step's phi (None: a zero drop, the episode's first update).
+
+        The arrays are the scenario's own, overwritten by the next call: phi goes into the one of the two phi
+        arrays that is not ``prev``."""
         index, (ints, floats) = self._indexed(self.statics)
-        block, phi, drop = np.empty(self._block_shape), np.empty(len(state)), np.empty(len(state))
+        first, second = self._out_phi
+        phi = second if prev is first else first
+        block, drop = self._out_block, self._out_drop
         nearest = trunk_slots_of_state(state, self._h, ints, index.centres, floats, phi if prev is None else prev,
                                        block, phi, drop)  # fmt: skip
         return block, phi, drop, nearest

@@ -262,8 +262,10 @@ def test_the_steps_trunk_kernel_on_the_state_matches_the_numpy_path():
     prev = rng.uniform(0.0, 1.0, 10)
     block, phi, drop, nearest = scenario._compiled_state_slots(state, prev)
     assert block.shape == (10, env.unwrapped.config.observed_trunks * TRUNK.size)  # the observation's layout
-    block = block.reshape(10, -1, TRUNK.size)
-    _, _, first_drop, _ = scenario._compiled_state_slots(state, None)
+    block, phi, drop = block.reshape(10, -1, TRUNK.size).copy(), phi.copy(), drop.copy()  # the next call's arrays
+    _, first_phi, first_drop, _ = scenario._compiled_state_slots(state, None)
+    _, next_phi, _, _ = scenario._compiled_state_slots(state, first_phi)
+    assert next_phi is not first_phi  # phi before survives the next step's kernel
     scenario.compiled = False
     ids, dist, *slow = scenario.trunk_view(state[:, :2], state[:, 2])
     for a, b in zip((block, phi, nearest), slow):
