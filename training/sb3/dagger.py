@@ -10,7 +10,8 @@ Round 0 is the behaviour-cloning warm start on the expert's demonstrations
    otherwise (the classic DAgger mixture, decaying to the pure learner), drawn per bar and step;
 2. labels every visited (bar, step) observation with the expert's action on that observation
    (the expert is decentralised: a bar's action is a function of its own observation row,
-   ``baselines.swarm_law``), through ``collect_demonstrations(..., behaviour=...)``;
+   ``baselines.swarm_law``), through ``collect_demonstrations(..., behaviour=...)``; ``teacher``
+   (``training.sb3.teacher``) labels with another observation-only policy instead;
 3. aggregates the data of all rounds (round 0's demonstrations included) and behaviour-clones
    the model on all of it again (``warm_start_groups``: one group per round and env, each split
    into training and validation episodes on its own, smaller swarms padded to the common slot
@@ -157,15 +158,19 @@ class Visits:
     by_expert: np.ndarray  # (rows,) bool: the executed action was the expert's
 
 
-def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_rows: int = 0, barrier=None) -> Visits:
+def collect_visits(
+    config, actor, beta: float, episodes: int, seed: int, max_rows: int = 0, barrier=None, teacher=None
+) -> Visits:
     """``episodes`` rollouts of the ``beta``-mixture of the expert and ``actor`` from seeds ``seed ...``, labelled;
     ``max_rows > 0`` keeps at most that many rows of every episode (``Demonstrations.thin_mask``); a mapping
     size -> cap (``imitation.episode_rows``) thins the config's size to its cap, other sizes not at all; ``barrier``
-    (a ``barrier_loss.BarrierLoss``, active) records each row's barrier conditions at the expert's label."""
+    (a ``barrier_loss.BarrierLoss``, active) records each row's barrier conditions at the expert's label; ``teacher``
+    (``training.sb3.teacher.Teacher``; None: the scenario's expert) gives the labels and the mixture's expert
+    actions."""
     from .imitation import DemoGroup, collect_demonstrations, episode_rows
 
     behaviour = MixedBehaviour(actor, beta)
-    demos = collect_demonstrations(config, episodes, seed, behaviour=behaviour, barrier=barrier)
+    demos = collect_demonstrations(config, episodes, seed, behaviour=behaviour, barrier=barrier, teacher=teacher)
     cap = episode_rows(max_rows, config.n_bars)
     keep = demos.thin_mask(cap)
     return Visits(
@@ -176,12 +181,19 @@ def collect_visits(config, actor, beta: float, episodes: int, seed: int, max_row
 
 
 def collect_round(
-    model, configs: list, options: DaggerOptions, round_index: int, seed: int, max_rows: int = 0, barrier=None
+    model,
+    configs: list,
+    options: DaggerOptions,
+    round_index: int,
+    seed: int,
+    max_rows: int = 0,
+    barrier=None,
+    teacher=None,
 ) -> list[Visits]:
     """Round ``round_index``'s labelled learner rollouts on every env of ``rollout_configs``, seeds from ``seed``."""
     actor, beta = learner_actor(model), options.beta_at(round_index)
     return [
-        collect_visits(c, actor, beta, options.episodes, seed + g * options.episodes, max_rows, barrier)
+        collect_visits(c, actor, beta, options.episodes, seed + g * options.episodes, max_rows, barrier, teacher)
         for g, c in enumerate(rollout_configs(configs, options))
     ]
 
@@ -199,13 +211,21 @@ class DaggerReport:
 
 
 def run_dagger(
-    model, demo_groups: list, configs: list, options: DaggerOptions, first_seed: int, max_rows: int = 0, **bc
+    model,
+    demo_groups: list,
+    configs: list,
+    options: DaggerOptions,
+    first_seed: int,
+    max_rows: int = 0,
+    teacher=None,
+    **bc,
 ) -> tuple:
     """``options.rounds`` DAgger rounds on ``model`` after a warm start on ``demo_groups`` (round 0).
 
     ``configs``: the training envs (one per size); ``first_seed``: the first learner-rollout seed
     (``dagger_seed_base``); ``max_rows``: rows kept per learner episode (0: all; ``Demonstrations.thin``), or a
-    mapping size -> cap (``imitation.episode_rows``: the crowded copies share their size's cap);
+    mapping size -> cap (``imitation.episode_rows``: the crowded copies share their size's cap); ``teacher``
+    (``training.sb3.teacher.Teacher``; None: the scenario's expert) labels the visited states;
     ``bc``: keywords of ``warm_start_groups`` (epochs, value epochs, seed, near, barrier: the learner's visits
     record the barrier conditions when ``barrier`` is active).
     Returns (``DaggerReport``, the aggregate: a list of ``DemoGroup``, round 0's first).
@@ -220,7 +240,7 @@ def run_dagger(
     for k in range(1, options.rounds + 1):
         t0, c0 = time.perf_counter(), time.process_time()
         round_seed = first_seed + (k - 1) * per_round
-        visits = collect_round(model, configs, options, k, round_seed, max_rows, bc.get("barrier"))
+        visits = collect_round(model, configs, options, k, round_seed, max_rows, bc.get("barrier"), teacher)
         t1, c1 = time.perf_counter(), time.process_time()
         aggregate += [v.group for v in visits]
         fit = warm_start_groups(model, aggregate, **bc)

@@ -2,7 +2,8 @@
 
 ``collect_demonstrations`` rolls the scenario's expert (``make_policy("expert")``: the paper's
 law, or the orchard expert on an orchard) out on training seeds and records, for every agent
-and step, its observation, the expert's action and the reward. With ``noise > 0`` the
+and step, its observation, the expert's action and the reward (another teacher, e.g. the expert wearing
+the safety filter, labels instead with ``teacher=``: ``training.sb3.teacher``). With ``noise > 0`` the
 *executed* action is the expert's plus Gaussian noise while the label stays the clean expert action
 (DART-style), which shows the network states slightly off the expert's path.
 
@@ -24,11 +25,11 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from barswarm_env import barswarm_v0
-from baselines.policies import make_policy
 
 from .barrier_loss import BarrierLoss, barrier_penalty, barrier_rows, check_embodiment, no_conditions
 from .mixed_sizes import pad_slots
 from .near_contact import NearContactWeight, min_clearance
+from .teacher import Teacher
 
 
 @dataclass
@@ -103,9 +104,18 @@ def dart_behaviour(noise: float):
 
 
 def collect_demonstrations(
-    config, episodes: int, seed: int, noise: float = 0.0, behaviour=None, barrier: BarrierLoss | None = None
+    config,
+    episodes: int,
+    seed: int,
+    noise: float = 0.0,
+    behaviour=None,
+    barrier: BarrierLoss | None = None,
+    teacher: Teacher | None = None,
 ) -> Demonstrations:
     """Expert-labelled rollouts from ``reset(seed=seed + e)``, ``e < episodes``, on the env of ``config``.
+
+    ``teacher`` (``training.sb3.teacher.Teacher``; None: the scenario's expert) gives the labels: its policy, built
+    on its own env, on every step's observations of the rollout env.
 
     ``barrier`` (active: weight > 0) also records every row's barrier conditions at its label
     (``barrier_loss.barrier_rows``, the env's own ``SafetyFilter``, all bars of a step at once); for a size that
@@ -117,7 +127,7 @@ def collect_demonstrations(
     """
     behaviour = dart_behaviour(noise) if behaviour is None else behaviour
     env = barswarm_v0.parallel_env(config=config)
-    expert = make_policy("expert", env)  # the scenario's expert (the orchard expert on an orchard)
+    expert = (Teacher() if teacher is None else teacher).build(config)  # default: the scenario's expert
     agents = list(env.possible_agents)
     rng = np.random.default_rng(seed)
     record_barrier = barrier is not None and barrier.active
@@ -343,18 +353,25 @@ class DemoGroup:
 
 
 def collect_sized_demonstrations(
-    configs, episodes: int, seed: int, noise: float = 0.0, max_rows: int = 0, barrier: BarrierLoss | None = None
+    configs,
+    episodes: int,
+    seed: int,
+    noise: float = 0.0,
+    max_rows: int = 0,
+    barrier: BarrierLoss | None = None,
+    teacher: Teacher | None = None,
 ) -> list[DemoGroup]:
     """One ``DemoGroup`` per config (e.g. one per swarm size): ``episodes`` each, seeds consecutive over all.
 
     ``max_rows > 0`` keeps at most that many (step, agent) rows of every episode (``Demonstrations.thin``): a
     100-bar episode has 100 times an episode's steps in rows, most of them alike. A mapping size -> cap thins
-    only the sizes it names, each to its own cap (``episode_rows``). ``barrier``: ``collect_demonstrations``'.
+    only the sizes it names, each to its own cap (``episode_rows``). ``barrier``, ``teacher``:
+    ``collect_demonstrations``'.
     """
     return [
         DemoGroup(demos.thin(episode_rows(max_rows, c.n_bars)), c.n_bars, c.max_cycles)
         for g, c in enumerate(configs)
-        for demos in [collect_demonstrations(c, episodes, seed + g * episodes, noise, barrier=barrier)]
+        for demos in [collect_demonstrations(c, episodes, seed + g * episodes, noise, barrier=barrier, teacher=teacher)]
     ]
 
 

@@ -19,6 +19,7 @@ from .barrier_loss import BarrierLoss, action_is_twist
 from .dagger import DaggerOptions, check_seed_span
 from .near_contact import NearContactWeight
 from .policy import POLICY_KINDS
+from .teacher import DEFAULT_TEACHER, Teacher
 
 PROG = "barswarm-train"
 DESCRIPTION = "Train one parameter-shared policy for every bar with Stable-Baselines3 (python -m training.train)."
@@ -145,6 +146,20 @@ class TrainArgs:
     )
     dagger_crowd: float = arg(
         DaggerOptions.crowd, "DAgger: spawn_size factor of the crowded copy of every training env (1: none)"
+    )
+    # --- the teacher of the demonstrations and DAgger's labels (training.sb3.teacher) ---
+    teacher: str = arg(
+        DEFAULT_TEACHER,
+        "policy that labels the expert demonstrations and DAgger's states (a registered name, baselines.policies; "
+        "e.g. expert+shield: the expert wearing the safety filter); default: the scenario's expert",
+        metavar="NAME",
+    )
+    teacher_env: list[str] = arg(
+        factory=list,
+        help="env config field as KEY=VALUE (repeatable) that only --teacher's law reads, e.g. --teacher-env "
+        "repulsion=0.06; only fields that leave the observation layout, the actions and the agents alone; the "
+        "training env and its metrics keep their own config",
+        metavar="KEY=VALUE",
     )
     init_from: str | None = arg(
         None,
@@ -299,7 +314,43 @@ def validate(args: TrainArgs):
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
     check_set_env(args, config)
     check_barrier_loss(args, config)
+    check_teacher(args, config)
     return config
+
+
+def teacher_spec(args: TrainArgs) -> Teacher:
+    """The ``Teacher`` of ``--teacher`` and ``--teacher-env`` (parsed, not checked: ``check_teacher``)."""
+    from barswarm_env.overrides import parse_env_overrides
+
+    try:
+        overrides = parse_env_overrides(args.teacher_env)
+    except ValueError as exc:
+        raise TrainError(str(exc).replace("--env", "--teacher-env", 1)) from None
+    return Teacher(args.teacher, tuple(overrides.items()))
+
+
+def check_teacher(args: TrainArgs, config) -> None:
+    """--teacher names an observation-only policy, --teacher-env fields that leave what it observes alone, on every
+    env the teacher labels (``Teacher.check``); both need the imitation phase (--bc-warmstart)."""
+    teacher = teacher_spec(args)
+    if teacher.is_default:
+        return
+    flag = "--teacher" if args.teacher != DEFAULT_TEACHER else "--teacher-env"
+    if not args.bc_warmstart:
+        raise TrainError(f"{flag} needs --bc-warmstart: the teacher labels the demonstrations and DAgger's states")
+    if args.bc_weight:
+        raise TrainError(f"{flag} is invalid with --bc-weight={args.bc_weight}: the PPO BC term labels with the expert")
+    from .warm_start import demonstration_configs
+
+    configs = demonstration_configs(args, config)
+    try:
+        teacher.check_name()
+        for c in configs:
+            teacher.teacher_config(c)
+        teacher.check(configs[-1])
+    except (TypeError, ValueError) as exc:
+        message = str(exc).replace("teacher env ", "--teacher-env ", 1).replace("teacher=", "--teacher=", 1)
+        raise TrainError(message) from None
 
 
 def check_set_env(args: TrainArgs, config) -> None:

@@ -12,11 +12,13 @@ from pathlib import Path
 
 from ..core.run_dir import write_json
 from ..core.seeds import demo_seed_base
-from .train_args import TrainArgs, barrier_loss, near_contact_weight, row_budget
+from .train_args import TrainArgs, barrier_loss, near_contact_weight, row_budget, teacher_spec
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
     """Behaviour cloning on expert demonstrations before RL; its losses go to ``bc.json`` and the record.
+
+    ``--teacher`` / ``--teacher-env`` (``training.sb3.teacher``) label them; the teacher goes to ``bc.json`` too.
 
     Returns the demonstrations (one ``DemoGroup`` per size): round 0 of ``--dagger-rounds``.
 
@@ -27,8 +29,15 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
 
     t0, c0 = time.perf_counter(), time.process_time()
     configs = demonstration_configs(args, config)
+    teacher = teacher_spec(args)
     groups = collect_sized_demonstrations(
-        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, row_budget(args), barrier_loss(args)
+        configs,
+        args.bc_warmstart,
+        demo_seed_base(args.seed),
+        args.bc_noise,
+        row_budget(args),
+        barrier_loss(args),
+        teacher=teacher,
     )
     record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
     report = warm_start_groups(
@@ -41,7 +50,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
         barrier=barrier_loss(args),
     )
     sizes = [c.n_bars for c in configs]
-    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
+    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes, "teacher": teacher.as_dict(),
           "seconds": round(time.perf_counter() - t0, 1),
           "cpu_seconds": round(time.process_time() - c0, 1)}  # fmt: skip
     record["bc"] = bc
@@ -67,6 +76,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         dagger_options(args),
         dagger_seed_base(args.seed),
         row_budget(args),
+        teacher_spec(args),
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
