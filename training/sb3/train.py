@@ -80,7 +80,7 @@ from .train_args import (  # noqa: F401  (the command line's names, importable f
     parse_args,
     validate,
 )
-from .warm_start import dagger_rounds, demonstration_configs, warm_start_bc  # noqa: F401  (importable from here)
+from .warm_start import check_teacher, dagger_rounds, demonstration_configs, warm_start_bc  # noqa: F401  (importable from here)
 
 __all__ = ["LinearSchedule", "Plan", "TrainArgs", "TrainError", "TrainInterrupted", "main", "prepare", "run"]
 
@@ -106,8 +106,10 @@ def _newest_checkpoint(out: Path, args: TrainArgs, saved: dict):
 
 
 def validate_run(args: TrainArgs):
-    """``validate``, then ``--init-from`` against the policy this run builds; the env config. ``TrainError``."""
+    """``validate``, the teacher (``check_teacher``), then ``--init-from`` against the policy this run builds; the env
+    config. ``TrainError``."""
     config = validate(args)
+    check_teacher(args, config)
     if args.init_from:
         from .init_from import check_init_from
 

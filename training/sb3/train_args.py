@@ -314,12 +314,11 @@ def validate(args: TrainArgs):
     config = run_plan.env_config(args, TrainError, collision_penalty=args.collision_penalty)
     check_set_env(args, config)
     check_barrier_loss(args, config)
-    check_teacher(args, config)
     return config
 
 
 def teacher_spec(args: TrainArgs) -> Teacher:
-    """The ``Teacher`` of ``--teacher`` and ``--teacher-env`` (parsed, not checked: ``check_teacher``)."""
+    """The ``Teacher`` of ``--teacher`` and ``--teacher-env`` (parsed, not checked: ``warm_start.check_teacher``)."""
     from barswarm_env.overrides import parse_env_overrides
 
     try:
@@ -327,30 +326,6 @@ def teacher_spec(args: TrainArgs) -> Teacher:
     except ValueError as exc:
         raise TrainError(str(exc).replace("--env", "--teacher-env", 1)) from None
     return Teacher(args.teacher, tuple(overrides.items()))
-
-
-def check_teacher(args: TrainArgs, config) -> None:
-    """--teacher names an observation-only policy, --teacher-env fields that leave what it observes alone, on every
-    env the teacher labels (``Teacher.check``); both need the imitation phase (--bc-warmstart)."""
-    teacher = teacher_spec(args)
-    if teacher.is_default:
-        return
-    flag = "--teacher" if args.teacher != DEFAULT_TEACHER else "--teacher-env"
-    if not args.bc_warmstart:
-        raise TrainError(f"{flag} needs --bc-warmstart: the teacher labels the demonstrations and DAgger's states")
-    if args.bc_weight:
-        raise TrainError(f"{flag} is invalid with --bc-weight={args.bc_weight}: the PPO BC term labels with the expert")
-    from .warm_start import demonstration_configs
-
-    configs = demonstration_configs(args, config)
-    try:
-        teacher.check_name()
-        for c in configs:
-            teacher.teacher_config(c)
-        teacher.check(configs[-1])
-    except (TypeError, ValueError) as exc:
-        message = str(exc).replace("teacher env ", "--teacher-env ", 1).replace("teacher=", "--teacher=", 1)
-        raise TrainError(message) from None
 
 
 def check_set_env(args: TrainArgs, config) -> None:

@@ -12,7 +12,8 @@ from pathlib import Path
 
 from ..core.run_dir import write_json
 from ..core.seeds import demo_seed_base
-from .train_args import TrainArgs, barrier_loss, near_contact_weight, row_budget, teacher_spec
+from .teacher import DEFAULT_TEACHER
+from .train_args import TrainArgs, TrainError, barrier_loss, near_contact_weight, row_budget, teacher_spec
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
@@ -106,3 +107,25 @@ def demonstration_configs(args: TrainArgs, config) -> list:
 
     n_slots = max(args.sizes) - 1  # MixedSizeVecEnv's common slot count
     return [sized_config(config, n, n_slots, args.size_reward) for n in args.sizes]
+
+
+def check_teacher(args: TrainArgs, config) -> None:
+    """--teacher names an observation-only policy, --teacher-env fields that leave what it observes alone, on every
+    env the teacher labels (``Teacher.check``); both need the imitation phase (--bc-warmstart)."""
+    teacher = teacher_spec(args)
+    if teacher.is_default:
+        return
+    flag = "--teacher" if args.teacher != DEFAULT_TEACHER else "--teacher-env"
+    if not args.bc_warmstart:
+        raise TrainError(f"{flag} needs --bc-warmstart: the teacher labels the demonstrations and DAgger's states")
+    if args.bc_weight:
+        raise TrainError(f"{flag} is invalid with --bc-weight={args.bc_weight}: the PPO BC term labels with the expert")
+    configs = demonstration_configs(args, config)
+    try:
+        teacher.check_name()
+        for c in configs:
+            teacher.teacher_config(c)
+        teacher.check(configs[-1])
+    except (TypeError, ValueError) as exc:
+        message = str(exc).replace("teacher env ", "--teacher-env ", 1).replace("teacher=", "--teacher=", 1)
+        raise TrainError(message) from None
