@@ -19,6 +19,7 @@ from .barrier_loss import BarrierLoss, action_is_twist
 from .dagger import DaggerOptions, check_seed_span
 from .near_contact import NearContactWeight
 from .policy import POLICY_KINDS
+from .teacher import DEFAULT_TEACHER, Teacher
 
 PROG = "barswarm-train"
 DESCRIPTION = "Train one parameter-shared policy for every bar with Stable-Baselines3 (python -m training.train)."
@@ -145,6 +146,20 @@ class TrainArgs:
     )
     dagger_crowd: float = arg(
         DaggerOptions.crowd, "DAgger: spawn_size factor of the crowded copy of every training env (1: none)"
+    )
+    # --- the teacher of the demonstrations and DAgger's labels (training.sb3.teacher) ---
+    teacher: str = arg(
+        DEFAULT_TEACHER,
+        "policy that labels the expert demonstrations and DAgger's states (a registered name, baselines.policies; "
+        "e.g. expert+shield: the expert wearing the safety filter); default: the scenario's expert",
+        metavar="NAME",
+    )
+    teacher_env: list[str] = arg(
+        factory=list,
+        help="env config field as KEY=VALUE (repeatable) that only --teacher's law reads, e.g. --teacher-env "
+        "repulsion=0.06; only fields that leave the observation layout, the actions and the agents alone; the "
+        "training env and its metrics keep their own config",
+        metavar="KEY=VALUE",
     )
     init_from: str | None = arg(
         None,
@@ -300,6 +315,17 @@ def validate(args: TrainArgs):
     check_set_env(args, config)
     check_barrier_loss(args, config)
     return config
+
+
+def teacher_spec(args: TrainArgs) -> Teacher:
+    """The ``Teacher`` of ``--teacher`` and ``--teacher-env`` (parsed, not checked: ``warm_start.check_teacher``)."""
+    from barswarm_env.overrides import parse_env_overrides
+
+    try:
+        overrides = parse_env_overrides(args.teacher_env)
+    except ValueError as exc:
+        raise TrainError(str(exc).replace("--env", "--teacher-env", 1)) from None
+    return Teacher(args.teacher, tuple(overrides.items()))
 
 
 def check_set_env(args: TrainArgs, config) -> None:

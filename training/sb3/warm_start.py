@@ -12,11 +12,14 @@ from pathlib import Path
 
 from ..core.run_dir import write_json
 from ..core.seeds import demo_seed_base
-from .train_args import TrainArgs, barrier_loss, near_contact_weight, row_budget
+from .teacher import DEFAULT_TEACHER
+from .train_args import TrainArgs, TrainError, barrier_loss, near_contact_weight, row_budget, teacher_spec
 
 
 def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> list:
     """Behaviour cloning on expert demonstrations before RL; its losses go to ``bc.json`` and the record.
+
+    ``--teacher`` / ``--teacher-env`` (``training.sb3.teacher``) label them; the teacher goes to ``bc.json`` too.
 
     Returns the demonstrations (one ``DemoGroup`` per size): round 0 of ``--dagger-rounds``.
 
@@ -27,8 +30,15 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
 
     t0, c0 = time.perf_counter(), time.process_time()
     configs = demonstration_configs(args, config)
+    teacher = teacher_spec(args)
     groups = collect_sized_demonstrations(
-        configs, args.bc_warmstart, demo_seed_base(args.seed), args.bc_noise, row_budget(args), barrier_loss(args)
+        configs,
+        args.bc_warmstart,
+        demo_seed_base(args.seed),
+        args.bc_noise,
+        row_budget(args),
+        barrier_loss(args),
+        teacher=teacher,
     )
     record["training_seeds"]["demonstrations"] = [groups[0].demos.seeds[0], groups[-1].demos.seeds[-1]]
     report = warm_start_groups(
@@ -41,7 +51,7 @@ def warm_start_bc(model, args: TrainArgs, config, record: dict, out: Path) -> li
         barrier=barrier_loss(args),
     )
     sizes = [c.n_bars for c in configs]
-    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes,
+    bc = {**report.as_dict(), "episodes": args.bc_warmstart, "sizes": sizes, "teacher": teacher.as_dict(),
           "seconds": round(time.perf_counter() - t0, 1),
           "cpu_seconds": round(time.process_time() - c0, 1)}  # fmt: skip
     record["bc"] = bc
@@ -67,6 +77,7 @@ def dagger_rounds(model, args: TrainArgs, config, record: dict, out: Path, group
         dagger_options(args),
         dagger_seed_base(args.seed),
         row_budget(args),
+        teacher_spec(args),
         epochs=args.bc_epochs,
         value_epochs=args.bc_value_epochs if args.algo == "ppo" else 0,
         seed=args.seed,
@@ -96,3 +107,25 @@ def demonstration_configs(args: TrainArgs, config) -> list:
 
     n_slots = max(args.sizes) - 1  # MixedSizeVecEnv's common slot count
     return [sized_config(config, n, n_slots, args.size_reward) for n in args.sizes]
+
+
+def check_teacher(args: TrainArgs, config) -> None:
+    """--teacher names an observation-only policy, --teacher-env fields that leave what it observes alone, on every
+    env the teacher labels (``Teacher.check``); both need the imitation phase (--bc-warmstart)."""
+    teacher = teacher_spec(args)
+    if teacher.is_default:
+        return
+    flag = "--teacher" if args.teacher != DEFAULT_TEACHER else "--teacher-env"
+    if not args.bc_warmstart:
+        raise TrainError(f"{flag} needs --bc-warmstart: the teacher labels the demonstrations and DAgger's states")
+    if args.bc_weight:
+        raise TrainError(f"{flag} is invalid with --bc-weight={args.bc_weight}: the PPO BC term labels with the expert")
+    configs = demonstration_configs(args, config)
+    try:
+        teacher.check_name()
+        for c in configs:
+            teacher.teacher_config(c)
+        teacher.check(configs[-1])
+    except (TypeError, ValueError) as exc:
+        message = str(exc).replace("teacher env ", "--teacher-env ", 1).replace("teacher=", "--teacher=", 1)
+        raise TrainError(message) from None
