@@ -362,7 +362,12 @@ class RemoteCopyGroup:
 
     def post_step(self) -> None:
         self._step += 1
-        self._signal.post(self._step, self._conn)
+        try:  # a sleeping worker is woken over its pipe, which a dead worker has closed
+            self._signal.post(self._step, self._conn)
+        except (BrokenPipeError, ConnectionResetError):
+            raise RuntimeError(
+                f"the worker process {self.process.name} died (exit code {self.process.exitcode})"
+            ) from None
 
     def finish_step(self) -> list[EndedEpisode]:
         if self._signal.wait_done(self._step, self.process):

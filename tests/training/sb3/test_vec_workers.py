@@ -11,7 +11,7 @@ from tests.support.optional import require
 
 require("stable_baselines3")
 
-from training.sb3.copy_group import split_copies  # noqa: E402
+from training.sb3.copy_group import ASLEEP, split_copies  # noqa: E402
 from training.sb3.vec_env import BarSwarmVecEnv  # noqa: E402
 
 SMALL = {"n_bars": 3, "max_cycles": 5}
@@ -105,12 +105,18 @@ def test_non_finite_action_is_rejected_before_any_copy_moves():
         venv.close()
 
 
-def test_dead_worker_is_reported_not_waited_for():
+@pytest.mark.parametrize("asleep", [False, True], ids=["spinning", "asleep"])
+def test_dead_worker_is_reported_not_waited_for(asleep):
+    """Whether the worker died spinning (the step is only posted in shared memory) or asleep on its pipe (the
+    step also sends a wake-up down the closed pipe), the step says that it died. The signal's ASLEEP slot is
+    set by hand after the kill, so that the path taken does not depend on how long the kill took."""
     venv = BarSwarmVecEnv(n_envs=2, seed=0, n_workers=1, **SMALL)
     try:
         venv.reset()
-        venv._remotes[0].process.kill()
-        venv._remotes[0].process.join()
+        remote = venv._remotes[0]
+        remote.process.kill()
+        remote.process.join()
+        remote._signal.values[ASLEEP] = int(asleep)
         with pytest.raises(RuntimeError, match=r"died"):
             venv.step(np.zeros((6, 3), dtype=np.float32))
     finally:
