@@ -65,16 +65,7 @@ def compare(dirs: list[str], rounds: int, cases=CASES, api: str = "array") -> li
         for p in procs.values():
             if p.stdout.readline().strip() != "ready":
                 raise RuntimeError(f"a worker of case {topology}/{n} did not start")
-        steps = 100 if n <= 10 else 15
-        times = {w: [] for w in workers}
-        for r in range(rounds):
-            for w in workers if r % 2 == 0 else workers[::-1]:
-                procs[w].stdin.write(f"{steps}\n")
-                procs[w].stdin.flush()
-                times[w].append(float(procs[w].stdout.readline()))
-        for p in procs.values():
-            p.stdin.close()
-            p.wait()
+        times = bench_step_ab.interleaved_bursts(procs, rounds, bench_step_ab.burst_steps(n))
         row = {"topology": topology, "n_bars": n, "api": api, "checkouts": []}
         for k, d in enumerate(dirs):
             orchard, plain = times[k, "orchard"], times[k, "plain"]

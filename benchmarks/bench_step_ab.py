@@ -102,16 +102,7 @@ def compare(
         }  # fmt: skip
         for p in procs.values():
             assert p.stdout.readline().strip() == "ready"
-        steps = 100 if n <= 10 else 15
-        times = {k: [] for k in names}
-        for r in range(rounds):
-            for k in names if r % 2 == 0 else names[::-1]:
-                procs[k].stdin.write(f"{steps}\n")
-                procs[k].stdin.flush()
-                times[k].append(float(procs[k].stdout.readline()))
-        for p in procs.values():
-            p.stdin.close()
-            p.wait()
+        times = interleaved_bursts(procs, rounds, burst_steps(n))
         row = {"embodiment": embodiment, "topology": topology, "n_bars": n, "scenario": scenario, "api": api}
         row.update({f"{k}_us": round(min(times[k]), 1) for k in names})
         for k in names[1:]:
@@ -120,6 +111,28 @@ def compare(
         rows.append(row)
         print(json.dumps(row), flush=True)
     return rows
+
+
+def burst_steps(n: int) -> int:
+    """Steps of one timed burst of a worker at ``n`` bars."""
+    return 100 if n <= 10 else 15
+
+
+def interleaved_bursts(procs: dict, rounds: int, steps: int) -> dict:
+    """Per worker (the keys of ``procs``, started workers), the seconds of each of ``rounds`` bursts of ``steps``
+    steps, the workers taken in turn and in reverse order every other round (none always goes first); then
+    closes the workers."""
+    keys = list(procs)
+    times = {k: [] for k in keys}
+    for r in range(rounds):
+        for k in keys if r % 2 == 0 else keys[::-1]:
+            procs[k].stdin.write(f"{steps}\n")
+            procs[k].stdin.flush()
+            times[k].append(float(procs[k].stdout.readline()))
+    for p in procs.values():
+        p.stdin.close()
+        p.wait()
+    return times
 
 
 def main(argv=None) -> int:
