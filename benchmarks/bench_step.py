@@ -25,8 +25,14 @@ The expert rows (``--expert-sizes``,
 default N = 10 and 100) are ``benchmarks.bench_expert``'s (``sized_kwargs(N)``: complete
 graph, N - 1 slots; CPU time of the expert's call over the env step's; the median of three runs).
 Every row alternates ``--rounds`` replays of the env (``step``, then ``step_array``) and of its floor
-and keeps the fastest of each, so that a busy machine disturbs the ratios less. ``targets`` in the
-JSON lists issue 25's ratios this run measured, each with its bound and whether it is met.
+and keeps the fastest of each, so that a busy machine disturbs the ratios less. The ratios of those
+fastest replays (``step_over_floor``, the orchard's ``..._step_over_plain``) can still fall on different
+moments of the machine for the two sides; beside each, the run also gives a load-robust one: the median over
+rounds of the per-round ratio, both sides measured back to back in the same round (the row's
+``step_over_floor_median`` and ``step_over_plain_median``; ``ratios`` keys ending in ``_median``:
+``n10_<topology>_step_over_floor_median``, ``orchard_n<N>_<topology>_random_step_over_plain_median``), as the
+numpy / compiled ratio is. ``targets`` in the JSON lists issue 25's ratios this run measured (the fastest
+replays' ratios), each with its bound and whether it is met.
 
     python -m benchmarks.bench_step                 # full table, JSON to stdout's end
     python -m benchmarks.bench_step --quick --out bench.json
@@ -44,6 +50,7 @@ import contextlib
 import importlib
 import math
 import pathlib
+import statistics
 import sys
 import time
 
@@ -72,6 +79,8 @@ ORCHARD = {"scenario": "orchard_aggregate", "orchard_rows": 11, "trees_per_row":
 CLOCK = time.process_time
 #: Alternated replays of the env and of the floor per row, the fastest of each kept (``--rounds``).
 ROUNDS = 5
+#: The parts ``Case.replay`` times every round: ``env.step``, ``step_array``, the floor, the floor without its read.
+REPLAYS = ("env", "array", "floor", "advance_floor")
 #: Sizes of the numpy-backend rows and of the expert rows (``--numpy-sizes``, ``--expert-sizes``).
 NUMPY_SIZES, EXPERT_SIZES = (10,), (10, 100)
 #: Interleaved rounds of the numpy path against the compiled one (``--numpy-rounds``; ``bench_step_ab``'s bursts).
@@ -127,14 +136,29 @@ def bench_orchard_pair(n, topology, budget, min_steps, rounds=ROUNDS) -> dict:
     plain = Case(n, topology, "bar", "random", budget, min_steps, scenario="random")
     orchard = Case(n, topology, "bar", "random", budget, min_steps, scenario=ORCHARD["scenario"])
     measure([plain, orchard], rounds)
+    return orchard_row(plain, orchard)
+
+
+def orchard_row(plain: Case, orchard: Case) -> dict:
+    """The orchard case's row with the plain case's step and floor, both measured in the same rounds, and the
+    median over those rounds of the orchard's ``env.step`` replay over the plain one's (``step_over_plain_median``)."""
     row, paired = orchard.row(), plain.row()
     row["plain_step_us"], row["plain_floor_us"] = paired["step_us"], paired["floor_us"]
+    row["step_over_plain_median"] = median_ratio(orchard.times["env"], plain.times["env"])
     return row
+
+
+def median_ratio(numerators, denominators) -> float:
+    """The median over rounds of the per-round ratio ``numerators[i] / denominators[i]`` (one time per round each)."""
+    if len(numerators) != len(denominators) or not numerators:
+        raise ValueError(f"per-round times of {len(numerators)} and {len(denominators)} rounds: need as many, >= 1")
+    return statistics.median(a / b for a, b in zip(numerators, denominators))
 
 
 class Case:
     """One configuration's env, its recorded plan (dicts and the same actions as arrays) and world commands,
-    and the fastest replays so far of ``env.step``, ``step_array`` and the physics floor (``measure``)."""
+    and the seconds of every round's replay of ``env.step``, ``step_array`` and the physics floor (``times``,
+    one entry per ``replay``; ``measure``); the fastest of each is the row's."""
 
     def __init__(self, n, topology, embodiment, actions, budget, min_steps, warmup=5, scenario="random"):
         self.path = active_backend()  # what the env built below runs on
@@ -161,29 +185,33 @@ class Case:
             env.step(act)
             self.commands.append(base._world.command_buffer.copy())
         self.key = (n, scenario, topology, embodiment, actions)
-        self.env_time = self.array_time = self.floor = self.advance_floor = np.inf
+        self.times = {part: [] for part in REPLAYS}
 
     def replay(self) -> None:
         """One round: ``env.step`` over the plan, ``step_array`` over the same actions, then the floor (with the
         state read, then without it)."""
         env, base = self.env, self.base
+        times = self.times
         env.reset(seed=0)
         t0 = CLOCK()
         for act in self.plan:
             env.step(act)
-        self.env_time = min(self.env_time, CLOCK() - t0)
+        times["env"].append(CLOCK() - t0)
         env.reset(seed=0)
         t0 = CLOCK()
         for act in self.arrays:
             base.step_array(act)
-        self.array_time = min(self.array_time, CLOCK() - t0)
+        times["array"].append(CLOCK() - t0)
         replay = (base.config, self.start_poses, self.commands)
-        self.floor = min(self.floor, floor_time(*replay, statics=self.statics))
-        self.advance_floor = min(self.advance_floor, floor_time(*replay, read=False, statics=self.statics))
+        times["floor"].append(floor_time(*replay, statics=self.statics))
+        times["advance_floor"].append(floor_time(*replay, read=False, statics=self.statics))
 
     def row(self) -> dict:
+        """The row of the rounds replayed so far (at least one): the fastest replay of each part, their ratios, and
+        the median over rounds of the per-round step / floor ratio (``step_over_floor_median``)."""
         n, scenario, topology, embodiment, actions = self.key
-        steps, base = len(self.commands), self.base
+        steps, base, times = len(self.commands), self.base, self.times
+        env_time, array_time, floor, advance_floor = (min(times[part]) for part in REPLAYS)
         self.env.close()
         return {
             "n_bars": n,
@@ -194,15 +222,17 @@ class Case:
             "embodiment": embodiment,
             "actions": actions,
             "steps": steps,
-            "step_us": 1e6 * self.env_time / steps,
-            "step_array_us": 1e6 * self.array_time / steps,
+            "step_us": 1e6 * env_time / steps,
+            "step_array_us": 1e6 * array_time / steps,
             "policy_us": 1e6 * self.policy_time / steps,
-            "floor_us": 1e6 * self.floor / steps,
-            "advance_floor_us": 1e6 * self.advance_floor / steps,
-            "env_steps_per_s": steps / self.env_time,
-            "agent_steps_per_s": n * steps / self.env_time,
-            "step_over_floor": self.env_time / self.floor,
-            "dict_over_array": self.env_time / self.array_time,
+            "floor_us": 1e6 * floor / steps,
+            "advance_floor_us": 1e6 * advance_floor / steps,
+            "env_steps_per_s": steps / env_time,
+            "agent_steps_per_s": n * steps / env_time,
+            "step_over_floor": env_time / floor,
+            "step_over_floor_median": median_ratio(times["env"], times["floor"]),
+            "dict_over_array": env_time / array_time,
+            "rounds": len(times["env"]),
         }
 
 
@@ -312,11 +342,13 @@ def ratios(rows, mpe, numpy_pairs=()):
     r10 = find(10)
     if r10:
         out["n10_complete_step_over_floor"] = r10["step_over_floor"]
+        out["n10_complete_step_over_floor_median"] = r10["step_over_floor_median"]
         if "agent_steps_per_s" in mpe:
             out["n10_agent_steps_over_mpe2"] = r10["agent_steps_per_s"] / mpe["agent_steps_per_s"]
     p10 = find(10, "proximity")
     if p10:
         out["n10_proximity_step_over_floor"] = p10["step_over_floor"]
+        out["n10_proximity_step_over_floor_median"] = p10["step_over_floor_median"]
     for r in numpy_pairs:  # the interleaved comparison of the two backends (not the rows, minutes apart)
         out[f"n{r['n_bars']}_{r['topology']}_numpy_over_compiled_step"] = r["median_ratio_numpy_over_compiled"]
     p100, p1000 = find(100, "proximity"), find(1000, "proximity")
@@ -329,6 +361,7 @@ def ratios(rows, mpe, numpy_pairs=()):
         if r["scenario"] != "random" and r["embodiment"] == "bar" and "plain_step_us" in r:
             key = f"orchard_n{r['n_bars']}_{r['topology']}_{r['actions']}_step_over_plain"
             out[key] = r["step_us"] / r["plain_step_us"]
+            out[f"{key}_median"] = r["step_over_plain_median"]  # the same rounds' ratios, their median
     for r in rows:  # the dict API over step_array: same actions, same rounds
         if r is find(r["n_bars"], r["topology"]):
             out[f"n{r['n_bars']}_{r['topology']}_dict_over_array_step"] = r["dict_over_array"]
@@ -357,16 +390,21 @@ SCENARIO_LABEL = {"random": "plain", "orchard_aggregate": "orchard"}
 
 
 def format_table(rows) -> str:
+    """One line per row; ``x floor`` and ``x plain`` (orchard rows) are the fastest replays' ratios, ``med`` the
+    median over rounds of the per-round ratio."""
     head = f"{'N':>5} {'scenario':>9} {'topology':>9} {'embod.':>8} {'actions':>7} {'path':>6} {'step us':>9} "
     head += f"{'floor us':>9} "
-    head += f"{'x floor':>8} {'agent-steps/s':>14} {'policy us':>10}"
+    head += f"{'x floor':>8} {'med':>5} {'x plain':>8} {'med':>5} {'agent-steps/s':>14} {'policy us':>10}"
     lines = [head]
     for r in rows:
+        plain = f"{'':>8} {'':>5}"  # only the orchard rows have a plain row measured in their rounds
+        if "plain_step_us" in r:
+            plain = f"{r['step_us'] / r['plain_step_us']:>8.2f} {r['step_over_plain_median']:>5.2f}"
         lines.append(
             f"{r['n_bars']:>5} {SCENARIO_LABEL.get(r['scenario'], r['scenario']):>9} {r['topology']:>9} "
             f"{r['embodiment']:>8} {r['actions']:>7} {r['backend']:>6} {r['step_us']:>9.1f} "
-            f"{r['floor_us']:>9.1f} {r['step_over_floor']:>8.2f} {r['agent_steps_per_s']:>14,.0f} "
-            f"{r['policy_us']:>10.1f}"
+            f"{r['floor_us']:>9.1f} {r['step_over_floor']:>8.2f} {r['step_over_floor_median']:>5.2f} {plain} "
+            f"{r['agent_steps_per_s']:>14,.0f} {r['policy_us']:>10.1f}"
         )
     return "\n".join(lines)
 

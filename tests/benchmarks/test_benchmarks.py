@@ -30,11 +30,14 @@ def test_bench_step_writes_json(tmp_path):
         key = f"orchard_n3_{r['topology']}_random_step_over_plain"
         assert r["plain_step_us"] > 0 and r["plain_floor_us"] > 0
         assert result["ratios"][key] == pytest.approx(r["step_us"] / r["plain_step_us"])
+        # --quick replays one round: its median of per-round ratios is that round's ratio
+        assert result["ratios"][f"{key}_median"] == r["step_over_plain_median"] == pytest.approx(result["ratios"][key])
     for r in result["rows"]:
         assert r["steps"] >= 5 and r["step_us"] > 0 and r["floor_us"] > 0 and r["step_array_us"] > 0
         assert r["advance_floor_us"] > 0  # the floor without its state read (the floor's definition before)
         assert r["agent_steps_per_s"] == pytest.approx(r["env_steps_per_s"] * r["n_bars"])
         assert r["dict_over_array"] == pytest.approx(r["step_us"] / r["step_array_us"])
+        assert r["rounds"] == 1 and r["step_over_floor_median"] == pytest.approx(r["step_over_floor"])
     for topology in ("complete", "proximity"):  # the dict API's cost over step_array, plain random rows
         plain = next(r for r in rows if (r["topology"], r["actions"]) == (topology, "random"))
         assert result["ratios"][f"n3_{topology}_dict_over_array_step"] == plain["dict_over_array"]
@@ -161,6 +164,7 @@ def test_missing_mpe2_reference_is_an_error_in_the_json_and_on_screen(monkeypatc
     assert "mpe2.simple_spread_v4" in error and "mpe2.simple_spread_v3" in error and "[bench]" in error
     assert set(result["mpe2_simple_spread"]) == {"error"}
     assert "n10_agent_steps_over_mpe2" not in result["ratios"] and "n10_complete_step_over_floor" in result["ratios"]
+    assert "n10_complete_step_over_floor_median" in result["ratios"]
     assert f"mpe2 reference: error: {error}" in capsys.readouterr().out.splitlines()
 
 
