@@ -65,17 +65,18 @@ def stack_actions(actions, agents: list[str], size: int, lookup: Callable[[dict]
             values = None
         rows = None if values is None else _joined_rows(values, size)
         if rows is not None:
-            return rows.reshape(len(agents), size)
+            return rows
     return _stack_checked(actions, agents, size)
 
 
 def _joined_rows(values: list | tuple, size: int) -> np.ndarray | None:
-    """The values as one new float64 (len(values) * size,) array if every one is a plain, C-contiguous
+    """The values as one new float64 (len(values), size) array if every one is a plain, C-contiguous
     ``np.ndarray`` (never masked) of shape (size,) and of the first one's real dtype, else None.
 
-    One join of their buffers, then one conversion: the bytes ``np.asarray`` would stack, read as the
-    same dtype, so the floats are the same; anything else (another type, shape or dtype, a strided
-    row) is left to the checked path, which raises or stacks it.
+    One join of their buffers, read as that dtype in that shape (``np.ndarray`` on the bytes: one call
+    where ``frombuffer`` and ``reshape`` are two), then one conversion: the bytes ``np.asarray`` would
+    stack, read as the same dtype, so the floats are the same; anything else (another type, shape or
+    dtype, a strided row) is left to the checked path, which raises or stacks it.
     """
     first = values[0]
     if type(first) is not _NDARRAY or first.dtype.kind not in REAL_KINDS:
@@ -88,7 +89,7 @@ def _joined_rows(values: list | tuple, size: int) -> np.ndarray | None:
         data = b"".join(values)
     except TypeError:  # a row that is not C-contiguous exports no simple buffer
         return None
-    return np.frombuffer(data, dtype).astype(float)
+    return _NDARRAY((len(values), size), dtype, data).astype(float)  # exactly the bytes: every row is (size,)
 
 
 def _stack_checked(actions, agents: list[str], size: int) -> np.ndarray:

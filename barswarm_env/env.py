@@ -329,8 +329,9 @@ class BarSwarmParallelEnv(ParallelEnv, EzPickle):
                 a: {"new_contacts": c, "new_static_contacts": s}
                 for a, c, s in zip(agents, new_contacts.tolist(), statics)
             }
-        else:  # no new contact: a copy each of the template
-            infos = {a: _NO_CONTACT_INFO.copy() for a in agents}
+        else:  # no new contact: a copy each of the template (its bound copy read once, not per agent)
+            copy = _NO_CONTACT_INFO.copy
+            infos = {a: copy() for a in agents}
         return dict(zip(agents, obs)), dict(zip(agents, reward.tolist())), terminations, truncations, infos
 
     def _step_live(self, actions, agents: list[str]):

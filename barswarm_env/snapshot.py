@@ -268,12 +268,13 @@ class NumbaBackend:
         self.width = layout.size + extra  # the observation rows: the layout's, then ``extra`` scenario columns
         self.h = np.ascontiguousarray(cfg.half_lengths)
         self.mode = kernels.CONSENSUS_CODES[cfg.consensus]
-        self._static = None
+        self._static = self._fixed = None
         self._params = kernels.refresh_params(
             KERNEL_COLUMNS, layout.n_slots, self.mode, layout.kernel_fields, cfg.attraction, cfg.repulsion,
             *barrier_of(cfg), cfg.consensus_gain,
         )  # fmt: skip
         self._edge_buffers = edge_buffers(EDGES_PER_BAR * cfg.n_bars)
+        self._n, self._obs_shape = cfg.n_bars, (cfg.n_bars, self.width)  # the snapshot's array sizes, once
 
     def _proximity_snapshot(self, state) -> Snapshot:
         """The proximity graph's snapshot, with the aggregation record's bound test: ``kernels.proximity_refresh``
@@ -299,22 +300,22 @@ class NumbaBackend:
         return kernels.world_commands(act, state, KERNEL_COLUMNS, self.cfg.max_speed, self.cfg.max_turn_rate, write)
 
     def snapshot(self, state, static_edges) -> Snapshot:
-        cfg, h = self.cfg, self.h
         if static_edges is None:  # proximity: grid candidates, exact distance, keep those within range
             return self._proximity_snapshot(state)
-        if self._static is not static_edges:
+        if self._static is not static_edges:  # a fixed graph: its ends as contiguous columns and its size, once
             self._static = static_edges
-            self._ei = np.ascontiguousarray(static_edges[:, 0])
-            self._ej = np.ascontiguousarray(static_edges[:, 1])
-        ei, ej, edges = self._ei, self._ej, static_edges
-        theta = np.empty(cfg.n_bars)
-        d = np.empty(len(ei))
-        shares = np.empty(cfg.n_bars)
-        obs = np.empty((cfg.n_bars, self.width), dtype=np.float32)
-        total, widest = kernels.refresh(state, h, ei, ej, *self._params, theta, d, shares, obs)
-        return Snapshot(theta, edges, d, shares, float(total), obs, widest)
+            ends = (np.ascontiguousarray(static_edges[:, 0]), np.ascontiguousarray(static_edges[:, 1]))
+            self._fixed = (*ends, len(static_edges))
+        ei, ej, n_edges = self._fixed
+        n, (ints, floats) = self._n, self._params
+        theta, d, shares = np.empty(n), np.empty(n_edges), np.empty(n)
+        obs = np.empty(self._obs_shape, _FLOAT32)
+        total, widest = kernels.refresh(state, self.h, ei, ej, ints, floats, theta, d, shares, obs)
+        return Snapshot(theta, static_edges, d, shares, total, obs, widest)  # (numba returns J as a Python float)
 
 
+#: The observations' dtype, read as a module global on the step's path (not numpy's attribute).
+_FLOAT32 = np.float32
 #: Proximity edges per bar the numba backend's edge buffers first hold (they grow when a step has more).
 EDGES_PER_BAR = 8
 
