@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..core.sigint import sigint_deferred
-from .setup import algo_kwargs
+from .setup import algo_kwargs, policy_class
 from .train_args import TrainArgs, TrainError
 
 
@@ -86,8 +86,9 @@ def load_checkpoint(algo_cls, args: TrainArgs, checkpoint: Path, venv, out: Path
     from .files import RunFileError, load_model
 
     kwargs = algo_kwargs(args)
+    chosen = policy_class(args)
     replacements = {
-        "policy_class": algo_cls.policy_aliases["MlpPolicy"],
+        "policy_class": algo_cls.policy_aliases[chosen] if isinstance(chosen, str) else chosen,
         "observation_space": venv.observation_space,
         "action_space": venv.action_space,
         "learning_rate": kwargs["learning_rate"],

@@ -118,7 +118,21 @@ def rebuilt_policy_kwargs(run_config: dict) -> dict:
     pooling = record.get("pooling", DEFAULT_POOLING)  # a record that names no pooling pooled mean and max
     pair = (record.get("pair_features", []), record.get("contact_radius"))  # a record without: no pair features
     blocks = list(run_config.get("observation", {}).get("scenario_blocks", {}).items())  # the orchard's, in order
-    return {**kwargs, **set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair, blocks)}
+    kwargs.update(set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair, blocks))
+    if "gate" in record:  # --set-gate (training.sb3.gate); a record without: no gate
+        from .gate import check_gate_record
+
+        kwargs["gate"] = check_gate_record(record["gate"])
+    return kwargs
+
+
+def recorded_policy_class(algo_cls, run_config: dict):
+    """The SB3 policy class of a run: ``GatedSetPolicy`` when its ``policy`` record has a gate, else the MLP alias."""
+    if "gate" not in run_config.get("policy", {}):
+        return algo_cls.policy_aliases["MlpPolicy"]
+    from .gate import GatedSetPolicy
+
+    return GatedSetPolicy
 
 
 def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> None:
@@ -128,8 +142,15 @@ def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> 
     ``own_size``, ``embed``, ``pooling`` and pair features there must equal config.json's ``policy`` (a
     reordered pooling loads the same weights into other meanings).
     """
-    rebuilt = rebuilt_policy_kwargs(run_config)["features_extractor_kwargs"]
+    rebuilt_kwargs = rebuilt_policy_kwargs(run_config)
+    rebuilt = rebuilt_kwargs["features_extractor_kwargs"]
     stored = data.get("policy_kwargs", {})
+    stored_gate = stored.get("gate") if isinstance(stored, dict) else None
+    if stored_gate != rebuilt_kwargs.get("gate"):  # a record that drops (or changes) the model's gate
+        raise ValueError(
+            f"{model_path.parent / CONFIG_NAME} does not match {model_path}: policy gate "
+            f"{rebuilt_kwargs.get('gate')!r} in config.json, {stored_gate!r} in the model"
+        )
     stored = stored.get("features_extractor_kwargs") if isinstance(stored, dict) else None
     if not isinstance(stored, dict):
         raise ValueError(f"{model_path} records no set extractor, but its config.json names policy.kind 'set'")
@@ -147,9 +168,9 @@ def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> 
         )
 
 
-def check_recorded_algo(algo_cls, data: dict, model_path: Path) -> None:
+def check_recorded_algo(algo_cls, data: dict, model_path: Path, run_config: dict | None = None) -> None:
     """config.json's ``algo`` must be the algorithm whose policy ``model.zip`` holds (read as JSON, never unpickled)."""
-    expected = algo_cls.policy_aliases["MlpPolicy"].__module__
+    expected = recorded_policy_class(algo_cls, run_config or {}).__module__
     stored = data.get("policy_class", {})
     module = stored.get("__module__") if isinstance(stored, dict) else None
     if module != expected:
@@ -271,14 +292,14 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
     algo_cls = _algo_class(run_config["algo"])
     is_set = policy_kind(run_config) == "set"
     data = read_model_data(model_path)  # the readable JSON part only: nothing is unpickled
-    check_recorded_algo(algo_cls, data, model_path)
-    if is_set:
+    if is_set:  # first: a record that drops the model's gate is named as such
         check_recorded_extractor(run_config, data, model_path)
+    check_recorded_algo(algo_cls, data, model_path, run_config)
     spaces_of = set_policy_spaces if is_set else run_spaces
     obs_space, act_space = spaces_of(run_config, run_dir / CONFIG_NAME)
     # schedules are only needed to continue training: inference gets constant zeros
     inference_only = {
-        "policy_class": algo_cls.policy_aliases["MlpPolicy"],
+        "policy_class": recorded_policy_class(algo_cls, run_config),
         "observation_space": obs_space,
         "action_space": act_space,
         "learning_rate": 0.0,

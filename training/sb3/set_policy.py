@@ -114,7 +114,8 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
             pools["max"] = torch.where(count > 0, top, torch.zeros_like(top))
         return [pools[name] for name in self.pooling]
 
-    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+    def slots(self, observations: torch.Tensor) -> torch.Tensor:
+        """The neighbour slots (B, K, slot size) of observations (B, width), K read from the width."""
         batch, width = observations.shape
         tail = self.tail.width if self.tail is not None else 0
         n_slots, rest = divmod(width - self.own_size - tail, NEIGHBOR.size)
@@ -123,8 +124,13 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
                 f"observation width {width} is not own_size={self.own_size} plus whole slots of {NEIGHBOR.size}"
                 f" plus {tail} of scenario blocks"
             )
+        return observations[:, self.own_size : width - tail].reshape(batch, n_slots, NEIGHBOR.size)
+
+    def forward(self, observations: torch.Tensor) -> torch.Tensor:
+        width = observations.shape[1]
+        tail = self.tail.width if self.tail is not None else 0
         own = observations[:, : self.own_size]
-        slots = observations[:, self.own_size : width - tail].reshape(batch, n_slots, NEIGHBOR.size)
+        slots = self.slots(observations)
         present = (slots[..., self.present_column] > 0.5).unsqueeze(-1)  # (B, K, 1)
         inputs = slots.index_select(-1, self.encoded)
         if self.pair_features:

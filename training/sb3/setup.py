@@ -1,7 +1,8 @@
 """What an SB3 training job is built from: the algorithm's keyword arguments and the vectorised env.
 
 ``algo_kwargs`` maps ``TrainArgs`` to PPO/SAC settings (and their ``config.json`` record;
-``--policy set`` adds the set extractor, ``training.sb3.set_policy``); ``make_vec_env`` builds the
+``--policy set`` adds the set extractor, ``training.sb3.set_policy``, and ``--set-gate`` its gate, built
+by ``policy_class``, ``training.sb3.gate``); ``make_vec_env`` builds the
 parameter-sharing VecEnv (native, SuperSuit, or with ``--sizes`` one group per swarm size,
 ``training.sb3.mixed_sizes``) with the action cost; ``rollout_seed_range`` reads back the env
 seeds a native VecEnv used. ``observation_record`` and ``set_policy_records`` are the
@@ -36,6 +37,8 @@ def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
         extra = set_policy_kwargs(
             own_block_size(args), args.set_embed, args.set_pool, *pair_settings(args), env_scenario_blocks(args)
         )
+        if args.set_gate:
+            extra["gate"] = gate_record(args)
         if for_json:
             extra["features_extractor_class"] = extra["features_extractor_class"].__name__
         policy_kwargs.update(extra)
@@ -103,6 +106,24 @@ def env_scenario_blocks(args: TrainArgs) -> list[list]:
     return [[name, width] for name, width in scenario_blocks(env).items()]
 
 
+def policy_class(args: TrainArgs):
+    """What the SB3 algorithm is built with: ``"MlpPolicy"``, or ``GatedSetPolicy`` with ``--set-gate``."""
+    if not args.set_gate:
+        return "MlpPolicy"
+    from .gate import GatedSetPolicy
+
+    return GatedSetPolicy
+
+
+def gate_record(args: TrainArgs) -> dict:
+    """``--set-gate``'s ``gate`` record (``training.sb3.gate.gate_settings``) for the env of ``args``."""
+    from barswarm_env import make_config
+
+    from .gate import gate_settings
+
+    return gate_settings(make_config(**env_kwargs(args)))
+
+
 def pair_settings(args: TrainArgs) -> tuple[list[str], float | None]:
     """``--set-pair`` and the env's ``contact_radius`` the features subtract (None without pair features)."""
     if not args.set_pair:
@@ -143,6 +164,8 @@ def set_policy_records(args: TrainArgs) -> dict:
     }
     if args.set_pair:
         record["pair_features"], record["contact_radius"] = pair_settings(args)
+    if args.set_gate:
+        record["gate"] = gate_record(args)
     return {"policy": record, "sizes": list(args.sizes)}
 
 

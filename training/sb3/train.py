@@ -62,6 +62,7 @@ from .setup import (
     algo_kwargs,
     make_vec_env,
     observation_record,
+    policy_class,
     rollout_seed_range,
     set_policy_records,
     shield_record,
@@ -208,7 +209,8 @@ def start_fresh(plan: Plan, out: Path) -> Segment:
     # Seed torch/numpy here, not through the model's ``seed``: SB3 would also call venv.seed(seed),
     # which would move the training episodes onto small (held-out) env seeds.
     set_random_seed(args.seed)
-    model = _algo_class(args)("MlpPolicy", venv, device="cpu", tensorboard_log=str(out / "tb"), **algo_kwargs(args))
+    kwargs = algo_kwargs(args)
+    model = _algo_class(args)(policy_class(args), venv, device="cpu", tensorboard_log=str(out / "tb"), **kwargs)
     attach_bc(model, args, config)
     model.action_space.seed(args.seed)
     if args.init_from:

@@ -230,6 +230,12 @@ class TrainArgs:
         "repeat for several; none: the slot's fields only",
         metavar="FEATURE",
     )
+    set_gate: bool = arg(
+        False,
+        "--policy set, PPO, bars: gate the action mean by a learned min over the present slots of sigmoid(psi(slot's "
+        "clearance, its bounded inverse, the closing speed of the proposed action, closing speed / clearance)) "
+        "(training.sb3.gate)",
+    )
     sizes: list[int] = arg(
         factory=list,
         help="train over several swarm sizes at once (training.sb3.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs "
@@ -341,6 +347,13 @@ def check_set_env(args: TrainArgs, config) -> None:
     """
     if args.policy != "set":
         return
+    if args.set_gate:
+        from .gate import check_gate_embodiment
+
+        try:
+            check_gate_embodiment(config)
+        except ValueError as exc:
+            raise TrainError(f"--set-gate: {exc}") from None
     from barswarm_env import barswarm_v0
     from barswarm_env.scenarios.registry import scenario_class
 
@@ -399,6 +412,12 @@ def check_set_and_sizes(args: TrainArgs) -> None:
         raise TrainError(f"--set-pair {' '.join(args.set_pair)} is invalid: {exc}") from None
     if args.set_pair and args.policy != "set":
         raise TrainError(f"--set-pair {' '.join(args.set_pair)} needs --policy set (pair features of its slot encoder)")
+
+    if args.set_gate and (args.policy != "set" or args.algo != "ppo"):
+        raise TrainError(
+            f"--set-gate needs --policy set and --algo ppo (it gates the Gaussian mean of the set policy), not "
+            f"--policy {args.policy} --algo {args.algo}"
+        )
 
     if args.size_reward not in SIZE_REWARDS:
         raise TrainError(f"--size-reward {args.size_reward!r} is invalid: choose from {', '.join(SIZE_REWARDS)}")
