@@ -67,6 +67,11 @@ def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")
 
     ``pair``: a function of the slots' distances (rows, slots, 1) -> pair features appended to the encoder input.
     """
+    return np.clip(numpy_mean(model, obs, own_size, pooling, pair), -1.0, 1.0)
+
+
+def numpy_mean(model, obs: np.ndarray, own_size: int, pooling=("mean", "max"), pair=None) -> np.ndarray:
+    """``numpy_actions`` before the clipping to the action box: the head's Gaussian mean."""
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in model.policy.state_dict().items()}
     obs = np.asarray(obs, dtype=np.float64)
     k = (obs.shape[1] - own_size) // NEIGHBOR.size
@@ -96,7 +101,7 @@ def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")
     while f"mlp_extractor.policy_net.{2 * i}.weight" in sd:
         x = np.tanh(x @ sd[f"mlp_extractor.policy_net.{2 * i}.weight"].T + sd[f"mlp_extractor.policy_net.{2 * i}.bias"])
         i += 1
-    return np.clip(x @ sd["action_net.weight"].T + sd["action_net.bias"], -1.0, 1.0)
+    return x @ sd["action_net.weight"].T + sd["action_net.bias"]
 
 
 # ----------------------------------------------------------------- the policy
