@@ -223,3 +223,11 @@ def test_cli_misuse_of_the_gate_is_one_line(tmp_path, extra, message):
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not out.exists()
+
+
+def test_init_from_a_gated_run_needs_the_gate(gate_run, tmp_path):
+    out = tmp_path / "run"
+    proc = _train(*TINY, "--init-from", str(gate_run), "--out", str(out))
+    assert proc.returncode == 2
+    assert "gate" in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert not out.exists()
