@@ -60,11 +60,29 @@ def _numpy_rate(h_i, rel, sin, cos, h_j):
     return np.array([-n[0], -n[1], -n[1] * p[0]])  # p[0] = s h_i: the own closest point's place on the bar
 
 
+def _numpy_pair(names, config):
+    """The encoder's pair features (``training.sb3.pair_features``) written out, or None without any."""
+    if not names:
+        return None
+    r, s = config.contact_radius, BOUNDED_CLEARANCE_SCALE
+
+    def features(distance):
+        c = distance - 2 * r
+        values = {
+            "clearance": c,
+            "inverse_clearance": 1 / np.maximum(c, INVERSE_CLEARANCE_FLOOR),
+            "bounded_inverse_clearance": s / (s + np.maximum(c, 0.0)),
+        }
+        return np.concatenate([values[name] for name in names], axis=-1)
+
+    return features
+
+
 def numpy_gated_actions(policy, obs, config, record):
     """The deterministic action of a gated run written out in numpy: clip(a g) with g by hand."""
     model = policy.model
     own_size, pooling = record["own_size"], record["pooling"]
-    a = numpy_mean(model, obs, own_size, pooling)
+    a = numpy_mean(model, obs, own_size, pooling, pair=_numpy_pair(record.get("pair_features", []), config))
     sd = {k: v.detach().numpy().astype(np.float64) for k, v in model.policy.gate_net.state_dict().items()}
     scale = np.array([config.max_speed, config.max_speed, config.max_turn_rate])
     r, s = config.contact_radius, BOUNDED_CLEARANCE_SCALE

@@ -509,7 +509,12 @@ def test_the_shipped_set_policy_acts_at_any_size_as_its_weights_say(env_kwargs):
         stacked = _stack(obs, env.possible_agents)
         actions = _stack(policy(obs), env.possible_agents)
         own = cfg["policy"]["own_size"]
-        expected = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"])
+        if "gate" in cfg["policy"]:  # a gated policy (--set-gate): its oracle writes the gate out too
+            from tests.training.sb3.test_gate import numpy_gated_actions
+
+            expected, _ = numpy_gated_actions(policy, stacked, env.unwrapped.config, cfg["policy"])
+        else:
+            expected = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"])
         np.testing.assert_allclose(actions, expected, atol=1e-5)
         assert np.abs(actions).max() > 0
         obs, *_ = env.step(dict(zip(env.possible_agents, actions)))
