@@ -10,7 +10,7 @@ Each case runs a policy on one env for a few guard seeds: the MLP through ``size
 (10 bars, the 9 slots and the env it was trained with), the set policy through ``sized_kwargs(N)`` at
 N = 10 and 30, and at N = 30 also wearing the safety filter (``+shield``). The bounds are the
 values measured with the commands in ``MEASURED`` (the set policy's on 2026-12-21, the study
-docs/results/2026-12-21-safe-learning.md, section "Per-size budget"; the MLP's:
+docs/results/2026-12-21-safe-learning.md, section "A gated set policy"; the MLP's:
 docs/results/2026-12-20-mlp-training.md), loosened by
 ``CONTACT_TOLERANCE`` contact events over the case's episodes or ``CONTACT_SHARE`` of the measured
 count if that is more (none for a filtered policy, which must also keep a positive clearance:
@@ -40,10 +40,10 @@ J_TOLERANCE = 0.01
 #: case -> (env keywords, policy, guard episodes, measured contact events, measured mean J reduction)
 CASES = {
     "pretrained_mlp N=10": (sized_kwargs(10), "pretrained_mlp", 3, 0, 0.972),
-    # the set policy's (also what "pretrained" loads): measured on 2026-12-21
-    # (docs/results/2026-12-21-safe-learning.md, "Per-size budget")
-    "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 1, 0.973),
-    "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 3, 0.987),
+    # the set policy's (also what "pretrained" loads), the gated one: measured on 2026-12-21
+    # (docs/results/2026-12-21-safe-learning.md, "A gated set policy")
+    "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 0, 0.973),
+    "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 0, 0.987),
     "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.987),
 }
 #: The commands that measured the bounds (seeds from GUARD_SEED, the case's number of episodes).

@@ -513,9 +513,10 @@ def test_the_shipped_set_policy_acts_at_any_size_as_its_weights_say(env_kwargs):
             from tests.training.sb3.test_gate import numpy_gated_actions
 
             expected, _ = numpy_gated_actions(policy, stacked, env.unwrapped.config, cfg["policy"])
+            rtol = 1e-4  # float32 against the float64 oracle: closing / clearance amplifies rounding near contact
         else:
-            expected = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"])
-        np.testing.assert_allclose(actions, expected, atol=1e-5)
+            expected, rtol = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"]), 0.0
+        np.testing.assert_allclose(actions, expected, atol=1e-5, rtol=rtol)
         assert np.abs(actions).max() > 0
         obs, *_ = env.step(dict(zip(env.possible_agents, actions)))
 
