@@ -78,10 +78,12 @@ def test_the_scan_finds_the_names_a_pickle_holds():
 
 
 def test_the_shipped_set_policy_names_the_paths_that_are_kept():
-    # what the shipped model records (retrained after the split): the set extractor and the schedule by today's paths
+    # what the shipped model records (retrained after the split): the set extractor, the schedule and (the gated
+    # policy, --set-gate) its policy class by today's paths
     assert training_names(ROOT / "training" / "pretrained_set" / "model.zip") == {
         ("training.sb3.set_policy", "SetFeaturesExtractor"),
         ("training.sb3.setup", "LinearSchedule"),
+        ("training.sb3.gate", "GatedSetPolicy"),
     }
 
 
