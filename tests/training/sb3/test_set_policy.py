@@ -67,6 +67,11 @@ def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")
 
     ``pair``: a function of the slots' distances (rows, slots, 1) -> pair features appended to the encoder input.
     """
+    return np.clip(numpy_mean(model, obs, own_size, pooling, pair), -1.0, 1.0)
+
+
+def numpy_mean(model, obs: np.ndarray, own_size: int, pooling=("mean", "max"), pair=None) -> np.ndarray:
+    """``numpy_actions`` before the clipping to the action box: the head's Gaussian mean."""
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in model.policy.state_dict().items()}
     obs = np.asarray(obs, dtype=np.float64)
     k = (obs.shape[1] - own_size) // NEIGHBOR.size
@@ -96,7 +101,7 @@ def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")
     while f"mlp_extractor.policy_net.{2 * i}.weight" in sd:
         x = np.tanh(x @ sd[f"mlp_extractor.policy_net.{2 * i}.weight"].T + sd[f"mlp_extractor.policy_net.{2 * i}.bias"])
         i += 1
-    return np.clip(x @ sd["action_net.weight"].T + sd["action_net.bias"], -1.0, 1.0)
+    return x @ sd["action_net.weight"].T + sd["action_net.bias"]
 
 
 # ----------------------------------------------------------------- the policy
@@ -504,8 +509,14 @@ def test_the_shipped_set_policy_acts_at_any_size_as_its_weights_say(env_kwargs):
         stacked = _stack(obs, env.possible_agents)
         actions = _stack(policy(obs), env.possible_agents)
         own = cfg["policy"]["own_size"]
-        expected = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"])
-        np.testing.assert_allclose(actions, expected, atol=1e-5)
+        if "gate" in cfg["policy"]:  # a gated policy (--set-gate): its oracle writes the gate out too
+            from tests.training.sb3.test_gate import numpy_gated_actions
+
+            expected, _ = numpy_gated_actions(policy, stacked, env.unwrapped.config, cfg["policy"])
+            rtol = 1e-4  # float32 against the float64 oracle: closing / clearance amplifies rounding near contact
+        else:
+            expected, rtol = numpy_actions(policy.model, stacked, own, cfg["policy"]["pooling"]), 0.0
+        np.testing.assert_allclose(actions, expected, atol=1e-5, rtol=rtol)
         assert np.abs(actions).max() > 0
         obs, *_ = env.step(dict(zip(env.possible_agents, actions)))
 
