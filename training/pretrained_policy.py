@@ -7,9 +7,10 @@
 * ``pretrained_set``: the same folder under its own name (no copy: a retrained set policy is both);
 * ``pretrained_mlp``: the fixed-size MLP baseline in ``training/pretrained_mlp`` (10 bars, 9 neighbour
   slots), which does not meet issue 22's safety row without the filter (docs/training.md);
-* ``pretrained_fast``: a copy of that set policy in ``training/pretrained_fast`` whose fast
-  translations are stretched to the action box's edge (``training.sb3.box_edge``, threshold in its
-  ``box_edge.json``), meant to wear the safety filter (``pretrained_fast+shield``).
+* ``pretrained_fast``: a copy of the earlier, ungated set policy (before ``--set-gate``) in
+  ``training/pretrained_fast`` whose fast translations are stretched to the action box's edge
+  (``training.sb3.box_edge``, threshold in its ``box_edge.json``), meant to wear the safety filter
+  (``pretrained_fast+shield``).
 
 Imported by ``import training`` and named by the ``barswarm.policies`` entry point, so that
 ``barswarm-eval --policies pretrained,pretrained_mlp`` finds them without ``baselines``
