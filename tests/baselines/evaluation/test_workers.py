@@ -13,8 +13,8 @@ import pytest
 
 from barswarm_env import make_config
 from baselines.evaluation import Entry, EpisodeError, evaluate, named_entry
-from baselines.evaluation.rollout import check_plan_fits, envs_at_once
 from baselines.evaluation.options import DEFAULT_MAX_WORKERS, build_parser, default_workers
+from baselines.evaluation.rollout import check_plan_fits, envs_at_once
 from baselines.evaluation.workers import can_fork, check_workers, in_order
 from baselines.policies import make_policy
 from tests.support.hang import HANG_TIMEOUT
