@@ -24,7 +24,13 @@ from barswarm_env import barswarm_v0  # noqa: E402
 from barswarm_env.observations import NEIGHBOR, ObservationLayout  # noqa: E402
 from barswarm_env.sizing import sized_kwargs  # noqa: E402
 from tests.support.shapely_oracle import bar_segment  # noqa: E402
-from tests.training.sb3.test_set_policy import TINY, _stack, _train, numpy_mean  # noqa: E402
+from tests.training.sb3.test_set_policy import (  # noqa: E402
+    TINY,
+    _stack,
+    _train,
+    assert_slot_order_and_padding_do_not_matter,
+    numpy_mean,
+)
 from training import load_policy  # noqa: E402
 from training.pretrained_policy import PRETRAINED_SET_DIR  # noqa: E402
 from training.sb3.gate import INIT_BIAS, GatedSetPolicy, GateNet  # noqa: E402
@@ -124,27 +130,7 @@ def test_the_gated_mean_is_the_numpy_oracle_at_any_size(gate_run, env_kwargs):
 
 def test_permuting_present_slots_and_padding_leave_the_gated_action_unchanged(gate_run):
     env = barswarm_v0.parallel_env(n_bars=10, max_cycles=30)
-    policy = _gated(gate_run, env)
-    layout = env.unwrapped.obs_layout
-    obs, _ = env.reset(seed=5002)
-    stacked = _stack(obs, env.possible_agents)
-    base = policy.act(stacked)
-    rng = np.random.default_rng(5002)
-    block = layout.neighbor_block(stacked)
-    permuted = stacked.copy()
-    for r in range(len(stacked)):
-        permuted[r, layout.neighbors] = block[r, rng.permutation(layout.n_slots)].ravel()
-    assert not np.array_equal(permuted, stacked)
-    np.testing.assert_allclose(policy.act(permuted), base, atol=1e-6)
-    wide = ObservationLayout(layout.n_slots + 6)  # six absent slots, interleaved at random places
-    padded = np.zeros((len(stacked), wide.size), dtype=np.float32)
-    padded[:, : layout.own_size] = stacked[:, : layout.own_size]
-    for r in range(len(stacked)):
-        places = np.sort(rng.choice(wide.n_slots, layout.n_slots, replace=False))
-        slots = np.zeros((wide.n_slots, NEIGHBOR.size), dtype=np.float32)
-        slots[places] = block[r]
-        padded[r, wide.neighbors] = slots.ravel()
-    np.testing.assert_allclose(policy.act(padded), base, atol=1e-6)
+    assert_slot_order_and_padding_do_not_matter(_gated(gate_run, env), env, seed=5002)
 
 
 def test_with_no_present_slot_the_gate_is_one_and_the_mean_is_the_heads(gate_run):

@@ -189,19 +189,23 @@ def test_a_sized_warm_start_clones_the_expert_at_every_size(sum_run):
 
 def test_permuting_present_slots_and_padding_leave_the_action_unchanged(set_run):
     env = barswarm_v0.parallel_env(n_bars=10, max_cycles=30)
-    policy = load_policy(set_run, env=env)
+    assert_slot_order_and_padding_do_not_matter(load_policy(set_run, env=env), env, seed=9002)
+
+
+def assert_slot_order_and_padding_do_not_matter(policy, env, seed: int) -> None:
+    """``policy``'s actions on ``env``'s first observations (reset with ``seed``) do not change when each bar's
+    present slots are permuted, nor when six absent (all-zero) slots are interleaved at random places."""
     layout = env.unwrapped.obs_layout
-    obs, _ = env.reset(seed=9002)
+    obs, _ = env.reset(seed=seed)
     stacked = _stack(obs, env.possible_agents)
     base = policy.act(stacked)
-    rng = np.random.default_rng(9002)
+    rng = np.random.default_rng(seed)
     block = layout.neighbor_block(stacked)
     permuted = stacked.copy()
     for r in range(len(stacked)):
         permuted[r, layout.neighbors] = block[r, rng.permutation(layout.n_slots)].ravel()
     assert not np.array_equal(permuted, stacked)
     np.testing.assert_allclose(policy.act(permuted), base, atol=1e-6)
-    # six absent (all-zero) slots, interleaved with the present ones at random places
     wide = ObservationLayout(layout.n_slots + 6)
     padded = np.zeros((len(stacked), wide.size), dtype=np.float32)
     padded[:, wide.own_velocity] = stacked[:, layout.own_velocity]
