@@ -7,7 +7,7 @@ run); torch, SB3 and Ray load only inside the call.
 from __future__ import annotations
 
 
-def load_policy(path, env=None, device: str = "cpu"):
+def load_policy(path, env=None, device: str = "cpu", all_slots: bool = False):
     """A trained model (run directory or model.zip) as ``policy(observations) -> actions``.
 
     Deterministic, applies the run's saved observation normalisation; with ``env``,
@@ -21,7 +21,14 @@ def load_policy(path, env=None, device: str = "cpu"):
     come from ``vecnormalize.json``; see ``training.sb3.policy.load_policy``); RLlib
     checkpoints are read by Ray's own loaders; a BenchMARL export's ``policy.pt`` is a
     pickled torch module (``training.benchmarl.policy``).
+
+    An SB3 set policy reads at most as many neighbour slots as it was trained on, the nearest
+    (``training.sb3.slot_limit``); ``all_slots=True`` gives it every slot. RLlib and BenchMARL
+    policies read the fixed slot count they were trained with either way.
     """
+    from .sb3.policy import check_all_slots
+
+    check_all_slots(all_slots)
     from .benchmarl.policy import is_benchmarl_run
     from .rllib.policy import is_rllib_checkpoint
 
@@ -35,4 +42,4 @@ def load_policy(path, env=None, device: str = "cpu"):
         return load_benchmarl_policy(path, env=env, device=device)
     from .sb3.policy import load_policy as _load
 
-    return _load(path, env=env, device=device)
+    return _load(path, env=env, device=device, all_slots=all_slots)

@@ -72,20 +72,32 @@ def normalization_path(model: Path, run_dir: Path, suffix: str = ".pkl") -> Path
 
 
 class LearnedPolicy(LayoutChecked):
-    """Deterministic actions of an SB3 model for a dict of barswarm observations."""
+    """Deterministic actions of an SB3 model for a dict of barswarm observations.
 
-    def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned"):
+    A set policy reads at most the run's recorded ``observation.n_slots`` neighbour slots, the nearest
+    (``training.sb3.slot_limit``; ``max_slots``), unless ``all_slots``.
+    """
+
+    def __init__(self, model, run_config: dict, obs_normalizer=None, name: str = "learned", all_slots: bool = False):
+        check_all_slots(all_slots)
         self.model = model
         self.obs_normalizer = obs_normalizer
         self.any_slots = policy_kind(run_config) == "set"
         self._set_layout(run_config, model.observation_space.shape[0], name)
+        #: The most slots a set policy reads (None: all, or not a set policy).
+        self.max_slots = self.n_slots if self.any_slots and not all_slots else None
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(n, 3)`` float32 in [-1, 1] for stacked raw observations ``(n, obs_size)``.
 
-        A set policy takes observations with any number of neighbour slots.
+        A set policy takes observations with any number of neighbour slots; beyond ``max_slots`` it
+        reads the nearest ``max_slots``.
         """
         obs = np.asarray(obs, dtype=np.float32)
+        if self.max_slots is not None:
+            from .slot_limit import extractor_widths, nearest_slots
+
+            obs = nearest_slots(obs, *extractor_widths(self.model), self.max_slots)
         if self.obs_normalizer is not None:
             obs = self.obs_normalizer.normalize_obs(obs).astype(np.float32)
         if self.any_slots:
@@ -94,6 +106,12 @@ class LearnedPolicy(LayoutChecked):
             return predict_any_slots(self.model, obs)
         actions, _ = self.model.predict(obs, deterministic=True)
         return np.asarray(actions, dtype=np.float32)
+
+
+def check_all_slots(all_slots) -> None:
+    """``TypeError`` unless ``all_slots`` is a bool."""
+    if not isinstance(all_slots, bool):
+        raise TypeError(f"all_slots={all_slots!r} is invalid: True or False")
 
 
 #: ``config.json``'s ``policy.kind``: SB3's MlpPolicy over the whole observation, or the set extractor.
@@ -270,7 +288,7 @@ def run_spaces(run_config: dict, path: Path):
     return obs_space, act_space
 
 
-def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
+def load_policy(path, env=None, device: str = "cpu", all_slots: bool = False) -> LearnedPolicy:
     """Load a trained model as a policy; with ``env``, refuse it if the observation layout does not fit.
 
     Load only files you trust. SB3 model files are pickle-based: ``model.zip`` carries
@@ -284,9 +302,14 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
 
     A damaged or incomplete ``model.zip``, ``config.json`` or statistics file raises a
     one-line ``ValueError``; a missing one ``FileNotFoundError``.
+
+    A set policy reads at most as many neighbour slots as it was trained on (the run's
+    ``observation.n_slots``), the nearest ones (``training.sb3.slot_limit``); ``all_slots=True``
+    gives it every slot of the observation.
     """
     from .files import load_model, read_model_data
 
+    check_all_slots(all_slots)  # before anything is read
     run_dir, model_path = resolve_model(path)
     run_config = read_run_config(run_dir / CONFIG_NAME)
     algo_cls = _algo_class(run_config["algo"])
@@ -313,7 +336,7 @@ def load_policy(path, env=None, device: str = "cpu") -> LearnedPolicy:
     normalizer = None
     if run_config.get("normalize_obs"):
         normalizer = load_normalizer(model_path, run_dir, obs_space.shape[0])
-    policy = LearnedPolicy(model, run_config, normalizer, name=str(path))
+    policy = LearnedPolicy(model, run_config, normalizer, name=str(path), all_slots=all_slots)
     if env is not None:
         policy.check_env(env)
     return policy

@@ -48,7 +48,7 @@ def gate_run(tmp_path_factory):
 
 def _gated(run, env):
     """The run's policy on ``env``, psi's weights drawn at random (so that g differs between rows and slots)."""
-    policy = load_policy(run, env=env)
+    policy = load_policy(run, env=env, all_slots=True)  # the network's own action on every slot
     gen = torch.Generator().manual_seed(5000)
     with torch.no_grad():
         for p in policy.model.policy.gate_net.parameters():

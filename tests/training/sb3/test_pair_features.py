@@ -80,7 +80,7 @@ def test_a_pair_feature_policy_acts_as_the_numpy_oracle_at_any_size(pair_run, en
     assert cfg["policy"]["pair_features"] == ["clearance", "inverse_clearance"]
     radius = cfg["policy"]["contact_radius"]
     assert radius == env.unwrapped.config.contact_radius
-    policy = load_policy(pair_run, env=env)
+    policy = load_policy(pair_run, env=env, all_slots=True)  # the network on every slot
     obs, _ = env.reset(seed=9102)
     stacked = _stack(obs, env.possible_agents)
     own, pools = cfg["policy"]["own_size"], ("mean", "sum")

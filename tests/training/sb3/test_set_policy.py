@@ -114,7 +114,8 @@ def test_same_weights_act_on_any_slot_count_as_the_numpy_oracle(set_run, env_kwa
     assert env.unwrapped.obs_layout.n_slots == n_slots
     cfg = json.loads((set_run / "config.json").read_text())
     assert cfg["observation"]["n_slots"] == 4  # trained on 4 slots (the largest size 5, minus one)
-    policy = load_policy(set_run, env=env)  # the layout check passes although the slot count differs
+    # the layout check passes although the slot count differs; all_slots: the network reads every slot
+    policy = load_policy(set_run, env=env, all_slots=True)
     obs, _ = env.reset(seed=9001)
     stacked = _stack(obs, env.possible_agents)
     actions = _stack(policy(obs), env.possible_agents)
@@ -122,12 +123,38 @@ def test_same_weights_act_on_any_slot_count_as_the_numpy_oracle(set_run, env_kwa
     assert np.abs(actions).max() > 0  # not a constant zero output
 
 
+@pytest.mark.parametrize(
+    "env_kwargs", [{"n_bars": 4, "max_cycles": 30}, {"n_bars": 10, "max_cycles": 30}, sized_kwargs(30)]
+)
+def test_by_default_a_set_policy_reads_its_trained_slot_count_of_nearest_neighbours(set_run, env_kwargs):
+    """The default policy acts as the numpy oracle on each observation's own block and first 4 slots (the
+    run's n_slots; the env orders slots nearest first); with at most 4 slots that is the whole observation."""
+    env = barswarm_v0.parallel_env(**env_kwargs)
+    policy = load_policy(set_run, env=env)
+    assert policy.max_slots == 4 and load_policy(set_run, env=env, all_slots=True).max_slots is None
+    layout = env.unwrapped.obs_layout
+    obs, _ = env.reset(seed=9004)
+    stacked = _stack(obs, env.possible_agents)
+    d = layout.neighbor_block(stacked)[..., NEIGHBOR.distance][..., 0]
+    present = layout.neighbor_block(stacked)[..., NEIGHBOR.present][..., 0] > 0.5
+    assert np.all(np.diff(np.where(present, d, np.inf), axis=1) >= 0)  # nearest first: the first 4 are the nearest
+    nearest = stacked[:, : layout.own_size + 4 * NEIGHBOR.size]
+    own_size = json.loads((set_run / "config.json").read_text())["policy"]["own_size"]
+    actions = _stack(policy(obs), env.possible_agents)
+    np.testing.assert_allclose(actions, numpy_actions(policy.model, nearest, own_size), atol=1e-5)
+    whole = numpy_actions(policy.model, stacked, own_size)
+    if layout.n_slots <= 4:
+        np.testing.assert_allclose(actions, whole, atol=1e-5)
+    else:  # the far slots would have changed the action: the cut is real
+        assert not np.allclose(actions, whole, atol=1e-4)
+
+
 @pytest.mark.parametrize("env_kwargs", [{"n_bars": 4, "max_cycles": 30}, sized_kwargs(30)])
 def test_a_sum_pooled_policy_acts_as_the_numpy_oracle_at_any_size(sum_run, env_kwargs):
     env = barswarm_v0.parallel_env(**env_kwargs)
     cfg = json.loads((sum_run / "config.json").read_text())
     assert cfg["policy"]["pooling"] == ["mean", "sum"]
-    policy = load_policy(sum_run, env=env)
+    policy = load_policy(sum_run, env=env, all_slots=True)
     assert policy.model.policy.features_extractor.features_dim == 4 + 2 * 8
     obs, _ = env.reset(seed=9003)
     stacked = _stack(obs, env.possible_agents)
@@ -189,7 +216,7 @@ def test_a_sized_warm_start_clones_the_expert_at_every_size(sum_run):
 
 def test_permuting_present_slots_and_padding_leave_the_action_unchanged(set_run):
     env = barswarm_v0.parallel_env(n_bars=10, max_cycles=30)
-    assert_slot_order_and_padding_do_not_matter(load_policy(set_run, env=env), env, seed=9002)
+    assert_slot_order_and_padding_do_not_matter(load_policy(set_run, env=env, all_slots=True), env, seed=9002)
 
 
 def assert_slot_order_and_padding_do_not_matter(policy, env, seed: int) -> None:
