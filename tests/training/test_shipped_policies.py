@@ -8,7 +8,8 @@ no tuning (200-219) and no reported comparison (1000 onwards, the held-out 7000-
 
 Each case runs a policy on one env for a few guard seeds: the MLP through ``sized_kwargs(10)``
 (10 bars, the 9 slots and the env it was trained with), the set policy through ``sized_kwargs(N)`` at
-N = 10 and 30, and at N = 30 also wearing the safety filter (``+shield``). The bounds are the
+N = 10, 30 and 100 (where it reads its 49 trained slots of the 99), and at N = 30 also wearing the safety
+filter (``+shield``). The bounds are the
 values measured with the commands in ``MEASURED`` (the set policy's on 2026-12-21, the study
 docs/results/2026-12-21-safe-learning.md, section "A gated set policy"; the MLP's:
 docs/results/2026-12-20-mlp-training.md), loosened by
@@ -45,12 +46,16 @@ CASES = {
     "pretrained_set N=10": (sized_kwargs(10), "pretrained_set", 3, 0, 0.973),
     "pretrained_set N=30": (sized_kwargs(30), "pretrained_set", 2, 0, 0.987),
     "pretrained_set+shield N=30": (sized_kwargs(30), "pretrained_set+shield", 2, 0, 0.987),
+    # at N = 100 (99 slots) the set policy reads its 49 trained slots, the nearest (training.sb3.slot_limit):
+    # measured on 2026-12-21 (the study's section "Reading the trained slot count at N = 100")
+    "pretrained_set N=100": (sized_kwargs(100), "pretrained_set", 1, 1, 0.990),
 }
 #: The commands that measured the bounds (seeds from GUARD_SEED, the case's number of episodes).
 MEASURED = (
     "python -m baselines.evaluate --policies pretrained_mlp --sizes 10 --episodes 3 --seed 5000",
     "python -m baselines.evaluate --policies pretrained_set --sizes 10 --episodes 3 --seed 5000",
     "python -m baselines.evaluate --policies pretrained_set --sizes 30 --episodes 2 --seed 5000 [--shield]",
+    "python -m baselines.evaluate --policies pretrained_set --sizes 100 --episodes 1 --seed 5000",
 )
 
 
