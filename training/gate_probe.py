@@ -1,4 +1,4 @@
-"""What a gated set policy's gate does over an episode (``python -m training.sb3.gate_probe``).
+"""What a gated set policy's gate does over an episode (``python -m training.gate_probe``).
 
 Runs a gated set policy (``training.sb3.gate``; ``--model``, default the shipped ``pretrained_set``)
 deterministically on ``sized_kwargs(--size)`` from ``reset(seed=--seed)`` and prints, every ``--every``
@@ -17,7 +17,7 @@ import json
 import numpy as np
 
 QUANTILES = (0.1, 0.5, 0.9)
-PROG = "python -m training.sb3.gate_probe"
+PROG = "python -m training.gate_probe"
 
 
 def probe_rows(policy, env, expert, seed: int, every: int):
@@ -26,8 +26,8 @@ def probe_rows(policy, env, expert, seed: int, every: int):
 
     from barswarm_env.observations import NEIGHBOR, ObservationLayout
 
-    from .gate import gate_inputs
-    from .slot_limit import extractor_widths, nearest_slots
+    from .sb3.gate import gate_inputs
+    from .sb3.slot_limit import extractor_widths, nearest_slots
 
     net = policy.model.policy
     if not hasattr(net, "gate_net"):
@@ -107,8 +107,8 @@ def _run(args) -> list[dict]:
     from barswarm_env.sizing import sized_kwargs
     from baselines.policies import make_policy
 
-    from ..pretrained_policy import PRETRAINED_SET_DIR
-    from .policy import load_policy
+    from .pretrained_policy import PRETRAINED_SET_DIR
+    from .sb3.policy import load_policy
 
     env = barswarm_v0.parallel_env(**sized_kwargs(args.size))
     policy = load_policy(args.model or PRETRAINED_SET_DIR, env=env, all_slots=args.all_slots)

@@ -1,4 +1,4 @@
-"""``python -m training.sb3.gate_probe``: the gate of the shipped gated set policy over an episode."""
+"""``python -m training.gate_probe``: the gate of the shipped gated set policy over an episode."""
 
 from __future__ import annotations
 
@@ -11,8 +11,7 @@ from tests.support.optional import require
 
 require("stable_baselines3")
 
-from training import PRETRAINED_MLP_DIR  # noqa: E402
-from training.sb3 import gate_probe  # noqa: E402
+from training import PRETRAINED_MLP_DIR, gate_probe  # noqa: E402
 
 
 def test_the_probe_reports_the_gate_the_policy_acts_with(tmp_path, capsys):
