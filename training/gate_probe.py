@@ -24,9 +24,6 @@ def probe_rows(policy, env, expert, seed: int, every: int):
     """Yield one record per probed step (see the module) while ``policy`` runs an episode of ``env``."""
     import torch
 
-    from barswarm_env.observations import NEIGHBOR, ObservationLayout
-
-    from .sb3.gate import gate_inputs
     from .sb3.slot_limit import extractor_widths, nearest_slots
 
     net = policy.model.policy
@@ -47,20 +44,13 @@ def probe_rows(policy, env, expert, seed: int, every: int):
             with torch.no_grad():
                 x_obs = torch.as_tensor(seen)
                 head = net.action_net(net.mlp_extractor.forward_actor(net.extract_features(x_obs)))
-                slots = net.features_extractor.slots(x_obs)
-                present = slots[..., NEIGHBOR.present] > 0.5
-                proposal = torch.maximum(torch.minimum(head, net.action_high), net.action_low)
-                own_half = x_obs[:, ObservationLayout.own_half_length]
-                x = gate_inputs(
-                    slots, present, own_half, proposal, net.velocity_scale, net.gate_record["contact_radius"]
-                )
-                per_slot = torch.where(present, torch.sigmoid(net.gate_net(x)), torch.ones_like(x[..., :1]))
+                per_slot, x = net.slot_gates(x_obs, head)
                 g, arg = per_slot.min(dim=1)
                 clearance = x[..., 0].gather(1, arg).squeeze(1)
             labels = expert(obs)
             yield {
                 "step": step,
-                "slots_read": int(slots.shape[1]),
+                "slots_read": int(per_slot.shape[1]),
                 "gate": [float(q) for q in np.quantile(g.numpy(), QUANTILES)],
                 "argmin_clearance": [float(q) for q in np.quantile(clearance.numpy(), QUANTILES)],
                 "head_abs": float(np.abs(head.numpy()).mean()),

@@ -151,18 +151,23 @@ class GatedSetPolicy(ActorCriticPolicy):
         self.register_buffer("action_high", torch.as_tensor(self.action_space.high), persistent=False)
         super()._build(lr_schedule)
 
-    def gate(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """g (B, 1) for observations (B, width) and proposed means (B, 3)."""
+    def slot_gates(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-slot gate values (B, K, 1; 1 for an absent slot) and psi's inputs (B, K, 4) for (B, width), (B, 3)."""
         obs = obs.float()
         slots = self.features_extractor.slots(obs)  # (B, K, slot size)
-        if slots.shape[1] == 0:
-            return torch.ones_like(action[:, :1])
         present = slots[..., NEIGHBOR.present] > 0.5  # (B, K, 1)
         proposal = torch.maximum(torch.minimum(action, self.action_high), self.action_low)
         own_half = obs[:, ObservationLayout.own_half_length]
         x = gate_inputs(slots, present, own_half, proposal, self.velocity_scale, self.gate_record["contact_radius"])
         per_slot = torch.sigmoid(self.gate_net(x))
-        return torch.where(present, per_slot, torch.ones_like(per_slot)).amin(dim=1)
+        return torch.where(present, per_slot, torch.ones_like(per_slot)), x
+
+    def gate(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """g (B, 1) for observations (B, width) and proposed means (B, 3): the least of ``slot_gates``."""
+        per_slot, _ = self.slot_gates(obs, action)
+        if per_slot.shape[1] == 0:
+            return torch.ones_like(action[:, :1])
+        return per_slot.amin(dim=1)
 
     def _gated_distribution(self, obs, latent_pi):
         mean = self.action_net(latent_pi)

@@ -86,19 +86,24 @@ def _numpy_pair(names, config):
 
 def numpy_gated_actions(policy, obs, config, record):
     """The deterministic action of a gated run written out in numpy: clip(a g) with g by hand."""
-    model = policy.model
     own_size, pooling = record["own_size"], record["pooling"]
-    a = numpy_mean(model, obs, own_size, pooling, pair=_numpy_pair(record.get("pair_features", []), config))
-    sd = {k: v.detach().numpy().astype(np.float64) for k, v in model.policy.gate_net.state_dict().items()}
+    a = numpy_mean(policy.model, obs, own_size, pooling, pair=_numpy_pair(record.get("pair_features", []), config))
+    gates = numpy_slot_gates(policy, obs, a, config, own_size).min(axis=1, initial=1.0)
+    return np.clip(a * gates[:, None], -1.0, 1.0), gates
+
+
+def numpy_slot_gates(policy, obs, a, config, own_size):
+    """sigmoid(psi(x_k)) per row and slot (1 for an absent slot) for proposals ``a``, written out in numpy."""
+    sd = {k: v.detach().numpy().astype(np.float64) for k, v in policy.model.policy.gate_net.state_dict().items()}
     scale = np.array([config.max_speed, config.max_speed, config.max_turn_rate])
     r, s = config.contact_radius, BOUNDED_CLEARANCE_SCALE
     obs = np.asarray(obs, dtype=np.float64)
     slots = obs[:, own_size:].reshape(len(obs), -1, NEIGHBOR.size)
-    gates = np.ones(len(obs))
+    gates = np.ones(slots.shape[:2])
     for row in range(len(obs)):
         v = np.clip(a[row], -1.0, 1.0) * scale
         h_i = obs[row, ObservationLayout.own_half_length][0]
-        for slot in slots[row]:
+        for k, slot in enumerate(slots[row]):
             if slot[NEIGHBOR.present][0] <= 0.5:
                 continue
             sin, cos = slot[NEIGHBOR.rel_orientation]
@@ -111,8 +116,30 @@ def numpy_gated_actions(policy, obs, config, record):
                 x = x @ sd[f"net.{2 * i}.weight"].T + sd[f"net.{2 * i}.bias"]
                 if i < n_layers - 1:
                     x = np.maximum(x, 0.0)
-            gates[row] = min(gates[row], 1 / (1 + np.exp(-x[0])))
-    return np.clip(a * gates[:, None], -1.0, 1.0), gates
+            gates[row, k] = 1 / (1 + np.exp(-x[0]))
+    return gates
+
+
+def test_slot_gates_are_the_numpy_oracle_per_slot_and_one_for_absent_slots(gate_run):
+    """``slot_gates`` (what ``training.gate_probe`` reads) per slot, some slots absent; its min is ``gate``."""
+    env = barswarm_v0.parallel_env(**sized_kwargs(30))
+    policy = _gated(gate_run, env)
+    pol, own_size = policy.model.policy, env.unwrapped.obs_layout.own_size
+    obs, _ = env.reset(seed=5001)
+    stacked = _stack(obs, env.possible_agents).copy()
+    slots = stacked[:, own_size:].reshape(len(stacked), -1, NEIGHBOR.size)
+    slots[::2, -3:, NEIGHBOR.present] = 0.0  # the last three slots of every other bar absent
+    stacked[:, own_size:] = slots.reshape(len(stacked), -1)
+    head = np.random.default_rng(5001).uniform(-1.5, 1.5, (len(stacked), 3))  # proposals beyond the box too
+    with torch.no_grad():
+        per_slot, x = pol.slot_gates(torch.as_tensor(stacked), torch.as_tensor(head, dtype=torch.float32))
+        g = pol.gate(torch.as_tensor(stacked), torch.as_tensor(head, dtype=torch.float32))
+    expected = numpy_slot_gates(policy, stacked, head, env.unwrapped.config, own_size)
+    assert x.shape == (*expected.shape, 4) and np.ptp(expected) > 0.01
+    # float32 against float64: closing / clearance amplifies rounding near contact
+    np.testing.assert_allclose(per_slot.squeeze(-1).numpy(), expected, rtol=1e-3)
+    assert (per_slot[::2, -3:] == 1.0).all()
+    np.testing.assert_array_equal(g.numpy(), per_slot.amin(dim=1).numpy())
 
 
 @pytest.mark.parametrize("env_kwargs", [{"n_bars": 4, "max_cycles": 30}, sized_kwargs(30)])
