@@ -10,6 +10,7 @@ import sys
 import pytest
 
 from tests.support.hang import HANG_TIMEOUT, run_module  # noqa: E402
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -132,9 +133,9 @@ def test_rllib_fresh_run_refuses_a_foreign_folder_without_starting_ray(tmp_path)
         (["--net-arch", "64", "0"], "--net-arch 64 0 is invalid"),
     ],
 )
-def test_bad_hyperparameters_are_refused_before_anything_is_written(tmp_path, args, message):
+def test_bad_hyperparameters_are_refused_before_anything_is_written(tmp_path, args, message, capsys):
     out = tmp_path / "run"
-    proc = _train(*TINY, "--total-timesteps", "64", *args, "--out", str(out))
+    proc = run_train(*TINY, "--total-timesteps", "64", *args, "--out", str(out), capsys=capsys)
     _one_line_error(proc, message)
     assert not out.exists()
 

@@ -10,6 +10,7 @@ import re
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -18,7 +19,6 @@ torch = require("torch")
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
 from baselines.safety.barrier import linear_constraints  # noqa: E402
 from baselines.safety.filter import SafetyFilter  # noqa: E402
-from tests.support.hang import run_module  # noqa: E402
 from tests.training.sb3.test_dagger import SIZED, tiny_args, tiny_model  # noqa: E402
 from training.core.seeds import demo_seed_base  # noqa: E402
 from training.sb3 import imitation  # noqa: E402
@@ -258,8 +258,8 @@ def test_bad_barrier_sizes_are_refused(sizes, error, message):
         ),
     ],
 )
-def test_bad_barrier_options_are_one_line_errors(args, message, tmp_path):
-    proc = run_module("training.train", *args, "--out", str(tmp_path / "run"))
+def test_bad_barrier_options_are_one_line_errors(args, message, tmp_path, capsys):
+    proc = run_train(*args, "--out", str(tmp_path / "run"), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()

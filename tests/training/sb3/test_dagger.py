@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -318,8 +319,8 @@ SIZED = ["--policy", "set", "--sizes", "3", "4", "--n-envs", "1", "--bc-warmstar
         (["--bc-warmstart", "2", "--bc-size-rows", "4=100"], "N=4 is not one of --sizes (none given"),
     ],
 )
-def test_bad_dagger_options_are_one_line_errors(args, message, tmp_path):
-    proc = run_module("training.train", *args, "--out", str(tmp_path / "run"))
+def test_bad_dagger_options_are_one_line_errors(args, message, tmp_path, capsys):
+    proc = run_train(*args, "--out", str(tmp_path / "run"), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()

@@ -12,6 +12,7 @@ import shutil
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -243,14 +244,14 @@ def test_a_run_without_the_gate_records_and_rebuilds_as_before():
         (("--env", "embodiment=unicycle"), "--set-gate: embodiment='unicycle' is invalid"),
     ],
 )
-def test_cli_misuse_of_the_gate_is_one_line(tmp_path, extra, message):
+def test_cli_misuse_of_the_gate_is_one_line(tmp_path, extra, message, capsys):
     out = tmp_path / "run"
     args = list(TINY)
     if extra[:2] == ("--policy", "mlp"):  # an MLP: no --sizes
         cut = args.index("--sizes")
         args = [*args[:cut], *args[cut + 3 :], "--policy", "mlp"]
         extra = ()
-    proc = _train(*args, *extra, "--set-gate", "--out", str(out))
+    proc = run_train(*args, *extra, "--set-gate", "--out", str(out), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not out.exists()

@@ -7,13 +7,13 @@ for the weighted loss (a row of integer weight k weighs as k copies of it in a f
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
 torch = require("torch")
 
 from barswarm_env import barswarm_v0, make_config  # noqa: E402
-from tests.support.hang import run_module  # noqa: E402
 from tests.support.shapely_oracle import bar_segment  # noqa: E402
 from tests.training.sb3.test_dagger import SIZED, tiny_args, tiny_model  # noqa: E402
 from training.core.seeds import demo_seed_base  # noqa: E402
@@ -111,8 +111,8 @@ def test_the_warm_start_weights_exactly_the_near_contact_rows(monkeypatch):
         (["--bc-near-weight", "3"], "--bc-near-weight=3.0 needs --bc-warmstart"),
     ],
 )
-def test_bad_near_contact_options_are_one_line_errors(args, message, tmp_path):
-    proc = run_module("training.train", *args, "--out", str(tmp_path / "run"))
+def test_bad_near_contact_options_are_one_line_errors(args, message, tmp_path, capsys):
+    proc = run_train(*args, "--out", str(tmp_path / "run"), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()

@@ -11,6 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -117,9 +118,9 @@ def test_a_run_without_pair_features_rebuilds_as_before():
         (("--policy", "mlp", "--set-pair", "clearance"), "needs --policy set"),
     ],
 )
-def test_bad_pair_features_are_one_line_errors(tmp_path, extra, message):
+def test_bad_pair_features_are_one_line_errors(tmp_path, extra, message, capsys):
     out = tmp_path / "run"
-    proc = _train(*TINY, *extra, "--out", str(out))
+    proc = run_train(*TINY, *extra, "--out", str(out), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert not out.exists()

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -453,8 +454,8 @@ def test_the_command_line_has_the_set_options_with_help():
         (["--policy", "set", "--sizes", "3", "5", "--env", "observed_neighbors=1"], "observed_neighbors=... and --s"),
     ],
 )
-def test_cli_misuse_is_one_line(args, message, tmp_path):
-    proc = _train(*args, "--out", str(tmp_path / "run"))
+def test_cli_misuse_is_one_line(args, message, tmp_path, capsys):
+    proc = run_train(*args, "--out", str(tmp_path / "run"), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()

@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from tests.support.in_process import run_train  # noqa: E402
 from tests.support.optional import require
 
 require("stable_baselines3")
@@ -200,8 +201,8 @@ def test_the_teacher_is_recorded_in_config_json_and_bc_json(tmp_path):
         (["--teacher-env", "repulsion"], "--teacher-env 'repulsion' is invalid: expected KEY=VALUE"),
     ],
 )
-def test_bad_teacher_options_are_one_line_errors_before_anything_is_written(args, message, tmp_path):
-    proc = run_module("training.train", *TINY_CLI, *args, "--out", str(tmp_path / "run"))
+def test_bad_teacher_options_are_one_line_errors_before_anything_is_written(args, message, tmp_path, capsys):
+    proc = run_train(*TINY_CLI, *args, "--out", str(tmp_path / "run"), capsys=capsys)
     assert proc.returncode == 2
     assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
