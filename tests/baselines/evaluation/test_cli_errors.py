@@ -2,7 +2,8 @@
 
 Covers barswarm-eval (baselines.evaluate), training.compare, training.train and barswarm-rllib
 (whose run-directory checks come before Ray starts). Damaged model files are made from a
-copy of the shipped MLP run (training/pretrained_mlp).
+copy of the shipped MLP run (training/pretrained_mlp). The cases of --out, --seed and argparse run each tool
+through ``python -m``; the damaged-file cases call ``main`` in process (``tests.support.in_process``).
 """
 
 import json
@@ -13,6 +14,7 @@ import sys
 import pytest
 
 from tests.support.hang import HANG_TIMEOUT  # noqa: E402
+from tests.support.in_process import run_main, run_train
 from training import PRETRAINED_MLP_DIR
 
 EVAL_TINY = ["--policies", "idle", "--episodes", "1", "--env", "max_cycles=5", "--no-progress"]
@@ -164,24 +166,27 @@ def _damage_stats_json(run):
         (_damage_stats_json, "vecnormalize.json is damaged"),
     ],
 )
-def test_compare_refuses_damaged_model_files_in_one_line(damage, message, tmp_path):
+def test_compare_refuses_damaged_model_files_in_one_line(damage, message, tmp_path, capsys):
+    """In process (``main``): the entry point's own exit and stderr are the tests above."""
+    from training.compare import main
+
     run = _model_copy(tmp_path)
     damage(run)
     out = tmp_path / "cmp"
-    _one_line_error(_run("training.compare", *COMPARE_TINY, "--models", str(run), "--out", str(out)), message)
+    _one_line_error(run_main(main, *COMPARE_TINY, "--models", run, "--out", out, capsys=capsys), message)
     assert not out.exists()
 
 
-def test_train_resume_refuses_a_damaged_config_in_one_line(tmp_path):
+def test_train_resume_refuses_a_damaged_config_in_one_line(tmp_path, capsys):
     run = _model_copy(tmp_path)
     _damage_config_invalid(run)
-    _one_line_error(_run("training.train", "--resume", "--out", str(run)), "is not valid JSON")
+    _one_line_error(run_train("--resume", "--out", run, capsys=capsys), "is not valid JSON")
     (run / "config.json").write_text(json.dumps({"args": {"n_envs": "eight"}, "algo": "ppo", "env": {}}))
-    _one_line_error(_run("training.train", "--resume", "--out", str(run)), "is incomplete")
+    _one_line_error(run_train("--resume", "--out", run, capsys=capsys), "is incomplete")
     cfg = json.loads((PRETRAINED_MLP_DIR / "config.json").read_text())
     cfg["args"]["n_envs"] = "eight"
     (run / "config.json").write_text(json.dumps(cfg))
-    _one_line_error(_run("training.train", "--resume", "--out", str(run)), "args.n_envs = 'eight' is not of type int")
+    _one_line_error(run_train("--resume", "--out", run, capsys=capsys), "args.n_envs = 'eight' is not of type int")
 
 
 # ------------------------------------------------- finished episodes are kept
