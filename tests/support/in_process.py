@@ -1,7 +1,8 @@
 """A command's ``main(argv)`` run in the test's own process, its result shaped as ``subprocess.run``'s.
 
-For the argument checks of ``python -m training.train``: they fail before anything is trained or
-written, so starting a child process that imports torch and SB3 again (seconds per case) buys nothing.
+For the checks of the command-line tools (``training.train``'s arguments, ``training.compare``'s damaged model
+files) that fail before anything is trained or written: starting a child process that imports torch and SB3 again
+(seconds per case) buys nothing there.
 The real entry point (``python -m``, exit status, no traceback on stderr) keeps its own subprocess tests
 (tests/baselines/evaluation/test_cli_errors.py and ``tests.support.hang.run_module``).
 """

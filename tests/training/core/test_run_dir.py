@@ -10,7 +10,7 @@ import sys
 import pytest
 
 from tests.support.hang import HANG_TIMEOUT, run_module  # noqa: E402
-from tests.support.in_process import run_train  # noqa: E402
+from tests.support.in_process import run_train
 from tests.support.optional import require
 
 require("stable_baselines3")

@@ -7,7 +7,7 @@ for the weighted loss (a row of integer weight k weighs as k copies of it in a f
 import numpy as np
 import pytest
 
-from tests.support.in_process import run_train  # noqa: E402
+from tests.support.in_process import run_train
 from tests.support.optional import require
 
 require("stable_baselines3")

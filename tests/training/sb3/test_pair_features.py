@@ -11,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.support.in_process import run_train  # noqa: E402
+from tests.support.in_process import run_train
 from tests.support.optional import require
 
 require("stable_baselines3")
