@@ -329,9 +329,13 @@ class SwarmLawPolicy:
 
     def body_velocity_numpy(self, obs: np.ndarray) -> np.ndarray:
         """``body_velocity`` in vectorised numpy (the reference the compiled law is checked against)."""
-        cfg = self.config
         nbh = neighbourhood(obs, self.layout)
-        velocity, d, rate = local_law(nbh, cfg, self.settings)
+        return self.limited(nbh, *local_law(nbh, self.config, self.settings))
+
+    def limited(self, nbh: Neighbourhood, velocity, d, rate) -> np.ndarray:
+        """The law's velocity ``[..., 3]`` (``local_law``'s terms on ``nbh``) after the adapter's gain, the
+        saturation, the step-size control and the clearance guard: what ``body_velocity_numpy`` returns."""
+        cfg = self.config
         velocity = self.adapter.law_gain(self.settings) * velocity
         velocity = velocity * saturation_scale(velocity, cfg.max_speed, cfg.max_turn_rate)[..., None]
         if self.settings.step_candidates:
