@@ -12,6 +12,7 @@ from barswarm_env.metrics import consensus_torque
 from barswarm_env.sizing import sized_kwargs
 from baselines.policies import POLICIES
 from baselines.swarm_law import SwarmLawPolicy
+from tests.support.far_bars import far_bars
 from tests.support.in_process import run_main
 from training import far_slots_probe
 from training.far_slots_probe import NearestSlotsExpert
@@ -57,21 +58,11 @@ def test_the_cue_is_the_pull_and_the_torques_of_the_bars_beyond_the_nearest_from
     sum of consensus_torque(theta_j - theta_i) over them."""
     env = barswarm_v0.parallel_env(**sized_kwargs(N))
     obs = _stacked(env)
-    base = env.unwrapped
-    cfg, state = base.config, base._swarm.state
-    pairs, d = base._view.pair_distances()
-    dist = np.full((N, N), np.inf)
-    dist[pairs[:, 0], pairs[:, 1]] = dist[pairs[:, 1], pairs[:, 0]] = d
-    theta = base._swarm.snap.theta
+    cfg = env.unwrapped.config
     cue = NearestSlotsExpert(env, KEEP, ("pull", "turn")).far_cue(obs)
-    for i in range(N):
-        order = sorted((j for j in range(N) if j != i), key=lambda j: (dist[i, j], j))
-        far = np.array(order[KEEP:])
-        c, s = np.cos(state[i, 2]), np.sin(state[i, 2])
-        rel = state[far, :2] - state[i, :2]
-        body = np.stack((c * rel[:, 0] + s * rel[:, 1], c * rel[:, 1] - s * rel[:, 0]), axis=1)
+    for i, (_, body, dtheta) in enumerate(far_bars(env, KEEP)):
         np.testing.assert_allclose(cue[i, :2], cfg.attraction * body.sum(axis=0), atol=1e-5)
-        torque = consensus_torque(theta[far] - theta[i], cfg.consensus_gain, cfg.consensus).sum()
+        torque = consensus_torque(dtheta, cfg.consensus_gain, cfg.consensus).sum()
         np.testing.assert_allclose(cue[i, 2], torque, atol=1e-5)
     pull_only = NearestSlotsExpert(env, KEEP, ("pull",)).far_cue(obs)
     np.testing.assert_array_equal(pull_only[:, :2], cue[:, :2])

@@ -28,7 +28,7 @@ def check_init_from(path: str, policy: str, set_record: dict, net_arch: list[int
     """``ValueError`` (one line) unless ``path`` is an SB3 run whose policy is the one this run builds.
 
     Compared: the policy record (kind; the set policy's own-block size, encoder, pools, pair
-    features, gate), the hidden layers (``--net-arch``) and, for an MLP, the observation size.
+    features, gate, near slots), the hidden layers (``--net-arch``) and, for an MLP, the observation size.
     """
     try:
         record = _source_record(path)
@@ -37,13 +37,13 @@ def check_init_from(path: str, policy: str, set_record: dict, net_arch: list[int
     if record.get("library") is not None:
         raise ValueError(f"--init-from {path} is a {record['library']} run: give an SB3 run of training.train")
     theirs = record.get("policy", {"kind": "mlp"})
-    keys = ("kind", "own_size", "embed", "pooling", "pair_features", "gate")
+    keys = ("kind", "own_size", "embed", "pooling", "pair_features", "gate", "near_slots")
     differ = [k for k in keys if theirs.get(k) != set_record.get(k)]
     if differ:
         mine = {k: set_record.get(k) for k in differ}
         raise ValueError(
             f"--init-from {path}: its policy {({k: theirs.get(k) for k in differ})} is not the one of this run "
-            f"{mine} (--policy {policy}, --set-embed, --set-pool, --set-pair, --set-gate)"
+            f"{mine} (--policy {policy}, --set-embed, --set-pool, --set-pair, --set-gate, --set-near-slots)"
         )
     theirs_arch = record.get("hyperparameters", {}).get("policy_kwargs", {}).get("net_arch")
     if theirs_arch != list(net_arch):

@@ -136,7 +136,8 @@ def rebuilt_policy_kwargs(run_config: dict) -> dict:
     pooling = record.get("pooling", DEFAULT_POOLING)  # a record that names no pooling pooled mean and max
     pair = (record.get("pair_features", []), record.get("contact_radius"))  # a record without: no pair features
     blocks = list(run_config.get("observation", {}).get("scenario_blocks", {}).items())  # the orchard's, in order
-    kwargs.update(set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair, blocks))
+    near = record.get("near_slots")  # a record without: every slot through the encoder
+    kwargs.update(set_policy_kwargs(int(record["own_size"]), record["embed"], pooling, *pair, blocks, near))
     if "gate" in record:  # --set-gate (training.sb3.gate); a record without: no gate
         from .gate import check_gate_record
 
@@ -176,7 +177,7 @@ def check_recorded_extractor(run_config: dict, data: dict, model_path: Path) -> 
 
     defaults = {"embed": list(DEFAULT_EMBED), "pooling": list(DEFAULT_POOLING)}  # what an older extractor used
     stored = {**defaults, **stored}
-    optional = ("pair_features", "contact_radius", "scenario_blocks")
+    optional = ("pair_features", "contact_radius", "scenario_blocks", "near_slots")
     keys = [*rebuilt, *(k for k in optional if k in stored and k not in rebuilt)]
     differ = [k for k in keys if stored.get(k) != rebuilt.get(k)]
     if differ:

@@ -11,7 +11,12 @@ encoder reads those too, computed from the slot's ``distance`` and the recorded
 ``contact_radius``. A scenario's blocks after the slots (``scenario_blocks``, the orchard's
 trunks, goal and rows' direction) are read by ``training.sb3.trunk_block.ScenarioBlocks``: the
 trunk slots through a second shared encoder pooled the same way, the rest passed through; the
-features are then ``[own, pools of the neighbours, flat blocks, pools of the trunks]``. SB3's
+features are then ``[own, pools of the neighbours, flat blocks, pools of the trunks]``. With
+``near_slots`` K (``training.train --set-near-slots K``) the encoder (and the gate of ``training.sb3.gate``)
+reads only the first K slots, the nearest, and the slots beyond them enter as one ``far_pool``
+(``FAR_POOL_FIELDS``: the sums over the present ones of their relative position and orientation sine, and
+their count, each divided by K), after the neighbours' pools: the cue that lets the expert on its nearest
+49 slots aggregate as the whole law does (docs/results/2026-12-22-far-slots-cue.md). SB3's
 actor and critic heads (``net_arch``) sit on top. A sum grows with the number of
 neighbours, as the expert's velocity (a sum of pair terms) does; a mean and a max do not.
 
@@ -43,6 +48,8 @@ DEFAULT_EMBED = (64, 64)
 #: The pools a set policy may concatenate (each over the present slots), and the default choice.
 POOLINGS = ("mean", "max", "sum")
 DEFAULT_POOLING = ("mean", "max")
+#: What ``near_slots``' far pool holds (each a sum over the present slots beyond the nearest K, divided by K).
+FAR_POOL_FIELDS = ("rel_x", "rel_y", "rel_sin", "count")
 #: The slot fields the encoder reads: every field of the layout check's record except the presence flag.
 ENCODED_FIELDS = tuple(name for name in SLOT_FIELDS if name != "present")
 
@@ -61,6 +68,15 @@ def check_pooling(pooling) -> tuple[str, ...]:
     return names
 
 
+def check_near_slots(near_slots) -> int | None:
+    """``near_slots`` as None (every slot through the encoder) or an int >= 1; ``ValueError`` naming it otherwise."""
+    if near_slots is None:
+        return None
+    if isinstance(near_slots, bool) or not isinstance(near_slots, int) or near_slots < 1:
+        raise ValueError(f"near_slots={near_slots!r} is invalid: must be None (every slot) or an int >= 1")
+    return near_slots
+
+
 class SetFeaturesExtractor(BaseFeaturesExtractor):
     """``[own block, pool(phi(slot)) for each pool in pooling]`` over the present slots, for any number of slots."""
 
@@ -73,8 +89,10 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         pair_features=(),
         contact_radius: float | None = None,
         scenario_blocks=(),
+        near_slots: int | None = None,
     ):
         embed = [int(u) for u in embed]
+        near_slots = check_near_slots(near_slots)
         scenario_blocks = check_blocks(scenario_blocks)
         pooling = check_pooling(pooling)
         pair_features = check_pair_features(pair_features)
@@ -90,8 +108,9 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
                 f"observation size {width} does not fit own_size={own_size} plus whole slots of {NEIGHBOR.size} "
                 f"plus the scenario blocks {scenario_blocks} ({tail.width})"
             )
-        super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1] + tail.features_dim)
-        self.own_size = own_size
+        far = 0 if near_slots is None else len(FAR_POOL_FIELDS)
+        super().__init__(observation_space, features_dim=own_size + len(pooling) * embed[-1] + far + tail.features_dim)
+        self.own_size, self.near_slots = own_size, near_slots
         self.pooling = pooling
         self.pair_features, self.contact_radius = pair_features, contact_radius
         self.register_buffer("encoded", torch.tensor(_field_columns(ENCODED_FIELDS)), persistent=False)
@@ -115,6 +134,19 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
         return [pools[name] for name in self.pooling]
 
     def slots(self, observations: torch.Tensor) -> torch.Tensor:
+        """The slots the encoder reads (B, K, slot size): every slot, or with ``near_slots`` the first of them."""
+        slots = self.all_slots(observations)
+        return slots if self.near_slots is None else slots[:, : self.near_slots]
+
+    def far_pool(self, observations: torch.Tensor) -> torch.Tensor:
+        """(B, len(FAR_POOL_FIELDS)) the sums over the present slots beyond ``near_slots``, divided by it."""
+        far = self.all_slots(observations)[:, self.near_slots :]
+        present = (far[..., self.present_column] > 0.5).unsqueeze(-1).to(far.dtype)  # (B, F, 1)
+        rel = far[..., NEIGHBOR.rel_position.start : NEIGHBOR.rel_position.stop]
+        sin = far[..., NEIGHBOR.rel_orientation.start : NEIGHBOR.rel_orientation.start + 1]
+        return (torch.cat((rel, sin, torch.ones_like(sin)), -1) * present).sum(dim=1) / self.near_slots
+
+    def all_slots(self, observations: torch.Tensor) -> torch.Tensor:
         """The neighbour slots (B, K, slot size) of observations (B, width), K read from the width."""
         batch, width = observations.shape
         tail = self.tail.width if self.tail is not None else 0
@@ -137,6 +169,8 @@ class SetFeaturesExtractor(BaseFeaturesExtractor):
             distance = slots[..., self.distance_columns]
             inputs = torch.cat((inputs, pair_feature_values(distance, self.pair_features, self.contact_radius)), -1)
         features = [own, *self.pools(self.phi(inputs), present)]  # phi(inputs): (B, K, E)
+        if self.near_slots is not None:
+            features.append(self.far_pool(observations))
         if self.tail is not None:
             features.append(self.tail(observations[:, width - tail :], self.pools))
         return torch.cat(features, dim=1)
@@ -149,12 +183,13 @@ def set_policy_kwargs(
     pair_features=(),
     contact_radius=None,
     scenario_blocks=(),
+    near_slots: int | None = None,
 ) -> dict:
     """The ``policy_kwargs`` entries that make an SB3 policy use ``SetFeaturesExtractor``.
 
-    ``pair_features`` and ``contact_radius`` appear only when pair features are used, and
-    ``scenario_blocks`` only when the env has some (the orchard), so a run without them records
-    (and is rebuilt with) the same keywords as before they existed.
+    ``pair_features`` and ``contact_radius`` appear only when pair features are used,
+    ``scenario_blocks`` only when the env has some (the orchard) and ``near_slots`` only when set, so a run
+    without them records (and is rebuilt with) the same keywords as before they existed.
     """
     pair_features = check_pair_features(pair_features)
     kwargs = {"own_size": int(own_size), "embed": [int(u) for u in embed], "pooling": list(check_pooling(pooling))}
@@ -164,6 +199,9 @@ def set_policy_kwargs(
     scenario_blocks = check_blocks(scenario_blocks)
     if scenario_blocks:
         kwargs["scenario_blocks"] = scenario_blocks
+    near_slots = check_near_slots(near_slots)
+    if near_slots is not None:
+        kwargs["near_slots"] = near_slots
     return {"features_extractor_class": SetFeaturesExtractor, "features_extractor_kwargs": kwargs}
 
 

@@ -35,7 +35,12 @@ def algo_kwargs(args: TrainArgs, for_json: bool = False) -> dict:
         from .set_policy import set_policy_kwargs
 
         extra = set_policy_kwargs(
-            own_block_size(args), args.set_embed, args.set_pool, *pair_settings(args), env_scenario_blocks(args)
+            own_block_size(args),
+            args.set_embed,
+            args.set_pool,
+            *pair_settings(args),
+            env_scenario_blocks(args),
+            args.set_near_slots,
         )
         if args.set_gate:
             extra["gate"] = gate_record(args)
@@ -166,6 +171,8 @@ def set_policy_records(args: TrainArgs) -> dict:
         record["pair_features"], record["contact_radius"] = pair_settings(args)
     if args.set_gate:
         record["gate"] = gate_record(args)
+    if args.set_near_slots is not None:
+        record["near_slots"] = args.set_near_slots
     return {"policy": record, "sizes": list(args.sizes)}
 
 

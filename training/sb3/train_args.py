@@ -236,6 +236,13 @@ class TrainArgs:
         "clearance, its bounded inverse, the closing speed of the proposed action, closing speed / clearance)) "
         "(training.sb3.gate)",
     )
+    set_near_slots: int | None = arg(
+        None,
+        "--policy set: the encoder (and --set-gate's gate) reads the nearest K slots; the slots beyond enter as one "
+        "pool of their summed relative positions, orientation sines and count (training.sb3.set_policy); "
+        "default: every slot through the encoder",
+        metavar="K",
+    )
     sizes: list[int] = arg(
         factory=list,
         help="train over several swarm sizes at once (training.sb3.mixed_sizes), e.g. --sizes 3 5 10 20: --n-envs "
@@ -412,6 +419,11 @@ def check_set_and_sizes(args: TrainArgs) -> None:
         raise TrainError(f"--set-pair {' '.join(args.set_pair)} is invalid: {exc}") from None
     if args.set_pair and args.policy != "set":
         raise TrainError(f"--set-pair {' '.join(args.set_pair)} needs --policy set (pair features of its slot encoder)")
+
+    if args.set_near_slots is not None and args.policy != "set":
+        raise TrainError(f"--set-near-slots {args.set_near_slots} needs --policy set, not --policy {args.policy}")
+    if args.set_near_slots is not None and args.set_near_slots < 1:
+        raise TrainError(f"--set-near-slots {args.set_near_slots} is invalid: must be >= 1 (slots the encoder reads)")
 
     if args.set_gate and (args.policy != "set" or args.algo != "ppo"):
         raise TrainError(

@@ -71,12 +71,17 @@ def numpy_actions(model, obs: np.ndarray, own_size: int, pooling=("mean", "max")
     return np.clip(numpy_mean(model, obs, own_size, pooling, pair), -1.0, 1.0)
 
 
-def numpy_mean(model, obs: np.ndarray, own_size: int, pooling=("mean", "max"), pair=None) -> np.ndarray:
-    """``numpy_actions`` before the clipping to the action box: the head's Gaussian mean."""
+def numpy_mean(
+    model, obs: np.ndarray, own_size: int, pooling=("mean", "max"), pair=None, near_slots=None
+) -> np.ndarray:
+    """``numpy_actions`` before the clipping to the action box: the head's Gaussian mean. ``near_slots`` K: the
+    encoder reads the first K slots and the features end with the far pool of the others (``numpy_far_pool``)."""
     sd = {k: v.detach().cpu().numpy().astype(np.float64) for k, v in model.policy.state_dict().items()}
     obs = np.asarray(obs, dtype=np.float64)
     k = (obs.shape[1] - own_size) // NEIGHBOR.size
     slots = obs[:, own_size:].reshape(len(obs), k, NEIGHBOR.size)
+    far = [] if near_slots is None else [numpy_far_pool(slots[:, near_slots:], near_slots)]
+    slots = slots if near_slots is None else slots[:, :near_slots]
     fields = np.concatenate(
         [
             slots[..., f]
@@ -97,12 +102,21 @@ def numpy_mean(model, obs: np.ndarray, own_size: int, pooling=("mean", "max"), p
         if present[r].any():
             for name in pooling:
                 pooled[name][r] = reducers[name](h[r, present[r]], axis=0)
-    x = np.concatenate((obs[:, :own_size], *(pooled[name] for name in pooling)), axis=1)
+    x = np.concatenate((obs[:, :own_size], *(pooled[name] for name in pooling), *far), axis=1)
     i = 0
     while f"mlp_extractor.policy_net.{2 * i}.weight" in sd:
         x = np.tanh(x @ sd[f"mlp_extractor.policy_net.{2 * i}.weight"].T + sd[f"mlp_extractor.policy_net.{2 * i}.bias"])
         i += 1
     return x @ sd["action_net.weight"].T + sd["action_net.bias"]
+
+
+def numpy_far_pool(far: np.ndarray, near_slots: int) -> np.ndarray:
+    """(B, 4) the far pool written out: sums over the present slots of ``far`` (B, F, slot size) of the relative
+    position, the orientation sine and 1, each divided by ``near_slots``."""
+    present = far[..., NEIGHBOR.present][..., 0] > 0.5
+    rel = np.where(present[..., None], far[..., NEIGHBOR.rel_position], 0.0).sum(axis=1)
+    sin = np.where(present, far[..., NEIGHBOR.rel_orientation][..., 0], 0.0).sum(axis=1)
+    return np.column_stack((rel, sin, present.sum(axis=1))) / near_slots
 
 
 # ----------------------------------------------------------------- the policy
