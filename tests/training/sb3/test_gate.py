@@ -7,13 +7,13 @@ from the gated mean; the records of runs without the gate (they must rebuild exa
 """
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 
 from tests.support.in_process import run_train
 from tests.support.optional import require
+from tests.support.tampered_run import assert_a_record_without_is_refused
 
 require("stable_baselines3")
 torch = require("torch")
@@ -217,13 +217,7 @@ def test_the_run_records_the_gate_and_a_config_that_drops_it_is_refused(gate_run
         "hidden": [16],
     }
     assert cfg["hyperparameters"]["policy_kwargs"]["gate"] == cfg["policy"]["gate"]
-    tampered = tmp_path / "run"
-    shutil.copytree(gate_run, tampered)
-    del cfg["policy"]["gate"]
-    (tampered / "config.json").write_text(json.dumps(cfg))
-    with pytest.raises(ValueError, match="gate") as info:
-        load_policy(tampered)
-    assert "\n" not in str(info.value)
+    assert_a_record_without_is_refused(gate_run, tmp_path, ["gate"], match="gate")
 
 
 def test_a_run_without_the_gate_records_and_rebuilds_as_before():

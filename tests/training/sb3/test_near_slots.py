@@ -6,13 +6,13 @@ read from the world's poses (``tests.support.far_bars``); the records of runs wi
 """
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 
 from tests.support.in_process import run_train
 from tests.support.optional import require
+from tests.support.tampered_run import assert_a_record_without_is_refused
 
 require("stable_baselines3")
 torch = require("torch")
@@ -102,13 +102,7 @@ def test_the_run_records_near_slots_and_a_config_that_drops_it_is_refused(near_r
     cfg = json.loads((near_run / "config.json").read_text())
     assert cfg["policy"]["near_slots"] == NEAR
     assert rebuilt_policy_kwargs(cfg)["features_extractor_kwargs"]["near_slots"] == NEAR
-    tampered = tmp_path / "run"
-    shutil.copytree(near_run, tampered)
-    del cfg["policy"]["near_slots"]
-    (tampered / "config.json").write_text(json.dumps(cfg))
-    with pytest.raises(ValueError, match="near_slots") as info:
-        load_policy(tampered)
-    assert "\n" not in str(info.value)
+    assert_a_record_without_is_refused(near_run, tmp_path, ["near_slots"], match="near_slots")
 
 
 def test_a_run_without_near_slots_rebuilds_as_before():

@@ -6,13 +6,13 @@ old runs' records (a run without pair features must rebuild exactly as before).
 """
 
 import json
-import shutil
 
 import numpy as np
 import pytest
 
 from tests.support.in_process import run_train
 from tests.support.optional import require
+from tests.support.tampered_run import assert_a_record_without_is_refused
 
 require("stable_baselines3")
 torch = require("torch")
@@ -92,14 +92,7 @@ def test_a_pair_feature_policy_acts_as_the_numpy_oracle_at_any_size(pair_run, en
 
 
 def test_a_config_that_drops_the_pair_features_is_refused(pair_run, tmp_path):
-    tampered = tmp_path / "run"
-    shutil.copytree(pair_run, tampered)
-    cfg = json.loads((tampered / "config.json").read_text())
-    del cfg["policy"]["pair_features"], cfg["policy"]["contact_radius"]
-    (tampered / "config.json").write_text(json.dumps(cfg))
-    with pytest.raises(ValueError, match="pair_features") as info:
-        load_policy(tampered)
-    assert "\n" not in str(info.value)
+    assert_a_record_without_is_refused(pair_run, tmp_path, ["pair_features", "contact_radius"], match="pair_features")
 
 
 def test_a_run_without_pair_features_rebuilds_as_before():
